@@ -1,0 +1,33 @@
+cmake_minimum_required(VERSION 3.20)
+project(osop VERSION 0.1.0 LANGUAGES CXX)
+
+# osop: one-shot object pose estimation on a Vulkan compute engine.
+# Layout (fixed by the design card): shaders/ engine/ tools/ tests/ assets/.
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(OSOP_BUILD_TESTS "Build the ctest suites" ON)
+option(OSOP_BUILD_BENCH "Build osop-bench (shader microbenchmarks)" ON)
+
+find_package(Vulkan REQUIRED)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(Threads REQUIRED)
+find_program(GLSLANG_VALIDATOR glslangValidator REQUIRED)
+find_program(SPIRV_VAL spirv-val REQUIRED)
+find_program(SPIRV_DIS spirv-dis)
+
+add_compile_options(-Wall -Wextra -Wno-unused-parameter -Wno-missing-field-initializers)
+
+add_subdirectory(shaders)
+add_subdirectory(engine)
+add_subdirectory(tools)
+if(OSOP_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

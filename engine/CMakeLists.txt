@@ -1,0 +1,19 @@
+# libosop: the engine. vk/ is the Vulkan runtime, kernels/ the core compute kernels.
+add_library(osop
+  vk/error.cpp
+  vk/capabilities.cpp
+  vk/context.cpp
+  vk/memory.cpp
+  vk/buffer.cpp
+  vk/spirv_reflect.cpp
+  vk/shader_registry.cpp
+  vk/kernel.cpp
+  vk/recorder.cpp
+  vk/scheduler.cpp
+  kernels/matrix.cpp
+  kernels/pearson.cpp
+  kernels/gemm.cpp
+  kernels/correlation.cpp
+)
+target_include_directories(osop PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
+target_link_libraries(osop PUBLIC Vulkan::Vulkan PRIVATE osop_shaders Threads::Threads)

@@ -1,0 +1,38 @@
+// Just enough SPIR-V reflection for the dispatch checks: descriptor bindings (with their
+// read/write access from NonWritable/NonReadable), the push-constant block size, the
+// workgroup size and which specialization constants set it. Written for the modules
+// glslang emits for osop's compute shaders (set 0, storage/uniform buffers).
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+namespace osop::vk {
+
+// Texel buffers (GLSL samplerBuffer / imageBuffer) are bound from a BufferSpan with a
+// view format; on lavapipe their fetches are vector gathers, much cheaper than SSBO loads.
+enum class BindingKind { StorageBuffer, UniformBuffer, UniformTexelBuffer, StorageTexelBuffer };
+
+struct ReflectedBinding {
+  uint32_t set = 0;
+  uint32_t binding = 0;
+  BindingKind kind = BindingKind::StorageBuffer;
+  bool readable = true;
+  bool writable = true;
+  std::string name;  // the block's instance name, for error messages
+};
+
+struct Reflection {
+  std::vector<ReflectedBinding> bindings;  // sorted by binding
+  uint32_t push_constant_size = 0;         // bytes; 0 when the shader has no block
+  std::array<uint32_t, 3> local_size{1, 1, 1};
+  std::array<int, 3> local_size_spec_id{-1, -1, -1};  // SpecId that sets each, or -1
+};
+
+// Throws osop::vk::Error on a module that is not SPIR-V or uses what this does not handle.
+Reflection reflect_spirv(std::span<const uint32_t> words);
+
+}  // namespace osop::vk

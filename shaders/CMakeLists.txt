@@ -1,0 +1,76 @@
+# Every compute shader and its variants are declared here. Each variant is compiled by
+# glslangValidator into SPIR-V, checked by spirv-val, disassembled to .spvasm for reading,
+# and embedded into the osop_shaders library. Editing a shader or any .glsl it includes
+# rebuilds it (glslang writes a depfile).
+#
+#   osop_shader(<source.comp> NAME <variant-name> [DEFINES A=1 B=2 ...])
+
+set(OSOP_SPV_DIR ${CMAKE_CURRENT_BINARY_DIR}/spv)
+file(MAKE_DIRECTORY ${OSOP_SPV_DIR})
+set(OSOP_SHADER_TARGET_ENV vulkan1.2)
+set_property(GLOBAL PROPERTY OSOP_SPV_FILES "")
+set_property(GLOBAL PROPERTY OSOP_SPV_NAMES "")
+
+function(osop_shader source)
+  cmake_parse_arguments(ARG "" "NAME" "DEFINES" ${ARGN})
+  if(NOT ARG_NAME)
+    message(FATAL_ERROR "osop_shader(${source}): NAME is required")
+  endif()
+  set(src ${CMAKE_CURRENT_SOURCE_DIR}/${source})
+  set(spv ${OSOP_SPV_DIR}/${ARG_NAME}.spv)
+  set(asm ${OSOP_SPV_DIR}/${ARG_NAME}.spvasm)
+  set(dep ${OSOP_SPV_DIR}/${ARG_NAME}.d)
+  set(defs "")
+  foreach(d IN LISTS ARG_DEFINES)
+    list(APPEND defs "-D${d}")
+  endforeach()
+  set(dis_cmd "")
+  if(SPIRV_DIS)
+    set(dis_cmd COMMAND ${SPIRV_DIS} ${spv} -o ${asm})
+  endif()
+  add_custom_command(
+    OUTPUT ${spv}
+    COMMAND ${GLSLANG_VALIDATOR} --quiet --target-env ${OSOP_SHADER_TARGET_ENV}
+            -I${CMAKE_CURRENT_SOURCE_DIR}/common ${defs}
+            --depfile ${dep} -o ${spv} ${src}
+    COMMAND ${SPIRV_VAL} --target-env ${OSOP_SHADER_TARGET_ENV} ${spv}
+    ${dis_cmd}
+    DEPENDS ${src}
+    DEPFILE ${dep}
+    COMMENT "GLSL -> SPIR-V ${ARG_NAME} (${source} ${ARG_DEFINES})"
+    VERBATIM)
+  set_property(GLOBAL APPEND PROPERTY OSOP_SPV_FILES ${spv})
+  set_property(GLOBAL APPEND PROPERTY OSOP_SPV_NAMES ${ARG_NAME})
+endfunction()
+
+# --- benchmarks and runtime probes -------------------------------------------------
+osop_shader(bench/empty.comp NAME empty)
+osop_shader(bench/fma_peak.comp NAME fma_peak)
+osop_shader(bench/copy_vec4.comp NAME copy_vec4)
+
+# --- correlation: Pearson row normalisation ---------------------------------------
+osop_shader(corr/pearson_norm.comp NAME pearson_norm_f32)
+osop_shader(corr/pearson_norm.comp NAME pearson_norm_f16 DEFINES OUT_F16=1)
+
+# --- GEMM: C = alpha * A * op(B) (+ beta * C) -------------------------------------
+# NT: B stored N x K (rows are the vectors correlated against, e.g. templates).
+# NN: B stored K x N. fp16 storage needs no variant: A and B are texel buffers, and an
+# RGBA16F view converts on fetch.
+osop_shader(gemm/gemm.comp NAME gemm_nt DEFINES B_TRANSPOSED=1)
+osop_shader(gemm/gemm.comp NAME gemm_nn DEFINES B_TRANSPOSED=0)
+
+
+# --- embed every variant into one library -----------------------------------------
+get_property(spv_files GLOBAL PROPERTY OSOP_SPV_FILES)
+get_property(spv_names GLOBAL PROPERTY OSOP_SPV_NAMES)
+set(blob_cpp ${CMAKE_CURRENT_BINARY_DIR}/shader_blobs.cpp)
+add_custom_command(
+  OUTPUT ${blob_cpp}
+  COMMAND ${CMAKE_COMMAND} "-DNAMES=${spv_names}" -DSPV_DIR=${OSOP_SPV_DIR}
+          -DOUT=${blob_cpp} -P ${PROJECT_SOURCE_DIR}/cmake/EmbedSpirv.cmake
+  DEPENDS ${spv_files} ${PROJECT_SOURCE_DIR}/cmake/EmbedSpirv.cmake
+  COMMENT "Embedding ${CMAKE_CURRENT_BINARY_DIR}/spv/*.spv"
+  VERBATIM)
+add_library(osop_shaders STATIC ${blob_cpp})
+target_include_directories(osop_shaders PUBLIC ${PROJECT_SOURCE_DIR}/engine)
+set_target_properties(osop_shaders PROPERTIES POSITION_INDEPENDENT_CODE ON)

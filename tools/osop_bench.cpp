@@ -1,0 +1,424 @@
+// osop-bench: shader microbenchmarks. Every case first checks its output against a CPU
+// reference, then times the shader with timestamp queries over several repetitions and
+// prints the rate beside the reference (Eigen on the host CPU, in the same process) and
+// beside the device's measured FMA roof.
+//
+//   osop-bench [--case NAME[,NAME...]] [--reps N] [--json] [--gemm WG,TM,TN]
+//   cases: empty, copy, fma, gemm, gemm_nt, corr, corr_f16, gemm_f16
+#include <Eigen/Core>
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <functional>
+#include <thread>
+#include <random>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "kernels/correlation.hpp"
+#include "kernels/gemm.hpp"
+#include "kernels/matrix.hpp"
+#include "kernels/pearson.hpp"
+#include "vk/context.hpp"
+#include "vk/kernel.hpp"
+#include "vk/recorder.hpp"
+#include "vk/scheduler.hpp"
+
+using namespace osop;
+using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+struct Row {
+  std::string name;
+  std::string unit;      // GFLOP/s or GB/s or us
+  double value = 0;      // osop on the device
+  double reference = 0;  // Eigen on the host (0: none)
+  std::string ref_name;
+  double max_rel_err = 0;
+  bool checked = false;
+  std::string note;
+};
+
+struct Options {
+  std::vector<std::string> cases = {"empty", "copy", "fma", "gemm", "gemm_nt", "corr"};
+  int reps = 5;
+  bool json = false;
+  GemmConfig gemm;
+};
+
+double seconds_since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+// Best of `reps` host wall-clock runs of f (seconds).
+double time_host(int reps, const std::function<void()>& f) {
+  double best = 1e30;
+  for (int i = 0; i < reps; ++i) {
+    const auto t0 = Clock::now();
+    f();
+    best = std::min(best, seconds_since(t0));
+  }
+  return best;
+}
+
+// Records `reps` copies of the work with timestamps, runs them, returns the best single
+// repetition in seconds (GPU time from the timestamp queries).
+double time_device(vk::Scheduler& s, int reps, const std::function<void(vk::Recorder&)>& record) {
+  double best = 1e30;
+  for (int i = 0; i < reps; ++i) {
+    vk::Recorder rec = s.record(/*profile=*/true);
+    record(rec);
+    auto prof = rec.profile();
+    s.run(rec);
+    best = std::min(best, prof->total_ms * 1e-3);
+  }
+  return best;
+}
+
+RowMat random_matrix(int rows, int cols, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(-1.f, 1.f);
+  RowMat m(rows, cols);
+  for (int i = 0; i < m.size(); ++i) m.data()[i] = u(rng);
+  return m;
+}
+
+double max_rel_error(const RowMat& got, const RowMat& want) {
+  const double scale = std::max(1e-30, double(want.cwiseAbs().maxCoeff()));
+  return double((got - want).cwiseAbs().maxCoeff()) / scale;
+}
+
+vk::Buffer upload_matrix(vk::Context& ctx, vk::Scheduler& s, const RowMat& m, const char* name) {
+  vk::Buffer b(ctx, std::max<size_t>(16, m.size() * sizeof(float)), vk::MemoryUsage::Device, name);
+  s.upload(b, m.data(), m.size() * sizeof(float));
+  return b;
+}
+
+RowMat download_matrix(vk::Scheduler& s, const vk::Buffer& b, int rows, int cols) {
+  RowMat m(rows, cols);
+  s.download(b, m.data(), m.size() * sizeof(float));
+  return m;
+}
+
+RowMat pearson_rows(const RowMat& x) {
+  RowMat y = x.colwise() - x.rowwise().mean();
+  for (int r = 0; r < y.rows(); ++r) {
+    const float n = y.row(r).norm();
+    y.row(r) *= n > 0 ? 1.0f / n : 0.0f;
+  }
+  return y;
+}
+
+class Bench {
+ public:
+  Bench(vk::Context& ctx, vk::Scheduler& s, const Options& o) : ctx_(ctx), s_(s), o_(o) {}
+
+  double fma_roof_gflops() {
+    if (roof_ == 0) run_fma();
+    return roof_;
+  }
+
+  Row run(const std::string& name) {
+    if (name == "empty") return run_empty();
+    if (name == "copy") return run_copy();
+    if (name == "fma") return run_fma();
+    if (name == "gemm") return run_gemm(1024, 1024, 1024, false, DType::F32);
+    if (name == "gemm_nt") return run_gemm(1024, 1024, 1024, true, DType::F32);
+    if (name == "gemm_f16") return run_gemm(1024, 1024, 1024, true, DType::F16);
+    if (name == "corr") return run_corr(DType::F32);
+    if (name == "corr_f16") return run_corr(DType::F16);
+    throw std::runtime_error("unknown case '" + name + "'");
+  }
+
+ private:
+  Row run_empty() {
+    vk::Kernel& k = ctx_.kernels().get("empty", {{0, 64}});
+    vk::Buffer b(ctx_, 256, vk::MemoryUsage::Device, "empty");
+    const int n = 1000;
+    // In one command buffer: per dispatch, from timestamps.
+    const double t_batch = time_device(s_, o_.reps, [&](vk::Recorder& r) {
+      for (int i = 0; i < n; ++i) r.dispatch(k, {b.span()}, {64, 1, 1});
+    });
+    // One dispatch per submit, waited on: the host round trip.
+    const double t_submit = time_host(o_.reps, [&] {
+      for (int i = 0; i < 20; ++i) {
+        vk::Recorder r = s_.record();
+        r.dispatch(k, {b.span()}, {64, 1, 1});
+        s_.run(r);
+      }
+    }) / 20;
+    Row row{"empty dispatch (in one command buffer)", "us", t_batch / n * 1e6};
+    row.checked = true;
+    std::ostringstream os;
+    os << "submit+wait round trip " << t_submit * 1e6 << " us";
+    row.note = os.str();
+    empty_dispatch_s_ = t_batch / n;
+    return row;
+  }
+
+  Row run_copy() {
+    const size_t bytes = 64ull << 20;
+    vk::Buffer a(ctx_, bytes, vk::MemoryUsage::Device, "copy src");
+    vk::Buffer b(ctx_, bytes, vk::MemoryUsage::Device, "copy dst");
+    std::vector<uint32_t> src(bytes / 4);
+    for (size_t i = 0; i < src.size(); ++i) src[i] = uint32_t(i * 2654435761u);
+    s_.upload(a, src.data(), bytes);
+    vk::Kernel& k = ctx_.kernels().get("copy_vec4", {{0, 64}});
+    const uint32_t n4 = bytes / 16;
+    struct P {
+      uint32_t n;
+    } p{n4};
+    {
+      vk::Recorder r = s_.record();
+      r.dispatch(k, {a.span(), b.span()}, p, {n4, 1, 1});
+      s_.run(r);
+    }
+    std::vector<uint32_t> got(bytes / 4);
+    s_.download(b, got.data(), bytes);
+    Row row{"shader copy 64 MiB (read+write)", "GB/s"};
+    row.checked = true;
+    row.max_rel_err = got == src ? 0 : 1;
+    const double t = time_device(s_, o_.reps, [&](vk::Recorder& r) {
+      r.dispatch(k, {a.span(), b.span()}, p, {n4, 1, 1});
+    });
+    const double t_cmd = time_device(s_, o_.reps, [&](vk::Recorder& r) { r.copy(a.span(), b.span()); });
+    std::vector<uint32_t> host_dst(bytes / 4);
+    const double t_host = time_host(o_.reps, [&] { std::memcpy(host_dst.data(), src.data(), bytes); });
+    row.value = 2.0 * bytes / t * 1e-9;
+    row.reference = 2.0 * bytes / t_host * 1e-9;
+    row.ref_name = "host memcpy";
+    std::ostringstream os;
+    os << "vkCmdCopyBuffer " << 2.0 * bytes / t_cmd * 1e-9 << " GB/s";
+    row.note = os.str();
+    return row;
+  }
+
+  Row run_fma() {
+    vk::Kernel& k = ctx_.kernels().get("fma_peak", {{0, 64}});
+    const uint32_t threads = 64 * 512, iters = 2048;
+    vk::Buffer out(ctx_, threads * 4, vk::MemoryUsage::Device, "fma out");
+    struct P {
+      uint32_t iters;
+      float seed;
+    } p{iters, 1.0f};
+    {
+      vk::Recorder r = s_.record();
+      r.dispatch(k, {out.span()}, p, {threads, 1, 1});
+      s_.run(r);
+    }
+    // Check one invocation against the same recurrence on the host.
+    auto got = s_.download<float>(out, threads);
+    double max_err = 0;
+    for (uint32_t id : {0u, 5u, threads - 1}) {
+      double sum = 0;
+      for (int i = 0; i < 16; ++i) {
+        float v = 1.0f + float(id & 7u) * 1e-3f + float(i);
+        for (uint32_t it = 0; it < iters; ++it) v = std::fma(v, 0.999f, 1e-4f);
+        sum += v;
+      }
+      max_err = std::max(max_err, std::abs(got[id] - sum) / std::abs(sum));
+    }
+    const double t = time_device(s_, o_.reps, [&](vk::Recorder& r) {
+      r.dispatch(k, {out.span()}, p, {threads, 1, 1});
+    });
+    roof_ = double(threads) * iters * 32 / t * 1e-9;
+    Row row{"peak FMA (device roof)", "GFLOP/s", roof_};
+    row.checked = true;
+    row.max_rel_err = max_err;
+    return row;
+  }
+
+  Row run_gemm(int M, int N, int K, bool nt, DType dt) {
+    const RowMat A = random_matrix(M, K, 1), B = nt ? random_matrix(N, K, 2) : random_matrix(K, N, 2);
+    vk::Buffer a, b;
+    if (dt == DType::F16) {
+      // Round the inputs to fp16 on the host so the reference sees the same operands.
+      std::vector<_Float16> ah(A.size()), bh(B.size());
+      for (size_t i = 0; i < ah.size(); ++i) ah[i] = (_Float16)A.data()[i];
+      for (size_t i = 0; i < bh.size(); ++i) bh[i] = (_Float16)B.data()[i];
+      a = vk::Buffer(ctx_, ah.size() * 2, vk::MemoryUsage::Device, "A16");
+      b = vk::Buffer(ctx_, bh.size() * 2, vk::MemoryUsage::Device, "B16");
+      s_.upload(a, ah.data(), ah.size() * 2);
+      s_.upload(b, bh.data(), bh.size() * 2);
+    } else {
+      a = upload_matrix(ctx_, s_, A, "A");
+      b = upload_matrix(ctx_, s_, B, "B");
+    }
+    vk::Buffer c(ctx_, size_t(M) * N * 4, vk::MemoryUsage::Device, "C");
+    const MatrixView av = matrix(a, M, K, 0, dt), bv = nt ? matrix(b, N, K, 0, dt) : matrix(b, K, N, 0, dt);
+    const MatrixView cv = matrix(c, M, N);
+    auto record = [&](vk::Recorder& r) { gemm(ctx_, r, av, bv, cv, nt, 1.0f, 0.0f, o_.gemm); };
+    {
+      vk::Recorder r = s_.record();
+      record(r);
+      s_.run(r);
+    }
+    const RowMat got = download_matrix(s_, c, M, N);
+    RowMat want;
+    const double t_ref = time_host(o_.reps, [&] { want.noalias() = nt ? RowMat(A * B.transpose()) : RowMat(A * B); });
+    Row row;
+    row.name = std::string("GEMM ") + (dt == DType::F16 ? "f16-storage " : "f32 ") +
+               (nt ? "NT " : "NN ") + std::to_string(M) + "x" + std::to_string(N) + "x" +
+               std::to_string(K);
+    row.unit = "GFLOP/s";
+    row.max_rel_err = max_rel_error(got, want);
+    row.checked = true;
+    const double t = time_device(s_, o_.reps, record);
+    const double flop = 2.0 * M * N * K;
+    row.value = flop / t * 1e-9;
+    row.reference = flop / t_ref * 1e-9;
+    row.ref_name = "Eigen sgemm";
+    return row;
+  }
+
+  // Stage 1's explicit correlation: 1,200 pixels x 256 channels against 90,000 templates.
+  Row run_corr(DType dt) {
+    const int M = 1200, D = 256, N = 90000;
+    const RowMat F = random_matrix(M, D, 3), T = random_matrix(N, D, 4);
+    vk::Buffer f = upload_matrix(ctx_, s_, F, "features");
+    vk::Buffer t = upload_matrix(ctx_, s_, T, "templates");
+    vk::Buffer out(ctx_, size_t(M) * N * 4, vk::MemoryUsage::Device, "correlation");
+    Correlator corr(ctx_, dt);
+    {
+      vk::Recorder r = s_.record();
+      corr.set_templates(r, matrix(t, N, D));
+      s_.run(r);
+    }
+    const MatrixView fv = matrix(f, M, D), ov = matrix(out, M, N);
+    auto record = [&](vk::Recorder& r) { corr.correlate(r, fv, ov); };
+    {
+      vk::Recorder r = s_.record();
+      record(r);
+      s_.run(r);
+    }
+    const RowMat got = download_matrix(s_, out, M, N);
+    const RowMat Tn = pearson_rows(T);
+    RowMat want;
+    const double t_ref = time_host(std::max(1, o_.reps / 2), [&] {
+      const RowMat Fn = pearson_rows(F);
+      want.noalias() = Fn * Tn.transpose();
+    });
+    Row row;
+    row.name = std::string("correlation ") + (dt == DType::F16 ? "f16-storage " : "f32 ") +
+               "1200x256 vs 90000 (430 MB out)";
+    row.unit = "GFLOP/s";
+    row.max_rel_err = max_rel_error(got, want);
+    row.checked = true;
+    const double tt = time_device(s_, std::max(1, o_.reps / 2), record);
+    const double flop = 2.0 * M * N * D;
+    row.value = flop / tt * 1e-9;
+    row.reference = flop / t_ref * 1e-9;
+    row.ref_name = "Eigen (normalise + sgemm)";
+    return row;
+  }
+
+  vk::Context& ctx_;
+  vk::Scheduler& s_;
+  const Options& o_;
+  double roof_ = 0;
+  double empty_dispatch_s_ = 0;
+};
+
+std::vector<std::string> split(const std::string& s, char sep) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  for (std::string item; std::getline(ss, item, sep);)
+    if (!item.empty()) out.push_back(item);
+  return out;
+}
+
+constexpr const char* kUsage =
+    "usage: osop-bench [--case NAME[,NAME...]] [--reps N] [--json] [--gemm WG,TM,TN]\n"
+    "cases: empty copy fma gemm gemm_nt gemm_f16 corr corr_f16 (default: empty,copy,fma,gemm,gemm_nt,corr)\n"
+    "Each case verifies its output against a CPU reference, then times the shader with\n"
+    "timestamp queries (best of N repetitions) beside Eigen on the host in the same run.\n";
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Options o;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto next = [&]() -> std::string {
+      if (i + 1 >= argc) throw std::runtime_error(a + " needs a value");
+      return argv[++i];
+    };
+    try {
+      if (a == "--help" || a == "-h") {
+        std::fputs(kUsage, stdout);
+        return 0;
+      } else if (a == "--case") {
+        o.cases = split(next(), ',');
+      } else if (a == "--reps") {
+        o.reps = std::max(1, std::stoi(next()));
+      } else if (a == "--json") {
+        o.json = true;
+      } else if (a == "--gemm") {
+        const auto v = split(next(), ',');
+        if (v.size() != 3) throw std::runtime_error("--gemm takes WG,TM,TN");
+        o.gemm = {uint32_t(std::stoul(v[0])), uint32_t(std::stoul(v[1])), uint32_t(std::stoul(v[2]))};
+      } else {
+        throw std::runtime_error("unknown option '" + a + "'");
+      }
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "osop-bench: %s\n%s", e.what(), kUsage);
+      return 2;
+    }
+  }
+  try {
+    Eigen::setNbThreads(std::max(1u, std::thread::hardware_concurrency()));
+    vk::Context ctx;
+    vk::Scheduler sched(ctx);
+    Bench bench(ctx, sched, o);
+    const double roof = bench.fma_roof_gflops();
+    std::vector<Row> rows;
+    for (const auto& c : o.cases) {
+      rows.push_back(bench.run(c));
+      if (!o.json) {
+        const Row& r = rows.back();
+        std::fprintf(stderr, "  done: %s\n", r.name.c_str());
+      }
+    }
+    bool ok = true;
+    for (const auto& r : rows) ok = ok && r.max_rel_err <= (r.name.find("f16") != std::string::npos ? 1e-2 : 1e-4);
+    if (o.json) {
+      nlohmann::json j;
+      j["device"] = ctx.caps().device_name;
+      j["eigen_threads"] = Eigen::nbThreads();
+      j["fma_roof_gflops"] = roof;
+      for (const auto& r : rows)
+        j["cases"].push_back({{"name", r.name}, {"unit", r.unit}, {"value", r.value},
+                              {"reference", r.reference}, {"reference_name", r.ref_name},
+                              {"ratio_to_reference", r.reference > 0 ? r.value / r.reference : 0},
+                              {"ratio_to_roof", r.unit == "GFLOP/s" ? r.value / roof : 0},
+                              {"max_rel_error", r.max_rel_err}, {"note", r.note}});
+      j["verified"] = ok;
+      std::printf("%s\n", j.dump(2).c_str());
+    } else {
+      std::printf("device: %s | Eigen threads: %d | FMA roof %.1f GFLOP/s\n",
+                  ctx.caps().device_name.c_str(), Eigen::nbThreads(), roof);
+      std::printf("%-52s %10s %-8s %10s %-26s %7s %7s %9s\n", "case", "osop", "unit", "ref", "reference", "ratio", "/roof", "max err");
+      for (const auto& r : rows) {
+        std::printf("%-52s %10.2f %-8s ", r.name.c_str(), r.value, r.unit.c_str());
+        if (r.reference > 0)
+          std::printf("%10.2f %-26s %7.2f ", r.reference, r.ref_name.c_str(), r.value / r.reference);
+        else
+          std::printf("%10s %-26s %7s ", "-", "-", "-");
+        if (r.unit == "GFLOP/s") std::printf("%7.2f ", r.value / roof); else std::printf("%7s ", "-");
+        std::printf("%9.2e%s\n", r.max_rel_err, r.note.empty() ? "" : ("  " + r.note).c_str());
+      }
+      if (!ok) std::printf("VERIFICATION FAILED: a case exceeded its error bound\n");
+    }
+    return ok ? 0 : 1;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "osop-bench: %s\n", e.what());
+    return 1;
+  }
+}
