@@ -1,0 +1,41 @@
+# ctest suites. Every kernel is checked against an Eigen reference accumulated in double
+# on seeded random inputs with odd sizes; the whole suite runs under the Khronos
+# validation layer with synchronization validation, and a test fails on any validation
+# warning or error it causes (see vk_fixture.hpp).
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+add_library(osop_test_support STATIC vk_fixture.cpp)
+target_link_libraries(osop_test_support PUBLIC osop GTest::gtest Eigen3::Eigen)
+
+set(OSOP_TEST_ENV "OSOP_VALIDATION=1")
+
+function(osop_test name)
+  add_executable(${name} ${name}.cpp)
+  target_link_libraries(${name} PRIVATE osop_test_support GTest::gtest_main)
+  gtest_discover_tests(${name} PROPERTIES ENVIRONMENT "${OSOP_TEST_ENV}" DISCOVERY_TIMEOUT 60)
+endfunction()
+
+osop_test(test_runtime)
+osop_test(test_gemm)
+osop_test(test_correlation)
+# The same kernels with every binding capped at 1 MiB (the test sets
+# OSOP_MAX_BUFFER_RANGE itself): the tensor-splitting paths on small, fast shapes. The
+# real >128 MiB case is in test_correlation.
+osop_test(test_split)
+
+# Command-line errors: unknown device, and no Vulkan driver at all.
+add_test(NAME cli.unknown_device
+         COMMAND ${CMAKE_COMMAND} -E env OSOP_DEVICE=no-such-gpu $<TARGET_FILE:osop_cli> devices)
+set_tests_properties(cli.unknown_device PROPERTIES WILL_FAIL TRUE)
+add_test(NAME cli.unknown_device_message
+         COMMAND ${CMAKE_COMMAND} -E env OSOP_DEVICE=no-such-gpu $<TARGET_FILE:osop_cli> devices)
+set_tests_properties(cli.unknown_device_message PROPERTIES
+                     PASS_REGULAR_EXPRESSION "OSOP_DEVICE='no-such-gpu' matches no Vulkan device")
+add_test(NAME cli.no_driver_message
+         COMMAND ${CMAKE_COMMAND} -E env VK_ICD_FILENAMES=/nonexistent.json
+                 VK_DRIVER_FILES=/nonexistent.json $<TARGET_FILE:osop_cli> devices)
+set_tests_properties(cli.no_driver_message PROPERTIES
+                     PASS_REGULAR_EXPRESSION "no Vulkan device found.*mesa-vulkan-drivers")
+add_test(NAME cli.devices COMMAND $<TARGET_FILE:osop_cli> devices)
+set_tests_properties(cli.devices PROPERTIES PASS_REGULAR_EXPRESSION "\\* \\[0\\]")

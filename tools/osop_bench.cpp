@@ -73,7 +73,7 @@ double time_host(int reps, const std::function<void()>& f) {
 double time_device(vk::Scheduler& s, int reps, const std::function<void(vk::Recorder&)>& record) {
   double best = 1e30;
   for (int i = 0; i < reps; ++i) {
-    vk::Recorder rec = s.record(/*profile=*/true);
+    vk::Recorder rec = s.record(vk::Profiling::Total);
     record(rec);
     auto prof = rec.profile();
     s.run(rec);
@@ -170,7 +170,7 @@ class Bench {
     std::vector<uint32_t> src(bytes / 4);
     for (size_t i = 0; i < src.size(); ++i) src[i] = uint32_t(i * 2654435761u);
     s_.upload(a, src.data(), bytes);
-    vk::Kernel& k = ctx_.kernels().get("copy_vec4", {{0, 64}});
+    vk::Kernel& k = ctx_.kernels().get("copy_vec4", {{0, 256}});
     const uint32_t n4 = bytes / 16;
     struct P {
       uint32_t n;

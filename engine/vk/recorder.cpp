@@ -254,7 +254,7 @@ void Recorder::dispatch_raw(Kernel& k, const BufferSpan* bindings, size_t n_bind
   vkCmdDispatch(s.cmd, groups[0], groups[1], groups[2]);
   ++s.dispatches;
   ++s.commands;
-  if (s.profile) timestamp(label ? label : k.name().c_str());
+  if (s.per_command) timestamp(label ? label : k.name().c_str());
 }
 
 void Recorder::copy(BufferSpan src, BufferSpan dst) {
@@ -270,7 +270,7 @@ void Recorder::copy(BufferSpan src, BufferSpan dst) {
   VkBufferCopy region{src.offset, dst.offset, src.size};
   vkCmdCopyBuffer(s.cmd, src.buffer->handle(), dst.buffer->handle(), 1, &region);
   ++s.commands;
-  if (s.profile) timestamp("copy");
+  if (s.per_command) timestamp("copy");
 }
 
 void Recorder::fill(BufferSpan dst, uint32_t word) {
@@ -282,7 +282,7 @@ void Recorder::fill(BufferSpan dst, uint32_t word) {
   if (s.profile && s.labels.empty()) timestamp("begin");
   vkCmdFillBuffer(s.cmd, dst.buffer->handle(), dst.offset, dst.size, word);
   ++s.commands;
-  if (s.profile) timestamp("fill");
+  if (s.per_command) timestamp("fill");
 }
 
 }  // namespace osop::vk

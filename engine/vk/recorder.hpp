@@ -30,7 +30,14 @@ struct Grid {
   uint32_t x = 1, y = 1, z = 1;
 };
 
-// Per-dispatch GPU times from timestamp queries, filled in when the work completes.
+// What a recorder measures with timestamp queries.
+enum class Profiling {
+  Off,
+  Total,        // one timestamp before the first and one after the last command
+  PerCommand,   // plus one after every command (finer, but it serialises some drivers)
+};
+
+// GPU times from timestamp queries, filled in when the work completes.
 struct Profile {
   struct Entry {
     std::string label;

@@ -25,6 +25,7 @@ struct Recorder::State {
   uint32_t queries_in_last_pool = 0;
   std::vector<std::string> labels;  // one per timestamp written
   std::shared_ptr<Profile> profile;
+  bool per_command = false;
   std::vector<Access> pending;  // accesses since the last barrier
   VkPipeline bound_pipeline = VK_NULL_HANDLE;
   size_t dispatches = 0;

@@ -50,7 +50,8 @@ Scheduler::~Scheduler() {
   if (pool_) vkDestroyCommandPool(ctx_.device(), pool_, nullptr);
 }
 
-Recorder Scheduler::record(bool profile) {
+Recorder Scheduler::record(Profiling profiling) {
+  const bool profile = profiling != Profiling::Off;
   auto s = std::make_unique<Recorder::State>();
   s->ctx = &ctx_;
   if (!free_cmds_.empty()) {
@@ -68,6 +69,7 @@ Recorder Scheduler::record(bool profile) {
     throw Error("profiling requested but '" + ctx_.caps().device_name +
                 "' has no compute-queue timestamps");
   if (profile) s->profile = std::make_shared<Profile>();
+  s->per_command = profiling == Profiling::PerCommand;
   VkCommandBufferBeginInfo bi{VK_STRUCTURE_TYPE_COMMAND_BUFFER_BEGIN_INFO};
   bi.flags = VK_COMMAND_BUFFER_USAGE_ONE_TIME_SUBMIT_BIT;
   OSOP_VK_CHECK(vkBeginCommandBuffer(s->cmd, &bi));
@@ -82,6 +84,7 @@ Recorder Scheduler::record(bool profile) {
 
 uint64_t Scheduler::submit(Recorder& rec) {
   if (!rec.s_) throw Error("Recorder submitted twice");
+  if (rec.s_->profile && !rec.s_->per_command && !rec.s_->labels.empty()) rec.timestamp("end");
   std::unique_ptr<Recorder::State> s = std::move(rec.s_);
   // Make shader and transfer writes visible to host reads of mapped memory.
   VkMemoryBarrier mb{VK_STRUCTURE_TYPE_MEMORY_BARRIER};

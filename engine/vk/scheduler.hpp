@@ -31,8 +31,8 @@ class Scheduler {
 
   Context& context() { return ctx_; }
 
-  // A fresh recorder; with profile=true each command gets a timestamp query.
-  Recorder record(bool profile = false);
+  // A fresh recorder, optionally measuring its work with timestamp queries.
+  Recorder record(Profiling profiling = Profiling::Off);
   // Ends and submits; the recorder is empty afterwards. Returns the ticket.
   uint64_t submit(Recorder& rec);
   void wait(uint64_t ticket);

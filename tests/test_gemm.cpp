@@ -1,0 +1,106 @@
+// GEMM against a double-precision Eigen reference on odd shapes (none a multiple of the
+// workgroup or register tile), both layouts, alpha/beta, fp16 storage, and shape errors.
+#include <vector>
+
+#include "kernels/gemm.hpp"
+#include "kernels/matrix.hpp"
+#include "vk/error.hpp"
+#include "vk/recorder.hpp"
+#include "vk_fixture.hpp"
+
+namespace osop::test {
+namespace {
+
+struct Shape {
+  int M, N, K;
+};
+
+class GemmTest : public VkTest, public ::testing::WithParamInterface<std::tuple<Shape, bool>> {};
+
+MatD reference(const MatF& A, const MatF& B, bool nt, double alpha, double beta, const MatF& C0) {
+  const MatD a = A.cast<double>(), b = B.cast<double>();
+  MatD c = nt ? MatD(a * b.transpose()) : MatD(a * b);
+  return alpha * c + beta * C0.cast<double>();
+}
+
+TEST_P(GemmTest, MatchesDoubleReference) {
+  const auto [shape, nt] = GetParam();
+  const auto [M, N, K] = shape;
+  const MatF A = random_matrix(M, K, 11), B = nt ? random_matrix(N, K, 12) : random_matrix(K, N, 12);
+  const MatF C0 = random_matrix(M, N, 13);
+  const uint32_t lda = padded_ld(K), ldb = padded_ld(nt ? K : N), ldc = N + 3;  // odd ldc
+  vk::Buffer a = upload(ctx(), sched(), A, lda), b = upload(ctx(), sched(), B, ldb);
+  vk::Buffer c = upload(ctx(), sched(), C0, ldc);
+  const MatrixView av = matrix(a, M, K, lda), bv = nt ? matrix(b, N, K, ldb) : matrix(b, K, N, ldb);
+  const MatrixView cv = matrix(c, M, N, ldc);
+  for (const auto [alpha, beta] : {std::pair{1.0f, 0.0f}, std::pair{0.5f, -2.0f}}) {
+    vk::Buffer cc = upload(ctx(), sched(), C0, ldc);
+    vk::Recorder rec = sched().record();
+    gemm(ctx(), rec, av, bv, matrix(cc, M, N, ldc), nt, alpha, beta);
+    sched().run(rec);
+    const ErrorStats e = compare(download(sched(), cc, M, N, ldc), reference(A, B, nt, alpha, beta, C0));
+    EXPECT_LE(e.max_rel, 1e-4) << M << "x" << N << "x" << K << (nt ? " NT" : " NN") << " alpha "
+                               << alpha << " beta " << beta << ": max abs " << e.max_abs;
+  }
+  (void)cv;
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    OddShapes, GemmTest,
+    ::testing::Combine(::testing::Values(Shape{1, 1, 1}, Shape{3, 5, 7}, Shape{37, 53, 29},
+                                         Shape{129, 67, 130}, Shape{200, 301, 257},
+                                         Shape{65, 1030, 3}),
+                       ::testing::Bool()),
+    [](const auto& info) {
+      const Shape s = std::get<0>(info.param);
+      return std::to_string(s.M) + "x" + std::to_string(s.N) + "x" + std::to_string(s.K) +
+             (std::get<1>(info.param) ? "_NT" : "_NN");
+    });
+
+// fp16 storage of A and B (RGBA16F texel views), fp32 accumulation: within 1e-2 of the
+// double product of the fp32 inputs.
+TEST_F(GemmTest, Fp16StorageWithinOnePercent) {
+  for (const bool nt : {true, false}) {
+    const int M = 45, N = 77, K = 91;
+    const MatF A = random_matrix(M, K, 21), B = nt ? random_matrix(N, K, 22) : random_matrix(K, N, 22);
+    auto to_half = [&](const MatF& m, uint32_t ld) {
+      std::vector<_Float16> h(size_t(m.rows()) * ld, (_Float16)0.0f);
+      for (int r = 0; r < m.rows(); ++r)
+        for (int c = 0; c < m.cols(); ++c) h[size_t(r) * ld + c] = (_Float16)m(r, c);
+      vk::Buffer buf(ctx(), h.size() * 2, vk::MemoryUsage::Device, "f16");
+      sched().upload(buf, h.data(), h.size() * 2);
+      return buf;
+    };
+    const uint32_t lda = padded_ld(K), ldb = padded_ld(nt ? K : N);
+    vk::Buffer a = to_half(A, lda), b = to_half(B, ldb);
+    vk::Buffer c(ctx(), size_t(M) * N * 4, vk::MemoryUsage::Device, "C");
+    vk::Recorder rec = sched().record();
+    gemm(ctx(), rec, matrix(a, M, K, lda, DType::F16),
+         nt ? matrix(b, N, K, ldb, DType::F16) : matrix(b, K, N, ldb, DType::F16), matrix(c, M, N),
+         nt);
+    sched().run(rec);
+    const ErrorStats e = compare(download(sched(), c, M, N), reference(A, B, nt, 1, 0, MatF::Zero(M, N)));
+    EXPECT_LE(e.max_rel, 1e-2) << (nt ? "NT" : "NN");
+    EXPECT_GT(e.max_abs, 0.0) << "fp16 rounding should be visible: was fp32 used?";
+  }
+}
+
+TEST_F(GemmTest, ShapeMismatchNamesBothShapes) {
+  vk::Buffer a(ctx(), 4096, vk::MemoryUsage::Device, "a"), b(ctx(), 4096, vk::MemoryUsage::Device, "b"),
+      c(ctx(), 4096, vk::MemoryUsage::Device, "c");
+  vk::Recorder rec = sched().record();
+  try {
+    gemm(ctx(), rec, matrix(a, 8, 12), matrix(b, 16, 8), matrix(c, 8, 16), /*nt=*/true);
+    FAIL() << "no exception";
+  } catch (const vk::Error& e) {
+    EXPECT_NE(std::string(e.what()).find("8x12"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("16x8"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(gemm(ctx(), rec, matrix(a, 8, 12), matrix(b, 12, 16), matrix(c, 9, 16), false), vk::Error);
+  EXPECT_THROW(matrix(a, 100, 100), vk::Error);  // does not fit the buffer
+  // Row stride not a multiple of 4 elements: rejected with a hint, never misread.
+  EXPECT_THROW(gemm(ctx(), rec, matrix(a, 8, 5, 5), matrix(b, 5, 16), matrix(c, 8, 16), false), vk::Error);
+}
+
+}  // namespace
+}  // namespace osop::test

@@ -1,0 +1,213 @@
+// The Vulkan runtime: device selection, reflection-checked dispatch, automatic barriers,
+// sub-allocation, staged transfers, timestamps and the scheduler.
+#include <cstring>
+#include <numeric>
+#include <vector>
+
+#include "shaders/gemm/gemm_params.h"
+#include "vk/error.hpp"
+#include "vk/kernel.hpp"
+#include "vk/recorder.hpp"
+#include "vk/shader_registry.hpp"
+#include "vk_fixture.hpp"
+
+namespace osop::test {
+namespace {
+
+class RuntimeTest : public VkTest {};
+
+struct CopyParams {
+  uint32_t n;
+};
+
+TEST_F(RuntimeTest, ReflectionReadsBindingsPushConstantsAndWorkgroup) {
+  vk::Kernel& g = ctx().kernels().get("gemm_nt", {{0, 16}, {1, 1}, {2, 1}, {3, 4}, {4, 2}});
+  const auto& r = g.reflection();
+  ASSERT_EQ(r.bindings.size(), 3u);
+  EXPECT_EQ(r.bindings[0].kind, vk::BindingKind::UniformTexelBuffer);
+  EXPECT_EQ(r.bindings[1].kind, vk::BindingKind::UniformTexelBuffer);
+  EXPECT_EQ(r.bindings[2].kind, vk::BindingKind::StorageBuffer);
+  EXPECT_TRUE(r.bindings[2].writable);
+  EXPECT_EQ(r.push_constant_size, sizeof(shader::GemmParams));
+  EXPECT_EQ(r.local_size_spec_id[0], 0);
+  EXPECT_EQ(g.local_size()[0], 16u);
+
+  vk::Kernel& p = ctx().kernels().get("pearson_norm_f32", {{0, 64}});
+  ASSERT_EQ(p.reflection().bindings.size(), 2u);
+  EXPECT_FALSE(p.reflection().bindings[0].writable);  // readonly input
+  EXPECT_FALSE(p.reflection().bindings[1].readable);  // writeonly output
+  EXPECT_EQ(&p, &ctx().kernels().get("pearson_norm_f32", {{0, 64}})) << "pipelines are cached";
+}
+
+TEST_F(RuntimeTest, UnknownShaderListsTheEmbeddedOnes) {
+  try {
+    vk::shader_spirv("no_such_kernel");
+    FAIL();
+  } catch (const vk::Error& e) {
+    EXPECT_NE(std::string(e.what()).find("gemm_nt"), std::string::npos) << e.what();
+  }
+}
+
+TEST_F(RuntimeTest, DispatchChecksBindingsPushConstantsAndGrid) {
+  vk::Kernel& k = ctx().kernels().get("copy_vec4", {{0, 64}});
+  vk::Buffer a(ctx(), 1024, vk::MemoryUsage::Device, "a"), b(ctx(), 1024, vk::MemoryUsage::Device, "b");
+  vk::Recorder rec = sched().record();
+  CopyParams p{64};
+  EXPECT_THROW(rec.dispatch(k, {a.span()}, p, {64}), vk::Error);                 // 1 of 2 buffers
+  EXPECT_THROW(rec.dispatch(k, {a.span(), b.span()}, {64}), vk::Error);          // no push constants
+  struct Wrong { uint32_t n, extra; } w{64, 0};
+  EXPECT_THROW(rec.dispatch(k, {a.span(), b.span()}, w, {64}), vk::Error);       // wrong size
+  const uint32_t too_many = (ctx().caps().max_workgroup_count[0] + 1) * 64;
+  if (ctx().caps().max_workgroup_count[0] < 0x7fffffffu / 64)
+    EXPECT_THROW(rec.dispatch(k, {a.span(), b.span()}, p, {too_many}), vk::Error);
+  EXPECT_THROW(rec.dispatch(k, {a.span(4, 512), b.span()}, p, {32}), vk::Error);  // misaligned
+  vk::Kernel& g = ctx().kernels().get("gemm_nt", {{0, 16}, {1, 1}, {2, 1}, {3, 4}, {4, 2}});
+  shader::GemmParams gp{};
+  EXPECT_THROW(rec.dispatch(g, {a.span(), b.span(), a.span()}, gp, {16}), vk::Error)
+      << "a texel binding without a format must be rejected";
+  EXPECT_EQ(rec.dispatch_count(), 0u);
+  rec.dispatch(k, {a.span(), b.span()}, p, {64});
+  EXPECT_EQ(rec.dispatch_count(), 1u);
+  sched().run(rec);
+}
+
+TEST_F(RuntimeTest, BarriersFollowHazards) {
+  vk::Kernel& k = ctx().kernels().get("copy_vec4", {{0, 64}});
+  const size_t n = 1000;
+  std::vector<float> src(n * 4);
+  std::iota(src.begin(), src.end(), 1.0f);
+  vk::Buffer a(ctx(), n * 16, vk::MemoryUsage::Device, "a"), b(ctx(), n * 16, vk::MemoryUsage::Device, "b"),
+      c(ctx(), n * 16, vk::MemoryUsage::Device, "c"), d(ctx(), n * 16, vk::MemoryUsage::Device, "d");
+  sched().upload(a, src.data(), src.size() * 4);
+  CopyParams p{uint32_t(n)};
+  vk::Recorder rec = sched().record();
+  rec.dispatch(k, {a.span(), b.span()}, p, {uint32_t(n)});  // a -> b
+  EXPECT_EQ(rec.barrier_count(), 0u);
+  rec.dispatch(k, {a.span(), d.span()}, p, {uint32_t(n)});  // a -> d: read-read, no hazard
+  EXPECT_EQ(rec.barrier_count(), 0u);
+  rec.dispatch(k, {b.span(), c.span()}, p, {uint32_t(n)});  // b -> c: reads what was written
+  EXPECT_EQ(rec.barrier_count(), 1u);
+  rec.dispatch(k, {d.span(), b.span()}, p, {uint32_t(n)});  // writes b after its read: WAR
+  EXPECT_EQ(rec.barrier_count(), 2u);
+  CopyParams half{uint32_t(n / 2)};
+  rec.dispatch(k, {c.span(0, n * 8), b.span(0, n * 8)}, half, {uint32_t(n / 2)});  // WAW on b
+  EXPECT_EQ(rec.barrier_count(), 3u);
+  // The other half of b: disjoint from the pending write, no barrier.
+  rec.dispatch(k, {d.span(n * 8, n * 8), b.span(n * 8, n * 8)}, half, {uint32_t(n / 2)});
+  EXPECT_EQ(rec.barrier_count(), 3u);
+  sched().run(rec);
+  std::vector<float> got(n * 4);
+  for (const vk::Buffer* buf : {&b, &c, &d}) {
+    sched().download(*buf, got.data(), got.size() * 4);
+    EXPECT_EQ(got, src) << buf->name() << ": every copy in the chain must see the writes before it";
+  }
+}
+
+TEST_F(RuntimeTest, SubAllocationSharesBlocksAndReusesFreedSpace) {
+  const size_t blocks_before = ctx().allocator().block_count();
+  const uint64_t used_before = ctx().allocator().bytes_in_use();
+  {
+    std::vector<vk::Buffer> small;
+    for (int i = 0; i < 200; ++i) small.emplace_back(ctx(), 4096 + i, vk::MemoryUsage::Device, "small");
+    EXPECT_LE(ctx().allocator().block_count(), blocks_before + 1) << "200 small buffers, one block";
+    EXPECT_GE(ctx().allocator().bytes_in_use(), used_before + 200 * 4096);
+  }
+  EXPECT_EQ(ctx().allocator().bytes_in_use(), used_before) << "freed space is returned";
+  {
+    vk::Buffer big(ctx(), 100ull << 20, vk::MemoryUsage::Device, "big");  // dedicated
+    EXPECT_GE(ctx().allocator().bytes_in_use(), used_before + (100ull << 20));
+  }
+  EXPECT_EQ(ctx().allocator().bytes_in_use(), used_before);
+  EXPECT_THROW(vk::Buffer(ctx(), 0, vk::MemoryUsage::Device, "empty"), vk::Error);
+}
+
+TEST_F(RuntimeTest, UploadDownloadRoundTripWithOffsets) {
+  vk::Buffer b(ctx(), 1 << 20, vk::MemoryUsage::Device, "rt");
+  std::vector<uint8_t> data(12345);
+  for (size_t i = 0; i < data.size(); ++i) data[i] = uint8_t(i * 7 + 3);
+  sched().upload(b, data.data(), data.size(), 1001);
+  std::vector<uint8_t> got(data.size());
+  sched().download(b, got.data(), got.size(), 1001);
+  EXPECT_EQ(got, data);
+  EXPECT_THROW(sched().upload(b, data.data(), data.size(), (1 << 20) - 10), vk::Error);
+  EXPECT_THROW(sched().download(b, got.data(), got.size(), 1 << 20), vk::Error);
+  // Through a staging buffer too (a host-invisible device buffer on discrete GPUs).
+  vk::Buffer up(ctx(), 4096, vk::MemoryUsage::Upload, "up");
+  sched().upload(up, data.data(), 4096);
+  vk::Recorder rec = sched().record();
+  rec.copy(up.span(), b.span(0, 4096));
+  sched().run(rec);
+  sched().download(b, got.data(), 4096);
+  EXPECT_TRUE(std::equal(data.begin(), data.begin() + 4096, got.begin()));
+}
+
+TEST_F(RuntimeTest, TimestampsAndTickets) {
+  if (!ctx().caps().timestamps) GTEST_SKIP() << "device has no timestamps";
+  vk::Kernel& k = ctx().kernels().get("fma_peak", {{0, 64}});
+  vk::Buffer out(ctx(), 64 * 64 * 4, vk::MemoryUsage::Device, "out");
+  struct P {
+    uint32_t iters;
+    float seed;
+  } p{256, 1.0f};
+  vk::Recorder r1 = sched().record(vk::Profiling::PerCommand);
+  r1.dispatch(k, {out.span()}, p, {64 * 64}, "first");
+  r1.dispatch(k, {out.span()}, p, {64 * 64}, "second");
+  auto prof = r1.profile();
+  const uint64_t t1 = sched().submit(r1);
+  vk::Recorder r2 = sched().record();
+  r2.fill(out.span(), 0);
+  const uint64_t t2 = sched().submit(r2);
+  EXPECT_GT(t2, t1);
+  sched().wait(t2);
+  EXPECT_TRUE(sched().finished(t1));
+  ASSERT_TRUE(prof->ready);
+  ASSERT_EQ(prof->entries.size(), 2u);
+  EXPECT_EQ(prof->entries[0].label, "first");
+  EXPECT_EQ(prof->entries[1].label, "second");
+  EXPECT_GT(prof->total_ms, 0.0);
+  EXPECT_EQ(sched().download<float>(out, 1)[0], 0.0f) << "the fill ran after the dispatches";
+  EXPECT_THROW(sched().wait(t2 + 100), vk::Error);
+}
+
+// The layer is really on under ctest, and its messages are counted: an invalid call on a
+// separate validated context must raise the count.
+TEST_F(RuntimeTest, ValidationLayerReportsErrors) {
+  if (!ctx().validation_enabled()) GTEST_SKIP() << "OSOP_VALIDATION is not set";
+  vk::ContextOptions o;
+  o.validation = 1;
+  o.print_validation = false;
+  vk::Context other(o);
+  VkBufferCreateInfo ci{VK_STRUCTURE_TYPE_BUFFER_CREATE_INFO};
+  ci.size = 0;  // VUID-VkBufferCreateInfo-size-00912
+  ci.usage = VK_BUFFER_USAGE_STORAGE_BUFFER_BIT;
+  VkBuffer buf = VK_NULL_HANDLE;
+  const uint64_t before = other.validation_messages();
+  if (vkCreateBuffer(other.device(), &ci, nullptr, &buf) == VK_SUCCESS && buf)
+    vkDestroyBuffer(other.device(), buf, nullptr);
+  EXPECT_GT(other.validation_messages(), before);
+}
+
+TEST_F(RuntimeTest, DeviceSelection) {
+  vk::ContextOptions o;
+  o.validation = 0;
+  o.device = "0";
+  EXPECT_NO_THROW(vk::Context{o});
+  o.device = "99";
+  EXPECT_THROW(vk::Context{o}, vk::Error);
+  o.device = "no-such-gpu-name";
+  try {
+    vk::Context c{o};
+    FAIL();
+  } catch (const vk::Error& e) {
+    EXPECT_NE(std::string(e.what()).find("no-such-gpu-name"), std::string::npos) << e.what();
+  }
+  const auto devices = vk::list_devices();
+  ASSERT_FALSE(devices.empty());
+  o.device = devices[0].caps.device_name.substr(0, 4);  // by part of its name
+  EXPECT_NO_THROW(vk::Context{o});
+  EXPECT_GT(ctx().caps().max_storage_buffer_range, 0u);
+  EXPECT_GE(ctx().caps().subgroup_size, 1u);
+}
+
+}  // namespace
+}  // namespace osop::test

@@ -1,0 +1,64 @@
+#include "vk_fixture.hpp"
+
+#include <vector>
+
+namespace osop::test {
+
+vk::Context& context() {
+  static vk::Context ctx;  // created on first use, destroyed at exit
+  return ctx;
+}
+
+void VkTest::SetUp() {
+  messages_before_ = ctx().validation_messages();
+  sched_ = std::make_unique<vk::Scheduler>(ctx());
+}
+
+void VkTest::TearDown() {
+  sched_.reset();  // waits for the device, so late messages land in this test
+  const uint64_t n = ctx().validation_messages() - messages_before_;
+  EXPECT_EQ(n, 0u) << "validation messages caused by this test; last: "
+                   << ctx().last_validation_message();
+}
+
+MatF random_matrix(int rows, int cols, uint32_t seed, float lo, float hi) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(lo, hi);
+  MatF m(rows, cols);
+  for (Eigen::Index i = 0; i < m.size(); ++i) m.data()[i] = u(rng);
+  return m;
+}
+
+ErrorStats compare(const MatF& got, const MatD& want) {
+  ErrorStats e;
+  const MatD diff = (got.cast<double>() - want).cwiseAbs();
+  e.max_abs = diff.size() ? diff.maxCoeff() : 0;
+  e.mean_abs = diff.size() ? diff.mean() : 0;
+  const double scale = want.size() ? want.cwiseAbs().maxCoeff() : 0;
+  e.max_rel = scale > 0 ? e.max_abs / scale : e.max_abs;
+  return e;
+}
+
+vk::Buffer upload(vk::Context& ctx, vk::Scheduler& s, const MatF& m, uint32_t ld,
+                  size_t extra_bytes) {
+  if (!ld) ld = static_cast<uint32_t>(m.cols());
+  std::vector<float> host(size_t(m.rows()) * ld, 0.0f);
+  for (int r = 0; r < m.rows(); ++r)
+    for (int c = 0; c < m.cols(); ++c) host[size_t(r) * ld + c] = m(r, c);
+  vk::Buffer b(ctx, std::max<size_t>(16, host.size() * 4 + extra_bytes), vk::MemoryUsage::Device,
+               "test input");
+  s.upload(b, host.data(), host.size() * 4);
+  return b;
+}
+
+MatF download(vk::Scheduler& s, const vk::Buffer& b, int rows, int cols, uint32_t ld) {
+  if (!ld) ld = static_cast<uint32_t>(cols);
+  std::vector<float> host(size_t(rows) * ld);
+  s.download(b, host.data(), host.size() * 4);
+  MatF m(rows, cols);
+  for (int r = 0; r < rows; ++r)
+    for (int c = 0; c < cols; ++c) m(r, c) = host[size_t(r) * ld + c];
+  return m;
+}
+
+}  // namespace osop::test
