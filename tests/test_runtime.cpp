@@ -26,7 +26,7 @@ TEST_F(RuntimeTest, ReflectionReadsBindingsPushConstantsAndWorkgroup) {
   ASSERT_EQ(r.bindings.size(), 3u);
   EXPECT_EQ(r.bindings[0].kind, vk::BindingKind::UniformTexelBuffer);
   EXPECT_EQ(r.bindings[1].kind, vk::BindingKind::UniformTexelBuffer);
-  EXPECT_EQ(r.bindings[2].kind, vk::BindingKind::StorageBuffer);
+  EXPECT_EQ(r.bindings[2].kind, vk::BindingKind::StorageTexelBuffer);
   EXPECT_TRUE(r.bindings[2].writable);
   EXPECT_EQ(r.push_constant_size, sizeof(shader::GemmParams));
   EXPECT_EQ(r.local_size_spec_id[0], 0);

@@ -80,8 +80,9 @@ void gemm(vk::Context& ctx, vk::Recorder& rec, const MatrixView& a, const Matrix
   const uint64_t align = std::max(caps.min_storage_buffer_offset_alignment,
                                   std::max<uint64_t>(caps.min_texel_buffer_offset_alignment, 16));
   // Row blocks of A/C, and blocks of B rows (N for NT, K for NN).
+  const uint64_t c_range = std::min<uint64_t>(range, caps.max_texel_buffer_elements * 4);
   const uint32_t mb =
-      std::min({rows_per_binding(a, texel_range, align), rows_per_binding(c, range, align),
+      std::min({rows_per_binding(a, texel_range, align), rows_per_binding(c, c_range, align),
                 caps.max_workgroup_count[1] * cfg.tm});
   uint32_t bb = rows_per_binding(b, texel_range, align);
   if (!b_transposed && bb < K) bb = std::max<uint32_t>(4, bb / 4 * 4);  // k-blocks stay vec4-aligned
@@ -121,7 +122,9 @@ void gemm(vk::Context& ctx, vk::Recorder& rec, const MatrixView& a, const Matrix
       }
       const uint32_t groups_x = (n_cols + cols_per_group - 1) / cols_per_group;
       const uint32_t groups_y = (p.M + cfg.tm - 1) / cfg.tm;
-      rec.dispatch(kernel, {ab.span.as_texels(texel), bbind.span.as_texels(texel), cb.span}, p,
+      rec.dispatch(kernel, {ab.span.as_texels(texel), bbind.span.as_texels(texel), 
+                    cb.span.as_texels(VK_FORMAT_R32_SFLOAT)},
+                   p,
                    {groups_x * cfg.workgroup, groups_y, 1}, variant.c_str());
     }
   }

@@ -3,12 +3,13 @@
 //   B_TRANSPOSED=1 (NT): B is N x K, C[m,n] = sum_k A[m,k] B[n,k]  (correlation layout)
 //   B_TRANSPOSED=0 (NN): B is K x N, C[m,n] = sum_k A[m,k] B[k,n]
 // Bindings: 0 = A, 1 = B as texel buffers of 4-element texels (RGBA32F, or RGBA16F for
-// fp16 storage: the fetch converts), 2 = C (float storage buffer).
+// fp16 storage: the fetch converts), 2 = C as an R32F storage texel buffer.
 //
-// Why texel buffers: on lavapipe an SSBO load runs a per-lane loop with a branch per
-// element, while a texel fetch is a branch-free gather; a 1024^3 GEMM went from 6 to 40+
-// GFLOP/s with this change alone (docs/lavapipe.md). GPUs fetch texel buffers at full
-// speed through the texture path.
+// Why texel buffers: on lavapipe an SSBO access runs a per-lane loop with a branch per
+// element, while a texel fetch or image store is a branch-free gather/scatter; a 1024^3
+// GEMM went from 6 to 40+ GFLOP/s with this change, and storing C as an image took the
+// stage-1 correlation from 30 to 37 GFLOP/s (docs/lavapipe.md). GPUs read texel buffers
+// at full speed through the texture path.
 //
 // Register blocking: each invocation owns TM rows x TN column slots of C. Rows come from
 // the workgroup id; the lanes of a subgroup differ in their columns. Column slot j is
@@ -25,14 +26,15 @@ layout(constant_id = 4) const uint TN = 1;  // column slots per invocation
 
 layout(binding = 0) uniform samplerBuffer A;
 layout(binding = 1) uniform samplerBuffer B;
-layout(binding = 2) buffer C_ { float c[]; };
+layout(binding = 2, r32f) uniform imageBuffer C;
 
 #include "gemm_params.h"
 
 void store(uint m, uint n, float v) {
   if (m >= pc.M || n >= pc.N) return;
-  const uint i = pc.c_offset + m * pc.ldc + n;
-  c[i] = pc.beta == 0.0 ? pc.alpha * v : pc.alpha * v + pc.beta * c[i];
+  const int i = int(pc.c_offset + m * pc.ldc + n);
+  const float r = pc.beta == 0.0 ? pc.alpha * v : pc.alpha * v + pc.beta * imageLoad(C, i).x;
+  imageStore(C, i, vec4(r));
 }
 
 void main() {
