@@ -4,6 +4,7 @@
 #include <numeric>
 #include <vector>
 
+#include "shaders/corr/pearson_params.h"
 #include "shaders/gemm/gemm_params.h"
 #include "vk/error.hpp"
 #include "vk/kernel.hpp"
@@ -49,13 +50,13 @@ TEST_F(RuntimeTest, UnknownShaderListsTheEmbeddedOnes) {
 }
 
 TEST_F(RuntimeTest, DispatchChecksBindingsPushConstantsAndGrid) {
-  vk::Kernel& k = ctx().kernels().get("copy_vec4", {{0, 64}});
+  vk::Kernel& k = ctx().kernels().get("pearson_norm_f32", {{0, 64}});
   vk::Buffer a(ctx(), 1024, vk::MemoryUsage::Device, "a"), b(ctx(), 1024, vk::MemoryUsage::Device, "b");
   vk::Recorder rec = sched().record();
-  CopyParams p{64};
+  shader::PearsonParams p{1, 4, 4, 4, 0, 0};
   EXPECT_THROW(rec.dispatch(k, {a.span()}, p, {64}), vk::Error);                 // 1 of 2 buffers
   EXPECT_THROW(rec.dispatch(k, {a.span(), b.span()}, {64}), vk::Error);          // no push constants
-  struct Wrong { uint32_t n, extra; } w{64, 0};
+  struct Wrong { uint32_t n, extra; } w{1, 0};
   EXPECT_THROW(rec.dispatch(k, {a.span(), b.span()}, w, {64}), vk::Error);       // wrong size
   const uint32_t too_many = (ctx().caps().max_workgroup_count[0] + 1) * 64;
   if (ctx().caps().max_workgroup_count[0] < 0x7fffffffu / 64)
@@ -80,20 +81,21 @@ TEST_F(RuntimeTest, BarriersFollowHazards) {
       c(ctx(), n * 16, vk::MemoryUsage::Device, "c"), d(ctx(), n * 16, vk::MemoryUsage::Device, "d");
   sched().upload(a, src.data(), src.size() * 4);
   CopyParams p{uint32_t(n)};
+  auto T = [](vk::BufferSpan s) { return s.as_texels(VK_FORMAT_R32G32B32A32_SFLOAT); };
   vk::Recorder rec = sched().record();
-  rec.dispatch(k, {a.span(), b.span()}, p, {uint32_t(n)});  // a -> b
+  rec.dispatch(k, {T(a.span()), T(b.span())}, p, {uint32_t(n)});  // a -> b
   EXPECT_EQ(rec.barrier_count(), 0u);
-  rec.dispatch(k, {a.span(), d.span()}, p, {uint32_t(n)});  // a -> d: read-read, no hazard
+  rec.dispatch(k, {T(a.span()), T(d.span())}, p, {uint32_t(n)});  // a -> d: read-read
   EXPECT_EQ(rec.barrier_count(), 0u);
-  rec.dispatch(k, {b.span(), c.span()}, p, {uint32_t(n)});  // b -> c: reads what was written
+  rec.dispatch(k, {T(b.span()), T(c.span())}, p, {uint32_t(n)});  // b -> c: RAW
   EXPECT_EQ(rec.barrier_count(), 1u);
-  rec.dispatch(k, {d.span(), b.span()}, p, {uint32_t(n)});  // writes b after its read: WAR
+  rec.dispatch(k, {T(d.span()), T(b.span())}, p, {uint32_t(n)});  // writes b after its read: WAR
   EXPECT_EQ(rec.barrier_count(), 2u);
   CopyParams half{uint32_t(n / 2)};
-  rec.dispatch(k, {c.span(0, n * 8), b.span(0, n * 8)}, half, {uint32_t(n / 2)});  // WAW on b
+  rec.dispatch(k, {T(c.span(0, n * 8)), T(b.span(0, n * 8))}, half, {uint32_t(n / 2)});  // WAW
   EXPECT_EQ(rec.barrier_count(), 3u);
   // The other half of b: disjoint from the pending write, no barrier.
-  rec.dispatch(k, {d.span(n * 8, n * 8), b.span(n * 8, n * 8)}, half, {uint32_t(n / 2)});
+  rec.dispatch(k, {T(d.span(n * 8, n * 8)), T(b.span(n * 8, n * 8))}, half, {uint32_t(n / 2)});
   EXPECT_EQ(rec.barrier_count(), 3u);
   sched().run(rec);
   std::vector<float> got(n * 4);

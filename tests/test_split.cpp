@@ -3,6 +3,7 @@
 #include <cstdlib>
 
 #include "kernels/correlation.hpp"
+#include "shaders/corr/pearson_params.h"
 #include "kernels/gemm.hpp"
 #include "kernels/pearson.hpp"
 #include "vk/error.hpp"
@@ -67,14 +68,12 @@ TEST_F(SplitTest, PearsonAndCorrelationSplit) {
 }
 
 TEST_F(SplitTest, OversizedBindingIsRejected) {
-  vk::Kernel& k = ctx().kernels().get("copy_vec4", {{0, 64}});
+  vk::Kernel& k = ctx().kernels().get("pearson_norm_f32", {{0, 64}});
   vk::Buffer a(ctx(), 2 << 20, vk::MemoryUsage::Device, "a"), b(ctx(), 2 << 20, vk::MemoryUsage::Device, "b");
   vk::Recorder rec = sched().record();
-  struct P {
-    uint32_t n;
-  } p{1 << 17};
+  shader::PearsonParams p{1 << 12, 128, 128, 128, 0, 0};
   try {
-    rec.dispatch(k, {a.span(), b.span()}, p, {1 << 17});
+    rec.dispatch(k, {a.span(), b.span()}, p, {1 << 12});
     FAIL() << "a 2 MiB binding passed a 1 MiB limit";
   } catch (const vk::Error& e) {
     EXPECT_NE(std::string(e.what()).find("maxStorageBufferRange"), std::string::npos) << e.what();

@@ -32,6 +32,7 @@
 using namespace osop;
 using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 using Clock = std::chrono::steady_clock;
+constexpr VkFormat kRGBA32F = VK_FORMAT_R32G32B32A32_SFLOAT;
 
 namespace {
 
@@ -120,15 +121,16 @@ class Bench {
  public:
   Bench(vk::Context& ctx, vk::Scheduler& s, const Options& o) : ctx_(ctx), s_(s), o_(o) {}
 
+  // Measured once (best of the repetitions) and reused by every case's roof ratio.
   double fma_roof_gflops() {
-    if (roof_ == 0) run_fma();
+    if (roof_ == 0) fma_row_ = run_fma();
     return roof_;
   }
 
   Row run(const std::string& name) {
     if (name == "empty") return run_empty();
     if (name == "copy") return run_copy();
-    if (name == "fma") return run_fma();
+    if (name == "fma") return fma_roof_gflops(), fma_row_;
     if (name == "gemm") return run_gemm(1024, 1024, 1024, false, DType::F32);
     if (name == "gemm_nt") return run_gemm(1024, 1024, 1024, true, DType::F32);
     if (name == "gemm_f16") return run_gemm(1024, 1024, 1024, true, DType::F16);
@@ -177,7 +179,7 @@ class Bench {
     } p{n4};
     {
       vk::Recorder r = s_.record();
-      r.dispatch(k, {a.span(), b.span()}, p, {n4, 1, 1});
+      r.dispatch(k, {a.span().as_texels(kRGBA32F), b.span().as_texels(kRGBA32F)}, p, {n4, 1, 1});
       s_.run(r);
     }
     std::vector<uint32_t> got(bytes / 4);
@@ -186,7 +188,7 @@ class Bench {
     row.checked = true;
     row.max_rel_err = got == src ? 0 : 1;
     const double t = time_device(s_, o_.reps, [&](vk::Recorder& r) {
-      r.dispatch(k, {a.span(), b.span()}, p, {n4, 1, 1});
+      r.dispatch(k, {a.span().as_texels(kRGBA32F), b.span().as_texels(kRGBA32F)}, p, {n4, 1, 1});
     });
     const double t_cmd = time_device(s_, o_.reps, [&](vk::Recorder& r) { r.copy(a.span(), b.span()); });
     std::vector<uint32_t> host_dst(bytes / 4);
@@ -323,6 +325,7 @@ class Bench {
   vk::Scheduler& s_;
   const Options& o_;
   double roof_ = 0;
+  Row fma_row_;
   double empty_dispatch_s_ = 0;
 };
 
