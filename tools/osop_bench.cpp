@@ -288,11 +288,8 @@ class Bench {
     vk::Buffer t = upload_matrix(ctx_, s_, T, "templates");
     vk::Buffer out(ctx_, size_t(M) * N * 4, vk::MemoryUsage::Device, "correlation");
     Correlator corr(ctx_, dt);
-    {
-      vk::Recorder r = s_.record();
-      corr.set_templates(r, matrix(t, N, D));
-      s_.run(r);
-    }
+    // Onboarding-time work: normalising the 90,000 template vectors once.
+    const double t_norm = time_device(s_, 1, [&](vk::Recorder& r) { corr.set_templates(r, matrix(t, N, D)); });
     const MatrixView fv = matrix(f, M, D), ov = matrix(out, M, N);
     auto record = [&](vk::Recorder& r) { corr.correlate(r, fv, ov); };
     {
@@ -318,6 +315,9 @@ class Bench {
     row.value = flop / tt * 1e-9;
     row.reference = flop / t_ref * 1e-9;
     row.ref_name = "Eigen (normalise + sgemm)";
+    std::ostringstream os;
+    os << "template normalisation (once per object) " << t_norm * 1e3 << " ms";
+    row.note = os.str();
     return row;
   }
 
