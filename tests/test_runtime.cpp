@@ -1,5 +1,6 @@
 // The Vulkan runtime: device selection, reflection-checked dispatch, automatic barriers,
 // sub-allocation, staged transfers, timestamps and the scheduler.
+#include <cmath>
 #include <cstring>
 #include <numeric>
 #include <vector>
@@ -141,6 +142,30 @@ TEST_F(RuntimeTest, UploadDownloadRoundTripWithOffsets) {
   sched().run(rec);
   sched().download(b, got.data(), 4096);
   EXPECT_TRUE(std::equal(data.begin(), data.begin() + 4096, got.begin()));
+}
+
+// The benchmark shaders are kernels too: fma_peak against the same recurrence on the host.
+TEST_F(RuntimeTest, FmaPeakComputesItsRecurrence) {
+  vk::Kernel& k = ctx().kernels().get("fma_peak", {{0, 64}});
+  const uint32_t threads = 200, iters = 77;  // 200 is not a multiple of the workgroup
+  vk::Buffer out(ctx(), 256 * 4, vk::MemoryUsage::Device, "out");
+  struct P {
+    uint32_t iters;
+    float seed;
+  } p{iters, 0.5f};
+  vk::Recorder r = sched().record();
+  r.dispatch(k, {out.span()}, p, {256});
+  sched().run(r);
+  const auto got = sched().download<float>(out, threads);
+  for (uint32_t id : {0u, 3u, 199u}) {
+    double sum = 0;
+    for (int i = 0; i < 16; ++i) {
+      float v = 0.5f + float(id & 7u) * 1e-3f + float(i);
+      for (uint32_t it = 0; it < iters; ++it) v = std::fma(v, 0.999f, 1e-4f);
+      sum += v;
+    }
+    EXPECT_NEAR(got[id], sum, 1e-5 * std::abs(sum)) << "invocation " << id;
+  }
 }
 
 TEST_F(RuntimeTest, TimestampsAndTickets) {

@@ -1,5 +1,6 @@
 #include "vk_fixture.hpp"
 
+#include <limits>
 #include <vector>
 
 namespace osop::test {
@@ -42,7 +43,8 @@ ErrorStats compare(const MatF& got, const MatD& want) {
 vk::Buffer upload(vk::Context& ctx, vk::Scheduler& s, const MatF& m, uint32_t ld,
                   size_t extra_bytes) {
   if (!ld) ld = static_cast<uint32_t>(m.cols());
-  std::vector<float> host(size_t(m.rows()) * ld, 0.0f);
+  // Padding holds NaN: a kernel that lets padding reach a result fails the comparison.
+  std::vector<float> host(size_t(m.rows()) * ld, std::numeric_limits<float>::quiet_NaN());
   for (int r = 0; r < m.rows(); ++r)
     for (int c = 0; c < m.cols(); ++c) host[size_t(r) * ld + c] = m(r, c);
   vk::Buffer b(ctx, std::max<size_t>(16, host.size() * 4 + extra_bytes), vk::MemoryUsage::Device,

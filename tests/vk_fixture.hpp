@@ -42,7 +42,7 @@ struct ErrorStats {
 };
 ErrorStats compare(const MatF& got, const MatD& want);
 
-// Upload a matrix with row stride ld (>= cols; padding zero-filled) into a new buffer.
+// Upload a matrix with row stride ld (>= cols; padding filled with NaN) into a new buffer.
 vk::Buffer upload(vk::Context& ctx, vk::Scheduler& s, const MatF& m, uint32_t ld = 0,
                   size_t extra_bytes = 0);
 MatF download(vk::Scheduler& s, const vk::Buffer& b, int rows, int cols, uint32_t ld = 0);

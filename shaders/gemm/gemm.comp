@@ -43,7 +43,8 @@ void main() {
   const uint m0 = gl_WorkGroupID.y * TM;
   const int nq = int(pc.K / 4);       // whole k-quads
   const uint kt = pc.K - uint(nq) * 4; // tail length 0..3
-  const vec4 tail_mask = vec4(lessThan(uvec4(0, 1, 2, 3), uvec4(kt)));
+  // Tail components k >= K are selected away (not multiplied by 0): padding may hold NaN.
+  const bvec4 tail_keep = lessThan(uvec4(0, 1, 2, 3), uvec4(kt));
   const int quads = nq + (kt > 0 ? 1 : 0);
 
   int arow[TM];  // texel index of each row start; rows clamped (their results are dropped)
@@ -57,11 +58,11 @@ void main() {
   for (uint i = 0; i < TM; ++i)
     for (uint j = 0; j < TN; ++j) acc[i][j] = 0.0;
   for (int q = 0; q < quads; ++q) {
-    const vec4 mask = q == nq ? tail_mask : vec4(1.0);
+    const bvec4 keep = q == nq ? tail_keep : bvec4(true);
     vec4 bv[TN];
-    for (uint j = 0; j < TN; ++j) bv[j] = texelFetch(B, brow[j] + q) * mask;
+    for (uint j = 0; j < TN; ++j) bv[j] = mix(vec4(0.0), texelFetch(B, brow[j] + q), keep);
     for (uint i = 0; i < TM; ++i) {
-      const vec4 av = texelFetch(A, arow[i] + q);
+      const vec4 av = mix(vec4(0.0), texelFetch(A, arow[i] + q), keep);
       for (uint j = 0; j < TN; ++j)
         acc[i][j] = fma(av.w, bv[j].w, fma(av.z, bv[j].z, fma(av.y, bv[j].y, fma(av.x, bv[j].x, acc[i][j]))));
     }
@@ -79,9 +80,9 @@ void main() {
   for (uint i = 0; i < TM; ++i)
     for (uint j = 0; j < TN; ++j) acc[i][j] = vec4(0.0);
   for (int q = 0; q < quads; ++q) {
-    const vec4 mask = q == nq ? tail_mask : vec4(1.0);
+    const bvec4 keep = q == nq ? tail_keep : bvec4(true);
     vec4 av[TM];
-    for (uint i = 0; i < TM; ++i) av[i] = texelFetch(A, arow[i] + q) * mask;
+    for (uint i = 0; i < TM; ++i) av[i] = mix(vec4(0.0), texelFetch(A, arow[i] + q), keep);
     for (int kk = 0; kk < 4; ++kk) {
       const int brow = bbase + min(q * 4 + kk, int(pc.K) - 1) * ldb4;
       for (uint j = 0; j < TN; ++j) {
