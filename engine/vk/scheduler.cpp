@@ -177,11 +177,15 @@ void Scheduler::retire(uint64_t up_to) {
   }
 }
 
+static void check_transfer(const char* what, const Buffer& b, size_t bytes, size_t offset) {
+  if (offset > b.size() || bytes > b.size() - offset)
+    throw Error(std::string(what) + " of " + std::to_string(bytes) + " bytes at offset " +
+                std::to_string(offset) + " overflows buffer '" + b.name() + "' (" +
+                std::to_string(b.size()) + " bytes)");
+}
+
 void Scheduler::upload(const Buffer& dst, const void* src, size_t bytes, size_t offset) {
-  if (offset > dst.size() || bytes > dst.size() - offset)
-    throw Error("upload of " + std::to_string(bytes) + " bytes at offset " +
-                std::to_string(offset) + " overflows buffer '" + dst.name() + "' (" +
-                std::to_string(dst.size()) + " bytes)");
+  check_transfer("upload", dst, bytes, offset);
   if (bytes == 0) return;
   wait_idle();
   if (dst.mapped()) {
@@ -196,10 +200,7 @@ void Scheduler::upload(const Buffer& dst, const void* src, size_t bytes, size_t 
 }
 
 void Scheduler::download(const Buffer& src, void* dst, size_t bytes, size_t offset) {
-  if (offset > src.size() || bytes > src.size() - offset)
-    throw Error("download of " + std::to_string(bytes) + " bytes at offset " +
-                std::to_string(offset) + " overflows buffer '" + src.name() + "' (" +
-                std::to_string(src.size()) + " bytes)");
+  check_transfer("download", src, bytes, offset);
   if (bytes == 0) return;
   wait_idle();
   if (src.mapped()) {
