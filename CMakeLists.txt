@@ -14,10 +14,17 @@ endif()
 
 option(OSOP_BUILD_TESTS "Build the ctest suites" ON)
 option(OSOP_BUILD_BENCH "Build osop-bench (shader microbenchmarks)" ON)
+# Real data for tests and evaluation (not part of the repository); tests skip without it.
+set(OSOP_SHARED_DATA "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "osop shared data folder")
 
 find_package(Vulkan REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Threads REQUIRED)
+find_package(TinyGLTF REQUIRED)
+# OpenImageIO through pkg-config: Debian's CMake config also demands the command-line
+# tools (openimageio-tools), which osop does not need.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(OIIO REQUIRED IMPORTED_TARGET OpenImageIO)
 find_program(GLSLANG_VALIDATOR glslangValidator REQUIRED)
 find_program(SPIRV_VAL spirv-val REQUIRED)
 find_program(SPIRV_DIS spirv-dis)

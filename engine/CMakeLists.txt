@@ -14,6 +14,13 @@ add_library(osop
   kernels/pearson.cpp
   kernels/gemm.cpp
   kernels/correlation.cpp
+  io/image.cpp
+  render/mesh.cpp
+  render/mesh_ply.cpp
+  render/mesh_obj.cpp
+  render/mesh_gltf.cpp
 )
 target_include_directories(osop PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
-target_link_libraries(osop PUBLIC Vulkan::Vulkan PRIVATE osop_shaders Threads::Threads)
+target_link_libraries(osop PUBLIC Vulkan::Vulkan Eigen3::Eigen
+                      PRIVATE osop_shaders Threads::Threads TinyGLTF::TinyGLTF
+                              PkgConfig::OIIO)

@@ -39,3 +39,11 @@ set_tests_properties(cli.no_driver_message PROPERTIES
                      PASS_REGULAR_EXPRESSION "no Vulkan device found.*mesa-vulkan-drivers")
 add_test(NAME cli.devices COMMAND $<TARGET_FILE:osop_cli> devices)
 set_tests_properties(cli.devices PROPERTIES PASS_REGULAR_EXPRESSION "\\* \\[0\\]")
+
+# Mesh loading (reads ../shared/data when present; skips those cases otherwise).
+add_executable(test_mesh test_mesh.cpp)
+target_link_libraries(test_mesh PRIVATE osop GTest::gtest_main TinyGLTF::TinyGLTF)
+find_package(nlohmann_json 3 REQUIRED)
+target_link_libraries(test_mesh PRIVATE nlohmann_json::nlohmann_json)
+target_compile_definitions(test_mesh PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_DATA}")
+gtest_discover_tests(test_mesh DISCOVERY_TIMEOUT 60)

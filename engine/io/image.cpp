@@ -1,0 +1,43 @@
+#include "io/image.hpp"
+
+#include <OpenImageIO/imageio.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <stdexcept>
+
+namespace osop {
+
+Image8 read_image8(const std::string& path, int max_channels) {
+  auto in = OIIO::ImageInput::open(path);
+  if (!in) throw std::runtime_error("cannot read image '" + path + "': " + OIIO::geterror());
+  const OIIO::ImageSpec& spec = in->spec();
+  if (spec.width <= 0 || spec.height <= 0 || spec.nchannels <= 0)
+    throw std::runtime_error("image '" + path + "' has no pixels");
+  Image8 img;
+  img.width = spec.width;
+  img.height = spec.height;
+  img.channels = std::min(spec.nchannels, max_channels);
+  img.pixels.resize(size_t(img.width) * img.height * img.channels);
+  if (!in->read_image(0, 0, 0, img.channels, OIIO::TypeDesc::UINT8, img.pixels.data()))
+    throw std::runtime_error("cannot decode image '" + path + "': " + in->geterror());
+  return img;
+}
+
+void write_image8(const std::string& path, const Image8& img) {
+  if (img.empty()) throw std::runtime_error("write_image8('" + path + "'): empty image");
+  const std::filesystem::path final_path(path);
+  const std::string tmp = (final_path.parent_path() / ("." + final_path.filename().string() + ".tmp" +
+                                                       final_path.extension().string())).string();
+  auto out = OIIO::ImageOutput::create(path);
+  if (!out) throw std::runtime_error("no image writer for '" + path + "': " + OIIO::geterror());
+  OIIO::ImageSpec spec(img.width, img.height, img.channels, OIIO::TypeDesc::UINT8);
+  if (!out->open(tmp, spec) || !out->write_image(OIIO::TypeDesc::UINT8, img.pixels.data()) ||
+      !out->close()) {
+    std::remove(tmp.c_str());
+    throw std::runtime_error("cannot write image '" + path + "': " + out->geterror());
+  }
+  std::filesystem::rename(tmp, final_path);
+}
+
+}  // namespace osop

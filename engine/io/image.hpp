@@ -1,0 +1,25 @@
+// Images on the host: 8-bit RGB(A) or float, row-major, interleaved channels. Reading and
+// writing go through OpenImageIO (PNG, JPEG, TIFF, EXR, ...).
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace osop {
+
+struct Image8 {
+  int width = 0, height = 0, channels = 0;
+  std::vector<uint8_t> pixels;  // width * height * channels
+  bool empty() const { return pixels.empty(); }
+  const uint8_t* at(int x, int y) const { return &pixels[(size_t(y) * width + x) * channels]; }
+};
+
+// Reads any OpenImageIO format as 8-bit, keeping up to `max_channels` channels.
+// Throws std::runtime_error naming the file and the problem.
+Image8 read_image8(const std::string& path, int max_channels = 4);
+// Writes 8-bit pixels; the format follows the extension. Written to a temporary name and
+// renamed, so a failed write leaves nothing half-written.
+void write_image8(const std::string& path, const Image8& img);
+
+}  // namespace osop

@@ -1,0 +1,110 @@
+#include "render/mesh.hpp"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+
+namespace osop {
+
+double unit_to_mm(LengthUnit u) {
+  switch (u) {
+    case LengthUnit::Millimetre: return 1.0;
+    case LengthUnit::Centimetre: return 10.0;
+    case LengthUnit::Metre: return 1000.0;
+  }
+  return 1.0;
+}
+
+LengthUnit parse_length_unit(const std::string& s) {
+  if (s == "mm") return LengthUnit::Millimetre;
+  if (s == "cm") return LengthUnit::Centimetre;
+  if (s == "m") return LengthUnit::Metre;
+  throw MeshError("unknown length unit '" + s + "' (use mm, cm or m)");
+}
+
+double mesh_diameter(const std::vector<Eigen::Vector3f>& p) {
+  // Exact, as the BOP toolkit computes it (largest distance between two vertices). Only
+  // points that are extreme along some direction can realise it, but the brute force over
+  // all pairs is fast enough for model-sized meshes and obviously right.
+  double best = 0;
+  const size_t n = p.size();
+  for (size_t i = 0; i < n; ++i) {
+    const Eigen::Vector3d a = p[i].cast<double>();
+    double local = 0;
+    for (size_t j = i + 1; j < n; ++j) local = std::max(local, (p[j].cast<double>() - a).squaredNorm());
+    best = std::max(best, local);
+  }
+  return std::sqrt(best);
+}
+
+void finalize_mesh(Mesh& m) {
+  const std::string& f = m.source;
+  if (m.positions.empty()) throw MeshError("mesh '" + f + "' has no vertices");
+  if (m.faces.empty()) throw MeshError("mesh '" + f + "' has no triangles");
+  for (size_t i = 0; i < m.positions.size(); ++i)
+    if (!m.positions[i].allFinite())
+      throw MeshError("mesh '" + f + "': vertex " + std::to_string(i) + " is not finite (NaN or inf)");
+  const int n = static_cast<int>(m.positions.size());
+  for (size_t i = 0; i < m.faces.size(); ++i)
+    for (int c = 0; c < 3; ++c)
+      if (m.faces[i][c] < 0 || m.faces[i][c] >= n)
+        throw MeshError("mesh '" + f + "': face " + std::to_string(i) + " refers to vertex " +
+                        std::to_string(m.faces[i][c]) + " of " + std::to_string(n));
+  auto check_size = [&](size_t sz, const char* what) {
+    if (sz != 0 && sz != m.positions.size())
+      throw MeshError("mesh '" + f + "': " + std::to_string(sz) + " " + what + " for " +
+                      std::to_string(n) + " vertices");
+  };
+  check_size(m.normals.size(), "normals");
+  check_size(m.uvs.size(), "texture coordinates");
+  check_size(m.colors.size(), "colours");
+
+  // Normals: area-weighted vertex normals where the file has none (or has zero ones).
+  bool need = m.normals.empty();
+  for (const auto& v : m.normals) need = need || !v.allFinite() || v.squaredNorm() < 1e-12f;
+  if (need) {
+    m.normals.assign(m.positions.size(), Eigen::Vector3f::Zero());
+    for (const auto& t : m.faces) {
+      const Eigen::Vector3f fn =
+          (m.positions[t[1]] - m.positions[t[0]]).cross(m.positions[t[2]] - m.positions[t[0]]);
+      for (int c = 0; c < 3; ++c) m.normals[t[c]] += fn;
+    }
+  }
+  for (auto& v : m.normals) {
+    const float l = v.norm();
+    v = l > 0 ? Eigen::Vector3f(v / l) : Eigen::Vector3f(0, 0, 1);
+  }
+
+  m.bbox_min = m.bbox_max = m.positions[0];
+  for (const auto& p : m.positions) {
+    m.bbox_min = m.bbox_min.cwiseMin(p);
+    m.bbox_max = m.bbox_max.cwiseMax(p);
+  }
+  m.diameter = mesh_diameter(m.positions);
+  if (!(m.diameter > 0)) throw MeshError("mesh '" + f + "' is degenerate (all vertices coincide)");
+}
+
+Mesh load_mesh(const std::string& path, const MeshOptions& options) {
+  if (!std::filesystem::exists(path)) throw MeshError("model file '" + path + "' does not exist");
+  std::string ext = std::filesystem::path(path).extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  Mesh m;
+  if (ext == ".ply")
+    m = read_ply(path);
+  else if (ext == ".obj")
+    m = read_obj(path);
+  else if (ext == ".gltf" || ext == ".glb")
+    m = read_gltf(path);
+  else
+    throw MeshError("model '" + path + "': unknown format '" + ext + "' (use .ply, .obj, .gltf or .glb)");
+  m.source = path;
+  const float s = static_cast<float>(unit_to_mm(options.unit));
+  if (s != 1.0f)
+    for (auto& p : m.positions) p *= s;
+  finalize_mesh(m);
+  return m;
+}
+
+}  // namespace osop

@@ -1,0 +1,175 @@
+// Mesh loading: the real models in ../shared/data (LM-O PLY, HOPE textured PLY, YCB OBJ),
+// a glTF written here, and every kind of bad input.
+#include <gtest/gtest.h>
+#include <tiny_gltf.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "render/mesh.hpp"
+
+namespace osop::test {
+namespace {
+
+namespace fs = std::filesystem;
+
+fs::path data_dir() { return fs::path(OSOP_SHARED_DATA); }
+#define REQUIRE_DATA(sub)                                                                  \
+  if (!fs::exists(data_dir() / sub))                                                       \
+    GTEST_SKIP() << "shared data '" << (data_dir() / sub).string() << "' is absent; skipping";
+
+fs::path temp_file(const std::string& name, const std::string& content) {
+  const fs::path p = fs::temp_directory_path() / ("osop_test_" + name);
+  std::ofstream(p, std::ios::binary) << content;
+  return p;
+}
+
+TEST(Mesh, LmoPlyMatchesModelsInfo) {
+  REQUIRE_DATA("lmo/models/models_info.json");
+  std::ifstream f(data_dir() / "lmo/models/models_info.json");
+  const nlohmann::json info = nlohmann::json::parse(f);
+  for (const int id : {1, 8, 10}) {
+    char name[32];
+    std::snprintf(name, sizeof name, "obj_%06d.ply", id);
+    const Mesh m = load_mesh((data_dir() / "lmo/models" / name).string());
+    const auto& e = info[std::to_string(id)];
+    EXPECT_NEAR(m.diameter, e["diameter"].get<double>(), 1e-3 * e["diameter"].get<double>()) << name;
+    EXPECT_NEAR(m.bbox_min.x(), e["min_x"].get<double>(), 1e-3) << name;
+    EXPECT_NEAR(m.bbox_size().z(), e["size_z"].get<double>(), 1e-3) << name;
+    EXPECT_EQ(m.colors.size(), m.positions.size()) << "BOP models carry vertex colours";
+    EXPECT_FALSE(m.textured());
+    for (const auto& c : m.colors) ASSERT_TRUE(c.minCoeff() >= 0 && c.maxCoeff() <= 1);
+  }
+  const Mesh m8 = load_mesh((data_dir() / "lmo/models/obj_000008.ply").string());
+  EXPECT_EQ(m8.positions.size(), 12655u);
+  EXPECT_EQ(m8.faces.size(), 25306u);
+  const Mesh eval = load_mesh((data_dir() / "lmo/models_eval/obj_000008.ply").string());  // binary
+  EXPECT_EQ(eval.positions.size(), 10215u);
+  EXPECT_EQ(eval.faces.size(), 20426u);
+  EXPECT_NEAR(eval.diameter, m8.diameter, 0.01 * m8.diameter);
+}
+
+TEST(Mesh, TexturedPlyAndObj) {
+  REQUIRE_DATA("hope/hope_000002.ply");
+  const Mesh hope = load_mesh((data_dir() / "hope/hope_000002.ply").string());
+  EXPECT_TRUE(hope.textured());
+  EXPECT_GT(hope.texture.width, 0);
+  REQUIRE_DATA("ycb/011_banana/textured.obj");
+  MeshOptions metres;
+  metres.unit = LengthUnit::Metre;
+  const Mesh banana = load_mesh((data_dir() / "ycb/011_banana/textured.obj").string(), metres);
+  EXPECT_TRUE(banana.textured());
+  EXPECT_GT(banana.diameter, 150.0);  // a banana is about 19 cm long
+  EXPECT_LT(banana.diameter, 250.0);
+  for (const auto& uv : banana.uvs) ASSERT_TRUE(uv.allFinite());
+}
+
+TEST(Mesh, GltfWithNodeTransformAndTexture) {
+  tinygltf::Model g;
+  // One triangle, translated by (10, 20, 30) by its node; coordinates in metres.
+  const float pos[9] = {0, 0, 0, 1, 0, 0, 0, 1, 0};
+  const uint16_t idx[3] = {0, 1, 2};
+  tinygltf::Buffer buf;
+  buf.data.resize(sizeof pos + sizeof idx + 2);
+  std::memcpy(buf.data.data(), pos, sizeof pos);
+  std::memcpy(buf.data.data() + sizeof pos, idx, sizeof idx);
+  g.buffers.push_back(buf);
+  tinygltf::BufferView pv, iv;
+  pv.buffer = 0, pv.byteOffset = 0, pv.byteLength = sizeof pos;
+  iv.buffer = 0, iv.byteOffset = sizeof pos, iv.byteLength = sizeof idx;
+  g.bufferViews = {pv, iv};
+  tinygltf::Accessor pa, ia;
+  pa.bufferView = 0, pa.componentType = TINYGLTF_COMPONENT_TYPE_FLOAT, pa.count = 3, pa.type = TINYGLTF_TYPE_VEC3;
+  pa.minValues = {0, 0, 0}, pa.maxValues = {1, 1, 0};
+  ia.bufferView = 1, ia.componentType = TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT, ia.count = 3, ia.type = TINYGLTF_TYPE_SCALAR;
+  g.accessors = {pa, ia};
+  tinygltf::Primitive prim;
+  prim.attributes["POSITION"] = 0;
+  prim.indices = 1;
+  prim.mode = TINYGLTF_MODE_TRIANGLES;
+  prim.material = 0;
+  tinygltf::Mesh mesh;
+  mesh.primitives.push_back(prim);
+  g.meshes.push_back(mesh);
+  tinygltf::Material mat;
+  mat.pbrMetallicRoughness.baseColorFactor = {0.5, 0.25, 1.0, 1.0};
+  g.materials.push_back(mat);
+  tinygltf::Node node;
+  node.mesh = 0;
+  node.translation = {10, 20, 30};
+  g.nodes.push_back(node);
+  tinygltf::Scene scene;
+  scene.nodes = {0};
+  g.scenes.push_back(scene);
+  g.defaultScene = 0;
+  const fs::path p = fs::temp_directory_path() / "osop_test_tri.gltf";
+  tinygltf::TinyGLTF w;
+  ASSERT_TRUE(w.WriteGltfSceneToFile(&g, p.string(), true, true, true, false));
+  MeshOptions metres;
+  metres.unit = LengthUnit::Metre;
+  const Mesh m = load_mesh(p.string(), metres);
+  ASSERT_EQ(m.positions.size(), 3u);
+  EXPECT_NEAR(m.positions[1].x(), 11000.0f, 1e-2);  // (1 + 10) m in mm
+  EXPECT_NEAR(m.positions[2].y(), 21000.0f, 1e-2);
+  EXPECT_NEAR(m.positions[0].z(), 30000.0f, 1e-2);
+  EXPECT_NEAR(m.color_factor.y(), 0.25f, 1e-6);
+  EXPECT_NEAR(m.diameter, std::sqrt(2.0) * 1000, 1e-3);
+}
+
+const char* kPlyHeader =
+    "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+    "element face 1\nproperty list uchar int vertex_indices\nend_header\n";
+
+TEST(Mesh, BadInputsGiveClearErrors) {
+  auto expect_error = [](const fs::path& p, const std::string& needle) {
+    try {
+      load_mesh(p.string());
+      ADD_FAILURE() << p << ": no error";
+    } catch (const MeshError& e) {
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(p.filename().string()), std::string::npos)
+          << "the message must name the file: " << e.what();
+    }
+  };
+  expect_error("/nonexistent/model.ply", "does not exist");
+  expect_error(temp_file("m.stl", "solid"), "unknown format");
+  expect_error(temp_file("good_header_bad_index.ply", std::string(kPlyHeader) + "0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n"),
+               "refers to vertex 7");
+  expect_error(temp_file("nan.ply", std::string(kPlyHeader) + "0 0 0\nnan 0 0\n0 1 0\n3 0 1 2\n"), "not finite");
+  expect_error(temp_file("truncated.ply", std::string(kPlyHeader) + "0 0 0\n1 0 0\n"), "truncated");
+  expect_error(temp_file("empty.ply",
+                         "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\n"
+                         "element face 0\nproperty list uchar int vertex_indices\nend_header\n"),
+               "no vertices");
+  expect_error(temp_file("notply.ply", "hello\n"), "not a PLY");
+  expect_error(temp_file("bigendian.ply", "ply\nformat binary_big_endian 1.0\nend_header\n"), "unsupported format");
+  expect_error(temp_file("notex.ply",
+                         "ply\nformat ascii 1.0\ncomment TextureFile missing.png\nelement vertex 3\nproperty float x\n"
+                         "property float y\nproperty float z\nproperty float texture_u\nproperty float texture_v\n"
+                         "element face 1\nproperty list uchar int vertex_indices\nend_header\n"
+                         "0 0 0 0 0\n1 0 0 1 0\n0 1 0 0 1\n3 0 1 2\n"),
+               "missing");
+  expect_error(temp_file("badface.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 x\n"), "malformed face corner");
+  expect_error(temp_file("badindex.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n"), "out of range");
+  expect_error(temp_file("degenerate.obj", "v 1 1 1\nv 1 1 1\nv 1 1 1\nf 1 2 3\n"), "degenerate");
+  expect_error(temp_file("broken.gltf", "{ not json"), "cannot read glTF");
+}
+
+TEST(Mesh, MissingTextureFallsBackToVertexColours) {
+  const fs::path p = temp_file("colour_fallback.ply",
+                               "ply\nformat ascii 1.0\ncomment TextureFile missing.png\nelement vertex 3\n"
+                               "property float x\nproperty float y\nproperty float z\nproperty uchar red\n"
+                               "property uchar green\nproperty uchar blue\nelement face 1\n"
+                               "property list uchar int vertex_indices\nend_header\n"
+                               "0 0 0 255 0 0\n1 0 0 0 255 0\n0 1 0 0 0 255\n3 0 1 2\n");
+  const Mesh m = load_mesh(p.string());
+  EXPECT_FALSE(m.textured());
+  ASSERT_EQ(m.colors.size(), 3u);
+  EXPECT_FLOAT_EQ(m.colors[1].y(), 1.0f);
+  EXPECT_NEAR(m.normals[0].z(), 1.0f, 1e-6) << "normals computed from the face";
+}
+
+}  // namespace
+}  // namespace osop::test
