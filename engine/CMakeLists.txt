@@ -19,6 +19,7 @@ add_library(osop
   render/mesh_ply.cpp
   render/mesh_obj.cpp
   render/mesh_gltf.cpp
+  render/rasterizer.cpp
 )
 target_include_directories(osop PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
 target_link_libraries(osop PUBLIC Vulkan::Vulkan Eigen3::Eigen

@@ -60,6 +60,10 @@ osop_shader(gemm/gemm.comp NAME gemm_nt DEFINES B_TRANSPOSED=1)
 osop_shader(gemm/gemm.comp NAME gemm_nn DEFINES B_TRANSPOSED=0)
 
 
+# --- raster: the compute rasterizer (depth pass with 64-bit atomics, resolve pass) ---
+osop_shader(raster/raster_depth.comp NAME raster_depth)
+osop_shader(raster/raster_resolve.comp NAME raster_resolve)
+
 # --- embed every variant into one library -----------------------------------------
 get_property(spv_files GLOBAL PROPERTY OSOP_SPV_FILES)
 get_property(spv_names GLOBAL PROPERTY OSOP_SPV_NAMES)

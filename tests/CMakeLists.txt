@@ -47,3 +47,8 @@ find_package(nlohmann_json 3 REQUIRED)
 target_link_libraries(test_mesh PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(test_mesh PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_DATA}")
 gtest_discover_tests(test_mesh DISCOVERY_TIMEOUT 60)
+
+# The compute rasterizer (exact cases; LM-O bbox_obj when ../shared/data is present).
+osop_test(test_raster)
+target_link_libraries(test_raster PRIVATE nlohmann_json::nlohmann_json)
+target_compile_definitions(test_raster PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_DATA}")

@@ -54,7 +54,8 @@ std::string Capabilities::summary() const {
   os << "  push constants " << max_push_constants << " B; 16-bit storage "
      << (storage_buffer_16bit ? "yes" : "no") << ", fp16 " << (shader_float16 ? "yes" : "no")
      << ", int8 " << (shader_int8 ? "yes" : "no") << ", timeline semaphores "
-     << (timeline_semaphore ? "yes" : "no") << ", timestamps "
+     << (timeline_semaphore ? "yes" : "no") << ", int64 atomics "
+     << (buffer_int64_atomics ? "yes" : "no") << ", timestamps "
      << (timestamps ? "yes" : "no") << " (period " << timestamp_period_ns << " ns)";
   return os.str();
 }
@@ -131,6 +132,7 @@ Capabilities query_capabilities(VkPhysicalDevice pd) {
     c.shader_float16 = f12.shaderFloat16;
     c.shader_int8 = f12.shaderInt8;
     c.timeline_semaphore = f12.timelineSemaphore;
+    c.buffer_int64_atomics = f12.shaderBufferInt64Atomics && f.features.shaderInt64;
   }
 
   c.timestamp_period_ns = l.timestampPeriod;

@@ -48,6 +48,7 @@ struct Capabilities {
   bool shader_float16 = false;
   bool shader_int8 = false;
   bool timeline_semaphore = false;
+  bool buffer_int64_atomics = false;  // 64-bit SSBO atomics (the rasterizer's depth test)
 
   // Profiling.
   bool timestamps = false;

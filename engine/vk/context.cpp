@@ -305,6 +305,7 @@ void Context::create_device() {
   f12.shaderFloat16 = caps_.shader_float16;
   f12.shaderInt8 = caps_.shader_int8;
   f12.timelineSemaphore = caps_.timeline_semaphore;
+  f12.shaderBufferInt64Atomics = caps_.buffer_int64_atomics;
   VkPhysicalDeviceVulkan11Features f11{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_VULKAN_1_1_FEATURES};
   f11.storageBuffer16BitAccess = caps_.storage_buffer_16bit;
   f11.pNext = &f12;

@@ -110,6 +110,7 @@ static uint32_t format_bytes(VkFormat f) {
       return 8;
     case VK_FORMAT_R32_SFLOAT:
     case VK_FORMAT_R32_UINT:
+    case VK_FORMAT_R8G8B8A8_UNORM:
     case VK_FORMAT_R16G16_SFLOAT:
       return 4;
     case VK_FORMAT_R16_SFLOAT:
