@@ -20,8 +20,11 @@ add_library(osop
   render/mesh_obj.cpp
   render/mesh_gltf.cpp
   render/rasterizer.cpp
+  render/view_sampling.cpp
+  render/template_bank.cpp
+  render/onboarding.cpp
 )
 target_include_directories(osop PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
 target_link_libraries(osop PUBLIC Vulkan::Vulkan Eigen3::Eigen
                       PRIVATE osop_shaders Threads::Threads TinyGLTF::TinyGLTF
-                              PkgConfig::OIIO)
+                              PkgConfig::OIIO PkgConfig::XXHASH)

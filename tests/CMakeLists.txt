@@ -52,3 +52,15 @@ gtest_discover_tests(test_mesh DISCOVERY_TIMEOUT 60)
 osop_test(test_raster)
 target_link_libraries(test_raster PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(test_raster PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_DATA}")
+
+# View sampling, onboarding and the TemplateBank cache.
+osop_test(test_onboarding)
+target_compile_definitions(test_onboarding PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_DATA}")
+
+add_test(NAME cli.onboard_missing_model
+         COMMAND $<TARGET_FILE:osop_cli> onboard /nonexistent/model.ply --out ${CMAKE_CURRENT_BINARY_DIR}/bank_missing)
+set_tests_properties(cli.onboard_missing_model PROPERTIES
+                     PASS_REGULAR_EXPRESSION "model file '/nonexistent/model.ply' does not exist")
+add_test(NAME cli.onboard_bad_units
+         COMMAND $<TARGET_FILE:osop_cli> onboard x.ply --out /tmp/x --units furlongs)
+set_tests_properties(cli.onboard_bad_units PROPERTIES WILL_FAIL TRUE)

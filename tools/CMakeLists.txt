@@ -1,6 +1,7 @@
+find_package(CLI11 REQUIRED)
 add_executable(osop_cli osop.cpp)
 set_target_properties(osop_cli PROPERTIES OUTPUT_NAME osop)
-target_link_libraries(osop_cli PRIVATE osop)
+target_link_libraries(osop_cli PRIVATE osop CLI11::CLI11)
 
 if(OSOP_BUILD_BENCH)
   add_executable(osop-bench osop_bench.cpp)

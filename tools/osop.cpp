@@ -1,53 +1,112 @@
-// osop: the command-line tool. Subcommands so far:
-//   osop devices   list the Vulkan devices with their limits (OSOP_DEVICE picks one)
-#include <cstdio>
-#include <cstring>
-#include <exception>
-#include <string>
+// osop: the command-line tool.
+//   osop devices                         list Vulkan devices and their limits
+//   osop onboard MODEL --out DIR [...]   render all templates of a model into a TemplateBank
+// Exit codes: 0 success, 1 runtime error (message names the input and the problem),
+// 2 usage error.
+#include <CLI/CLI.hpp>
 
+#include <chrono>
+#include <cstdio>
+#include <exception>
+#include <filesystem>
+#include <string>
+#include <unistd.h>
+
+#include "render/onboarding.hpp"
 #include "vk/capabilities.hpp"
 #include "vk/context.hpp"
+#include "vk/scheduler.hpp"
 
 namespace {
 
-constexpr const char* kUsage =
-    "usage: osop <command> [options]\n"
-    "\n"
-    "commands:\n"
-    "  devices    list Vulkan devices and their limits; marks the one osop would use\n"
-    "\n"
-    "environment:\n"
-    "  OSOP_DEVICE=<index|name>   choose a device (default: a GPU if present, else lavapipe)\n"
-    "  OSOP_VALIDATION=1          enable the Vulkan validation layer\n";
-
 int cmd_devices() {
   const auto devices = osop::vk::list_devices();
-  if (devices.empty()) {
-    std::fprintf(stderr, "osop: no Vulkan device found; install mesa-vulkan-drivers\n");
-    return 1;
+  osop::vk::Context ctx;
+  for (const auto& d : devices)
+    std::printf("%s[%u] %s\n", d.index == ctx.device_index() ? "* " : "  ", d.index, d.caps.summary().c_str());
+  return 0;
+}
+
+// A one-line progress bar on a terminal; nothing when stderr is redirected.
+class Progress {
+ public:
+  explicit Progress(const char* what) : what_(what), tty_(isatty(fileno(stderr))), t0_(Clock::now()) {}
+  void operator()(size_t done, size_t total) {
+    if (!tty_) return;
+    const int width = 40, filled = int(width * double(done) / double(total));
+    std::fprintf(stderr, "\r%s [%s%s] %zu/%zu  %.0f s", what_, std::string(filled, '#').c_str(),
+                 std::string(width - filled, '.').c_str(), done, total, seconds());
+    if (done == total) std::fprintf(stderr, "\n");
+  }
+  double seconds() const { return std::chrono::duration<double>(Clock::now() - t0_).count(); }
+
+ private:
+  using Clock = std::chrono::steady_clock;
+  const char* what_;
+  bool tty_;
+  Clock::time_point t0_;
+};
+
+int cmd_onboard(const std::string& model, const std::string& out_dir, osop::OnboardOptions o, const std::string& units,
+                bool force) {
+  o.mesh.unit = osop::parse_length_unit(units);
+  const std::string bank_path = (std::filesystem::path(out_dir) / "templates.osopbank").string();
+  if (!std::filesystem::exists(model)) throw std::runtime_error("model file '" + model + "' does not exist");
+  if (!force && osop::bank_is_current(bank_path, model, o)) {
+    std::printf("%s is up to date (same model and parameters); --force rebuilds it\n", bank_path.c_str());
+    return 0;
   }
   osop::vk::Context ctx;
-  for (const auto& d : devices) {
-    std::printf("%s[%u] %s\n", d.index == ctx.device_index() ? "* " : "  ", d.index,
-                d.caps.summary().c_str());
-  }
+  osop::vk::Scheduler sched(ctx);
+  Progress progress("onboarding");
+  const osop::TemplateBank bank =
+      osop::onboard(ctx, sched, model, o, [&](size_t d, size_t t) { progress(d, t); });
+  const double render_s = progress.seconds();
+  bank.save(bank_path);
+  std::printf("onboarded %s: %zu templates (%d views x %d in-plane) at %dx%d in %.1f s (%.0f templates/s), "
+              "saved %s in %.1f s total\n",
+              model.c_str(), bank.count(), o.views.views, o.views.inplane, o.views.size, o.views.size, render_s,
+              bank.count() / render_s, bank_path.c_str(), progress.seconds());
   return 0;
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc < 2 || !std::strcmp(argv[1], "--help") || !std::strcmp(argv[1], "-h")) {
-    std::fputs(kUsage, argc < 2 ? stderr : stdout);
-    return argc < 2 ? 2 : 0;
-  }
-  const std::string cmd = argv[1];
+  CLI::App app{"osop: one-shot 6-DoF object pose estimation on a Vulkan compute engine"};
+  app.require_subcommand(1);
+  app.footer(
+      "environment:\n"
+      "  OSOP_DEVICE=<index|name>   choose a Vulkan device (default: a GPU if present, else lavapipe)\n"
+      "  OSOP_VALIDATION=1          enable the Vulkan validation layer");
+  CLI::App* devices = app.add_subcommand("devices", "list Vulkan devices and their limits; * marks the one osop uses");
+
+  CLI::App* onboard = app.add_subcommand("onboard", "render every template of a model into DIR/templates.osopbank");
+  std::string model, out_dir, units = "mm";
+  bool force = false;
+  osop::OnboardOptions o;
+  onboard->add_option("model", model, "textured model: .ply, .obj, .gltf or .glb")->required();
+  onboard->add_option("--out", out_dir, "output folder")->required();
+  onboard->add_option("--views", o.views.views, "viewpoints on the sphere (an icosphere count such as 2562, else a Fibonacci sphere)")
+      ->capture_default_str()->check(CLI::Range(1, 1000000));
+  onboard->add_option("--inplane", o.views.inplane, "in-plane rotations per viewpoint")->capture_default_str()->check(CLI::Range(1, 360));
+  onboard->add_option("--size", o.views.size, "template side in pixels")->capture_default_str()->check(CLI::Range(8, 1024));
+  onboard->add_option("--distance", o.views.distance_factor, "camera distance in model diameters")->capture_default_str();
+  onboard->add_option("--units", units, "units of the model file: mm, cm or m (YCB and glTF models are in m)")
+      ->capture_default_str()->check(CLI::IsMember({"mm", "cm", "m"}));
+  onboard->add_flag("--force", force, "rebuild even when the bank is up to date");
+
   try {
-    if (cmd == "devices") return cmd_devices();
-    std::fprintf(stderr, "osop: unknown command '%s'\n\n%s", cmd.c_str(), kUsage);
-    return 2;
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : 2;
+  }
+  try {
+    if (*devices) return cmd_devices();
+    if (*onboard) return cmd_onboard(model, out_dir, o, units, force);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "osop: %s\n", e.what());
     return 1;
   }
+  return 2;
 }

@@ -1,0 +1,66 @@
+#include "render/onboarding.hpp"
+
+#include <algorithm>
+#include <filesystem>
+
+#include "render/rasterizer.hpp"
+
+namespace osop {
+
+TemplateBank onboard(vk::Context& ctx, vk::Scheduler& sched, const std::string& model_path,
+                     const OnboardOptions& o, const std::function<void(size_t, size_t)>& progress) {
+  const Mesh mesh = load_mesh(model_path, o.mesh);
+  TemplateBank bank;
+  bank.model_path = std::filesystem::absolute(model_path).string();
+  bank.model_hash = hash_file(model_path);
+  bank.options = o.views;
+  bank.diameter = mesh.diameter;
+  bank.bbox_min = mesh.bbox_min;
+  bank.bbox_max = mesh.bbox_max;
+  bank.views = template_views(mesh, o.views);
+  const size_t n = bank.count(), px = bank.pixels();
+  bank.rgb.resize(n * px * 3);
+  bank.mask.resize(n * px);
+  bank.xyz.resize(n * px * 3);
+
+  Rasterizer raster(ctx, sched);
+  const int id = raster.add_mesh(mesh);
+  const size_t batch = size_t(std::max(1, o.batch));
+  for (size_t b0 = 0; b0 < n; b0 += batch) {
+    const size_t nb = std::min(batch, n - b0);
+    RenderBatch rb;
+    rb.width = rb.height = o.views.size;
+    rb.near_mm = std::max(1.0, 0.01 * mesh.diameter);
+    RenderInstance inst{id, {}};
+    for (size_t i = 0; i < nb; ++i) {
+      rb.cameras.push_back(bank.views[b0 + i].camera);
+      inst.poses.push_back(bank.views[b0 + i].pose);
+    }
+    rb.instances = {inst};
+    const RenderOutput out = raster.render(rb);
+    for (size_t i = 0; i < nb * px; ++i) {
+      const size_t t = b0 * px + i;
+      for (int c = 0; c < 3; ++c) bank.rgb[t * 3 + c] = out.rgba[i * 4 + c];
+      const bool on = out.instance[i] != 0;
+      bank.mask[t] = on ? 255 : 0;
+      for (int c = 0; c < 3; ++c) bank.xyz[t * 3 + c] = (_Float16)(on ? out.xyz[i * 4 + c] : 0.0f);
+    }
+    if (progress) progress(b0 + nb, n);
+  }
+  return bank;
+}
+
+bool bank_is_current(const std::string& bank_path, const std::string& model_path, const OnboardOptions& o) {
+  if (!std::filesystem::exists(bank_path)) return false;
+  try {
+    const TemplateBank h = TemplateBank::load_header(bank_path);
+    const TemplateViewOptions& a = h.options;
+    const TemplateViewOptions& b = o.views;
+    return h.model_hash == hash_file(model_path) && a.views == b.views && a.inplane == b.inplane && a.size == b.size &&
+           a.distance_factor == b.distance_factor && a.fill == b.fill;
+  } catch (const BankError&) {
+    return false;  // unreadable or another version: not current
+  }
+}
+
+}  // namespace osop

@@ -1,0 +1,32 @@
+// Onboarding: render every template of a model into a TemplateBank (see template_bank.hpp),
+// in batches of views on the engine's rasterizer. Features computed from the templates are
+// added by the network stages.
+#pragma once
+
+#include <functional>
+#include <string>
+
+#include "render/template_bank.hpp"
+
+namespace osop {
+
+namespace vk {
+class Context;
+class Scheduler;
+}  // namespace vk
+
+struct OnboardOptions {
+  TemplateViewOptions views;
+  MeshOptions mesh;
+  int batch = 2048;  // views per render call
+};
+
+// progress(done, total) is called after every batch.
+TemplateBank onboard(vk::Context& ctx, vk::Scheduler& sched, const std::string& model_path,
+                     const OnboardOptions& options,
+                     const std::function<void(size_t, size_t)>& progress = {});
+
+// True when `bank_path` holds a bank of this model file with these parameters.
+bool bank_is_current(const std::string& bank_path, const std::string& model_path, const OnboardOptions& options);
+
+}  // namespace osop

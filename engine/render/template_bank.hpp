@@ -1,0 +1,55 @@
+// The TemplateBank: every template of one object — pose, crop intrinsics, and its rgb,
+// mask and object-coordinate (xyz) maps — as produced by onboarding and cached on disk.
+//
+// File format (version 1, little-endian): a fixed header, then the payload
+//   poses      count x 12 float   (R row-major, t in mm)
+//   cameras    count x 4 float    (fx fy cx cy of the size x size crop)
+//   rgb        count x size^2 x 3 uint8
+//   mask       count x size^2     uint8 (255 on the object)
+//   xyz        count x size^2 x 3 float16 (model frame, mm; 0 off the object)
+// The header records the model file's hash and the onboarding parameters (a bank built
+// from another model or other parameters is stale) and the payload's XXH3 hash (a bank
+// whose bytes changed is corrupt). Writes go to a temporary file that is renamed into place.
+#pragma once
+
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "render/camera.hpp"
+#include "render/view_sampling.hpp"
+
+namespace osop {
+
+class BankError : public std::runtime_error {
+ public:
+  explicit BankError(const std::string& what) : std::runtime_error(what) {}
+};
+
+struct TemplateBank {
+  static constexpr uint32_t kVersion = 1;
+  std::string model_path;
+  uint64_t model_hash = 0;
+  TemplateViewOptions options;
+  double diameter = 0;
+  Eigen::Vector3f bbox_min{0, 0, 0}, bbox_max{0, 0, 0};
+  std::vector<TemplateView> views;  // poses, cameras and view / in-plane indices
+  std::vector<uint8_t> rgb, mask;
+  std::vector<_Float16> xyz;
+
+  size_t count() const { return views.size(); }
+  size_t pixels() const { return size_t(options.size) * options.size; }
+  const uint8_t* rgb_of(size_t i) const { return rgb.data() + i * pixels() * 3; }
+  const uint8_t* mask_of(size_t i) const { return mask.data() + i * pixels(); }
+  const _Float16* xyz_of(size_t i) const { return xyz.data() + i * pixels() * 3; }
+
+  void save(const std::string& path) const;
+  static TemplateBank load(const std::string& path);
+  // Header only (cheap): model hash and parameters, to decide whether a cache is current.
+  static TemplateBank load_header(const std::string& path);
+};
+
+uint64_t hash_file(const std::string& path);  // XXH3-64 of the file's bytes
+
+}  // namespace osop

@@ -1,0 +1,94 @@
+#include "render/view_sampling.hpp"
+
+#include <Eigen/Geometry>
+#include <cmath>
+#include <map>
+#include <stdexcept>
+
+namespace osop {
+
+std::vector<Eigen::Vector3d> icosphere(int subdivisions) {
+  const double t = (1.0 + std::sqrt(5.0)) / 2.0;
+  std::vector<Eigen::Vector3d> v = {{-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0}, {0, -1, t}, {0, 1, t},
+                                    {0, -1, -t}, {0, 1, -t}, {t, 0, -1}, {t, 0, 1}, {-t, 0, -1}, {-t, 0, 1}};
+  for (auto& p : v) p.normalize();
+  std::vector<Eigen::Vector3i> f = {{0, 11, 5}, {0, 5, 1},  {0, 1, 7},   {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
+                                    {11, 10, 2}, {10, 7, 6}, {7, 1, 8},  {3, 9, 4},  {3, 4, 2},   {3, 2, 6}, {3, 6, 8},
+                                    {3, 8, 9},  {4, 9, 5},  {2, 4, 11}, {6, 2, 10}, {8, 6, 7},   {9, 8, 1}};
+  for (int s = 0; s < subdivisions; ++s) {
+    std::map<std::pair<int, int>, int> mid;
+    auto midpoint = [&](int a, int b) {
+      const auto key = std::minmax(a, b);
+      auto it = mid.find(key);
+      if (it != mid.end()) return it->second;
+      v.push_back((v[a] + v[b]).normalized());
+      return mid[key] = int(v.size()) - 1;
+    };
+    std::vector<Eigen::Vector3i> nf;
+    for (const auto& tri : f) {
+      const int a = midpoint(tri[0], tri[1]), b = midpoint(tri[1], tri[2]), c = midpoint(tri[2], tri[0]);
+      nf.insert(nf.end(), {{tri[0], a, c}, {tri[1], b, a}, {tri[2], c, b}, {a, b, c}});
+    }
+    f = std::move(nf);
+  }
+  return v;
+}
+
+std::vector<Eigen::Vector3d> sphere_points(int count) {
+  if (count < 1) throw std::invalid_argument("sphere_points: count must be positive");
+  for (int s = 0; s <= 7; ++s)
+    if (10 * (1 << (2 * s)) + 2 == count) return icosphere(s);
+  // Fibonacci lattice: near-uniform for any count.
+  std::vector<Eigen::Vector3d> out;
+  const double golden = M_PI * (3.0 - std::sqrt(5.0));
+  for (int i = 0; i < count; ++i) {
+    const double z = count == 1 ? 1.0 : 1.0 - 2.0 * (i + 0.5) / count;
+    const double r = std::sqrt(std::max(0.0, 1.0 - z * z));
+    out.emplace_back(r * std::cos(golden * i), r * std::sin(golden * i), z);
+  }
+  return out;
+}
+
+Eigen::Matrix3d look_at_rotation(const Eigen::Vector3d& dir, double inplane) {
+  // Camera axes in model coordinates: z looks at the centre, x and y span the image plane.
+  const Eigen::Vector3d z = -dir.normalized();
+  Eigen::Vector3d up = std::abs(z.z()) < 0.99 ? Eigen::Vector3d(0, 0, 1) : Eigen::Vector3d(0, 1, 0);
+  const Eigen::Vector3d x = up.cross(z).normalized();
+  const Eigen::Vector3d y = z.cross(x);
+  Eigen::Matrix3d R;  // rows: camera axes -> maps model to camera
+  R.row(0) = x.transpose();
+  R.row(1) = y.transpose();
+  R.row(2) = z.transpose();
+  return Eigen::AngleAxisd(inplane, Eigen::Vector3d::UnitZ()).toRotationMatrix() * R;
+}
+
+std::vector<TemplateView> template_views(const Mesh& mesh, const TemplateViewOptions& o) {
+  if (o.views < 1 || o.inplane < 1 || o.size < 8 || !(o.distance_factor > 0.5) || !(o.fill > 0 && o.fill <= 1))
+    throw std::invalid_argument("template views: need views >= 1, inplane >= 1, size >= 8, distance factor > 0.5, 0 < fill <= 1");
+  const auto dirs = sphere_points(o.views);
+  const Eigen::Vector3d centre = ((mesh.bbox_min + mesh.bbox_max) * 0.5f).cast<double>();
+  const double dist = o.distance_factor * mesh.diameter;
+  // The smallest sphere about the centre that holds every vertex (its radius is between
+  // diameter / 2 and diameter / sqrt(3)) subtends asin(r / dist): map it to fill * size / 2,
+  // so the whole object lies in the crop from every view.
+  double radius = 0;
+  for (const auto& p : mesh.positions) radius = std::max(radius, (p.cast<double>() - centre).norm());
+  const double half_angle = std::asin(std::min(0.999, radius / dist));
+  const double f = o.fill * o.size / 2.0 / std::tan(half_angle);
+  const double c = (o.size - 1) / 2.0;
+  std::vector<TemplateView> out;
+  out.reserve(size_t(o.views) * o.inplane);
+  for (int v = 0; v < int(dirs.size()); ++v)
+    for (int k = 0; k < o.inplane; ++k) {
+      TemplateView t;
+      t.pose.R = look_at_rotation(dirs[v], 2.0 * M_PI * k / o.inplane);
+      t.pose.t = Eigen::Vector3d(0, 0, dist) - t.pose.R * centre;
+      t.camera = {f, f, c, c};
+      t.view = v;
+      t.inplane = k;
+      out.push_back(t);
+    }
+  return out;
+}
+
+}  // namespace osop

@@ -1,0 +1,148 @@
+// View sampling, template crops, onboarding into a TemplateBank, and the bank's cache
+// checks: round trip, stale (other model or parameters), corrupt and truncated files.
+#include <Eigen/Geometry>
+#include <filesystem>
+#include <fstream>
+
+#include "render/onboarding.hpp"
+#include "render/view_sampling.hpp"
+#include "vk_fixture.hpp"
+
+namespace osop::test {
+namespace {
+
+namespace fs = std::filesystem;
+
+TEST(ViewSampling, SpherePointsAndRotations) {
+  EXPECT_EQ(sphere_points(2562).size(), 2562u);  // icosphere, 4 subdivisions
+  EXPECT_EQ(sphere_points(1000).size(), 1000u);  // Fibonacci
+  for (int n : {42, 1000})
+    for (const auto& p : sphere_points(n)) ASSERT_NEAR(p.norm(), 1.0, 1e-12);
+  for (const auto& d : {Eigen::Vector3d(0, 0, 1), Eigen::Vector3d(0, 0, -1), Eigen::Vector3d(1, 2, 3).normalized()}) {
+    const Eigen::Matrix3d R = look_at_rotation(d, 0.7);
+    EXPECT_LT((R * R.transpose() - Eigen::Matrix3d::Identity()).norm(), 1e-12);
+    EXPECT_NEAR(R.determinant(), 1.0, 1e-12);
+    EXPECT_LT((R * d - Eigen::Vector3d(0, 0, -1)).norm(), 1e-12) << "the camera looks at the centre";
+    // In-plane rotations spin about the optical axis only.
+    const Eigen::Matrix3d R0 = look_at_rotation(d, 0.0);
+    EXPECT_LT((R - Eigen::AngleAxisd(0.7, Eigen::Vector3d::UnitZ()).toRotationMatrix() * R0).norm(), 1e-12);
+  }
+}
+
+Mesh lmo_or_box() {
+  const fs::path p = fs::path(OSOP_SHARED_DATA) / "lmo/models/obj_000001.ply";
+  if (fs::exists(p)) return load_mesh(p.string());
+  Mesh m;
+  for (int i = 0; i < 8; ++i) m.positions.emplace_back(i & 1 ? 40 : -20, i & 2 ? 30 : -30, i & 4 ? 25 : -35);
+  const int q[6][4] = {{0, 1, 3, 2}, {4, 6, 7, 5}, {0, 4, 5, 1}, {2, 3, 7, 6}, {0, 2, 6, 4}, {1, 5, 7, 3}};
+  for (const auto& f : q) m.faces.emplace_back(f[0], f[1], f[2]), m.faces.emplace_back(f[0], f[2], f[3]);
+  m.source = "box";
+  finalize_mesh(m);
+  return m;
+}
+
+TEST(ViewSampling, CropsAreCentredAndHoldTheObject) {
+  const Mesh m = lmo_or_box();
+  TemplateViewOptions o;
+  o.views = 42, o.inplane = 3, o.size = 48;
+  const auto views = template_views(m, o);
+  ASSERT_EQ(views.size(), 126u);
+  const Eigen::Vector3d centre = ((m.bbox_min + m.bbox_max) * 0.5f).cast<double>();
+  for (const auto& v : views) {
+    const Eigen::Vector2d c = v.camera.project(v.pose.apply(centre));
+    ASSERT_NEAR(c.x(), (o.size - 1) / 2.0, 1e-6);
+    ASSERT_NEAR(c.y(), (o.size - 1) / 2.0, 1e-6);
+    for (const auto& p : m.positions) {
+      const Eigen::Vector2d q = v.camera.project(v.pose.apply(p.cast<double>()));
+      ASSERT_TRUE(q.x() > 0 && q.x() < o.size - 1 && q.y() > 0 && q.y() < o.size - 1) << "vertex outside the crop";
+    }
+  }
+}
+
+class OnboardingTest : public VkTest {
+ protected:
+  fs::path dir_ = fs::temp_directory_path() / "osop_test_onboarding";
+  void TearDown() override {
+    fs::remove_all(dir_);
+    VkTest::TearDown();
+  }
+};
+
+TEST_F(OnboardingTest, BankRoundTripAndCacheChecks) {
+  fs::create_directories(dir_);
+  // A model file of our own so that it can be changed.
+  const fs::path model = dir_ / "box.ply";
+  {
+    const Mesh m = lmo_or_box();
+    std::ofstream f(model);
+    f << "ply\nformat ascii 1.0\nelement vertex " << m.positions.size()
+      << "\nproperty float x\nproperty float y\nproperty float z\nelement face " << m.faces.size()
+      << "\nproperty list uchar int vertex_indices\nend_header\n";
+    for (const auto& p : m.positions) f << p.x() << " " << p.y() << " " << p.z() << "\n";
+    for (const auto& t : m.faces) f << "3 " << t[0] << " " << t[1] << " " << t[2] << "\n";
+  }
+  OnboardOptions o;
+  o.views.views = 12, o.views.inplane = 2, o.views.size = 32;
+  o.batch = 7;  // several batches, the last one partial
+  size_t calls = 0;
+  const TemplateBank bank = onboard(ctx(), sched(), model.string(), o, [&](size_t, size_t) { ++calls; });
+  EXPECT_EQ(calls, 4u);
+  ASSERT_EQ(bank.count(), 24u);
+  // Every template shows the object, and its xyz reprojects to its own pixel.
+  for (size_t t = 0; t < bank.count(); ++t) {
+    int on = 0;
+    double worst = 0;
+    for (int y = 0; y < 32; ++y)
+      for (int x = 0; x < 32; ++x) {
+        const size_t i = size_t(y) * 32 + x;
+        if (!bank.mask_of(t)[i]) continue;
+        ++on;
+        const _Float16* X = bank.xyz_of(t) + i * 3;
+        const Eigen::Vector3d p{double(X[0]), double(X[1]), double(X[2])};
+        worst = std::max(worst, (bank.views[t].camera.project(bank.views[t].pose.apply(p)) - Eigen::Vector2d(x, y)).norm());
+      }
+    EXPECT_GT(on, 50) << "template " << t;
+    EXPECT_LT(worst, 0.6) << "template " << t << " (0.5 px plus fp16 storage)";
+  }
+  const std::string path = (dir_ / "templates.osopbank").string();
+  bank.save(path);
+  EXPECT_FALSE(fs::exists(path + ".tmp"));
+  EXPECT_TRUE(bank_is_current(path, model.string(), o));
+  const TemplateBank back = TemplateBank::load(path);
+  ASSERT_EQ(back.count(), bank.count());
+  EXPECT_EQ(back.rgb, bank.rgb);
+  EXPECT_EQ(back.mask, bank.mask);
+  EXPECT_LT((back.views[5].pose.R - bank.views[5].pose.R).norm(), 1e-6);
+  EXPECT_NEAR(back.views[5].camera.fx, bank.views[5].camera.fx, 1e-3);
+
+  // Stale: other parameters, or the model file changed.
+  OnboardOptions other = o;
+  other.views.size = 64;
+  EXPECT_FALSE(bank_is_current(path, model.string(), other));
+  std::ofstream(model, std::ios::app) << "\n";
+  EXPECT_FALSE(bank_is_current(path, model.string(), o));
+
+  // Corrupt: one payload byte flipped.
+  const auto size = fs::file_size(path);
+  {
+    std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(std::streamoff(size - 100));
+    f.put('\x5a');
+  }
+  try {
+    TemplateBank::load(path);
+    FAIL() << "a corrupt bank loaded";
+  } catch (const BankError& e) {
+    EXPECT_NE(std::string(e.what()).find("corrupt"), std::string::npos) << e.what();
+  }
+  // Truncated, and not a bank at all.
+  fs::resize_file(path, size - 10);
+  EXPECT_THROW(TemplateBank::load(path), BankError);
+  std::ofstream(path, std::ios::trunc) << "hello";
+  EXPECT_THROW(TemplateBank::load(path), BankError);
+  EXPECT_FALSE(bank_is_current(path, model.string(), o));
+  EXPECT_THROW(TemplateBank::load((dir_ / "missing.osopbank").string()), BankError);
+}
+
+}  // namespace
+}  // namespace osop::test
