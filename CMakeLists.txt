@@ -21,6 +21,7 @@ find_package(Vulkan REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Threads REQUIRED)
 find_package(TinyGLTF REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
 # OpenImageIO through pkg-config: Debian's CMake config also demands the command-line
 # tools (openimageio-tools), which osop does not need.
 find_package(PkgConfig REQUIRED)

@@ -23,8 +23,10 @@ add_library(osop
   render/view_sampling.cpp
   render/template_bank.cpp
   render/onboarding.cpp
+  render/synth.cpp
 )
 target_include_directories(osop PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
 target_link_libraries(osop PUBLIC Vulkan::Vulkan Eigen3::Eigen
                       PRIVATE osop_shaders Threads::Threads TinyGLTF::TinyGLTF
-                              PkgConfig::OIIO PkgConfig::XXHASH)
+                              PkgConfig::OIIO PkgConfig::XXHASH
+                              nlohmann_json::nlohmann_json)

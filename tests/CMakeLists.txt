@@ -64,3 +64,7 @@ set_tests_properties(cli.onboard_missing_model PROPERTIES
 add_test(NAME cli.onboard_bad_units
          COMMAND $<TARGET_FILE:osop_cli> onboard x.ply --out /tmp/x --units furlongs)
 set_tests_properties(cli.onboard_bad_units PROPERTIES WILL_FAIL TRUE)
+
+# Synthetic BOP scenes.
+osop_test(test_synth)
+target_link_libraries(test_synth PRIVATE nlohmann_json::nlohmann_json)

@@ -1,6 +1,7 @@
 // osop: the command-line tool.
 //   osop devices                         list Vulkan devices and their limits
 //   osop onboard MODEL --out DIR [...]   render all templates of a model into a TemplateBank
+//   osop synth --models DIR --out DIR    synthetic scenes in BOP format
 // Exit codes: 0 success, 1 runtime error (message names the input and the problem),
 // 2 usage error.
 #include <CLI/CLI.hpp>
@@ -13,6 +14,7 @@
 #include <unistd.h>
 
 #include "render/onboarding.hpp"
+#include "render/synth.hpp"
 #include "vk/capabilities.hpp"
 #include "vk/context.hpp"
 #include "vk/scheduler.hpp"
@@ -96,6 +98,22 @@ int main(int argc, char** argv) {
       ->capture_default_str()->check(CLI::IsMember({"mm", "cm", "m"}));
   onboard->add_flag("--force", force, "rebuild even when the bank is up to date");
 
+  CLI::App* synth = app.add_subcommand("synth", "render synthetic scenes in BOP format from a folder of meshes");
+  osop::SynthOptions so;
+  std::string synth_units = "mm";
+  synth->add_option("--models", so.models_dir, "folder of .ply/.obj/.gltf/.glb models (searched recursively)")->required();
+  synth->add_option("--out", so.out_dir, "dataset folder to write")->required();
+  synth->add_option("--split", so.split, "split folder name")->capture_default_str();
+  synth->add_option("--backgrounds", so.backgrounds_dir, "folder of photos (default: procedural textures)");
+  synth->add_option("--scenes", so.scenes, "scenes")->capture_default_str()->check(CLI::Range(1, 100000));
+  synth->add_option("--images", so.images, "images per scene")->capture_default_str()->check(CLI::Range(1, 100000));
+  synth->add_option("--objects", so.objects, "objects per image")->capture_default_str()->check(CLI::Range(1, 255));
+  synth->add_option("--width", so.width, "image width")->capture_default_str()->check(CLI::Range(16, 8192));
+  synth->add_option("--height", so.height, "image height")->capture_default_str()->check(CLI::Range(16, 8192));
+  synth->add_option("--seed", so.seed, "random seed")->capture_default_str();
+  synth->add_option("--units", synth_units, "units of the model files: mm, cm or m")
+      ->capture_default_str()->check(CLI::IsMember({"mm", "cm", "m"}));
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -104,6 +122,15 @@ int main(int argc, char** argv) {
   try {
     if (*devices) return cmd_devices();
     if (*onboard) return cmd_onboard(model, out_dir, o, units, force);
+    if (*synth) {
+      so.unit_to_mm = osop::unit_to_mm(osop::parse_length_unit(synth_units));
+      osop::vk::Context ctx;
+      osop::vk::Scheduler sched(ctx);
+      const osop::SynthStats st = osop::synthesize(ctx, sched, so);
+      std::printf("wrote %d images with %d object instances to %s in %.1f s\n", st.images, st.instances,
+                  so.out_dir.c_str(), st.seconds);
+      return 0;
+    }
   } catch (const std::exception& e) {
     std::fprintf(stderr, "osop: %s\n", e.what());
     return 1;

@@ -21,5 +21,9 @@ Image8 read_image8(const std::string& path, int max_channels = 4);
 // Writes 8-bit pixels; the format follows the extension. Written to a temporary name and
 // renamed, so a failed write leaves nothing half-written.
 void write_image8(const std::string& path, const Image8& img);
+// Writes a single-channel 16-bit image (BOP depth maps), atomically like write_image8.
+void write_image16(const std::string& path, int width, int height, const std::vector<uint16_t>& pixels);
+// Reads a single-channel 16-bit image (BOP depth maps).
+std::vector<uint16_t> read_image16(const std::string& path, int* width, int* height);
 
 }  // namespace osop

@@ -1,0 +1,277 @@
+#include "render/synth.hpp"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <random>
+#include <regex>
+
+#include "io/image.hpp"
+#include "render/rasterizer.hpp"
+
+namespace osop {
+namespace {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+struct Model {
+  int obj_id;
+  int mesh;
+  Mesh data;
+};
+
+void write_json(const fs::path& p, const json& j) {
+  const fs::path tmp = p.parent_path() / ("." + p.filename().string() + ".tmp");
+  {
+    std::ofstream out(tmp);
+    if (!out) throw std::runtime_error("cannot write '" + tmp.string() + "'");
+    out << j.dump(1);
+    if (!out) throw std::runtime_error("writing '" + tmp.string() + "' failed");
+  }
+  fs::rename(tmp, p);
+}
+
+std::string id6(int i) {
+  char b[16];
+  std::snprintf(b, sizeof b, "%06d", i);
+  return b;
+}
+
+// Procedural background: a base colour, a gradient, stripes or checks, and value noise.
+Image8 procedural_background(int w, int h, std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> u(0, 1);
+  Image8 img{w, h, 3, std::vector<uint8_t>(size_t(w) * h * 3)};
+  const Eigen::Vector3d base(u(rng), u(rng), u(rng)), alt(u(rng), u(rng), u(rng));
+  const double angle = u(rng) * M_PI, period = 8 + u(rng) * 120, noise_amp = 0.3 * u(rng);
+  const int pattern = int(u(rng) * 3);  // 0 stripes, 1 checks, 2 smooth
+  const int grid = 16;
+  std::vector<double> noise((w / grid + 2) * (h / grid + 2));
+  for (auto& n : noise) n = u(rng) - 0.5;
+  const double c = std::cos(angle), s = std::sin(angle);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      const double a = (c * x + s * y) / period, b = (-s * x + c * y) / period;
+      double m = pattern == 0 ? 0.5 + 0.5 * std::sin(2 * M_PI * a)
+                 : pattern == 1 ? double((int(std::floor(a)) + int(std::floor(b))) & 1)
+                                : 0.5 + 0.5 * std::sin(a) * std::cos(b);
+      const int gx = x / grid, gy = y / grid;
+      const double fx = double(x % grid) / grid, fy = double(y % grid) / grid;
+      const int gw = w / grid + 2;
+      const double nz = (1 - fy) * ((1 - fx) * noise[gy * gw + gx] + fx * noise[gy * gw + gx + 1]) +
+                        fy * ((1 - fx) * noise[(gy + 1) * gw + gx] + fx * noise[(gy + 1) * gw + gx + 1]);
+      const Eigen::Vector3d col = (base * (1 - m) + alt * m).array() + noise_amp * nz;
+      for (int k = 0; k < 3; ++k) img.pixels[(size_t(y) * w + x) * 3 + k] = uint8_t(std::clamp(col[k], 0.0, 1.0) * 255);
+    }
+  return img;
+}
+
+// A random crop of a photo, resized (nearest) to w x h.
+Image8 photo_background(const std::vector<fs::path>& photos, int w, int h, std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> u(0, 1);
+  const Image8 p = read_image8(photos[size_t(u(rng) * photos.size()) % photos.size()].string(), 3);
+  const double scale = std::min(double(p.width) / w, double(p.height) / h) * (0.5 + 0.5 * u(rng));
+  const double x0 = u(rng) * (p.width - scale * w), y0 = u(rng) * (p.height - scale * h);
+  Image8 img{w, h, 3, std::vector<uint8_t>(size_t(w) * h * 3)};
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      const int sx = std::clamp(int(x0 + x * scale), 0, p.width - 1), sy = std::clamp(int(y0 + y * scale), 0, p.height - 1);
+      for (int k = 0; k < 3; ++k) img.pixels[(size_t(y) * w + x) * 3 + k] = p.at(sx, sy)[std::min(k, p.channels - 1)];
+    }
+  return img;
+}
+
+Eigen::Matrix3d random_rotation(std::mt19937_64& rng) {
+  std::normal_distribution<double> n(0, 1);
+  return Eigen::Quaterniond(n(rng), n(rng), n(rng), n(rng)).normalized().toRotationMatrix();
+}
+
+json bbox_json(int x0, int y0, int x1, int y1) {
+  if (x1 < x0) return json::array({-1, -1, -1, -1});
+  return json::array({x0, y0, x1 - x0, y1 - y0});
+}
+
+}  // namespace
+
+SynthStats synthesize(vk::Context& ctx, vk::Scheduler& sched, const SynthOptions& o) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (o.width < 16 || o.height < 16 || o.images < 1 || o.scenes < 1 || o.objects < 1 || o.objects > 255)
+    throw std::invalid_argument("synth: need width, height >= 16, scenes, images >= 1 and 1..255 objects per image");
+  if (!fs::is_directory(o.models_dir)) throw std::runtime_error("synth: model folder '" + o.models_dir + "' does not exist");
+  std::vector<fs::path> files;
+  for (const auto& e : fs::recursive_directory_iterator(o.models_dir)) {
+    std::string ext = e.path().extension().string();
+    std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
+    if (e.is_regular_file() && (ext == ".ply" || ext == ".obj" || ext == ".gltf" || ext == ".glb")) files.push_back(e.path());
+  }
+  std::sort(files.begin(), files.end());
+  if (files.empty()) throw std::runtime_error("synth: no .ply/.obj/.gltf/.glb models in '" + o.models_dir + "'");
+  std::vector<fs::path> photos;
+  if (!o.backgrounds_dir.empty()) {
+    if (!fs::is_directory(o.backgrounds_dir)) throw std::runtime_error("synth: background folder '" + o.backgrounds_dir + "' does not exist");
+    for (const auto& e : fs::recursive_directory_iterator(o.backgrounds_dir)) {
+      std::string ext = e.path().extension().string();
+      std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
+      if (e.is_regular_file() && (ext == ".png" || ext == ".jpg" || ext == ".jpeg")) photos.push_back(e.path());
+    }
+    if (photos.empty()) throw std::runtime_error("synth: no .png/.jpg photos in '" + o.backgrounds_dir + "'");
+  }
+
+  Rasterizer raster(ctx, sched);
+  std::vector<Model> models;
+  const std::regex bop_name("obj_0*([0-9]+)");
+  MeshOptions mo;
+  mo.unit = o.unit_to_mm == 1000 ? LengthUnit::Metre : o.unit_to_mm == 10 ? LengthUnit::Centimetre : LengthUnit::Millimetre;
+  json models_info = json::object();
+  for (size_t i = 0; i < files.size(); ++i) {
+    std::smatch m;
+    const std::string stem = files[i].stem().string();
+    const int id = std::regex_match(stem, m, bop_name) ? std::stoi(m[1]) : int(i) + 1;
+    Model md{id, 0, load_mesh(files[i].string(), mo)};
+    md.mesh = raster.add_mesh(md.data);
+    const Eigen::Vector3f size = md.data.bbox_size();
+    models_info[std::to_string(id)] = {{"diameter", md.data.diameter}, {"min_x", md.data.bbox_min.x()},
+                                       {"min_y", md.data.bbox_min.y()}, {"min_z", md.data.bbox_min.z()},
+                                       {"size_x", size.x()}, {"size_y", size.y()}, {"size_z", size.z()},
+                                       {"source", files[i].string()}};
+    models.push_back(std::move(md));
+  }
+  const fs::path root(o.out_dir);
+  fs::create_directories(root);
+  write_json(root / "models_info.json", models_info);
+
+  std::mt19937_64 rng(o.seed);
+  std::uniform_real_distribution<double> u(0, 1);
+  const int W = o.width, H = o.height;
+  SynthStats stats;
+  json camera_json;
+  for (int sc = 0; sc < o.scenes; ++sc) {
+    const fs::path dir = root / o.split / id6(sc);
+    for (const char* sub : {"rgb", "depth", "mask", "mask_visib"}) fs::create_directories(dir / sub);
+    json scene_gt = json::object(), scene_camera = json::object(), scene_info = json::object();
+    for (int im = 0; im < o.images; ++im) {
+      // Objects on the table (world z up), the camera above it looking at its centre.
+      const double table = 120 + 150 * u(rng);
+      std::vector<std::pair<const Model*, Pose>> placed;
+      for (int k = 0; k < o.objects; ++k) {
+        const Model& md = models[size_t(u(rng) * models.size()) % models.size()];
+        Pose w;
+        w.R = random_rotation(rng);
+        double zmin = 1e30;
+        for (const auto& p : md.data.positions) zmin = std::min(zmin, (w.R * p.cast<double>()).z());
+        const double lift = u(rng) < 0.7 ? 0.0 : 100 * u(rng);  // resting, or floating above
+        w.t = Eigen::Vector3d((2 * u(rng) - 1) * table, (2 * u(rng) - 1) * table, -zmin + lift);
+        placed.push_back({&md, w});
+      }
+      const double elev = (20 + 60 * u(rng)) * M_PI / 180, azim = 2 * M_PI * u(rng), dist = 600 + 700 * u(rng);
+      const Eigen::Vector3d cam(dist * std::cos(elev) * std::cos(azim), dist * std::cos(elev) * std::sin(azim), dist * std::sin(elev));
+      const Eigen::Vector3d zc = (Eigen::Vector3d(30 * (2 * u(rng) - 1), 30 * (2 * u(rng) - 1), 0) - cam).normalized();
+      const Eigen::Vector3d xc = zc.cross(Eigen::Vector3d(0, 0, 1)).normalized(), yc = zc.cross(xc);
+      Eigen::Matrix3d Rcw;
+      Rcw.row(0) = xc.transpose(), Rcw.row(1) = yc.transpose(), Rcw.row(2) = zc.transpose();
+      const Eigen::Vector3d tcw = -Rcw * cam;
+      const double f = (0.9 + 0.4 * u(rng)) * W;
+      const Intrinsics K{f, f * (0.98 + 0.04 * u(rng)), W / 2.0 + 10 * (2 * u(rng) - 1), H / 2.0 + 10 * (2 * u(rng) - 1)};
+      RenderBatch b;
+      b.width = W, b.height = H;
+      b.cameras = {K};
+      b.light.direction = Eigen::Vector3d(2 * u(rng) - 1, 2 * u(rng) - 1, -0.3 - u(rng)).normalized();
+      b.light.ambient = 0.2 + 0.3 * u(rng), b.light.diffuse = 0.4 + 0.5 * u(rng), b.light.specular = 0.3 * u(rng);
+      std::vector<Pose> cam_poses;
+      for (const auto& [md, w] : placed) {
+        Pose p;
+        p.R = Rcw * w.R;
+        p.t = Rcw * w.t + tcw;
+        cam_poses.push_back(p);
+        b.instances.push_back({md->mesh, {p}});
+      }
+      const RenderOutput out = raster.render(b);
+      Image8 rgb = photos.empty() ? procedural_background(W, H, rng) : photo_background(photos, W, H, rng);
+      std::vector<uint16_t> depth(size_t(W) * H, 0);
+      for (size_t i = 0; i < depth.size(); ++i) {
+        if (!out.instance[i]) continue;
+        for (int c = 0; c < 3; ++c) rgb.pixels[i * 3 + c] = out.rgba[i * 4 + c];
+        depth[i] = uint16_t(std::clamp(std::lround(out.depth[i] / 0.1), 0l, 65535l));
+      }
+      const std::string name = id6(im);
+      write_image8((dir / "rgb" / (name + ".png")).string(), rgb);
+      write_image16((dir / "depth" / (name + ".png")).string(), W, H, depth);
+
+      json gts = json::array(), infos = json::array();
+      for (size_t k = 0; k < placed.size(); ++k) {
+        const Pose& p = cam_poses[k];
+        // The whole silhouette: this instance alone, on the window of the 3x canvas that
+        // holds its projected vertices (bbox_obj covers the part outside the image).
+        double u0 = 1e30, v0 = 1e30, u1 = -1e30, v1 = -1e30;
+        bool in_front = true;
+        for (const auto& x : placed[k].first->data.positions) {
+          const Eigen::Vector3d c = p.apply(x.cast<double>());
+          in_front = in_front && c.z() > b.near_mm;
+          const Eigen::Vector2d q = K.project(c);
+          u0 = std::min(u0, q.x()), u1 = std::max(u1, q.x()), v0 = std::min(v0, q.y()), v1 = std::max(v1, q.y());
+        }
+        int bx0 = 1 << 30, by0 = 1 << 30, bx1 = -1, by1 = -1, px_all = 0, px_visib = 0;
+        int vx0 = 1 << 30, vy0 = 1 << 30, vx1 = -1, vy1 = -1;
+        Image8 mask{W, H, 1, std::vector<uint8_t>(size_t(W) * H, 0)}, mask_visib = mask;
+        const int wx0 = in_front ? std::max(-W, int(std::floor(u0)) - 2) : -W;
+        const int wx1 = in_front ? std::min(2 * W - 1, int(std::ceil(u1)) + 2) : 2 * W - 1;
+        const int wy0 = in_front ? std::max(-H, int(std::floor(v0)) - 2) : -H;
+        const int wy1 = in_front ? std::min(2 * H - 1, int(std::ceil(v1)) + 2) : 2 * H - 1;
+        if (wx1 >= wx0 && wy1 >= wy0) {
+          RenderBatch alone = b;
+          alone.width = wx1 - wx0 + 1, alone.height = wy1 - wy0 + 1;
+          alone.cameras = {{K.fx, K.fy, K.cx - wx0, K.cy - wy0}};
+          alone.instances = {b.instances[k]};
+          const RenderOutput a = raster.render(alone);
+          for (int y = 0; y < alone.height; ++y)
+            for (int x = 0; x < alone.width; ++x) {
+              if (!a.instance[a.index(0, x, y)]) continue;
+              const int X = x + wx0, Y = y + wy0;
+              bx0 = std::min(bx0, X), bx1 = std::max(bx1, X), by0 = std::min(by0, Y), by1 = std::max(by1, Y);
+              if (X < 0 || Y < 0 || X >= W || Y >= H) continue;
+              mask.pixels[size_t(Y) * W + X] = 255;
+              ++px_all;
+            }
+        }
+        for (int y = 0; y < H; ++y)
+          for (int x = 0; x < W; ++x)
+            if (out.instance[size_t(y) * W + x] == k + 1) {
+              mask_visib.pixels[size_t(y) * W + x] = 255;
+              ++px_visib;
+              vx0 = std::min(vx0, x), vx1 = std::max(vx1, x), vy0 = std::min(vy0, y), vy1 = std::max(vy1, y);
+            }
+        write_image8((dir / "mask" / (name + "_" + id6(int(k)) + ".png")).string(), mask);
+        write_image8((dir / "mask_visib" / (name + "_" + id6(int(k)) + ".png")).string(), mask_visib);
+        json R = json::array(), t = json::array();
+        for (int i = 0; i < 9; ++i) R.push_back(p.R(i / 3, i % 3));
+        for (int i = 0; i < 3; ++i) t.push_back(p.t[i]);
+        gts.push_back({{"cam_R_m2c", R}, {"cam_t_m2c", t}, {"obj_id", placed[k].first->obj_id}});
+        infos.push_back({{"bbox_obj", bbox_json(bx0, by0, bx1, by1)}, {"bbox_visib", bbox_json(vx0, vy0, vx1, vy1)},
+                         {"px_count_all", px_all}, {"px_count_valid", px_all}, {"px_count_visib", px_visib},
+                         {"visib_fract", px_all > 0 ? double(px_visib) / px_all : 0.0}});
+        ++stats.instances;
+      }
+      const std::string key = std::to_string(im);
+      scene_gt[key] = gts;
+      scene_info[key] = infos;
+      scene_camera[key] = {{"cam_K", {K.fx, 0.0, K.cx, 0.0, K.fy, K.cy, 0.0, 0.0, 1.0}}, {"depth_scale", 0.1}};
+      if (camera_json.is_null())
+        camera_json = {{"fx", K.fx}, {"fy", K.fy}, {"cx", K.cx}, {"cy", K.cy}, {"width", W}, {"height", H}, {"depth_scale", 0.1}};
+      ++stats.images;
+    }
+    write_json(dir / "scene_gt.json", scene_gt);
+    write_json(dir / "scene_camera.json", scene_camera);
+    write_json(dir / "scene_gt_info.json", scene_info);
+  }
+  write_json(root / "camera.json", camera_json);
+  stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return stats;
+}
+
+}  // namespace osop

@@ -1,0 +1,44 @@
+// Synthetic scenes in BOP format, rendered by osop's rasterizer: several objects from a
+// folder of meshes with random poses resting on (or floating above) a table plane, seen by
+// a random camera with random intrinsics and light, over a procedural or photographic
+// background. Written per scene folder (BOP layout):
+//   rgb/IMG.png, depth/IMG.png (uint16, depth_scale 0.1 mm; 0 where nothing was rendered),
+//   mask/IMG_GT.png (the whole silhouette), mask_visib/IMG_GT.png (its visible part),
+//   scene_gt.json, scene_camera.json, scene_gt_info.json (bbox_obj over the silhouette on
+//   a 3x canvas as the BOP toolkit computes it, bbox_visib, px counts, visib_fract),
+// plus models_info.json (diameters and boxes) and camera.json at the dataset root.
+// Object ids come from BOP file names (obj_000005.ply -> 5), else from the sorted order.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+namespace osop {
+
+namespace vk {
+class Context;
+class Scheduler;
+}  // namespace vk
+
+struct SynthOptions {
+  std::string models_dir;
+  std::string out_dir;
+  std::string split = "test";
+  std::string backgrounds_dir;  // photos; empty: procedural textures
+  int scenes = 1;
+  int images = 10;              // per scene
+  int objects = 3;              // per image (drawn with replacement from the folder)
+  int width = 640, height = 480;
+  uint64_t seed = 0;
+  double unit_to_mm = 1.0;      // scale of the model files (1000 for models in metres)
+};
+
+struct SynthStats {
+  int images = 0;
+  int instances = 0;
+  double seconds = 0;
+};
+
+SynthStats synthesize(vk::Context& ctx, vk::Scheduler& sched, const SynthOptions& options);
+
+}  // namespace osop

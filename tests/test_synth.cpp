@@ -1,0 +1,128 @@
+// osop synth: BOP-format scenes whose files agree with each other (masks, counts, boxes,
+// depth) and with the poses they record; bad inputs.
+#include <Eigen/Geometry>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "io/image.hpp"
+#include "render/camera.hpp"
+#include "render/synth.hpp"
+#include "vk_fixture.hpp"
+
+namespace osop::test {
+namespace {
+
+namespace fs = std::filesystem;
+
+void write_box(const fs::path& p, float sx, float sy, float sz) {
+  std::ofstream f(p);
+  f << "ply\nformat ascii 1.0\nelement vertex 8\nproperty float x\nproperty float y\nproperty float z\n"
+       "property uchar red\nproperty uchar green\nproperty uchar blue\nelement face 12\n"
+       "property list uchar int vertex_indices\nend_header\n";
+  for (int i = 0; i < 8; ++i)
+    f << (i & 1 ? sx : -sx) << " " << (i & 2 ? sy : -sy) << " " << (i & 4 ? sz : -sz) << " 200 " << 40 * i << " 90\n";
+  const int q[6][4] = {{0, 1, 3, 2}, {4, 6, 7, 5}, {0, 4, 5, 1}, {2, 3, 7, 6}, {0, 2, 6, 4}, {1, 5, 7, 3}};
+  for (const auto& a : q) f << "3 " << a[0] << " " << a[1] << " " << a[2] << "\n3 " << a[0] << " " << a[2] << " " << a[3] << "\n";
+}
+
+class SynthTest : public VkTest {
+ protected:
+  fs::path dir_ = fs::temp_directory_path() / "osop_test_synth";
+  void TearDown() override {
+    fs::remove_all(dir_);
+    VkTest::TearDown();
+  }
+};
+
+TEST_F(SynthTest, WritesConsistentBopScenes) {
+  fs::create_directories(dir_ / "models");
+  write_box(dir_ / "models/obj_000003.ply", 40, 30, 20);
+  write_box(dir_ / "models/obj_000007.ply", 25, 60, 35);
+  SynthOptions o;
+  o.models_dir = (dir_ / "models").string();
+  o.out_dir = (dir_ / "out").string();
+  o.images = 3, o.objects = 4, o.width = 160, o.height = 120, o.seed = 7;
+  const SynthStats st = synthesize(ctx(), sched(), o);
+  EXPECT_EQ(st.images, 3);
+  EXPECT_EQ(st.instances, 12);
+  const fs::path scene = dir_ / "out/test/000000";
+  auto load = [](const fs::path& p) { return nlohmann::json::parse(std::ifstream(p)); };
+  const auto gt = load(scene / "scene_gt.json"), info = load(scene / "scene_gt_info.json"), cam = load(scene / "scene_camera.json");
+  const auto models_info = load(dir_ / "out/models_info.json");
+  EXPECT_TRUE(models_info.contains("3") && models_info.contains("7"));
+  EXPECT_NEAR(models_info["3"]["diameter"].get<double>(), 2 * std::sqrt(40.0 * 40 + 30 * 30 + 20 * 20), 1e-3);
+  int visible_instances = 0;
+  for (int im = 0; im < 3; ++im) {
+    const std::string key = std::to_string(im);
+    char name[16];
+    std::snprintf(name, sizeof name, "%06d", im);
+    ASSERT_EQ(gt[key].size(), 4u);
+    const auto& K = cam[key]["cam_K"];
+    const Intrinsics k{K[0], K[4], K[2], K[5]};
+    EXPECT_EQ(cam[key]["depth_scale"].get<double>(), 0.1);
+    int w, h;
+    const auto depth = read_image16((scene / "depth" / (std::string(name) + ".png")).string(), &w, &h);
+    ASSERT_EQ(w, 160);
+    std::vector<int> owner(size_t(w) * h, -1);
+    for (size_t g = 0; g < 4; ++g) {
+      char mname[32];
+      std::snprintf(mname, sizeof mname, "%06d_%06zu.png", im, g);
+      const Image8 mask = read_image8((scene / "mask" / mname).string(), 1);
+      const Image8 visib = read_image8((scene / "mask_visib" / mname).string(), 1);
+      int all = 0, vis = 0;
+      for (size_t i = 0; i < mask.pixels.size(); ++i) {
+        all += mask.pixels[i] > 0;
+        vis += visib.pixels[i] > 0;
+        if (visib.pixels[i]) {
+          EXPECT_TRUE(mask.pixels[i]) << "a visible pixel outside the silhouette";
+          EXPECT_EQ(owner[i], -1) << "two instances visible in one pixel";
+          owner[i] = int(g);
+          EXPECT_GT(depth[i], 0) << "no depth on a visible pixel";
+        }
+      }
+      const auto& in = info[key][g];
+      EXPECT_EQ(in["px_count_all"].get<int>(), all);
+      EXPECT_EQ(in["px_count_visib"].get<int>(), vis);
+      EXPECT_NEAR(in["visib_fract"].get<double>(), all ? double(vis) / all : 0.0, 1e-9);
+      if (vis > 0) {
+        ++visible_instances;
+        const auto& bo = in["bbox_obj"];
+        const auto& bv = in["bbox_visib"];
+        EXPECT_GE(bv[0].get<int>(), bo[0].get<int>());
+        EXPECT_LE(bv[0].get<int>() + bv[2].get<int>(), bo[0].get<int>() + bo[2].get<int>());
+        // The recorded pose puts the (convex) box's centre inside its silhouette box.
+        Pose p;
+        for (int i = 0; i < 9; ++i) p.R(i / 3, i % 3) = gt[key][g]["cam_R_m2c"][i];
+        for (int i = 0; i < 3; ++i) p.t[i] = gt[key][g]["cam_t_m2c"][i];
+        EXPECT_LT((p.R * p.R.transpose() - Eigen::Matrix3d::Identity()).norm(), 1e-9);
+        const Eigen::Vector2d c = k.project(p.t);
+        EXPECT_TRUE(c.x() >= bo[0].get<int>() - 1 && c.x() <= bo[0].get<int>() + bo[2].get<int>() + 1 &&
+                    c.y() >= bo[1].get<int>() - 1 && c.y() <= bo[1].get<int>() + bo[3].get<int>() + 1);
+      }
+    }
+    for (size_t i = 0; i < depth.size(); ++i)
+      if (owner[i] < 0) EXPECT_EQ(depth[i], 0) << "depth where no object is visible";
+  }
+  EXPECT_GT(visible_instances, 6);
+}
+
+TEST_F(SynthTest, BadInputsGiveClearErrors) {
+  SynthOptions o;
+  o.models_dir = (dir_ / "nope").string();
+  o.out_dir = (dir_ / "out").string();
+  EXPECT_THROW(synthesize(ctx(), sched(), o), std::runtime_error);
+  fs::create_directories(dir_ / "empty");
+  o.models_dir = (dir_ / "empty").string();
+  try {
+    synthesize(ctx(), sched(), o);
+    FAIL();
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("no .ply"), std::string::npos) << e.what();
+  }
+  o.width = 4;
+  EXPECT_THROW(synthesize(ctx(), sched(), o), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace osop::test
