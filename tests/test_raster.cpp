@@ -250,3 +250,50 @@ TEST_F(RasterTest, ReproducesLmoBboxObj) {
 
 }  // namespace
 }  // namespace osop::test
+
+namespace osop::test {
+namespace {
+
+// A textured quad facing the camera, lit with ambient 1 only: every pixel shows its texel.
+// Checks the uv convention (v = 0 at the image top), bilinear sampling and NOCS.
+TEST_F(RasterTest, TextureAndNocs) {
+  Mesh m;
+  m.positions = {{-50, -50, 0}, {50, -50, 0}, {50, 50, 0}, {-50, 50, 0}};
+  m.uvs = {{0, 0}, {1, 0}, {1, 1}, {0, 1}};
+  m.faces = {{0, 1, 2}, {0, 2, 3}};
+  m.texture = Image8{2, 2, 3, {255, 0, 0, 0, 255, 0, 0, 0, 255, 255, 255, 255}};  // R G / B W
+  m.source = "quad";
+  finalize_mesh(m);
+  Rasterizer r(ctx(), sched());
+  const int id = r.add_mesh(m);
+  RenderBatch b;
+  b.width = 101, b.height = 101;
+  b.cameras = {{500, 500, 50, 50}};
+  b.instances = {{id, {pose_from(0, 0, 0, {0, 0, 500})}}};  // model y down = image down
+  b.light.ambient = 1, b.light.diffuse = 0;
+  const RenderOutput out = r.render(b);
+  auto rgb = [&](int x, int y) {
+    const size_t i = out.index(0, x, y) * 4;
+    return Eigen::Vector3i(out.rgba[i], out.rgba[i + 1], out.rgba[i + 2]);
+  };
+  // The quad spans pixels 0..100, so u = x / 100: texel centres (u = 0.25, 0.75) sit at
+  // pixels 25 and 75 and show one texel each.
+  EXPECT_EQ(rgb(25, 25), Eigen::Vector3i(255, 0, 0)) << "top-left texel";
+  EXPECT_EQ(rgb(75, 25), Eigen::Vector3i(0, 255, 0)) << "top-right texel";
+  EXPECT_EQ(rgb(25, 75), Eigen::Vector3i(0, 0, 255)) << "bottom-left texel";
+  EXPECT_EQ(rgb(75, 75), Eigen::Vector3i(255, 255, 255)) << "bottom-right texel";
+  for (const int x : {50, 0}) {  // halfway between red and green (at x = 0 through wrapping)
+    const Eigen::Vector3i mid = rgb(x, 25);
+    EXPECT_NEAR(mid.x(), 128, 3) << x;
+    EXPECT_NEAR(mid.y(), 128, 3) << x;
+    EXPECT_NEAR(mid.z(), 0, 3) << x;
+  }
+  const size_t c = out.index(0, 50, 50) * 3;
+  EXPECT_NEAR(out.nocs[c], 0.5f, 0.02f);
+  EXPECT_NEAR(out.nocs[c + 1], 0.5f, 0.02f);
+  const size_t tl = out.index(0, 0, 0) * 3;
+  EXPECT_NEAR(out.nocs[tl], 0.0f, 0.02f);
+}
+
+}  // namespace
+}  // namespace osop::test

@@ -63,6 +63,8 @@ int Rasterizer::add_mesh(const Mesh& m) {
         texture_data_.push_back(c < 3 ? m.texture.pixels[size_t(i) * ch + std::min(c, ch - 1)] : 255);
   }
   r.color_factor = m.color_factor;
+  r.bbox_min = m.bbox_min;
+  r.bbox_size = m.bbox_size().cwiseMax(Eigen::Vector3f::Constant(1e-6f));
   meshes_.push_back(r);
   dirty_ = true;
   return static_cast<int>(meshes_.size()) - 1;
@@ -199,6 +201,13 @@ RenderOutput Rasterizer::render(const RenderBatch& b) {
     sched_.download(xyz, out.xyz.data() + pixels * v0 * 4, n * 16);
     sched_.download(normal, out.normal.data() + pixels * v0 * 4, n * 16);
     sched_.download(inst, out.instance.data() + pixels * v0, n * 4);
+  }
+  // NOCS from the object coordinates: each instance's own bounding box.
+  out.nocs.assign(pixels * V * 3, 0.0f);
+  for (size_t i = 0; i < pixels * V; ++i) {
+    if (!out.instance[i]) continue;
+    const MeshRange& r = meshes_[b.instances[out.instance[i] - 1].mesh];
+    for (int c = 0; c < 3; ++c) out.nocs[i * 3 + c] = (out.xyz[i * 4 + c] - r.bbox_min[c]) / r.bbox_size[c];
   }
   return out;
 }

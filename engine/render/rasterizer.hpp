@@ -50,6 +50,7 @@ struct RenderOutput {
   std::vector<uint8_t> rgba;      // 4 per pixel; alpha 255 on an object
   std::vector<float> depth;       // mm, 0 = background
   std::vector<float> xyz;         // 4 per pixel: model-frame coordinates, w = 1 on an object
+  std::vector<float> nocs;        // 3 per pixel: xyz in the unit cube of the mesh's bounding box
   std::vector<float> normal;      // 4 per pixel: camera-frame unit normal
   std::vector<uint32_t> instance; // 0 = background, k + 1 = instance k
   size_t index(int view, int x, int y) const { return (size_t(view) * height + y) * width + x; }
@@ -66,7 +67,7 @@ class Rasterizer {
  private:
   struct MeshRange {
     uint32_t face_offset, face_count, texture_offset, texture_width, texture_height, flags;
-    Eigen::Vector3f color_factor;
+    Eigen::Vector3f color_factor, bbox_min, bbox_size;
   };
   void upload_meshes();
   void check(const RenderBatch& b) const;
