@@ -40,7 +40,9 @@ TEST_F(CorrelationTest, PearsonNormalisesOddShapesAndZeroesPadding) {
       EXPECT_LE(e.max_rel, 1e-4) << rows << "x" << dim;
     }
     EXPECT_EQ(full.rightCols(ld - dim).cwiseAbs().maxCoeff(), 0.0f) << "padding not zeroed";
-    if (dim == 1) EXPECT_EQ(full.leftCols(1).cwiseAbs().maxCoeff(), 0.0f) << "a 1-vector is constant";
+    if (dim == 1) {
+      EXPECT_EQ(full.leftCols(1).cwiseAbs().maxCoeff(), 0.0f) << "a 1-vector is constant";
+    }
   }
 }
 

@@ -60,8 +60,9 @@ TEST_F(RuntimeTest, DispatchChecksBindingsPushConstantsAndGrid) {
   struct Wrong { uint32_t n, extra; } w{1, 0};
   EXPECT_THROW(rec.dispatch(k, {a.span(), b.span()}, w, {64}), vk::Error);       // wrong size
   const uint32_t too_many = (ctx().caps().max_workgroup_count[0] + 1) * 64;
-  if (ctx().caps().max_workgroup_count[0] < 0x7fffffffu / 64)
+  if (ctx().caps().max_workgroup_count[0] < 0x7fffffffu / 64) {
     EXPECT_THROW(rec.dispatch(k, {a.span(), b.span()}, p, {too_many}), vk::Error);
+  }
   EXPECT_THROW(rec.dispatch(k, {a.span(4, 512), b.span()}, p, {32}), vk::Error);  // misaligned
   vk::Kernel& g = ctx().kernels().get("gemm_nt", {{0, 16}, {1, 1}, {2, 1}, {3, 4}, {4, 2}});
   shader::GemmParams gp{};

@@ -102,7 +102,9 @@ TEST_F(SynthTest, WritesConsistentBopScenes) {
       }
     }
     for (size_t i = 0; i < depth.size(); ++i)
-      if (owner[i] < 0) EXPECT_EQ(depth[i], 0) << "depth where no object is visible";
+      if (owner[i] < 0) {
+        EXPECT_EQ(depth[i], 0) << "depth where no object is visible";
+      }
   }
   EXPECT_GT(visible_instances, 6);
 }
