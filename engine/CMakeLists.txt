@@ -24,6 +24,9 @@ add_library(osop
   render/template_bank.cpp
   render/onboarding.cpp
   render/synth.cpp
+  io/bop.cpp
+  eval/pose_error.cpp
+  eval/bop_eval.cpp
 )
 target_include_directories(osop PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
 target_link_libraries(osop PUBLIC Vulkan::Vulkan Eigen3::Eigen

@@ -2,6 +2,7 @@
 //   osop devices                         list Vulkan devices and their limits
 //   osop onboard MODEL --out DIR [...]   render all templates of a model into a TemplateBank
 //   osop synth --models DIR --out DIR    synthetic scenes in BOP format
+//   osop eval --dataset DIR --results F  BOP19 scores of a results CSV (as the BOP toolkit)
 // Exit codes: 0 success, 1 runtime error (message names the input and the problem),
 // 2 usage error.
 #include <CLI/CLI.hpp>
@@ -15,6 +16,8 @@
 
 #include "render/onboarding.hpp"
 #include "render/synth.hpp"
+#include "eval/bop_eval.hpp"
+#include <nlohmann/json.hpp>
 #include "vk/capabilities.hpp"
 #include "vk/context.hpp"
 #include "vk/scheduler.hpp"
@@ -114,6 +117,19 @@ int main(int argc, char** argv) {
   synth->add_option("--units", synth_units, "units of the model files: mm, cm or m")
       ->capture_default_str()->check(CLI::IsMember({"mm", "cm", "m"}));
 
+  CLI::App* eval = app.add_subcommand("eval", "score a BOP results CSV on a BOP dataset split, as the BOP toolkit does");
+  std::string dataset, results;
+  bool as_json = false;
+  osop::eval::EvalOptions eo;
+  eval->add_option("--dataset", dataset, "BOP dataset folder (with models_eval/ or models/)")->required();
+  eval->add_option("--results", results, "results CSV: scene_id,im_id,obj_id,score,R,t,time")->required();
+  eval->add_option("--split", eo.split, "split folder")->capture_default_str();
+  eval->add_option("--targets", eo.targets_file, "targets JSON (default: DATASET/test_targets_bop19.json)");
+  eval->add_option("--visib-gt-min", eo.visib_gt_min,
+                   "minimum visible fraction of a valid GT; -1 (the default) keeps the inst_count most visible")
+      ->capture_default_str();
+  eval->add_flag("--json", as_json, "print the scores as JSON");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -122,6 +138,39 @@ int main(int argc, char** argv) {
   try {
     if (*devices) return cmd_devices();
     if (*onboard) return cmd_onboard(model, out_dir, o, units, force);
+    if (*eval) {
+      const auto ests = osop::bop::read_results(results);
+      const osop::eval::EvalResult r = osop::eval::evaluate(dataset, ests, eo);
+      if (as_json) {
+        nlohmann::json j;
+        j["targets"] = r.targets;
+        j["estimates_considered"] = r.estimates_considered;
+        for (const auto& m : r.metrics) {
+          j["AR_" + m.name] = m.ar;
+          j["recalls_" + m.name] = m.recalls;
+          for (const auto& [obj, a] : m.ar_per_object) j["per_object"][std::to_string(obj)]["AR_" + m.name] = a;
+        }
+        j["AR"] = r.ar;
+        j["AR_note"] = "mean of AR_MSSD and AR_MSPD; " + r.vsd_note;
+        j["add_s_correct"] = r.add_correct;
+        for (const auto& [obj, c] : r.add_per_object) j["per_object"][std::to_string(obj)]["add_s_correct"] = {c.first, c.second};
+        j["mean_time_s"] = r.mean_time_s;
+        std::printf("%s\n", j.dump(2).c_str());
+        return 0;
+      }
+      std::printf("targets %d, estimates considered %d (visib_gt_min %g)\n", r.targets, r.estimates_considered,
+                  eo.visib_gt_min);
+      for (const auto& m : r.metrics) std::printf("AR_%s  %.6f\n", m.name.c_str(), m.ar);
+      std::printf("AR      %.6f  (mean of AR_MSSD and AR_MSPD)\n%s\n", r.ar, r.vsd_note.c_str());
+      std::printf("ADD(-S)@0.1d  %d / %d correct (%.4f)\n", r.add_correct, r.targets,
+                  r.targets ? double(r.add_correct) / r.targets : 0.0);
+      std::printf("%6s %9s %9s %14s\n", "obj", "AR_MSSD", "AR_MSPD", "ADD(-S)@0.1d");
+      for (const auto& [obj, c] : r.add_per_object)
+        std::printf("%6d %9.4f %9.4f %7d / %-5d\n", obj, r.metrics[0].ar_per_object.at(obj),
+                    r.metrics[1].ar_per_object.at(obj), c.first, c.second);
+      if (r.mean_time_s >= 0) std::printf("mean time per image %.3f s\n", r.mean_time_s);
+      return 0;
+    }
     if (*synth) {
       so.unit_to_mm = osop::unit_to_mm(osop::parse_length_unit(synth_units));
       osop::vk::Context ctx;

@@ -1,0 +1,195 @@
+#include "eval/bop_eval.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <nlohmann/json.hpp>
+#include <numeric>
+#include <set>
+
+#include "eval/pose_error.hpp"
+#include "render/mesh.hpp"
+
+namespace osop::eval {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string id6(int i) {
+  char b[16];
+  std::snprintf(b, sizeof b, "%06d", i);
+  return b;
+}
+
+struct EstErrors {
+  double score;
+  std::map<int, std::array<double, 3>> errors;  // gt_id -> {mssd, mspd, ad}
+};
+
+// Greedy matching of one (image, object): returns the number of matched valid GTs.
+int match(const std::vector<EstErrors>& ests, const std::vector<bool>& valid, int metric, double th) {
+  std::set<int> matched;
+  int tp = 0;
+  for (const auto& e : ests) {  // already in decreasing score order
+    int best = -1;
+    double best_err = th;
+    for (const auto& [gt_id, err] : e.errors) {
+      if (!valid[gt_id] || matched.count(gt_id)) continue;
+      if (err[metric] < best_err) best = gt_id, best_err = err[metric];
+    }
+    if (best >= 0) matched.insert(best), ++tp;
+  }
+  return tp;
+}
+
+}  // namespace
+
+EvalResult evaluate(const std::string& root, const std::vector<bop::Estimate>& results, const EvalOptions& o) {
+  const std::string targets_path = o.targets_file.empty() ? root + "/test_targets_bop19.json" : o.targets_file;
+  const std::vector<bop::Target> targets = bop::load_targets(targets_path);
+  const std::string models_dir = fs::exists(root + "/models_eval/models_info.json") ? root + "/models_eval" : root + "/models";
+  const auto infos = bop::load_models_info(models_dir + "/models_info.json");
+  int im_width = 640;
+  if (fs::exists(root + "/camera.json")) {
+    std::ifstream f(root + "/camera.json");
+    im_width = nlohmann::json::parse(f).value("width", 640);
+  }
+
+  // Estimates by (scene, im, obj) in file order.
+  std::map<std::tuple<int, int, int>, std::vector<const bop::Estimate*>> ests;
+  for (const auto& e : results) ests[{e.scene_id, e.im_id, e.obj_id}].push_back(&e);
+
+  std::map<int, Points> points;
+  std::map<int, std::vector<bop::Symmetry>> syms;
+  auto model = [&](int obj) -> const Points& {
+    if (!points.count(obj)) {
+      if (!infos.count(obj)) throw bop::BopError("object " + std::to_string(obj) + " is not in " + models_dir + "/models_info.json");
+      const Mesh m = load_mesh(models_dir + "/obj_" + id6(obj) + ".ply");
+      Points& p = points[obj];
+      for (const auto& v : m.positions) p.push_back(v.cast<double>());
+      syms[obj] = symmetry_transformations(infos.at(obj));
+    }
+    return points[obj];
+  };
+
+  // Targets grouped by scene and image.
+  std::map<int, std::map<int, std::vector<bop::Target>>> by_scene;
+  for (const auto& t : targets) by_scene[t.scene_id][t.im_id].push_back(t);
+
+  struct Group {  // one (image, object) target
+    int obj;
+    std::vector<EstErrors> ests;
+    std::vector<bool> valid;  // per GT of the image
+  };
+  std::vector<Group> groups;
+  EvalResult r;
+  std::map<int, int> obj_targets;
+  bool all_depth = true;
+  std::map<std::pair<int, int>, double> image_time;
+  for (const auto& [scene_id, images] : by_scene) {
+    const std::string scene_dir = root + "/" + o.split + "/" + id6(scene_id);
+    const bop::Scene scene = bop::load_scene(scene_dir, scene_id);
+    for (const auto& [im_id, im_targets] : images) {
+      if (!scene.gt.count(im_id) || !scene.camera.count(im_id))
+        throw bop::BopError(scene_dir + ": no ground truth or camera for image " + std::to_string(im_id));
+      const auto& gts = scene.gt.at(im_id);
+      const auto* info = scene.gt_info.count(im_id) ? &scene.gt_info.at(im_id) : nullptr;
+      if (!info) throw bop::BopError(scene_dir + "/scene_gt_info.json: missing image " + std::to_string(im_id));
+      all_depth = all_depth && fs::exists(scene_dir + "/depth/" + id6(im_id) + ".png");
+      const Intrinsics& K = scene.camera.at(im_id).K;
+      for (const auto& t : im_targets) {
+        Group g;
+        g.obj = t.obj_id;
+        g.valid.assign(gts.size(), false);
+        // Valid GT instances of this object.
+        std::vector<int> ids;
+        for (size_t i = 0; i < gts.size(); ++i)
+          if (gts[i].obj_id == t.obj_id) ids.push_back(int(i));
+        if (o.visib_gt_min < 0) {
+          std::stable_sort(ids.begin(), ids.end(), [&](int a, int b) { return (*info)[a].visib_fract > (*info)[b].visib_fract; });
+          for (size_t k = 0; k < ids.size() && int(k) < t.inst_count; ++k) g.valid[ids[k]] = true;
+        } else {
+          for (int i : ids) g.valid[i] = (*info)[i].visib_fract >= o.visib_gt_min;
+        }
+        const int n_valid = int(std::count(g.valid.begin(), g.valid.end(), true));
+        r.targets += n_valid;
+        obj_targets[t.obj_id] += n_valid;
+
+        // The inst_count best-scored estimates (stable: ties keep file order, as Python's sort).
+        std::vector<const bop::Estimate*> list;
+        if (auto it = ests.find({scene_id, im_id, t.obj_id}); it != ests.end()) list = it->second;
+        std::stable_sort(list.begin(), list.end(), [](const auto* a, const auto* b) { return a->score > b->score; });
+        if (int(list.size()) > t.inst_count) list.resize(t.inst_count);
+        r.estimates_considered += int(list.size());
+        const Points& pts = model(t.obj_id);
+        const bop::ModelInfo& mi = infos.at(t.obj_id);
+        for (const auto* e : list) {
+          if (e->time >= 0) image_time[{scene_id, im_id}] = e->time;
+          EstErrors ee{e->score, {}};
+          for (int gid : ids) {
+            const Pose& gp = gts[gid].pose;
+            // The toolkit's early exit: a translation a diameter away is infinitely wrong.
+            const bool far = (e->pose.t - gp.t).norm() > mi.diameter;
+            const double inf = std::numeric_limits<double>::infinity();
+            const double e_mssd = far ? inf : mssd(e->pose, gp, pts, syms[t.obj_id]);
+            const double e_mspd = mspd(e->pose, gp, pts, syms[t.obj_id], K);
+            const double e_ad = far ? inf : (mi.symmetric() ? adi(e->pose, gp, pts) : add(e->pose, gp, pts));
+            ee.errors[gid] = {e_mssd, e_mspd, e_ad};
+          }
+          g.ests.push_back(ee);
+        }
+        groups.push_back(std::move(g));
+      }
+    }
+  }
+
+  auto score_metric = [&](const std::string& name, int metric, const std::vector<double>& factors, bool per_diameter,
+                          double scale) {
+    MetricScores m;
+    m.name = name;
+    std::map<int, double> obj_sum;
+    for (double f : factors) {
+      int tp = 0;
+      std::map<int, int> obj_tp;
+      for (const auto& g : groups) {
+        const double th = per_diameter ? f * infos.at(g.obj).diameter : f * scale;
+        const int n = match(g.ests, g.valid, metric, th);
+        tp += n;
+        obj_tp[g.obj] += n;
+      }
+      m.thresholds.push_back(per_diameter ? f : f * scale);
+      m.recalls.push_back(r.targets ? double(tp) / r.targets : 0.0);
+      for (const auto& [obj, n] : obj_targets) obj_sum[obj] += n ? double(obj_tp[obj]) / n : 0.0;
+    }
+    m.ar = std::accumulate(m.recalls.begin(), m.recalls.end(), 0.0) / double(m.recalls.size());
+    for (const auto& [obj, s] : obj_sum) m.ar_per_object[obj] = s / double(factors.size());
+    return m;
+  };
+  std::vector<double> mssd_th, mspd_th;
+  for (int i = 0; i < 10; ++i) mssd_th.push_back(0.05 + i * 0.05);  // numpy.arange(0.05, 0.51, 0.05)
+  for (int i = 0; i < 10; ++i) mspd_th.push_back(5.0 + i * 5.0);
+  r.metrics.push_back(score_metric("MSSD", 0, mssd_th, true, 1.0));
+  r.metrics.push_back(score_metric("MSPD", 1, mspd_th, false, im_width / 640.0));
+  r.vsd_note = all_depth ? "VSD not computed by this osop version (needs the depth renderer path)"
+                         : "VSD skipped: the split has no depth images for every target image";
+  r.ar = (r.metrics[0].ar + r.metrics[1].ar) / 2.0;
+
+  // ADD(-S)@0.1d.
+  for (const auto& g : groups) {
+    const int n = match(g.ests, g.valid, 2, 0.1 * infos.at(g.obj).diameter);
+    r.add_correct += n;
+    r.add_per_object[g.obj].first += n;
+  }
+  for (const auto& [obj, n] : obj_targets) r.add_per_object[obj].second = n;
+  if (!image_time.empty()) {
+    double s = 0;
+    for (const auto& [k, v] : image_time) s += v;
+    r.mean_time_s = s / double(image_time.size());
+  }
+  return r;
+}
+
+}  // namespace osop::eval

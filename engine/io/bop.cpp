@@ -1,0 +1,176 @@
+#include "io/bop.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+namespace osop::bop {
+namespace {
+
+using json = nlohmann::json;
+
+json load_json(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw BopError("cannot open '" + path + "'");
+  try {
+    return json::parse(in);
+  } catch (const json::exception& e) {
+    throw BopError("'" + path + "' is not valid JSON: " + e.what());
+  }
+}
+
+Pose pose_from(const json& R, const json& t, const std::string& where) {
+  if (!R.is_array() || R.size() != 9 || !t.is_array() || t.size() != 3)
+    throw BopError(where + ": cam_R_m2c needs 9 values and cam_t_m2c 3");
+  Pose p;
+  for (int i = 0; i < 9; ++i) p.R(i / 3, i % 3) = R[i].get<double>();
+  for (int i = 0; i < 3; ++i) p.t[i] = t[i].get<double>();
+  return p;
+}
+
+}  // namespace
+
+std::map<int, ModelInfo> load_models_info(const std::string& path) {
+  const json j = load_json(path);
+  std::map<int, ModelInfo> out;
+  for (const auto& [key, v] : j.items()) {
+    ModelInfo m;
+    try {
+      m.diameter = v.at("diameter").get<double>();
+      m.min = Eigen::Vector3d(v.at("min_x").get<double>(), v.at("min_y").get<double>(), v.at("min_z").get<double>());
+      m.size = Eigen::Vector3d(v.at("size_x").get<double>(), v.at("size_y").get<double>(), v.at("size_z").get<double>());
+      if (v.contains("symmetries_discrete"))
+        for (const auto& s : v["symmetries_discrete"]) {
+          if (s.size() != 16) throw BopError("a discrete symmetry needs 16 values");
+          Symmetry sym;
+          for (int r = 0; r < 3; ++r) {
+            for (int c = 0; c < 3; ++c) sym.R(r, c) = s[r * 4 + c].get<double>();
+            sym.t[r] = s[r * 4 + 3].get<double>();
+          }
+          m.discrete.push_back(sym);
+        }
+      if (v.contains("symmetries_continuous"))
+        for (const auto& s : v["symmetries_continuous"])
+          m.continuous.push_back({Eigen::Vector3d(s.at("axis")[0].get<double>(), s.at("axis")[1].get<double>(),
+                                                  s.at("axis")[2].get<double>()),
+                                  Eigen::Vector3d(s.at("offset")[0].get<double>(), s.at("offset")[1].get<double>(),
+                                                  s.at("offset")[2].get<double>())});
+    } catch (const json::exception& e) {
+      throw BopError("'" + path + "', object " + key + ": " + e.what());
+    }
+    out[std::stoi(key)] = m;
+  }
+  return out;
+}
+
+Scene load_scene(const std::string& dir, int scene_id) {
+  Scene s;
+  s.scene_id = scene_id;
+  const std::string gt_path = dir + "/scene_gt.json", cam_path = dir + "/scene_camera.json";
+  const json gt = load_json(gt_path), cam = load_json(cam_path);
+  for (const auto& [key, list] : gt.items()) {
+    const int im = std::stoi(key);
+    for (const auto& g : list)
+      s.gt[im].push_back({g.at("obj_id").get<int>(),
+                          pose_from(g.at("cam_R_m2c"), g.at("cam_t_m2c"), gt_path + " image " + key)});
+  }
+  for (const auto& [key, c] : cam.items()) {
+    const auto& K = c.at("cam_K");
+    if (K.size() != 9) throw BopError(cam_path + " image " + key + ": cam_K needs 9 values");
+    ImageCamera ic;
+    ic.K = {K[0].get<double>(), K[4].get<double>(), K[2].get<double>(), K[5].get<double>()};
+    if (!(ic.K.fx > 0 && ic.K.fy > 0)) throw BopError(cam_path + " image " + key + ": focal lengths must be positive");
+    ic.depth_scale = c.value("depth_scale", 1.0);
+    s.camera[std::stoi(key)] = ic;
+  }
+  const std::string info_path = dir + "/scene_gt_info.json";
+  if (std::filesystem::exists(info_path)) {
+    const json info = load_json(info_path);
+    for (const auto& [key, list] : info.items())
+      for (const auto& g : list) {
+        GtInfo gi;
+        gi.visib_fract = g.value("visib_fract", 0.0);
+        gi.px_count_all = g.value("px_count_all", 0);
+        gi.px_count_visib = g.value("px_count_visib", 0);
+        for (int i = 0; i < 4; ++i) {
+          if (g.contains("bbox_obj")) gi.bbox_obj[i] = g["bbox_obj"][i];
+          if (g.contains("bbox_visib")) gi.bbox_visib[i] = g["bbox_visib"][i];
+        }
+        s.gt_info[std::stoi(key)].push_back(gi);
+      }
+  }
+  return s;
+}
+
+std::vector<Target> load_targets(const std::string& path) {
+  const json j = load_json(path);
+  std::vector<Target> out;
+  for (const auto& t : j)
+    out.push_back({t.at("scene_id").get<int>(), t.at("im_id").get<int>(), t.at("obj_id").get<int>(),
+                   t.at("inst_count").get<int>()});
+  return out;
+}
+
+std::vector<Estimate> read_results(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw BopError("cannot open results '" + path + "'");
+  std::string line;
+  std::getline(in, line);
+  if (!line.empty() && line.back() == '\r') line.pop_back();
+  if (line != "scene_id,im_id,obj_id,score,R,t,time")
+    throw BopError("results '" + path + "': the header must be 'scene_id,im_id,obj_id,score,R,t,time'");
+  std::vector<Estimate> out;
+  for (size_t n = 2; std::getline(in, line); ++n) {
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty()) continue;
+    std::vector<std::string> f;
+    std::stringstream ss(line);
+    for (std::string x; std::getline(ss, x, ',');) f.push_back(x);
+    auto fail = [&](const std::string& why) { throw BopError("results '" + path + "' line " + std::to_string(n) + ": " + why); };
+    if (f.size() != 7) fail("expected 7 comma-separated fields");
+    Estimate e;
+    try {
+      e.scene_id = std::stoi(f[0]), e.im_id = std::stoi(f[1]), e.obj_id = std::stoi(f[2]);
+      e.score = std::stod(f[3]), e.time = std::stod(f[6]);
+      std::stringstream rs(f[4]), ts(f[5]);
+      for (int i = 0; i < 9; ++i)
+        if (!(rs >> e.pose.R(i / 3, i % 3))) fail("R needs 9 space-separated values");
+      for (int i = 0; i < 3; ++i)
+        if (!(ts >> e.pose.t[i])) fail("t needs 3 space-separated values");
+    } catch (const std::invalid_argument&) {
+      fail("malformed number");
+    } catch (const std::out_of_range&) {
+      fail("number out of range");
+    }
+    out.push_back(e);
+  }
+  return out;
+}
+
+void write_results(const std::string& path, const std::vector<Estimate>& ests) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp);
+    if (!out) throw BopError("cannot write results '" + tmp + "'");
+    out << "scene_id,im_id,obj_id,score,R,t,time\n";
+    char buf[64];
+    auto num = [&](double v) {
+      std::snprintf(buf, sizeof buf, "%.17g", v);
+      return std::string(buf);
+    };
+    for (const auto& e : ests) {
+      out << e.scene_id << "," << e.im_id << "," << e.obj_id << "," << num(e.score) << ",";
+      for (int i = 0; i < 9; ++i) out << (i ? " " : "") << num(e.pose.R(i / 3, i % 3));
+      out << ",";
+      for (int i = 0; i < 3; ++i) out << (i ? " " : "") << num(e.pose.t[i]);
+      out << "," << num(e.time) << "\n";
+    }
+    if (!out) throw BopError("writing results '" + tmp + "' failed");
+  }
+  std::filesystem::rename(tmp, path);
+}
+
+}  // namespace osop::bop
