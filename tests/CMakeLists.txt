@@ -68,3 +68,18 @@ set_tests_properties(cli.onboard_bad_units PROPERTIES WILL_FAIL TRUE)
 # Synthetic BOP scenes.
 osop_test(test_synth)
 target_link_libraries(test_synth PRIVATE nlohmann_json::nlohmann_json)
+
+# BOP evaluation (reproduces the BOP toolkit on LM-O when ../shared/data is present).
+add_executable(test_eval test_eval.cpp)
+target_link_libraries(test_eval PRIVATE osop GTest::gtest_main)
+target_compile_definitions(test_eval PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_DATA}")
+gtest_discover_tests(test_eval DISCOVERY_TIMEOUT 60)
+
+add_test(NAME cli.eval_lmo
+         COMMAND $<TARGET_FILE:osop_cli> eval --dataset ${OSOP_SHARED_DATA}/lmo
+                 --results ${OSOP_SHARED_DATA}/results/results_lmo-test.csv)
+set_tests_properties(cli.eval_lmo PROPERTIES PASS_REGULAR_EXPRESSION "AR_MSSD  0.619178"
+                     SKIP_REGULAR_EXPRESSION "cannot open")
+add_test(NAME cli.eval_missing_results
+         COMMAND $<TARGET_FILE:osop_cli> eval --dataset /nonexistent --results /nonexistent/r.csv)
+set_tests_properties(cli.eval_missing_results PROPERTIES PASS_REGULAR_EXPRESSION "cannot open results '/nonexistent/r.csv'")

@@ -1,0 +1,113 @@
+// BOP evaluation: hand-computed metric cases, symmetries, the results CSV, placeholder
+// estimates, and the BOP toolkit's own numbers on the LM-O dev subset.
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include "eval/bop_eval.hpp"
+#include "eval/pose_error.hpp"
+
+namespace osop::test {
+namespace {
+
+namespace fs = std::filesystem;
+using eval::Points;
+
+Pose make_pose(double angle, Eigen::Vector3d axis, Eigen::Vector3d t) {
+  Pose p;
+  p.R = Eigen::AngleAxisd(angle, axis.normalized()).toRotationMatrix();
+  p.t = t;
+  return p;
+}
+
+TEST(PoseError, HandComputedCases) {
+  const Points pts = {{10, 0, 0}, {-10, 0, 0}, {0, 20, 0}, {0, -20, 0}};
+  const Pose gt = make_pose(0, {0, 0, 1}, {0, 0, 500});
+  // A pure translation of (3, 4, 0): every point moves 5 mm.
+  Pose est = gt;
+  est.t += Eigen::Vector3d(3, 4, 0);
+  EXPECT_NEAR(eval::add(est, gt, pts), 5.0, 1e-12);
+  const std::vector<bop::Symmetry> identity = {bop::Symmetry{}};
+  EXPECT_NEAR(eval::mssd(est, gt, pts, identity), 5.0, 1e-12);
+  // MSPD: at z = 500 with f = 1000, 5 mm is 10 px.
+  const Intrinsics K{1000, 1000, 320, 240};
+  EXPECT_NEAR(eval::mspd(est, gt, pts, identity, K), 10.0, 1e-9);
+  // 180 degrees about z: ADD = mean distance (20, 20, 40, 40) = 30; MSSD = 40.
+  const Pose flip = make_pose(M_PI, {0, 0, 1}, {0, 0, 500});
+  EXPECT_NEAR(eval::add(flip, gt, pts), 30.0, 1e-9);
+  EXPECT_NEAR(eval::mssd(flip, gt, pts, identity), 40.0, 1e-9);
+  // ...but the point set maps onto itself, so ADD-S is 0 and so is MSSD with that symmetry.
+  EXPECT_NEAR(eval::adi(flip, gt, pts), 0.0, 1e-9);
+  bop::ModelInfo info;
+  info.diameter = 40;
+  bop::Symmetry z180;
+  z180.R = make_pose(M_PI, {0, 0, 1}, {0, 0, 0}).R;
+  info.discrete = {z180};
+  const auto syms = eval::symmetry_transformations(info);
+  ASSERT_EQ(syms.size(), 2u);  // identity + the discrete one
+  EXPECT_NEAR(eval::mssd(flip, gt, pts, syms), 0.0, 1e-9);
+  // A continuous symmetry about z, discretised as the toolkit does: ceil(pi / 0.01) steps.
+  bop::ModelInfo cyl;
+  cyl.diameter = 40;
+  cyl.continuous = {{Eigen::Vector3d(0, 0, 1), Eigen::Vector3d(0, 0, 0)}};
+  EXPECT_EQ(eval::symmetry_transformations(cyl).size(), 315u);
+  // Placeholders (identity rotation, zero translation: points at z = 0) never crash and
+  // never count as correct.
+  Pose zero;
+  const double e = eval::mspd(zero, gt, pts, identity, K);
+  EXPECT_FALSE(e < 1e9);
+}
+
+TEST(BopResults, CsvRoundTripAndErrors) {
+  const fs::path p = fs::temp_directory_path() / "osop_test_results.csv";
+  bop::Estimate e;
+  e.scene_id = 2, e.im_id = 3, e.obj_id = 5, e.score = 0.8113817796111107, e.time = 1.25;
+  e.pose = make_pose(0.3, {1, 2, 3}, {137.76202993126824, 47.756579015302584, 997.9820234800013});
+  bop::write_results(p.string(), {e, e});
+  const auto back = bop::read_results(p.string());
+  ASSERT_EQ(back.size(), 2u);
+  EXPECT_EQ(back[0].score, e.score);  // %.17g round-trips doubles exactly
+  EXPECT_EQ(back[1].pose.t, e.pose.t);
+  EXPECT_EQ(back[0].pose.R, e.pose.R);
+  EXPECT_EQ(back[0].time, 1.25);
+  std::ofstream(p) << "scene_id,im_id,obj_id,score,R,t,time\n2,3,5,0.5,1 0 0 0 1 0 0 0,0 0 1,-1\n";
+  try {
+    bop::read_results(p.string());
+    FAIL();
+  } catch (const bop::BopError& err) {
+    EXPECT_NE(std::string(err.what()).find("line 2"), std::string::npos) << err.what();
+  }
+  std::ofstream(p) << "wrong,header\n";
+  EXPECT_THROW(bop::read_results(p.string()), bop::BopError);
+  EXPECT_THROW(bop::read_results("/nonexistent.csv"), bop::BopError);
+  fs::remove(p);
+}
+
+// The BOP toolkit's numbers for a real method's estimates on these 50 images
+// (../shared/docs/BOP_EVAL.md): the default protocol and visib_gt_min = 0.1.
+TEST(BopEval, ReproducesTheToolkitOnLmo) {
+  const fs::path root = fs::path(OSOP_SHARED_DATA) / "lmo";
+  const fs::path csv = fs::path(OSOP_SHARED_DATA) / "results/results_lmo-test.csv";
+  if (!fs::exists(root / "test_targets_bop19.json") || !fs::exists(csv)) GTEST_SKIP() << "shared LM-O data absent";
+  const auto ests = bop::read_results(csv.string());
+  const eval::EvalResult r = eval::evaluate(root.string(), ests);
+  EXPECT_EQ(r.targets, 365);
+  EXPECT_EQ(r.estimates_considered, 352);
+  ASSERT_EQ(r.metrics.size(), 2u);
+  EXPECT_NEAR(r.metrics[0].ar, 0.619178, 1e-6);
+  EXPECT_NEAR(r.metrics[1].ar, 0.812603, 1e-6);
+  EXPECT_EQ(r.add_correct, 161);
+  EXPECT_NE(r.vsd_note.find("skipped"), std::string::npos);
+  eval::EvalOptions o;
+  o.visib_gt_min = 0.1;
+  const eval::EvalResult r10 = eval::evaluate(root.string(), ests, o);
+  EXPECT_EQ(r10.targets, 360);
+  EXPECT_NEAR(r10.metrics[0].ar, 0.627778, 1e-6);
+  EXPECT_NEAR(r10.metrics[1].ar, 0.823889, 1e-6);
+}
+
+}  // namespace
+}  // namespace osop::test
