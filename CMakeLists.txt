@@ -22,6 +22,7 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Threads REQUIRED)
 find_package(TinyGLTF REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core calib3d)
 # OpenImageIO through pkg-config: Debian's CMake config also demands the command-line
 # tools (openimageio-tools), which osop does not need.
 find_package(PkgConfig REQUIRED)

@@ -27,9 +27,11 @@ add_library(osop
   io/bop.cpp
   eval/pose_error.cpp
   eval/bop_eval.cpp
+  pose/solvers.cpp
 )
 target_include_directories(osop PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
+target_include_directories(osop PRIVATE ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(osop PUBLIC Vulkan::Vulkan Eigen3::Eigen
                       PRIVATE osop_shaders Threads::Threads TinyGLTF::TinyGLTF
                               PkgConfig::OIIO PkgConfig::XXHASH
-                              nlohmann_json::nlohmann_json)
+                              nlohmann_json::nlohmann_json opencv_core opencv_calib3d)

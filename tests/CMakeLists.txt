@@ -83,3 +83,7 @@ set_tests_properties(cli.eval_lmo PROPERTIES PASS_REGULAR_EXPRESSION "AR_MSSD  0
 add_test(NAME cli.eval_missing_results
          COMMAND $<TARGET_FILE:osop_cli> eval --dataset /nonexistent --results /nonexistent/r.csv)
 set_tests_properties(cli.eval_missing_results PROPERTIES PASS_REGULAR_EXPRESSION "cannot open results '/nonexistent/r.csv'")
+
+# Pose solvers and ICP.
+osop_test(test_solvers)
+target_compile_definitions(test_solvers PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_DATA}")
