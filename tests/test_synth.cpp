@@ -49,7 +49,8 @@ TEST_F(SynthTest, WritesConsistentBopScenes) {
   const fs::path scene = dir_ / "out/test/000000";
   auto load = [](const fs::path& p) { return nlohmann::json::parse(std::ifstream(p)); };
   const auto gt = load(scene / "scene_gt.json"), info = load(scene / "scene_gt_info.json"), cam = load(scene / "scene_camera.json");
-  const auto models_info = load(dir_ / "out/models_info.json");
+  const auto models_info = load(dir_ / "out/models/models_info.json");
+  EXPECT_TRUE(fs::exists(dir_ / "out/models/obj_000007.ply"));
   EXPECT_TRUE(models_info.contains("3") && models_info.contains("7"));
   EXPECT_NEAR(models_info["3"]["diameter"].get<double>(), 2 * std::sqrt(40.0 * 40 + 30 * 30 + 20 * 20), 1e-3);
   int visible_instances = 0;
@@ -124,6 +125,63 @@ TEST_F(SynthTest, BadInputsGiveClearErrors) {
   }
   o.width = 4;
   EXPECT_THROW(synthesize(ctx(), sched(), o), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace osop::test
+
+#include "eval/bop_eval.hpp"
+#include "render/rasterizer.hpp"
+
+namespace osop::test {
+namespace {
+
+// The ground truth scored as estimates is perfect on every metric, VSD included (the
+// synthetic split has depth): an end-to-end check of synth, BOP I/O and evaluation.
+TEST_F(SynthTest, GroundTruthScoresPerfectlyIncludingVsd) {
+  fs::create_directories(dir_ / "in");
+  write_box(dir_ / "in/obj_000003.ply", 40, 30, 20);
+  write_box(dir_ / "in/obj_000007.ply", 25, 60, 35);
+  SynthOptions o;
+  o.models_dir = (dir_ / "in").string();
+  o.out_dir = (dir_ / "out").string();
+  o.images = 2, o.objects = 3, o.width = 200, o.height = 150, o.seed = 11;
+  synthesize(ctx(), sched(), o);
+  std::vector<bop::Estimate> ests;
+  const auto gt = nlohmann::json::parse(std::ifstream(dir_ / "out/test/000000/scene_gt.json"));
+  for (const auto& [im, list] : gt.items())
+    for (const auto& g : list) {
+      bop::Estimate e;
+      e.scene_id = 0, e.im_id = std::stoi(im), e.obj_id = g["obj_id"], e.score = 1;
+      for (int i = 0; i < 9; ++i) e.pose.R(i / 3, i % 3) = g["cam_R_m2c"][i];
+      for (int i = 0; i < 3; ++i) e.pose.t[i] = g["cam_t_m2c"][i];
+      ests.push_back(e);
+    }
+  Rasterizer raster(ctx(), sched());
+  const eval::EvalResult r = eval::evaluate((dir_ / "out").string(), ests, {}, &raster);
+  ASSERT_GT(r.targets, 0);
+  ASSERT_EQ(r.metrics.size(), 3u) << r.vsd_note;
+  EXPECT_EQ(r.metrics[0].name, "VSD");
+  for (const auto& m : r.metrics) EXPECT_DOUBLE_EQ(m.ar, 1.0) << m.name;
+  EXPECT_EQ(r.add_correct, r.targets);
+}
+
+TEST(Vsd, HandComputedCases) {
+  const int w = 4, h = 1;
+  const Intrinsics K{100, 100, 2, 0};
+  const std::vector<double> taus = {0.05, 0.5};
+  // Same surface: error 0. The estimate 20 mm behind a 100 mm object: cost at tau 0.05.
+  const std::vector<float> test = {500, 500, 0, 0}, gt = {500, 500, 0, 0}, est_far = {520, 520, 0, 0};
+  EXPECT_EQ(eval::vsd_errors(test, gt, gt, w, h, K, 15, taus, 100), std::vector<double>({0.0, 0.0}));
+  const auto e = eval::vsd_errors(test, est_far, gt, w, h, K, 15, taus, 100);
+  // est pixels are 20 mm behind the test surface (> delta) but visible through visib_gt.
+  EXPECT_DOUBLE_EQ(e[0], 1.0);
+  EXPECT_DOUBLE_EQ(e[1], 0.0);
+  // Disjoint silhouettes: every pixel of the union is a mismatch.
+  const std::vector<float> est_side = {0, 0, 500, 500};
+  EXPECT_EQ(eval::vsd_errors({500, 500, 500, 500}, est_side, gt, w, h, K, 15, taus, 100), std::vector<double>({1.0, 1.0}));
+  // Nothing visible at all: error 1.
+  EXPECT_EQ(eval::vsd_errors(test, {0, 0, 0, 0}, {0, 0, 0, 0}, w, h, K, 15, taus, 100), std::vector<double>({1.0, 1.0}));
 }
 
 }  // namespace

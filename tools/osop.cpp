@@ -17,6 +17,8 @@
 #include "render/onboarding.hpp"
 #include "render/synth.hpp"
 #include "eval/bop_eval.hpp"
+#include "render/rasterizer.hpp"
+#include <memory>
 #include <nlohmann/json.hpp>
 #include "vk/capabilities.hpp"
 #include "vk/context.hpp"
@@ -140,7 +142,18 @@ int main(int argc, char** argv) {
     if (*onboard) return cmd_onboard(model, out_dir, o, units, force);
     if (*eval) {
       const auto ests = osop::bop::read_results(results);
-      const osop::eval::EvalResult r = osop::eval::evaluate(dataset, ests, eo);
+      // The rasterizer renders model depth for VSD; without a Vulkan device VSD is skipped.
+      std::unique_ptr<osop::vk::Context> ctx;
+      std::unique_ptr<osop::vk::Scheduler> sched;
+      std::unique_ptr<osop::Rasterizer> raster;
+      try {
+        ctx = std::make_unique<osop::vk::Context>();
+        sched = std::make_unique<osop::vk::Scheduler>(*ctx);
+        raster = std::make_unique<osop::Rasterizer>(*ctx, *sched);
+      } catch (const std::exception& e) {
+        std::fprintf(stderr, "osop: warning: %s; VSD will be skipped\n", e.what());
+      }
+      const osop::eval::EvalResult r = osop::eval::evaluate(dataset, ests, eo, raster.get());
       if (as_json) {
         nlohmann::json j;
         j["targets"] = r.targets;
@@ -151,7 +164,7 @@ int main(int argc, char** argv) {
           for (const auto& [obj, a] : m.ar_per_object) j["per_object"][std::to_string(obj)]["AR_" + m.name] = a;
         }
         j["AR"] = r.ar;
-        j["AR_note"] = "mean of AR_MSSD and AR_MSPD; " + r.vsd_note;
+        j["AR_note"] = r.vsd_note.empty() ? "mean of AR_VSD, AR_MSSD and AR_MSPD" : "mean of AR_MSSD and AR_MSPD; " + r.vsd_note;
         j["add_s_correct"] = r.add_correct;
         for (const auto& [obj, c] : r.add_per_object) j["per_object"][std::to_string(obj)]["add_s_correct"] = {c.first, c.second};
         j["mean_time_s"] = r.mean_time_s;
@@ -161,13 +174,20 @@ int main(int argc, char** argv) {
       std::printf("targets %d, estimates considered %d (visib_gt_min %g)\n", r.targets, r.estimates_considered,
                   eo.visib_gt_min);
       for (const auto& m : r.metrics) std::printf("AR_%s  %.6f\n", m.name.c_str(), m.ar);
-      std::printf("AR      %.6f  (mean of AR_MSSD and AR_MSPD)\n%s\n", r.ar, r.vsd_note.c_str());
+      if (r.vsd_note.empty())
+        std::printf("AR      %.6f  (mean of AR_VSD, AR_MSSD and AR_MSPD)\n", r.ar);
+      else
+        std::printf("AR      %.6f  (mean of AR_MSSD and AR_MSPD)\n%s\n", r.ar, r.vsd_note.c_str());
       std::printf("ADD(-S)@0.1d  %d / %d correct (%.4f)\n", r.add_correct, r.targets,
                   r.targets ? double(r.add_correct) / r.targets : 0.0);
-      std::printf("%6s %9s %9s %14s\n", "obj", "AR_MSSD", "AR_MSPD", "ADD(-S)@0.1d");
-      for (const auto& [obj, c] : r.add_per_object)
-        std::printf("%6d %9.4f %9.4f %7d / %-5d\n", obj, r.metrics[0].ar_per_object.at(obj),
-                    r.metrics[1].ar_per_object.at(obj), c.first, c.second);
+      std::printf("%6s", "obj");
+      for (const auto& m : r.metrics) std::printf(" %9s", ("AR_" + m.name).c_str());
+      std::printf(" %14s\n", "ADD(-S)@0.1d");
+      for (const auto& [obj, c] : r.add_per_object) {
+        std::printf("%6d", obj);
+        for (const auto& m : r.metrics) std::printf(" %9.4f", m.ar_per_object.at(obj));
+        std::printf(" %7d / %-5d\n", c.first, c.second);
+      }
       if (r.mean_time_s >= 0) std::printf("mean time per image %.3f s\n", r.mean_time_s);
       return 0;
     }

@@ -14,6 +14,10 @@
 
 #include "io/bop.hpp"
 
+namespace osop {
+class Rasterizer;
+}
+
 namespace osop::eval {
 
 struct EvalOptions {
@@ -41,7 +45,16 @@ struct EvalResult {
   double mean_time_s = -1;       // mean seconds per image from the results (-1: not given)
 };
 
+// With a rasterizer and depth images for every target image, VSD is computed too
+// (delta 15 mm, tau 0.05..0.5 x diameter, step cost, bop19 visibility) and AR is the mean of
+// AR_VSD, AR_MSSD and AR_MSPD; otherwise AR is the mean of AR_MSSD and AR_MSPD.
 EvalResult evaluate(const std::string& dataset_dir, const std::vector<bop::Estimate>& results,
-                    const EvalOptions& options = {});
+                    const EvalOptions& options = {}, Rasterizer* raster = nullptr);
+
+// VSD errors for the given taus (fractions of the diameter) from three depth maps (mm,
+// 0 = missing), as pose_error.vsd in the BOP toolkit.
+std::vector<double> vsd_errors(const std::vector<float>& depth_test, const std::vector<float>& depth_est,
+                               const std::vector<float>& depth_gt, int width, int height, const Intrinsics& K,
+                               double delta_mm, const std::vector<double>& taus, double diameter);
 
 }  // namespace osop::eval

@@ -86,6 +86,42 @@ void finalize_mesh(Mesh& m) {
   if (!(m.diameter > 0)) throw MeshError("mesh '" + f + "' is degenerate (all vertices coincide)");
 }
 
+void write_ply(const std::string& path, const Mesh& m) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::FILE* f = std::fopen(tmp.c_str(), "wb");
+    if (!f) throw MeshError("cannot write '" + tmp + "'");
+    const bool colors = m.colors.size() == m.positions.size();
+    std::fprintf(f, "ply\nformat binary_little_endian 1.0\nelement vertex %zu\n", m.positions.size());
+    std::fprintf(f, "property float x\nproperty float y\nproperty float z\nproperty float nx\nproperty float ny\nproperty float nz\n");
+    if (colors) std::fprintf(f, "property uchar red\nproperty uchar green\nproperty uchar blue\n");
+    std::fprintf(f, "element face %zu\nproperty list uchar int vertex_indices\nend_header\n", m.faces.size());
+    for (size_t i = 0; i < m.positions.size(); ++i) {
+      const Eigen::Vector3f n = i < m.normals.size() ? m.normals[i] : Eigen::Vector3f(0, 0, 1);
+      const float v[6] = {m.positions[i].x(), m.positions[i].y(), m.positions[i].z(), n.x(), n.y(), n.z()};
+      std::fwrite(v, sizeof v, 1, f);
+      if (colors)
+        for (int c = 0; c < 3; ++c) {
+          const uint8_t b = uint8_t(std::clamp(m.colors[i][c], 0.0f, 1.0f) * 255.0f + 0.5f);
+          std::fwrite(&b, 1, 1, f);
+        }
+    }
+    for (const auto& t : m.faces) {
+      const uint8_t three = 3;
+      std::fwrite(&three, 1, 1, f);
+      const int32_t idx[3] = {t[0], t[1], t[2]};
+      std::fwrite(idx, sizeof idx, 1, f);
+    }
+    const bool ok = std::ferror(f) == 0;
+    std::fclose(f);
+    if (!ok) {
+      std::remove(tmp.c_str());
+      throw MeshError("writing '" + tmp + "' failed");
+    }
+  }
+  std::filesystem::rename(tmp, path);
+}
+
 Mesh load_mesh(const std::string& path, const MeshOptions& options) {
   if (!std::filesystem::exists(path)) throw MeshError("model file '" + path + "' does not exist");
   std::string ext = std::filesystem::path(path).extension().string();

@@ -56,6 +56,10 @@ Mesh load_mesh(const std::string& path, const MeshOptions& options = {});
 void finalize_mesh(Mesh& m);
 double mesh_diameter(const std::vector<Eigen::Vector3f>& points);
 
+// Writes positions (mm), normals and vertex colours as a binary little-endian PLY in BOP's
+// layout (atomically: temporary file, then rename).
+void write_ply(const std::string& path, const Mesh& mesh);
+
 // Format readers (positions in file units; load_mesh scales them).
 Mesh read_ply(const std::string& path);
 Mesh read_obj(const std::string& path);

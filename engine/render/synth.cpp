@@ -133,6 +133,8 @@ SynthStats synthesize(vk::Context& ctx, vk::Scheduler& sched, const SynthOptions
     std::smatch m;
     const std::string stem = files[i].stem().string();
     const int id = std::regex_match(stem, m, bop_name) ? std::stoi(m[1]) : int(i) + 1;
+    for (const auto& other : models)
+      if (other.obj_id == id) throw std::runtime_error("synth: two models have object id " + std::to_string(id));
     Model md{id, 0, load_mesh(files[i].string(), mo)};
     md.mesh = raster.add_mesh(md.data);
     const Eigen::Vector3f size = md.data.bbox_size();
@@ -142,15 +144,22 @@ SynthStats synthesize(vk::Context& ctx, vk::Scheduler& sched, const SynthOptions
                                        {"source", files[i].string()}};
     models.push_back(std::move(md));
   }
+  // A self-contained BOP dataset: the models as BOP PLYs (mm) with their models_info.json.
   const fs::path root(o.out_dir);
-  fs::create_directories(root);
-  write_json(root / "models_info.json", models_info);
+  fs::create_directories(root / "models");
+  for (const auto& md : models) {
+    const fs::path dst = root / "models" / ("obj_" + id6(md.obj_id) + ".ply");
+    if (fs::exists(dst) && fs::equivalent(dst, md.data.source)) continue;  // the input itself
+    write_ply(dst.string(), md.data);
+  }
+  write_json(root / "models" / "models_info.json", models_info);
 
   std::mt19937_64 rng(o.seed);
   std::uniform_real_distribution<double> u(0, 1);
   const int W = o.width, H = o.height;
   SynthStats stats;
   json camera_json;
+  json targets = json::array();  // test_targets_bop19.json: visible instances per object
   for (int sc = 0; sc < o.scenes; ++sc) {
     const fs::path dir = root / o.split / id6(sc);
     for (const char* sub : {"rgb", "depth", "mask", "mask_visib"}) fs::create_directories(dir / sub);
@@ -258,6 +267,11 @@ SynthStats synthesize(vk::Context& ctx, vk::Scheduler& sched, const SynthOptions
         ++stats.instances;
       }
       const std::string key = std::to_string(im);
+      std::map<int, int> visible_per_obj;
+      for (size_t k = 0; k < placed.size(); ++k)
+        if (infos[k]["px_count_visib"].get<int>() > 0) ++visible_per_obj[placed[k].first->obj_id];
+      for (const auto& [obj, n] : visible_per_obj)
+        targets.push_back({{"scene_id", sc}, {"im_id", im}, {"obj_id", obj}, {"inst_count", n}});
       scene_gt[key] = gts;
       scene_info[key] = infos;
       scene_camera[key] = {{"cam_K", {K.fx, 0.0, K.cx, 0.0, K.fy, K.cy, 0.0, 0.0, 1.0}}, {"depth_scale", 0.1}};
@@ -270,6 +284,7 @@ SynthStats synthesize(vk::Context& ctx, vk::Scheduler& sched, const SynthOptions
     write_json(dir / "scene_gt_info.json", scene_info);
   }
   write_json(root / "camera.json", camera_json);
+  write_json(root / "test_targets_bop19.json", targets);
   stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return stats;
 }

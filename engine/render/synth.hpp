@@ -6,7 +6,10 @@
 //   mask/IMG_GT.png (the whole silhouette), mask_visib/IMG_GT.png (its visible part),
 //   scene_gt.json, scene_camera.json, scene_gt_info.json (bbox_obj over the silhouette on
 //   a 3x canvas as the BOP toolkit computes it, bbox_visib, px counts, visib_fract),
-// plus models_info.json (diameters and boxes) and camera.json at the dataset root.
+// plus, at the dataset root, models/obj_NNNNNN.ply (the meshes in mm as BOP PLYs) with
+// models/models_info.json (diameters and boxes), camera.json and test_targets_bop19.json
+// (every object with a visible instance; inst_count = its visible instances), so that
+// `osop eval` scores estimates on it directly.
 // Object ids come from BOP file names (obj_000005.ply -> 5), else from the sorted order.
 #pragma once
 
