@@ -27,6 +27,7 @@ add_library(osop
   io/bop.cpp
   eval/pose_error.cpp
   eval/bop_eval.cpp
+  eval/detection.cpp
   pose/solvers.cpp
 )
 target_include_directories(osop PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})

@@ -111,3 +111,32 @@ TEST(BopEval, ReproducesTheToolkitOnLmo) {
 
 }  // namespace
 }  // namespace osop::test
+
+#include "eval/detection.hpp"
+
+namespace osop::test {
+namespace {
+
+TEST(Detection, IouAndBestF1Sweep) {
+  EXPECT_DOUBLE_EQ(eval::box_iou({0, 0, 10, 10}, {0, 0, 10, 10}), 1.0);
+  EXPECT_DOUBLE_EQ(eval::box_iou({0, 0, 10, 10}, {5, 0, 10, 10}), 50.0 / 150.0);
+  EXPECT_DOUBLE_EQ(eval::box_iou({0, 0, 10, 10}, {10, 0, 10, 10}), 0.0);  // touching
+  EXPECT_DOUBLE_EQ(eval::mask_iou({1, 1, 0, 0}, {0, 1, 1, 0}), 1.0 / 3.0);
+  // Three GT boxes; detections by decreasing score: hit, miss, hit, hit(duplicate of a hit).
+  const std::vector<eval::GtBox> gt = {{0, 1, 5, {0, 0, 10, 10}}, {0, 1, 5, {50, 50, 10, 10}}, {0, 2, 5, {0, 0, 20, 20}}};
+  const std::vector<eval::Detection> d = {{0, 1, 5, 0.9, {1, 1, 10, 10}},   // TP (IoU 81/119)
+                                          {0, 1, 5, 0.8, {200, 0, 10, 10}}, // FP
+                                          {0, 2, 5, 0.7, {0, 0, 20, 19}},   // TP
+                                          {0, 1, 5, 0.6, {0, 0, 10, 10}},   // FP: box already taken
+                                          {0, 2, 6, 0.5, {0, 0, 20, 20}}};  // FP: other object
+  const eval::DetectionScores s = eval::detection_scores(d, gt);
+  // Sweep: (P, R) = (1, 1/3), (1/2, 1/3), (2/3, 2/3), (1/2, 2/3), (2/5, 2/3): best F1 = 2/3 at 0.7.
+  EXPECT_NEAR(s.best_f1, 2.0 / 3.0, 1e-12);
+  EXPECT_NEAR(s.precision, 2.0 / 3.0, 1e-12);
+  EXPECT_NEAR(s.recall, 2.0 / 3.0, 1e-12);
+  EXPECT_DOUBLE_EQ(s.threshold, 0.7);
+  EXPECT_NEAR(s.max_recall, 2.0 / 3.0, 1e-12);
+}
+
+}  // namespace
+}  // namespace osop::test

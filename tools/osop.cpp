@@ -130,6 +130,8 @@ int main(int argc, char** argv) {
   eval->add_option("--visib-gt-min", eo.visib_gt_min,
                    "minimum visible fraction of a valid GT; -1 (the default) keeps the inst_count most visible")
       ->capture_default_str();
+  eval->add_option("--detections", eo.detections_file,
+                   "2D detections (COCO-style JSON: scene_id, image_id, category_id, score, bbox) to score as well");
   eval->add_flag("--json", as_json, "print the scores as JSON");
 
   try {
@@ -168,6 +170,11 @@ int main(int argc, char** argv) {
         j["add_s_correct"] = r.add_correct;
         for (const auto& [obj, c] : r.add_per_object) j["per_object"][std::to_string(obj)]["add_s_correct"] = {c.first, c.second};
         j["mean_time_s"] = r.mean_time_s;
+        if (r.has_detection)
+          j["detection"] = {{"precision", r.detection.precision}, {"recall", r.detection.recall},
+                            {"f1", r.detection.best_f1}, {"threshold", r.detection.threshold},
+                            {"max_recall", r.detection.max_recall}, {"gt", r.detection.gt_count},
+                            {"detections", r.detection.detection_count}};
         std::printf("%s\n", j.dump(2).c_str());
         return 0;
       }
@@ -189,6 +196,11 @@ int main(int argc, char** argv) {
         std::printf(" %7d / %-5d\n", c.first, c.second);
       }
       if (r.mean_time_s >= 0) std::printf("mean time per image %.3f s\n", r.mean_time_s);
+      if (r.has_detection)
+        std::printf("2D detection (IoU >= 0.5, %d GT boxes, %d detections): precision %.4f, recall %.4f, "
+                    "F1 %.4f at score >= %.4f; best recall %.4f\n",
+                    r.detection.gt_count, r.detection.detection_count, r.detection.precision, r.detection.recall,
+                    r.detection.best_f1, r.detection.threshold, r.detection.max_recall);
       return 0;
     }
     if (*synth) {

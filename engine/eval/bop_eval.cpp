@@ -162,6 +162,7 @@ EvalResult evaluate(const std::string& root, const std::vector<bop::Estimate>& r
     for (const auto& [im_id, t] : images)
       all_depth = all_depth && fs::exists(root + "/" + o.split + "/" + id6(scene_id) + "/depth/" + id6(im_id) + ".png");
   const bool do_vsd = all_depth && raster;
+  std::vector<GtBox> gt_boxes;
   std::map<std::pair<int, int>, double> image_time;
   for (const auto& [scene_id, images] : by_scene) {
     const std::string scene_dir = root + "/" + o.split + "/" + id6(scene_id);
@@ -197,6 +198,11 @@ EvalResult evaluate(const std::string& root, const std::vector<bop::Estimate>& r
           for (int i : ids) g.valid[i] = (*info)[i].visib_fract >= o.visib_gt_min;
         }
         const int n_valid = int(std::count(g.valid.begin(), g.valid.end(), true));
+        for (size_t i = 0; i < gts.size(); ++i)
+          if (g.valid[i]) {
+            const auto& bb = (*info)[i].bbox_visib;
+            gt_boxes.push_back({scene_id, im_id, t.obj_id, {double(bb[0]), double(bb[1]), double(bb[2]), double(bb[3])}});
+          }
         r.targets += n_valid;
         obj_targets[t.obj_id] += n_valid;
 
@@ -292,6 +298,10 @@ EvalResult evaluate(const std::string& root, const std::vector<bop::Estimate>& r
     r.add_per_object[g.obj].first += n;
   }
   for (const auto& [obj, n] : obj_targets) r.add_per_object[obj].second = n;
+  if (!o.detections_file.empty()) {
+    r.has_detection = true;
+    r.detection = detection_scores(read_detections(o.detections_file), gt_boxes);
+  }
   if (!image_time.empty()) {
     double s = 0;
     for (const auto& [k, v] : image_time) s += v;

@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "eval/detection.hpp"
 #include "io/bop.hpp"
 
 namespace osop {
@@ -24,6 +25,7 @@ struct EvalOptions {
   std::string split = "test";
   std::string targets_file;   // default: DATASET/test_targets_bop19.json
   double visib_gt_min = -1;
+  std::string detections_file;  // optional 2D detections (COCO-style JSON) to score too
 };
 
 struct MetricScores {
@@ -43,6 +45,8 @@ struct EvalResult {
   std::map<int, std::pair<int, int>> add_per_object;  // obj -> (correct, targets)
   std::string vsd_note;          // why VSD was skipped, if it was
   double mean_time_s = -1;       // mean seconds per image from the results (-1: not given)
+  bool has_detection = false;    // detections_file was given
+  DetectionScores detection;     // against bbox_visib of the valid GT instances
 };
 
 // With a rasterizer and depth images for every target image, VSD is computed too
