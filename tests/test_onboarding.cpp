@@ -1,6 +1,8 @@
 // View sampling, template crops, onboarding into a TemplateBank, and the bank's cache
 // checks: round trip, stale (other model or parameters), corrupt and truncated files.
 #include <Eigen/Geometry>
+#include <unistd.h>
+
 #include <filesystem>
 #include <fstream>
 
@@ -61,7 +63,10 @@ TEST(ViewSampling, CropsAreCentredAndHoldTheObject) {
 
 class OnboardingTest : public VkTest {
  protected:
-  fs::path dir_ = fs::temp_directory_path() / "osop_test_onboarding";
+  // One folder per test and process: ctest runs tests in parallel.
+  fs::path dir_ = fs::temp_directory_path() /
+                 ("osop_test_onboarding_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) + "_" +
+                  std::to_string(::getpid()));
   void TearDown() override {
     fs::remove_all(dir_);
     VkTest::TearDown();

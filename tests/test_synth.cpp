@@ -1,6 +1,8 @@
 // osop synth: BOP-format scenes whose files agree with each other (masks, counts, boxes,
 // depth) and with the poses they record; bad inputs.
 #include <Eigen/Geometry>
+#include <unistd.h>
+
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -28,7 +30,10 @@ void write_box(const fs::path& p, float sx, float sy, float sz) {
 
 class SynthTest : public VkTest {
  protected:
-  fs::path dir_ = fs::temp_directory_path() / "osop_test_synth";
+  // One folder per test and process: ctest runs tests in parallel.
+  fs::path dir_ = fs::temp_directory_path() /
+                 ("osop_test_synth_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) + "_" +
+                  std::to_string(::getpid()));
   void TearDown() override {
     fs::remove_all(dir_);
     VkTest::TearDown();
