@@ -101,6 +101,9 @@ TEST(BopEval, ReproducesTheToolkitOnLmo) {
   EXPECT_NEAR(r.metrics[1].ar, 0.812603, 1e-6);
   EXPECT_EQ(r.add_correct, 161);
   EXPECT_NE(r.vsd_note.find("skipped"), std::string::npos);
+  const bop::DatasetCamera cam = bop::load_camera((root / "camera.json").string());
+  EXPECT_EQ(cam.width, 640);
+  EXPECT_NEAR(cam.K.fx, 572.4114, 1e-9);
   eval::EvalOptions o;
   o.visib_gt_min = 0.1;
   const eval::EvalResult r10 = eval::evaluate(root.string(), ests, o);

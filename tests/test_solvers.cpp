@@ -59,6 +59,8 @@ TEST(Solvers, PnpExactAndRobust) {
   EXPECT_LT(rot_err_deg(r.pose.R, noisy.gt.R), 2.0);
   EXPECT_LT((r.pose.t - noisy.gt.t).norm(), 0.02 * noisy.gt.t.z());
   EXPECT_GT(r.inliers.size(), 150u);
+  EXPECT_NEAR(r.score, 0.5, 0.1) << "half the matches are outliers";
+  EXPECT_LT(r.rms, 4.0);
 }
 
 TEST(Solvers, KabschExactAndRobust) {
@@ -126,6 +128,7 @@ TEST_F(IcpTest, ConvergesFromFiveDegreesAndTenMillimetres) {
   ASSERT_TRUE(res.ok) << res.reason;
   EXPECT_LT(rot_err_deg(res.pose.R, gt.R), 1.0) << "from " << rot_err_deg(init.R, gt.R) << " degrees";
   EXPECT_LT((res.pose.t - gt.t).norm(), 2.0) << "from " << (init.t - gt.t).norm() << " mm";
+  EXPECT_GT(res.score, 0.9) << "the visible model points lie on the observed surface";
 }
 
 }  // namespace

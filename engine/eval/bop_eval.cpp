@@ -110,11 +110,7 @@ EvalResult evaluate(const std::string& root, const std::vector<bop::Estimate>& r
   const std::vector<bop::Target> targets = bop::load_targets(targets_path);
   const std::string models_dir = fs::exists(root + "/models_eval/models_info.json") ? root + "/models_eval" : root + "/models";
   const auto infos = bop::load_models_info(models_dir + "/models_info.json");
-  int im_width = 640;
-  if (fs::exists(root + "/camera.json")) {
-    std::ifstream f(root + "/camera.json");
-    im_width = nlohmann::json::parse(f).value("width", 640);
-  }
+  const int im_width = fs::exists(root + "/camera.json") ? bop::load_camera(root + "/camera.json").width : 640;
 
   // Estimates by (scene, im, obj) in file order.
   std::map<std::tuple<int, int, int>, std::vector<const bop::Estimate*>> ests;

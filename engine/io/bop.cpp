@@ -66,6 +66,22 @@ std::map<int, ModelInfo> load_models_info(const std::string& path) {
   return out;
 }
 
+DatasetCamera load_camera(const std::string& path) {
+  const json j = load_json(path);
+  DatasetCamera c;
+  try {
+    c.K = {j.at("fx").get<double>(), j.at("fy").get<double>(), j.at("cx").get<double>(), j.at("cy").get<double>()};
+    c.width = j.at("width").get<int>();
+    c.height = j.at("height").get<int>();
+    c.depth_scale = j.value("depth_scale", 1.0);
+  } catch (const json::exception& e) {
+    throw BopError("'" + path + "': " + e.what());
+  }
+  if (!(c.K.fx > 0 && c.K.fy > 0) || c.width <= 0 || c.height <= 0)
+    throw BopError("'" + path + "': focal lengths and image size must be positive");
+  return c;
+}
+
 Scene load_scene(const std::string& dir, int scene_id) {
   Scene s;
   s.scene_id = scene_id;

@@ -33,6 +33,14 @@ struct ModelInfo {
 };
 std::map<int, ModelInfo> load_models_info(const std::string& path);
 
+// camera.json at a dataset's root: the nominal intrinsics, image size and depth scale.
+struct DatasetCamera {
+  Intrinsics K;
+  int width = 0, height = 0;
+  double depth_scale = 1.0;
+};
+DatasetCamera load_camera(const std::string& path);
+
 struct GtPose {
   int obj_id = 0;
   Pose pose;

@@ -85,6 +85,10 @@ PoseResult solve_pnp_ransac(const std::vector<Eigen::Vector3d>& obj, const std::
     r.reason = "the solution is not finite or lies behind the camera";
     return r;
   }
+  double ss = 0;
+  for (int k : r.inliers) ss += (K.project(r.pose.apply(obj[k])) - img[k]).squaredNorm();
+  r.rms = std::sqrt(ss / double(r.inliers.size()));
+  r.score = double(r.inliers.size()) / double(obj.size());
   r.ok = true;
   return r;
 }
@@ -152,6 +156,10 @@ PoseResult kabsch_ransac(const std::vector<Eigen::Vector3d>& src, const std::vec
     return r;
   }
   r.inliers = idx;
+  double ss = 0;
+  for (size_t i = 0; i < si.size(); ++i) ss += (r.pose.apply(si[i]) - di[i]).squaredNorm();
+  r.rms = std::sqrt(ss / double(si.size()));
+  r.score = double(idx.size()) / double(src.size());
   return r;
 }
 
@@ -209,8 +217,22 @@ PoseResult icp_point_to_plane(const std::vector<Eigen::Vector3d>& model, const P
     p.t = dR * p.t + dx.tail<3>();
     if (w.norm() * 100.0 + dx.tail<3>().norm() < o.converged_mm) break;
   }
+  // Score: model points within the correspondence distance at the final pose.
+  int on = 0;
+  double ss = 0;
+  for (const auto& m : model) {
+    const Eigen::Vector3d x = p.apply(m);
+    size_t k;
+    double d2;
+    nanoflann::KNNResultSet<double> rs(1);
+    rs.init(&k, &d2);
+    tree.findNeighbors(rs, x.data(), nanoflann::SearchParams());
+    if (d2 <= max2) ++on, ss += std::pow(nrm[k].dot(x - obs[k]), 2);
+  }
   r.ok = true;
   r.pose = p;
+  r.score = double(on) / double(model.size());
+  r.rms = on ? std::sqrt(ss / on) : 0.0;
   return r;
 }
 

@@ -23,6 +23,8 @@ struct PoseResult {
   std::string reason;        // why there is no pose
   Pose pose;
   std::vector<int> inliers;  // indices into the matches
+  double score = 0;          // inlier fraction (ICP: fraction of model points on the surface)
+  double rms = 0;            // RMS residual of the inliers (px for PnP, mm for Kabsch and ICP)
 };
 
 struct PnpOptions {
