@@ -29,6 +29,8 @@ add_library(osop
   eval/bop_eval.cpp
   eval/detection.cpp
   pose/solvers.cpp
+  nn/tensor.cpp
+  nn/conv2d.cpp
 )
 target_include_directories(osop PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
 target_include_directories(osop PRIVATE ${OpenCV_INCLUDE_DIRS})

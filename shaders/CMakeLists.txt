@@ -64,6 +64,9 @@ osop_shader(gemm/gemm.comp NAME gemm_nn DEFINES B_TRANSPOSED=0)
 osop_shader(raster/raster_depth.comp NAME raster_depth)
 osop_shader(raster/raster_resolve.comp NAME raster_resolve)
 
+# --- nn: network operators --------------------------------------------------------
+osop_shader(nn/conv2d.comp NAME conv2d)
+
 # --- embed every variant into one library -----------------------------------------
 get_property(spv_files GLOBAL PROPERTY OSOP_SPV_FILES)
 get_property(spv_names GLOBAL PROPERTY OSOP_SPV_NAMES)

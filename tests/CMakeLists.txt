@@ -87,3 +87,6 @@ set_tests_properties(cli.eval_missing_results PROPERTIES PASS_REGULAR_EXPRESSION
 # Pose solvers and ICP.
 osop_test(test_solvers)
 target_compile_definitions(test_solvers PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_DATA}")
+
+# Network operators.
+osop_test(test_nn)

@@ -9,6 +9,8 @@ if(OSOP_BUILD_BENCH)
   find_package(nlohmann_json 3 REQUIRED)
   # The reference must be Eigen at its best on this host: AVX2/AVX-512 code paths.
   target_compile_options(osop-bench PRIVATE -march=native -Wno-maybe-uninitialized)
-  target_link_libraries(osop-bench PRIVATE osop Eigen3::Eigen OpenMP::OpenMP_CXX
+  find_package(OpenCV REQUIRED COMPONENTS core dnn)
+  target_include_directories(osop-bench PRIVATE ${OpenCV_INCLUDE_DIRS})
+  target_link_libraries(osop-bench PRIVATE osop Eigen3::Eigen OpenMP::OpenMP_CXX opencv_core opencv_dnn
                         nlohmann_json::nlohmann_json Threads::Threads)
 endif()

@@ -20,7 +20,11 @@
 #include <string>
 #include <vector>
 
+#include <opencv2/core.hpp>
+#include <opencv2/dnn.hpp>
+
 #include "kernels/correlation.hpp"
+#include "nn/conv2d.hpp"
 #include "kernels/gemm.hpp"
 #include "kernels/matrix.hpp"
 #include "kernels/pearson.hpp"
@@ -48,7 +52,7 @@ struct Row {
 };
 
 struct Options {
-  std::vector<std::string> cases = {"empty", "copy", "fma", "gemm", "gemm_nt", "corr"};
+  std::vector<std::string> cases = {"empty", "copy", "fma", "gemm", "gemm_nt", "corr", "conv"};
   int reps = 5;
   bool json = false;
   GemmConfig gemm;
@@ -136,6 +140,9 @@ class Bench {
     if (name == "gemm_f16") return run_gemm(1024, 1024, 1024, true, DType::F16);
     if (name == "corr") return run_corr(DType::F32);
     if (name == "corr_f16") return run_corr(DType::F16);
+    if (name == "conv") return run_conv(64, 64, 128, 128, 3, 1);
+    if (name == "conv1x1") return run_conv(256, 64, 60, 80, 1, 1);
+    if (name == "conv_s2") return run_conv(64, 128, 128, 128, 3, 2);
     throw std::runtime_error("unknown case '" + name + "'");
   }
 
@@ -321,6 +328,66 @@ class Bench {
     return row;
   }
 
+  // conv2d (pad k/2, bias, no ReLU) against OpenCV's DNN module on the CPU, same process.
+  Row run_conv(int ic, int oc, int h, int w, int k, int stride) {
+    nn::ConvShape sh;
+    sh.in_c = ic, sh.out_c = oc, sh.kh = sh.kw = k, sh.stride_y = sh.stride_x = stride, sh.pad_y = sh.pad_x = k / 2;
+    std::mt19937 rng(9);
+    std::uniform_real_distribution<float> u(-1, 1);
+    std::vector<float> x(size_t(ic) * h * w), wt(size_t(oc) * ic * k * k), b(oc);
+    for (auto* v : {&x, &wt, &b})
+      for (auto& e : *v) e = u(rng);
+    nn::Conv2d conv(ctx_, s_, sh, wt, b);
+    const int oh = sh.out_h(h), ow = sh.out_w(w);
+    nn::Tensor xt = nn::make_tensor(ctx_, ic, h, w, "x"), yt = nn::make_tensor(ctx_, oc, oh, ow, "y");
+    const auto packed = nn::pack_c4(x, ic, h, w);
+    s_.upload(xt.buffer, packed.data(), packed.size() * 4);
+    auto record = [&](vk::Recorder& r) { conv.record(r, xt, yt); };
+    {
+      vk::Recorder r = s_.record();
+      record(r);
+      s_.run(r);
+    }
+    const auto got = nn::unpack_c4(s_.download<float>(yt.buffer, yt.texels() * 4), oc, oh, ow);
+    // OpenCV DNN: one Convolution layer.
+    cv::dnn::Net net;
+    cv::dnn::LayerParams lp;
+    lp.name = "conv";
+    lp.type = "Convolution";
+    lp.set("kernel_size", k);
+    lp.set("stride", stride);
+    lp.set("pad", k / 2);
+    lp.set("num_output", oc);
+    lp.set("bias_term", true);
+    const int wshape[] = {oc, ic, k, k};
+    lp.blobs.push_back(cv::Mat(4, wshape, CV_32F, wt.data()).clone());
+    lp.blobs.push_back(cv::Mat(1, oc, CV_32F, b.data()).clone());
+    net.addLayerToPrev(lp.name, lp.type, lp);
+    net.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
+    net.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
+    const int xshape[] = {1, ic, h, w};
+    const cv::Mat blob(4, xshape, CV_32F, x.data());
+    cv::Mat ref;
+    const double t_ref = time_host(o_.reps, [&] {
+      net.setInput(blob);
+      ref = net.forward();
+    });
+    double max_abs = 0, scale = 0;
+    const float* rp = ref.ptr<float>();
+    for (size_t i = 0; i < got.size(); ++i) max_abs = std::max(max_abs, double(std::abs(got[i] - rp[i]))), scale = std::max(scale, double(std::abs(rp[i])));
+    Row row;
+    row.name = "conv " + std::to_string(k) + "x" + std::to_string(k) + (stride > 1 ? " s" + std::to_string(stride) : "") + " " +
+               std::to_string(ic) + "->" + std::to_string(oc) + " at " + std::to_string(h) + "x" + std::to_string(w);
+    row.unit = "GFLOP/s";
+    row.max_rel_err = max_abs / std::max(scale, 1e-30);
+    row.checked = true;
+    const double t = time_device(s_, o_.reps, record);
+    row.value = conv.flops(oh, ow) / t * 1e-9;
+    row.reference = conv.flops(oh, ow) / t_ref * 1e-9;
+    row.ref_name = "OpenCV DNN (CPU)";
+    return row;
+  }
+
   vk::Context& ctx_;
   vk::Scheduler& s_;
   const Options& o_;
@@ -339,7 +406,8 @@ std::vector<std::string> split(const std::string& s, char sep) {
 
 constexpr const char* kUsage =
     "usage: osop-bench [--case NAME[,NAME...]] [--reps N] [--json] [--gemm WG,TM,TN]\n"
-    "cases: empty copy fma gemm gemm_nt gemm_f16 corr corr_f16 (default: empty,copy,fma,gemm,gemm_nt,corr)\n"
+    "cases: empty copy fma gemm gemm_nt gemm_f16 corr corr_f16 conv conv1x1 conv_s2\n"
+    "       (default: empty,copy,fma,gemm,gemm_nt,corr,conv)\n"
     "Each case verifies its output against a CPU reference, then times the shader with\n"
     "timestamp queries (best of N repetitions) beside Eigen on the host in the same run.\n";
 
@@ -377,6 +445,7 @@ int main(int argc, char** argv) {
   }
   try {
     Eigen::setNbThreads(std::max(1u, std::thread::hardware_concurrency()));
+    cv::setNumThreads(int(std::max(1u, std::thread::hardware_concurrency())));
     vk::Context ctx;
     vk::Scheduler sched(ctx);
     Bench bench(ctx, sched, o);

@@ -1,0 +1,75 @@
+#include "nn/conv2d.hpp"
+
+#include <algorithm>
+#include <string>
+
+#include "shaders/nn/conv_params.h"
+#include "vk/context.hpp"
+#include "vk/error.hpp"
+#include "vk/kernel.hpp"
+#include "vk/recorder.hpp"
+#include "vk/scheduler.hpp"
+
+namespace osop::nn {
+namespace {
+constexpr VkFormat kF4 = VK_FORMAT_R32G32B32A32_SFLOAT;
+}
+
+Conv2d::Conv2d(vk::Context& ctx, vk::Scheduler& sched, const ConvShape& s, const std::vector<float>& w,
+               const std::vector<float>& b)
+    : ctx_(ctx), s_(s) {
+  if (s.in_c <= 0 || s.out_c <= 0 || s.kh <= 0 || s.kw <= 0 || s.stride_y <= 0 || s.stride_x <= 0 || s.pad_y < 0 ||
+      s.pad_x < 0 || s.dilation_y <= 0 || s.dilation_x <= 0)
+    throw vk::Error("conv2d: invalid shape");
+  const size_t n = size_t(s.out_c) * s.in_c * s.kh * s.kw;
+  if (w.size() != n)
+    throw vk::Error("conv2d: weights hold " + std::to_string(w.size()) + " values, the shape " + std::to_string(s.out_c) +
+                    "x" + std::to_string(s.in_c) + "x" + std::to_string(s.kh) + "x" + std::to_string(s.kw) + " needs " +
+                    std::to_string(n));
+  if (!b.empty() && b.size() != size_t(s.out_c))
+    throw vk::Error("conv2d: bias holds " + std::to_string(b.size()) + " values for " + std::to_string(s.out_c) + " outputs");
+  // [out_c4*4][kh][kw][in_c4] texels of 4 input channels; padded channels are zero.
+  const int ic4 = (s.in_c + 3) / 4, oc4 = (s.out_c + 3) / 4;
+  std::vector<float> packed(size_t(oc4) * 4 * s.kh * s.kw * ic4 * 4, 0.0f);
+  for (int co = 0; co < s.out_c; ++co)
+    for (int ci = 0; ci < s.in_c; ++ci)
+      for (int y = 0; y < s.kh; ++y)
+        for (int x = 0; x < s.kw; ++x)
+          packed[(((size_t(co) * s.kh + y) * s.kw + x) * ic4 + ci / 4) * 4 + ci % 4] =
+              w[((size_t(co) * s.in_c + ci) * s.kh + y) * s.kw + x];
+  std::vector<float> bias(size_t(oc4) * 4, 0.0f);
+  std::copy(b.begin(), b.end(), bias.begin());
+  weights_ = vk::Buffer(ctx, packed.size() * 4, vk::MemoryUsage::Device, "conv weights");
+  bias_ = vk::Buffer(ctx, bias.size() * 4, vk::MemoryUsage::Device, "conv bias");
+  sched.upload(weights_, packed.data(), packed.size() * 4);
+  sched.upload(bias_, bias.data(), bias.size() * 4);
+}
+
+void Conv2d::record(vk::Recorder& rec, const Tensor& x, const Tensor& y) const {
+  const int oh = s_.out_h(x.height), ow = s_.out_w(x.width);
+  if (x.channels != s_.in_c)
+    throw vk::Error("conv2d: input has " + std::to_string(x.channels) + " channels, the layer expects " + std::to_string(s_.in_c));
+  if (y.channels != s_.out_c || y.height != oh || y.width != ow)
+    throw vk::Error("conv2d: output is " + std::to_string(y.channels) + "x" + std::to_string(y.height) + "x" +
+                    std::to_string(y.width) + " but the layer produces " + std::to_string(s_.out_c) + "x" +
+                    std::to_string(oh) + "x" + std::to_string(ow));
+  if (oh <= 0 || ow <= 0) throw vk::Error("conv2d: the input is smaller than the kernel");
+  const auto& caps = ctx_.caps();
+  // lavapipe, 3x3 64->64 at 128x128 (WG 16, TM x TN): 16x8 8.9, 32x8 6.8 (past LLVM's
+  // cliff), 16x4 33.2, 8x8 35.1, 8x12 41.0 GFLOP/s. GPUs: untuned moderate tiles.
+  const uint32_t wg = caps.is_cpu ? caps.subgroup_size : 64, tm = caps.is_cpu ? 8 : 8, tn = caps.is_cpu ? 12 : 2;
+  vk::Kernel& k = ctx_.kernels().get("conv2d", {{0, wg}, {3, tm}, {4, tn}});
+  shader::ConvParams p{};
+  p.in_c4 = x.c4(), p.in_h = x.height, p.in_w = x.width;
+  p.out_c4 = y.c4(), p.out_h = oh, p.out_w = ow;
+  p.kh = s_.kh, p.kw = s_.kw, p.stride_y = s_.stride_y, p.stride_x = s_.stride_x;
+  p.pad_y = s_.pad_y, p.pad_x = s_.pad_x, p.dilation_y = s_.dilation_y, p.dilation_x = s_.dilation_x;
+  p.relu = s_.relu ? 1 : 0;
+  const uint32_t pixels = uint32_t(oh) * ow;
+  const uint32_t gx = (pixels + wg * tn - 1) / (wg * tn), gy = (uint32_t(y.c4()) * 4 + tm - 1) / tm;
+  rec.dispatch(k, {x.buffer.span().as_texels(kF4), weights_.span().as_texels(kF4), bias_.span().as_texels(kF4),
+                   y.buffer.span().as_texels(kF4)},
+               p, {gx * wg, gy, 1}, "conv2d");
+}
+
+}  // namespace osop::nn

@@ -1,0 +1,71 @@
+#version 450
+// 2-D convolution (batch 1, groups 1) as an implicit GEMM, with bias and optional ReLU
+// fused (batch norm is folded into weights and bias on the host). Tensors use the C4HW4
+// layout: texel (c4, y, x) holds channels 4*c4 .. 4*c4+3 of pixel (y, x), so one fetch
+// brings 4 input channels (see docs/lavapipe.md: texel fetches are the cheap reads).
+// Every invocation owns TM output channels (TM a multiple of 4, from the workgroup id) x TN
+// output pixels (the lanes of a subgroup differ in the pixel):
+//   acc[i][j] += dot(W[co0 + i][ky][kx][ci4], X[ci4][y_j*s + ky*d - p][x_j*s + kx*d - p])
+// Bindings: 0 input RGBA32F texels [in_c4][in_h][in_w], 1 weights RGBA32F texels
+// [out_c4*4][kh][kw][in_c4], 2 bias RGBA32F texels [out_c4], 3 output rgba32f image
+// [out_c4][out_h][out_w]. Grid: x = ceil(pixels / (TN * WG)) * WG, y = ceil(out_c4*4 / TM).
+#extension GL_GOOGLE_include_directive : require
+layout(local_size_x_id = 0) in;
+layout(constant_id = 3) const uint TM = 16;  // output channels per invocation (multiple of 4)
+layout(constant_id = 4) const uint TN = 4;   // output pixels per invocation
+layout(binding = 0) uniform samplerBuffer X;
+layout(binding = 1) uniform samplerBuffer Wt;
+layout(binding = 2) uniform samplerBuffer B;
+layout(binding = 3, rgba32f) uniform writeonly imageBuffer Y;
+#include "conv_params.h"
+
+void main() {
+  const uint WG = gl_WorkGroupSize.x;
+  const uint pixels = pc.out_h * pc.out_w;
+  const uint p0 = gl_WorkGroupID.x * WG * TN + gl_LocalInvocationID.x;
+  const uint co0 = gl_WorkGroupID.y * TM;
+  const uint out_c = pc.out_c4 * 4u;
+  ivec2 base[TN];  // top-left input coordinate of each pixel's window
+  for (uint j = 0; j < TN; ++j) {
+    const uint p = min(p0 + j * WG, pixels - 1u);
+    base[j] = ivec2(int(p % pc.out_w) * int(pc.stride_x) - pc.pad_x, int(p / pc.out_w) * int(pc.stride_y) - pc.pad_y);
+  }
+  int wrow[TM];  // first weight texel of each output channel (clamped; dropped at the store)
+  for (uint i = 0; i < TM; ++i) wrow[i] = int(min(co0 + i, out_c - 1u) * pc.kh * pc.kw * pc.in_c4);
+  float acc[TM][TN];
+  for (uint i = 0; i < TM; ++i)
+    for (uint j = 0; j < TN; ++j) acc[i][j] = 0.0;
+  const int plane = int(pc.in_h * pc.in_w);
+  for (uint ky = 0; ky < pc.kh; ++ky)
+    for (uint kx = 0; kx < pc.kw; ++kx) {
+      int idx[TN];
+      bool inside[TN];
+      for (uint j = 0; j < TN; ++j) {
+        const ivec2 q = base[j] + ivec2(int(kx * pc.dilation_x), int(ky * pc.dilation_y));
+        inside[j] = q.x >= 0 && q.y >= 0 && q.x < int(pc.in_w) && q.y < int(pc.in_h);
+        idx[j] = inside[j] ? q.y * int(pc.in_w) + q.x : 0;
+      }
+      const int woff = int((ky * pc.kw + kx) * pc.in_c4);
+      for (int c4 = 0; c4 < int(pc.in_c4); ++c4) {
+        vec4 xv[TN];
+        for (uint j = 0; j < TN; ++j) xv[j] = mix(vec4(0.0), texelFetch(X, c4 * plane + idx[j]), bvec4(inside[j]));
+        for (uint i = 0; i < TM; ++i) {
+          const vec4 wv = texelFetch(Wt, wrow[i] + woff + c4);
+          for (uint j = 0; j < TN; ++j)
+            acc[i][j] = fma(wv.w, xv[j].w, fma(wv.z, xv[j].z, fma(wv.y, xv[j].y, fma(wv.x, xv[j].x, acc[i][j]))));
+        }
+      }
+    }
+  for (uint i4 = 0; i4 < TM / 4u; ++i4) {
+    const uint c4 = co0 / 4u + i4;
+    if (c4 >= pc.out_c4) break;
+    const vec4 b = texelFetch(B, int(c4));
+    for (uint j = 0; j < TN; ++j) {
+      const uint p = p0 + j * WG;
+      if (p >= pixels) continue;
+      vec4 v = vec4(acc[i4 * 4u][j], acc[i4 * 4u + 1u][j], acc[i4 * 4u + 2u][j], acc[i4 * 4u + 3u][j]) + b;
+      if (pc.relu != 0u) v = max(v, vec4(0.0));
+      imageStore(Y, int(c4 * pixels + p), v);
+    }
+  }
+}
