@@ -66,6 +66,14 @@ osop_shader(raster/raster_resolve.comp NAME raster_resolve)
 
 # --- nn: network operators --------------------------------------------------------
 osop_shader(nn/conv2d.comp NAME conv2d)
+osop_shader(nn/eltwise.comp NAME eltwise_add DEFINES OP=0)
+osop_shader(nn/eltwise.comp NAME eltwise_sub DEFINES OP=1)
+osop_shader(nn/eltwise.comp NAME eltwise_mul DEFINES OP=2)
+osop_shader(nn/pool2d.comp NAME max_pool2d DEFINES MAX=1)
+osop_shader(nn/pool2d.comp NAME avg_pool2d DEFINES MAX=0)
+osop_shader(nn/global_avg_pool.comp NAME global_avg_pool)
+osop_shader(nn/resize.comp NAME resize_linear DEFINES LINEAR=1)
+osop_shader(nn/resize.comp NAME resize_nearest DEFINES LINEAR=0)
 
 # --- embed every variant into one library -----------------------------------------
 get_property(spv_files GLOBAL PROPERTY OSOP_SPV_FILES)

@@ -2,6 +2,7 @@
 #include <random>
 
 #include "nn/conv2d.hpp"
+#include "nn/ops.hpp"
 #include "vk/error.hpp"
 #include "vk/recorder.hpp"
 #include "vk_fixture.hpp"
@@ -88,6 +89,117 @@ TEST_F(NnTest, Conv2dShapeErrorsNameTheShapes) {
   }
   nn::Tensor x4 = nn::make_tensor(ctx(), 4, 8, 8), y_bad = nn::make_tensor(ctx(), 8, 7, 8);
   EXPECT_THROW(conv.record(rec, x4, y_bad), vk::Error);
+}
+
+// Runs one operator on a random C x H x W input and returns the output as CHW floats.
+template <class F>
+std::vector<float> run_op(VkTest& t, vk::Context& ctx, vk::Scheduler& s, const std::vector<float>& x, int c, int h, int w,
+                          int oh, int ow, F record) {
+  nn::Tensor xt = nn::make_tensor(ctx, c, h, w, "x"), yt = nn::make_tensor(ctx, c, oh, ow, "y");
+  const auto packed = nn::pack_c4(x, c, h, w);
+  s.upload(xt.buffer, packed.data(), packed.size() * 4);
+  vk::Recorder rec = s.record();
+  record(rec, xt, yt);
+  s.run(rec);
+  return nn::unpack_c4(s.download<float>(yt.buffer, yt.texels() * 4), c, oh, ow);
+}
+
+std::vector<float> random_chw(int n, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(-2, 2);
+  std::vector<float> v(n);
+  for (auto& e : v) e = u(rng);
+  return v;
+}
+
+TEST_F(NnTest, EltwisePoolingAndResize) {
+  const int c = 7, h = 13, w = 11;  // 7 channels: a padded channel quad
+  const auto x = random_chw(c * h * w, 21), x2 = random_chw(c * h * w, 22);
+  // Element-wise.
+  for (const auto op : {nn::Eltwise::Add, nn::Eltwise::Sub, nn::Eltwise::Mul}) {
+    nn::Tensor bt = nn::make_tensor(ctx(), c, h, w, "b");
+    const auto pb = nn::pack_c4(x2, c, h, w);
+    sched().upload(bt.buffer, pb.data(), pb.size() * 4);
+    const auto got = run_op(*this, ctx(), sched(), x, c, h, w, h, w,
+                            [&](vk::Recorder& r, const nn::Tensor& a, const nn::Tensor& y) { nn::eltwise(ctx(), r, op, a, bt, y); });
+    for (size_t i = 0; i < x.size(); ++i) {
+      const float want = op == nn::Eltwise::Add ? x[i] + x2[i] : op == nn::Eltwise::Sub ? x[i] - x2[i] : x[i] * x2[i];
+      ASSERT_NEAR(got[i], want, 1e-6) << i;
+    }
+  }
+  // Max and average pooling, 3x3 stride 2 pad 1 (padding ignored in the average).
+  for (const bool is_max : {true, false}) {
+    nn::PoolShape ps;
+    ps.kh = ps.kw = 3, ps.stride_y = ps.stride_x = 2, ps.pad_y = ps.pad_x = 1, ps.max = is_max;
+    const int oh = ps.out_h(h), ow = ps.out_w(w);
+    const auto got = run_op(*this, ctx(), sched(), x, c, h, w, oh, ow,
+                            [&](vk::Recorder& r, const nn::Tensor& a, const nn::Tensor& y) { nn::pool2d(ctx(), r, ps, a, y); });
+    for (int ch = 0; ch < c; ++ch)
+      for (int oy = 0; oy < oh; ++oy)
+        for (int ox = 0; ox < ow; ++ox) {
+          double acc = is_max ? -1e30 : 0.0;
+          int n = 0;
+          for (int ky = 0; ky < 3; ++ky)
+            for (int kx = 0; kx < 3; ++kx) {
+              const int iy = oy * 2 - 1 + ky, ix = ox * 2 - 1 + kx;
+              if (iy < 0 || ix < 0 || iy >= h || ix >= w) continue;
+              const double v = x[(size_t(ch) * h + iy) * w + ix];
+              acc = is_max ? std::max(acc, v) : acc + v;
+              ++n;
+            }
+          if (!is_max) acc /= n;
+          ASSERT_NEAR(got[(size_t(ch) * oh + oy) * ow + ox], acc, 1e-5) << (is_max ? "max" : "avg");
+        }
+  }
+  // Global average.
+  const auto gap = run_op(*this, ctx(), sched(), x, c, h, w, 1, 1,
+                          [&](vk::Recorder& r, const nn::Tensor& a, const nn::Tensor& y) { nn::global_avg_pool(ctx(), r, a, y); });
+  for (int ch = 0; ch < c; ++ch) {
+    double sum = 0;
+    for (int i = 0; i < h * w; ++i) sum += x[size_t(ch) * h * w + i];
+    EXPECT_NEAR(gap[ch], sum / (h * w), 1e-5);
+  }
+  // Resize 13x11 -> 20x7 in every mode against the ONNX formulas.
+  const int oh = 20, ow = 7;
+  for (const auto mode : {nn::ResizeMode::LinearHalfPixel, nn::ResizeMode::LinearAlignCorners,
+                          nn::ResizeMode::LinearAsymmetric, nn::ResizeMode::Nearest}) {
+    const auto got = run_op(*this, ctx(), sched(), x, c, h, w, oh, ow,
+                            [&](vk::Recorder& r, const nn::Tensor& a, const nn::Tensor& y) { nn::resize(ctx(), r, mode, a, y); });
+    auto src = [&](int o, int in, int out) {
+      if (mode == nn::ResizeMode::LinearAlignCorners) return out > 1 ? double(o) * (in - 1) / (out - 1) : 0.0;
+      if (mode == nn::ResizeMode::LinearAsymmetric || mode == nn::ResizeMode::Nearest) return double(o) * in / out;
+      return (o + 0.5) * in / out - 0.5;
+    };
+    auto at = [&](int ch, int y, int xx) {
+      y = std::clamp(y, 0, h - 1), xx = std::clamp(xx, 0, w - 1);
+      return double(x[(size_t(ch) * h + y) * w + xx]);
+    };
+    for (int ch = 0; ch < c; ++ch)
+      for (int oy = 0; oy < oh; ++oy)
+        for (int ox = 0; ox < ow; ++ox) {
+          double want;
+          if (mode == nn::ResizeMode::Nearest) {
+            want = at(ch, int(std::floor(src(oy, h, oh))), int(std::floor(src(ox, w, ow))));
+          } else {
+            const double sy = std::clamp(src(oy, h, oh), 0.0, double(h - 1)), sx = std::clamp(src(ox, w, ow), 0.0, double(w - 1));
+            const int y0 = int(std::floor(sy)), x0 = int(std::floor(sx));
+            const double fy = sy - y0, fx = sx - x0;
+            want = (1 - fy) * ((1 - fx) * at(ch, y0, x0) + fx * at(ch, y0, x0 + 1)) +
+                   fy * ((1 - fx) * at(ch, y0 + 1, x0) + fx * at(ch, y0 + 1, x0 + 1));
+          }
+          ASSERT_NEAR(got[(size_t(ch) * oh + oy) * ow + ox], want, 1e-5) << "mode " << int(mode) << " at " << oy << "," << ox;
+        }
+  }
+  // Shape errors name the shapes.
+  nn::Tensor a = nn::make_tensor(ctx(), 4, 8, 8), b = nn::make_tensor(ctx(), 4, 8, 7);
+  vk::Recorder rec = sched().record();
+  try {
+    nn::eltwise(ctx(), rec, nn::Eltwise::Add, a, b, a);
+    FAIL();
+  } catch (const vk::Error& e) {
+    EXPECT_NE(std::string(e.what()).find("4x8x7"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(nn::global_avg_pool(ctx(), rec, a, a), vk::Error);
 }
 
 }  // namespace

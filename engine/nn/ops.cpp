@@ -1,0 +1,72 @@
+#include "nn/ops.hpp"
+
+#include <string>
+
+#include "shaders/nn/op_params.h"
+#include "vk/context.hpp"
+#include "vk/error.hpp"
+#include "vk/kernel.hpp"
+#include "vk/recorder.hpp"
+
+namespace osop::nn {
+namespace {
+
+constexpr VkFormat kF4 = VK_FORMAT_R32G32B32A32_SFLOAT;
+constexpr uint32_t kWg = 64;
+
+std::string shape(const Tensor& t) {
+  return std::to_string(t.channels) + "x" + std::to_string(t.height) + "x" + std::to_string(t.width);
+}
+
+void run(vk::Context& ctx, vk::Recorder& rec, const char* kernel, std::initializer_list<vk::BufferSpan> b,
+         const shader::OpParams& p, vk::Grid g) {
+  vk::Kernel& k = ctx.kernels().get(kernel, {{0, kWg}});
+  rec.dispatch(k, b, p, g, kernel);
+}
+
+shader::OpParams params(const Tensor& x, const Tensor& y) {
+  shader::OpParams p{};
+  p.c4 = uint32_t(x.c4()), p.in_h = x.height, p.in_w = x.width, p.out_h = y.height, p.out_w = y.width;
+  return p;
+}
+
+}  // namespace
+
+void eltwise(vk::Context& ctx, vk::Recorder& rec, Eltwise op, const Tensor& a, const Tensor& b, const Tensor& out) {
+  if (a.channels != b.channels || a.height != b.height || a.width != b.width || out.channels != a.channels ||
+      out.height != a.height || out.width != a.width)
+    throw vk::Error("eltwise: operands " + shape(a) + " and " + shape(b) + " and output " + shape(out) + " must match");
+  const char* k = op == Eltwise::Add ? "eltwise_add" : op == Eltwise::Sub ? "eltwise_sub" : "eltwise_mul";
+  run(ctx, rec, k, {a.buffer.span().as_texels(kF4), b.buffer.span().as_texels(kF4), out.buffer.span().as_texels(kF4)},
+      params(a, out), {uint32_t(a.height * a.width), uint32_t(a.c4()), 1});
+}
+
+void pool2d(vk::Context& ctx, vk::Recorder& rec, const PoolShape& s, const Tensor& x, const Tensor& y) {
+  if (s.kh <= 0 || s.kw <= 0 || s.stride_y <= 0 || s.stride_x <= 0 || s.pad_y < 0 || s.pad_x < 0 || s.pad_y >= s.kh ||
+      s.pad_x >= s.kw)
+    throw vk::Error("pool2d: invalid window, stride or padding");
+  if (y.channels != x.channels || y.height != s.out_h(x.height) || y.width != s.out_w(x.width))
+    throw vk::Error("pool2d: input " + shape(x) + " gives " + std::to_string(x.channels) + "x" +
+                    std::to_string(s.out_h(x.height)) + "x" + std::to_string(s.out_w(x.width)) + ", output is " + shape(y));
+  shader::OpParams p = params(x, y);
+  p.kh = s.kh, p.kw = s.kw, p.stride_y = s.stride_y, p.stride_x = s.stride_x, p.pad_y = s.pad_y, p.pad_x = s.pad_x;
+  run(ctx, rec, s.max ? "max_pool2d" : "avg_pool2d", {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p,
+      {uint32_t(y.height * y.width), uint32_t(y.c4()), 1});
+}
+
+void global_avg_pool(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const Tensor& y) {
+  if (y.channels != x.channels || y.height != 1 || y.width != 1)
+    throw vk::Error("global_avg_pool: input " + shape(x) + " needs a " + std::to_string(x.channels) + "x1x1 output, got " + shape(y));
+  run(ctx, rec, "global_avg_pool", {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, params(x, y),
+      {uint32_t(x.c4()), 1, 1});
+}
+
+void resize(vk::Context& ctx, vk::Recorder& rec, ResizeMode mode, const Tensor& x, const Tensor& y) {
+  if (y.channels != x.channels) throw vk::Error("resize: input " + shape(x) + " and output " + shape(y) + " differ in channels");
+  shader::OpParams p = params(x, y);
+  p.mode = mode == ResizeMode::LinearAlignCorners ? 1u : mode == ResizeMode::LinearAsymmetric ? 2u : 0u;
+  run(ctx, rec, mode == ResizeMode::Nearest ? "resize_nearest" : "resize_linear",
+      {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p, {uint32_t(y.height * y.width), uint32_t(y.c4()), 1});
+}
+
+}  // namespace osop::nn

@@ -1,0 +1,33 @@
+// Per-texel network operators on C4HW4 tensors (nn/tensor.hpp). Every entry checks the
+// shapes and throws osop::vk::Error naming them.
+#pragma once
+
+#include "nn/tensor.hpp"
+
+namespace osop {
+namespace vk {
+class Context;
+class Recorder;
+}  // namespace vk
+}  // namespace osop
+
+namespace osop::nn {
+
+enum class Eltwise { Add, Sub, Mul };
+void eltwise(vk::Context& ctx, vk::Recorder& rec, Eltwise op, const Tensor& a, const Tensor& b, const Tensor& out);
+
+struct PoolShape {
+  int kh = 2, kw = 2, stride_y = 2, stride_x = 2, pad_y = 0, pad_x = 0;
+  bool max = true;  // false: average over the in-image part of the window
+  int out_h(int h) const { return (h + 2 * pad_y - kh) / stride_y + 1; }
+  int out_w(int w) const { return (w + 2 * pad_x - kw) / stride_x + 1; }
+};
+void pool2d(vk::Context& ctx, vk::Recorder& rec, const PoolShape& s, const Tensor& x, const Tensor& y);
+void global_avg_pool(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const Tensor& y);
+
+// ONNX Resize: linear with half_pixel (align_corners = false), align_corners or asymmetric
+// coordinates; nearest with asymmetric coordinates and floor.
+enum class ResizeMode { LinearHalfPixel, LinearAlignCorners, LinearAsymmetric, Nearest };
+void resize(vk::Context& ctx, vk::Recorder& rec, ResizeMode mode, const Tensor& x, const Tensor& y);
+
+}  // namespace osop::nn

@@ -1,0 +1,16 @@
+#version 450
+// Mean over all pixels of each channel: y (c4 x 1 x 1) from x (c4 x h x w).
+// Bindings: 0 x (RGBA32F texels), 1 y (rgba32f image). Grid: x = c4.
+#extension GL_GOOGLE_include_directive : require
+layout(local_size_x_id = 0) in;
+layout(binding = 0) uniform samplerBuffer X;
+layout(binding = 1, rgba32f) uniform writeonly imageBuffer Y;
+#include "op_params.h"
+void main() {
+  const uint c = gl_GlobalInvocationID.x;
+  if (c >= pc.c4) return;
+  const int n = int(pc.in_h * pc.in_w);
+  vec4 acc = vec4(0.0);
+  for (int i = 0; i < n; ++i) acc += texelFetch(X, int(c) * n + i);
+  imageStore(Y, int(c), acc / float(n));
+}
