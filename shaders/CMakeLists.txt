@@ -74,6 +74,9 @@ osop_shader(nn/pool2d.comp NAME avg_pool2d DEFINES MAX=0)
 osop_shader(nn/global_avg_pool.comp NAME global_avg_pool)
 osop_shader(nn/resize.comp NAME resize_linear DEFINES LINEAR=1)
 osop_shader(nn/resize.comp NAME resize_nearest DEFINES LINEAR=0)
+osop_shader(nn/channel_ops.comp NAME softmax_channels DEFINES OP=0)
+osop_shader(nn/channel_ops.comp NAME argmax_channels DEFINES OP=1)
+osop_shader(nn/channel_ops.comp NAME concat_channels DEFINES OP=2)
 
 # --- embed every variant into one library -----------------------------------------
 get_property(spv_files GLOBAL PROPERTY OSOP_SPV_FILES)

@@ -27,7 +27,9 @@ std::vector<double> conv_ref(const std::vector<float>& x, int c, int h, int w, c
               if (iy < 0 || ix < 0 || iy >= h || ix >= w) continue;
               acc += double(wt[((size_t(co) * c + ci) * s.kh + ky) * s.kw + kx]) * x[(size_t(ci) * h + iy) * w + ix];
             }
-        y[(size_t(co) * oh + oy) * ow + ox] = s.relu ? std::max(0.0, acc) : acc;
+        using A = nn::ConvShape::Activation;
+        y[(size_t(co) * oh + oy) * ow + ox] =
+            s.activation == A::ReLU ? std::max(0.0, acc) : s.activation == A::Sigmoid ? 1.0 / (1.0 + std::exp(-acc)) : acc;
       }
   return y;
 }
@@ -38,18 +40,19 @@ struct Case {
 };
 
 TEST_F(NnTest, Conv2dMatchesDoubleReference) {
-  auto shape = [](int ic, int oc, int kh, int kw, int st, int pad, int dil, bool relu) {
+  using A = nn::ConvShape::Activation;
+  auto shape = [](int ic, int oc, int kh, int kw, int st, int pad, int dil, A act) {
     nn::ConvShape s;
     s.in_c = ic, s.out_c = oc, s.kh = kh, s.kw = kw, s.stride_y = s.stride_x = st, s.pad_y = s.pad_x = pad;
-    s.dilation_y = s.dilation_x = dil, s.relu = relu;
+    s.dilation_y = s.dilation_x = dil, s.activation = act;
     return s;
   };
-  const std::vector<Case> cases = {{3, 17, 13, shape(3, 5, 3, 3, 1, 1, 1, false)},
-                                   {8, 9, 11, shape(8, 16, 1, 1, 1, 0, 1, true)},
-                                   {7, 31, 29, shape(7, 9, 3, 3, 2, 1, 1, true)},
-                                   {5, 20, 23, shape(5, 6, 3, 3, 1, 2, 2, false)},
-                                   {6, 12, 10, shape(6, 21, 5, 3, 1, 0, 1, false)},
-                                   {1, 1, 1, shape(1, 1, 1, 1, 1, 0, 1, false)}};
+  const std::vector<Case> cases = {{3, 17, 13, shape(3, 5, 3, 3, 1, 1, 1, A::None)},
+                                   {8, 9, 11, shape(8, 16, 1, 1, 1, 0, 1, A::ReLU)},
+                                   {7, 31, 29, shape(7, 9, 3, 3, 2, 1, 1, A::ReLU)},
+                                   {5, 20, 23, shape(5, 6, 3, 3, 1, 2, 2, A::Sigmoid)},
+                                   {6, 12, 10, shape(6, 21, 5, 3, 1, 0, 1, A::None)},
+                                   {1, 1, 1, shape(1, 1, 1, 1, 1, 0, 1, A::Sigmoid)}};
   std::mt19937 rng(5);
   std::uniform_real_distribution<float> u(-1, 1);
   for (const auto& cs : cases) {
@@ -189,6 +192,42 @@ TEST_F(NnTest, EltwisePoolingAndResize) {
           }
           ASSERT_NEAR(got[(size_t(ch) * oh + oy) * ow + ox], want, 1e-5) << "mode " << int(mode) << " at " << oy << "," << ox;
         }
+  }
+  // Softmax and argmax along channels.
+  const auto sm = run_op(*this, ctx(), sched(), x, c, h, w, h, w,
+                         [&](vk::Recorder& r, const nn::Tensor& a, const nn::Tensor& y) { nn::softmax_channels(ctx(), r, a, y); });
+  nn::Tensor xt = nn::make_tensor(ctx(), c, h, w, "x"), am = nn::make_tensor(ctx(), 1, h, w, "argmax");
+  {
+    const auto packed = nn::pack_c4(x, c, h, w);
+    sched().upload(xt.buffer, packed.data(), packed.size() * 4);
+    vk::Recorder r = sched().record();
+    nn::argmax_channels(ctx(), r, xt, am);
+    sched().run(r);
+  }
+  const auto idx = nn::unpack_c4(sched().download<float>(am.buffer, am.texels() * 4), 1, h, w);
+  for (int i = 0; i < h * w; ++i) {
+    double m = -1e30, s = 0;
+    int best = 0;
+    for (int ch = 0; ch < c; ++ch) {
+      const double v = x[size_t(ch) * h * w + i];
+      if (v > m) m = v, best = ch;
+    }
+    for (int ch = 0; ch < c; ++ch) s += std::exp(x[size_t(ch) * h * w + i] - m);
+    for (int ch = 0; ch < c; ++ch) ASSERT_NEAR(sm[size_t(ch) * h * w + i], std::exp(x[size_t(ch) * h * w + i] - m) / s, 1e-6);
+    ASSERT_EQ(int(idx[i]), best);
+  }
+  // Concat 7 + 3 channels (quads straddle the boundary).
+  {
+    const auto x3 = random_chw(3 * h * w, 23);
+    nn::Tensor bt = nn::make_tensor(ctx(), 3, h, w, "b"), yt = nn::make_tensor(ctx(), 10, h, w, "y");
+    const auto pb = nn::pack_c4(x3, 3, h, w);
+    sched().upload(bt.buffer, pb.data(), pb.size() * 4);
+    vk::Recorder r = sched().record();
+    nn::concat_channels(ctx(), r, xt, bt, yt);
+    sched().run(r);
+    const auto got = nn::unpack_c4(sched().download<float>(yt.buffer, yt.texels() * 4), 10, h, w);
+    for (size_t i = 0; i < x.size(); ++i) ASSERT_EQ(got[i], x[i]);
+    for (size_t i = 0; i < x3.size(); ++i) ASSERT_EQ(got[x.size() + i], x3[i]);
   }
   // Shape errors name the shapes.
   nn::Tensor a = nn::make_tensor(ctx(), 4, 8, 8), b = nn::make_tensor(ctx(), 4, 8, 7);

@@ -64,7 +64,7 @@ void Conv2d::record(vk::Recorder& rec, const Tensor& x, const Tensor& y) const {
   p.out_c4 = y.c4(), p.out_h = oh, p.out_w = ow;
   p.kh = s_.kh, p.kw = s_.kw, p.stride_y = s_.stride_y, p.stride_x = s_.stride_x;
   p.pad_y = s_.pad_y, p.pad_x = s_.pad_x, p.dilation_y = s_.dilation_y, p.dilation_x = s_.dilation_x;
-  p.relu = s_.relu ? 1 : 0;
+  p.activation = uint32_t(s_.activation);
   const uint32_t pixels = uint32_t(oh) * ow;
   const uint32_t gx = (pixels + wg * tn - 1) / (wg * tn), gy = (uint32_t(y.c4()) * 4 + tm - 1) / tm;
   rec.dispatch(k, {x.buffer.span().as_texels(kF4), weights_.span().as_texels(kF4), bias_.span().as_texels(kF4),

@@ -1,5 +1,5 @@
 // conv2d on the engine (batch 1, groups 1): any kernel size, stride, padding and dilation,
-// bias and an optional fused ReLU; batch norm is folded into the weights by the caller.
+// bias and a fused ReLU or sigmoid; batch norm is folded into the weights by the caller.
 // Weights are packed once (upload) into the kernel's layout.
 #pragma once
 
@@ -20,7 +20,7 @@ namespace osop::nn {
 struct ConvShape {
   int in_c = 0, out_c = 0, kh = 1, kw = 1;
   int stride_y = 1, stride_x = 1, pad_y = 0, pad_x = 0, dilation_y = 1, dilation_x = 1;
-  bool relu = false;
+  enum class Activation { None, ReLU, Sigmoid } activation = Activation::None;  // fused
   int out_h(int in_h) const { return (in_h + 2 * pad_y - dilation_y * (kh - 1) - 1) / stride_y + 1; }
   int out_w(int in_w) const { return (in_w + 2 * pad_x - dilation_x * (kw - 1) - 1) / stride_x + 1; }
 };

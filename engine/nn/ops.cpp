@@ -69,4 +69,35 @@ void resize(vk::Context& ctx, vk::Recorder& rec, ResizeMode mode, const Tensor& 
       {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p, {uint32_t(y.height * y.width), uint32_t(y.c4()), 1});
 }
 
+void softmax_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const Tensor& y) {
+  if (y.channels != x.channels || y.height != x.height || y.width != x.width)
+    throw vk::Error("softmax: input " + shape(x) + " and output " + shape(y) + " must match");
+  shader::OpParams p = params(x, y);
+  p.stride_y = uint32_t(x.channels);
+  run(ctx, rec, "softmax_channels", {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p,
+      {uint32_t(x.height * x.width), 1, 1});
+}
+
+void argmax_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const Tensor& y) {
+  if (y.channels != 1 || y.height != x.height || y.width != x.width)
+    throw vk::Error("argmax: input " + shape(x) + " needs a 1x" + std::to_string(x.height) + "x" + std::to_string(x.width) +
+                    " output, got " + shape(y));
+  shader::OpParams p = params(x, y);
+  p.stride_y = uint32_t(x.channels);
+  run(ctx, rec, "argmax_channels", {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p,
+      {uint32_t(x.height * x.width), 1, 1});
+}
+
+void concat_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& a, const Tensor& b, const Tensor& y) {
+  if (a.height != b.height || a.width != b.width || y.height != a.height || y.width != a.width ||
+      y.channels != a.channels + b.channels)
+    throw vk::Error("concat: " + shape(a) + " and " + shape(b) + " do not concatenate into " + shape(y));
+  shader::OpParams p = params(y, y);
+  p.kw = uint32_t(a.channels);
+  p.kh = uint32_t(b.channels);
+  run(ctx, rec, "concat_channels",
+      {a.buffer.span().as_texels(kF4), b.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p,
+      {uint32_t(y.height * y.width), 1, 1});
+}
+
 }  // namespace osop::nn

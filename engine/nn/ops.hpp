@@ -30,4 +30,10 @@ void global_avg_pool(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const
 enum class ResizeMode { LinearHalfPixel, LinearAlignCorners, LinearAsymmetric, Nearest };
 void resize(vk::Context& ctx, vk::Recorder& rec, ResizeMode mode, const Tensor& x, const Tensor& y);
 
+// Along channels, per pixel: softmax (y has x's shape), argmax (y is 1 x h x w holding the
+// index as a float; first on ties), concat (y = [a; b]).
+void softmax_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const Tensor& y);
+void argmax_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const Tensor& y);
+void concat_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& a, const Tensor& b, const Tensor& y);
+
 }  // namespace osop::nn

@@ -1,5 +1,5 @@
 #version 450
-// 2-D convolution (batch 1, groups 1) as an implicit GEMM, with bias and optional ReLU
+// 2-D convolution (batch 1, groups 1) as an implicit GEMM, with bias and ReLU or sigmoid
 // fused (batch norm is folded into weights and bias on the host). Tensors use the C4HW4
 // layout: texel (c4, y, x) holds channels 4*c4 .. 4*c4+3 of pixel (y, x), so one fetch
 // brings 4 input channels (see docs/lavapipe.md: texel fetches are the cheap reads).
@@ -64,7 +64,8 @@ void main() {
       const uint p = p0 + j * WG;
       if (p >= pixels) continue;
       vec4 v = vec4(acc[i4 * 4u][j], acc[i4 * 4u + 1u][j], acc[i4 * 4u + 2u][j], acc[i4 * 4u + 3u][j]) + b;
-      if (pc.relu != 0u) v = max(v, vec4(0.0));
+      if (pc.activation == 1u) v = max(v, vec4(0.0));
+      else if (pc.activation == 2u) v = 1.0 / (1.0 + exp(-v));
       imageStore(Y, int(c4 * pixels + p), v);
     }
   }
