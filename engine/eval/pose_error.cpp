@@ -4,19 +4,11 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <nanoflann.hpp>
+
+#include "pose/kdtree.hpp"
 
 namespace osop::eval {
 namespace {
-
-struct Cloud {
-  const std::vector<Eigen::Vector3d>& p;
-  size_t kdtree_get_point_count() const { return p.size(); }
-  double kdtree_get_pt(size_t i, size_t d) const { return p[i][d]; }
-  template <class B>
-  bool kdtree_get_bbox(B&) const { return false; }
-};
-using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, Cloud>, Cloud, 3>;
 
 Points transform(const Points& pts, const Eigen::Matrix3d& R, const Eigen::Vector3d& t) {
   Points out(pts.size());
@@ -73,16 +65,11 @@ double adi(const Pose& est, const Pose& gt, const Points& pts) {
   const Points pe = transform(pts, est.R, est.t), pg = transform(pts, gt.R, gt.t);
   for (const auto& p : pe)
     if (!p.allFinite()) return std::numeric_limits<double>::quiet_NaN();
-  Cloud cloud{pe};
-  Tree tree(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10));
-  tree.buildIndex();
+  const pose::KdTree tree(pe);
   double sum = 0;
   for (const auto& q : pg) {
-    size_t idx;
     double d2;
-    nanoflann::KNNResultSet<double> rs(1);
-    rs.init(&idx, &d2);
-    tree.findNeighbors(rs, q.data(), nanoflann::SearchParams());
+    tree.nearest(q, &d2);
     sum += std::sqrt(d2);
   }
   return sum / double(pg.size());

@@ -1,9 +1,10 @@
 #include "pose/solvers.hpp"
 
+#include "pose/kdtree.hpp"
+
 #include <Eigen/Dense>
 #include <Eigen/Geometry>
 #include <algorithm>
-#include <nanoflann.hpp>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/eigen.hpp>
 #include <random>
@@ -21,15 +22,6 @@ bool degenerate_3d(const std::vector<Eigen::Vector3d>& p) {
   const Eigen::Vector3d ev = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(S).eigenvalues();  // ascending
   return !(ev[2] > 0) || ev[1] <= 1e-9 * ev[2];
 }
-
-struct Cloud {
-  const std::vector<Eigen::Vector3d>& p;
-  size_t kdtree_get_point_count() const { return p.size(); }
-  double kdtree_get_pt(size_t i, size_t d) const { return p[i][d]; }
-  template <class B>
-  bool kdtree_get_bbox(B&) const { return false; }
-};
-using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, Cloud>, Cloud, 3>;
 
 }  // namespace
 
@@ -175,9 +167,7 @@ PoseResult icp_point_to_plane(const std::vector<Eigen::Vector3d>& model, const P
     r.reason = "fewer than 6 model points";
     return r;
   }
-  Cloud cloud{obs};
-  Tree tree(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10));
-  tree.buildIndex();
+  const KdTree tree(obs);
   Pose p = initial;
   const double max2 = o.max_distance_mm * o.max_distance_mm;
   for (int it = 0; it < o.iterations; ++it) {
@@ -186,11 +176,8 @@ PoseResult icp_point_to_plane(const std::vector<Eigen::Vector3d>& model, const P
     int used = 0;
     for (const auto& m : model) {
       const Eigen::Vector3d x = p.apply(m);
-      size_t k;
       double d2;
-      nanoflann::KNNResultSet<double> rs(1);
-      rs.init(&k, &d2);
-      tree.findNeighbors(rs, x.data(), nanoflann::SearchParams());
+      const size_t k = tree.nearest(x, &d2);
       if (d2 > max2) continue;
       const Eigen::Vector3d& n = nrm[k];
       // Linearised point-to-plane residual n . (x + w x x + dt - q).
@@ -222,11 +209,8 @@ PoseResult icp_point_to_plane(const std::vector<Eigen::Vector3d>& model, const P
   double ss = 0;
   for (const auto& m : model) {
     const Eigen::Vector3d x = p.apply(m);
-    size_t k;
     double d2;
-    nanoflann::KNNResultSet<double> rs(1);
-    rs.init(&k, &d2);
-    tree.findNeighbors(rs, x.data(), nanoflann::SearchParams());
+    const size_t k = tree.nearest(x, &d2);
     if (d2 <= max2) ++on, ss += std::pow(nrm[k].dot(x - obs[k]), 2);
   }
   r.ok = true;
