@@ -58,13 +58,12 @@ void Conv2d::record(vk::Recorder& rec, const Tensor& x, const Tensor& y) const {
   // lavapipe, 3x3 64->64 at 128x128 (WG 16, TM x TN): 16x8 8.9, 32x8 6.8 (past LLVM's
   // cliff), 16x4 33.2, 8x8 35.1, 8x12 41.0 GFLOP/s. GPUs: untuned moderate tiles.
   const uint32_t wg = caps.is_cpu ? caps.subgroup_size : 64, tm = caps.is_cpu ? 8 : 8, tn = caps.is_cpu ? 12 : 2;
-  vk::Kernel& k = ctx_.kernels().get("conv2d", {{0, wg}, {3, tm}, {4, tn}});
+  vk::Kernel& k = ctx_.kernels().get("conv2d", {{0, wg}, {3, tm}, {4, tn}, {5, uint32_t(s_.activation)}});
   shader::ConvParams p{};
   p.in_c4 = x.c4(), p.in_h = x.height, p.in_w = x.width;
   p.out_c4 = y.c4(), p.out_h = oh, p.out_w = ow;
   p.kh = s_.kh, p.kw = s_.kw, p.stride_y = s_.stride_y, p.stride_x = s_.stride_x;
   p.pad_y = s_.pad_y, p.pad_x = s_.pad_x, p.dilation_y = s_.dilation_y, p.dilation_x = s_.dilation_x;
-  p.activation = uint32_t(s_.activation);
   const uint32_t pixels = uint32_t(oh) * ow;
   const uint32_t gx = (pixels + wg * tn - 1) / (wg * tn), gy = (uint32_t(y.c4()) * 4 + tm - 1) / tm;
   rec.dispatch(k, {x.buffer.span().as_texels(kF4), weights_.span().as_texels(kF4), bias_.span().as_texels(kF4),

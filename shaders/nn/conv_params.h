@@ -16,7 +16,6 @@ OSOP_PARAMS(ConvParams) {
   int pad_x;
   uint dilation_y;
   uint dilation_x;
-  uint activation;  // fused after the bias: 0 none, 1 ReLU, 2 sigmoid
 }
 OSOP_PARAMS_END(ConvParams)
 OSOP_PARAMS_FINISH
