@@ -32,6 +32,7 @@ add_library(osop
   nn/tensor.cpp
   nn/conv2d.cpp
   nn/ops.cpp
+  nn/safetensors.cpp
 )
 target_include_directories(osop PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
 target_include_directories(osop PRIVATE ${OpenCV_INCLUDE_DIRS})

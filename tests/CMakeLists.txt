@@ -90,3 +90,8 @@ target_compile_definitions(test_solvers PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_
 
 # Network operators.
 osop_test(test_nn)
+
+# Weight files.
+add_executable(test_weights test_weights.cpp)
+target_link_libraries(test_weights PRIVATE osop GTest::gtest_main)
+gtest_discover_tests(test_weights DISCOVERY_TIMEOUT 60)
