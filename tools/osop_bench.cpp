@@ -4,7 +4,7 @@
 // beside the device's measured FMA roof.
 //
 //   osop-bench [--case NAME[,NAME...]] [--reps N] [--json] [--gemm WG,TM,TN]
-//   cases: empty, copy, fma, gemm, gemm_nt, corr, corr_f16, gemm_f16
+//   cases: empty, copy, fma, gemm, gemm_nt, gemm_f16, corr, corr_f16, conv, conv1x1, conv_s2, resize
 #include <Eigen/Core>
 #include <nlohmann/json.hpp>
 
@@ -25,6 +25,8 @@
 
 #include "kernels/correlation.hpp"
 #include "nn/conv2d.hpp"
+#include "nn/ops.hpp"
+#include <opencv2/imgproc.hpp>
 #include "kernels/gemm.hpp"
 #include "kernels/matrix.hpp"
 #include "kernels/pearson.hpp"
@@ -143,6 +145,7 @@ class Bench {
     if (name == "conv") return run_conv(64, 64, 128, 128, 3, 1);
     if (name == "conv1x1") return run_conv(256, 64, 60, 80, 1, 1);
     if (name == "conv_s2") return run_conv(64, 128, 128, 128, 3, 2);
+    if (name == "resize") return run_resize(64, 60, 80, 240, 320);
     throw std::runtime_error("unknown case '" + name + "'");
   }
 
@@ -388,6 +391,45 @@ class Bench {
     return row;
   }
 
+  // Bilinear upsampling (half-pixel centres, as cv::resize INTER_LINEAR) of a C-channel map;
+  // the reference resizes each channel plane with OpenCV in the same process.
+  Row run_resize(int c, int h, int w, int oh, int ow) {
+    std::mt19937 rng(13);
+    std::uniform_real_distribution<float> u(-1, 1);
+    std::vector<float> x(size_t(c) * h * w);
+    for (auto& e : x) e = u(rng);
+    nn::Tensor xt = nn::make_tensor(ctx_, c, h, w, "x"), yt = nn::make_tensor(ctx_, c, oh, ow, "y");
+    const auto packed = nn::pack_c4(x, c, h, w);
+    s_.upload(xt.buffer, packed.data(), packed.size() * 4);
+    auto record = [&](vk::Recorder& r) { nn::resize(ctx_, r, nn::ResizeMode::LinearHalfPixel, xt, yt); };
+    {
+      vk::Recorder r = s_.record();
+      record(r);
+      s_.run(r);
+    }
+    const auto got = nn::unpack_c4(s_.download<float>(yt.buffer, yt.texels() * 4), c, oh, ow);
+    std::vector<cv::Mat> out(c);
+    const double t_ref = time_host(o_.reps, [&] {
+      for (int ch = 0; ch < c; ++ch)
+        cv::resize(cv::Mat(h, w, CV_32F, x.data() + size_t(ch) * h * w), out[ch], cv::Size(ow, oh), 0, 0, cv::INTER_LINEAR);
+    });
+    double max_abs = 0;
+    for (int ch = 0; ch < c; ++ch)
+      for (int i = 0; i < oh * ow; ++i)
+        max_abs = std::max(max_abs, double(std::abs(got[size_t(ch) * oh * ow + i] - out[ch].ptr<float>()[i])));
+    Row row;
+    row.name = "bilinear resize " + std::to_string(c) + "ch " + std::to_string(h) + "x" + std::to_string(w) + " -> " +
+               std::to_string(oh) + "x" + std::to_string(ow);
+    row.unit = "GB/s";
+    row.max_rel_err = max_abs;  // values in [-1, 1]: absolute error is the relative one
+    row.checked = true;
+    const double bytes = 4.0 * c * (double(h) * w + double(oh) * ow);
+    row.value = bytes / time_device(s_, o_.reps, record) * 1e-9;
+    row.reference = bytes / t_ref * 1e-9;
+    row.ref_name = "OpenCV cv::resize";
+    return row;
+  }
+
   vk::Context& ctx_;
   vk::Scheduler& s_;
   const Options& o_;
@@ -406,7 +448,7 @@ std::vector<std::string> split(const std::string& s, char sep) {
 
 constexpr const char* kUsage =
     "usage: osop-bench [--case NAME[,NAME...]] [--reps N] [--json] [--gemm WG,TM,TN]\n"
-    "cases: empty copy fma gemm gemm_nt gemm_f16 corr corr_f16 conv conv1x1 conv_s2\n"
+    "cases: empty copy fma gemm gemm_nt gemm_f16 corr corr_f16 conv conv1x1 conv_s2 resize\n"
     "       (default: empty,copy,fma,gemm,gemm_nt,corr,conv)\n"
     "Each case verifies its output against a CPU reference, then times the shader with\n"
     "timestamp queries (best of N repetitions) beside Eigen on the host in the same run.\n";
