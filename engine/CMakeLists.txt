@@ -14,6 +14,7 @@ add_library(osop
   kernels/pearson.cpp
   kernels/gemm.cpp
   kernels/correlation.cpp
+  kernels/stage1_correlation.cpp
   io/image.cpp
   render/mesh.cpp
   render/mesh_ply.cpp

@@ -5,6 +5,7 @@
 #include "kernels/correlation.hpp"
 #include "kernels/gemm.hpp"
 #include "kernels/pearson.hpp"
+#include "kernels/stage1_correlation.hpp"
 #include "vk/error.hpp"
 #include "vk/recorder.hpp"
 #include "vk_fixture.hpp"
@@ -115,6 +116,32 @@ TEST_F(CorrelationTest, ResultLargerThanOneBinding) {
   const MatD want = pearson_ref(f) * pearson_ref(t).transpose();
   const ErrorStats e = compare(download(sched(), out, M, N), want);
   EXPECT_LE(e.max_rel, 1e-4) << "max abs " << e.max_abs;
+}
+
+// Stage 1's collapsed path (f̂ (W Ô)ᵀ and f̂ · Σ ô) equals the explicit 1x1 convolution
+// over the full pixels x N correlation tensor, and both equal a double reference.
+TEST_F(CorrelationTest, Stage1CollapsedEqualsExplicit) {
+  const int P = 517, N = 3001, D = 67, L = 29;
+  const MatF f = random_matrix(P, D, 91), t = random_matrix(N, D, 92), w = random_matrix(L, N, 93, -0.05f, 0.05f);
+  vk::Buffer fb = upload(ctx(), sched(), f), tb = upload(ctx(), sched(), t), wb = upload(ctx(), sched(), w);
+  Stage1Correlation s1(ctx(), sched(), matrix(tb, N, D), matrix(wb, L, N));
+  vk::Buffer c1(ctx(), size_t(P) * L * 4, vk::MemoryUsage::Device, "c collapsed"),
+      c2(ctx(), size_t(P) * L * 4, vk::MemoryUsage::Device, "c explicit"),
+      a1(ctx(), size_t(P) * 4, vk::MemoryUsage::Device, "a collapsed"), a2(ctx(), size_t(P) * 4, vk::MemoryUsage::Device, "a explicit");
+  vk::Recorder rec = sched().record();
+  s1.collapsed(rec, matrix(fb, P, D), matrix(c1, P, L), matrix(a1, P, 1));
+  s1.explicit_path(rec, matrix(fb, P, D), matrix(c2, P, L), matrix(a2, P, 1));
+  sched().run(rec);
+  const MatD C = pearson_ref(f) * pearson_ref(t).transpose();  // P x N
+  const MatD want_c = C * w.cast<double>().transpose();
+  const MatD want_a = C.rowwise().sum();
+  const MatF got_c1 = download(sched(), c1, P, L), got_c2 = download(sched(), c2, P, L);
+  EXPECT_LE(compare(got_c1, got_c2.cast<double>()).max_rel, 1e-4) << "collapsed vs explicit";
+  EXPECT_LE(compare(got_c1, want_c).max_rel, 1e-4);
+  EXPECT_LE(compare(got_c2, want_c).max_rel, 1e-4);
+  const MatF got_a1 = download(sched(), a1, P, 1), got_a2 = download(sched(), a2, P, 1);
+  EXPECT_LE(compare(got_a1, got_a2.cast<double>()).max_rel, 1e-4) << "attention: collapsed vs explicit";
+  EXPECT_LE(compare(got_a1, want_a).max_rel, 1e-4);
 }
 
 }  // namespace
