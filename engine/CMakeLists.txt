@@ -15,6 +15,7 @@ add_library(osop
   kernels/gemm.cpp
   kernels/correlation.cpp
   kernels/stage1_correlation.cpp
+  kernels/attention.cpp
   io/image.cpp
   render/mesh.cpp
   render/mesh_ply.cpp

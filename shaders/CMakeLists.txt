@@ -51,6 +51,8 @@ osop_shader(bench/copy_vec4.comp NAME copy_vec4)
 # --- correlation: Pearson row normalisation ---------------------------------------
 osop_shader(corr/pearson_norm.comp NAME pearson_norm_f32)
 osop_shader(corr/pearson_norm.comp NAME pearson_norm_f16 DEFINES OUT_F16=1)
+osop_shader(corr/attention.comp NAME attention)
+osop_shader(corr/attend.comp NAME attend)
 
 # --- GEMM: C = alpha * A * op(B) (+ beta * C) -------------------------------------
 # NT: B stored N x K (rows are the vectors correlated against, e.g. templates).

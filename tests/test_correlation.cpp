@@ -6,6 +6,7 @@
 #include "kernels/gemm.hpp"
 #include "kernels/pearson.hpp"
 #include "kernels/stage1_correlation.hpp"
+#include "kernels/attention.hpp"
 #include "vk/error.hpp"
 #include "vk/recorder.hpp"
 #include "vk_fixture.hpp"
@@ -142,6 +143,44 @@ TEST_F(CorrelationTest, Stage1CollapsedEqualsExplicit) {
   const MatF got_a1 = download(sched(), a1, P, 1), got_a2 = download(sched(), a2, P, 1);
   EXPECT_LE(compare(got_a1, got_a2.cast<double>()).max_rel, 1e-4) << "attention: collapsed vs explicit";
   EXPECT_LE(compare(got_a1, want_a).max_rel, 1e-4);
+}
+
+// Eq. 2-4 against a CPU reference: clamp, condition, zero below the mean, scale, attend.
+TEST_F(CorrelationTest, PixelAttentionAndAttendedFeatures) {
+  const int P = 1237, D = 19;
+  const MatF raw = random_matrix(P, 1, 101, -50, 200), last = random_matrix(P, 1, 102, 0, 1);
+  const MatF f = random_matrix(P, D, 103);
+  vk::Buffer rb = upload(ctx(), sched(), raw), lb = upload(ctx(), sched(), last), fb = upload(ctx(), sched(), f);
+  vk::Buffer a0(ctx(), P * 4, vk::MemoryUsage::Device, "a last-level"), a1(ctx(), P * 4, vk::MemoryUsage::Device, "a conditioned");
+  vk::Recorder rec = sched().record();
+  pixel_attention(ctx(), rec, rb, nullptr, a0, P);
+  pixel_attention(ctx(), rec, rb, &lb, a1, P);
+  attend_features(ctx(), rec, a1, matrix(fb, P, D));
+  sched().run(rec);
+  auto ref = [&](bool cond) {
+    std::vector<double> a(P);
+    double mean = 0, mx = 0;
+    for (int i = 0; i < P; ++i) a[i] = std::max(0.0, double(raw(i, 0))) * (cond ? last(i, 0) : 1.0), mean += a[i];
+    mean /= P;
+    for (auto& v : a) v = v > mean ? v : 0.0, mx = std::max(mx, v);
+    for (auto& v : a) v = mx > 0 ? v / mx : 0.0;
+    return a;
+  };
+  for (const bool cond : {false, true}) {
+    const MatF got = download(sched(), cond ? a1 : a0, P, 1);
+    const auto want = ref(cond);
+    int zeros = 0;
+    for (int i = 0; i < P; ++i) {
+      ASSERT_NEAR(got(i, 0), want[i], 1e-5) << (cond ? "conditioned" : "last level") << " pixel " << i;
+      zeros += want[i] == 0;
+    }
+    EXPECT_GT(zeros, P / 4) << "the mean threshold should zero a good share";
+    EXPECT_NEAR(*std::max_element(want.begin(), want.end()), 1.0, 1e-12);
+  }
+  const auto a = ref(true);
+  const MatF attended = download(sched(), fb, P, D);
+  for (int i = 0; i < P; ++i)
+    for (int c = 0; c < D; ++c) ASSERT_NEAR(attended(i, c), (2 * a[i] - 1) * f(i, c), 1e-5);
 }
 
 }  // namespace
