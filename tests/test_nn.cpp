@@ -229,6 +229,21 @@ TEST_F(NnTest, EltwisePoolingAndResize) {
     for (size_t i = 0; i < x.size(); ++i) ASSERT_EQ(got[i], x[i]);
     for (size_t i = 0; i < x3.size(); ++i) ASSERT_EQ(got[x.size() + i], x3[i]);
   }
+  // C4HW4 -> pixel rows (the correlation layout), with a padded stride.
+  {
+    const uint32_t ld = 12;
+    vk::Buffer rows(ctx(), size_t(h) * w * ld * 4, vk::MemoryUsage::Device, "rows");
+    std::vector<float> junk(size_t(h) * w * ld, 7.0f);
+    sched().upload(rows, junk.data(), junk.size() * 4);
+    vk::Recorder r = sched().record();
+    nn::to_rows(ctx(), r, xt, rows, ld);
+    sched().run(r);
+    const auto got = sched().download<float>(rows, size_t(h) * w * ld);
+    for (int p = 0; p < h * w; ++p)
+      for (uint32_t ch = 0; ch < ld; ++ch)
+        ASSERT_EQ(got[size_t(p) * ld + ch], ch < uint32_t(c) ? x[size_t(ch) * h * w + p] : 0.0f) << p << "," << ch;
+    EXPECT_THROW(nn::to_rows(ctx(), r, xt, rows, 6), vk::Error);
+  }
   // Shape errors name the shapes.
   nn::Tensor a = nn::make_tensor(ctx(), 4, 8, 8), b = nn::make_tensor(ctx(), 4, 8, 7);
   vk::Recorder rec = sched().record();

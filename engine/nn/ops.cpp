@@ -100,4 +100,17 @@ void concat_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& a, const
       {uint32_t(y.height * y.width), 1, 1});
 }
 
+void to_rows(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const vk::Buffer& rows, uint32_t ld) {
+  const uint64_t bytes = uint64_t(x.height) * x.width * ld * 4;
+  if (ld < uint32_t(x.channels) || ld % 4)
+    throw vk::Error("to_rows: row stride " + std::to_string(ld) + " must be >= " + std::to_string(x.channels) +
+                    " channels and a multiple of 4");
+  if (rows.size() < bytes) throw vk::Error("to_rows: the output buffer is smaller than " + shape(x) + " rows of " + std::to_string(ld));
+  shader::OpParams p = params(x, x);
+  p.kh = uint32_t(x.channels);
+  p.kw = ld;
+  run(ctx, rec, "to_rows", {x.buffer.span().as_texels(kF4), rows.span(0, bytes)}, p,
+      {uint32_t(x.height * x.width), ld / 4, 1});
+}
+
 }  // namespace osop::nn

@@ -36,4 +36,9 @@ void softmax_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, cons
 void argmax_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const Tensor& y);
 void concat_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& a, const Tensor& b, const Tensor& y);
 
+// The tensor as a row-major (height*width) x ld matrix of pixel feature vectors (ld >=
+// channels and a multiple of 4; padding columns written as 0): the input layout of the
+// correlation kernels. `rows` must hold height*width*ld floats.
+void to_rows(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const vk::Buffer& rows, uint32_t ld);
+
 }  // namespace osop::nn
