@@ -4,9 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <limits>
-#include <nlohmann/json.hpp>
 #include <numeric>
 #include <set>
 
@@ -19,12 +17,7 @@ namespace osop::eval {
 namespace {
 
 namespace fs = std::filesystem;
-
-std::string id6(int i) {
-  char b[16];
-  std::snprintf(b, sizeof b, "%06d", i);
-  return b;
-}
+using bop::id6;
 
 struct EstErrors {
   double score;

@@ -33,6 +33,12 @@ Pose pose_from(const json& R, const json& t, const std::string& where) {
 
 }  // namespace
 
+std::string id6(int id) {
+  char b[16];
+  std::snprintf(b, sizeof b, "%06d", id);
+  return b;
+}
+
 std::map<int, ModelInfo> load_models_info(const std::string& path) {
   const json j = load_json(path);
   std::map<int, ModelInfo> out;

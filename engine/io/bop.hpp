@@ -16,6 +16,9 @@ class BopError : public std::runtime_error {
   explicit BopError(const std::string& what) : std::runtime_error(what) {}
 };
 
+// BOP's zero-padded ids in file and folder names: 5 -> "000005".
+std::string id6(int id);
+
 struct Symmetry {  // x -> R x + t (model frame, mm)
   Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
   Eigen::Vector3d t = Eigen::Vector3d::Zero();

@@ -8,13 +8,9 @@
 #include <cstdint>
 
 #include "kernels/matrix.hpp"
+#include "vk/fwd.hpp"
 
 namespace osop {
-namespace vk {
-class Context;
-class Recorder;
-}  // namespace vk
-
 // raw, last (optional, may be null) and out hold `pixels` floats each.
 void pixel_attention(vk::Context& ctx, vk::Recorder& rec, const vk::Buffer& raw, const vk::Buffer* last,
                      const vk::Buffer& out, uint32_t pixels);

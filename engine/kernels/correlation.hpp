@@ -12,14 +12,9 @@
 
 #include "kernels/matrix.hpp"
 #include "vk/buffer.hpp"
+#include "vk/fwd.hpp"
 
 namespace osop {
-
-namespace vk {
-class Context;
-class Recorder;
-class Scheduler;
-}  // namespace vk
 
 class Correlator {
  public:

@@ -9,13 +9,9 @@
 #include <cstdint>
 
 #include "kernels/matrix.hpp"
+#include "vk/fwd.hpp"
 
 namespace osop {
-
-namespace vk {
-class Context;
-class Recorder;
-}  // namespace vk
 
 struct GemmConfig {
   uint32_t workgroup = 0;  // invocations along x (0: tuned default for the device)

@@ -5,13 +5,9 @@
 #pragma once
 
 #include "kernels/matrix.hpp"
+#include "vk/fwd.hpp"
 
 namespace osop {
-
-namespace vk {
-class Context;
-class Recorder;
-}  // namespace vk
 
 void pearson_normalize(vk::Context& ctx, vk::Recorder& rec, const MatrixView& in,
                        const MatrixView& out);

@@ -50,8 +50,7 @@ void Conv2d::record(vk::Recorder& rec, const Tensor& x, const Tensor& y) const {
   if (x.channels != s_.in_c)
     throw vk::Error("conv2d: input has " + std::to_string(x.channels) + " channels, the layer expects " + std::to_string(s_.in_c));
   if (y.channels != s_.out_c || y.height != oh || y.width != ow)
-    throw vk::Error("conv2d: output is " + std::to_string(y.channels) + "x" + std::to_string(y.height) + "x" +
-                    std::to_string(y.width) + " but the layer produces " + std::to_string(s_.out_c) + "x" +
+    throw vk::Error("conv2d: output is " + y.shape() + " but the layer produces " + std::to_string(s_.out_c) + "x" +
                     std::to_string(oh) + "x" + std::to_string(ow));
   if (oh <= 0 || ow <= 0) throw vk::Error("conv2d: the input is smaller than the kernel");
   const auto& caps = ctx_.caps();

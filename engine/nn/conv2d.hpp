@@ -6,14 +6,7 @@
 #include <vector>
 
 #include "nn/tensor.hpp"
-
-namespace osop {
-namespace vk {
-class Context;
-class Recorder;
-class Scheduler;
-}  // namespace vk
-}  // namespace osop
+#include "vk/fwd.hpp"
 
 namespace osop::nn {
 

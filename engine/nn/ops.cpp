@@ -14,10 +14,6 @@ namespace {
 constexpr VkFormat kF4 = VK_FORMAT_R32G32B32A32_SFLOAT;
 constexpr uint32_t kWg = 64;
 
-std::string shape(const Tensor& t) {
-  return std::to_string(t.channels) + "x" + std::to_string(t.height) + "x" + std::to_string(t.width);
-}
-
 void run(vk::Context& ctx, vk::Recorder& rec, const char* kernel, std::initializer_list<vk::BufferSpan> b,
          const shader::OpParams& p, vk::Grid g) {
   vk::Kernel& k = ctx.kernels().get(kernel, {{0, kWg}});
@@ -35,7 +31,7 @@ shader::OpParams params(const Tensor& x, const Tensor& y) {
 void eltwise(vk::Context& ctx, vk::Recorder& rec, Eltwise op, const Tensor& a, const Tensor& b, const Tensor& out) {
   if (a.channels != b.channels || a.height != b.height || a.width != b.width || out.channels != a.channels ||
       out.height != a.height || out.width != a.width)
-    throw vk::Error("eltwise: operands " + shape(a) + " and " + shape(b) + " and output " + shape(out) + " must match");
+    throw vk::Error("eltwise: operands " + a.shape() + " and " + b.shape() + " and output " + out.shape() + " must match");
   const char* k = op == Eltwise::Add ? "eltwise_add" : op == Eltwise::Sub ? "eltwise_sub" : "eltwise_mul";
   run(ctx, rec, k, {a.buffer.span().as_texels(kF4), b.buffer.span().as_texels(kF4), out.buffer.span().as_texels(kF4)},
       params(a, out), {uint32_t(a.height * a.width), uint32_t(a.c4()), 1});
@@ -46,8 +42,8 @@ void pool2d(vk::Context& ctx, vk::Recorder& rec, const PoolShape& s, const Tenso
       s.pad_x >= s.kw)
     throw vk::Error("pool2d: invalid window, stride or padding");
   if (y.channels != x.channels || y.height != s.out_h(x.height) || y.width != s.out_w(x.width))
-    throw vk::Error("pool2d: input " + shape(x) + " gives " + std::to_string(x.channels) + "x" +
-                    std::to_string(s.out_h(x.height)) + "x" + std::to_string(s.out_w(x.width)) + ", output is " + shape(y));
+    throw vk::Error("pool2d: input " + x.shape() + " gives " + std::to_string(x.channels) + "x" +
+                    std::to_string(s.out_h(x.height)) + "x" + std::to_string(s.out_w(x.width)) + ", output is " + y.shape());
   shader::OpParams p = params(x, y);
   p.kh = s.kh, p.kw = s.kw, p.stride_y = s.stride_y, p.stride_x = s.stride_x, p.pad_y = s.pad_y, p.pad_x = s.pad_x;
   run(ctx, rec, s.max ? "max_pool2d" : "avg_pool2d", {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p,
@@ -56,13 +52,13 @@ void pool2d(vk::Context& ctx, vk::Recorder& rec, const PoolShape& s, const Tenso
 
 void global_avg_pool(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const Tensor& y) {
   if (y.channels != x.channels || y.height != 1 || y.width != 1)
-    throw vk::Error("global_avg_pool: input " + shape(x) + " needs a " + std::to_string(x.channels) + "x1x1 output, got " + shape(y));
+    throw vk::Error("global_avg_pool: input " + x.shape() + " needs a " + std::to_string(x.channels) + "x1x1 output, got " + y.shape());
   run(ctx, rec, "global_avg_pool", {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, params(x, y),
       {uint32_t(x.c4()), 1, 1});
 }
 
 void resize(vk::Context& ctx, vk::Recorder& rec, ResizeMode mode, const Tensor& x, const Tensor& y) {
-  if (y.channels != x.channels) throw vk::Error("resize: input " + shape(x) + " and output " + shape(y) + " differ in channels");
+  if (y.channels != x.channels) throw vk::Error("resize: input " + x.shape() + " and output " + y.shape() + " differ in channels");
   shader::OpParams p = params(x, y);
   p.mode = mode == ResizeMode::LinearAlignCorners ? 1u : mode == ResizeMode::LinearAsymmetric ? 2u : 0u;
   run(ctx, rec, mode == ResizeMode::Nearest ? "resize_nearest" : "resize_linear",
@@ -71,7 +67,7 @@ void resize(vk::Context& ctx, vk::Recorder& rec, ResizeMode mode, const Tensor& 
 
 void softmax_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const Tensor& y) {
   if (y.channels != x.channels || y.height != x.height || y.width != x.width)
-    throw vk::Error("softmax: input " + shape(x) + " and output " + shape(y) + " must match");
+    throw vk::Error("softmax: input " + x.shape() + " and output " + y.shape() + " must match");
   shader::OpParams p = params(x, y);
   p.stride_y = uint32_t(x.channels);
   run(ctx, rec, "softmax_channels", {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p,
@@ -80,8 +76,8 @@ void softmax_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, cons
 
 void argmax_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const Tensor& y) {
   if (y.channels != 1 || y.height != x.height || y.width != x.width)
-    throw vk::Error("argmax: input " + shape(x) + " needs a 1x" + std::to_string(x.height) + "x" + std::to_string(x.width) +
-                    " output, got " + shape(y));
+    throw vk::Error("argmax: input " + x.shape() + " needs a 1x" + std::to_string(x.height) + "x" + std::to_string(x.width) +
+                    " output, got " + y.shape());
   shader::OpParams p = params(x, y);
   p.stride_y = uint32_t(x.channels);
   run(ctx, rec, "argmax_channels", {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p,
@@ -91,7 +87,7 @@ void argmax_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const
 void concat_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& a, const Tensor& b, const Tensor& y) {
   if (a.height != b.height || a.width != b.width || y.height != a.height || y.width != a.width ||
       y.channels != a.channels + b.channels)
-    throw vk::Error("concat: " + shape(a) + " and " + shape(b) + " do not concatenate into " + shape(y));
+    throw vk::Error("concat: " + a.shape() + " and " + b.shape() + " do not concatenate into " + y.shape());
   shader::OpParams p = params(y, y);
   p.kw = uint32_t(a.channels);
   p.kh = uint32_t(b.channels);
@@ -105,7 +101,7 @@ void to_rows(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const vk::Buf
   if (ld < uint32_t(x.channels) || ld % 4)
     throw vk::Error("to_rows: row stride " + std::to_string(ld) + " must be >= " + std::to_string(x.channels) +
                     " channels and a multiple of 4");
-  if (rows.size() < bytes) throw vk::Error("to_rows: the output buffer is smaller than " + shape(x) + " rows of " + std::to_string(ld));
+  if (rows.size() < bytes) throw vk::Error("to_rows: the output buffer is smaller than " + x.shape() + " rows of " + std::to_string(ld));
   shader::OpParams p = params(x, x);
   p.kh = uint32_t(x.channels);
   p.kw = ld;

@@ -3,13 +3,7 @@
 #pragma once
 
 #include "nn/tensor.hpp"
-
-namespace osop {
-namespace vk {
-class Context;
-class Recorder;
-}  // namespace vk
-}  // namespace osop
+#include "vk/fwd.hpp"
 
 namespace osop::nn {
 

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "vk/buffer.hpp"
@@ -16,6 +17,9 @@ struct Tensor {
   int c4() const { return (channels + 3) / 4; }
   size_t texels() const { return size_t(c4()) * height * width; }
   size_t bytes() const { return texels() * 16; }
+  std::string shape() const {  // "CxHxW", for error messages
+    return std::to_string(channels) + "x" + std::to_string(height) + "x" + std::to_string(width);
+  }
 };
 
 // Host CHW floats <-> C4HW4 device tensors.

@@ -7,13 +7,9 @@
 #include <string>
 
 #include "render/template_bank.hpp"
+#include "vk/fwd.hpp"
 
 namespace osop {
-
-namespace vk {
-class Context;
-class Scheduler;
-}  // namespace vk
 
 struct OnboardOptions {
   TemplateViewOptions views;

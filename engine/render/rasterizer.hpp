@@ -17,13 +17,9 @@
 #include "render/camera.hpp"
 #include "render/mesh.hpp"
 #include "vk/buffer.hpp"
+#include "vk/fwd.hpp"
 
 namespace osop {
-
-namespace vk {
-class Context;
-class Scheduler;
-}  // namespace vk
 
 struct Light {
   Eigen::Vector3d direction{0, 0, -1};  // towards the light, camera frame (default: from the camera)

@@ -12,6 +12,7 @@
 #include <random>
 #include <regex>
 
+#include "io/bop.hpp"
 #include "io/image.hpp"
 #include "render/rasterizer.hpp"
 
@@ -19,6 +20,7 @@ namespace osop {
 namespace {
 
 namespace fs = std::filesystem;
+using bop::id6;
 using json = nlohmann::json;
 
 struct Model {
@@ -36,12 +38,6 @@ void write_json(const fs::path& p, const json& j) {
     if (!out) throw std::runtime_error("writing '" + tmp.string() + "' failed");
   }
   fs::rename(tmp, p);
-}
-
-std::string id6(int i) {
-  char b[16];
-  std::snprintf(b, sizeof b, "%06d", i);
-  return b;
 }
 
 // Procedural background: a base colour, a gradient, stripes or checks, and value noise.

@@ -15,13 +15,9 @@
 
 #include <cstdint>
 #include <string>
+#include "vk/fwd.hpp"
 
 namespace osop {
-
-namespace vk {
-class Context;
-class Scheduler;
-}  // namespace vk
 
 struct SynthOptions {
   std::string models_dir;

@@ -153,7 +153,6 @@ TemplateBank TemplateBank::load(const std::string& path) {
   XXH3_freeState(st);
   if (!in || got != h.payload_hash)
     throw BankError("template bank '" + path + "' is corrupt (checksum mismatch): rebuild it with `osop onboard`");
-  const auto dirs_count = h.views;
   for (size_t i = 0; i < n; ++i) {
     TemplateView& t = b.views[i];
     for (int r = 0; r < 3; ++r) {
@@ -164,7 +163,6 @@ TemplateBank TemplateBank::load(const std::string& path) {
     t.view = int(i / h.inplane);
     t.inplane = int(i % h.inplane);
   }
-  (void)dirs_count;
   return b;
 }
 
