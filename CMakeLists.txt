@@ -14,6 +14,8 @@ endif()
 
 option(OSOP_BUILD_TESTS "Build the ctest suites" ON)
 option(OSOP_BUILD_BENCH "Build osop-bench (shader microbenchmarks)" ON)
+# osop-train needs libtorch (Debian: libtorch-dev); the engine itself never links it.
+option(OSOP_BUILD_TRAINER "Build osop-train (libtorch)" OFF)
 # Real data for tests and evaluation (not part of the repository); tests skip without it.
 set(OSOP_SHARED_DATA "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "osop shared data folder")
 

@@ -25,6 +25,8 @@ add_library(osop
   render/view_sampling.cpp
   render/template_bank.cpp
   render/onboarding.cpp
+  render/backgrounds.cpp
+  render/procedural_mesh.cpp
   render/synth.cpp
   io/bop.cpp
   eval/pose_error.cpp
@@ -35,6 +37,12 @@ add_library(osop
   nn/conv2d.cpp
   nn/ops.cpp
   nn/safetensors.cpp
+  nn/arena.cpp
+  nets/layers.cpp
+  nets/backbone.cpp
+  nets/stage1.cpp
+  nets/stage2.cpp
+  nets/stage3.cpp
 )
 target_include_directories(osop PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
 target_include_directories(osop PRIVATE ${OpenCV_INCLUDE_DIRS})

@@ -95,3 +95,18 @@ osop_test(test_nn)
 add_executable(test_weights test_weights.cpp)
 target_link_libraries(test_weights PRIVATE osop GTest::gtest_main)
 gtest_discover_tests(test_weights DISCOVERY_TIMEOUT 60)
+
+# The engine's networks against the trainer's stored input/output pair (assets/weights).
+osop_test(test_nets)
+target_compile_definitions(test_nets PRIVATE OSOP_ASSETS="${PROJECT_SOURCE_DIR}/assets")
+# With the trainer built: freshly initialised networks (random batch-norm statistics, so
+# the folding is exercised) exported by libtorch, then the same parity check on them.
+if(OSOP_BUILD_TRAINER)
+  set(_parity_dir ${CMAKE_CURRENT_BINARY_DIR}/parity)
+  add_test(NAME trainer.parity_export
+           COMMAND $<TARGET_FILE:osop-train> parity --random --weights ${_parity_dir}/w.safetensors --out ${_parity_dir}/p.safetensors)
+  set_tests_properties(trainer.parity_export PROPERTIES FIXTURES_SETUP trainer_parity)
+  add_test(NAME trainer.parity_engine COMMAND test_nets --gtest_filter=NetsTest.EngineMatchesTrainer)
+  set_tests_properties(trainer.parity_engine PROPERTIES FIXTURES_REQUIRED trainer_parity
+                       ENVIRONMENT "OSOP_NETS_WEIGHTS=${_parity_dir}/w.safetensors;OSOP_NETS_PARITY=${_parity_dir}/p.safetensors")
+endif()

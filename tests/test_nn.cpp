@@ -243,6 +243,28 @@ TEST_F(NnTest, EltwisePoolingAndResize) {
       for (uint32_t ch = 0; ch < ld; ++ch)
         ASSERT_EQ(got[size_t(p) * ld + ch], ch < uint32_t(c) ? x[size_t(ch) * h * w + p] : 0.0f) << p << "," << ch;
     EXPECT_THROW(nn::to_rows(ctx(), r, xt, rows, 6), vk::Error);
+    // ... and back (from_rows), bit-exact.
+    nn::Tensor back = nn::make_tensor(ctx(), c, h, w, "back");
+    vk::Recorder r2 = sched().record();
+    nn::from_rows(ctx(), r2, rows, ld, back);
+    sched().run(r2);
+    const auto round = nn::unpack_c4(sched().download<float>(back.buffer, back.texels() * 4), c, h, w);
+    for (size_t i = 0; i < x.size(); ++i) ASSERT_EQ(round[i], x[i]) << i;
+    EXPECT_THROW(nn::from_rows(ctx(), r2, rows, 6, back), vk::Error);
+  }
+  // One channel with an unpadded stride of 1 (attention maps), both ways.
+  {
+    const auto a = random_chw(h * w, 29);
+    vk::Buffer rows(ctx(), size_t(h) * w * 4, vk::MemoryUsage::Device, "rows1");
+    sched().upload(rows, a.data(), a.size() * 4);
+    nn::Tensor t = nn::make_tensor(ctx(), 1, h, w, "t1");
+    vk::Buffer again(ctx(), size_t(h) * w * 4, vk::MemoryUsage::Device, "rows1b");
+    vk::Recorder r = sched().record();
+    nn::from_rows(ctx(), r, rows, 1, t);
+    nn::to_rows(ctx(), r, t, again, 1);
+    sched().run(r);
+    const auto got = sched().download<float>(again, size_t(h) * w);
+    for (size_t i = 0; i < a.size(); ++i) ASSERT_EQ(got[i], a[i]) << i;
   }
   // Shape errors name the shapes.
   nn::Tensor a = nn::make_tensor(ctx(), 4, 8, 8), b = nn::make_tensor(ctx(), 4, 8, 7);

@@ -14,3 +14,12 @@ if(OSOP_BUILD_BENCH)
   target_link_libraries(osop-bench PRIVATE osop Eigen3::Eigen OpenMP::OpenMP_CXX opencv_core opencv_dnn opencv_imgproc
                         nlohmann_json::nlohmann_json Threads::Threads)
 endif()
+
+if(OSOP_BUILD_TRAINER)
+  find_package(Torch REQUIRED)
+  add_executable(osop-train train/osop_train.cpp train/models.cpp train/data.cpp train/stages.cpp)
+  target_include_directories(osop-train PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_compile_definitions(osop-train PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_DATA}")
+  target_compile_options(osop-train PRIVATE -Wno-unused-variable -Wno-sign-compare)
+  target_link_libraries(osop-train PRIVATE osop CLI11::CLI11 ${TORCH_LIBRARIES})
+endif()

@@ -98,15 +98,26 @@ void concat_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& a, const
 
 void to_rows(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const vk::Buffer& rows, uint32_t ld) {
   const uint64_t bytes = uint64_t(x.height) * x.width * ld * 4;
-  if (ld < uint32_t(x.channels) || ld % 4)
-    throw vk::Error("to_rows: row stride " + std::to_string(ld) + " must be >= " + std::to_string(x.channels) +
-                    " channels and a multiple of 4");
+  if (ld < uint32_t(x.channels))
+    throw vk::Error("to_rows: row stride " + std::to_string(ld) + " must be >= " + std::to_string(x.channels) + " channels");
   if (rows.size() < bytes) throw vk::Error("to_rows: the output buffer is smaller than " + x.shape() + " rows of " + std::to_string(ld));
   shader::OpParams p = params(x, x);
   p.kh = uint32_t(x.channels);
   p.kw = ld;
   run(ctx, rec, "to_rows", {x.buffer.span().as_texels(kF4), rows.span(0, bytes)}, p,
-      {uint32_t(x.height * x.width), ld / 4, 1});
+      {uint32_t(x.height * x.width), (ld + 3) / 4, 1});
+}
+
+void from_rows(vk::Context& ctx, vk::Recorder& rec, const vk::Buffer& rows, uint32_t ld, const Tensor& y) {
+  const uint64_t bytes = uint64_t(y.height) * y.width * ld * 4;
+  if (ld < uint32_t(y.channels))
+    throw vk::Error("from_rows: row stride " + std::to_string(ld) + " must be >= " + std::to_string(y.channels) + " channels");
+  if (rows.size() < bytes) throw vk::Error("from_rows: the input buffer is smaller than " + y.shape() + " rows of " + std::to_string(ld));
+  shader::OpParams p = params(y, y);
+  p.kh = uint32_t(y.channels);
+  p.kw = ld;
+  run(ctx, rec, "from_rows", {rows.span(0, bytes).as_texels(VK_FORMAT_R32_SFLOAT), y.buffer.span().as_texels(kF4)}, p,
+      {uint32_t(y.height * y.width), uint32_t(y.c4()), 1});
 }
 
 }  // namespace osop::nn

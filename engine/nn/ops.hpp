@@ -31,8 +31,10 @@ void argmax_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const
 void concat_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& a, const Tensor& b, const Tensor& y);
 
 // The tensor as a row-major (height*width) x ld matrix of pixel feature vectors (ld >=
-// channels and a multiple of 4; padding columns written as 0): the input layout of the
-// correlation kernels. `rows` must hold height*width*ld floats.
+// channels; padding columns written as 0): the input layout of the correlation kernels
+// (which want ld a multiple of 4). `rows` must hold height*width*ld floats.
 void to_rows(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const vk::Buffer& rows, uint32_t ld);
+// The inverse: channel c of pixel p of y = rows[p * ld + c] (correlations as activations).
+void from_rows(vk::Context& ctx, vk::Recorder& rec, const vk::Buffer& rows, uint32_t ld, const Tensor& y);
 
 }  // namespace osop::nn

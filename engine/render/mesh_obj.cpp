@@ -1,6 +1,7 @@
 // Wavefront OBJ + MTL reader: v/vt/vn/f (any of v, v/vt, v//vn, v/vt/vn; negative indices;
 // polygons fanned into triangles), the map_Kd texture and Kd colour of the material used.
 // Corners with different (v, vt, vn) become separate vertices.
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -43,6 +44,21 @@ std::map<std::string, Material> read_mtl(const std::filesystem::path& file) {
   return out;
 }
 
+// Reads n floats with strtof, which (unlike operator>>) accepts "nan" and "inf": real
+// files carry NaN normals (YCB's pear), which finalize_mesh replaces by computed ones,
+// while a NaN position is still rejected there with its vertex index.
+template <int N>
+bool read_floats(std::istringstream& ls, Eigen::Matrix<float, N, 1>& out) {
+  for (int i = 0; i < N; ++i) {
+    std::string tok;
+    if (!(ls >> tok)) return false;
+    char* end = nullptr;
+    out[i] = std::strtof(tok.c_str(), &end);
+    if (end == tok.c_str() || *end != '\0') return false;
+  }
+  return true;
+}
+
 }  // namespace
 
 Mesh read_obj(const std::string& path) {
@@ -73,15 +89,15 @@ Mesh read_obj(const std::string& path) {
     ls >> kw;
     if (kw == "v") {
       Eigen::Vector3f p;
-      if (!(ls >> p.x() >> p.y() >> p.z())) fail("malformed vertex");
+      if (!read_floats<3>(ls, p)) fail("malformed vertex");
       v.push_back(p);
     } else if (kw == "vt") {
       Eigen::Vector2f t;
-      if (!(ls >> t.x() >> t.y())) fail("malformed texture coordinate");
+      if (!read_floats<2>(ls, t)) fail("malformed texture coordinate");
       vt.push_back(t);
     } else if (kw == "vn") {
       Eigen::Vector3f n;
-      if (!(ls >> n.x() >> n.y() >> n.z())) fail("malformed normal");
+      if (!read_floats<3>(ls, n)) fail("malformed normal");
       vn.push_back(n);
     } else if (kw == "f") {
       std::vector<int> corners;

@@ -14,6 +14,7 @@
 
 #include "io/bop.hpp"
 #include "io/image.hpp"
+#include "render/backgrounds.hpp"
 #include "render/rasterizer.hpp"
 
 namespace osop {
@@ -40,54 +41,6 @@ void write_json(const fs::path& p, const json& j) {
   fs::rename(tmp, p);
 }
 
-// Procedural background: a base colour, a gradient, stripes or checks, and value noise.
-Image8 procedural_background(int w, int h, std::mt19937_64& rng) {
-  std::uniform_real_distribution<double> u(0, 1);
-  Image8 img{w, h, 3, std::vector<uint8_t>(size_t(w) * h * 3)};
-  const Eigen::Vector3d base(u(rng), u(rng), u(rng)), alt(u(rng), u(rng), u(rng));
-  const double angle = u(rng) * M_PI, period = 8 + u(rng) * 120, noise_amp = 0.3 * u(rng);
-  const int pattern = int(u(rng) * 3);  // 0 stripes, 1 checks, 2 smooth
-  const int grid = 16;
-  std::vector<double> noise((w / grid + 2) * (h / grid + 2));
-  for (auto& n : noise) n = u(rng) - 0.5;
-  const double c = std::cos(angle), s = std::sin(angle);
-  for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x) {
-      const double a = (c * x + s * y) / period, b = (-s * x + c * y) / period;
-      double m = pattern == 0 ? 0.5 + 0.5 * std::sin(2 * M_PI * a)
-                 : pattern == 1 ? double((int(std::floor(a)) + int(std::floor(b))) & 1)
-                                : 0.5 + 0.5 * std::sin(a) * std::cos(b);
-      const int gx = x / grid, gy = y / grid;
-      const double fx = double(x % grid) / grid, fy = double(y % grid) / grid;
-      const int gw = w / grid + 2;
-      const double nz = (1 - fy) * ((1 - fx) * noise[gy * gw + gx] + fx * noise[gy * gw + gx + 1]) +
-                        fy * ((1 - fx) * noise[(gy + 1) * gw + gx] + fx * noise[(gy + 1) * gw + gx + 1]);
-      const Eigen::Vector3d col = (base * (1 - m) + alt * m).array() + noise_amp * nz;
-      for (int k = 0; k < 3; ++k) img.pixels[(size_t(y) * w + x) * 3 + k] = uint8_t(std::clamp(col[k], 0.0, 1.0) * 255);
-    }
-  return img;
-}
-
-// A random crop of a photo, resized (nearest) to w x h.
-Image8 photo_background(const std::vector<fs::path>& photos, int w, int h, std::mt19937_64& rng) {
-  std::uniform_real_distribution<double> u(0, 1);
-  const Image8 p = read_image8(photos[size_t(u(rng) * photos.size()) % photos.size()].string(), 3);
-  const double scale = std::min(double(p.width) / w, double(p.height) / h) * (0.5 + 0.5 * u(rng));
-  const double x0 = u(rng) * (p.width - scale * w), y0 = u(rng) * (p.height - scale * h);
-  Image8 img{w, h, 3, std::vector<uint8_t>(size_t(w) * h * 3)};
-  for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x) {
-      const int sx = std::clamp(int(x0 + x * scale), 0, p.width - 1), sy = std::clamp(int(y0 + y * scale), 0, p.height - 1);
-      for (int k = 0; k < 3; ++k) img.pixels[(size_t(y) * w + x) * 3 + k] = p.at(sx, sy)[std::min(k, p.channels - 1)];
-    }
-  return img;
-}
-
-Eigen::Matrix3d random_rotation(std::mt19937_64& rng) {
-  std::normal_distribution<double> n(0, 1);
-  return Eigen::Quaterniond(n(rng), n(rng), n(rng), n(rng)).normalized().toRotationMatrix();
-}
-
 json bbox_json(int x0, int y0, int x1, int y1) {
   if (x1 < x0) return json::array({-1, -1, -1, -1});
   return json::array({x0, y0, x1 - x0, y1 - y0});
@@ -108,17 +61,8 @@ SynthStats synthesize(vk::Context& ctx, vk::Scheduler& sched, const SynthOptions
   }
   std::sort(files.begin(), files.end());
   if (files.empty()) throw std::runtime_error("synth: no .ply/.obj/.gltf/.glb models in '" + o.models_dir + "'");
-  std::vector<fs::path> photos;
-  if (!o.backgrounds_dir.empty()) {
-    if (!fs::is_directory(o.backgrounds_dir)) throw std::runtime_error("synth: background folder '" + o.backgrounds_dir + "' does not exist");
-    for (const auto& e : fs::recursive_directory_iterator(o.backgrounds_dir)) {
-      std::string ext = e.path().extension().string();
-      std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
-      if (e.is_regular_file() && (ext == ".png" || ext == ".jpg" || ext == ".jpeg")) photos.push_back(e.path());
-    }
-    if (photos.empty()) throw std::runtime_error("synth: no .png/.jpg photos in '" + o.backgrounds_dir + "'");
-  }
-
+  // Photos are read once (downscaled); without a folder the backgrounds are procedural.
+  const BackgroundSource backgrounds(o.backgrounds_dir.empty() ? std::vector<std::string>{} : list_images(o.backgrounds_dir));
   Rasterizer raster(ctx, sched);
   std::vector<Model> models;
   const std::regex bop_name("obj_0*([0-9]+)");
@@ -197,7 +141,7 @@ SynthStats synthesize(vk::Context& ctx, vk::Scheduler& sched, const SynthOptions
         b.instances.push_back({md->mesh, {p}});
       }
       const RenderOutput out = raster.render(b);
-      Image8 rgb = photos.empty() ? procedural_background(W, H, rng) : photo_background(photos, W, H, rng);
+      Image8 rgb = backgrounds.draw(W, H, rng);
       std::vector<uint16_t> depth(size_t(W) * H, 0);
       for (size_t i = 0; i < depth.size(); ++i) {
         if (!out.instance[i]) continue;

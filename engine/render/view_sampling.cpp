@@ -62,28 +62,34 @@ Eigen::Matrix3d look_at_rotation(const Eigen::Vector3d& dir, double inplane) {
   return Eigen::AngleAxisd(inplane, Eigen::Vector3d::UnitZ()).toRotationMatrix() * R;
 }
 
-std::vector<TemplateView> template_views(const Mesh& mesh, const TemplateViewOptions& o) {
+TemplateFrame template_frame(const Mesh& mesh, const TemplateViewOptions& o) {
   if (o.views < 1 || o.inplane < 1 || o.size < 8 || !(o.distance_factor > 0.5) || !(o.fill > 0 && o.fill <= 1))
     throw std::invalid_argument("template views: need views >= 1, inplane >= 1, size >= 8, distance factor > 0.5, 0 < fill <= 1");
-  const auto dirs = sphere_points(o.views);
-  const Eigen::Vector3d centre = ((mesh.bbox_min + mesh.bbox_max) * 0.5f).cast<double>();
-  const double dist = o.distance_factor * mesh.diameter;
+  TemplateFrame t;
+  t.centre = ((mesh.bbox_min + mesh.bbox_max) * 0.5f).cast<double>();
+  t.distance = o.distance_factor * mesh.diameter;
   // The smallest sphere about the centre that holds every vertex (its radius is between
   // diameter / 2 and diameter / sqrt(3)) subtends asin(r / dist): map it to fill * size / 2,
   // so the whole object lies in the crop from every view.
   double radius = 0;
-  for (const auto& p : mesh.positions) radius = std::max(radius, (p.cast<double>() - centre).norm());
-  const double half_angle = std::asin(std::min(0.999, radius / dist));
+  for (const auto& p : mesh.positions) radius = std::max(radius, (p.cast<double>() - t.centre).norm());
+  const double half_angle = std::asin(std::min(0.999, radius / t.distance));
   const double f = o.fill * o.size / 2.0 / std::tan(half_angle);
   const double c = (o.size - 1) / 2.0;
+  t.camera = {f, f, c, c};
+  return t;
+}
+
+std::vector<TemplateView> template_views(const Mesh& mesh, const TemplateViewOptions& o) {
+  const TemplateFrame frame = template_frame(mesh, o);
+  const auto dirs = sphere_points(o.views);
   std::vector<TemplateView> out;
   out.reserve(size_t(o.views) * o.inplane);
   for (int v = 0; v < int(dirs.size()); ++v)
     for (int k = 0; k < o.inplane; ++k) {
       TemplateView t;
-      t.pose.R = look_at_rotation(dirs[v], 2.0 * M_PI * k / o.inplane);
-      t.pose.t = Eigen::Vector3d(0, 0, dist) - t.pose.R * centre;
-      t.camera = {f, f, c, c};
+      t.pose = frame.pose(look_at_rotation(dirs[v], 2.0 * M_PI * k / o.inplane));
+      t.camera = frame.camera;
       t.view = v;
       t.inplane = k;
       out.push_back(t);

@@ -39,4 +39,13 @@ struct TemplateViewOptions {
 // centre holding every vertex projects to `fill` of the crop whatever the view.
 std::vector<TemplateView> template_views(const Mesh& mesh, const TemplateViewOptions& o);
 
+// The same template camera for any rotation (the trainer's templates, single views).
+struct TemplateFrame {
+  Eigen::Vector3d centre;  // bounding-box centre, model frame
+  double distance = 0;     // camera to centre, mm
+  Intrinsics camera;       // of the size x size crop
+  Pose pose(const Eigen::Matrix3d& R) const { return {R, Eigen::Vector3d(0, 0, distance) - R * centre}; }
+};
+TemplateFrame template_frame(const Mesh& mesh, const TemplateViewOptions& o);
+
 }  // namespace osop

@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# Trains osop's networks from scratch to assets/weights/osop.safetensors (see
+# assets/weights/REPORT.md). Resumable: every step continues from the run folder's data and
+# checkpoints, so rerun the same command after an interruption.
+#   needs: cmake -S . -B build -DOSOP_BUILD_TRAINER=ON && cmake --build build -j2
+set -euo pipefail
+cd "$(dirname "$0")/.."
+RUN=${RUN:-train-run}
+T=build/tools/osop-train
+DATA=(--pairs 32000 --scenes 16000)
+$T data --run "$RUN" "${DATA[@]}"
+$T fit --run "$RUN" "${DATA[@]}" --stage backbone --steps 6000
+$T fit --run "$RUN" "${DATA[@]}" --stage stage1 --steps 4000
+$T fit --run "$RUN" "${DATA[@]}" --stage stage2 --steps 3000
+$T fit --run "$RUN" "${DATA[@]}" --stage stage3 --steps 6000
+$T eval --run "$RUN" "${DATA[@]}"
+$T export --run "$RUN" --out assets/weights/osop.safetensors

@@ -1,0 +1,20 @@
+#version 450
+// Row-major pixels x ld matrix -> C4HW4 tensor: channel c of pixel p is rows[p * ld + c]
+// (the inverse of to_rows; correlation outputs become network activations this way).
+// Bindings: 0 rows (R32F texel buffer), 1 y (rgba32f image). Grid: x = pixels, y = c4.
+#extension GL_GOOGLE_include_directive : require
+layout(local_size_x_id = 0) in;
+layout(binding = 0) uniform samplerBuffer R;
+layout(binding = 1, rgba32f) uniform writeonly imageBuffer Y;
+#include "op_params.h"
+// op_params reuse: c4, in_h, in_w; kh = channels, kw = ld.
+void main() {
+  const uint p = gl_GlobalInvocationID.x, q = gl_GlobalInvocationID.y, n = pc.in_h * pc.in_w;
+  if (p >= n || q >= pc.c4) return;
+  vec4 v = vec4(0.0);
+  for (uint k = 0; k < 4u; ++k) {
+    const uint c = q * 4u + k;
+    if (c < pc.kh) v[k] = texelFetch(R, int(p * pc.kw + c)).x;
+  }
+  imageStore(Y, int(q * n + p), v);
+}

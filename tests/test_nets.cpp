@@ -1,0 +1,145 @@
+// The engine's networks against the trainer's: a stored input/output pair (written by
+// `osop-train parity`) run through the exported weights. Every output must agree within
+// 1e-3 of its range. By default the shipped assets/weights/{osop,parity}.safetensors;
+// OSOP_NETS_WEIGHTS / OSOP_NETS_PARITY point elsewhere (the trainer's own parity ctest).
+#include <cstdlib>
+#include <filesystem>
+
+#include "nets/backbone.hpp"
+#include "nets/stage1.hpp"
+#include "nets/stage2.hpp"
+#include "nets/stage3.hpp"
+#include "vk/recorder.hpp"
+#include "vk_fixture.hpp"
+
+namespace osop::test {
+namespace {
+
+std::string path_from(const char* env, const char* fallback) {
+  const char* e = std::getenv(env);
+  return e && *e ? e : fallback;
+}
+
+class NetsTest : public VkTest {
+ protected:
+  void SetUp() override {
+    VkTest::SetUp();
+    const std::string wp = path_from("OSOP_NETS_WEIGHTS", OSOP_ASSETS "/weights/osop.safetensors");
+    const std::string pp = path_from("OSOP_NETS_PARITY", OSOP_ASSETS "/weights/parity.safetensors");
+    ASSERT_TRUE(std::filesystem::exists(wp)) << "missing weights " << wp;
+    ASSERT_TRUE(std::filesystem::exists(pp)) << "missing parity pair " << pp;
+    weights = nn::WeightFile::load(wp);
+    pair = nn::WeightFile::load(pp);
+  }
+  const std::vector<float>& in(const std::string& name, const std::vector<int64_t>& shape) { return pair.get(name, shape); }
+  // max |got - want| <= 1e-3 (max want - min want)
+  void expect_close(const std::vector<float>& got, const std::vector<float>& want, const std::string& what) {
+    ASSERT_EQ(got.size(), want.size()) << what;
+    float lo = want[0], hi = want[0];
+    double err = 0;
+    for (size_t i = 0; i < want.size(); ++i) {
+      lo = std::min(lo, want[i]), hi = std::max(hi, want[i]);
+      err = std::max(err, double(std::abs(got[i] - want[i])));
+    }
+    const double range = std::max(1e-6, double(hi - lo));
+    EXPECT_LE(err, 1e-3 * range) << what << ": max abs error " << err << " over a range of " << range;
+    std::printf("%-24s max abs error %.3g, range %.3g (%.2g of it)\n", what.c_str(), err, range, err / range);
+  }
+  nets::Levels run_backbone(const nets::Backbone& bb, const std::vector<float>& rgb255, int h, int w, nn::Arena& arena,
+                            const std::string& prefix) {
+    const nn::Tensor& x = arena.tensor(prefix + "input", 3, h, w);
+    nets::upload_chw(sched(), nets::normalized_chw(rgb255), x);
+    vk::Recorder r = sched().record();
+    const auto levels = bb.record(r, x, arena, prefix);
+    sched().run(r);
+    return levels;
+  }
+  nn::WeightFile weights, pair;
+};
+
+TEST_F(NetsTest, EngineMatchesTrainer) {
+  const int T = nets::kTemplateSize, S = 128, N = nets::kStage1Templates;
+  nets::Backbone bb(ctx(), sched(), weights);
+  nn::Arena arena(ctx());
+  // Backbone on the scene.
+  const auto levels = run_backbone(bb, in("in.scene", {3, S, S}), S, S, arena, "scene.");
+  for (int k = 0; k < nets::kLevels; ++k) {
+    const int s = nets::kLevelStride[size_t(k)], d = nets::kLevelDim[size_t(k)];
+    expect_close(nets::download_chw(sched(), *levels[size_t(k)]), in("out.scene_level" + std::to_string(k), {d, S / s, S / s}),
+                 "backbone level " + std::to_string(k));
+  }
+  // Stage-1 descriptor vectors of the first templates.
+  for (int i = 0; i < 4; ++i) {
+    const auto& all = in("in.templates_rgb", {4, 3, T, T});
+    const auto& masks = in("in.templates_mask", {4, 1, T, T});
+    const std::vector<float> rgb(all.begin() + size_t(i) * 3 * T * T, all.begin() + size_t(i + 1) * 3 * T * T);
+    const std::vector<float> mask(masks.begin() + size_t(i) * T * T, masks.begin() + size_t(i + 1) * T * T);
+    const auto tl = run_backbone(bb, rgb, T, T, arena, "templ.");
+    const auto vec = nets::template_vectors(sched(), tl, mask, T, T);
+    for (int k = 0; k < nets::kLevels; ++k) {
+      const int d = nets::kLevelDim[size_t(k)];
+      const auto& want = in("in.desc" + std::to_string(k), {N, d});
+      expect_close(vec[size_t(k)], std::vector<float>(want.begin() + size_t(i) * d, want.begin() + size_t(i + 1) * d),
+                   "descriptor t" + std::to_string(i) + " l" + std::to_string(k));
+    }
+  }
+  // Stage 1: the mask of the scene given the descriptor grid.
+  {
+    nets::Stage1 s1(ctx(), sched(), weights);
+    nets::Stage1Descriptor d;
+    for (int k = 0; k < nets::kLevels; ++k) d.vectors[size_t(k)] = in("in.desc" + std::to_string(k), {N, nets::kLevelDim[size_t(k)]});
+    nets::Stage1::Object obj(ctx(), sched(), s1, d);
+    vk::Recorder r = sched().record();
+    const nn::Tensor& mask = s1.record(r, levels, obj, arena);
+    sched().run(r);
+    expect_close(nets::download_chw(sched(), mask), in("out.stage1_mask", {1, S, S}), "stage 1 mask");
+  }
+  const auto pl = run_backbone(bb, in("in.patch", {3, T, T}), T, T, arena, "patch.");
+  const auto tl = run_backbone(bb, in("in.template", {3, T, T}), T, T, arena, "template.");
+  // Stage 2: the patch's normalised cell descriptors (engine: cell-major rows).
+  {
+    nets::Stage2 s2(ctx(), sched(), weights);
+    vk::Buffer out(ctx(), nets::kStage2VectorSize * 4, vk::MemoryUsage::Device, "s2");
+    vk::Recorder r = sched().record();
+    s2.record(r, pl, arena, out);
+    sched().run(r);
+    const auto rows = sched().download<float>(out, nets::kStage2VectorSize);
+    const int C = nets::kStage2Cells, D = nets::kStage2Dim;
+    std::vector<float> chw(rows.size());
+    for (int p = 0; p < C * C; ++p)
+      for (int c = 0; c < D; ++c) chw[size_t(c) * C * C + p] = rows[size_t(p) * D + c];
+    expect_close(chw, in("out.stage2", {D, C, C}), "stage 2 descriptors");
+  }
+  // Stage 3: the head's logits.
+  {
+    nets::Stage3 s3(ctx(), sched(), weights);
+    vk::Recorder r = sched().record();
+    const nn::Tensor& out = s3.record(r, pl, tl, arena);
+    sched().run(r);
+    const int O = nets::kStage3OutSize;
+    expect_close(nets::download_chw(sched(), out), in("out.stage3", {1 + 2 * nets::kStage3Bins, O, O}), "stage 3 logits");
+  }
+}
+
+TEST_F(NetsTest, MissingOrMisshapenTensorIsNamed) {
+  nn::WeightFile w = weights;
+  nn::WeightFile broken;
+  for (const auto& [name, t] : w.tensors())
+    if (name != "stage1.dec0.weight") broken.put(name, t.shape, t.values);
+  try {
+    nets::Stage1 s1(ctx(), sched(), broken);
+    FAIL() << "a missing tensor was accepted";
+  } catch (const nn::WeightError& e) {
+    EXPECT_NE(std::string(e.what()).find("stage1.dec0.weight"), std::string::npos) << e.what();
+  }
+  broken.put("stage1.dec0.weight", {1, 2, 3, 3}, std::vector<float>(18, 0.f));
+  try {
+    nets::Stage1 s1(ctx(), sched(), broken);
+    FAIL() << "a misshapen tensor was accepted";
+  } catch (const nn::WeightError& e) {
+    EXPECT_NE(std::string(e.what()).find("stage1.dec0.weight"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace osop::test

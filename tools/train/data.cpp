@@ -1,0 +1,262 @@
+#include "train/data.hpp"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <random>
+#include <stdexcept>
+
+#include "nets/arch.hpp"
+#include "render/procedural_mesh.hpp"
+
+namespace osop::train {
+
+namespace fs = std::filesystem;
+namespace {
+
+constexpr int T = nets::kTemplateSize;
+
+TemplateViewOptions template_options() {
+  TemplateViewOptions o;
+  o.size = T;
+  o.views = nets::kStage1Views;
+  o.inplane = nets::kStage1Inplane;
+  return o;
+}
+
+// A pose that puts the mesh behind the camera: clipped away entirely (an absent instance).
+Pose hidden_pose() { return {Eigen::Matrix3d::Identity(), Eigen::Vector3d(0, 0, -1e5)}; }
+
+Light random_light(std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> u(0, 1);
+  Light l;
+  l.direction = Eigen::Vector3d(2 * u(rng) - 1, 2 * u(rng) - 1, -0.3 - u(rng)).normalized();
+  l.ambient = 0.2 + 0.3 * u(rng), l.diffuse = 0.4 + 0.5 * u(rng), l.specular = 0.3 * u(rng);
+  return l;
+}
+
+// Copies view v of a render into sample s of u8 rgb (over `bg`), a visible mask of
+// instance `inst` and, if wanted, its f16 model coordinates.
+void store_view(const RenderOutput& out, int v, uint32_t inst, const Image8* bg, torch::Tensor& rgb, torch::Tensor& mask,
+                torch::Tensor* xyz, int64_t s) {
+  const int W = out.width, H = out.height;
+  auto r = rgb.accessor<uint8_t, 4>();
+  auto m = mask.accessor<uint8_t, 4>();
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      const size_t i = out.index(v, x, y);
+      const bool obj = out.instance[i] != 0;
+      for (int c = 0; c < 3; ++c) r[s][c][y][x] = obj ? out.rgba[i * 4 + c] : bg ? bg->pixels[(size_t(y) * W + x) * 3 + c] : 0;
+      m[s][0][y][x] = out.instance[i] == inst ? 1 : 0;
+    }
+  if (xyz) {
+    auto X = xyz->accessor<at::Half, 4>();
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x) {
+        const size_t i = out.index(v, x, y);
+        for (int c = 0; c < 3; ++c) X[s][c][y][x] = out.instance[i] == inst ? out.xyz[i * 4 + c] : 0.0f;
+      }
+  }
+}
+
+void put_rotation(torch::Tensor& R, int64_t s, const Eigen::Matrix3d& m) {
+  auto a = R.accessor<float, 3>();
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) a[s][i][j] = float(m(i, j));
+}
+
+}  // namespace
+
+ObjectSet::ObjectSet(vk::Context& ctx, vk::Scheduler& sched, const ObjectSetOptions& o, const BackgroundSource& textures)
+    : raster_(ctx, sched) {
+  std::vector<fs::path> files;
+  for (const auto& dir : o.mesh_dirs) {
+    if (!fs::is_directory(dir)) throw std::runtime_error("training objects: folder '" + dir + "' does not exist");
+    for (const auto& e : fs::recursive_directory_iterator(dir)) {
+      std::string ext = e.path().extension().string();
+      std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
+      if (e.is_regular_file() && (ext == ".ply" || ext == ".obj" || ext == ".gltf" || ext == ".glb")) files.push_back(e.path());
+    }
+  }
+  std::sort(files.begin(), files.end());
+  for (const auto& f : files) {
+    const std::string s = fs::weakly_canonical(f).string();
+    if (s.find("/lmo/") != std::string::npos || s.find("lm_models") != std::string::npos)
+      throw std::runtime_error("training objects: '" + s + "' is an LM-O model; those are the unseen test objects, never trained on");
+  }
+  MeshOptions mo;
+  mo.unit = o.unit;
+  const TemplateViewOptions to = template_options();
+  for (const auto& f : files) {
+    TrainObject t{f.parent_path().filename().string() + "/" + f.filename().string(), load_mesh(f.string(), mo), 0, {}};
+    objects_.push_back(std::move(t));
+  }
+  std::mt19937_64 rng(o.seed);
+  for (int i = 0; i < o.procedural; ++i) {
+    TrainObject t{"procedural/" + std::to_string(i), procedural_mesh(rng, textures), 0, {}};
+    objects_.push_back(std::move(t));
+  }
+  if (objects_.size() < 4) throw std::runtime_error("training objects: need at least 4 (distractors are other objects)");
+  for (auto& t : objects_) {
+    t.raster = raster_.add_mesh(t.mesh);
+    t.frame = template_frame(t.mesh, to);
+  }
+}
+
+PairSet render_pairs(ObjectSet& objects, const BackgroundSource& bg, int count, uint64_t seed, const std::vector<int>& targets) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(0, 1);
+  PairSet p;
+  const auto u8 = torch::TensorOptions().dtype(torch::kUInt8);
+  p.rgb1 = torch::zeros({count, 3, T, T}, u8), p.mask1 = torch::zeros({count, 1, T, T}, u8);
+  p.rgb2 = torch::zeros({count, 3, T, T}, u8), p.mask2 = torch::zeros({count, 1, T, T}, u8);
+  p.xyz1 = torch::zeros({count, 3, T, T}, torch::kHalf), p.xyz2 = torch::zeros({count, 3, T, T}, torch::kHalf);
+  p.obj = torch::zeros({count}, torch::kInt64);
+  p.R1 = torch::zeros({count, 3, 3}), p.R2 = torch::zeros({count, 3, 3});
+  const int batch = 32, n_obj = int(objects.size());
+  for (int s0 = 0; s0 < count; s0 += batch) {
+    const int B = std::min(batch, count - s0);
+    const int o = targets[size_t(u(rng) * targets.size()) % targets.size()];
+    const TrainObject& obj = objects.objects()[o];
+    int occ[2];
+    for (int& k : occ) do k = int(u(rng) * n_obj) % n_obj; while (k == o);
+    RenderBatch crop, templ;
+    crop.width = crop.height = templ.width = templ.height = T;
+    crop.light = random_light(rng);
+    crop.instances = {{obj.raster, {}}, {objects.objects()[occ[0]].raster, {}}, {objects.objects()[occ[1]].raster, {}}};
+    templ.instances = {{obj.raster, {}}};
+    std::vector<Eigen::Matrix3d> R1(B), R2(B);
+    for (int b = 0; b < B; ++b) {
+      R1[b] = random_rotation(rng);
+      Intrinsics K = obj.frame.camera;
+      const double s = 0.75 + 0.55 * u(rng);
+      K.fx *= s, K.fy *= s;
+      K.cx += (2 * u(rng) - 1) * 0.12 * T, K.cy += (2 * u(rng) - 1) * 0.12 * T;
+      crop.cameras.push_back(K);
+      crop.instances[0].poses.push_back(obj.frame.pose(R1[b]));
+      for (int j = 0; j < 2; ++j) {  // occluders in front, beside the object's centre
+        if (u(rng) < 0.7) {
+          crop.instances[1 + j].poses.push_back(hidden_pose());
+          continue;
+        }
+        const double z = obj.frame.distance * (0.75 + 0.17 * u(rng)), ang = 2 * M_PI * u(rng), rad = (0.35 + 0.3 * u(rng)) * T;
+        const double px = K.cx + rad * std::cos(ang), py = K.cy + rad * std::sin(ang);
+        const auto& om = objects.objects()[occ[j]].mesh;
+        const Eigen::Vector3d oc = ((om.bbox_min + om.bbox_max) * 0.5f).cast<double>();
+        Pose q;
+        q.R = random_rotation(rng);
+        q.t = Eigen::Vector3d((px - K.cx) * z / K.fx, (py - K.cy) * z / K.fy, z) - q.R * oc;
+        crop.instances[1 + j].poses.push_back(q);
+      }
+      // The template: 0-25 degrees away about a random axis, rendered as the bank does.
+      Eigen::Vector3d axis(u(rng) - 0.5, u(rng) - 0.5, u(rng) - 0.5);
+      R2[b] = Eigen::AngleAxisd(25.0 * M_PI / 180 * u(rng), axis.normalized()).toRotationMatrix() * R1[b];
+      templ.cameras.push_back(obj.frame.camera);
+      templ.instances[0].poses.push_back(obj.frame.pose(R2[b]));
+    }
+    const RenderOutput a = objects.raster().render(crop), t = objects.raster().render(templ);
+    for (int b = 0; b < B; ++b) {
+      const int64_t s = s0 + b;
+      const Image8 back = bg.draw(T, T, rng, 0.3);
+      store_view(a, b, 1, &back, p.rgb1, p.mask1, &p.xyz1, s);
+      store_view(t, b, 1, nullptr, p.rgb2, p.mask2, &p.xyz2, s);
+      p.obj[s] = o;
+      put_rotation(p.R1, s, R1[b]);
+      put_rotation(p.R2, s, R2[b]);
+    }
+  }
+  return p;
+}
+
+SceneSet render_scenes(ObjectSet& objects, const BackgroundSource& bg, int count, int S, uint64_t seed,
+                       const std::vector<int>& targets) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(0, 1);
+  SceneSet sc;
+  sc.rgb = torch::zeros({count, 3, S, S}, torch::kUInt8), sc.mask = torch::zeros({count, 1, S, S}, torch::kUInt8);
+  sc.obj = torch::zeros({count}, torch::kInt64);
+  const int batch = 16, n_obj = int(objects.size()), distractors = 3;
+  const double f = 1.2 * S, c = (S - 1) / 2.0;
+  for (int s0 = 0; s0 < count; s0 += batch) {
+    const int B = std::min(batch, count - s0);
+    std::vector<int> ids{targets[size_t(u(rng) * targets.size()) % targets.size()]};
+    while (int(ids.size()) < 1 + distractors) {
+      const int k = int(u(rng) * n_obj) % n_obj;
+      if (std::find(ids.begin(), ids.end(), k) == ids.end()) ids.push_back(k);
+    }
+    RenderBatch rb;
+    rb.width = rb.height = S;
+    rb.light = random_light(rng);
+    for (int id : ids) rb.instances.push_back({objects.objects()[id].raster, {}});
+    for (int b = 0; b < B; ++b) {
+      rb.cameras.push_back({f, f, c, c});
+      for (size_t j = 0; j < ids.size(); ++j) {
+        const bool present = j == 0 ? u(rng) < 0.9 : u(rng) < 0.6;
+        if (!present) {
+          rb.instances[j].poses.push_back(hidden_pose());
+          continue;
+        }
+        const Mesh& m = objects.objects()[ids[j]].mesh;
+        const double d_px = j == 0 ? 24 + 56 * u(rng) : 20 + 70 * u(rng);
+        const double z = f * m.diameter / d_px;
+        const double px = S * (0.15 + 0.7 * u(rng)), py = S * (0.15 + 0.7 * u(rng));
+        const Eigen::Vector3d oc = ((m.bbox_min + m.bbox_max) * 0.5f).cast<double>();
+        Pose q;
+        q.R = random_rotation(rng);
+        q.t = Eigen::Vector3d((px - c) * z / f, (py - c) * z / f, z) - q.R * oc;
+        rb.instances[j].poses.push_back(q);
+      }
+    }
+    const RenderOutput out = objects.raster().render(rb);
+    for (int b = 0; b < B; ++b) {
+      const Image8 back = bg.draw(S, S, rng, 0.3);
+      store_view(out, b, 1, &back, sc.rgb, sc.mask, nullptr, s0 + b);
+      sc.obj[s0 + b] = ids[0];
+    }
+  }
+  return sc;
+}
+
+TemplateSet render_descriptor_templates(ObjectSet& objects) {
+  const int n = nets::kStage1Templates, O = int(objects.size());
+  TemplateSet ts;
+  ts.rgb = torch::zeros({O, n, 3, T, T}, torch::kUInt8), ts.mask = torch::zeros({O, n, 1, T, T}, torch::kUInt8);
+  for (int o = 0; o < O; ++o) {
+    const TrainObject& obj = objects.objects()[o];
+    RenderBatch rb;
+    rb.width = rb.height = T;
+    rb.instances = {{obj.raster, {}}};
+    for (const auto& v : template_views(obj.mesh, template_options())) {
+      rb.cameras.push_back(v.camera);
+      rb.instances[0].poses.push_back(v.pose);
+    }
+    const RenderOutput out = objects.raster().render(rb);
+    torch::Tensor rgb = ts.rgb[o], mask = ts.mask[o];
+    for (int v = 0; v < n; ++v) store_view(out, v, 1, nullptr, rgb, mask, nullptr, v);
+  }
+  return ts;
+}
+
+void save_bundle(const std::string& path, const std::vector<std::pair<std::string, torch::Tensor>>& tensors) {
+  std::vector<torch::Tensor> values;
+  for (const auto& [name, t] : tensors) values.push_back(t);
+  const std::string tmp = path + ".tmp";
+  torch::save(values, tmp);
+  fs::rename(tmp, path);
+}
+
+std::vector<torch::Tensor> load_bundle(const std::string& path, const std::vector<std::string>& names) {
+  std::vector<torch::Tensor> values;
+  try {
+    torch::load(values, path);
+  } catch (const std::exception& e) {
+    throw std::runtime_error("data bundle '" + path + "' is unreadable (" + std::string(e.what()).substr(0, 200) + "); delete it to re-render");
+  }
+  if (values.size() != names.size())
+    throw std::runtime_error("data bundle '" + path + "' holds " + std::to_string(values.size()) + " tensors, expected " +
+                             std::to_string(names.size()) + "; delete it to re-render");
+  return values;
+}
+
+}  // namespace osop::train

@@ -1,0 +1,87 @@
+// Training data for osop-train, rendered by osop's own rasterizer (lavapipe here):
+//   - the training objects: mesh folders (YCB) plus procedural shapes with random textures;
+//     LM-O models are refused (they are the unseen test objects);
+//   - pairs: a 64x64 object crop in a random pose (jittered scale and shift, random light,
+//     photo or procedural background, occluders in front) and a template of the same
+//     object 0-25 degrees away rendered exactly as the bank renders templates (black
+//     background, default light): the backbone's correspondence objective, stage 2's
+//     anchor/puller and stage 3's patch/template;
+//   - scenes: 128x128 images with a target object (absent in 10 %) among up to three
+//     distractors, with the target's visible mask: stage 1;
+//   - descriptor templates: the stage-1 grid (arch.hpp) of every training object.
+// Every set is a bundle of CPU tensors cached in the run folder (torch::save), so that a
+// resumed run trains on the same data.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "render/backgrounds.hpp"
+#include "render/mesh.hpp"
+#include "render/rasterizer.hpp"
+#include "render/view_sampling.hpp"
+#include "vk/fwd.hpp"
+
+namespace osop::train {
+
+struct TrainObject {
+  std::string name;
+  Mesh mesh;
+  int raster = 0;  // index in the rasterizer
+  TemplateFrame frame;  // template camera (64 x 64)
+};
+
+struct ObjectSetOptions {
+  std::vector<std::string> mesh_dirs;  // folders searched recursively for .obj/.ply/.gltf/.glb
+  LengthUnit unit = LengthUnit::Metre;  // of the folders' meshes (YCB: metres)
+  int procedural = 30;
+  uint64_t seed = 1;
+};
+
+class ObjectSet {
+ public:
+  ObjectSet(vk::Context& ctx, vk::Scheduler& sched, const ObjectSetOptions& o, const BackgroundSource& textures);
+  Rasterizer& raster() { return raster_; }
+  const std::vector<TrainObject>& objects() const { return objects_; }
+  size_t size() const { return objects_.size(); }
+
+ private:
+  Rasterizer raster_;
+  std::vector<TrainObject> objects_;
+};
+
+struct PairSet {  // n samples
+  torch::Tensor rgb1, xyz1, mask1;  // u8 n x 3 x 64 x 64, f16 n x 3 x 64 x 64 (mm), u8 n x 1 x 64 x 64
+  torch::Tensor rgb2, xyz2, mask2;  // the template
+  torch::Tensor obj;                // i64 n
+  torch::Tensor R1, R2;             // f32 n x 3 x 3 (model -> camera)
+  int64_t size() const { return obj.defined() ? obj.size(0) : 0; }
+};
+
+struct SceneSet {
+  torch::Tensor rgb;   // u8 n x 3 x S x S
+  torch::Tensor mask;  // u8 n x 1 x S x S: the target's visible pixels
+  torch::Tensor obj;   // i64 n: the target object
+  int64_t size() const { return obj.defined() ? obj.size(0) : 0; }
+};
+
+struct TemplateSet {  // the stage-1 descriptor grid of every object
+  torch::Tensor rgb;   // u8 objects x N x 3 x 64 x 64
+  torch::Tensor mask;  // u8 objects x N x 1 x 64 x 64
+};
+
+// Targets are drawn from `targets` (object indices; the split between training and held-out
+// objects), occluders and distractors from every object.
+PairSet render_pairs(ObjectSet& objects, const BackgroundSource& bg, int count, uint64_t seed, const std::vector<int>& targets);
+SceneSet render_scenes(ObjectSet& objects, const BackgroundSource& bg, int count, int size, uint64_t seed,
+                       const std::vector<int>& targets);
+TemplateSet render_descriptor_templates(ObjectSet& objects);
+
+// torch::save / load of a named tensor bundle (atomic write).
+void save_bundle(const std::string& path, const std::vector<std::pair<std::string, torch::Tensor>>& tensors);
+std::vector<torch::Tensor> load_bundle(const std::string& path, const std::vector<std::string>& names);
+
+}  // namespace osop::train

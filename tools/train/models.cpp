@@ -1,0 +1,150 @@
+#include "train/models.hpp"
+
+namespace osop::train {
+
+namespace F = torch::nn::functional;
+
+ConvBlockImpl::ConvBlockImpl(const nets::ConvSpec& s) : spec(s) {
+  conv = register_module("conv", torch::nn::Conv2d(torch::nn::Conv2dOptions(s.in_c, s.out_c, s.k)
+                                                       .stride(s.stride)
+                                                       .padding(s.k / 2)
+                                                       .bias(s.bias && !s.bn)));
+  if (s.bn) bn = register_module("bn", torch::nn::BatchNorm2d(s.out_c));
+}
+
+torch::Tensor ConvBlockImpl::forward(const torch::Tensor& x) {
+  torch::Tensor y = conv(x);
+  if (spec.bn) y = bn(y);
+  return spec.relu ? torch::relu(y) : y;
+}
+
+torch::Tensor pearson(const torch::Tensor& x, int64_t dim) {
+  const torch::Tensor c = x - x.mean(dim, true);
+  const torch::Tensor ss = (c * c).sum(dim, true), raw = (x * x).sum(dim, true);
+  const torch::Tensor constant = (ss == 0) | (ss <= 1e-12 * raw);
+  return torch::where(constant, torch::zeros_like(c), c * torch::rsqrt(ss.clamp_min(1e-30)));
+}
+
+torch::Tensor normalize_input(const torch::Tensor& rgb_u8) {
+  return (rgb_u8.to(torch::kFloat32) / 255.0 - nets::kInputMean) / nets::kInputStd;
+}
+
+torch::Tensor upsample_to(const torch::Tensor& x, int64_t h, int64_t w) {
+  return F::interpolate(x, F::InterpolateFuncOptions().size(std::vector<int64_t>{h, w}).mode(torch::kBilinear).align_corners(false));
+}
+
+torch::Tensor upsample2(const torch::Tensor& x) { return upsample_to(x, x.size(2) * 2, x.size(3) * 2); }
+
+BackboneImpl::BackboneImpl() {
+  for (const auto& s : nets::kBackbone) layers.push_back(register_module(std::string(s.name).substr(9), ConvBlock(s)));  // "conv0"
+}
+
+std::vector<torch::Tensor> BackboneImpl::forward(const torch::Tensor& x) {
+  std::vector<torch::Tensor> levels;
+  torch::Tensor y = x;
+  for (size_t i = 0; i < layers.size(); ++i) {
+    y = layers[i]->forward(y);
+    for (int k = 0; k < nets::kLevels; ++k)
+      if (nets::kLevelLayer[k] == int(i)) levels.push_back(y);
+  }
+  return levels;
+}
+
+std::vector<torch::Tensor> template_descriptors(const std::vector<torch::Tensor>& levels, const torch::Tensor& mask) {
+  std::vector<torch::Tensor> out;
+  for (int k = 0; k < nets::kLevels; ++k) {
+    const auto& f = levels[k];
+    const torch::Tensor m = F::adaptive_avg_pool2d(mask.to(torch::kFloat32), F::AdaptiveAvgPool2dFuncOptions({f.size(2), f.size(3)}));
+    const torch::Tensor w = m / m.sum({2, 3}, true).clamp_min(1e-6);
+    out.push_back((f * w).sum({2, 3}));  // B x D
+  }
+  return out;
+}
+
+torch::Tensor pixel_attention(const torch::Tensor& raw, const torch::Tensor& last) {
+  torch::Tensor a = torch::relu(raw);
+  if (last.defined()) a = a * last;
+  const torch::Tensor mean = a.mean({2, 3}, true);
+  a = torch::where(a > mean, a, torch::zeros_like(a));
+  const torch::Tensor mx = a.amax({2, 3}, true);
+  return torch::where(mx > 0, a / mx.clamp_min(1e-30), torch::zeros_like(a));
+}
+
+Stage1Impl::Stage1Impl() {
+  for (int k = 0; k < nets::kLevels; ++k) {
+    corr.push_back(register_module("corr" + std::to_string(k), ConvBlock(nets::kStage1Corr[k])));
+    feat.push_back(register_module("feat" + std::to_string(k), ConvBlock(nets::kStage1Feat[k])));
+  }
+  for (const auto& s : nets::kStage1Decoder) dec.push_back(register_module(std::string(s.name).substr(7), ConvBlock(s)));
+}
+
+torch::Tensor Stage1Impl::forward(const std::vector<torch::Tensor>& levels, const std::vector<torch::Tensor>& desc) {
+  std::array<torch::Tensor, nets::kLevels> stacked, attention;
+  for (int k = nets::kLevels - 1; k >= 0; --k) {
+    const torch::Tensor& f = levels[k];
+    const torch::Tensor fn = pearson(f, 1), on = pearson(desc[k], 2);  // B x D x H x W, B x N x D
+    const torch::Tensor c = torch::einsum("bnd,bdhw->bnhw", {on, fn});
+    const torch::Tensor raw = c.sum(1, true);
+    torch::Tensor last;
+    if (k < nets::kLevels - 1) last = upsample_to(attention[nets::kLevels - 1], f.size(2), f.size(3));
+    attention[k] = pixel_attention(raw, last).detach();  // no parameters upstream of it
+    const torch::Tensor fh = (2 * attention[k] - 1) * f;
+    stacked[k] = torch::cat({feat[k]->forward(fh), corr[k]->forward(c)}, 1);
+  }
+  torch::Tensor x = dec[0]->forward(stacked[2]);
+  x = dec[1]->forward(torch::cat({upsample2(x), stacked[1]}, 1));
+  x = dec[2]->forward(torch::cat({upsample2(x), stacked[0]}, 1));
+  x = dec[3]->forward(upsample2(x));
+  x = dec[4]->forward(upsample2(x));
+  return dec[5]->forward(x);
+}
+
+Stage2Impl::Stage2Impl() { proj = register_module("proj", ConvBlock(nets::kStage2Proj)); }
+
+torch::Tensor Stage2Impl::forward(const torch::Tensor& level1) { return pearson(proj->forward(level1), 1); }
+
+torch::Tensor stage2_similarity(const torch::Tensor& f, const torch::Tensor& t, const torch::Tensor& mask) {
+  const torch::Tensor corr = (f * t).sum(1, true);  // B x 1 x h x w
+  return (corr * mask).sum({1, 2, 3}) / mask.sum({1, 2, 3}).clamp_min(1e-6);
+}
+
+torch::Tensor all_pairs_correlation(const torch::Tensor& a, const torch::Tensor& b) {
+  const auto B = a.size(0), D = a.size(1), h = a.size(2), w = a.size(3);
+  const torch::Tensor an = pearson(a, 1).reshape({B, D, h * w}), bn = pearson(b, 1).reshape({B, D, -1});
+  return torch::bmm(bn.transpose(1, 2), an).reshape({B, -1, h, w});
+}
+
+Stage3Impl::Stage3Impl() {
+  feat = register_module("feat", ConvBlock(nets::kStage3Feat));
+  for (const auto& s : nets::kStage3Head) head.push_back(register_module(std::string(s.name).substr(7), ConvBlock(s)));
+}
+
+torch::Tensor Stage3Impl::forward(const std::vector<torch::Tensor>& patch, const std::vector<torch::Tensor>& templ) {
+  const torch::Tensor c0 = all_pairs_correlation(patch[0], templ[0]);
+  const torch::Tensor c1 = upsample2(all_pairs_correlation(patch[1], templ[1]));
+  torch::Tensor x = torch::cat({c0, c1, feat->forward(patch[0])}, 1);
+  x = head[0]->forward(x);
+  x = head[1]->forward(x);
+  x = head[2]->forward(upsample2(x));
+  return head[3]->forward(x);
+}
+
+void export_blocks(const std::vector<ConvBlock>& blocks, std::vector<ExportTensor>& out) {
+  torch::NoGradGuard ng;
+  for (const auto& b : blocks) {
+    torch::Tensor w = b->conv->weight.detach().clone();
+    torch::Tensor bias = b->spec.bn || !b->spec.bias ? torch::zeros({b->spec.out_c}) : b->conv->bias.detach().clone();
+    if (b->spec.bn) {  // y = g (conv - mu) / sqrt(var + eps) + beta
+      const torch::Tensor scale = b->bn->weight / torch::sqrt(b->bn->running_var + b->bn->options.eps());
+      w = w * scale.reshape({-1, 1, 1, 1});
+      bias = b->bn->bias - b->bn->running_mean * scale;
+    }
+    w = w.contiguous(), bias = bias.contiguous();
+    out.push_back({std::string(b->spec.name) + ".weight", w.sizes().vec(),
+                   std::vector<float>(w.data_ptr<float>(), w.data_ptr<float>() + w.numel())});
+    out.push_back({std::string(b->spec.name) + ".bias", {b->spec.out_c},
+                   std::vector<float>(bias.data_ptr<float>(), bias.data_ptr<float>() + bias.numel())});
+  }
+}
+
+}  // namespace osop::train

@@ -1,0 +1,91 @@
+// The OSOP networks in libtorch, built from engine/nets/arch.hpp (the one definition the
+// engine runs too). Conventions the engine must share, and does (tests/test_nets.cpp):
+//   - Pearson normalisation of a feature vector: centred, divided by its norm; a constant
+//     vector becomes zero (shaders/corr/pearson_norm.comp);
+//   - the attention of eq. 2-4 (shaders/corr/attention.comp): A = max(0, sum_j c_j),
+//     times the last level's final attention bilinearly upsampled (levels < last), zeroed
+//     at or below its spatial mean, divided by its maximum;
+//   - upsampling: bilinear, half-pixel centres (align_corners = false), exactly x2.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <array>
+#include <string>
+#include <vector>
+
+#include "nets/arch.hpp"
+
+namespace osop::train {
+
+// Conv (bias unless batch norm follows) + optional batch norm + optional ReLU.
+struct ConvBlockImpl : torch::nn::Module {
+  explicit ConvBlockImpl(const nets::ConvSpec& s);
+  torch::Tensor forward(const torch::Tensor& x);
+  nets::ConvSpec spec;
+  torch::nn::Conv2d conv{nullptr};
+  torch::nn::BatchNorm2d bn{nullptr};
+};
+TORCH_MODULE(ConvBlock);
+
+// Pearson normalisation along `dim` (the engine's rule for constant vectors).
+torch::Tensor pearson(const torch::Tensor& x, int64_t dim = 1);
+torch::Tensor normalize_input(const torch::Tensor& rgb_u8);  // B x 3 x H x W uint8 -> float
+torch::Tensor upsample2(const torch::Tensor& x);              // bilinear, half-pixel, x2
+torch::Tensor upsample_to(const torch::Tensor& x, int64_t h, int64_t w);
+
+struct BackboneImpl : torch::nn::Module {
+  BackboneImpl();
+  std::vector<torch::Tensor> forward(const torch::Tensor& x);  // the kLevels level maps
+  std::vector<ConvBlock> layers;
+};
+TORCH_MODULE(Backbone);
+
+// Per-template stage-1 descriptor vectors from template features: the mean over each
+// template's foreground cells (mask B x 1 x H x W in {0,1} at input resolution).
+std::vector<torch::Tensor> template_descriptors(const std::vector<torch::Tensor>& levels, const torch::Tensor& mask);
+
+// Eq. 2-3 for a batch: raw B x 1 x H x W, last (optional) already upsampled.
+torch::Tensor pixel_attention(const torch::Tensor& raw, const torch::Tensor& last);
+
+struct Stage1Impl : torch::nn::Module {
+  Stage1Impl();
+  // levels: backbone outputs of the image; desc[k]: B x N x D_k raw template vectors.
+  // Returns mask logits B x 1 x H x W (input size).
+  torch::Tensor forward(const std::vector<torch::Tensor>& levels, const std::vector<torch::Tensor>& desc);
+  std::vector<ConvBlock> corr, feat, dec;
+};
+TORCH_MODULE(Stage1);
+
+struct Stage2Impl : torch::nn::Module {
+  Stage2Impl();
+  // Level-1 features -> Pearson-normalised B x D' x 8 x 8 cell descriptors.
+  torch::Tensor forward(const torch::Tensor& level1);
+  ConvBlock proj{nullptr};
+};
+TORCH_MODULE(Stage2);
+// sim(f, t) of eq. 5 as the mean correlation over the patch's foreground cells:
+// f, t: B x D' x h x w normalised, mask B x 1 x h x w. Returns B values in [-1, 1].
+torch::Tensor stage2_similarity(const torch::Tensor& f, const torch::Tensor& t, const torch::Tensor& mask);
+
+struct Stage3Impl : torch::nn::Module {
+  Stage3Impl();
+  // Patch and template backbone levels -> B x (1 + 2 bins) x 32 x 32 (mask logit, u, v).
+  torch::Tensor forward(const std::vector<torch::Tensor>& patch, const std::vector<torch::Tensor>& templ);
+  ConvBlock feat{nullptr};
+  std::vector<ConvBlock> head;
+};
+TORCH_MODULE(Stage3);
+// Correlation of every pixel of a (B x D x h x w) with every pixel of b: B x (h w) x h x w,
+// channel q = template pixel (q / w, q % w).
+torch::Tensor all_pairs_correlation(const torch::Tensor& a, const torch::Tensor& b);
+
+// Named, batch-norm-folded conv weights of a module's blocks, for the safetensors export.
+struct ExportTensor {
+  std::string name;
+  std::vector<int64_t> shape;
+  std::vector<float> values;
+};
+void export_blocks(const std::vector<ConvBlock>& blocks, std::vector<ExportTensor>& out);
+
+}  // namespace osop::train

@@ -1,0 +1,322 @@
+// osop-train: trains the OSOP networks from scratch on images osop's rasterizer renders,
+// and exports them to the engine's safetensors weights. Every step resumes:
+//   osop-train data   --run RUN   renders (or reuses) the training and held-out sets
+//   osop-train fit    --run RUN --stage backbone|stage1|stage2|stage3 --steps N [--minutes M]
+//   osop-train all    --run RUN   data, then every stage to its default steps
+//   osop-train export --run RUN --out assets/weights/osop.safetensors
+// A run folder holds the data bundles, ckpt_<stage>.pt (every few minutes and at the end),
+// log_<stage>.tsv (loss; "#eval" lines with held-out metrics) and the exact config.
+#include <CLI/CLI.hpp>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include "io/image.hpp"
+#include "nn/safetensors.hpp"
+#include "render/backgrounds.hpp"
+#include "train/data.hpp"
+#include "train/stages.hpp"
+#include "vk/context.hpp"
+#include "vk/scheduler.hpp"
+
+namespace fs = std::filesystem;
+using namespace osop;
+using namespace osop::train;
+
+namespace {
+
+struct DataOptions {
+  std::vector<std::string> objects{OSOP_SHARED_DATA "/ycb"};
+  std::string backgrounds = "/usr/share/backgrounds";
+  int procedural = 30;
+  int pairs = 16000, val_pairs = 1024, scenes = 8000, val_scenes = 512;
+  int scene_size = 128;
+  uint64_t seed = 1;
+};
+
+void add_data_options(CLI::App* c, DataOptions& d) {
+  c->add_option("--objects", d.objects, "folders of training meshes (metres; never the LM-O models)");
+  c->add_option("--backgrounds", d.backgrounds, "folder of background photos ('' = procedural only)");
+  c->add_option("--procedural", d.procedural, "procedurally generated objects");
+  c->add_option("--pairs", d.pairs, "crop/template pairs (backbone, stages 2-3)");
+  c->add_option("--scenes", d.scenes, "128x128 scenes (stage 1)");
+  c->add_option("--val-pairs", d.val_pairs, "held-out pairs");
+  c->add_option("--val-scenes", d.val_scenes, "held-out scenes");
+  c->add_option("--seed", d.seed, "seed of objects and data");
+}
+
+// Renders the data sets (or loads them from the run folder).
+Datasets prepare(const std::string& run, const DataOptions& o) {
+  fs::create_directories(run);
+  vk::Context ctx;
+  vk::Scheduler sched(ctx);
+  std::vector<std::string> photos;
+  if (!o.backgrounds.empty()) photos = list_images(o.backgrounds);
+  const BackgroundSource bg(photos);
+  ObjectSetOptions oo;
+  oo.mesh_dirs = o.objects;
+  oo.procedural = o.procedural;
+  oo.seed = o.seed;
+  ObjectSet objects(ctx, sched, oo, bg);
+  std::vector<int> train_ids, val_ids;  // every 8th object is held out
+  for (int i = 0; i < int(objects.size()); ++i) (i % 8 == 7 ? val_ids : train_ids).push_back(i);
+  {
+    std::ofstream f(run + "/objects.txt");
+    for (int i = 0; i < int(objects.size()); ++i)
+      f << i << "\t" << (i % 8 == 7 ? "held-out" : "train") << "\t" << objects.objects()[size_t(i)].name << "\t"
+        << objects.objects()[size_t(i)].mesh.diameter << "\n";
+  }
+  std::printf("%zu objects (%zu held out), %zu background photos\n", objects.size(), val_ids.size(), bg.photos());
+  Datasets d;
+  std::vector<float> diam;
+  for (const auto& t : objects.objects()) diam.push_back(float(t.mesh.diameter));
+  d.diameters = torch::tensor(diam);
+  const auto timed = [](const char* what, auto&& fn) {
+    const auto t0 = std::chrono::steady_clock::now();
+    fn();
+    std::printf("%s: %.1f s\n", what, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    std::fflush(stdout);
+  };
+  const auto pairs = [&](PairSet& p, const std::string& name, int n, uint64_t seed, const std::vector<int>& ids) {
+    const std::string path = run + "/" + name + ".pt";
+    const std::vector<std::string> names{"rgb1", "xyz1", "mask1", "rgb2", "xyz2", "mask2", "obj", "R1", "R2"};
+    if (fs::exists(path)) {
+      auto v = load_bundle(path, names);
+      p = {v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8]};
+      if (p.size() == n) return;
+    }
+    timed(("render " + std::to_string(n) + " " + name).c_str(), [&] { p = render_pairs(objects, bg, n, seed, ids); });
+    save_bundle(path, {{"rgb1", p.rgb1}, {"xyz1", p.xyz1}, {"mask1", p.mask1}, {"rgb2", p.rgb2}, {"xyz2", p.xyz2},
+                       {"mask2", p.mask2}, {"obj", p.obj}, {"R1", p.R1}, {"R2", p.R2}});
+  };
+  const auto scenes = [&](SceneSet& s, const std::string& name, int n, uint64_t seed, const std::vector<int>& ids) {
+    const std::string path = run + "/" + name + ".pt";
+    if (fs::exists(path)) {
+      auto v = load_bundle(path, {"rgb", "mask", "obj"});
+      s = {v[0], v[1], v[2]};
+      if (s.size() == n) return;
+    }
+    timed(("render " + std::to_string(n) + " " + name).c_str(), [&] { s = render_scenes(objects, bg, n, o.scene_size, seed, ids); });
+    save_bundle(path, {{"rgb", s.rgb}, {"mask", s.mask}, {"obj", s.obj}});
+  };
+  pairs(d.pairs, "pairs", o.pairs, o.seed * 100 + 1, train_ids);
+  pairs(d.val_pairs, "val_pairs", o.val_pairs, o.seed * 100 + 2, val_ids);
+  scenes(d.scenes, "scenes", o.scenes, o.seed * 100 + 3, train_ids);
+  scenes(d.val_scenes, "val_scenes", o.val_scenes, o.seed * 100 + 4, val_ids);
+  const std::string tpath = run + "/templates.pt";
+  if (fs::exists(tpath)) {
+    auto v = load_bundle(tpath, {"rgb", "mask"});
+    d.templates = {v[0], v[1]};
+  }
+  if (!d.templates.rgb.defined() || d.templates.rgb.size(0) != int64_t(objects.size())) {
+    timed("render descriptor templates", [&] { d.templates = render_descriptor_templates(objects); });
+    save_bundle(tpath, {{"rgb", d.templates.rgb}, {"mask", d.templates.mask}});
+  }
+  return d;
+}
+
+// A montage of the first samples (crop | template | crop mask) and scenes (image | mask).
+void write_preview(const std::string& run, const Datasets& d) {
+  const int T = nets::kTemplateSize, n = 8, S = int(d.scenes.rgb.size(2));
+  Image8 img{3 * T + 2 * S, n * std::max(T, S), 3, {}};
+  img.pixels.assign(size_t(img.width) * img.height * 3, 40);
+  auto put = [&](const torch::Tensor& chw, int x0, int y0, bool mask) {
+    const auto a = chw.accessor<uint8_t, 3>();
+    for (int y = 0; y < chw.size(1); ++y)
+      for (int x = 0; x < chw.size(2); ++x)
+        for (int c = 0; c < 3; ++c)
+          img.pixels[(size_t(y0 + y) * img.width + x0 + x) * 3 + c] = mask ? uint8_t(a[0][y][x] * 255) : a[c][y][x];
+  };
+  for (int i = 0; i < n && i < d.pairs.size() && i < d.scenes.size(); ++i) {
+    const int y0 = i * std::max(T, S);
+    put(d.pairs.rgb1[i], 0, y0, false);
+    put(d.pairs.rgb2[i], T, y0, false);
+    put(d.pairs.mask1[i], 2 * T, y0, true);
+    put(d.scenes.rgb[i], 3 * T, y0, false);
+    put(d.scenes.mask[i], 3 * T + S, y0, true);
+  }
+  write_image8(run + "/preview.png", img);
+}
+
+void export_weights(Networks& n, const std::string& out) {
+  std::vector<ExportTensor> t;
+  export_blocks(n.backbone->layers, t);
+  std::vector<ConvBlock> s1 = n.stage1->corr;
+  s1.insert(s1.end(), n.stage1->feat.begin(), n.stage1->feat.end());
+  s1.insert(s1.end(), n.stage1->dec.begin(), n.stage1->dec.end());
+  export_blocks(s1, t);
+  export_blocks({n.stage2->proj}, t);
+  std::vector<ConvBlock> s3{n.stage3->feat};
+  s3.insert(s3.end(), n.stage3->head.begin(), n.stage3->head.end());
+  export_blocks(s3, t);
+  nn::WeightFile w;
+  for (auto& e : t) w.put(e.name, e.shape, std::move(e.values), /*f16=*/false);
+  w.metadata()["format"] = "osop-networks";
+  w.metadata()["architecture"] = "engine/nets/arch.hpp v1";
+  w.save(out);
+  std::printf("wrote %zu tensors to %s\n", t.size(), out.c_str());
+}
+
+// Gives every batch norm random statistics and affine parameters, so that a parity check
+// of freshly initialised networks also tests the folding.
+void randomize_batch_norms(torch::nn::Module& m) {
+  torch::NoGradGuard ng;
+  for (auto& sub : m.modules(/*include_self=*/true))
+    if (auto* bn = sub->as<torch::nn::BatchNorm2d>()) {
+      bn->running_mean.uniform_(-0.5, 0.5);
+      bn->running_var.uniform_(0.5, 2.0);
+      bn->weight.uniform_(0.5, 1.5);
+      bn->bias.uniform_(-0.2, 0.2);
+    }
+}
+
+torch::Tensor image_tensor(const Image8& img) {  // 1 x 3 x H x W floats in [0, 255]
+  torch::Tensor t = torch::zeros({1, 3, img.height, img.width});
+  auto a = t.accessor<float, 4>();
+  for (int y = 0; y < img.height; ++y)
+    for (int x = 0; x < img.width; ++x)
+      for (int c = 0; c < 3; ++c) a[0][c][y][x] = img.at(x, y)[c];
+  return t;
+}
+
+// A stored input/output pair of every network (assets/weights/parity.safetensors): the
+// engine's test runs the same inputs through the exported weights and must agree.
+void write_parity(Networks& n, const std::string& path) {
+  torch::NoGradGuard ng;
+  n.backbone->eval(), n.stage1->eval(), n.stage2->eval(), n.stage3->eval();
+  std::mt19937_64 rng(5);
+  const int T = nets::kTemplateSize, S = 128, N = nets::kStage1Templates;
+  const auto norm = [](const torch::Tensor& x) { return (x / 255.0 - nets::kInputMean) / nets::kInputStd; };
+  const auto disc = [&](int count) {  // template masks: random discs
+    torch::Tensor m = torch::zeros({count, 1, T, T});
+    auto a = m.accessor<float, 4>();
+    std::uniform_real_distribution<double> u(0, 1);
+    for (int i = 0; i < count; ++i) {
+      const double cx = 20 + 24 * u(rng), cy = 20 + 24 * u(rng), r = 10 + 16 * u(rng);
+      for (int y = 0; y < T; ++y)
+        for (int x = 0; x < T; ++x) a[i][0][y][x] = (x - cx) * (x - cx) + (y - cy) * (y - cy) < r * r ? 1.f : 0.f;
+    }
+    return m;
+  };
+  std::vector<torch::Tensor> timgs;
+  for (int i = 0; i < N; ++i) timgs.push_back(image_tensor(procedural_texture(T, T, rng)));
+  const torch::Tensor trgb = torch::cat(timgs), tmask = disc(N);
+  const auto tdesc = template_descriptors(n.backbone->forward(norm(trgb * tmask)), tmask);  // N x D_k each
+  const torch::Tensor scene = image_tensor(procedural_texture(S, S, rng));
+  const torch::Tensor patch = image_tensor(procedural_texture(T, T, rng)), templ = image_tensor(procedural_texture(T, T, rng));
+  const auto levels = n.backbone->forward(norm(scene));
+  std::vector<torch::Tensor> desc;
+  for (const auto& d : tdesc) desc.push_back(d.unsqueeze(0));
+  const torch::Tensor mask = torch::sigmoid(n.stage1->forward(levels, desc));
+  const auto pl = n.backbone->forward(norm(patch)), tl = n.backbone->forward(norm(templ));
+  const torch::Tensor s2 = n.stage2->forward(pl[nets::kStage2Level]);
+  const torch::Tensor s3 = n.stage3->forward(pl, tl);
+  nn::WeightFile w;
+  const auto put = [&](const std::string& name, const torch::Tensor& t, bool f16) {
+    const torch::Tensor c = t.contiguous().to(torch::kFloat32);
+    std::vector<int64_t> shape = c.sizes().vec();
+    if (!shape.empty() && shape[0] == 1 && shape.size() == 4) shape.erase(shape.begin());
+    w.put(name, shape, std::vector<float>(c.data_ptr<float>(), c.data_ptr<float>() + c.numel()), f16);
+  };
+  put("in.scene", scene, true);  // 0..255 integers: exact in f16
+  put("in.patch", patch, true);
+  put("in.template", templ, true);
+  put("in.templates_rgb", (trgb * tmask).slice(0, 0, 4), true);
+  put("in.templates_mask", tmask.slice(0, 0, 4), true);
+  for (int k = 0; k < nets::kLevels; ++k) {
+    put("in.desc" + std::to_string(k), tdesc[size_t(k)], false);
+    put("out.scene_level" + std::to_string(k), levels[size_t(k)], false);
+  }
+  put("out.stage1_mask", mask, false);
+  put("out.stage2", s2, false);
+  put("out.stage3", s3, false);
+  w.metadata()["format"] = "osop-parity";
+  w.save(path);
+  std::printf("wrote the parity pair to %s\n", path.c_str());
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"osop-train: trains the OSOP networks on images osop renders"};
+  app.require_subcommand(1);
+  std::string run = "train-run";
+  DataOptions data;
+  FitOptions fo;
+  std::string out = "assets/weights/osop.safetensors";
+  int threads = 2;
+  app.add_option("--threads", threads, "libtorch threads");
+
+  auto* c_data = app.add_subcommand("data", "render the training and held-out sets into the run folder");
+  c_data->add_option("--run", run, "run folder")->required();
+  add_data_options(c_data, data);
+
+  auto* c_fit = app.add_subcommand("fit", "train one stage (resumes from its checkpoint)");
+  c_fit->add_option("--run", run, "run folder")->required();
+  c_fit->add_option("--stage", fo.stage, "backbone, stage1, stage2 or stage3")->required();
+  c_fit->add_option("--steps", fo.steps, "total steps of the stage")->required();
+  c_fit->add_option("--minutes", fo.minutes, "stop (with a checkpoint) after this long");
+  c_fit->add_option("--batch", fo.batch, "batch size (0 = the stage's default)");
+  c_fit->add_option("--lr", fo.lr, "Adam learning rate");
+  c_fit->add_option("--eval-every", fo.eval_every, "held-out evaluation interval, steps");
+  add_data_options(c_fit, data);
+
+  auto* c_eval = app.add_subcommand("eval", "held-out metrics of every trained stage");
+  c_eval->add_option("--run", run, "run folder")->required();
+  add_data_options(c_eval, data);
+
+  auto* c_export = app.add_subcommand("export", "write the trained networks as engine weights (safetensors)");
+  c_export->add_option("--run", run, "run folder")->required();
+  c_export->add_option("--out", out, "output .safetensors");
+
+  auto* c_parity = app.add_subcommand("parity", "write weights and a stored input/output pair for the engine's parity test");
+  bool random_init = false;
+  std::string parity_out = "assets/weights/parity.safetensors";
+  c_parity->add_option("--run", run, "run folder (its checkpoints)");
+  c_parity->add_flag("--random", random_init, "freshly initialised networks (random batch-norm statistics) instead");
+  c_parity->add_option("--weights", out, "where to write the weights");
+  c_parity->add_option("--out", parity_out, "where to write the pair");
+
+  CLI11_PARSE(app, argc, argv);
+  torch::set_num_threads(threads);
+  try {
+    Networks n{Backbone(), Stage1(), Stage2(), Stage3()};
+    if (c_parity->parsed()) {
+      if (random_init) {
+        torch::manual_seed(3);
+        n = Networks{Backbone(), Stage1(), Stage2(), Stage3()};
+        for (torch::nn::Module* m : std::initializer_list<torch::nn::Module*>{n.backbone.get(), n.stage1.get(), n.stage2.get(), n.stage3.get()})
+          randomize_batch_norms(*m);
+      } else {
+        load_checkpoints(n, run);
+      }
+      export_weights(n, out);
+      write_parity(n, parity_out);
+      return 0;
+    }
+    if (c_export->parsed()) {
+      load_checkpoints(n, run);
+      fs::create_directories(fs::path(out).parent_path().empty() ? "." : fs::path(out).parent_path());
+      export_weights(n, out);
+      return 0;
+    }
+    Datasets d = prepare(run, data);
+    if (c_data->parsed()) {
+      write_preview(run, d);
+      return 0;
+    }
+    load_checkpoints(n, run);
+    if (c_eval->parsed()) {
+      for (const char* st : {"backbone", "stage1", "stage2", "stage3"})
+        if (fs::exists(run + "/ckpt_" + st + ".pt")) std::printf("%s: %s\n", st, evaluate(n, d, st).c_str());
+      return 0;
+    }
+    fo.run_dir = run;
+    fit(n, d, fo);
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "osop-train: %s\n", e.what());
+    return 1;
+  }
+}

@@ -1,0 +1,424 @@
+#include "train/stages.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <sstream>
+
+#include "pose/kdtree.hpp"
+
+namespace osop::train {
+
+namespace fs = std::filesystem;
+namespace F = torch::nn::functional;
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+int default_batch(const std::string& stage) {
+  if (stage == "backbone") return 32;
+  if (stage == "stage1") return 16;
+  if (stage == "stage2") return 64;
+  return 16;
+}
+
+torch::nn::Module& module_of(Networks& n, const std::string& stage) {
+  if (stage == "backbone") return *n.backbone;
+  if (stage == "stage1") return *n.stage1;
+  if (stage == "stage2") return *n.stage2;
+  if (stage == "stage3") return *n.stage3;
+  throw std::runtime_error("unknown stage '" + stage + "' (backbone, stage1, stage2, stage3)");
+}
+
+std::string checkpoint_path(const std::string& run, const std::string& stage) { return run + "/ckpt_" + stage + ".pt"; }
+
+// Photometric augmentation of real-looking inputs (not of templates): brightness,
+// contrast, per-channel gain, sensor noise; returns the normalised network input.
+torch::Tensor augment(const torch::Tensor& rgb_u8, std::mt19937_64& rng) {
+  const auto B = rgb_u8.size(0);
+  torch::Tensor x = rgb_u8.to(torch::kFloat32) / 255.0;
+  const torch::Tensor bright = torch::empty({B, 1, 1, 1}).uniform_(0.7, 1.3);
+  const torch::Tensor gain = torch::empty({B, 3, 1, 1}).uniform_(0.85, 1.15);
+  const torch::Tensor contrast = torch::empty({B, 1, 1, 1}).uniform_(0.7, 1.3);
+  const torch::Tensor mean = x.mean({1, 2, 3}, true);
+  x = (x - mean) * contrast + mean;
+  x = x * bright * gain;
+  x = x + torch::randn_like(x) * torch::empty({B, 1, 1, 1}).uniform_(0.0, 0.04);
+  x = x.clamp(0, 1);
+  return (x - nets::kInputMean) / nets::kInputStd;
+}
+
+torch::Tensor dice_loss(const torch::Tensor& logits, const torch::Tensor& target) {
+  const torch::Tensor p = torch::sigmoid(logits);
+  const torch::Tensor inter = (p * target).sum({1, 2, 3}), sum = p.sum({1, 2, 3}) + target.sum({1, 2, 3});
+  return (1 - (2 * inter + 1) / (sum + 1)).mean();
+}
+
+// Per-cell model coordinates of a level with cells of `s` pixels: valid where every pixel
+// of the cell is on the object. xyz f16 B x 3 x H x W (mm), mask u8 B x 1 x H x W.
+std::pair<torch::Tensor, torch::Tensor> cell_xyz(const torch::Tensor& xyz, const torch::Tensor& mask, int s) {
+  const torch::Tensor m = mask.to(torch::kFloat32);
+  const torch::Tensor mp = F::avg_pool2d(m, F::AvgPool2dFuncOptions(s).stride(s));
+  const torch::Tensor xp = F::avg_pool2d(xyz.to(torch::kFloat32) * m, F::AvgPool2dFuncOptions(s).stride(s)) / mp.clamp_min(1e-6);
+  return {xp, mp > 0.999};
+}
+
+// Nearest valid cell of b for every cell of a (B x 3 x h x w each) -> index, distance
+// (inf where b has no valid cell). A kd-tree per sample: libtorch's dense B x na x nb
+// distance matrix took seconds a batch at stage 3's 1024 x 4096.
+std::pair<torch::Tensor, torch::Tensor> nearest_cells(const torch::Tensor& xa, const torch::Tensor& xb, const torch::Tensor& vb) {
+  const auto B = xa.size(0);
+  const torch::Tensor pa = xa.reshape({B, 3, -1}).transpose(1, 2).contiguous().to(torch::kFloat64);
+  const torch::Tensor pb = xb.reshape({B, 3, -1}).transpose(1, 2).contiguous().to(torch::kFloat64);
+  const torch::Tensor valid = vb.reshape({B, -1}).contiguous();
+  const auto na = pa.size(1), nb = pb.size(1);
+  torch::Tensor idx = torch::zeros({B, na}, torch::kInt64), dist = torch::full({B, na}, INFINITY);
+  auto I = idx.accessor<int64_t, 2>();
+  auto D = dist.accessor<float, 2>();
+  auto A = pa.accessor<double, 3>(), P = pb.accessor<double, 3>();
+  auto V = valid.accessor<bool, 2>();
+  for (int64_t b = 0; b < B; ++b) {
+    std::vector<Eigen::Vector3d> pts;
+    std::vector<int64_t> ids;
+    for (int64_t j = 0; j < nb; ++j)
+      if (V[b][j]) pts.emplace_back(P[b][j][0], P[b][j][1], P[b][j][2]), ids.push_back(j);
+    if (pts.empty()) continue;
+    const pose::KdTree tree(pts);
+    for (int64_t i = 0; i < na; ++i) {
+      double d2 = 0;
+      const size_t k = tree.nearest(Eigen::Vector3d(A[b][i][0], A[b][i][1], A[b][i][2]), &d2);
+      I[b][i] = ids[k];
+      D[b][i] = float(std::sqrt(d2));
+    }
+  }
+  return {idx, dist};
+}
+
+torch::Tensor info_nce(const torch::Tensor& fa, const torch::Tensor& fb, const torch::Tensor& idx, const torch::Tensor& valid) {
+  const auto B = fa.size(0), D = fa.size(1);
+  const torch::Tensor a = pearson(fa, 1).reshape({B, D, -1}).transpose(1, 2), b = pearson(fb, 1).reshape({B, D, -1});
+  const torch::Tensor logits = torch::bmm(a, b) / 0.07;  // B x na x nb
+  const torch::Tensor v = valid.reshape({-1});
+  if (v.sum().item<int64_t>() == 0) return torch::zeros({});
+  return F::cross_entropy(logits.reshape({-1, logits.size(2)}).index({v}), idx.reshape({-1}).index({v}));
+}
+
+torch::Tensor correspondence_loss(Networks& n, const PairSet& p, const torch::Tensor& ids, const torch::Tensor& diam,
+                                  std::mt19937_64& rng, double* accuracy = nullptr) {
+  const auto f1 = n.backbone->forward(augment(p.rgb1.index({ids}), rng));
+  const auto f2 = n.backbone->forward(normalize_input(p.rgb2.index({ids})));
+  const torch::Tensor d = diam.index({p.obj.index({ids})}).reshape({-1, 1});
+  torch::Tensor loss = torch::zeros({});
+  double correct = 0, total = 0;
+  for (int k = 0; k < nets::kLevels; ++k) {
+    const int s = nets::kLevelStride[k];
+    auto [x1, v1] = cell_xyz(p.xyz1.index({ids}), p.mask1.index({ids}), s);
+    auto [x2, v2] = cell_xyz(p.xyz2.index({ids}), p.mask2.index({ids}), s);
+    const double tol = 0.03 * s / 4.0 * 2;  // half a cell, as a share of the diameter (a cell ~ diameter / 12 at stride 4)
+    auto [i12, d12] = nearest_cells(x1, x2, v2);
+    auto [i21, d21] = nearest_cells(x2, x1, v1);
+    const torch::Tensor ok12 = v1.reshape({v1.size(0), -1}) & (d12 < tol * d);
+    const torch::Tensor ok21 = v2.reshape({v2.size(0), -1}) & (d21 < tol * d);
+    loss = loss + 0.5 * (info_nce(f1[k], f2[k], i12, ok12) + info_nce(f2[k], f1[k], i21, ok21));
+    if (accuracy && k == 0) {
+      const auto B = f1[0].size(0), D = f1[0].size(1);
+      const torch::Tensor a = pearson(f1[0], 1).reshape({B, D, -1}).transpose(1, 2), b = pearson(f2[0], 1).reshape({B, D, -1});
+      const torch::Tensor pred = torch::bmm(a, b).argmax(2);
+      correct += ((pred == i12) & ok12).sum().item<double>();
+      total += ok12.sum().item<double>();
+    }
+  }
+  if (accuracy) *accuracy = total > 0 ? correct / total : 0;
+  return loss;
+}
+
+// Stage-1 descriptors of every object from the frozen backbone: objects x N x D_k.
+std::vector<torch::Tensor> object_descriptors(Networks& n, const TemplateSet& t) {
+  torch::NoGradGuard ng;
+  const auto O = t.rgb.size(0), N = t.rgb.size(1);
+  std::vector<std::vector<torch::Tensor>> per_level(nets::kLevels);
+  for (int64_t o = 0; o < O; ++o) {
+    const auto f = n.backbone->forward(normalize_input(t.rgb[o]));
+    const auto d = template_descriptors(f, t.mask[o]);
+    for (int k = 0; k < nets::kLevels; ++k) per_level[k].push_back(d[k]);
+  }
+  std::vector<torch::Tensor> out;
+  for (auto& l : per_level) out.push_back(torch::stack(l));  // O x N x D
+  (void)N;
+  return out;
+}
+
+struct Stage1Batch {
+  torch::Tensor logits, target;
+};
+Stage1Batch stage1_forward(Networks& n, const SceneSet& s, const std::vector<torch::Tensor>& desc, const torch::Tensor& ids,
+                           std::mt19937_64& rng, bool train) {
+  std::vector<torch::Tensor> levels;
+  {
+    torch::NoGradGuard ng;
+    levels = n.backbone->forward(train ? augment(s.rgb.index({ids}), rng) : normalize_input(s.rgb.index({ids})));
+  }
+  std::vector<torch::Tensor> d;
+  for (const auto& l : desc) d.push_back(l.index({s.obj.index({ids})}));
+  return {n.stage1->forward(levels, d), s.mask.index({ids}).to(torch::kFloat32)};
+}
+
+double rotation_angle(const torch::Tensor& Ra, const torch::Tensor& Rb) {  // 3x3 each, radians
+  const double tr = (Ra.transpose(0, 1).matmul(Rb)).trace().item<double>();
+  return std::acos(std::clamp((tr - 1) / 2, -1.0, 1.0));
+}
+
+// Per object, the pair indices whose targets it is (pushers are drawn from them).
+std::vector<std::vector<int64_t>> by_object(const PairSet& p, int64_t objects) {
+  std::vector<std::vector<int64_t>> out(static_cast<size_t>(objects));
+  auto o = p.obj.accessor<int64_t, 1>();
+  for (int64_t i = 0; i < p.size(); ++i) out[size_t(o[i])].push_back(i);
+  return out;
+}
+
+struct TripletBatch {
+  torch::Tensor loss, accuracy;
+};
+TripletBatch triplets(Networks& n, const PairSet& p, const torch::Tensor& ids, const std::vector<std::vector<int64_t>>& groups,
+                      std::mt19937_64& rng, bool train) {
+  const auto B = ids.size(0);
+  std::vector<int64_t> push(static_cast<size_t>(B));
+  std::vector<float> margin(static_cast<size_t>(B));
+  auto id = ids.accessor<int64_t, 1>();
+  auto obj = p.obj.accessor<int64_t, 1>();
+  for (int64_t b = 0; b < B; ++b) {
+    const auto& g = groups[size_t(obj[id[b]])];
+    int64_t best = g[rng() % g.size()];
+    for (int tries = 0; tries < 10; ++tries) {  // a pusher at least 30 degrees from the anchor
+      const int64_t c = g[rng() % g.size()];
+      best = c;
+      if (rotation_angle(p.R1[id[b]], p.R2[c]) > 30 * M_PI / 180) break;
+    }
+    push[size_t(b)] = best;
+    margin[size_t(b)] = float(rotation_angle(p.R1[id[b]], p.R2[id[b]]));
+  }
+  const torch::Tensor pid = torch::tensor(push);
+  std::vector<torch::Tensor> fa, fp, fn;
+  {
+    torch::NoGradGuard ng;
+    fa = n.backbone->forward(train ? augment(p.rgb1.index({ids}), rng) : normalize_input(p.rgb1.index({ids})));
+    fp = n.backbone->forward(normalize_input(p.rgb2.index({ids})));
+    fn = n.backbone->forward(normalize_input(p.rgb2.index({pid})));
+  }
+  const int lv = nets::kStage2Level, s = nets::kLevelStride[lv];
+  const torch::Tensor a = n.stage2->forward(fa[lv]), tp = n.stage2->forward(fp[lv]), tn = n.stage2->forward(fn[lv]);
+  const torch::Tensor m = (F::avg_pool2d(p.mask1.index({ids}).to(torch::kFloat32), F::AvgPool2dFuncOptions(s).stride(s)) > 0.5).to(torch::kFloat32);
+  const torch::Tensor sp = (1 + stage2_similarity(a, tp, m)) / 2, sn = (1 + stage2_similarity(a, tn, m)) / 2;
+  const torch::Tensor loss = torch::relu(1 - sp / (sn + torch::tensor(margin))).mean();
+  return {loss, (sp > sn).to(torch::kFloat32).mean()};
+}
+
+struct Stage3Batch {
+  torch::Tensor out, mask, valid, u, v;
+};
+Stage3Batch stage3_forward(Networks& n, const PairSet& p, const torch::Tensor& ids, const torch::Tensor& diam,
+                           std::mt19937_64& rng, bool train) {
+  std::vector<torch::Tensor> fp, ft;
+  {
+    torch::NoGradGuard ng;
+    fp = n.backbone->forward(train ? augment(p.rgb1.index({ids}), rng) : normalize_input(p.rgb1.index({ids})));
+    ft = n.backbone->forward(normalize_input(p.rgb2.index({ids})));
+  }
+  Stage3Batch r;
+  r.out = n.stage3->forward(fp, ft);
+  torch::NoGradGuard ng;
+  const torch::Tensor m1 = p.mask1.index({ids});
+  const torch::Tensor mp = F::avg_pool2d(m1.to(torch::kFloat32), F::AvgPool2dFuncOptions(2).stride(2));
+  r.mask = (mp >= 0.5).to(torch::kFloat32);
+  auto [x1, v1] = cell_xyz(p.xyz1.index({ids}), m1, 2);
+  const torch::Tensor x2 = p.xyz2.index({ids}).to(torch::kFloat32), v2 = p.mask2.index({ids}) > 0;
+  auto [idx, dist] = nearest_cells(x1, x2, v2);  // B x 1024 -> template pixel index
+  const torch::Tensor d = diam.index({p.obj.index({ids})}).reshape({-1, 1});
+  r.valid = v1.reshape({v1.size(0), -1}) & (dist < 0.03 * d);
+  r.u = idx % nets::kTemplateSize;
+  r.v = idx.div(nets::kTemplateSize, "floor");
+  return r;
+}
+
+torch::Tensor stage3_loss(const Stage3Batch& b) {
+  const auto B = b.out.size(0);
+  const int nb = nets::kStage3Bins;
+  torch::Tensor loss = dice_loss(b.out.slice(1, 0, 1), b.mask);
+  const torch::Tensor v = b.valid.reshape({-1});
+  if (v.sum().item<int64_t>() == 0) return loss;
+  const torch::Tensor lu = b.out.slice(1, 1, 1 + nb).reshape({B, nb, -1}).transpose(1, 2).reshape({-1, nb}).index({v});
+  const torch::Tensor lv = b.out.slice(1, 1 + nb, 1 + 2 * nb).reshape({B, nb, -1}).transpose(1, 2).reshape({-1, nb}).index({v});
+  return loss + F::cross_entropy(lu, b.u.reshape({-1}).index({v})) + F::cross_entropy(lv, b.v.reshape({-1}).index({v}));
+}
+
+void save_checkpoint(torch::nn::Module& m, torch::optim::Optimizer& opt, int step, const std::string& path) {
+  torch::serialize::OutputArchive a;
+  m.save(a);
+  torch::serialize::OutputArchive oa;
+  opt.save(oa);
+  a.write("optimizer", oa);
+  a.write("step", torch::tensor(int64_t(step)));
+  const std::string tmp = path + ".tmp";
+  a.save_to(tmp);
+  fs::rename(tmp, path);
+}
+
+int load_checkpoint(torch::nn::Module& m, torch::optim::Optimizer* opt, const std::string& path) {
+  torch::serialize::InputArchive a;
+  try {
+    a.load_from(path);
+    m.load(a);
+    torch::Tensor step;
+    a.read("step", step);
+    if (opt) {
+      torch::serialize::InputArchive oa;
+      a.read("optimizer", oa);
+      opt->load(oa);
+    }
+    return int(step.item<int64_t>());
+  } catch (const std::exception& e) {
+    throw std::runtime_error("checkpoint '" + path + "' is unreadable (" + std::string(e.what()).substr(0, 200) +
+                             "); delete it to restart that stage");
+  }
+}
+
+torch::Tensor random_ids(int64_t n, int batch, std::mt19937_64& rng) {
+  std::vector<int64_t> v(static_cast<size_t>(batch));
+  for (auto& x : v) x = int64_t(rng() % uint64_t(n));
+  return torch::tensor(v);
+}
+
+}  // namespace
+
+void load_checkpoints(Networks& n, const std::string& run) {
+  for (const char* st : {"backbone", "stage1", "stage2", "stage3"})
+    if (fs::exists(checkpoint_path(run, st))) load_checkpoint(module_of(n, st), nullptr, checkpoint_path(run, st));
+}
+
+std::string evaluate(Networks& n, Datasets& data, const std::string& stage) {
+  torch::NoGradGuard ng;
+  n.backbone->eval(), n.stage1->eval(), n.stage2->eval(), n.stage3->eval();
+  std::mt19937_64 rng(7);
+  std::ostringstream out;
+  const int B = 32;
+  if (stage == "backbone") {
+    double acc_sum = 0, loss_sum = 0;
+    int batches = 0;
+    for (int64_t s = 0; s + B <= data.val_pairs.size(); s += B, ++batches) {
+      double acc = 0;
+      loss_sum += correspondence_loss(n, data.val_pairs, torch::arange(s, s + B), data.diameters, rng, &acc).item<double>();
+      acc_sum += acc;
+    }
+    out << "val_loss=" << loss_sum / std::max(1, batches) << " val_cell_top1=" << acc_sum / std::max(1, batches);
+  } else if (stage == "stage1") {
+    const auto desc = object_descriptors(n, data.templates);
+    double tp = 0, fp = 0, fn = 0, loss = 0;
+    int batches = 0;
+    for (int64_t s = 0; s + 16 <= data.val_scenes.size(); s += 16, ++batches) {
+      const auto b = stage1_forward(n, data.val_scenes, desc, torch::arange(s, s + 16), rng, false);
+      loss += dice_loss(b.logits, b.target).item<double>();
+      const torch::Tensor pred = b.logits > 0;
+      const torch::Tensor gt = b.target > 0.5;
+      tp += (pred & gt).sum().item<double>(), fp += (pred & ~gt).sum().item<double>(), fn += (~pred & gt).sum().item<double>();
+    }
+    out << "val_dice_loss=" << loss / std::max(1, batches) << " precision=" << tp / std::max(1.0, tp + fp)
+        << " recall=" << tp / std::max(1.0, tp + fn) << " iou=" << tp / std::max(1.0, tp + fp + fn);
+  } else if (stage == "stage2") {
+    const auto groups = by_object(data.val_pairs, data.diameters.size(0));
+    double acc = 0, loss = 0;
+    int batches = 0;
+    for (int64_t s = 0; s + B <= data.val_pairs.size(); s += B, ++batches) {
+      const auto t = triplets(n, data.val_pairs, torch::arange(s, s + B), groups, rng, false);
+      acc += t.accuracy.item<double>(), loss += t.loss.item<double>();
+    }
+    out << "val_triplet_loss=" << loss / std::max(1, batches) << " triplet_accuracy=" << acc / std::max(1, batches);
+  } else if (stage == "stage3") {
+    double within2 = 0, valid = 0, loss = 0;
+    int batches = 0;
+    for (int64_t s = 0; s + 16 <= data.val_pairs.size(); s += 16, ++batches) {
+      const auto b = stage3_forward(n, data.val_pairs, torch::arange(s, s + 16), data.diameters, rng, false);
+      loss += stage3_loss(b).item<double>();
+      const int nb = nets::kStage3Bins;
+      const auto Bn = b.out.size(0);
+      const torch::Tensor pu = b.out.slice(1, 1, 1 + nb).argmax(1).reshape({Bn, -1});
+      const torch::Tensor pv = b.out.slice(1, 1 + nb, 1 + 2 * nb).argmax(1).reshape({Bn, -1});
+      const torch::Tensor err = ((pu - b.u).pow(2) + (pv - b.v).pow(2)).to(torch::kFloat32).sqrt();
+      within2 += ((err <= 2) & b.valid).sum().item<double>(), valid += b.valid.sum().item<double>();
+    }
+    out << "val_loss=" << loss / std::max(1, batches) << " match_within_2px=" << within2 / std::max(1.0, valid);
+  }
+  return out.str();
+}
+
+int fit(Networks& n, Datasets& data, const FitOptions& o) {
+  torch::nn::Module& m = module_of(n, o.stage);
+  const int batch = o.batch > 0 ? o.batch : default_batch(o.stage);
+  torch::optim::Adam opt(m.parameters(), torch::optim::AdamOptions(o.lr));
+  const std::string ckpt = checkpoint_path(o.run_dir, o.stage);
+  int step = fs::exists(ckpt) ? load_checkpoint(m, &opt, ckpt) : 0;
+  if (o.stage != "backbone" && !fs::exists(checkpoint_path(o.run_dir, "backbone")))
+    throw std::runtime_error("stage '" + o.stage + "' trains on the frozen backbone: train the backbone first");
+  if (step >= o.steps) {
+    std::printf("%s: already at step %d of %d\n", o.stage.c_str(), step, o.steps);
+    return step;
+  }
+  std::printf("%s: steps %d -> %d, batch %d\n", o.stage.c_str(), step, o.steps, batch);
+  std::mt19937_64 rng(1000 + uint64_t(step));
+  torch::manual_seed(uint64_t(step));
+  std::vector<torch::Tensor> desc;
+  if (o.stage == "stage1") desc = object_descriptors(n, data.templates);
+  const auto groups = by_object(data.pairs, data.diameters.size(0));
+  std::ofstream log(o.run_dir + "/log_" + o.stage + ".tsv", std::ios::app);
+  const auto t0 = Clock::now();
+  auto last_ckpt = t0;
+  double loss_acc = 0;
+  int loss_n = 0;
+  while (step < o.steps && since(t0) < o.minutes * 60) {
+    // Step decay: x0.1 for the last 30 % of the steps.
+    for (auto& g : opt.param_groups()) static_cast<torch::optim::AdamOptions&>(g.options()).lr(step < 0.7 * o.steps ? o.lr : 0.1 * o.lr);
+    n.backbone->train(o.stage == "backbone");
+    m.train();
+    torch::Tensor loss;
+    if (o.stage == "backbone") {
+      loss = correspondence_loss(n, data.pairs, random_ids(data.pairs.size(), batch, rng), data.diameters, rng);
+    } else if (o.stage == "stage1") {
+      const auto b = stage1_forward(n, data.scenes, desc, random_ids(data.scenes.size(), batch, rng), rng, true);
+      loss = dice_loss(b.logits, b.target);
+    } else if (o.stage == "stage2") {
+      loss = triplets(n, data.pairs, random_ids(data.pairs.size(), batch, rng), groups, rng, true).loss;
+    } else {
+      loss = stage3_loss(stage3_forward(n, data.pairs, random_ids(data.pairs.size(), batch, rng), data.diameters, rng, true));
+    }
+    opt.zero_grad();
+    loss.backward();
+    opt.step();
+    ++step;
+    loss_acc += loss.item<double>(), ++loss_n;
+    const bool last = step >= o.steps;
+    if (step % 25 == 0 || last) {
+      std::printf("%s step %d loss %.4f (%.1f s)\n", o.stage.c_str(), step, loss_acc / loss_n, since(t0));
+      log << step << "\t" << loss_acc / loss_n << "\t" << since(t0) << "\n";
+      log.flush();
+      std::fflush(stdout);
+      loss_acc = 0, loss_n = 0;
+    }
+    if (since(last_ckpt) > o.checkpoint_minutes * 60 || last || since(t0) >= o.minutes * 60) {
+      save_checkpoint(m, opt, step, ckpt);
+      last_ckpt = Clock::now();
+    }
+    if (step % o.eval_every == 0 || last) {
+      const std::string e = evaluate(n, data, o.stage);
+      std::printf("%s step %d held-out: %s\n", o.stage.c_str(), step, e.c_str());
+      log << "#eval\t" << step << "\t" << e << "\n";
+      log.flush();
+    }
+  }
+  save_checkpoint(m, opt, step, ckpt);
+  return step;
+}
+
+}  // namespace osop::train

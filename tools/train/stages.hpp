@@ -1,0 +1,55 @@
+// The training stages of osop-train: what each one optimises, on which data, and how it
+// is checkpointed. Order: backbone (then frozen), then stage 1, 2 and 3 on its features.
+//   backbone  dense cross-view correspondence: every foreground cell of the object crop
+//             must pick, among all cells of the template (0-25 degrees away), the one that
+//             shows the same 3D point (InfoNCE on Pearson correlations, both directions,
+//             all three levels) — a learned replacement for the paper's ImageNet features;
+//   stage1    Dice loss of the segmentation of the target in 128x128 scenes, conditioned
+//             on the target's descriptor grid;
+//   stage2    the paper's triplet loss, 1 - s+ / (s- + m), m = the anchor-puller angle;
+//   stage3    Dice on the patch mask + cross-entropy of the u and v bins of the template
+//             pixel showing the closest 3D point (rejected beyond 3 % of the diameter).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "train/data.hpp"
+#include "train/models.hpp"
+
+namespace osop::train {
+
+struct Datasets {
+  PairSet pairs, val_pairs;
+  SceneSet scenes, val_scenes;
+  TemplateSet templates;
+  torch::Tensor diameters;  // f32 per object, mm
+};
+
+struct FitOptions {
+  std::string run_dir;
+  std::string stage;
+  int steps = 0;             // total steps of this stage (resumed runs continue towards it)
+  double minutes = 1e9;      // wall-time limit of this invocation
+  double checkpoint_minutes = 3;
+  int batch = 0;             // 0: the stage's default
+  double lr = 1e-3;
+  int eval_every = 250;
+};
+
+// The networks of a run, loaded from its checkpoints where they exist.
+struct Networks {
+  Backbone backbone;
+  Stage1 stage1;
+  Stage2 stage2;
+  Stage3 stage3;
+};
+
+// Trains one stage until `steps` (resuming from its checkpoint); returns the steps done.
+int fit(Networks& nets, Datasets& data, const FitOptions& o);
+// Loads every stage checkpoint present in the run folder into `nets`.
+void load_checkpoints(Networks& nets, const std::string& run_dir);
+// Held-out metrics of a stage on the validation sets (printed and returned as "k=v ...").
+std::string evaluate(Networks& nets, Datasets& data, const std::string& stage);
+
+}  // namespace osop::train
