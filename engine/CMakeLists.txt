@@ -43,6 +43,11 @@ add_library(osop
   nets/stage1.cpp
   nets/stage2.cpp
   nets/stage3.cpp
+  pipeline/networks.cpp
+  pipeline/image_ops.cpp
+  pipeline/object_model.cpp
+  pipeline/estimator.cpp
+  pipeline/visualize.cpp
 )
 target_include_directories(osop PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
 target_include_directories(osop PRIVATE ${OpenCV_INCLUDE_DIRS})

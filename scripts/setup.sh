@@ -16,6 +16,7 @@ PACKAGES=(
   glslang-tools spirv-tools
   libeigen3-dev libopencv-dev libtinygltf-dev libopenimageio-dev nlohmann-json3-dev libxxhash-dev libcli11-dev libnanoflann-dev
   libgtest-dev libgmock-dev
+  libonnx-testdata
 )
 
 if [[ "${OSOP_SKIP_APT:-0}" != "1" ]]; then
@@ -37,8 +38,12 @@ cmake --build "$BUILD_DIR" -j"$(nproc)"
 if [[ "${OSOP_SKIP_DEMO:-0}" != "1" ]]; then
   echo "== osop devices"
   "$BUILD_DIR/tools/osop" devices
-  # The demo until the end-to-end estimator lands: the shader microbenchmarks, each
-  # verified against a CPU reference, with Eigen's rates beside them.
-  echo "== demo: osop-bench"
+  # The demo: a synthetic scene of the bundled object (assets/demo), its pose estimated by
+  # the shipped networks (assets/weights) with and without depth, the error printed and
+  # overlays written to osop-demo/.
+  echo "== demo: osop demo"
+  "$BUILD_DIR/tools/osop" demo --out osop-demo
+  # The shader microbenchmarks, each verified against a CPU reference, beside Eigen/OpenCV.
+  echo "== osop-bench"
   "$BUILD_DIR/tools/osop-bench"
 fi

@@ -110,3 +110,8 @@ if(OSOP_BUILD_TRAINER)
   set_tests_properties(trainer.parity_engine PROPERTIES FIXTURES_REQUIRED trainer_parity
                        ENVIRONMENT "OSOP_NETS_WEIGHTS=${_parity_dir}/w.safetensors;OSOP_NETS_PARITY=${_parity_dir}/p.safetensors")
 endif()
+
+# ONNX node test vectors (Debian's libonnx-testdata) through osop's operators.
+add_executable(test_onnx test_onnx.cpp onnx_reader.cpp)
+target_link_libraries(test_onnx PRIVATE osop_test_support GTest::gtest_main)
+gtest_discover_tests(test_onnx PROPERTIES ENVIRONMENT "${OSOP_TEST_ENV}" DISCOVERY_TIMEOUT 60)

@@ -20,12 +20,13 @@ std::vector<double> conv_ref(const std::vector<float>& x, int c, int h, int w, c
     for (int oy = 0; oy < oh; ++oy)
       for (int ox = 0; ox < ow; ++ox) {
         double acc = b.empty() ? 0.0 : b[co];
-        for (int ci = 0; ci < c; ++ci)
+        const int gin = c / s.groups, gout = s.out_c / s.groups;
+        for (int ci = (co / gout) * gin; ci < (co / gout + 1) * gin; ++ci)
           for (int ky = 0; ky < s.kh; ++ky)
             for (int kx = 0; kx < s.kw; ++kx) {
               const int iy = oy * s.stride_y + ky * s.dilation_y - s.pad_y, ix = ox * s.stride_x + kx * s.dilation_x - s.pad_x;
               if (iy < 0 || ix < 0 || iy >= h || ix >= w) continue;
-              acc += double(wt[((size_t(co) * c + ci) * s.kh + ky) * s.kw + kx]) * x[(size_t(ci) * h + iy) * w + ix];
+              acc += double(wt[((size_t(co) * gin + ci % gin) * s.kh + ky) * s.kw + kx]) * x[(size_t(ci) * h + iy) * w + ix];
             }
         using A = nn::ConvShape::Activation;
         y[(size_t(co) * oh + oy) * ow + ox] =
@@ -52,11 +53,15 @@ TEST_F(NnTest, Conv2dMatchesDoubleReference) {
                                    {7, 31, 29, shape(7, 9, 3, 3, 2, 1, 1, A::ReLU)},
                                    {5, 20, 23, shape(5, 6, 3, 3, 1, 2, 2, A::Sigmoid)},
                                    {6, 12, 10, shape(6, 21, 5, 3, 1, 0, 1, A::None)},
-                                   {1, 1, 1, shape(1, 1, 1, 1, 1, 0, 1, A::Sigmoid)}};
+                                   {1, 1, 1, shape(1, 1, 1, 1, 1, 0, 1, A::Sigmoid)},
+                                   {6, 11, 9, shape(6, 9, 3, 3, 1, 1, 1, A::ReLU)},    // grouped (3 groups, below)
+                                   {8, 10, 10, shape(8, 8, 3, 3, 2, 1, 1, A::None)}};  // depthwise (8 groups)
+  auto grouped = cases;
+  grouped[6].s.groups = 3, grouped[7].s.groups = 8;
   std::mt19937 rng(5);
   std::uniform_real_distribution<float> u(-1, 1);
-  for (const auto& cs : cases) {
-    std::vector<float> x(size_t(cs.c) * cs.h * cs.w), wt(size_t(cs.s.out_c) * cs.c * cs.s.kh * cs.s.kw), b(cs.s.out_c);
+  for (const auto& cs : grouped) {
+    std::vector<float> x(size_t(cs.c) * cs.h * cs.w), wt(size_t(cs.s.out_c) * cs.c / cs.s.groups * cs.s.kh * cs.s.kw), b(cs.s.out_c);
     for (auto* v : {&x, &wt, &b})
       for (auto& e : *v) e = u(rng);
     nn::Conv2d conv(ctx(), sched(), cs.s, wt, b);
@@ -75,6 +80,36 @@ TEST_F(NnTest, Conv2dMatchesDoubleReference) {
     EXPECT_LE(max_abs / std::max(scale, 1e-12), 1e-4) << cs.c << "->" << cs.s.out_c << " k" << cs.s.kh << "x" << cs.s.kw
                                                      << " s" << cs.s.stride_y << " p" << cs.s.pad_y << " d" << cs.s.dilation_y;
   }
+}
+
+// Batch norm folded into the weights equals batch norm applied after the convolution.
+TEST_F(NnTest, FoldBatchNormMatchesBatchNormAfterConv) {
+  const int c = 5, h = 9, w = 7, oc = 6;
+  nn::ConvShape s;
+  s.in_c = c, s.out_c = oc, s.kh = s.kw = 3, s.pad_y = s.pad_x = 1;
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<float> u(-1, 1), pos(0.2f, 2.0f);
+  std::vector<float> x(size_t(c) * h * w), wt(size_t(oc) * c * 9), b(oc), gamma(oc), beta(oc), mean(oc), var(oc);
+  for (auto* v : {&x, &wt, &b, &gamma, &beta, &mean}) for (auto& e : *v) e = u(rng);
+  for (auto& e : var) e = pos(rng);
+  const auto plain = conv_ref(x, c, h, w, s, wt, b);
+  auto wf = wt, bf = b;
+  nn::fold_batch_norm(wf, bf, gamma, beta, mean, var, 1e-5f);
+  nn::Conv2d conv(ctx(), sched(), s, wf, bf);
+  nn::Tensor xt = nn::make_tensor(ctx(), c, h, w, "x"), yt = nn::make_tensor(ctx(), oc, h, w, "y");
+  const auto packed = nn::pack_c4(x, c, h, w);
+  sched().upload(xt.buffer, packed.data(), packed.size() * 4);
+  vk::Recorder rec = sched().record();
+  conv.record(rec, xt, yt);
+  sched().run(rec);
+  const auto got = nn::unpack_c4(sched().download<float>(yt.buffer, yt.texels() * 4), oc, h, w);
+  for (int co = 0; co < oc; ++co)
+    for (int p = 0; p < h * w; ++p) {
+      const double want = gamma[co] * (plain[size_t(co) * h * w + p] - mean[co]) / std::sqrt(var[co] + 1e-5) + beta[co];
+      ASSERT_NEAR(got[size_t(co) * h * w + p], want, 1e-4 * (1 + std::abs(want))) << co << "," << p;
+    }
+  std::vector<float> short_gamma(oc - 1, 1.f);
+  EXPECT_THROW(nn::fold_batch_norm(wf, bf, short_gamma, beta, mean, var), vk::Error);
 }
 
 TEST_F(NnTest, Conv2dShapeErrorsNameTheShapes) {
@@ -276,6 +311,24 @@ TEST_F(NnTest, EltwisePoolingAndResize) {
     EXPECT_NE(std::string(e.what()).find("4x8x7"), std::string::npos) << e.what();
   }
   EXPECT_THROW(nn::global_avg_pool(ctx(), rec, a, a), vk::Error);
+}
+
+TEST_F(NnTest, StandaloneActivations) {
+  const int c = 7, h = 5, w = 6;
+  std::vector<float> x(size_t(c) * h * w);
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<float> u(-6, 6);
+  for (auto& e : x) e = u(rng);
+  const auto relu = run_op(*this, ctx(), sched(), x, c, h, w, h, w, [&](vk::Recorder& r, const nn::Tensor& a, const nn::Tensor& y) {
+    nn::unary(ctx(), r, nn::Unary::ReLU, a, y);
+  });
+  const auto sig = run_op(*this, ctx(), sched(), x, c, h, w, h, w, [&](vk::Recorder& r, const nn::Tensor& a, const nn::Tensor& y) {
+    nn::unary(ctx(), r, nn::Unary::Sigmoid, a, y);
+  });
+  for (size_t i = 0; i < x.size(); ++i) {
+    ASSERT_EQ(relu[i], std::max(0.0f, x[i]));
+    ASSERT_NEAR(sig[i], 1.0 / (1.0 + std::exp(-double(x[i]))), 1e-6);
+  }
 }
 
 }  // namespace

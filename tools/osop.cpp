@@ -3,6 +3,9 @@
 //   osop onboard MODEL --out DIR [...]   render all templates of a model into a TemplateBank
 //   osop synth --models DIR --out DIR    synthetic scenes in BOP format
 //   osop eval --dataset DIR --results F  BOP19 scores of a results CSV (as the BOP toolkit)
+//   osop estimate --model M --rgb I (--camera J | --K fx,fy,cx,cy)   poses in one image
+//   osop demo                            a synthetic scene of the bundled object, end to end
+//   osop run-bop --dataset DIR --out F   a BOP split -> results CSV (resumable)
 // Exit codes: 0 success, 1 runtime error (message names the input and the problem),
 // 2 usage error.
 #include <CLI/CLI.hpp>
@@ -14,6 +17,7 @@
 #include <string>
 #include <unistd.h>
 
+#include "estimate_commands.hpp"
 #include "render/onboarding.hpp"
 #include "render/synth.hpp"
 #include "eval/bop_eval.hpp"
@@ -134,6 +138,50 @@ int main(int argc, char** argv) {
                    "2D detections (COCO-style JSON: scene_id, image_id, category_id, score, bbox) to score as well");
   eval->add_flag("--json", as_json, "print the scores as JSON");
 
+  // The estimator's commands share the network / template options.
+  auto model_options = [](CLI::App* c, osop::cli::ModelArgs& m) {
+    c->add_option("--weights", m.weights, "network weights (default: $OSOP_WEIGHTS, else assets/weights/osop.safetensors)");
+    c->add_option("--views", m.views, "stage-2 template viewpoints (2562 for the paper's 92K templates)")->capture_default_str()
+        ->check(CLI::Range(1, 100000));
+    c->add_option("--inplane", m.inplane, "in-plane rotations per viewpoint")->capture_default_str()->check(CLI::Range(1, 360));
+    c->add_option("--hypotheses", m.hypotheses, "templates verified in stages 3-4 (paper: 25)")->capture_default_str()
+        ->check(CLI::Range(1, 100));
+    c->add_flag("--icp", m.icp, "refine with point-to-plane ICP (needs depth)");
+  };
+  CLI::App* estimate = app.add_subcommand("estimate", "estimate the poses of a model's instances in one image");
+  osop::cli::EstimateArgs ea;
+  model_options(estimate, ea.m);
+  estimate->add_option("--model", ea.model, "textured model (.ply, .obj, .gltf, .glb)")->required();
+  estimate->add_option("--units", ea.units, "units of the model file: mm, cm or m")->capture_default_str()
+      ->check(CLI::IsMember({"mm", "cm", "m"}));
+  estimate->add_option("--cache", ea.cache, "onboarding cache folder (default: MODEL's folder / STEM.osop)");
+  estimate->add_option("--rgb", ea.rgb, "image (PNG, JPEG, ...)")->required();
+  estimate->add_option("--depth", ea.depth, "16-bit depth PNG of the same size");
+  estimate->add_option("--depth-scale", ea.depth_scale, "mm per depth unit")->capture_default_str();
+  estimate->add_option("--camera", ea.camera, "intrinsics JSON: {fx, fy, cx, cy} or {cam_K: [...]}");
+  estimate->add_option("--K", ea.K, "intrinsics fx,fy,cx,cy");
+  estimate->add_option("--out", ea.out, "result JSON");
+  estimate->add_option("--vis", ea.vis, "overlay PNG (mask, cuboids, matches, template)");
+
+  CLI::App* demo = app.add_subcommand("demo", "render a scene of the bundled demo object, estimate its pose, print the error");
+  osop::cli::DemoArgs da;
+  da.m.views = 162;
+  model_options(demo, da.m);
+  demo->add_option("--out", da.out, "output folder (overlays, scene, cache)")->capture_default_str();
+  demo->add_option("--seed", da.seed, "scene seed")->capture_default_str();
+
+  CLI::App* run_bop = app.add_subcommand("run-bop", "estimate every target of a BOP split into a results CSV (resumable)");
+  osop::cli::RunBopArgs ra;
+  model_options(run_bop, ra.m);
+  run_bop->add_option("--dataset", ra.dataset, "BOP dataset folder")->required();
+  run_bop->add_option("--split", ra.split, "split folder")->capture_default_str();
+  run_bop->add_option("--targets", ra.targets, "targets JSON (default: DATASET/test_targets_bop19.json)");
+  run_bop->add_option("--out", ra.out, "results CSV to write")->required();
+  run_bop->add_option("--cache", ra.cache, "onboarding cache (default: OUT's folder / osop-cache)");
+  run_bop->add_option("--objects", ra.objects, "only these object ids");
+  run_bop->add_flag("--depth", ra.depth, "use depth maps where the split has them (Kabsch instead of PnP)");
+  run_bop->add_option("--max-images", ra.max_images, "stop after this many images");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -142,6 +190,9 @@ int main(int argc, char** argv) {
   try {
     if (*devices) return cmd_devices();
     if (*onboard) return cmd_onboard(model, out_dir, o, units, force);
+    if (*estimate) return osop::cli::cmd_estimate(ea);
+    if (*demo) return osop::cli::cmd_demo(da);
+    if (*run_bop) return osop::cli::cmd_run_bop(ra);
     if (*eval) {
       const auto ests = osop::bop::read_results(results);
       // The rasterizer renders model depth for VSD; without a Vulkan device VSD is skipped.

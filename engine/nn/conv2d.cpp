@@ -1,5 +1,7 @@
 #include "nn/conv2d.hpp"
 
+#include <cmath>
+
 #include <algorithm>
 #include <string>
 
@@ -15,16 +17,36 @@ namespace {
 constexpr VkFormat kF4 = VK_FORMAT_R32G32B32A32_SFLOAT;
 }
 
+void fold_batch_norm(std::vector<float>& w, std::vector<float>& b, const std::vector<float>& gamma, const std::vector<float>& beta,
+                     const std::vector<float>& mean, const std::vector<float>& var, float eps) {
+  const size_t oc = gamma.size();
+  if (oc == 0 || beta.size() != oc || mean.size() != oc || var.size() != oc || w.size() % oc || (!b.empty() && b.size() != oc))
+    throw vk::Error("fold_batch_norm: " + std::to_string(oc) + " channels do not match the weights (" + std::to_string(w.size()) +
+                    ") or the bias (" + std::to_string(b.size()) + ")");
+  if (b.empty()) b.assign(oc, 0.0f);
+  const size_t per = w.size() / oc;
+  for (size_t c = 0; c < oc; ++c) {
+    if (!(var[c] + eps > 0)) throw vk::Error("fold_batch_norm: variance of channel " + std::to_string(c) + " is negative");
+    const double scale = gamma[c] / std::sqrt(double(var[c]) + eps);
+    for (size_t i = 0; i < per; ++i) w[c * per + i] = float(w[c * per + i] * scale);
+    b[c] = float((b[c] - mean[c]) * scale + beta[c]);
+  }
+}
+
 Conv2d::Conv2d(vk::Context& ctx, vk::Scheduler& sched, const ConvShape& s, const std::vector<float>& w,
                const std::vector<float>& b)
     : ctx_(ctx), s_(s) {
   if (s.in_c <= 0 || s.out_c <= 0 || s.kh <= 0 || s.kw <= 0 || s.stride_y <= 0 || s.stride_x <= 0 || s.pad_y < 0 ||
-      s.pad_x < 0 || s.dilation_y <= 0 || s.dilation_x <= 0)
-    throw vk::Error("conv2d: invalid shape");
-  const size_t n = size_t(s.out_c) * s.in_c * s.kh * s.kw;
+      s.pad_x < 0 || s.dilation_y <= 0 || s.dilation_x <= 0 || s.groups <= 0 || s.in_c % s.groups || s.out_c % s.groups)
+    throw vk::Error("conv2d: invalid shape (groups must divide both channel counts)");
+  // Grouped weights are out_c x (in_c / groups) x kh x kw; the kernel runs them as one
+  // dense convolution whose weights are zero across groups (exact; costs `groups` times
+  // the FLOPs, fine for the small group counts of osop's networks).
+  const int gin = s.in_c / s.groups, gout = s.out_c / s.groups;
+  const size_t n = size_t(s.out_c) * gin * s.kh * s.kw;
   if (w.size() != n)
     throw vk::Error("conv2d: weights hold " + std::to_string(w.size()) + " values, the shape " + std::to_string(s.out_c) +
-                    "x" + std::to_string(s.in_c) + "x" + std::to_string(s.kh) + "x" + std::to_string(s.kw) + " needs " +
+                    "x" + std::to_string(gin) + "x" + std::to_string(s.kh) + "x" + std::to_string(s.kw) + " needs " +
                     std::to_string(n));
   if (!b.empty() && b.size() != size_t(s.out_c))
     throw vk::Error("conv2d: bias holds " + std::to_string(b.size()) + " values for " + std::to_string(s.out_c) + " outputs");
@@ -32,11 +54,13 @@ Conv2d::Conv2d(vk::Context& ctx, vk::Scheduler& sched, const ConvShape& s, const
   const int ic4 = (s.in_c + 3) / 4, oc4 = (s.out_c + 3) / 4;
   std::vector<float> packed(size_t(oc4) * 4 * s.kh * s.kw * ic4 * 4, 0.0f);
   for (int co = 0; co < s.out_c; ++co)
-    for (int ci = 0; ci < s.in_c; ++ci)
+    for (int cg = 0; cg < gin; ++cg) {
+      const int ci = (co / gout) * gin + cg;
       for (int y = 0; y < s.kh; ++y)
         for (int x = 0; x < s.kw; ++x)
           packed[(((size_t(co) * s.kh + y) * s.kw + x) * ic4 + ci / 4) * 4 + ci % 4] =
-              w[((size_t(co) * s.in_c + ci) * s.kh + y) * s.kw + x];
+              w[((size_t(co) * gin + cg) * s.kh + y) * s.kw + x];
+    }
   std::vector<float> bias(size_t(oc4) * 4, 0.0f);
   std::copy(b.begin(), b.end(), bias.begin());
   weights_ = vk::Buffer(ctx, packed.size() * 4, vk::MemoryUsage::Device, "conv weights");

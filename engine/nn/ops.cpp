@@ -3,6 +3,7 @@
 #include <string>
 
 #include "shaders/nn/op_params.h"
+#include "shaders/nn/resize_params.h"
 #include "vk/context.hpp"
 #include "vk/error.hpp"
 #include "vk/kernel.hpp"
@@ -37,6 +38,14 @@ void eltwise(vk::Context& ctx, vk::Recorder& rec, Eltwise op, const Tensor& a, c
       params(a, out), {uint32_t(a.height * a.width), uint32_t(a.c4()), 1});
 }
 
+void unary(vk::Context& ctx, vk::Recorder& rec, Unary op, const Tensor& x, const Tensor& y) {
+  if (x.channels != y.channels || x.height != y.height || x.width != y.width)
+    throw vk::Error("activation: input " + x.shape() + " and output " + y.shape() + " must match");
+  run(ctx, rec, op == Unary::ReLU ? "relu" : "sigmoid",
+      {x.buffer.span().as_texels(kF4), x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, params(x, y),
+      {uint32_t(x.height * x.width), uint32_t(x.c4()), 1});
+}
+
 void pool2d(vk::Context& ctx, vk::Recorder& rec, const PoolShape& s, const Tensor& x, const Tensor& y) {
   if (s.kh <= 0 || s.kw <= 0 || s.stride_y <= 0 || s.stride_x <= 0 || s.pad_y < 0 || s.pad_x < 0 || s.pad_y >= s.kh ||
       s.pad_x >= s.kw)
@@ -57,12 +66,27 @@ void global_avg_pool(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const
       {uint32_t(x.c4()), 1, 1});
 }
 
-void resize(vk::Context& ctx, vk::Recorder& rec, ResizeMode mode, const Tensor& x, const Tensor& y) {
+void resize(vk::Context& ctx, vk::Recorder& rec, const ResizeSpec& s, const Tensor& x, const Tensor& y) {
   if (y.channels != x.channels) throw vk::Error("resize: input " + x.shape() + " and output " + y.shape() + " differ in channels");
-  shader::OpParams p = params(x, y);
-  p.mode = mode == ResizeMode::LinearAlignCorners ? 1u : mode == ResizeMode::LinearAsymmetric ? 2u : 0u;
-  run(ctx, rec, mode == ResizeMode::Nearest ? "resize_nearest" : "resize_linear",
-      {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p, {uint32_t(y.height * y.width), uint32_t(y.c4()), 1});
+  shader::ResizeParams p{};
+  p.c4 = uint32_t(x.c4()), p.in_h = x.height, p.in_w = x.width, p.out_h = y.height, p.out_w = y.width;
+  p.coord = uint32_t(s.coord), p.nearest = uint32_t(s.nearest);
+  p.scale_y = s.scale_y > 0 ? s.scale_y : float(y.height) / float(x.height);
+  p.scale_x = s.scale_x > 0 ? s.scale_x : float(y.width) / float(x.width);
+  const char* name = s.linear ? "resize_linear" : "resize_nearest";
+  vk::Kernel& k = ctx.kernels().get(name, {{0, kWg}});
+  rec.dispatch(k, {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p,
+               {uint32_t(y.height * y.width), uint32_t(y.c4()), 1}, name);
+}
+
+void resize(vk::Context& ctx, vk::Recorder& rec, ResizeMode mode, const Tensor& x, const Tensor& y) {
+  ResizeSpec s;
+  s.linear = mode != ResizeMode::Nearest;
+  s.coord = mode == ResizeMode::LinearAlignCorners ? ResizeSpec::Coord::AlignCorners
+            : mode == ResizeMode::LinearAsymmetric || mode == ResizeMode::Nearest ? ResizeSpec::Coord::Asymmetric
+                                                                                 : ResizeSpec::Coord::HalfPixel;
+  s.nearest = ResizeSpec::Nearest::Floor;
+  resize(ctx, rec, s, x, y);
 }
 
 void softmax_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const Tensor& y) {

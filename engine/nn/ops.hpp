@@ -9,6 +9,9 @@ namespace osop::nn {
 
 enum class Eltwise { Add, Sub, Mul };
 void eltwise(vk::Context& ctx, vk::Recorder& rec, Eltwise op, const Tensor& a, const Tensor& b, const Tensor& out);
+// Standalone activations (conv2d fuses them; these serve everything else).
+enum class Unary { ReLU, Sigmoid };
+void unary(vk::Context& ctx, vk::Recorder& rec, Unary op, const Tensor& x, const Tensor& y);
 
 struct PoolShape {
   int kh = 2, kw = 2, stride_y = 2, stride_x = 2, pad_y = 0, pad_x = 0;
@@ -23,6 +26,15 @@ void global_avg_pool(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const
 // coordinates; nearest with asymmetric coordinates and floor.
 enum class ResizeMode { LinearHalfPixel, LinearAlignCorners, LinearAsymmetric, Nearest };
 void resize(vk::Context& ctx, vk::Recorder& rec, ResizeMode mode, const Tensor& x, const Tensor& y);
+// The general form: every ONNX coordinate mode but tf_crop_and_resize and every nearest
+// rounding; scale (output / input) as ONNX takes it when given, else out / in.
+struct ResizeSpec {
+  bool linear = true;
+  enum class Coord { HalfPixel, AlignCorners, Asymmetric, PytorchHalfPixel, TfHalfPixelForNn } coord = Coord::HalfPixel;
+  enum class Nearest { RoundPreferFloor, RoundPreferCeil, Floor, Ceil } nearest = Nearest::RoundPreferFloor;
+  float scale_y = 0, scale_x = 0;
+};
+void resize(vk::Context& ctx, vk::Recorder& rec, const ResizeSpec& spec, const Tensor& x, const Tensor& y);
 
 // Along channels, per pixel: softmax (y has x's shape), argmax (y is 1 x h x w holding the
 // index as a float; first on ties), concat (y = [a; b]).

@@ -59,6 +59,8 @@ double mesh_diameter(const std::vector<Eigen::Vector3f>& points);
 // Writes positions (mm), normals and vertex colours as a binary little-endian PLY in BOP's
 // layout (atomically: temporary file, then rename).
 void write_ply(const std::string& path, const Mesh& mesh);
+// Writes an OBJ (mm) with its MTL and, when textured, the texture as PNG beside it (same stem).
+void write_obj(const std::string& path, const Mesh& mesh);
 
 // Format readers (positions in file units; load_mesh scales them).
 Mesh read_ply(const std::string& path);

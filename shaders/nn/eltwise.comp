@@ -1,5 +1,6 @@
 #version 450
-// out = a OP b element-wise (OP by -D: 0 add, 1 sub, 2 mul) on C4HW4 tensors of one shape.
+// out = a OP b element-wise (OP by -D: 0 add, 1 sub, 2 mul) on C4HW4 tensors of one shape;
+// the unary activations 3 relu(a), 4 sigmoid(a) bind a as b too.
 // Bindings: 0 a, 1 b (RGBA32F texel buffers), 2 out (rgba32f image). Grid: x = h*w, y = c4.
 #extension GL_GOOGLE_include_directive : require
 layout(local_size_x_id = 0) in;
@@ -16,7 +17,11 @@ void main() {
   imageStore(Y, i, a + b);
 #elif OP == 1
   imageStore(Y, i, a - b);
-#else
+#elif OP == 2
   imageStore(Y, i, a * b);
+#elif OP == 3
+  imageStore(Y, i, max(a, vec4(0.0)));
+#else
+  imageStore(Y, i, 1.0 / (1.0 + exp(-a)));
 #endif
 }

@@ -15,6 +15,7 @@
 #include "io/image.hpp"
 #include "nn/safetensors.hpp"
 #include "render/backgrounds.hpp"
+#include "render/procedural_mesh.hpp"
 #include "train/data.hpp"
 #include "train/stages.hpp"
 #include "vk/context.hpp"
@@ -278,10 +279,26 @@ int main(int argc, char** argv) {
   c_parity->add_option("--weights", out, "where to write the weights");
   c_parity->add_option("--out", parity_out, "where to write the pair");
 
+  auto* c_demo = app.add_subcommand("demo-object", "write a procedural object never trained on (assets/demo)");
+  std::string demo_out = "assets/demo/demo_object.obj";
+  uint64_t demo_seed = 2026;
+  c_demo->add_option("--out", demo_out, "OBJ to write (with .mtl and .png)");
+  c_demo->add_option("--seed", demo_seed, "generator seed (training objects use --seed 1)");
+
   CLI11_PARSE(app, argc, argv);
   torch::set_num_threads(threads);
   try {
     Networks n{Backbone(), Stage1(), Stage2(), Stage3()};
+    if (c_demo->parsed()) {
+      std::mt19937_64 rng(demo_seed);
+      Mesh m;
+      do m = procedural_mesh(rng, BackgroundSource(list_images("/usr/share/backgrounds")));
+      while (m.diameter < 120);  // a tabletop-sized object
+      fs::create_directories(fs::path(demo_out).parent_path());
+      write_obj(demo_out, m);
+      std::printf("wrote %s: %zu vertices, diameter %.1f mm\n", demo_out.c_str(), m.positions.size(), m.diameter);
+      return 0;
+    }
     if (c_parity->parsed()) {
       if (random_init) {
         torch::manual_seed(3);

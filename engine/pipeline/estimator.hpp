@@ -1,0 +1,78 @@
+// The OSOP estimator: every instance of an onboarded object in one image.
+//   stage 1  the image at half resolution (sides rounded to multiples of 16) -> mask;
+//            instances = connected components above 0.5, largest first
+//   stage 2  a square crop per instance (64 x 64, side = bbox / 0.8), its masked cell
+//            descriptors against every template's (one GEMM), top-N templates after
+//            suppressing those within `suppression_deg` of a better one
+//   stage 3  per hypothesis, dense matches patch -> template pixel -> model point
+//   stage 4  PnP + RANSAC (RGB) or Kabsch + RANSAC on the depth map (RGB-D)
+//   verify   (hypotheses > 1) RGB: the most PnP inliers; RGB-D: the best depth fit of
+//            the model rendered at the pose; optional point-to-plane ICP with depth.
+//
+//   Networks nets(ctx, sched, "assets/weights/osop.safetensors");
+//   ObjectModel obj = load_object(nets, "model.ply", {...});
+//   Estimator est(nets);
+//   for (const Estimate& e : est.estimate(rgb, K, nullptr, obj)) use(e.pose, e.score);
+#pragma once
+
+#include <optional>
+#include <vector>
+
+#include "pipeline/image_ops.hpp"
+#include "pipeline/object_model.hpp"
+#include "pose/solvers.hpp"
+
+namespace osop::pipeline {
+
+struct EstimatorOptions {
+  double stage1_scale = 0.5;   // stage-1 input size relative to the image
+  float mask_threshold = 0.5f;
+  int min_instance_pixels = 12;  // at stage-1 resolution
+  int max_instances = 3;
+  double crop_fill = 0.8;      // instance bbox side / crop side
+  int hypotheses = 1;          // templates tried in stages 3-4 (paper: 25 with verification)
+  double suppression_deg = 15;
+  bool icp = false;            // with depth only
+  pose::PnpOptions pnp;        // reprojection threshold scaled with the crop (see .cpp)
+};
+
+struct StageTimes {
+  double stage1 = 0, stage2 = 0, stage3 = 0, stage4 = 0, total = 0;  // seconds
+};
+
+struct Estimate {
+  Pose pose;
+  double score = 0;          // stage-1 instance score x fit (inlier share or depth fit)
+  int template_index = -1;   // the matched template (stage 2, or the verified hypothesis)
+  double similarity = 0;     // its stage-2 similarity
+  int matches = 0, inliers = 0;
+  int bbox[4] = {0, 0, 0, 0};  // x, y, w, h in the image (from the stage-1 mask)
+  Crop crop;                 // the stage-2/3 crop
+  std::vector<Eigen::Vector2d> points2d;  // the stage-3 matches (image pixels) ...
+  std::vector<Eigen::Vector3d> points3d;  // ... and their model points (mm)
+};
+
+struct EstimateResult {
+  std::vector<Estimate> estimates;  // best score first
+  std::vector<float> mask;          // stage-1 probabilities at mask_width x mask_height
+  int mask_width = 0, mask_height = 0;
+  StageTimes times;
+};
+
+class Estimator {
+ public:
+  explicit Estimator(Networks& nets, EstimatorOptions options = {});
+  // rgb: any size; K: its intrinsics; depth_mm: width*height (0 = missing) or null.
+  EstimateResult estimate(const Image8& rgb, const Intrinsics& K, const std::vector<float>* depth_mm, const ObjectModel& obj);
+  const EstimatorOptions& options() const { return o_; }
+
+ private:
+  Networks& n_;
+  EstimatorOptions o_;
+};
+
+// Checks intrinsics against an image of w x h: positive focal lengths and a principal
+// point inside the image; throws std::invalid_argument saying what is wrong.
+void check_intrinsics(const Intrinsics& K, int w, int h);
+
+}  // namespace osop::pipeline

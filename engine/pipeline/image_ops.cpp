@@ -1,0 +1,110 @@
+#include "pipeline/image_ops.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+namespace osop::pipeline {
+
+Image8 resize_area(const Image8& img, int w, int h) {
+  if (img.channels < 3 || w <= 0 || h <= 0) throw std::invalid_argument("resize_area: need an RGB image and a positive size");
+  Image8 out{w, h, 3, std::vector<uint8_t>(size_t(w) * h * 3)};
+  const double sx = double(img.width) / w, sy = double(img.height) / h;
+  for (int y = 0; y < h; ++y) {
+    const int ya = int(std::floor(y * sy)), yb = std::max(ya + 1, int(std::ceil((y + 1) * sy)));
+    for (int x = 0; x < w; ++x) {
+      const int xa = int(std::floor(x * sx)), xb = std::max(xa + 1, int(std::ceil((x + 1) * sx)));
+      int acc[3] = {0, 0, 0}, n = 0;
+      for (int yy = ya; yy < std::min(yb, img.height); ++yy)
+        for (int xx = xa; xx < std::min(xb, img.width); ++xx, ++n)
+          for (int c = 0; c < 3; ++c) acc[c] += img.at(xx, yy)[c];
+      for (int c = 0; c < 3; ++c) out.pixels[(size_t(y) * w + x) * 3 + c] = uint8_t(n ? (acc[c] + n / 2) / n : 0);
+    }
+  }
+  return out;
+}
+
+Crop square_crop(double cx, double cy, double side, int size) {
+  Crop c;
+  c.size = size;
+  c.scale = size / std::max(side, 1.0);
+  c.x0 = cx - side / 2.0 + 0.5;  // the crop centre (size - 1) / 2 maps to (cx, cy)
+  c.y0 = cy - side / 2.0 + 0.5;
+  return c;
+}
+
+Image8 sample_crop(const Image8& img, const Crop& c) {
+  Image8 out{c.size, c.size, 3, std::vector<uint8_t>(size_t(c.size) * c.size * 3, 0)};
+  const int sub = std::clamp(int(std::ceil(1.0 / c.scale)), 1, 4);  // sub-samples per axis
+  for (int v = 0; v < c.size; ++v)
+    for (int u = 0; u < c.size; ++u) {
+      double acc[3] = {0, 0, 0};
+      int n = 0;
+      for (int j = 0; j < sub; ++j)
+        for (int i = 0; i < sub; ++i) {
+          const Eigen::Vector2d p = c.to_image(u - 0.5 + (i + 0.5) / sub, v - 0.5 + (j + 0.5) / sub);
+          const int x = int(std::lround(p.x())), y = int(std::lround(p.y()));
+          ++n;
+          if (x < 0 || y < 0 || x >= img.width || y >= img.height) continue;
+          for (int k = 0; k < 3; ++k) acc[k] += img.at(x, y)[k];
+        }
+      for (int k = 0; k < 3; ++k) out.pixels[(size_t(v) * c.size + u) * 3 + k] = uint8_t(std::lround(acc[k] / n));
+    }
+  return out;
+}
+
+std::vector<float> sample_crop(const std::vector<float>& map, int w, int h, const Crop& c) {
+  std::vector<float> out(size_t(c.size) * c.size, 0.0f);
+  for (int v = 0; v < c.size; ++v)
+    for (int u = 0; u < c.size; ++u) {
+      const Eigen::Vector2d p = c.to_image(u, v);
+      const int x0 = int(std::floor(p.x())), y0 = int(std::floor(p.y()));
+      const double fx = p.x() - x0, fy = p.y() - y0;
+      double acc = 0;
+      for (int j = 0; j < 2; ++j)
+        for (int i = 0; i < 2; ++i) {
+          const int x = x0 + i, y = y0 + j;
+          if (x < 0 || y < 0 || x >= w || y >= h) continue;
+          acc += (i ? fx : 1 - fx) * (j ? fy : 1 - fy) * map[size_t(y) * w + x];
+        }
+      out[size_t(v) * c.size + u] = float(acc);
+    }
+  return out;
+}
+
+std::vector<Component> components(const std::vector<float>& map, int w, int h, float threshold) {
+  std::vector<int> label(map.size(), -1);
+  std::vector<Component> out;
+  std::vector<int> stack;
+  for (int start = 0; start < w * h; ++start) {
+    if (label[size_t(start)] >= 0 || !(map[size_t(start)] > threshold)) continue;
+    Component comp;
+    comp.x0 = comp.x1 = start % w, comp.y0 = comp.y1 = start / w;
+    stack.push_back(start);
+    label[size_t(start)] = int(out.size());
+    while (!stack.empty()) {
+      const int p = stack.back();
+      stack.pop_back();
+      const int x = p % w, y = p / w;
+      comp.indices.push_back(p);
+      comp.mean += map[size_t(p)];
+      comp.x0 = std::min(comp.x0, x), comp.x1 = std::max(comp.x1, x), comp.y0 = std::min(comp.y0, y), comp.y1 = std::max(comp.y1, y);
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int nx = x + dx, ny = y + dy;
+          if (nx < 0 || ny < 0 || nx >= w || ny >= h) continue;
+          const int q = ny * w + nx;
+          if (label[size_t(q)] >= 0 || !(map[size_t(q)] > threshold)) continue;
+          label[size_t(q)] = int(out.size());
+          stack.push_back(q);
+        }
+    }
+    comp.pixels = int(comp.indices.size());
+    comp.mean /= comp.pixels;
+    out.push_back(std::move(comp));
+  }
+  std::sort(out.begin(), out.end(), [](const Component& a, const Component& b) { return a.pixels > b.pixels; });
+  return out;
+}
+
+}  // namespace osop::pipeline

@@ -1,0 +1,40 @@
+// Host-side image helpers of the estimator: resampling the input for stage 1, square
+// crops for stages 2-3 (with the crop's intrinsics), and instances from the stage-1 mask.
+#pragma once
+
+#include <vector>
+
+#include "io/image.hpp"
+#include "render/camera.hpp"
+
+namespace osop::pipeline {
+
+// Area-averaged resize of an RGB(A) image to w x h RGB (any scale factor).
+Image8 resize_area(const Image8& img, int w, int h);
+
+// A square crop: image pixel x = x0 + (u + 0.5) / scale - 0.5 for crop pixel u.
+struct Crop {
+  double x0 = 0, y0 = 0, scale = 1;  // crop pixels per image pixel
+  int size = 64;
+  Eigen::Vector2d to_image(double u, double v) const { return {x0 + (u + 0.5) / scale - 0.5, y0 + (v + 0.5) / scale - 0.5}; }
+  Intrinsics camera(const Intrinsics& K) const {  // the crop's own pinhole camera
+    return {K.fx * scale, K.fy * scale, (K.cx - x0 + 0.5) * scale - 0.5, (K.cy - y0 + 0.5) * scale - 0.5};
+  }
+};
+// The square crop of side `side` image pixels centred on (cx, cy), `size` pixels wide.
+Crop square_crop(double cx, double cy, double side, int size);
+// Samples the crop from an RGB image (area-averaged sub-samples; black outside).
+Image8 sample_crop(const Image8& img, const Crop& c);
+// Samples a float map (w x h) into the crop, bilinear; 0 outside.
+std::vector<float> sample_crop(const std::vector<float>& map, int w, int h, const Crop& c);
+
+// Connected components (8-neighbourhood) of map > threshold, largest first.
+struct Component {
+  int pixels = 0;
+  double mean = 0;             // mean map value inside
+  int x0 = 0, y0 = 0, x1 = 0, y1 = 0;  // inclusive bounding box
+  std::vector<int> indices;    // pixel indices y * w + x
+};
+std::vector<Component> components(const std::vector<float>& map, int w, int h, float threshold);
+
+}  // namespace osop::pipeline

@@ -1,0 +1,35 @@
+#include "pipeline/networks.hpp"
+
+#include "render/template_bank.hpp"
+
+namespace osop::pipeline {
+
+namespace {
+nn::WeightFile load_weights(const std::string& path) {
+  try {
+    return nn::WeightFile::load(path);
+  } catch (const nn::WeightError& e) {
+    throw nn::WeightError(std::string(e.what()) + " (the network weights; the shipped ones are assets/weights/osop.safetensors)");
+  }
+}
+}  // namespace
+
+Networks::Networks(vk::Context& c, vk::Scheduler& s, const std::string& path)
+    : ctx(c),
+      sched(s),
+      weights_path(path),
+      weights_hash(hash_file(path)),
+      weights(load_weights(path)),
+      backbone(c, s, weights),
+      stage1(c, s, weights),
+      stage2(c, s, weights),
+      stage3(c, s, weights),
+      arena(c) {}
+
+nets::Levels Networks::features(vk::Recorder& rec, const Image8& rgb, const std::string& prefix) {
+  const nn::Tensor& x = arena.tensor(prefix + "input", 3, rgb.height, rgb.width);
+  nets::upload_chw(sched, nets::normalized_chw(rgb), x);
+  return backbone.record(rec, x, arena, prefix);
+}
+
+}  // namespace osop::pipeline

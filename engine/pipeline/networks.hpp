@@ -1,0 +1,30 @@
+// The four OSOP networks of one weight file on the engine, with their activation arena.
+#pragma once
+
+#include <string>
+
+#include "nets/backbone.hpp"
+#include "nets/stage1.hpp"
+#include "nets/stage2.hpp"
+#include "nets/stage3.hpp"
+
+namespace osop::pipeline {
+
+struct Networks {
+  Networks(vk::Context& ctx, vk::Scheduler& sched, const std::string& weights_path);
+  vk::Context& ctx;
+  vk::Scheduler& sched;
+  std::string weights_path;
+  uint64_t weights_hash;
+  nn::WeightFile weights;
+  nets::Backbone backbone;
+  nets::Stage1 stage1;
+  nets::Stage2 stage2;
+  nets::Stage3 stage3;
+  nn::Arena arena;
+  // Uploads an RGB image (sides multiples of 16) into arena slot prefix + "input" and
+  // records the backbone on it.
+  nets::Levels features(vk::Recorder& rec, const Image8& rgb, const std::string& prefix);
+};
+
+}  // namespace osop::pipeline

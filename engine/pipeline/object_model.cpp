@@ -1,0 +1,134 @@
+#include "pipeline/object_model.hpp"
+
+#include <chrono>
+#include <filesystem>
+
+#include "render/rasterizer.hpp"
+#include "vk/error.hpp"
+#include "vk/recorder.hpp"
+#include "vk/scheduler.hpp"
+
+namespace osop::pipeline {
+
+namespace fs = std::filesystem;
+namespace {
+
+constexpr int T = nets::kTemplateSize;
+
+Image8 template_image(const TemplateBank& b, size_t i) {
+  Image8 img{T, T, 3, std::vector<uint8_t>(b.rgb_of(i), b.rgb_of(i) + size_t(T) * T * 3)};
+  return img;
+}
+
+// The stage-1 grid (arch.hpp: 42 views x 4 in-plane), rendered as the trainer renders it.
+nets::Stage1Descriptor compute_descriptor(Networks& n, const Mesh& mesh) {
+  TemplateViewOptions vo;
+  vo.views = nets::kStage1Views, vo.inplane = nets::kStage1Inplane, vo.size = T;
+  const auto views = template_views(mesh, vo);
+  Rasterizer raster(n.ctx, n.sched);
+  const int id = raster.add_mesh(mesh);
+  RenderBatch rb;
+  rb.width = rb.height = T;
+  rb.instances = {{id, {}}};
+  for (const auto& v : views) rb.cameras.push_back(v.camera), rb.instances[0].poses.push_back(v.pose);
+  const RenderOutput out = raster.render(rb);
+  nets::Stage1Descriptor d;
+  for (size_t v = 0; v < views.size(); ++v) {
+    Image8 img{T, T, 3, std::vector<uint8_t>(size_t(T) * T * 3)};
+    std::vector<float> mask(size_t(T) * T);
+    for (int p = 0; p < T * T; ++p) {
+      const size_t i = v * T * T + size_t(p);
+      const bool on = out.instance[i] != 0;
+      for (int c = 0; c < 3; ++c) img.pixels[size_t(p) * 3 + c] = on ? out.rgba[i * 4 + c] : 0;
+      mask[size_t(p)] = on ? 1.f : 0.f;
+    }
+    vk::Recorder rec = n.sched.record();
+    const auto levels = n.features(rec, img, "desc.");
+    n.sched.run(rec);
+    const auto vec = nets::template_vectors(n.sched, levels, mask, T, T);
+    for (int k = 0; k < nets::kLevels; ++k) d.vectors[size_t(k)].insert(d.vectors[size_t(k)].end(), vec[size_t(k)].begin(), vec[size_t(k)].end());
+  }
+  return d;
+}
+
+std::vector<float> compute_stage2(Networks& n, const TemplateBank& bank, vk::Buffer& out,
+                                  const std::function<void(const char*, size_t, size_t)>& progress) {
+  const size_t count = bank.count(), batch = 32, dim = nets::kStage2VectorSize;
+  for (size_t b0 = 0; b0 < count; b0 += batch) {
+    vk::Recorder rec = n.sched.record();
+    for (size_t i = b0; i < std::min(count, b0 + batch); ++i) {
+      const auto levels = n.features(rec, template_image(bank, i), "bank" + std::to_string(i - b0) + ".");
+      n.stage2.record(rec, levels, n.arena, out, i * dim);
+    }
+    n.sched.run(rec);
+    if (progress) progress("template features", std::min(count, b0 + batch), count);
+  }
+  return n.sched.download<float>(out, count * dim);
+}
+
+}  // namespace
+
+ObjectModel load_object(Networks& n, const std::string& model_path, const ObjectOptions& o,
+                        const std::function<void(const char*, size_t, size_t)>& progress) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (o.onboard.views.size != T)
+    throw std::invalid_argument("templates must be " + std::to_string(T) + " pixels (the networks' input), not " +
+                                std::to_string(o.onboard.views.size));
+  ObjectModel m;
+  m.mesh = load_mesh(model_path, o.onboard.mesh);
+  const std::string bank_path = o.cache_dir.empty() ? "" : (fs::path(o.cache_dir) / "templates.osopbank").string();
+  const std::string feat_path = o.cache_dir.empty() ? "" : (fs::path(o.cache_dir) / "features.safetensors").string();
+  if (!bank_path.empty() && !o.force && bank_is_current(bank_path, model_path, o.onboard)) {
+    m.bank = TemplateBank::load(bank_path);
+  } else {
+    m.bank = onboard(n.ctx, n.sched, model_path, o.onboard, [&](size_t d, size_t t) { if (progress) progress("templates", d, t); });
+    if (!bank_path.empty()) {
+      fs::create_directories(o.cache_dir);
+      m.bank.save(bank_path);
+    }
+  }
+  const size_t count = m.bank.count(), dim = nets::kStage2VectorSize;
+  m.stage2 = vk::Buffer(n.ctx, count * dim * 4, vk::MemoryUsage::Device, "stage2 templates");
+  const std::string key_model = std::to_string(m.bank.model_hash), key_w = std::to_string(n.weights_hash);
+  bool cached = false;
+  if (!feat_path.empty() && !o.force && fs::exists(feat_path)) {
+    nn::WeightFile f;
+    try {
+      f = nn::WeightFile::load(feat_path);
+    } catch (const nn::WeightError& e) {
+      throw nn::WeightError(std::string(e.what()) + " (the feature cache; delete it, or pass --force, to rebuild)");
+    }
+    auto& md = f.metadata();
+    if (md["model_hash"] == key_model && md["weights_hash"] == key_w && md["count"] == std::to_string(count)) {
+      const auto& v = f.get("stage2", {int64_t(count), int64_t(dim)});
+      n.sched.upload(m.stage2, v.data(), v.size() * 4);
+      for (int k = 0; k < nets::kLevels; ++k)
+        m.descriptor.vectors[size_t(k)] = f.get("desc" + std::to_string(k), {nets::kStage1Templates, nets::kLevelDim[size_t(k)]});
+      cached = true;
+    }
+  }
+  if (!cached) {
+    if (progress) progress("stage-1 descriptor", 0, 1);
+    m.descriptor = compute_descriptor(n, m.mesh);
+    std::vector<float> v = compute_stage2(n, m.bank, m.stage2, progress);
+    if (!feat_path.empty()) {
+      nn::WeightFile f;
+      f.put("stage2", {int64_t(count), int64_t(dim)}, std::move(v), /*f16=*/true);
+      for (int k = 0; k < nets::kLevels; ++k)
+        f.put("desc" + std::to_string(k), {nets::kStage1Templates, nets::kLevelDim[size_t(k)]}, m.descriptor.vectors[size_t(k)]);
+      f.metadata()["model_hash"] = key_model;
+      f.metadata()["weights_hash"] = key_w;
+      f.metadata()["count"] = std::to_string(count);
+      f.save(feat_path);
+      // f16 storage: reload what was stored, so a cached run and this one agree exactly.
+      const nn::WeightFile stored = nn::WeightFile::load(feat_path);
+      const auto& back = stored.get("stage2", {int64_t(count), int64_t(dim)});
+      n.sched.upload(m.stage2, back.data(), back.size() * 4);
+    }
+  }
+  m.stage1 = std::make_unique<nets::Stage1::Object>(n.ctx, n.sched, n.stage1, m.descriptor);
+  m.onboard_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return m;
+}
+
+}  // namespace osop::pipeline

@@ -1,0 +1,317 @@
+// Conformance of osop's network operators against an independent suite: the ONNX
+// project's node test vectors (Debian's libonnx-testdata). Every vector whose single node
+// is an operator osop implements is read (model.onnx attributes, input/output .pb
+// tensors), run on the engine and compared within 1e-4 (absolute, plus 1e-4 relative);
+// vectors outside what osop's operators do (batch > 1, 3-D pooling, asymmetric padding,
+// broadcasting, cubic resize, integer tensors, ...) are skipped with the reason. The test
+// prints how many ran, passed and were skipped, and fails on any mismatch.
+#include <filesystem>
+#include <functional>
+#include <map>
+#include <numeric>
+
+#include "nn/conv2d.hpp"
+#include "nn/ops.hpp"
+#include "onnx_reader.hpp"
+#include "vk/recorder.hpp"
+#include "vk_fixture.hpp"
+
+namespace osop::test {
+namespace {
+
+namespace fs = std::filesystem;
+using onnx::Node;
+using OTensor = onnx::Tensor;
+const char* kSuite = "/usr/share/libonnx-testdata/data/node";
+
+struct Skip {
+  std::string why;
+};
+
+class OnnxTest : public VkTest {
+ public:
+  vk::Context& ctx_public() { return ctx(); }
+  vk::Scheduler& sched_public() { return sched(); }
+  nn::Tensor upload_public(const std::vector<float>& chw, int c, int h, int w) { return upload(chw, c, h, w); }
+  std::vector<float> download_public(const nn::Tensor& t) { return download(t); }
+  std::vector<float> run_public(std::function<void(vk::Recorder&)> f, const nn::Tensor& out) { return run(f, out); }
+
+ protected:
+  nn::Tensor upload(const std::vector<float>& chw, int c, int h, int w) {
+    nn::Tensor t = nn::make_tensor(ctx(), c, h, w, "onnx in");
+    const auto p = nn::pack_c4(chw, c, h, w);
+    sched().upload(t.buffer, p.data(), p.size() * 4);
+    return t;
+  }
+  std::vector<float> download(const nn::Tensor& t) {
+    return nn::unpack_c4(sched().download<float>(t.buffer, t.texels() * 4), t.channels, t.height, t.width);
+  }
+  std::vector<float> run(std::function<void(vk::Recorder&)> f, const nn::Tensor& out) {
+    vk::Recorder r = sched().record();
+    f(r);
+    sched().run(r);
+    return download(out);
+  }
+};
+
+std::vector<float> floats(const OTensor& t) { return std::vector<float>(t.values.begin(), t.values.end()); }
+void need_float(const OTensor& t) {
+  if (t.data_type != 1) throw Skip{"integer or non-f32 tensors"};
+}
+void need_4d_batch1(const OTensor& t) {
+  if (t.dims.size() != 4) throw Skip{std::to_string(t.dims.size()) + "-D input (osop's operators are 2-D, batch 1)"};
+  if (t.dims[0] != 1) throw Skip{"batch > 1"};
+}
+int64_t prod(const std::vector<int64_t>& d, size_t a, size_t b) {
+  int64_t p = 1;
+  for (size_t i = a; i < b; ++i) p *= d[i];
+  return p;
+}
+size_t axis_of(int64_t axis, size_t rank) { return size_t(axis < 0 ? axis + int64_t(rank) : axis); }
+
+// x[outer][len][inner] <-> chw[len][outer][inner]: the axis becomes the channel axis.
+std::vector<float> to_channels(const std::vector<float>& x, int64_t outer, int64_t len, int64_t inner) {
+  std::vector<float> y(x.size());
+  for (int64_t o = 0; o < outer; ++o)
+    for (int64_t c = 0; c < len; ++c)
+      for (int64_t i = 0; i < inner; ++i) y[size_t((c * outer + o) * inner + i)] = x[size_t((o * len + c) * inner + i)];
+  return y;
+}
+std::vector<float> from_channels(const std::vector<float>& y, int64_t outer, int64_t len, int64_t inner) {
+  std::vector<float> x(y.size());
+  for (int64_t o = 0; o < outer; ++o)
+    for (int64_t c = 0; c < len; ++c)
+      for (int64_t i = 0; i < inner; ++i) x[size_t((o * len + c) * inner + i)] = y[size_t((c * outer + o) * inner + i)];
+  return x;
+}
+
+// Symmetric pads of a 2-D window op, from pads / auto_pad; throws Skip when asymmetric.
+std::pair<int, int> symmetric_pads(const Node& n, int64_t h, int64_t w, int kh, int kw, int sy, int sx, int dy = 1, int dx = 1) {
+  const std::string ap = n.s("auto_pad", "NOTSET");
+  std::vector<int64_t> pads = n.ints("pads");
+  if (ap == "VALID") pads = {0, 0, 0, 0};
+  if (ap == "SAME_UPPER" || ap == "SAME_LOWER") {
+    pads.assign(4, 0);
+    const int64_t in[2] = {h, w}, k[2] = {(kh - 1) * dy + 1, (kw - 1) * dx + 1}, s[2] = {sy, sx};
+    for (int a = 0; a < 2; ++a) {
+      const int64_t out = (in[a] + s[a] - 1) / s[a], total = std::max<int64_t>(0, (out - 1) * s[a] + k[a] - in[a]);
+      pads[size_t(a)] = ap == "SAME_UPPER" ? total / 2 : total - total / 2;
+      pads[size_t(a) + 2] = total - pads[size_t(a)];
+    }
+  }
+  if (pads.empty()) pads = {0, 0, 0, 0};
+  if (pads.size() != 4 || pads[0] != pads[2] || pads[1] != pads[3]) throw Skip{"asymmetric padding"};
+  return {int(pads[0]), int(pads[1])};
+}
+
+std::vector<float> run_node(OnnxTest& t, const Node& n, int64_t opset, const std::vector<OTensor>& in, std::vector<int64_t>& out_dims) {
+  vk::Context& ctx = t.ctx_public();
+  const std::string& op = n.op_type;
+  if (op == "Relu" || op == "Sigmoid") {
+    need_float(in[0]);
+    const int W = int(in[0].numel());
+    nn::Tensor x = t.upload_public(floats(in[0]), 1, 1, W), y = nn::make_tensor(ctx, 1, 1, W);
+    out_dims = in[0].dims;
+    return t.run_public([&](vk::Recorder& r) { nn::unary(ctx, r, op == "Relu" ? nn::Unary::ReLU : nn::Unary::Sigmoid, x, y); }, y);
+  }
+  if (op == "Add" || op == "Sub" || op == "Mul") {
+    need_float(in[0]), need_float(in[1]);
+    if (in[0].dims != in[1].dims) throw Skip{"broadcasting"};
+    const int W = int(in[0].numel());
+    nn::Tensor a = t.upload_public(floats(in[0]), 1, 1, W), b = t.upload_public(floats(in[1]), 1, 1, W), y = nn::make_tensor(ctx, 1, 1, W);
+    out_dims = in[0].dims;
+    const nn::Eltwise e = op == "Add" ? nn::Eltwise::Add : op == "Sub" ? nn::Eltwise::Sub : nn::Eltwise::Mul;
+    return t.run_public([&](vk::Recorder& r) { nn::eltwise(ctx, r, e, a, b, y); }, y);
+  }
+  if (op == "Conv") {
+    need_float(in[0]), need_4d_batch1(in[0]);
+    const auto& X = in[0];
+    const auto& Wt = in[1];
+    nn::ConvShape s;
+    s.in_c = int(X.dims[1]), s.out_c = int(Wt.dims[0]), s.kh = int(Wt.dims[2]), s.kw = int(Wt.dims[3]);
+    s.groups = int(n.i("group", 1));
+    const auto st = n.ints("strides"), dil = n.ints("dilations");
+    s.stride_y = st.empty() ? 1 : int(st[0]), s.stride_x = st.empty() ? 1 : int(st[1]);
+    s.dilation_y = dil.empty() ? 1 : int(dil[0]), s.dilation_x = dil.empty() ? 1 : int(dil[1]);
+    std::tie(s.pad_y, s.pad_x) = symmetric_pads(n, X.dims[2], X.dims[3], s.kh, s.kw, s.stride_y, s.stride_x, s.dilation_y, s.dilation_x);
+    nn::Conv2d conv(ctx, t.sched_public(), s, floats(Wt), in.size() > 2 ? floats(in[2]) : std::vector<float>{});
+    const int oh = s.out_h(int(X.dims[2])), ow = s.out_w(int(X.dims[3]));
+    nn::Tensor x = t.upload_public(floats(X), s.in_c, int(X.dims[2]), int(X.dims[3])), y = nn::make_tensor(ctx, s.out_c, oh, ow);
+    out_dims = {1, s.out_c, oh, ow};
+    return t.run_public([&](vk::Recorder& r) { conv.record(r, x, y); }, y);
+  }
+  if (op == "MaxPool" || op == "AveragePool") {
+    need_float(in[0]), need_4d_batch1(in[0]);
+    if (n.outputs.size() > 1) throw Skip{"MaxPool's indices output"};
+    if (n.i("ceil_mode", 0)) throw Skip{"ceil_mode"};
+    if (n.i("count_include_pad", 0)) throw Skip{"count_include_pad"};
+    for (auto d : n.ints("dilations"))
+      if (d != 1) throw Skip{"pooling dilations"};
+    const auto& X = in[0];
+    const auto k = n.ints("kernel_shape"), st = n.ints("strides");
+    nn::PoolShape p;
+    p.max = op == "MaxPool";
+    p.kh = int(k[0]), p.kw = int(k[1]), p.stride_y = st.empty() ? 1 : int(st[0]), p.stride_x = st.empty() ? 1 : int(st[1]);
+    std::tie(p.pad_y, p.pad_x) = symmetric_pads(n, X.dims[2], X.dims[3], p.kh, p.kw, p.stride_y, p.stride_x);
+    const int c = int(X.dims[1]), oh = p.out_h(int(X.dims[2])), ow = p.out_w(int(X.dims[3]));
+    nn::Tensor x = t.upload_public(floats(X), c, int(X.dims[2]), int(X.dims[3])), y = nn::make_tensor(ctx, c, oh, ow);
+    out_dims = {1, c, oh, ow};
+    return t.run_public([&](vk::Recorder& r) { nn::pool2d(ctx, r, p, x, y); }, y);
+  }
+  if (op == "GlobalAveragePool") {
+    need_float(in[0]), need_4d_batch1(in[0]);
+    const auto& X = in[0];
+    const int c = int(X.dims[1]);
+    nn::Tensor x = t.upload_public(floats(X), c, int(X.dims[2]), int(X.dims[3])), y = nn::make_tensor(ctx, c, 1, 1);
+    out_dims = {1, c, 1, 1};
+    return t.run_public([&](vk::Recorder& r) { nn::global_avg_pool(ctx, r, x, y); }, y);
+  }
+  if (op == "Softmax" || op == "ArgMax") {
+    need_float(in[0]);
+    const auto& X = in[0];
+    const size_t rank = X.dims.size();
+    const size_t ax = axis_of(n.i("axis", op == "ArgMax" ? 0 : opset >= 13 ? -1 : 1), rank);
+    int64_t outer = prod(X.dims, 0, ax), len = X.dims[ax], inner = prod(X.dims, ax + 1, rank);
+    if (op == "Softmax" && opset < 13) len = prod(X.dims, ax, rank), inner = 1;  // coerced to 2-D
+    const auto chw = to_channels(floats(X), outer, len, inner);
+    nn::Tensor x = t.upload_public(chw, int(len), int(outer), int(inner));
+    if (op == "Softmax") {
+      nn::Tensor y = nn::make_tensor(ctx, int(len), int(outer), int(inner));
+      out_dims = X.dims;
+      return from_channels(t.run_public([&](vk::Recorder& r) { nn::softmax_channels(ctx, r, x, y); }, y), outer, len, inner);
+    }
+    if (n.i("select_last_index", 0)) throw Skip{"select_last_index (osop's argmax takes the first of ties)"};
+    nn::Tensor y = nn::make_tensor(ctx, 1, int(outer), int(inner));
+    out_dims = X.dims;
+    if (n.i("keepdims", 1)) out_dims[ax] = 1;
+    else out_dims.erase(out_dims.begin() + long(ax));
+    return t.run_public([&](vk::Recorder& r) { nn::argmax_channels(ctx, r, x, y); }, y);
+  }
+  if (op == "Concat") {
+    const size_t rank = in[0].dims.size(), ax = axis_of(n.i("axis", 0), rank);
+    const int64_t outer = prod(in[0].dims, 0, ax), inner = prod(in[0].dims, ax + 1, rank);
+    for (const auto& x : in) need_float(x);
+    nn::Tensor acc = t.upload_public(to_channels(floats(in[0]), outer, in[0].dims[ax], inner), int(in[0].dims[ax]), int(outer), int(inner));
+    int64_t total = in[0].dims[ax];
+    for (size_t k = 1; k < in.size(); ++k) {
+      const int64_t len = in[k].dims[ax];
+      nn::Tensor b = t.upload_public(to_channels(floats(in[k]), outer, len, inner), int(len), int(outer), int(inner));
+      nn::Tensor y = nn::make_tensor(ctx, int(total + len), int(outer), int(inner));
+      t.run_public([&](vk::Recorder& r) { nn::concat_channels(ctx, r, acc, b, y); }, y);
+      acc = std::move(y);
+      total += len;
+    }
+    out_dims = in[0].dims;
+    out_dims[ax] = total;
+    return from_channels(t.download_public(acc), outer, total, inner);
+  }
+  if (op == "Resize") {
+    need_float(in[0]), need_4d_batch1(in[0]);
+    const auto& X = in[0];
+    const std::string mode = n.s("mode", "nearest"), coord = n.s("coordinate_transformation_mode", "half_pixel");
+    if (mode == "cubic") throw Skip{"cubic resize"};
+    nn::ResizeSpec s;
+    s.linear = mode == "linear";
+    using C = nn::ResizeSpec::Coord;
+    if (coord == "half_pixel") s.coord = C::HalfPixel;
+    else if (coord == "align_corners") s.coord = C::AlignCorners;
+    else if (coord == "asymmetric") s.coord = C::Asymmetric;
+    else if (coord == "pytorch_half_pixel") s.coord = C::PytorchHalfPixel;
+    else if (coord == "tf_half_pixel_for_nn") s.coord = C::TfHalfPixelForNn;
+    else throw Skip{"coordinate mode " + coord};
+    const std::string nm = n.s("nearest_mode", "round_prefer_floor");
+    using N = nn::ResizeSpec::Nearest;
+    s.nearest = nm == "round_prefer_ceil" ? N::RoundPreferCeil : nm == "floor" ? N::Floor : nm == "ceil" ? N::Ceil : N::RoundPreferFloor;
+    int oh = 0, ow = 0;
+    // Inputs: X, roi, scales, sizes (named inputs may be empty).
+    const OTensor* scales = nullptr;
+    const OTensor* sizes = nullptr;
+    for (size_t k = 1; k < in.size(); ++k) {
+      if (n.inputs[k].empty() || in[k].numel() == 0) continue;
+      if (k == 2) scales = &in[k];
+      if (k == 3) sizes = &in[k];
+    }
+    if (sizes) {
+      if (sizes->values[0] != 1 || sizes->values[1] != X.dims[1]) throw Skip{"resizing batch or channels"};
+      oh = int(sizes->values[2]), ow = int(sizes->values[3]);
+    } else if (scales) {
+      if (scales->values[0] != 1 || scales->values[1] != 1) throw Skip{"resizing batch or channels"};
+      s.scale_y = float(scales->values[2]), s.scale_x = float(scales->values[3]);
+      oh = int(std::floor(X.dims[2] * double(s.scale_y))), ow = int(std::floor(X.dims[3] * double(s.scale_x)));
+    } else {
+      throw Skip{"no scales or sizes"};
+    }
+    const int c = int(X.dims[1]);
+    nn::Tensor x = t.upload_public(floats(X), c, int(X.dims[2]), int(X.dims[3])), y = nn::make_tensor(ctx, c, oh, ow);
+    out_dims = {1, c, oh, ow};
+    return t.run_public([&](vk::Recorder& r) { nn::resize(ctx, r, s, x, y); }, y);
+  }
+  throw Skip{"operator " + op + " not covered"};
+}
+
+const std::map<std::string, int> kCovered = {{"Relu", 0}, {"Sigmoid", 0}, {"Add", 0}, {"Sub", 0}, {"Mul", 0}, {"Conv", 0},
+                                             {"MaxPool", 0}, {"AveragePool", 0}, {"GlobalAveragePool", 0}, {"Softmax", 0},
+                                             {"ArgMax", 0}, {"Concat", 0}, {"Resize", 0}};
+
+}  // namespace
+
+class OnnxConformance : public OnnxTest {};
+
+TEST_F(OnnxConformance, NodeTestVectors) {
+  if (!fs::is_directory(kSuite)) GTEST_SKIP() << kSuite << " is absent: install Debian's libonnx-testdata to run the ONNX conformance vectors";
+  int ran = 0, passed = 0, skipped = 0;
+  std::map<std::string, int> skip_reasons;
+  std::vector<fs::path> dirs;
+  for (const auto& e : fs::directory_iterator(kSuite)) dirs.push_back(e.path());
+  std::sort(dirs.begin(), dirs.end());
+  for (const auto& dir : dirs) {
+    if (!fs::exists(dir / "model.onnx")) continue;
+    const onnx::Model m = onnx::read_model((dir / "model.onnx").string());
+    if (m.nodes.size() != 1 || !kCovered.count(m.nodes[0].op_type)) continue;  // other operators, or expanded graphs
+    const Node& node = m.nodes[0];
+    for (const auto& set : fs::directory_iterator(dir)) {
+      if (!set.is_directory()) continue;
+      // The .pb files are the node's non-empty inputs in order; omitted optional inputs
+      // (empty names) stay empty tensors so that indices match the operator's signature.
+      std::vector<OTensor> inputs;
+      size_t file = 0;
+      for (const auto& input_name : node.inputs) {
+        const fs::path pb = set.path() / ("input_" + std::to_string(file) + ".pb");
+        if (input_name.empty() || !fs::exists(pb)) {
+          OTensor empty;
+          empty.dims = {0};
+          inputs.push_back(empty);
+          continue;
+        }
+        inputs.push_back(onnx::read_tensor(pb.string()));
+        ++file;
+      }
+      const OTensor want = onnx::read_tensor((set.path() / "output_0.pb").string());
+      const std::string name = dir.filename().string() + "/" + set.path().filename().string();
+      std::vector<int64_t> dims;
+      std::vector<float> got;
+      try {
+        got = run_node(*this, node, m.opset, inputs, dims);
+      } catch (const Skip& s) {
+        ++skipped, ++skip_reasons[node.op_type + ": " + s.why];
+        continue;
+      }
+      ++ran;
+      bool ok = dims == want.dims && got.size() == want.values.size();
+      double worst = 0;
+      for (size_t i = 0; ok && i < got.size(); ++i) {
+        const double err = std::abs(got[i] - want.values[i]), tol = 1e-4 * (1 + std::abs(want.values[i]));
+        worst = std::max(worst, err);
+        ok = err <= tol;
+      }
+      if (ok) ++passed;
+      EXPECT_TRUE(ok) << name << ": " << (dims != want.dims ? "output shape differs" : "max abs error " + std::to_string(worst));
+    }
+  }
+  std::printf("ONNX node conformance (%s): %d vectors ran, %d passed, %d skipped\n", kSuite, ran, passed, skipped);
+  for (const auto& [why, count] : skip_reasons) std::printf("  skipped %3d  %s\n", count, why.c_str());
+  EXPECT_EQ(passed, ran);
+  EXPECT_GE(ran, 40) << "fewer vectors ran than the covered operators have: is the reader broken?";
+}
+
+}  // namespace osop::test

@@ -1,0 +1,317 @@
+#include "estimate_commands.hpp"
+
+#include <Eigen/Geometry>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <sstream>
+#include <unistd.h>
+
+#include "eval/pose_error.hpp"
+#include "io/bop.hpp"
+#include "io/image.hpp"
+#include "pipeline/estimator.hpp"
+#include "pipeline/visualize.hpp"
+#include "render/backgrounds.hpp"
+#include "render/rasterizer.hpp"
+#include "vk/context.hpp"
+#include "vk/scheduler.hpp"
+
+namespace osop::cli {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+void progress_line(const char* what, size_t done, size_t total) {
+  if (!isatty(fileno(stderr)) || total == 0) return;
+  const int width = 30, filled = int(width * double(done) / double(total));
+  std::fprintf(stderr, "\r%-20s [%s%s] %zu/%zu", what, std::string(size_t(filled), '#').c_str(),
+               std::string(size_t(width - filled), '.').c_str(), done, total);
+  if (done == total) std::fprintf(stderr, "\n");
+}
+
+pipeline::ObjectOptions object_options(const ModelArgs& m, const std::string& units, const std::string& cache) {
+  pipeline::ObjectOptions o;
+  o.onboard.views.views = m.views;
+  o.onboard.views.inplane = m.inplane;
+  o.onboard.views.size = nets::kTemplateSize;
+  o.onboard.mesh.unit = parse_length_unit(units);
+  o.cache_dir = cache;
+  return o;
+}
+
+pipeline::EstimatorOptions estimator_options(const ModelArgs& m) {
+  pipeline::EstimatorOptions o;
+  o.hypotheses = m.hypotheses;
+  o.icp = m.icp;
+  return o;
+}
+
+Intrinsics parse_K(const std::string& s) {
+  std::vector<double> v;
+  std::stringstream ss(s);
+  std::string tok;
+  while (std::getline(ss, tok, ',')) {
+    try {
+      v.push_back(std::stod(tok));
+    } catch (const std::exception&) {
+      throw std::runtime_error("--K '" + s + "': '" + tok + "' is not a number (expected fx,fy,cx,cy)");
+    }
+  }
+  if (v.size() != 4) throw std::runtime_error("--K '" + s + "': expected 4 values fx,fy,cx,cy");
+  return {v[0], v[1], v[2], v[3]};
+}
+
+// camera.json as BOP writes it ({fx, fy, cx, cy}) or a scene_camera entry ({cam_K: [9]}).
+Intrinsics load_K(const std::string& path) {
+  std::ifstream f(path);
+  if (!f) throw std::runtime_error("camera file '" + path + "' cannot be read");
+  json j;
+  try {
+    f >> j;
+    if (j.contains("cam_K")) {
+      const auto& k = j.at("cam_K");
+      return {k.at(0).get<double>(), k.at(4).get<double>(), k.at(2).get<double>(), k.at(5).get<double>()};
+    }
+    return {j.at("fx").get<double>(), j.at("fy").get<double>(), j.at("cx").get<double>(), j.at("cy").get<double>()};
+  } catch (const std::exception& e) {
+    throw std::runtime_error("camera file '" + path + "': expected {fx, fy, cx, cy} or {cam_K: [9 values]} (" + e.what() + ")");
+  }
+}
+
+std::vector<float> load_depth(const std::string& path, int w, int h, double scale) {
+  int dw = 0, dh = 0;
+  const std::vector<uint16_t> d = read_image16(path, &dw, &dh);
+  if (dw != w || dh != h)
+    throw std::runtime_error("depth map '" + path + "' is " + std::to_string(dw) + "x" + std::to_string(dh) + " but the image is " +
+                             std::to_string(w) + "x" + std::to_string(h));
+  std::vector<float> out(d.size());
+  for (size_t i = 0; i < d.size(); ++i) out[i] = float(d[i] * scale);
+  return out;
+}
+
+json pose_json(const pipeline::Estimate& e) {
+  json R = json::array(), t = json::array();
+  for (int i = 0; i < 9; ++i) R.push_back(e.pose.R(i / 3, i % 3));
+  for (int i = 0; i < 3; ++i) t.push_back(e.pose.t[i]);
+  return {{"R", R}, {"t_mm", t}, {"score", e.score}, {"bbox", {e.bbox[0], e.bbox[1], e.bbox[2], e.bbox[3]}},
+          {"template", e.template_index}, {"matches", e.matches}, {"inliers", e.inliers}};
+}
+
+void write_text_atomic(const std::string& path, const std::string& text) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream o(tmp);
+    o << text;
+    if (!o) throw std::runtime_error("cannot write '" + path + "'");
+  }
+  fs::rename(tmp, path);
+}
+
+void print_times(const pipeline::StageTimes& t) {
+  std::printf("times: stage 1 %.3f s, stage 2 %.3f s, stage 3 %.3f s, stage 4 %.3f s, total %.3f s\n", t.stage1, t.stage2,
+              t.stage3, t.stage4, t.total);
+}
+
+}  // namespace
+
+std::string default_weights() {
+  const char* e = std::getenv("OSOP_WEIGHTS");
+  return e && *e ? e : OSOP_ASSETS "/weights/osop.safetensors";
+}
+
+int cmd_estimate(const EstimateArgs& a) {
+  if (!fs::exists(a.model)) throw std::runtime_error("model file '" + a.model + "' does not exist");
+  const Image8 rgb = read_image8(a.rgb, 3);
+  if (a.camera.empty() == a.K.empty()) throw std::runtime_error("give the intrinsics with exactly one of --camera or --K");
+  const Intrinsics K = a.camera.empty() ? parse_K(a.K) : load_K(a.camera);
+  pipeline::check_intrinsics(K, rgb.width, rgb.height);
+  std::vector<float> depth;
+  if (!a.depth.empty()) depth = load_depth(a.depth, rgb.width, rgb.height, a.depth_scale);
+  vk::Context ctx;
+  vk::Scheduler sched(ctx);
+  pipeline::Networks nets(ctx, sched, a.m.weights.empty() ? default_weights() : a.m.weights);
+  const std::string cache = a.cache.empty() ? (fs::path(a.model).parent_path() / (fs::path(a.model).stem().string() + ".osop")).string() : a.cache;
+  const pipeline::ObjectModel obj = pipeline::load_object(nets, a.model, object_options(a.m, a.units, cache), progress_line);
+  pipeline::Estimator est(nets, estimator_options(a.m));
+  const pipeline::EstimateResult r = est.estimate(rgb, K, depth.empty() ? nullptr : &depth, obj);
+  json out = {{"model", a.model}, {"image", a.rgb}, {"instances", json::array()},
+              {"times_s", {{"stage1", r.times.stage1}, {"stage2", r.times.stage2}, {"stage3", r.times.stage3},
+                           {"stage4", r.times.stage4}, {"total", r.times.total}}}};
+  for (const auto& e : r.estimates) out["instances"].push_back(pose_json(e));
+  std::printf("%zu instance(s)\n", r.estimates.size());
+  for (const auto& e : r.estimates)
+    std::printf("  score %.3f  t = (%.1f, %.1f, %.1f) mm  bbox %d,%d,%d,%d  %d/%d inliers\n", e.score, e.pose.t.x(), e.pose.t.y(),
+                e.pose.t.z(), e.bbox[0], e.bbox[1], e.bbox[2], e.bbox[3], e.inliers, e.matches);
+  print_times(r.times);
+  if (!a.out.empty()) write_text_atomic(a.out, out.dump(2) + "\n");
+  if (!a.vis.empty()) write_image8(a.vis, pipeline::overlay(rgb, K, r, obj));
+  return 0;
+}
+
+int cmd_demo(const DemoArgs& a) {
+  const auto t0 = Clock::now();
+  const std::string model = OSOP_ASSETS "/demo/demo_object.obj";
+  if (!fs::exists(model)) throw std::runtime_error("the demo object '" + model + "' is missing (assets/demo)");
+  fs::create_directories(a.out);
+  vk::Context ctx;
+  vk::Scheduler sched(ctx);
+  pipeline::Networks nets(ctx, sched, a.m.weights.empty() ? default_weights() : a.m.weights);
+  ModelArgs m = a.m;
+  const pipeline::ObjectModel obj = pipeline::load_object(nets, model, object_options(m, "mm", (fs::path(a.out) / "cache").string()), progress_line);
+  std::printf("onboarded the demo object (%zu templates, diameter %.0f mm) in %.1f s\n", obj.bank.count(), obj.mesh.diameter,
+              obj.onboard_seconds);
+  // A synthetic scene: the object in a random pose ~ 4 diameters away over a procedural
+  // background, rendered by osop's rasterizer (RGB and depth).
+  std::mt19937_64 rng(a.seed);
+  const int W = 640, H = 480;
+  const Intrinsics K{572.4, 573.6, 325.3, 242.0};  // LINEMOD's camera
+  Pose gt;
+  gt.R = random_rotation(rng);
+  std::uniform_real_distribution<double> u(-1, 1);
+  const Eigen::Vector3d c = ((obj.mesh.bbox_min + obj.mesh.bbox_max) * 0.5f).cast<double>();
+  gt.t = Eigen::Vector3d(60 * u(rng), 40 * u(rng), 4.0 * obj.mesh.diameter + 100 * u(rng)) - gt.R * c;
+  Rasterizer raster(ctx, sched);
+  const int mid = raster.add_mesh(obj.mesh);
+  RenderBatch rb;
+  rb.width = W, rb.height = H;
+  rb.cameras = {K};
+  rb.instances = {{mid, {gt}}};
+  const RenderOutput ro = raster.render(rb);
+  Image8 rgb = BackgroundSource().draw(W, H, rng);
+  std::vector<float> depth(size_t(W) * H, 0.0f);
+  for (size_t i = 0; i < depth.size(); ++i)
+    if (ro.instance[i]) {
+      for (int k = 0; k < 3; ++k) rgb.pixels[i * 3 + k] = ro.rgba[i * 4 + k];
+      depth[i] = ro.depth[i];
+    }
+  write_image8((fs::path(a.out) / "scene.png").string(), rgb);
+  const std::vector<Eigen::Vector3d> pts = [&] {
+    std::vector<Eigen::Vector3d> p;
+    for (const auto& v : obj.mesh.positions) p.push_back(v.cast<double>());
+    return p;
+  }();
+  int code = 0;
+  for (int with_depth = 0; with_depth < 2; ++with_depth) {
+    pipeline::Estimator est(nets, estimator_options(m));
+    const pipeline::EstimateResult r = est.estimate(rgb, K, with_depth ? &depth : nullptr, obj);
+    std::printf("%s: ", with_depth ? "RGB-D (Kabsch)" : "RGB (PnP)");
+    if (r.estimates.empty()) {
+      std::printf("no instance found\n");
+      print_times(r.times);
+      code = 1;
+      continue;
+    }
+    const pipeline::Estimate& e = r.estimates.front();
+    const double add = eval::add(e.pose, gt, pts);
+    const double rot = std::acos(std::clamp(((e.pose.R.transpose() * gt.R).trace() - 1) / 2, -1.0, 1.0)) * 180 / M_PI;
+    std::printf("rotation error %.1f deg, translation error %.1f mm, ADD %.1f mm = %.3f diameters (%s 0.1d)\n", rot,
+                (e.pose.t - gt.t).norm(), add, add / obj.mesh.diameter, add < 0.1 * obj.mesh.diameter ? "within" : "beyond");
+    print_times(r.times);
+    const std::string vis = (fs::path(a.out) / (with_depth ? "overlay_rgbd.png" : "overlay_rgb.png")).string();
+    write_image8(vis, pipeline::overlay(rgb, K, r, obj, gt));
+    std::printf("wrote %s\n", vis.c_str());
+  }
+  std::printf("demo finished in %.1f s\n", since(t0));
+  return code;
+}
+
+int cmd_run_bop(const RunBopArgs& a) {
+  const fs::path root(a.dataset);
+  const std::string targets_path = a.targets.empty() ? (root / "test_targets_bop19.json").string() : a.targets;
+  const auto targets = bop::load_targets(targets_path);
+  const fs::path models = fs::exists(root / "models") ? root / "models" : root / "models_eval";
+  // Images to process, in order, with their target objects.
+  std::map<std::pair<int, int>, std::vector<int>> images;
+  for (const auto& t : targets)
+    if (a.objects.empty() || std::find(a.objects.begin(), a.objects.end(), t.obj_id) != a.objects.end())
+      images[{t.scene_id, t.im_id}].push_back(t.obj_id);
+  // Resume: images already in the output are skipped.
+  std::vector<bop::Estimate> done;
+  std::set<std::pair<int, int>> finished;
+  const std::string done_list = a.out + ".done";
+  if (fs::exists(a.out) && fs::exists(done_list)) {
+    done = bop::read_results(a.out);
+    std::ifstream f(done_list);
+    int s, i;
+    while (f >> s >> i) finished.insert({s, i});
+    std::printf("resuming: %zu images already done\n", finished.size());
+  }
+  json detections = json::array();
+  const std::string det_path = a.out + ".detections.json";
+  if (fs::exists(det_path) && !finished.empty()) {
+    std::ifstream f(det_path);
+    f >> detections;
+  }
+  vk::Context ctx;
+  vk::Scheduler sched(ctx);
+  pipeline::Networks nets(ctx, sched, a.m.weights.empty() ? default_weights() : a.m.weights);
+  pipeline::Estimator est(nets, estimator_options(a.m));
+  std::map<int, std::unique_ptr<pipeline::ObjectModel>> objects;
+  std::map<int, bop::Scene> scenes;
+  const std::string cache = a.cache.empty() ? (fs::path(a.out).parent_path() / "osop-cache").string() : a.cache;
+  size_t n = 0;
+  const size_t total = a.max_images > 0 ? std::min(images.size(), size_t(a.max_images)) : images.size();
+  const auto t_all = Clock::now();
+  for (const auto& [key, objs] : images) {
+    if (n >= total) break;
+    ++n;
+    if (finished.count(key)) continue;
+    const auto [scene_id, im_id] = key;
+    const fs::path sdir = root / a.split / bop::id6(scene_id);
+    if (!scenes.count(scene_id)) scenes[scene_id] = bop::load_scene(sdir.string(), scene_id);
+    const auto cam = scenes[scene_id].camera.find(im_id);
+    if (cam == scenes[scene_id].camera.end()) throw std::runtime_error("scene " + std::to_string(scene_id) + " has no camera for image " + std::to_string(im_id));
+    fs::path rgb_path = sdir / "rgb" / (bop::id6(im_id) + ".png");
+    if (!fs::exists(rgb_path)) rgb_path = sdir / "rgb" / (bop::id6(im_id) + ".jpg");
+    const Image8 rgb = read_image8(rgb_path.string(), 3);
+    std::vector<float> depth;
+    const fs::path dpath = sdir / "depth" / (bop::id6(im_id) + ".png");
+    if (a.depth && fs::exists(dpath)) depth = load_depth(dpath.string(), rgb.width, rgb.height, cam->second.depth_scale);
+    const auto t_img = Clock::now();
+    std::vector<bop::Estimate> mine;
+    for (int obj_id : objs) {
+      if (!objects.count(obj_id)) {
+        const auto t = Clock::now();
+        objects[obj_id] = std::make_unique<pipeline::ObjectModel>(pipeline::load_object(
+            nets, (models / ("obj_" + bop::id6(obj_id) + ".ply")).string(),
+            object_options(a.m, "mm", (fs::path(cache) / ("obj_" + bop::id6(obj_id))).string()), progress_line));
+        std::printf("object %d ready (%zu templates) in %.1f s\n", obj_id, objects[obj_id]->bank.count(), since(t));
+      }
+      const auto r = est.estimate(rgb, cam->second.K, depth.empty() ? nullptr : &depth, *objects[obj_id]);
+      for (const auto& e : r.estimates) {
+        bop::Estimate b;
+        b.scene_id = scene_id, b.im_id = im_id, b.obj_id = obj_id, b.score = e.score, b.pose = e.pose;
+        mine.push_back(b);
+        detections.push_back({{"scene_id", scene_id}, {"image_id", im_id}, {"category_id", obj_id}, {"score", e.score},
+                              {"bbox", {e.bbox[0], e.bbox[1], e.bbox[2], e.bbox[3]}}});
+      }
+    }
+    const double seconds = since(t_img);
+    for (auto& b : mine) b.time = seconds;  // BOP: the same whole-image time on every row
+    done.insert(done.end(), mine.begin(), mine.end());
+    bop::write_results(a.out, done);
+    write_text_atomic(det_path, detections.dump() + "\n");
+    {
+      std::ofstream f(done_list, std::ios::app);
+      f << scene_id << " " << im_id << "\n";
+    }
+    if (isatty(fileno(stderr)))
+      std::fprintf(stderr, "\rrun-bop [%zu/%zu] scene %d image %d: %zu estimates, %.2f s   ", n, total, scene_id, im_id, mine.size(), seconds);
+  }
+  if (isatty(fileno(stderr))) std::fprintf(stderr, "\n");
+  std::printf("wrote %zu estimates for %zu images to %s (and %s) in %.1f s\n", done.size(), total, a.out.c_str(), det_path.c_str(),
+              since(t_all));
+  return 0;
+}
+
+}  // namespace osop::cli

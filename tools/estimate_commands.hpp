@@ -1,0 +1,42 @@
+// The osop commands that run the estimator: estimate (one image), demo (a synthetic scene
+// of the bundled demo object, with its pose error), run-bop (a BOP split -> results CSV).
+#pragma once
+
+#include <string>
+#include <vector>
+
+namespace osop::cli {
+
+struct ModelArgs {
+  std::string weights;            // default: OSOP_WEIGHTS, else the shipped assets/weights
+  int views = 642, inplane = 12;  // stage-2 templates (the paper's 90K: 2562 x 36)
+  int hypotheses = 1;
+  bool icp = false;
+};
+
+struct EstimateArgs {
+  ModelArgs m;
+  std::string model, units = "mm", cache, rgb, depth, camera, K, out, vis;
+  double depth_scale = 1.0;  // depth PNG units in mm
+};
+int cmd_estimate(const EstimateArgs& a);
+
+struct DemoArgs {
+  ModelArgs m;
+  std::string out = "osop-demo";
+  unsigned seed = 7;
+};
+int cmd_demo(const DemoArgs& a);
+
+struct RunBopArgs {
+  ModelArgs m;
+  std::string dataset, split = "test", targets, out, cache;
+  std::vector<int> objects;  // empty: all targets
+  bool depth = false;        // use the split's depth maps where present
+  int max_images = 0;        // 0: all
+};
+int cmd_run_bop(const RunBopArgs& a);
+
+std::string default_weights();
+
+}  // namespace osop::cli
