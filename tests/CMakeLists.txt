@@ -115,3 +115,36 @@ endif()
 add_executable(test_onnx test_onnx.cpp onnx_reader.cpp)
 target_link_libraries(test_onnx PRIVATE osop_test_support GTest::gtest_main)
 gtest_discover_tests(test_onnx PROPERTIES ENVIRONMENT "${OSOP_TEST_ENV}" DISCOVERY_TIMEOUT 60)
+
+# The estimator end to end (an LM-O object in a synthetic RGB-D scene; skips without
+# ../shared/data) and its input errors.
+osop_test(test_pipeline)
+target_compile_definitions(test_pipeline PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_DATA}" OSOP_ASSETS="${PROJECT_SOURCE_DIR}/assets")
+
+# osop estimate with bad inputs: each must exit non-zero naming the input and the problem.
+set(_cli ${CMAKE_CURRENT_BINARY_DIR}/cli_inputs)
+add_test(NAME cli.estimate_inputs_setup
+         COMMAND $<TARGET_FILE:osop_cli> synth --models ${PROJECT_SOURCE_DIR}/assets/demo --out ${_cli} --images 1 --width 160 --height 120)
+set_tests_properties(cli.estimate_inputs_setup PROPERTIES FIXTURES_SETUP cli_inputs)
+set(_img ${_cli}/test/000000/rgb/000000.png)
+set(_model ${PROJECT_SOURCE_DIR}/assets/demo/demo_object.obj)
+set(_fail ${CMAKE_CURRENT_SOURCE_DIR}/expect_fail.sh)
+add_test(NAME cli.estimate_missing_model
+         COMMAND ${_fail} "model file '/nonexistent/model.ply' does not exist"
+                 $<TARGET_FILE:osop_cli> estimate --model /nonexistent/model.ply --rgb ${_img} --K 150,150,80,60)
+add_test(NAME cli.estimate_unreadable_image
+         COMMAND ${_fail} "/nonexistent/image.png"
+                 $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb /nonexistent/image.png --K 150,150,80,60)
+add_test(NAME cli.estimate_K_does_not_fit
+         COMMAND ${_fail} "principal point .* outside the 160x120 image"
+                 $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_img} --K 500,500,320,240)
+add_test(NAME cli.estimate_depth_of_another_size
+         COMMAND ${_fail} "depth map .* is 160x120 but the image is 80x60"
+                 $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_cli}/small.png --depth ${_cli}/test/000000/depth/000000.png --K 75,75,40,30)
+add_test(NAME cli.estimate_depth_setup COMMAND $<TARGET_FILE:osop_cli> synth --models ${PROJECT_SOURCE_DIR}/assets/demo --out ${_cli}/small_set --images 1 --width 80 --height 60)
+add_test(NAME cli.estimate_depth_copy COMMAND ${CMAKE_COMMAND} -E copy ${_cli}/small_set/test/000000/rgb/000000.png ${_cli}/small.png)
+set_tests_properties(cli.estimate_depth_setup PROPERTIES FIXTURES_SETUP cli_small FIXTURES_REQUIRED cli_inputs)
+set_tests_properties(cli.estimate_depth_copy PROPERTIES FIXTURES_SETUP cli_small FIXTURES_REQUIRED cli_inputs DEPENDS cli.estimate_depth_setup)
+set_tests_properties(cli.estimate_missing_model cli.estimate_unreadable_image cli.estimate_K_does_not_fit
+                     PROPERTIES FIXTURES_REQUIRED cli_inputs)
+set_tests_properties(cli.estimate_depth_of_another_size PROPERTIES FIXTURES_REQUIRED "cli_inputs;cli_small")

@@ -53,6 +53,7 @@ pipeline::EstimatorOptions estimator_options(const ModelArgs& m) {
   pipeline::EstimatorOptions o;
   o.hypotheses = m.hypotheses;
   o.icp = m.icp;
+  o.profile = m.profile;
   return o;
 }
 
@@ -153,6 +154,10 @@ int cmd_estimate(const EstimateArgs& a) {
     std::printf("  score %.3f  t = (%.1f, %.1f, %.1f) mm  bbox %d,%d,%d,%d  %d/%d inliers\n", e.score, e.pose.t.x(), e.pose.t.y(),
                 e.pose.t.z(), e.bbox[0], e.bbox[1], e.bbox[2], e.bbox[3], e.inliers, e.matches);
   print_times(r.times);
+  if (!r.stage1_layers_ms.empty()) {
+    std::printf("stage 1 per layer (GPU ms, timestamp queries):\n");
+    for (const auto& [name, ms] : r.stage1_layers_ms) std::printf("  %-22s %8.2f\n", name.c_str(), ms);
+  }
   if (!a.out.empty()) write_text_atomic(a.out, out.dump(2) + "\n");
   if (!a.vis.empty()) write_image8(a.vis, pipeline::overlay(rgb, K, r, obj));
   return 0;

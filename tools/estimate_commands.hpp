@@ -12,6 +12,7 @@ struct ModelArgs {
   int views = 642, inplane = 12;  // stage-2 templates (the paper's 90K: 2562 x 36)
   int hypotheses = 1;
   bool icp = false;
+  bool profile = false;  // per-layer stage-1 times
 };
 
 struct EstimateArgs {

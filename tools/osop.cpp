@@ -18,6 +18,7 @@
 #include <unistd.h>
 
 #include "estimate_commands.hpp"
+#include "eval_stages.hpp"
 #include "render/onboarding.hpp"
 #include "render/synth.hpp"
 #include "eval/bop_eval.hpp"
@@ -147,6 +148,7 @@ int main(int argc, char** argv) {
     c->add_option("--hypotheses", m.hypotheses, "templates verified in stages 3-4 (paper: 25)")->capture_default_str()
         ->check(CLI::Range(1, 100));
     c->add_flag("--icp", m.icp, "refine with point-to-plane ICP (needs depth)");
+    c->add_flag("--profile", m.profile, "print per-layer GPU times of stage 1");
   };
   CLI::App* estimate = app.add_subcommand("estimate", "estimate the poses of a model's instances in one image");
   osop::cli::EstimateArgs ea;
@@ -182,6 +184,18 @@ int main(int argc, char** argv) {
   run_bop->add_flag("--depth", ra.depth, "use depth maps where the split has them (Kabsch instead of PnP)");
   run_bop->add_option("--max-images", ra.max_images, "stop after this many images");
 
+  CLI::App* stages = app.add_subcommand("eval-stages", "held-out metrics of each network stage on a BOP split (GT-fed)");
+  osop::cli::EvalStagesArgs sa;
+  stages->add_option("--dataset", sa.dataset, "BOP dataset folder")->required();
+  stages->add_option("--split", sa.split, "split folder")->capture_default_str();
+  stages->add_option("--targets", sa.targets, "targets JSON (default: DATASET/test_targets_bop19.json)");
+  stages->add_option("--weights", sa.weights, "network weights (default: the shipped ones)");
+  stages->add_option("--cache", sa.cache, "onboarding cache folder")->capture_default_str();
+  stages->add_option("--objects", sa.objects, "only these object ids");
+  stages->add_option("--views", sa.views, "template viewpoints")->capture_default_str();
+  stages->add_option("--inplane", sa.inplane, "in-plane rotations")->capture_default_str();
+  stages->add_option("--max-targets", sa.max_targets, "stop after this many instances");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -193,6 +207,7 @@ int main(int argc, char** argv) {
     if (*estimate) return osop::cli::cmd_estimate(ea);
     if (*demo) return osop::cli::cmd_demo(da);
     if (*run_bop) return osop::cli::cmd_run_bop(ra);
+    if (*stages) return osop::cli::cmd_eval_stages(sa);
     if (*eval) {
       const auto ests = osop::bop::read_results(results);
       // The rasterizer renders model depth for VSD; without a Vulkan device VSD is skipped.

@@ -16,7 +16,9 @@ std::unique_ptr<nn::Conv2d> load_conv(vk::Context& ctx, vk::Scheduler& sched, co
   const std::string name(spec.name);
   const auto& weight = w.get(name + ".weight", {spec.out_c, spec.in_c, spec.k, spec.k});
   const auto& bias = w.get(name + ".bias", {spec.out_c});
-  return std::make_unique<nn::Conv2d>(ctx, sched, s, weight, bias);
+  auto conv = std::make_unique<nn::Conv2d>(ctx, sched, s, weight, bias);
+  conv->set_label(name);  // per-layer timing: profiles name the layer
+  return conv;
 }
 
 std::vector<float> normalized_chw(const Image8& img) {

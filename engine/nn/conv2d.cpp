@@ -91,7 +91,7 @@ void Conv2d::record(vk::Recorder& rec, const Tensor& x, const Tensor& y) const {
   const uint32_t gx = (pixels + wg * tn - 1) / (wg * tn), gy = (uint32_t(y.c4()) * 4 + tm - 1) / tm;
   rec.dispatch(k, {x.buffer.span().as_texels(kF4), weights_.span().as_texels(kF4), bias_.span().as_texels(kF4),
                    y.buffer.span().as_texels(kF4)},
-               p, {gx * wg, gy, 1}, "conv2d");
+               p, {gx * wg, gy, 1}, label_.c_str());
 }
 
 }  // namespace osop::nn

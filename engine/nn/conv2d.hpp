@@ -3,6 +3,8 @@
 // Weights are packed once (upload) into the kernel's layout.
 #pragma once
 
+#include <string>
+
 #include <vector>
 
 #include "nn/tensor.hpp"
@@ -33,12 +35,15 @@ class Conv2d {
   const ConvShape& shape() const { return s_; }
   // Records y = conv(x); y must be out_c x out_h x out_w.
   void record(vk::Recorder& rec, const Tensor& x, const Tensor& y) const;
+  // The label of its dispatches in per-command profiles (default "conv2d"): the layer name.
+  void set_label(std::string label) { label_ = std::move(label); }
   double flops(int out_h, int out_w) const { return 2.0 * s_.out_c * s_.in_c / s_.groups * s_.kh * s_.kw * out_h * out_w; }
 
  private:
   vk::Context& ctx_;
   ConvShape s_;
   vk::Buffer weights_, bias_;
+  std::string label_ = "conv2d";
 };
 
 }  // namespace osop::nn

@@ -87,11 +87,19 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
   const int w1 = std::max(m, int(std::lround(W * o_.stage1_scale / m)) * m), h1 = std::max(m, int(std::lround(H * o_.stage1_scale / m)) * m);
   const Image8 small = resize_area(rgb, w1, h1);
   {
-    vk::Recorder rec = n_.sched.record();
+    vk::Recorder rec = n_.sched.record(o_.profile ? vk::Profiling::PerCommand : vk::Profiling::Off);
     const auto levels = n_.features(rec, small, "image.");
     const nn::Tensor& mask = n_.stage1.record(rec, levels, *obj.stage1, n_.arena);
+    const auto prof = rec.profile();  // taken before the submit, which consumes the recording
     n_.sched.run(rec);
     res.mask = nets::download_chw(n_.sched, mask);
+    if (prof) {  // summed per label (a layer name, or the kernel's)
+      for (const auto& e : prof->entries) {
+        auto it = std::find_if(res.stage1_layers_ms.begin(), res.stage1_layers_ms.end(), [&](const auto& x) { return x.first == e.label; });
+        if (it == res.stage1_layers_ms.end()) res.stage1_layers_ms.push_back({e.label, e.ms});
+        else it->second += e.ms;
+      }
+    }
   }
   res.mask_width = w1, res.mask_height = h1;
   res.times.stage1 = since(t);

@@ -34,6 +34,7 @@ struct EstimatorOptions {
   double suppression_deg = 15;
   bool icp = false;            // with depth only
   pose::PnpOptions pnp;        // reprojection threshold scaled with the crop (see .cpp)
+  bool profile = false;        // per-layer GPU times of stage 1 (timestamp queries)
 };
 
 struct StageTimes {
@@ -57,6 +58,7 @@ struct EstimateResult {
   std::vector<float> mask;          // stage-1 probabilities at mask_width x mask_height
   int mask_width = 0, mask_height = 0;
   StageTimes times;
+  std::vector<std::pair<std::string, double>> stage1_layers_ms;  // with options.profile
 };
 
 class Estimator {

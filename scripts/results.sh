@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Reproduces docs/results.md: osop on the LM-O dev subset (real RGB, one real RGB-D frame)
+# and on synthetic RGB-D scenes of the LM-O models, scored by osop eval (= BOP toolkit).
+#   scripts/results.sh [OUT]      (default OUT=results-run; resumable, every step caches)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OUT=${1:-results-run}
+OSOP=build/tools/osop
+LMO=${OSOP_LMO:-../shared/data/lmo}
+mkdir -p "$OUT"
+TPL=(--views 642 --inplane 8)   # 5,136 templates per object
+CACHE=(--cache "$OUT/cache")
+
+# Synthetic RGB-D scenes of the LM-O models (rendered by osop, photo backgrounds).
+if [ ! -d "$OUT/synth_lmo" ]; then
+  $OSOP synth --models "$LMO/models" --out "$OUT/synth_lmo" --scenes 1 --images 20 --objects 4 \
+    --backgrounds /usr/share/backgrounds --seed 3
+  # The same model files as LM-O's (synth rewrites them): one onboarding cache serves both.
+  for f in "$LMO"/models/obj_*.ply; do ln -sf "$(realpath "$f")" "$OUT/synth_lmo/models/"; done
+fi
+
+run() {  # name dataset extra-args...
+  local name=$1 data=$2; shift 2
+  $OSOP run-bop --dataset "$data" --out "$OUT/$name.csv" "${CACHE[@]}" "${TPL[@]}" "$@"
+  $OSOP eval --dataset "$data" --results "$OUT/$name.csv" --detections "$OUT/$name.csv.detections.json" > "$OUT/$name.eval.txt"
+  $OSOP eval --dataset "$data" --results "$OUT/$name.csv" --json > "$OUT/$name.eval.json"
+  echo "== $name"; cat "$OUT/$name.eval.txt"
+}
+run lmo_rgb_pnp "$LMO"
+run lmo_rgb_pnp_hyp5 "$LMO" --hypotheses 5
+run synth_rgbd_kabsch "$OUT/synth_lmo" --depth
+run synth_rgbd_kabsch_hyp5 "$OUT/synth_lmo" --depth --hypotheses 5
+run synth_rgbd_kabsch_hyp5_icp "$OUT/synth_lmo" --depth --hypotheses 5 --icp
+
+# Held-out stage metrics (GT-fed), real LM-O and synthetic.
+$OSOP eval-stages --dataset "$LMO" "${CACHE[@]}" "${TPL[@]}" | tee "$OUT/stages_lmo.txt"
+$OSOP eval-stages --dataset "$OUT/synth_lmo" "${CACHE[@]}" "${TPL[@]}" | tee "$OUT/stages_synth.txt"

@@ -1,0 +1,202 @@
+// osop eval-stages: held-out metrics of each network stage on a BOP split, each stage fed
+// the ground truth of the stages before it (the paper's table 4 / ablation protocol):
+//   stage 1  pixel precision / recall / IoU of the mask (> 0.5) against the target's
+//            visible mask, rendered from the GT poses with every GT object as occluder;
+//   stage 2  on the GT-mask crop, the rotation error of the best template (after undoing
+//            the off-axis viewing rotation of the crop): median and share under 15 deg;
+//   stage 3  on the GT crop with the template closest in rotation, the share of visible
+//            object pixels whose predicted template pixel lies within 2 pixels of the one
+//            showing the closest 3D point.
+#include "eval_stages.hpp"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cstdio>
+#include <filesystem>
+#include <map>
+
+#include "io/bop.hpp"
+#include "io/image.hpp"
+#include "kernels/gemm.hpp"
+#include "pipeline/estimator.hpp"
+#include "pose/kdtree.hpp"
+#include "render/rasterizer.hpp"
+#include "vk/context.hpp"
+#include "vk/recorder.hpp"
+#include "vk/scheduler.hpp"
+
+namespace osop::cli {
+
+namespace fs = std::filesystem;
+namespace {
+
+constexpr int T = nets::kTemplateSize;
+
+// The rotation that turns the viewing ray through `p` (camera frame) onto the optical axis.
+Eigen::Matrix3d centring_rotation(const Eigen::Vector3d& p) {
+  return Eigen::Quaterniond::FromTwoVectors(p.normalized(), Eigen::Vector3d::UnitZ()).toRotationMatrix();
+}
+
+double angle_deg(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
+  return std::acos(std::clamp(((a.transpose() * b).trace() - 1) / 2, -1.0, 1.0)) * 180 / M_PI;
+}
+
+}  // namespace
+
+int cmd_eval_stages(const EvalStagesArgs& a) {
+  const fs::path root(a.dataset);
+  const auto targets = bop::load_targets(a.targets.empty() ? (root / "test_targets_bop19.json").string() : a.targets);
+  const fs::path models = fs::exists(root / "models") ? root / "models" : root / "models_eval";
+  vk::Context ctx;
+  vk::Scheduler sched(ctx);
+  pipeline::Networks nets(ctx, sched, a.weights.empty() ? default_weights() : a.weights);
+  Rasterizer raster(ctx, sched);
+  std::map<int, std::unique_ptr<pipeline::ObjectModel>> objs;
+  std::map<int, int> raster_ids;
+  std::map<int, bop::Scene> scenes;
+  double tp = 0, fp = 0, fn = 0;
+  std::vector<double> rot_errors;
+  double within2 = 0, matched = 0;
+  int done = 0;
+  for (const auto& t : targets) {
+    if (a.max_targets > 0 && done >= a.max_targets) break;
+    if (!a.objects.empty() && std::find(a.objects.begin(), a.objects.end(), t.obj_id) == a.objects.end()) continue;
+    const fs::path sdir = root / a.split / bop::id6(t.scene_id);
+    if (!scenes.count(t.scene_id)) scenes[t.scene_id] = bop::load_scene(sdir.string(), t.scene_id);
+    const bop::Scene& sc = scenes[t.scene_id];
+    const auto& gts = sc.gt.at(t.im_id);
+    const Intrinsics K = sc.camera.at(t.im_id).K;
+    fs::path rgb_path = sdir / "rgb" / (bop::id6(t.im_id) + ".png");
+    if (!fs::exists(rgb_path)) rgb_path = sdir / "rgb" / (bop::id6(t.im_id) + ".jpg");
+    const Image8 rgb = read_image8(rgb_path.string(), 3);
+    const int W = rgb.width, H = rgb.height;
+    // Every GT object of the image, rendered together: visible masks with occlusion.
+    RenderBatch rb;
+    rb.width = W, rb.height = H;
+    rb.cameras = {K};
+    for (const auto& g : gts) {
+      if (!objs.count(g.obj_id)) {
+        pipeline::ObjectOptions oo;
+        oo.onboard.views.views = a.views, oo.onboard.views.inplane = a.inplane, oo.onboard.views.size = T;
+        oo.cache_dir = (fs::path(a.cache) / ("obj_" + bop::id6(g.obj_id))).string();
+        objs[g.obj_id] = std::make_unique<pipeline::ObjectModel>(
+            pipeline::load_object(nets, (models / ("obj_" + bop::id6(g.obj_id) + ".ply")).string(), oo));
+        raster_ids[g.obj_id] = raster.add_mesh(objs[g.obj_id]->mesh);
+      }
+      rb.instances.push_back({raster_ids[g.obj_id], {g.pose}});
+    }
+    const RenderOutput gt_render = raster.render(rb);
+    const pipeline::ObjectModel& obj = *objs[t.obj_id];
+    pipeline::Estimator est(nets);
+    for (size_t k = 0; k < gts.size(); ++k) {
+      if (gts[k].obj_id != t.obj_id) continue;
+      const uint32_t inst = uint32_t(k + 1);
+      std::vector<float> visible(size_t(W) * H, 0.0f);
+      int x0 = W, y0 = H, x1 = -1, y1 = -1, px = 0;
+      for (int y = 0; y < H; ++y)
+        for (int x = 0; x < W; ++x)
+          if (gt_render.instance[size_t(y) * W + x] == inst) {
+            visible[size_t(y) * W + x] = 1, ++px;
+            x0 = std::min(x0, x), x1 = std::max(x1, x), y0 = std::min(y0, y), y1 = std::max(y1, y);
+          }
+      if (px < 16) continue;
+      ++done;
+      // Stage 1 (the whole image; the estimator's own input size).
+      const pipeline::EstimateResult r = est.estimate(rgb, K, nullptr, obj);
+      const int mw = r.mask_width, mh = r.mask_height;
+      for (int y = 0; y < mh; ++y)
+        for (int x = 0; x < mw; ++x) {
+          // GT at mask resolution: the share of the cell that is visible, > 0.5.
+          const int gx0 = x * W / mw, gx1 = (x + 1) * W / mw, gy0 = y * H / mh, gy1 = (y + 1) * H / mh;
+          int on = 0, all = 0;
+          for (int yy = gy0; yy < gy1; ++yy)
+            for (int xx = gx0; xx < gx1; ++xx) on += gt_render.instance[size_t(yy) * W + xx] == inst, ++all;
+          const bool g = on * 2 > all, p = r.mask[size_t(y) * mw + x] > 0.5f;
+          tp += g && p, fp += !g && p, fn += g && !p;
+        }
+      // Stage 2 on the GT crop, masked by the GT visible mask.
+      const double side = std::max(16.0, std::max(x1 - x0 + 1, y1 - y0 + 1) / 0.8);
+      const pipeline::Crop crop = pipeline::square_crop((x0 + x1) / 2.0, (y0 + y1) / 2.0, side, T);
+      const Image8 patch = pipeline::sample_crop(rgb, crop);
+      const std::vector<float> pmask = pipeline::sample_crop(visible, W, H, crop);
+      const size_t count = obj.bank.count(), dim = nets::kStage2VectorSize;
+      vk::Buffer pv(ctx, dim * 4, vk::MemoryUsage::Device, "patch"), sims(ctx, count * 4, vk::MemoryUsage::Device, "sims");
+      nets::Levels pl;
+      {
+        vk::Recorder rec = sched.record();
+        pl = nets.features(rec, patch, "patch.");
+        nets.stage2.record(rec, pl, nets.arena, pv);
+        sched.run(rec);
+      }
+      std::vector<float> v = sched.download<float>(pv, dim);
+      nets::mask_stage2_vector(v, pmask);
+      sched.upload(pv, v.data(), v.size() * 4);
+      {
+        vk::Recorder rec = sched.record();
+        gemm(ctx, rec, matrix(pv, 1, uint32_t(dim)), matrix(obj.stage2, uint32_t(count), uint32_t(dim)), matrix(sims, 1, uint32_t(count)), true);
+        sched.run(rec);
+      }
+      const auto sim = sched.download<float>(sims, count);
+      const size_t best = size_t(std::max_element(sim.begin(), sim.end()) - sim.begin());
+      const Pose& g = gts[k].pose;
+      const Eigen::Vector3d centre = ((obj.mesh.bbox_min + obj.mesh.bbox_max) * 0.5f).cast<double>();
+      const Eigen::Matrix3d R_view = centring_rotation(g.apply(centre)) * g.R;  // as a centred template would see it
+      rot_errors.push_back(angle_deg(obj.bank.views[best].pose.R, R_view));
+      // Stage 3 with the template closest in rotation.
+      size_t closest = 0;
+      double cbest = 1e9;
+      for (size_t i = 0; i < count; ++i) {
+        const double e = angle_deg(obj.bank.views[i].pose.R, R_view);
+        if (e < cbest) cbest = e, closest = i;
+      }
+      Image8 timg{T, T, 3, std::vector<uint8_t>(obj.bank.rgb_of(closest), obj.bank.rgb_of(closest) + size_t(T) * T * 3)};
+      std::vector<float> out;
+      {
+        vk::Recorder rec = sched.record();
+        const auto tl = nets.features(rec, timg, "templ.");
+        const nn::Tensor& o3 = nets.stage3.record(rec, pl, tl, nets.arena);
+        sched.run(rec);
+        out = nets::download_chw(sched, o3);
+      }
+      const nets::Matches mt = nets::decode_stage3(out);
+      std::vector<Eigen::Vector3d> tpts;
+      std::vector<int> tpix;
+      for (int p = 0; p < T * T; ++p)
+        if (obj.bank.mask_of(closest)[p]) {
+          const _Float16* X = obj.bank.xyz_of(closest) + size_t(p) * 3;
+          tpts.emplace_back(double(X[0]), double(X[1]), double(X[2]));
+          tpix.push_back(p);
+        }
+      if (tpts.empty()) continue;
+      const pose::KdTree tree(tpts);
+      const int O = nets::kStage3OutSize;
+      for (int p = 0; p < O * O; ++p) {
+        // The GT 3D point at this output pixel (patch pixel 2j + 0.5: sample the image there).
+        const Eigen::Vector2d q = crop.to_image(2.0 * (p % O) + 0.5, 2.0 * (p / O) + 0.5);
+        const int x = int(std::lround(q.x())), y = int(std::lround(q.y()));
+        if (x < 0 || y < 0 || x >= W || y >= H || gt_render.instance[size_t(y) * W + x] != inst) continue;
+        const size_t i = size_t(y) * W + x;
+        const Eigen::Vector3d X(gt_render.xyz[i * 4], gt_render.xyz[i * 4 + 1], gt_render.xyz[i * 4 + 2]);
+        double d2 = 0;
+        const size_t nn = tree.nearest(X, &d2);
+        if (std::sqrt(d2) > 0.03 * obj.mesh.diameter) continue;  // not visible in the template
+        const int tu = tpix[nn] % T, tv = tpix[nn] / T;
+        ++matched;
+        if (std::hypot(mt.u[size_t(p)] - tu, mt.v[size_t(p)] - tv) <= 2.0) ++within2;
+      }
+    }
+  }
+  std::sort(rot_errors.begin(), rot_errors.end());
+  const double median = rot_errors.empty() ? 0 : rot_errors[rot_errors.size() / 2];
+  const double under15 = rot_errors.empty() ? 0 : double(std::count_if(rot_errors.begin(), rot_errors.end(), [](double e) { return e < 15; })) / rot_errors.size();
+  std::printf("eval-stages on %s (%s), %d instances, %zu templates per object\n", a.dataset.c_str(), a.split.c_str(), done,
+              objs.empty() ? size_t(0) : objs.begin()->second->bank.count());
+  std::printf("stage 1  precision %.3f  recall %.3f  IoU %.3f   (paper, LM: 0.47 / 0.86 / 0.72)\n", tp / std::max(1.0, tp + fp),
+              tp / std::max(1.0, tp + fn), tp / std::max(1.0, tp + fp + fn));
+  std::printf("stage 2  best-template rotation error: median %.1f deg, %.1f %% under 15 deg\n", median, 100 * under15);
+  std::printf("stage 3  %.1f %% of %d visible pixels matched within 2 template pixels\n", 100 * within2 / std::max(1.0, matched),
+              int(matched));
+  return 0;
+}
+
+}  // namespace osop::cli
