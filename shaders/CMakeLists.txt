@@ -83,6 +83,7 @@ osop_shader(nn/channel_ops.comp NAME argmax_channels DEFINES OP=1)
 osop_shader(nn/channel_ops.comp NAME concat_channels DEFINES OP=2)
 osop_shader(nn/to_rows.comp NAME to_rows)
 osop_shader(nn/from_rows.comp NAME from_rows)
+osop_shader(nn/roi_align.comp NAME roi_align)
 
 # --- embed every variant into one library -----------------------------------------
 get_property(spv_files GLOBAL PROPERTY OSOP_SPV_FILES)

@@ -246,12 +246,34 @@ std::vector<float> run_node(OnnxTest& t, const Node& n, int64_t opset, const std
     out_dims = {1, c, oh, ow};
     return t.run_public([&](vk::Recorder& r) { nn::resize(ctx, r, s, x, y); }, y);
   }
+  if (op == "RoiAlign") {
+    need_float(in[0]), need_4d_batch1(in[0]);
+    if (n.s("mode", "avg") != "avg") throw Skip{"RoiAlign max mode (ONNX's differs from a max of samples)"};
+    const auto& X = in[0];
+    const auto& rois = in[1];
+    const int c = int(X.dims[1]), oh = int(n.i("output_height", 1)), ow = int(n.i("output_width", 1));
+    const float scale = float(n.f("spatial_scale", 1.0));
+    nn::RoiAlignSpec spec;
+    spec.sampling = int(n.i("sampling_ratio", 0));
+    spec.half_pixel = n.s("coordinate_transformation_mode", "half_pixel") == "half_pixel";
+    nn::Tensor x = t.upload_public(floats(X), c, int(X.dims[2]), int(X.dims[3]));
+    std::vector<float> all;
+    for (int64_t r = 0; r < rois.dims[0]; ++r) {
+      nn::Roi roi{float(rois.values[size_t(r * 4)]) * scale, float(rois.values[size_t(r * 4 + 1)]) * scale,
+                  float(rois.values[size_t(r * 4 + 2)]) * scale, float(rois.values[size_t(r * 4 + 3)]) * scale};
+      nn::Tensor y = nn::make_tensor(ctx, c, oh, ow);
+      const auto got = t.run_public([&](vk::Recorder& rr) { nn::roi_align(ctx, rr, spec, roi, x, y); }, y);
+      all.insert(all.end(), got.begin(), got.end());
+    }
+    out_dims = {rois.dims[0], c, oh, ow};
+    return all;
+  }
   throw Skip{"operator " + op + " not covered"};
 }
 
 const std::map<std::string, int> kCovered = {{"Relu", 0}, {"Sigmoid", 0}, {"Add", 0}, {"Sub", 0}, {"Mul", 0}, {"Conv", 0},
                                              {"MaxPool", 0}, {"AveragePool", 0}, {"GlobalAveragePool", 0}, {"Softmax", 0},
-                                             {"ArgMax", 0}, {"Concat", 0}, {"Resize", 0}};
+                                             {"ArgMax", 0}, {"Concat", 0}, {"Resize", 0}, {"RoiAlign", 0}};
 
 }  // namespace
 

@@ -1,9 +1,12 @@
 #include "nn/ops.hpp"
 
+#include <algorithm>
+#include <cmath>
 #include <string>
 
 #include "shaders/nn/op_params.h"
 #include "shaders/nn/resize_params.h"
+#include "shaders/nn/roi_align_params.h"
 #include "vk/context.hpp"
 #include "vk/error.hpp"
 #include "vk/kernel.hpp"
@@ -87,6 +90,21 @@ void resize(vk::Context& ctx, vk::Recorder& rec, ResizeMode mode, const Tensor& 
                                                                                  : ResizeSpec::Coord::HalfPixel;
   s.nearest = ResizeSpec::Nearest::Floor;
   resize(ctx, rec, s, x, y);
+}
+
+void roi_align(vk::Context& ctx, vk::Recorder& rec, const RoiAlignSpec& s, const Roi& roi, const Tensor& x, const Tensor& y) {
+  if (y.channels != x.channels) throw vk::Error("roi_align: input " + x.shape() + " and output " + y.shape() + " differ in channels");
+  shader::RoiAlignParams p{};
+  p.c4 = uint32_t(x.c4()), p.in_h = x.height, p.in_w = x.width, p.out_h = y.height, p.out_w = y.width;
+  const float off = s.half_pixel ? 0.5f : 0.0f;
+  p.x0 = roi.x0 - off, p.y0 = roi.y0 - off, p.w = roi.x1 - roi.x0, p.h = roi.y1 - roi.y0;
+  if (!s.half_pixel) p.w = std::max(p.w, 1.0f), p.h = std::max(p.h, 1.0f);
+  p.grid_h = uint32_t(s.sampling > 0 ? s.sampling : std::max(1, int(std::ceil(p.h / float(y.height)))));
+  p.grid_w = uint32_t(s.sampling > 0 ? s.sampling : std::max(1, int(std::ceil(p.w / float(y.width)))));
+  p.max_mode = s.max ? 1u : 0u;
+  vk::Kernel& k = ctx.kernels().get("roi_align", {{0, kWg}});
+  rec.dispatch(k, {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p,
+               {uint32_t(y.height * y.width), uint32_t(y.c4()), 1}, "roi_align");
 }
 
 void softmax_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const Tensor& y) {

@@ -36,6 +36,20 @@ struct ResizeSpec {
 };
 void resize(vk::Context& ctx, vk::Recorder& rec, const ResizeSpec& spec, const Tensor& x, const Tensor& y);
 
+// Crop-and-resize of a region (ROI align, as ONNX RoiAlign with mode avg): y's every bin
+// averages sampling x sampling bilinear samples of its share of the region (sampling 0:
+// adaptive, ceil(region / output) per axis). half_pixel (ONNX's default) shifts the region
+// by half a pixel; the legacy mode (output_half_pixel) does not and clamps it to >= 1 px.
+struct Roi {
+  float x0 = 0, y0 = 0, x1 = 0, y1 = 0;  // input pixels (already scaled)
+};
+struct RoiAlignSpec {
+  int sampling = 0;
+  bool half_pixel = true;
+  bool max = false;  // the max of the bin's bilinear samples instead of their mean
+};
+void roi_align(vk::Context& ctx, vk::Recorder& rec, const RoiAlignSpec& spec, const Roi& roi, const Tensor& x, const Tensor& y);
+
 // Along channels, per pixel: softmax (y has x's shape), argmax (y is 1 x h x w holding the
 // index as a float; first on ties), concat (y = [a; b]).
 void softmax_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const Tensor& y);
