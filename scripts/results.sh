@@ -8,7 +8,7 @@ OUT=${1:-results-run}
 OSOP=build/tools/osop
 LMO=${OSOP_LMO:-../shared/data/lmo}
 mkdir -p "$OUT"
-TPL=(--views 642 --inplane 8)   # 5,136 templates per object
+TPL=(--views 162 --inplane 12)  # 1,944 templates per object (the paper: 92K; see docs/results.md)
 CACHE=(--cache "$OUT/cache")
 
 # Synthetic RGB-D scenes of the LM-O models (rendered by osop, photo backgrounds).

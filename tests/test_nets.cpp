@@ -92,7 +92,14 @@ TEST_F(NetsTest, EngineMatchesTrainer) {
     vk::Recorder r = sched().record();
     const nn::Tensor& mask = s1.record(r, levels, obj, arena);
     sched().run(r);
-    expect_close(nets::download_chw(sched(), mask), in("out.stage1_mask", {1, S, S}), "stage 1 mask");
+    // Probabilities far from 0.5 hide differences: compare the logits log(p / (1 - p)).
+    const auto logits = [](std::vector<float> p) {
+      for (auto& v : p) v = std::log(std::max(v, 1e-30f) / std::max(1.0f - v, 1e-7f));
+      return p;
+    };
+    const auto got = nets::download_chw(sched(), mask);
+    expect_close(got, in("out.stage1_mask", {1, S, S}), "stage 1 mask");
+    expect_close(logits(got), logits(in("out.stage1_mask", {1, S, S})), "stage 1 logits");
   }
   const auto pl = run_backbone(bb, in("in.patch", {3, T, T}), T, T, arena, "patch.");
   const auto tl = run_backbone(bb, in("in.template", {3, T, T}), T, T, arena, "template.");

@@ -4,6 +4,11 @@ set_target_properties(osop_cli PROPERTIES OUTPUT_NAME osop)
 target_compile_definitions(osop_cli PRIVATE OSOP_ASSETS="${PROJECT_SOURCE_DIR}/assets")
 target_link_libraries(osop_cli PRIVATE osop CLI11::CLI11 nlohmann_json::nlohmann_json)
 
+# The C++ API in a few lines (docs: engine/pipeline/estimator.hpp).
+add_executable(osop-example examples/estimate_example.cpp)
+target_compile_definitions(osop-example PRIVATE OSOP_ASSETS="${PROJECT_SOURCE_DIR}/assets")
+target_link_libraries(osop-example PRIVATE osop)
+
 if(OSOP_BUILD_BENCH)
   add_executable(osop-bench osop_bench.cpp)
   find_package(OpenMP REQUIRED)

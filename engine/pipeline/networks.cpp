@@ -1,6 +1,6 @@
 #include "pipeline/networks.hpp"
 
-#include "render/template_bank.hpp"
+#include <xxhash.h>
 
 namespace osop::pipeline {
 
@@ -18,13 +18,23 @@ Networks::Networks(vk::Context& c, vk::Scheduler& s, const std::string& path)
     : ctx(c),
       sched(s),
       weights_path(path),
-      weights_hash(hash_file(path)),
+      features_hash(0),
       weights(load_weights(path)),
       backbone(c, s, weights),
       stage1(c, s, weights),
       stage2(c, s, weights),
       stage3(c, s, weights),
-      arena(c) {}
+      arena(c) {
+  XXH3_state_t* st = XXH3_createState();
+  XXH3_64bits_reset(st);
+  for (const auto& [name, t] : weights.tensors())
+    if (name.rfind("backbone.", 0) == 0 || name.rfind("stage2.", 0) == 0) {
+      XXH3_64bits_update(st, name.data(), name.size());
+      XXH3_64bits_update(st, t.values.data(), t.values.size() * sizeof(float));
+    }
+  features_hash = XXH3_64bits_digest(st);
+  XXH3_freeState(st);
+}
 
 nets::Levels Networks::features(vk::Recorder& rec, const Image8& rgb, const std::string& prefix) {
   const nn::Tensor& x = arena.tensor(prefix + "input", 3, rgb.height, rgb.width);

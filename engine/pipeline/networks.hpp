@@ -15,7 +15,9 @@ struct Networks {
   vk::Context& ctx;
   vk::Scheduler& sched;
   std::string weights_path;
-  uint64_t weights_hash;
+  // XXH3 of the backbone and stage-2 tensors: the onboarding features depend on nothing
+  // else, so a cache survives retraining stage 1's head or stage 3.
+  uint64_t features_hash;
   nn::WeightFile weights;
   nets::Backbone backbone;
   nets::Stage1 stage1;

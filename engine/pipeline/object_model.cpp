@@ -89,7 +89,7 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
   }
   const size_t count = m.bank.count(), dim = nets::kStage2VectorSize;
   m.stage2 = vk::Buffer(n.ctx, count * dim * 4, vk::MemoryUsage::Device, "stage2 templates");
-  const std::string key_model = std::to_string(m.bank.model_hash), key_w = std::to_string(n.weights_hash);
+  const std::string key_model = std::to_string(m.bank.model_hash), key_w = std::to_string(n.features_hash);
   bool cached = false;
   if (!feat_path.empty() && !o.force && fs::exists(feat_path)) {
     nn::WeightFile f;
@@ -99,7 +99,7 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
       throw nn::WeightError(std::string(e.what()) + " (the feature cache; delete it, or pass --force, to rebuild)");
     }
     auto& md = f.metadata();
-    if (md["model_hash"] == key_model && md["weights_hash"] == key_w && md["count"] == std::to_string(count)) {
+    if (md["model_hash"] == key_model && md["features_hash"] == key_w && md["count"] == std::to_string(count)) {
       const auto& v = f.get("stage2", {int64_t(count), int64_t(dim)});
       n.sched.upload(m.stage2, v.data(), v.size() * 4);
       for (int k = 0; k < nets::kLevels; ++k)
@@ -117,7 +117,7 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
       for (int k = 0; k < nets::kLevels; ++k)
         f.put("desc" + std::to_string(k), {nets::kStage1Templates, nets::kLevelDim[size_t(k)]}, m.descriptor.vectors[size_t(k)]);
       f.metadata()["model_hash"] = key_model;
-      f.metadata()["weights_hash"] = key_w;
+      f.metadata()["features_hash"] = key_w;
       f.metadata()["count"] = std::to_string(count);
       f.save(feat_path);
       // f16 storage: reload what was stored, so a cached run and this one agree exactly.

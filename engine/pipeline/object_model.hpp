@@ -4,8 +4,8 @@
 // device for the template-matching GEMM.
 //
 // Cache: DIR/templates.osopbank (render/template_bank.hpp) and DIR/features.safetensors
-// (the descriptor and the stage-2 vectors, f16; metadata ties them to the model file's and
-// the weights' hashes, so features of other weights are recomputed, not used).
+// (the descriptor and the stage-2 vectors, f16; metadata ties them to the model file's hash
+// and to the backbone and stage-2 weights, so features of other weights are recomputed).
 #pragma once
 
 #include <functional>

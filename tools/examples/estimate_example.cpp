@@ -1,0 +1,35 @@
+// The smallest use of osop's C++ API: onboard a model, estimate its poses in one image.
+//   osop-example MODEL.ply IMAGE.png fx fy cx cy
+// Build: part of the default build (tools/CMakeLists.txt); link against the `osop` target.
+#include <cstdio>
+#include <cstdlib>
+
+#include "io/image.hpp"
+#include "pipeline/estimator.hpp"
+#include "vk/context.hpp"
+#include "vk/scheduler.hpp"
+
+int main(int argc, char** argv) {
+  if (argc != 7) {
+    std::fprintf(stderr, "usage: %s MODEL IMAGE fx fy cx cy\n", argv[0]);
+    return 2;
+  }
+  try {
+    osop::vk::Context ctx;                 // lavapipe or a GPU (OSOP_DEVICE picks one)
+    osop::vk::Scheduler sched(ctx);
+    osop::pipeline::Networks nets(ctx, sched, OSOP_ASSETS "/weights/osop.safetensors");
+    osop::pipeline::ObjectOptions oo;      // templates: 642 views x 12 in-plane by default here
+    oo.onboard.views.views = 642, oo.onboard.views.inplane = 12, oo.onboard.views.size = 64;
+    oo.cache_dir = std::string(argv[1]) + ".osop";  // onboarding is cached
+    const osop::pipeline::ObjectModel object = osop::pipeline::load_object(nets, argv[1], oo);
+    osop::pipeline::Estimator estimator(nets);  // EstimatorOptions: hypotheses, ICP, ...
+    const osop::Image8 rgb = osop::read_image8(argv[2], 3);
+    const osop::Intrinsics K{std::atof(argv[3]), std::atof(argv[4]), std::atof(argv[5]), std::atof(argv[6])};
+    for (const auto& e : estimator.estimate(rgb, K, /*depth_mm=*/nullptr, object).estimates)
+      std::printf("score %.3f  t = %.1f %.1f %.1f mm\n", e.score, e.pose.t.x(), e.pose.t.y(), e.pose.t.z());
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "osop-example: %s\n", e.what());
+    return 1;
+  }
+}
