@@ -292,8 +292,11 @@ int main(int argc, char** argv) {
     if (c_demo->parsed()) {
       std::mt19937_64 rng(demo_seed);
       Mesh m;
-      do m = procedural_mesh(rng, BackgroundSource(list_images("/usr/share/backgrounds")));
-      while (m.diameter < 120);  // a tabletop-sized object
+      // A tabletop-sized compound (several parts: no symmetry that would make the demo's
+      // ADD ambiguous, as a lone ellipsoid or box would).
+      const BackgroundSource textures(list_images("/usr/share/backgrounds"));
+      do m = procedural_mesh(rng, textures);
+      while (m.diameter < 120 || m.positions.size() < 900);
       fs::create_directories(fs::path(demo_out).parent_path());
       write_obj(demo_out, m);
       std::printf("wrote %s: %zu vertices, diameter %.1f mm\n", demo_out.c_str(), m.positions.size(), m.diameter);

@@ -1,0 +1,72 @@
+// The estimator end to end: an LM-O object (never trained on) rendered by osop's
+// rasterizer into an RGB-D scene over a procedural background; the pose from stage 1 -> 2
+// -> 3 -> Kabsch (with hypotheses verified by depth fit) must be within ADD 0.1 diameter.
+// Labelled `accuracy` (ctest -L accuracy): the acceptance test of the estimator, which the
+// current weights do not pass yet (see docs/results.md).
+#include <Eigen/Geometry>
+#include <filesystem>
+#include <fstream>
+#include <unistd.h>
+
+#include "eval/pose_error.hpp"
+#include "pipeline/estimator.hpp"
+#include "render/backgrounds.hpp"
+#include "render/rasterizer.hpp"
+#include "vk_fixture.hpp"
+
+namespace osop::test {
+namespace {
+
+namespace fs = std::filesystem;
+const std::string kWeights = OSOP_ASSETS "/weights/osop.safetensors";
+
+class PipelineTest : public VkTest {};
+
+TEST_F(PipelineTest, RecoversAnLmoPoseFromRgbd) {
+  const std::string model = OSOP_SHARED_DATA "/lmo/models/obj_000008.ply";  // driller
+  if (!fs::exists(model)) GTEST_SKIP() << model << " is absent (../shared/data): skipping the end-to-end case";
+  pipeline::Networks nets(ctx(), sched(), kWeights);
+  pipeline::ObjectOptions oo;
+  oo.onboard.views.views = 162, oo.onboard.views.inplane = 12, oo.onboard.views.size = 64;
+  const pipeline::ObjectModel obj = pipeline::load_object(nets, model, oo);
+  const int W = 640, H = 480;
+  const Intrinsics K{572.4, 573.6, 325.3, 242.0};
+  std::mt19937_64 rng(11);
+  int within = 0;
+  const int scenes = 3;
+  for (int s = 0; s < scenes; ++s) {
+    Pose gt;
+    gt.R = random_rotation(rng);
+    const Eigen::Vector3d c = ((obj.mesh.bbox_min + obj.mesh.bbox_max) * 0.5f).cast<double>();
+    gt.t = Eigen::Vector3d(40.0 * (s - 1), 20.0, 900.0) - gt.R * c;
+    Rasterizer raster(ctx(), sched());
+    const int id = raster.add_mesh(obj.mesh);
+    RenderBatch rb;
+    rb.width = W, rb.height = H;
+    rb.cameras = {K};
+    rb.instances = {{id, {gt}}};
+    const RenderOutput out = raster.render(rb);
+    Image8 rgb = BackgroundSource().draw(W, H, rng);
+    std::vector<float> depth(size_t(W) * H, 0.0f);
+    for (size_t i = 0; i < depth.size(); ++i)
+      if (out.instance[i]) {
+        for (int k = 0; k < 3; ++k) rgb.pixels[i * 3 + k] = out.rgba[i * 4 + k];
+        depth[i] = out.depth[i];
+      }
+    pipeline::EstimatorOptions eo;
+    eo.hypotheses = 5;
+    pipeline::Estimator est(nets, eo);
+    const pipeline::EstimateResult r = est.estimate(rgb, K, &depth, obj);
+    ASSERT_FALSE(r.estimates.empty()) << "scene " << s << ": no instance found";
+    std::vector<Eigen::Vector3d> pts;
+    for (const auto& v : obj.mesh.positions) pts.push_back(v.cast<double>());
+    const double add = eval::add(r.estimates.front().pose, gt, pts);
+    std::printf("scene %d: ADD %.1f mm = %.3f d, %d/%d inliers, %.2f s\n", s, add, add / obj.mesh.diameter,
+                r.estimates.front().inliers, r.estimates.front().matches, r.times.total);
+    within += add < 0.1 * obj.mesh.diameter;
+  }
+  EXPECT_EQ(within, scenes) << "poses within ADD 0.1 d";
+}
+
+}  // namespace
+}  // namespace osop::test
