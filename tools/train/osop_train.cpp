@@ -261,6 +261,7 @@ int main(int argc, char** argv) {
   c_fit->add_option("--batch", fo.batch, "batch size (0 = the stage's default)");
   c_fit->add_option("--lr", fo.lr, "Adam learning rate");
   c_fit->add_option("--eval-every", fo.eval_every, "held-out evaluation interval, steps");
+  c_fit->add_option("--ranking-weight", fo.ranking_weight, "stage 2: weight of the ranking term (0 = the paper's triplet loss alone)");
   add_data_options(c_fit, data);
 
   auto* c_eval = app.add_subcommand("eval", "held-out metrics of every trained stage");

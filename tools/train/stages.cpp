@@ -217,6 +217,31 @@ TripletBatch triplets(Networks& n, const PairSet& p, const torch::Tensor& ids, c
   return {loss, (sp > sn).to(torch::kFloat32).mean()};
 }
 
+// Ranking among many templates of one object (what stage 2 does at run time): the pairs
+// come in render batches of 32 sharing an object, so within a block every anchor's own
+// template must out-score the block's other templates, except those within 20 degrees of
+// the anchor (near-duplicates, not negatives). InfoNCE over the block, temperature 0.05.
+torch::Tensor ranking_loss(Networks& n, const PairSet& p, int64_t block, std::mt19937_64& rng, bool train) {
+  const int64_t B = 32;
+  const torch::Tensor ids = torch::arange(block * B, (block + 1) * B);
+  std::vector<torch::Tensor> fa, ft;
+  {
+    torch::NoGradGuard ng;
+    fa = n.backbone->forward(train ? augment(p.rgb1.index({ids}), rng) : normalize_input(p.rgb1.index({ids})));
+    ft = n.backbone->forward(normalize_input(p.rgb2.index({ids})));
+  }
+  const int lv = nets::kStage2Level, s = nets::kLevelStride[lv];
+  const torch::Tensor a = n.stage2->forward(fa[lv]), t = n.stage2->forward(ft[lv]);
+  const torch::Tensor m = (F::avg_pool2d(p.mask1.index({ids}).to(torch::kFloat32), F::AvgPool2dFuncOptions(s).stride(s)) > 0.5).to(torch::kFloat32);
+  const torch::Tensor sim = torch::einsum("bchw,dchw->bd", {a * m, t}) / m.sum({1, 2, 3}).clamp_min(1.0).unsqueeze(1);
+  const torch::Tensor R1 = p.R1.index({ids}), R2 = p.R2.index({ids});
+  const torch::Tensor tr = torch::einsum("bij,dij->bd", {R1, R2});  // trace(R1_b^T R2_d)
+  const torch::Tensor close = torch::acos(((tr - 1) / 2).clamp(-1, 1)) < 20 * M_PI / 180;
+  const torch::Tensor eye = torch::eye(B, torch::kBool);
+  const torch::Tensor logits = (sim / 0.05).masked_fill(close & ~eye, -1e9);
+  return F::cross_entropy(logits, torch::arange(B));
+}
+
 struct Stage3Batch {
   torch::Tensor out, mask, valid, u, v;
 };
@@ -335,7 +360,24 @@ std::string evaluate(Networks& n, Datasets& data, const std::string& stage) {
       const auto t = triplets(n, data.val_pairs, torch::arange(s, s + B), groups, rng, false);
       acc += t.accuracy.item<double>(), loss += t.loss.item<double>();
     }
-    out << "val_triplet_loss=" << loss / std::max(1, batches) << " triplet_accuracy=" << acc / std::max(1, batches);
+    // Ranking top-1 within blocks of 32 templates of one object (near-duplicates allowed).
+    double top1 = 0;
+    const int64_t blocks = data.val_pairs.size() / 32;
+    for (int64_t b = 0; b < blocks; ++b) {
+      const torch::Tensor ids = torch::arange(b * 32, (b + 1) * 32);
+      const auto fa = n.backbone->forward(normalize_input(data.val_pairs.rgb1.index({ids})));
+      const auto ft = n.backbone->forward(normalize_input(data.val_pairs.rgb2.index({ids})));
+      const int lv = nets::kStage2Level, st = nets::kLevelStride[lv];
+      const torch::Tensor a = n.stage2->forward(fa[lv]), t = n.stage2->forward(ft[lv]);
+      const torch::Tensor m = (F::avg_pool2d(data.val_pairs.mask1.index({ids}).to(torch::kFloat32), F::AvgPool2dFuncOptions(st).stride(st)) > 0.5).to(torch::kFloat32);
+      const torch::Tensor sim = torch::einsum("bchw,dchw->bd", {a * m, t});
+      const torch::Tensor R1 = data.val_pairs.R1.index({ids}), R2 = data.val_pairs.R2.index({ids});
+      const torch::Tensor best = sim.argmax(1);
+      const torch::Tensor tr = torch::einsum("bij,bij->b", {R1, R2.index({best})});
+      top1 += (torch::acos(((tr - 1) / 2).clamp(-1, 1)) < 30 * M_PI / 180).to(torch::kFloat32).mean().item<double>();
+    }
+    out << "val_triplet_loss=" << loss / std::max(1, batches) << " triplet_accuracy=" << acc / std::max(1, batches)
+        << " block_top1_within30=" << top1 / std::max<int64_t>(1, blocks);
   } else if (stage == "stage3") {
     double within2 = 0, valid = 0, loss = 0;
     int batches = 0;
@@ -389,7 +431,10 @@ int fit(Networks& n, Datasets& data, const FitOptions& o) {
       const auto b = stage1_forward(n, data.scenes, desc, random_ids(data.scenes.size(), batch, rng), rng, true);
       loss = dice_loss(b.logits, b.target);
     } else if (o.stage == "stage2") {
+      // The paper's triplet loss plus the ranking among a block of templates.
       loss = triplets(n, data.pairs, random_ids(data.pairs.size(), batch, rng), groups, rng, true).loss;
+      if (o.ranking_weight > 0)
+        loss = loss + o.ranking_weight * ranking_loss(n, data.pairs, int64_t(rng() % uint64_t(data.pairs.size() / 32)), rng, true);
     } else {
       loss = stage3_loss(stage3_forward(n, data.pairs, random_ids(data.pairs.size(), batch, rng), data.diameters, rng, true));
     }

@@ -6,7 +6,8 @@
 //             all three levels) — a learned replacement for the paper's ImageNet features;
 //   stage1    Dice loss of the segmentation of the target in 128x128 scenes, conditioned
 //             on the target's descriptor grid;
-//   stage2    the paper's triplet loss, 1 - s+ / (s- + m), m = the anchor-puller angle;
+//   stage2    the paper's triplet loss, 1 - s+ / (s- + m), m = the anchor-puller angle,
+//             plus (weight --ranking-weight) a ranking term among 32 templates of one object;
 //   stage3    Dice on the patch mask + cross-entropy of the u and v bins of the template
 //             pixel showing the closest 3D point (rejected beyond 3 % of the diameter).
 #pragma once
@@ -35,6 +36,7 @@ struct FitOptions {
   int batch = 0;             // 0: the stage's default
   double lr = 1e-3;
   int eval_every = 250;
+  double ranking_weight = 1.0;  // stage 2: weight of the ranking term beside the triplet loss
 };
 
 // The networks of a run, loaded from its checkpoints where they exist.
