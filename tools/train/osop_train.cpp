@@ -312,6 +312,8 @@ int main(int argc, char** argv) {
       } else {
         load_checkpoints(n, run);
       }
+      for (const auto& f : {out, parity_out})
+        if (!fs::path(f).parent_path().empty()) fs::create_directories(fs::path(f).parent_path());
       export_weights(n, out);
       write_parity(n, parity_out);
       return 0;
