@@ -12,6 +12,7 @@
 #include "pipeline/estimator.hpp"
 #include "render/backgrounds.hpp"
 #include "render/rasterizer.hpp"
+#include "render/synth.hpp"
 #include "vk_fixture.hpp"
 
 namespace osop::test {
@@ -41,18 +42,9 @@ TEST_F(PipelineTest, RecoversAnLmoPoseFromRgbd) {
     gt.t = Eigen::Vector3d(40.0 * (s - 1), 20.0, 900.0) - gt.R * c;
     Rasterizer raster(ctx(), sched());
     const int id = raster.add_mesh(obj.mesh);
-    RenderBatch rb;
-    rb.width = W, rb.height = H;
-    rb.cameras = {K};
-    rb.instances = {{id, {gt}}};
-    const RenderOutput out = raster.render(rb);
-    Image8 rgb = BackgroundSource().draw(W, H, rng);
-    std::vector<float> depth(size_t(W) * H, 0.0f);
-    for (size_t i = 0; i < depth.size(); ++i)
-      if (out.instance[i]) {
-        for (int k = 0; k < 3; ++k) rgb.pixels[i * 3 + k] = out.rgba[i * 4 + k];
-        depth[i] = out.depth[i];
-      }
+    const ObjectScene scene = render_object_scene(raster, id, K, gt, W, H, rng);
+    const Image8& rgb = scene.rgb;
+    const std::vector<float>& depth = scene.depth;
     pipeline::EstimatorOptions eo;
     eo.hypotheses = 5;
     pipeline::Estimator est(nets, eo);

@@ -19,6 +19,7 @@
 #include "pipeline/visualize.hpp"
 #include "render/backgrounds.hpp"
 #include "render/rasterizer.hpp"
+#include "render/synth.hpp"
 #include "vk/context.hpp"
 #include "vk/scheduler.hpp"
 
@@ -187,18 +188,9 @@ int cmd_demo(const DemoArgs& a) {
   gt.t = Eigen::Vector3d(60 * u(rng), 40 * u(rng), 4.0 * obj.mesh.diameter + 100 * u(rng)) - gt.R * c;
   Rasterizer raster(ctx, sched);
   const int mid = raster.add_mesh(obj.mesh);
-  RenderBatch rb;
-  rb.width = W, rb.height = H;
-  rb.cameras = {K};
-  rb.instances = {{mid, {gt}}};
-  const RenderOutput ro = raster.render(rb);
-  Image8 rgb = BackgroundSource().draw(W, H, rng);
-  std::vector<float> depth(size_t(W) * H, 0.0f);
-  for (size_t i = 0; i < depth.size(); ++i)
-    if (ro.instance[i]) {
-      for (int k = 0; k < 3; ++k) rgb.pixels[i * 3 + k] = ro.rgba[i * 4 + k];
-      depth[i] = ro.depth[i];
-    }
+  const ObjectScene scene = render_object_scene(raster, mid, K, gt, W, H, rng);
+  const Image8& rgb = scene.rgb;
+  const std::vector<float>& depth = scene.depth;
   write_image8((fs::path(a.out) / "scene.png").string(), rgb);
   const std::vector<Eigen::Vector3d> pts = [&] {
     std::vector<Eigen::Vector3d> p;

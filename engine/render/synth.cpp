@@ -229,4 +229,20 @@ SynthStats synthesize(vk::Context& ctx, vk::Scheduler& sched, const SynthOptions
   return stats;
 }
 
+ObjectScene render_object_scene(Rasterizer& raster, int mesh, const Intrinsics& K, const Pose& pose, int width, int height,
+                                std::mt19937_64& rng) {
+  RenderBatch rb;
+  rb.width = width, rb.height = height;
+  rb.cameras = {K};
+  rb.instances = {{mesh, {pose}}};
+  const RenderOutput out = raster.render(rb);
+  ObjectScene s{BackgroundSource().draw(width, height, rng), std::vector<float>(size_t(width) * height, 0.0f)};
+  for (size_t i = 0; i < s.depth.size(); ++i)
+    if (out.instance[i]) {
+      for (int k = 0; k < 3; ++k) s.rgb.pixels[i * 3 + k] = out.rgba[i * 4 + k];
+      s.depth[i] = out.depth[i];
+    }
+  return s;
+}
+
 }  // namespace osop

@@ -15,9 +15,16 @@
 
 #include <cstdint>
 #include <string>
+#include <random>
+#include <vector>
+
+#include "io/image.hpp"
+#include "render/camera.hpp"
 #include "vk/fwd.hpp"
 
 namespace osop {
+
+class Rasterizer;
 
 struct SynthOptions {
   std::string models_dir;
@@ -39,5 +46,14 @@ struct SynthStats {
 };
 
 SynthStats synthesize(vk::Context& ctx, vk::Scheduler& sched, const SynthOptions& options);
+
+// One object alone at `pose`, rendered over a procedural background: RGB and depth (mm,
+// 0 off the object). The demo's and the end-to-end test's scene.
+struct ObjectScene {
+  Image8 rgb;
+  std::vector<float> depth;
+};
+ObjectScene render_object_scene(Rasterizer& raster, int mesh, const Intrinsics& K, const Pose& pose, int width, int height,
+                                std::mt19937_64& rng);
 
 }  // namespace osop
