@@ -29,6 +29,7 @@ add_library(osop
   render/procedural_mesh.cpp
   render/synth.cpp
   io/bop.cpp
+  io/bop_split.cpp
   eval/pose_error.cpp
   eval/bop_eval.cpp
   eval/detection.cpp

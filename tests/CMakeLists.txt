@@ -120,9 +120,8 @@ gtest_discover_tests(test_onnx PROPERTIES ENVIRONMENT "${OSOP_TEST_ENV}" DISCOVE
 # ../shared/data) and its input errors.
 osop_test(test_pipeline)
 target_compile_definitions(test_pipeline PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_DATA}" OSOP_ASSETS="${PROJECT_SOURCE_DIR}/assets")
-# The end-to-end accuracy case: the estimator issue's acceptance test, which the current
-# weights fail (stage 1 finds no driller in the synthetic scene). Labelled `accuracy`,
-# left out of the README's default run (ctest -LE accuracy); run it with ctest -L accuracy.
+# The end-to-end accuracy case (the estimator's acceptance test): in the default run;
+# also labelled `accuracy` so that ctest -L accuracy runs it alone.
 add_executable(test_accuracy test_accuracy.cpp)
 target_link_libraries(test_accuracy PRIVATE osop_test_support GTest::gtest_main)
 target_compile_definitions(test_accuracy PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_DATA}" OSOP_ASSETS="${PROJECT_SOURCE_DIR}/assets")
@@ -155,3 +154,11 @@ set_tests_properties(cli.estimate_depth_copy PROPERTIES FIXTURES_SETUP cli_small
 set_tests_properties(cli.estimate_missing_model cli.estimate_unreadable_image cli.estimate_K_does_not_fit
                      PROPERTIES FIXTURES_REQUIRED cli_inputs)
 set_tests_properties(cli.estimate_depth_of_another_size PROPERTIES FIXTURES_REQUIRED "cli_inputs;cli_small")
+
+# The classical peers' adapters (tools/peers), when libopencv-contrib-dev is present.
+if(TARGET osop_peers)
+  add_executable(test_peers test_peers.cpp)
+  target_link_libraries(test_peers PRIVATE osop_test_support osop_peers GTest::gtest_main)
+  target_compile_definitions(test_peers PRIVATE OSOP_ASSETS="${PROJECT_SOURCE_DIR}/assets")
+  gtest_discover_tests(test_peers PROPERTIES ENVIRONMENT "${OSOP_TEST_ENV}" DISCOVERY_TIMEOUT 60)
+endif()

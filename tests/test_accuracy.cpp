@@ -1,8 +1,7 @@
 // The estimator end to end: an LM-O object (never trained on) rendered by osop's
-// rasterizer into an RGB-D scene over a procedural background; the pose from stage 1 -> 2
-// -> 3 -> Kabsch (with hypotheses verified by depth fit) must be within ADD 0.1 diameter.
-// Labelled `accuracy` (ctest -L accuracy): the acceptance test of the estimator, which the
-// current weights do not pass yet (see docs/results.md).
+// rasterizer into RGB-D scenes over procedural backgrounds, eight random rotations; the
+// pose from stage 1 -> 2 -> 3 -> Kabsch with the paper's RGB-D configuration (25
+// hypotheses verified by depth fit, ICP) must be within ADD 0.1 diameter in every scene.
 #include <Eigen/Geometry>
 #include <filesystem>
 #include <fstream>
@@ -34,7 +33,7 @@ TEST_F(PipelineTest, RecoversAnLmoPoseFromRgbd) {
   const Intrinsics K{572.4, 573.6, 325.3, 242.0};
   std::mt19937_64 rng(11);
   int within = 0;
-  const int scenes = 3;
+  const int scenes = 8;
   for (int s = 0; s < scenes; ++s) {
     Pose gt;
     gt.R = random_rotation(rng);
@@ -46,7 +45,7 @@ TEST_F(PipelineTest, RecoversAnLmoPoseFromRgbd) {
     const Image8& rgb = scene.rgb;
     const std::vector<float>& depth = scene.depth;
     pipeline::EstimatorOptions eo;
-    eo.hypotheses = 5;
+    eo.hypotheses = 25, eo.icp = true;
     pipeline::Estimator est(nets, eo);
     const pipeline::EstimateResult r = est.estimate(rgb, K, &depth, obj);
     ASSERT_FALSE(r.estimates.empty()) << "scene " << s << ": no instance found";

@@ -59,10 +59,10 @@ class NetsTest : public VkTest {
 
 TEST_F(NetsTest, EngineMatchesTrainer) {
   const int T = nets::kTemplateSize, S = 128, N = nets::kStage1Templates;
-  nets::Backbone bb(ctx(), sched(), weights);
+  nets::Backbone bb(ctx(), sched(), weights), bb1(ctx(), sched(), weights, nets::kStage1BackbonePrefix);
   nn::Arena arena(ctx());
-  // Backbone on the scene.
-  const auto levels = run_backbone(bb, in("in.scene", {3, S, S}), S, S, arena, "scene.");
+  // Stage 1's backbone on the scene.
+  const auto levels = run_backbone(bb1, in("in.scene", {3, S, S}), S, S, arena, "scene.");
   for (int k = 0; k < nets::kLevels; ++k) {
     const int s = nets::kLevelStride[size_t(k)], d = nets::kLevelDim[size_t(k)];
     expect_close(nets::download_chw(sched(), *levels[size_t(k)]), in("out.scene_level" + std::to_string(k), {d, S / s, S / s}),
@@ -74,7 +74,7 @@ TEST_F(NetsTest, EngineMatchesTrainer) {
     const auto& masks = in("in.templates_mask", {4, 1, T, T});
     const std::vector<float> rgb(all.begin() + size_t(i) * 3 * T * T, all.begin() + size_t(i + 1) * 3 * T * T);
     const std::vector<float> mask(masks.begin() + size_t(i) * T * T, masks.begin() + size_t(i + 1) * T * T);
-    const auto tl = run_backbone(bb, rgb, T, T, arena, "templ.");
+    const auto tl = run_backbone(bb1, rgb, T, T, arena, "templ.");
     const auto vec = nets::template_vectors(sched(), tl, mask, T, T);
     for (int k = 0; k < nets::kLevels; ++k) {
       const int d = nets::kLevelDim[size_t(k)];

@@ -14,6 +14,7 @@
 
 #include "eval/pose_error.hpp"
 #include "io/bop.hpp"
+#include "io/bop_split.hpp"
 #include "io/image.hpp"
 #include "pipeline/estimator.hpp"
 #include "pipeline/visualize.hpp"
@@ -90,17 +91,6 @@ Intrinsics load_K(const std::string& path) {
   }
 }
 
-std::vector<float> load_depth(const std::string& path, int w, int h, double scale) {
-  int dw = 0, dh = 0;
-  const std::vector<uint16_t> d = read_image16(path, &dw, &dh);
-  if (dw != w || dh != h)
-    throw std::runtime_error("depth map '" + path + "' is " + std::to_string(dw) + "x" + std::to_string(dh) + " but the image is " +
-                             std::to_string(w) + "x" + std::to_string(h));
-  std::vector<float> out(d.size());
-  for (size_t i = 0; i < d.size(); ++i) out[i] = float(d[i] * scale);
-  return out;
-}
-
 json pose_json(const pipeline::Estimate& e) {
   json R = json::array(), t = json::array();
   for (int i = 0; i < 9; ++i) R.push_back(e.pose.R(i / 3, i % 3));
@@ -138,7 +128,7 @@ int cmd_estimate(const EstimateArgs& a) {
   const Intrinsics K = a.camera.empty() ? parse_K(a.K) : load_K(a.camera);
   pipeline::check_intrinsics(K, rgb.width, rgb.height);
   std::vector<float> depth;
-  if (!a.depth.empty()) depth = load_depth(a.depth, rgb.width, rgb.height, a.depth_scale);
+  if (!a.depth.empty()) depth = bop::load_depth_mm(a.depth, rgb.width, rgb.height, a.depth_scale);
   vk::Context ctx;
   vk::Scheduler sched(ctx);
   pipeline::Networks nets(ctx, sched, a.m.weights.empty() ? default_weights() : a.m.weights);
@@ -223,91 +213,35 @@ int cmd_demo(const DemoArgs& a) {
 }
 
 int cmd_run_bop(const RunBopArgs& a) {
-  const fs::path root(a.dataset);
-  const std::string targets_path = a.targets.empty() ? (root / "test_targets_bop19.json").string() : a.targets;
-  const auto targets = bop::load_targets(targets_path);
-  const fs::path models = fs::exists(root / "models") ? root / "models" : root / "models_eval";
-  // Images to process, in order, with their target objects.
-  std::map<std::pair<int, int>, std::vector<int>> images;
-  for (const auto& t : targets)
-    if (a.objects.empty() || std::find(a.objects.begin(), a.objects.end(), t.obj_id) != a.objects.end())
-      images[{t.scene_id, t.im_id}].push_back(t.obj_id);
-  // Resume: images already in the output are skipped.
-  std::vector<bop::Estimate> done;
-  std::set<std::pair<int, int>> finished;
-  const std::string done_list = a.out + ".done";
-  if (fs::exists(a.out) && fs::exists(done_list)) {
-    done = bop::read_results(a.out);
-    std::ifstream f(done_list);
-    int s, i;
-    while (f >> s >> i) finished.insert({s, i});
-    std::printf("resuming: %zu images already done\n", finished.size());
-  }
-  json detections = json::array();
-  const std::string det_path = a.out + ".detections.json";
-  if (fs::exists(det_path) && !finished.empty()) {
-    std::ifstream f(det_path);
-    f >> detections;
-  }
+  bop::SplitRunOptions so;
+  so.dataset = a.dataset, so.split = a.split, so.targets = a.targets, so.out = a.out, so.objects = a.objects;
+  so.depth = a.depth, so.max_images = a.max_images;
   vk::Context ctx;
   vk::Scheduler sched(ctx);
   pipeline::Networks nets(ctx, sched, a.m.weights.empty() ? default_weights() : a.m.weights);
   pipeline::Estimator est(nets, estimator_options(a.m));
   std::map<int, std::unique_ptr<pipeline::ObjectModel>> objects;
-  std::map<int, bop::Scene> scenes;
   const std::string cache = a.cache.empty() ? (fs::path(a.out).parent_path() / "osop-cache").string() : a.cache;
-  size_t n = 0;
-  const size_t total = a.max_images > 0 ? std::min(images.size(), size_t(a.max_images)) : images.size();
-  const auto t_all = Clock::now();
-  for (const auto& [key, objs] : images) {
-    if (n >= total) break;
-    ++n;
-    if (finished.count(key)) continue;
-    const auto [scene_id, im_id] = key;
-    const fs::path sdir = root / a.split / bop::id6(scene_id);
-    if (!scenes.count(scene_id)) scenes[scene_id] = bop::load_scene(sdir.string(), scene_id);
-    const auto cam = scenes[scene_id].camera.find(im_id);
-    if (cam == scenes[scene_id].camera.end()) throw std::runtime_error("scene " + std::to_string(scene_id) + " has no camera for image " + std::to_string(im_id));
-    fs::path rgb_path = sdir / "rgb" / (bop::id6(im_id) + ".png");
-    if (!fs::exists(rgb_path)) rgb_path = sdir / "rgb" / (bop::id6(im_id) + ".jpg");
-    const Image8 rgb = read_image8(rgb_path.string(), 3);
-    std::vector<float> depth;
-    const fs::path dpath = sdir / "depth" / (bop::id6(im_id) + ".png");
-    if (a.depth && fs::exists(dpath)) depth = load_depth(dpath.string(), rgb.width, rgb.height, cam->second.depth_scale);
-    const auto t_img = Clock::now();
-    std::vector<bop::Estimate> mine;
-    for (int obj_id : objs) {
+  bop::run_split(so, [&](const bop::SplitImage& img) {
+    std::vector<bop::Detection> mine;
+    for (int obj_id : img.obj_ids) {
       if (!objects.count(obj_id)) {
         const auto t = Clock::now();
         objects[obj_id] = std::make_unique<pipeline::ObjectModel>(pipeline::load_object(
-            nets, (models / ("obj_" + bop::id6(obj_id) + ".ply")).string(),
-            object_options(a.m, "mm", (fs::path(cache) / ("obj_" + bop::id6(obj_id))).string()), progress_line));
+            nets, bop::model_path(a.dataset, obj_id), object_options(a.m, "mm", (fs::path(cache) / ("obj_" + bop::id6(obj_id))).string()),
+            progress_line));
         std::printf("object %d ready (%zu templates) in %.1f s\n", obj_id, objects[obj_id]->bank.count(), since(t));
       }
-      const auto r = est.estimate(rgb, cam->second.K, depth.empty() ? nullptr : &depth, *objects[obj_id]);
+      const auto r = est.estimate(img.rgb, img.K, img.depth_mm.empty() ? nullptr : &img.depth_mm, *objects[obj_id]);
       for (const auto& e : r.estimates) {
-        bop::Estimate b;
-        b.scene_id = scene_id, b.im_id = im_id, b.obj_id = obj_id, b.score = e.score, b.pose = e.pose;
-        mine.push_back(b);
-        detections.push_back({{"scene_id", scene_id}, {"image_id", im_id}, {"category_id", obj_id}, {"score", e.score},
-                              {"bbox", {e.bbox[0], e.bbox[1], e.bbox[2], e.bbox[3]}}});
+        bop::Detection d;
+        d.estimate.obj_id = obj_id, d.estimate.score = e.score, d.estimate.pose = e.pose;
+        std::copy(e.bbox, e.bbox + 4, d.bbox);
+        mine.push_back(d);
       }
     }
-    const double seconds = since(t_img);
-    for (auto& b : mine) b.time = seconds;  // BOP: the same whole-image time on every row
-    done.insert(done.end(), mine.begin(), mine.end());
-    bop::write_results(a.out, done);
-    write_text_atomic(det_path, detections.dump() + "\n");
-    {
-      std::ofstream f(done_list, std::ios::app);
-      f << scene_id << " " << im_id << "\n";
-    }
-    if (isatty(fileno(stderr)))
-      std::fprintf(stderr, "\rrun-bop [%zu/%zu] scene %d image %d: %zu estimates, %.2f s   ", n, total, scene_id, im_id, mine.size(), seconds);
-  }
-  if (isatty(fileno(stderr))) std::fprintf(stderr, "\n");
-  std::printf("wrote %zu estimates for %zu images to %s (and %s) in %.1f s\n", done.size(), total, a.out.c_str(), det_path.c_str(),
-              since(t_all));
+    return mine;
+  });
   return 0;
 }
 

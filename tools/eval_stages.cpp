@@ -124,7 +124,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
       nets::Levels pl;
       {
         vk::Recorder rec = sched.record();
-        pl = nets.features(rec, patch, "patch.");
+        pl = nets.features(rec, patch, "patch.", nets.backbone);
         nets.stage2.record(rec, pl, nets.arena, pv);
         sched.run(rec);
       }
@@ -153,7 +153,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
       std::vector<float> out;
       {
         vk::Recorder rec = sched.record();
-        const auto tl = nets.features(rec, timg, "templ.");
+        const auto tl = nets.features(rec, timg, "templ.", nets.backbone);
         const nn::Tensor& o3 = nets.stage3.record(rec, pl, tl, nets.arena);
         sched.run(rec);
         out = nets::download_chw(sched, o3);

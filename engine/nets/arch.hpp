@@ -58,6 +58,11 @@ inline constexpr int kTemplateSize = 64;  // template and stage-2/3 patch side, 
 // The descriptor grid: icosphere(1) view directions x in-plane rotations; templates are
 // rendered like the bank's (render/view_sampling.hpp) and each gives one vector per level:
 // the mean of its features over the template's foreground.
+// Stage 1 runs its own copy of the backbone (weights "stage1.backbone.conv<i>.*"): it starts
+// as the shared backbone and is fine-tuned on segmentation, while stages 2 and 3 (and the
+// template bank's features) keep the shared one. Only the image and the 168 descriptor
+// templates pass through it, so the copy costs no run time.
+inline constexpr const char* kStage1BackbonePrefix = "stage1.";
 inline constexpr int kStage1Views = 42, kStage1Inplane = 4;
 inline constexpr int kStage1Templates = kStage1Views * kStage1Inplane;  // N
 inline constexpr int kStage1CorrChannels = 16;  // L^k

@@ -4,8 +4,8 @@
 
 namespace osop::nets {
 
-Backbone::Backbone(vk::Context& ctx, vk::Scheduler& sched, const nn::WeightFile& w) {
-  for (const auto& s : kBackbone) layers_.push_back(load_conv(ctx, sched, s, w));
+Backbone::Backbone(vk::Context& ctx, vk::Scheduler& sched, const nn::WeightFile& w, const std::string& prefix) {
+  for (const auto& s : kBackbone) layers_.push_back(load_conv(ctx, sched, s, w, /*sigmoid=*/false, prefix));
 }
 
 Levels Backbone::record(vk::Recorder& rec, const nn::Tensor& x, nn::Arena& arena, const std::string& prefix) const {

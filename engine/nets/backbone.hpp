@@ -17,7 +17,8 @@ using Levels = std::array<const nn::Tensor*, kLevels>;
 
 class Backbone {
  public:
-  Backbone(vk::Context& ctx, vk::Scheduler& sched, const nn::WeightFile& w);
+  // prefix: of the weight names ("" the shared backbone, kStage1BackbonePrefix stage 1's).
+  Backbone(vk::Context& ctx, vk::Scheduler& sched, const nn::WeightFile& w, const std::string& prefix = "");
   // Records the network on x (3 x H x W); the levels live in `arena` slots named
   // prefix + "level<k>" until the next record with the same prefix.
   Levels record(vk::Recorder& rec, const nn::Tensor& x, nn::Arena& arena, const std::string& prefix = "") const;

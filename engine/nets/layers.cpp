@@ -6,14 +6,14 @@
 namespace osop::nets {
 
 std::unique_ptr<nn::Conv2d> load_conv(vk::Context& ctx, vk::Scheduler& sched, const ConvSpec& spec, const nn::WeightFile& w,
-                                      bool sigmoid) {
+                                      bool sigmoid, const std::string& prefix) {
   nn::ConvShape s;
   s.in_c = spec.in_c, s.out_c = spec.out_c, s.kh = s.kw = spec.k;
   s.stride_y = s.stride_x = spec.stride, s.pad_y = s.pad_x = spec.k / 2;
   s.activation = sigmoid ? nn::ConvShape::Activation::Sigmoid
                  : spec.relu ? nn::ConvShape::Activation::ReLU
                              : nn::ConvShape::Activation::None;
-  const std::string name(spec.name);
+  const std::string name = prefix + spec.name;
   const auto& weight = w.get(name + ".weight", {spec.out_c, spec.in_c, spec.k, spec.k});
   const auto& bias = w.get(name + ".bias", {spec.out_c});
   auto conv = std::make_unique<nn::Conv2d>(ctx, sched, s, weight, bias);

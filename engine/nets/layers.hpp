@@ -13,10 +13,10 @@
 
 namespace osop::nets {
 
-// The layer `spec` with "<name>.weight" / "<name>.bias" from `w` (shapes checked, the
+// The layer `spec` with "<prefix><name>.weight" / ".bias" from `w` (shapes checked, the
 // tensor named on error); fused ReLU as the spec says, or a sigmoid when asked.
 std::unique_ptr<nn::Conv2d> load_conv(vk::Context& ctx, vk::Scheduler& sched, const ConvSpec& spec, const nn::WeightFile& w,
-                                      bool sigmoid = false);
+                                      bool sigmoid = false, const std::string& prefix = "");
 
 // RGB (or RGBA: alpha ignored) 8-bit image -> (x / 255 - mean) / std as CHW floats.
 std::vector<float> normalized_chw(const Image8& img);

@@ -88,7 +88,7 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
   const Image8 small = resize_area(rgb, w1, h1);
   {
     vk::Recorder rec = n_.sched.record(o_.profile ? vk::Profiling::PerCommand : vk::Profiling::Off);
-    const auto levels = n_.features(rec, small, "image.");
+    const auto levels = n_.features(rec, small, "image.", n_.stage1_backbone);
     const nn::Tensor& mask = n_.stage1.record(rec, levels, *obj.stage1, n_.arena);
     const auto prof = rec.profile();  // taken before the submit, which consumes the recording
     n_.sched.run(rec);
@@ -136,7 +136,7 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     nets::Levels pl;
     {
       vk::Recorder rec = n_.sched.record();
-      pl = n_.features(rec, patch, "patch.");
+      pl = n_.features(rec, patch, "patch.", n_.backbone);
       n_.stage2.record(rec, pl, n_.arena, patch_vec);
       n_.sched.run(rec);
     }
@@ -153,16 +153,15 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     const std::vector<int> hyps = top_templates(sim, obj.bank, o_.hypotheses, o_.suppression_deg);
     res.times.stage2 += since(t);
 
-    // Stages 3-4 per hypothesis; keep the best.
-    std::optional<Estimate> best;
-    double best_fit = -1;
+    // Stages 3-4 per hypothesis.
+    std::vector<std::pair<double, Estimate>> fits;  // (verification score, estimate)
     for (int ti : hyps) {
       t = Clock::now();
       Image8 timg{T, T, 3, std::vector<uint8_t>(obj.bank.rgb_of(size_t(ti)), obj.bank.rgb_of(size_t(ti)) + size_t(T) * T * 3)};
       std::vector<float> out;
       {
         vk::Recorder rec = n_.sched.record();
-        const auto tl = n_.features(rec, timg, "templ.");
+        const auto tl = n_.features(rec, timg, "templ.", n_.backbone);
         const nn::Tensor& o3 = n_.stage3.record(rec, pl, tl, n_.arena);
         n_.sched.run(rec);
         out = nets::download_chw(n_.sched, o3);
@@ -213,27 +212,36 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
         fit = double(h.inliers) / std::max(1, h.matches) * std::sqrt(double(h.inliers));  // share and support
       }
       res.times.stage4 += since(t);
-      if (fit > best_fit) best_fit = fit, best = h;
+      fits.push_back({fit, std::move(h)});
     }
-    if (!best) continue;
+    if (fits.empty()) continue;
+    std::stable_sort(fits.begin(), fits.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
     t = Clock::now();
     if (depth && o_.icp) {
+      // ICP from each of the best few hypotheses, then verify again: a hypothesis a few
+      // degrees off fits worse than a wrong one before ICP, and better after.
       std::vector<Eigen::Vector3d> pts, normals, model;
       std::vector<float> crop_depth(depth->size(), 0.0f);
       // The observed surface near the instance only (its bbox, grown by a quarter).
-      const int gx = best->bbox[2] / 4, gy = best->bbox[3] / 4;
-      for (int y = std::max(0, best->bbox[1] - gy); y < std::min(H, best->bbox[1] + best->bbox[3] + gy); ++y)
-        for (int x = std::max(0, best->bbox[0] - gx); x < std::min(W, best->bbox[0] + best->bbox[2] + gx); ++x)
+      const int gx = e.bbox[2] / 4, gy = e.bbox[3] / 4;
+      for (int y = std::max(0, e.bbox[1] - gy); y < std::min(H, e.bbox[1] + e.bbox[3] + gy); ++y)
+        for (int x = std::max(0, e.bbox[0] - gx); x < std::min(W, e.bbox[0] + e.bbox[2] + gx); ++x)
           crop_depth[size_t(y) * W + x] = (*depth)[size_t(y) * W + x];
       pose::depth_to_cloud(crop_depth, W, H, K, &pts, &normals);
       for (size_t i = 0; i < obj.mesh.positions.size(); i += std::max<size_t>(1, obj.mesh.positions.size() / 2000))
         model.push_back(obj.mesh.positions[i].cast<double>());
       pose::IcpOptions io;
       io.max_distance_mm = 0.1 * obj.mesh.diameter;
-      const pose::PoseResult r = pose::icp_point_to_plane(model, best->pose, pts, normals, io);
-      if (r.ok) best->pose = r.pose;
-      best_fit = depth_fit(*raster, raster_mesh, best->pose, K, W, H, *depth, 0.05 * obj.mesh.diameter);
+      if (!raster) raster = std::make_unique<Rasterizer>(n_.ctx, n_.sched), raster_mesh = raster->add_mesh(obj.mesh);
+      for (size_t k = 0; k < std::min(fits.size(), size_t(std::max(1, o_.icp_hypotheses))); ++k) {
+        const pose::PoseResult r = pose::icp_point_to_plane(model, fits[k].second.pose, pts, normals, io);
+        if (r.ok) fits[k].second.pose = r.pose;
+        fits[k].first = depth_fit(*raster, raster_mesh, fits[k].second.pose, K, W, H, *depth, 0.05 * obj.mesh.diameter);
+      }
+      std::stable_sort(fits.begin(), fits.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
     }
+    std::optional<Estimate> best = std::move(fits.front().second);
+    const double best_fit = fits.front().first;
     res.times.stage4 += since(t);
     best->score = c.mean * (depth && (hyps.size() > 1 || o_.icp) ? best_fit : double(best->inliers) / std::max(1, best->matches));
     res.estimates.push_back(std::move(*best));

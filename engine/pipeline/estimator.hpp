@@ -7,7 +7,8 @@
 //   stage 3  per hypothesis, dense matches patch -> template pixel -> model point
 //   stage 4  PnP + RANSAC (RGB) or Kabsch + RANSAC on the depth map (RGB-D)
 //   verify   (hypotheses > 1) RGB: the most PnP inliers; RGB-D: the best depth fit of
-//            the model rendered at the pose; optional point-to-plane ICP with depth.
+//            the model rendered at the pose; optional point-to-plane ICP with depth from
+//            the best `icp_hypotheses`, verified again after ICP.
 //
 //   Networks nets(ctx, sched, "assets/weights/osop.safetensors");
 //   ObjectModel obj = load_object(nets, "model.ply", {...});
@@ -33,6 +34,7 @@ struct EstimatorOptions {
   int hypotheses = 1;          // templates tried in stages 3-4 (paper: 25 with verification)
   double suppression_deg = 15;
   bool icp = false;            // with depth only
+  int icp_hypotheses = 5;      // ICP from the best this many verified hypotheses, then re-verify
   pose::PnpOptions pnp;        // reprojection threshold scaled with the crop (see .cpp)
   bool profile = false;        // per-layer GPU times of stage 1 (timestamp queries)
 };

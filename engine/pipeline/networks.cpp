@@ -19,27 +19,35 @@ Networks::Networks(vk::Context& c, vk::Scheduler& s, const std::string& path)
       sched(s),
       weights_path(path),
       features_hash(0),
+      descriptor_hash(0),
       weights(load_weights(path)),
       backbone(c, s, weights),
+      stage1_backbone(c, s, weights, nets::kStage1BackbonePrefix),
       stage1(c, s, weights),
       stage2(c, s, weights),
       stage3(c, s, weights),
       arena(c) {
-  XXH3_state_t* st = XXH3_createState();
-  XXH3_64bits_reset(st);
-  for (const auto& [name, t] : weights.tensors())
-    if (name.rfind("backbone.", 0) == 0 || name.rfind("stage2.", 0) == 0) {
-      XXH3_64bits_update(st, name.data(), name.size());
-      XXH3_64bits_update(st, t.values.data(), t.values.size() * sizeof(float));
-    }
-  features_hash = XXH3_64bits_digest(st);
-  XXH3_freeState(st);
+  const auto hash_of = [&](const std::vector<std::string>& prefixes) {
+    XXH3_state_t* st = XXH3_createState();
+    XXH3_64bits_reset(st);
+    for (const auto& [name, t] : weights.tensors())
+      for (const auto& p : prefixes)
+        if (name.rfind(p, 0) == 0) {
+          XXH3_64bits_update(st, name.data(), name.size());
+          XXH3_64bits_update(st, t.values.data(), t.values.size() * sizeof(float));
+        }
+    const uint64_t h = XXH3_64bits_digest(st);
+    XXH3_freeState(st);
+    return h;
+  };
+  features_hash = hash_of({"backbone.", "stage2."});
+  descriptor_hash = hash_of({std::string(nets::kStage1BackbonePrefix) + "backbone."});
 }
 
-nets::Levels Networks::features(vk::Recorder& rec, const Image8& rgb, const std::string& prefix) {
+nets::Levels Networks::features(vk::Recorder& rec, const Image8& rgb, const std::string& prefix, const nets::Backbone& net) {
   const nn::Tensor& x = arena.tensor(prefix + "input", 3, rgb.height, rgb.width);
   nets::upload_chw(sched, nets::normalized_chw(rgb), x);
-  return backbone.record(rec, x, arena, prefix);
+  return net.record(rec, x, arena, prefix);
 }
 
 }  // namespace osop::pipeline

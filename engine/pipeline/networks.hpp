@@ -15,18 +15,21 @@ struct Networks {
   vk::Context& ctx;
   vk::Scheduler& sched;
   std::string weights_path;
-  // XXH3 of the backbone and stage-2 tensors: the onboarding features depend on nothing
-  // else, so a cache survives retraining stage 1's head or stage 3.
+  // XXH3 of the backbone and stage-2 tensors: the bank's stage-2 vectors depend on nothing
+  // else, so a cache survives retraining stage 1 or stage 3.
   uint64_t features_hash;
+  // XXH3 of stage 1's backbone: the stage-1 descriptor depends on nothing else.
+  uint64_t descriptor_hash;
   nn::WeightFile weights;
-  nets::Backbone backbone;
+  nets::Backbone backbone;         // stages 2 and 3: patches, templates
+  nets::Backbone stage1_backbone;  // stage 1: the image and the descriptor templates
   nets::Stage1 stage1;
   nets::Stage2 stage2;
   nets::Stage3 stage3;
   nn::Arena arena;
   // Uploads an RGB image (sides multiples of 16) into arena slot prefix + "input" and
-  // records the backbone on it.
-  nets::Levels features(vk::Recorder& rec, const Image8& rgb, const std::string& prefix);
+  // records `net` (backbone or stage1_backbone) on it.
+  nets::Levels features(vk::Recorder& rec, const Image8& rgb, const std::string& prefix, const nets::Backbone& net);
 };
 
 }  // namespace osop::pipeline

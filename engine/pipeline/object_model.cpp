@@ -43,7 +43,7 @@ nets::Stage1Descriptor compute_descriptor(Networks& n, const Mesh& mesh) {
       mask[size_t(p)] = on ? 1.f : 0.f;
     }
     vk::Recorder rec = n.sched.record();
-    const auto levels = n.features(rec, img, "desc.");
+    const auto levels = n.features(rec, img, "desc.", n.stage1_backbone);
     n.sched.run(rec);
     const auto vec = nets::template_vectors(n.sched, levels, mask, T, T);
     for (int k = 0; k < nets::kLevels; ++k) d.vectors[size_t(k)].insert(d.vectors[size_t(k)].end(), vec[size_t(k)].begin(), vec[size_t(k)].end());
@@ -57,7 +57,7 @@ std::vector<float> compute_stage2(Networks& n, const TemplateBank& bank, vk::Buf
   for (size_t b0 = 0; b0 < count; b0 += batch) {
     vk::Recorder rec = n.sched.record();
     for (size_t i = b0; i < std::min(count, b0 + batch); ++i) {
-      const auto levels = n.features(rec, template_image(bank, i), "bank" + std::to_string(i - b0) + ".");
+      const auto levels = n.features(rec, template_image(bank, i), "bank" + std::to_string(i - b0) + ".", n.backbone);
       n.stage2.record(rec, levels, n.arena, out, i * dim);
     }
     n.sched.run(rec);
@@ -89,8 +89,12 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
   }
   const size_t count = m.bank.count(), dim = nets::kStage2VectorSize;
   m.stage2 = vk::Buffer(n.ctx, count * dim * 4, vk::MemoryUsage::Device, "stage2 templates");
-  const std::string key_model = std::to_string(m.bank.model_hash), key_w = std::to_string(n.features_hash);
-  bool cached = false;
+  // The cache holds two parts with their own keys: the stage-2 vectors (shared backbone +
+  // stage 2) and the stage-1 descriptor (stage 1's backbone); each is rebuilt on its own.
+  const std::string key_model = std::to_string(m.bank.model_hash), key_w = std::to_string(n.features_hash),
+                    key_d = std::to_string(n.descriptor_hash);
+  bool stage2_cached = false, desc_cached = false;
+  std::vector<float> stage2_host;
   if (!feat_path.empty() && !o.force && fs::exists(feat_path)) {
     nn::WeightFile f;
     try {
@@ -99,33 +103,38 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
       throw nn::WeightError(std::string(e.what()) + " (the feature cache; delete it, or pass --force, to rebuild)");
     }
     auto& md = f.metadata();
-    if (md["model_hash"] == key_model && md["features_hash"] == key_w && md["count"] == std::to_string(count)) {
-      const auto& v = f.get("stage2", {int64_t(count), int64_t(dim)});
-      n.sched.upload(m.stage2, v.data(), v.size() * 4);
-      for (int k = 0; k < nets::kLevels; ++k)
-        m.descriptor.vectors[size_t(k)] = f.get("desc" + std::to_string(k), {nets::kStage1Templates, nets::kLevelDim[size_t(k)]});
-      cached = true;
+    if (md["model_hash"] == key_model && md["count"] == std::to_string(count)) {
+      if (md["features_hash"] == key_w) {
+        stage2_host = f.get("stage2", {int64_t(count), int64_t(dim)});
+        stage2_cached = true;
+      }
+      if (md["descriptor_hash"] == key_d) {
+        for (int k = 0; k < nets::kLevels; ++k)
+          m.descriptor.vectors[size_t(k)] = f.get("desc" + std::to_string(k), {nets::kStage1Templates, nets::kLevelDim[size_t(k)]});
+        desc_cached = true;
+      }
     }
   }
-  if (!cached) {
+  if (!desc_cached) {
     if (progress) progress("stage-1 descriptor", 0, 1);
     m.descriptor = compute_descriptor(n, m.mesh);
-    std::vector<float> v = compute_stage2(n, m.bank, m.stage2, progress);
-    if (!feat_path.empty()) {
-      nn::WeightFile f;
-      f.put("stage2", {int64_t(count), int64_t(dim)}, std::move(v), /*f16=*/true);
-      for (int k = 0; k < nets::kLevels; ++k)
-        f.put("desc" + std::to_string(k), {nets::kStage1Templates, nets::kLevelDim[size_t(k)]}, m.descriptor.vectors[size_t(k)]);
-      f.metadata()["model_hash"] = key_model;
-      f.metadata()["features_hash"] = key_w;
-      f.metadata()["count"] = std::to_string(count);
-      f.save(feat_path);
-      // f16 storage: reload what was stored, so a cached run and this one agree exactly.
-      const nn::WeightFile stored = nn::WeightFile::load(feat_path);
-      const auto& back = stored.get("stage2", {int64_t(count), int64_t(dim)});
-      n.sched.upload(m.stage2, back.data(), back.size() * 4);
-    }
   }
+  if (!stage2_cached) stage2_host = compute_stage2(n, m.bank, m.stage2, progress);
+  if (!feat_path.empty() && !(stage2_cached && desc_cached)) {
+    nn::WeightFile f;
+    f.put("stage2", {int64_t(count), int64_t(dim)}, std::move(stage2_host), /*f16=*/true);
+    for (int k = 0; k < nets::kLevels; ++k)
+      f.put("desc" + std::to_string(k), {nets::kStage1Templates, nets::kLevelDim[size_t(k)]}, m.descriptor.vectors[size_t(k)]);
+    f.metadata()["model_hash"] = key_model;
+    f.metadata()["features_hash"] = key_w;
+    f.metadata()["descriptor_hash"] = key_d;
+    f.metadata()["count"] = std::to_string(count);
+    f.save(feat_path);
+    // f16 storage: use what was stored, so a cached run and this one agree exactly.
+    const nn::WeightFile stored = nn::WeightFile::load(feat_path);
+    stage2_host = stored.get("stage2", {int64_t(count), int64_t(dim)});
+  }
+  if (stage2_cached || !feat_path.empty()) n.sched.upload(m.stage2, stage2_host.data(), stage2_host.size() * 4);
   m.stage1 = std::make_unique<nets::Stage1::Object>(n.ctx, n.sched, n.stage1, m.descriptor);
   m.onboard_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return m;

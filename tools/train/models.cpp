@@ -35,7 +35,7 @@ torch::Tensor upsample_to(const torch::Tensor& x, int64_t h, int64_t w) {
 
 torch::Tensor upsample2(const torch::Tensor& x) { return upsample_to(x, x.size(2) * 2, x.size(3) * 2); }
 
-BackboneImpl::BackboneImpl() {
+BackboneImpl::BackboneImpl(std::string p) : prefix(std::move(p)) {
   for (const auto& s : nets::kBackbone) layers.push_back(register_module(std::string(s.name).substr(9), ConvBlock(s)));  // "conv0"
 }
 
@@ -76,6 +76,7 @@ Stage1Impl::Stage1Impl() {
     feat.push_back(register_module("feat" + std::to_string(k), ConvBlock(nets::kStage1Feat[k])));
   }
   for (const auto& s : nets::kStage1Decoder) dec.push_back(register_module(std::string(s.name).substr(7), ConvBlock(s)));
+  backbone = register_module("backbone", Backbone(nets::kStage1BackbonePrefix));
 }
 
 torch::Tensor Stage1Impl::forward(const std::vector<torch::Tensor>& levels, const std::vector<torch::Tensor>& desc) {
@@ -129,7 +130,7 @@ torch::Tensor Stage3Impl::forward(const std::vector<torch::Tensor>& patch, const
   return head[3]->forward(x);
 }
 
-void export_blocks(const std::vector<ConvBlock>& blocks, std::vector<ExportTensor>& out) {
+void export_blocks(const std::vector<ConvBlock>& blocks, std::vector<ExportTensor>& out, const std::string& prefix) {
   torch::NoGradGuard ng;
   for (const auto& b : blocks) {
     torch::Tensor w = b->conv->weight.detach().clone();
@@ -140,9 +141,9 @@ void export_blocks(const std::vector<ConvBlock>& blocks, std::vector<ExportTenso
       bias = b->bn->bias - b->bn->running_mean * scale;
     }
     w = w.contiguous(), bias = bias.contiguous();
-    out.push_back({std::string(b->spec.name) + ".weight", w.sizes().vec(),
+    out.push_back({prefix + b->spec.name + ".weight", w.sizes().vec(),
                    std::vector<float>(w.data_ptr<float>(), w.data_ptr<float>() + w.numel())});
-    out.push_back({std::string(b->spec.name) + ".bias", {b->spec.out_c},
+    out.push_back({prefix + b->spec.name + ".bias", {b->spec.out_c},
                    std::vector<float>(bias.data_ptr<float>(), bias.data_ptr<float>() + bias.numel())});
   }
 }

@@ -35,9 +35,11 @@ torch::Tensor upsample2(const torch::Tensor& x);              // bilinear, half-
 torch::Tensor upsample_to(const torch::Tensor& x, int64_t h, int64_t w);
 
 struct BackboneImpl : torch::nn::Module {
-  BackboneImpl();
+  // prefix: put before the weight names on export ("" shared, "stage1." stage 1's copy).
+  explicit BackboneImpl(std::string prefix = "");
   std::vector<torch::Tensor> forward(const torch::Tensor& x);  // the kLevels level maps
   std::vector<ConvBlock> layers;
+  std::string prefix;
 };
 TORCH_MODULE(Backbone);
 
@@ -54,6 +56,7 @@ struct Stage1Impl : torch::nn::Module {
   // Returns mask logits B x 1 x H x W (input size).
   torch::Tensor forward(const std::vector<torch::Tensor>& levels, const std::vector<torch::Tensor>& desc);
   std::vector<ConvBlock> corr, feat, dec;
+  Backbone backbone{nullptr};  // stage 1's own feature extractor (nets::kStage1BackbonePrefix)
 };
 TORCH_MODULE(Stage1);
 
@@ -86,6 +89,6 @@ struct ExportTensor {
   std::vector<int64_t> shape;
   std::vector<float> values;
 };
-void export_blocks(const std::vector<ConvBlock>& blocks, std::vector<ExportTensor>& out);
+void export_blocks(const std::vector<ConvBlock>& blocks, std::vector<ExportTensor>& out, const std::string& prefix = "");
 
 }  // namespace osop::train

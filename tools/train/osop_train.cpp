@@ -143,6 +143,7 @@ void write_preview(const std::string& run, const Datasets& d) {
 void export_weights(Networks& n, const std::string& out) {
   std::vector<ExportTensor> t;
   export_blocks(n.backbone->layers, t);
+  export_blocks(n.stage1->backbone->layers, t, n.stage1->backbone->prefix);
   std::vector<ConvBlock> s1 = n.stage1->corr;
   s1.insert(s1.end(), n.stage1->feat.begin(), n.stage1->feat.end());
   s1.insert(s1.end(), n.stage1->dec.begin(), n.stage1->dec.end());
@@ -203,10 +204,10 @@ void write_parity(Networks& n, const std::string& path) {
   std::vector<torch::Tensor> timgs;
   for (int i = 0; i < N; ++i) timgs.push_back(image_tensor(procedural_texture(T, T, rng)));
   const torch::Tensor trgb = torch::cat(timgs), tmask = disc(N);
-  const auto tdesc = template_descriptors(n.backbone->forward(norm(trgb * tmask)), tmask);  // N x D_k each
+  const auto tdesc = template_descriptors(n.stage1->backbone->forward(norm(trgb * tmask)), tmask);  // N x D_k each
   const torch::Tensor scene = image_tensor(procedural_texture(S, S, rng));
   const torch::Tensor patch = image_tensor(procedural_texture(T, T, rng)), templ = image_tensor(procedural_texture(T, T, rng));
-  const auto levels = n.backbone->forward(norm(scene));
+  const auto levels = n.stage1->backbone->forward(norm(scene));  // stage 1's own backbone
   std::vector<torch::Tensor> desc;
   for (const auto& d : tdesc) desc.push_back(d.unsqueeze(0));
   const torch::Tensor mask = torch::sigmoid(n.stage1->forward(levels, desc));
@@ -261,6 +262,7 @@ int main(int argc, char** argv) {
   c_fit->add_option("--batch", fo.batch, "batch size (0 = the stage's default)");
   c_fit->add_option("--lr", fo.lr, "Adam learning rate");
   c_fit->add_option("--eval-every", fo.eval_every, "held-out evaluation interval, steps");
+  c_fit->add_option("--backbone-lr-scale", fo.backbone_lr_scale, "stage 1: learning rate of its backbone copy relative to --lr");
   c_fit->add_option("--ranking-weight", fo.ranking_weight, "stage 2: weight of the ranking term (0 = the paper's triplet loss alone)");
   add_data_options(c_fit, data);
 

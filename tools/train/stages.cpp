@@ -26,6 +26,10 @@ int default_batch(const std::string& stage) {
   return 16;
 }
 
+// Steps between recomputations of the stage-1 training descriptors (the backbone they come
+// from is being fine-tuned; a refresh costs ~10 s of 10K template passes).
+constexpr int kDescriptorRefresh = 200;
+
 torch::nn::Module& module_of(Networks& n, const std::string& stage) {
   if (stage == "backbone") return *n.backbone;
   if (stage == "stage1") return *n.stage1;
@@ -137,18 +141,23 @@ torch::Tensor correspondence_loss(Networks& n, const PairSet& p, const torch::Te
 }
 
 // Stage-1 descriptors of every object from the frozen backbone: objects x N x D_k.
+// Stage 1's descriptor vectors of every training object, from stage 1's backbone (which
+// fine-tuning changes: fit() recomputes them every kDescriptorRefresh steps).
 std::vector<torch::Tensor> object_descriptors(Networks& n, const TemplateSet& t) {
   torch::NoGradGuard ng;
+  const bool was_training = n.stage1->backbone->is_training();
+  n.stage1->backbone->eval();
   const auto O = t.rgb.size(0), N = t.rgb.size(1);
   std::vector<std::vector<torch::Tensor>> per_level(nets::kLevels);
   for (int64_t o = 0; o < O; ++o) {
-    const auto f = n.backbone->forward(normalize_input(t.rgb[o]));
+    const auto f = n.stage1->backbone->forward(normalize_input(t.rgb[o]));
     const auto d = template_descriptors(f, t.mask[o]);
     for (int k = 0; k < nets::kLevels; ++k) per_level[k].push_back(d[k]);
   }
   std::vector<torch::Tensor> out;
   for (auto& l : per_level) out.push_back(torch::stack(l));  // O x N x D
   (void)N;
+  n.stage1->backbone->train(was_training);
   return out;
 }
 
@@ -157,11 +166,10 @@ struct Stage1Batch {
 };
 Stage1Batch stage1_forward(Networks& n, const SceneSet& s, const std::vector<torch::Tensor>& desc, const torch::Tensor& ids,
                            std::mt19937_64& rng, bool train) {
-  std::vector<torch::Tensor> levels;
-  {
-    torch::NoGradGuard ng;
-    levels = n.backbone->forward(train ? augment(s.rgb.index({ids}), rng) : normalize_input(s.rgb.index({ids})));
-  }
+  // Stage 1's own backbone, fine-tuned through the image path (the descriptors are
+  // constants between refreshes).
+  const std::vector<torch::Tensor> levels =
+      n.stage1->backbone->forward(train ? augment(s.rgb.index({ids}), rng) : normalize_input(s.rgb.index({ids})));
   std::vector<torch::Tensor> d;
   for (const auto& l : desc) d.push_back(l.index({s.obj.index({ids})}));
   return {n.stage1->forward(levels, d), s.mask.index({ids}).to(torch::kFloat32)};
@@ -292,14 +300,50 @@ void save_checkpoint(torch::nn::Module& m, torch::optim::Optimizer& opt, int ste
   fs::rename(tmp, path);
 }
 
-int load_checkpoint(torch::nn::Module& m, torch::optim::Optimizer* opt, const std::string& path) {
+// Module::load, except that tensors absent from the archive are listed in `missing`
+// (dotted names) and left as they are.
+void load_present(torch::nn::Module& m, torch::serialize::InputArchive& a, const std::string& path, std::vector<std::string>& missing) {
+  torch::NoGradGuard ng;
+  for (auto& p : m.named_parameters(/*recurse=*/false)) {
+    torch::Tensor t;
+    if (a.try_read(p.key(), t)) p.value().copy_(t);
+    else missing.push_back(path + p.key());
+  }
+  for (auto& b : m.named_buffers(/*recurse=*/false)) {
+    torch::Tensor t;
+    if (a.try_read(b.key(), t, /*is_buffer=*/true)) b.value().copy_(t);
+    else missing.push_back(path + b.key());
+  }
+  for (auto& c : m.named_children()) {
+    torch::serialize::InputArchive ca;
+    if (a.try_read(c.key(), ca)) load_present(*c.value(), ca, path + c.key() + ".", missing);
+    else missing.push_back(path + c.key() + ".*");
+  }
+}
+
+// Loads a stage checkpoint. A stage-1 checkpoint from before stage 1 had its own backbone
+// loads too: the copy then starts from the shared backbone, and fine-tuning is a new
+// schedule (step 0, a fresh optimizer) from that head.
+int load_checkpoint(torch::nn::Module& m, torch::optim::Optimizer* opt, const std::string& path, Networks* n = nullptr) {
   torch::serialize::InputArchive a;
   try {
     a.load_from(path);
-    m.load(a);
+    std::vector<std::string> missing;
+    load_present(m, a, "", missing);
+    const bool old_stage1 = n && &m == n->stage1.get() && missing == std::vector<std::string>{"backbone.*"};
+    if (!missing.empty() && !old_stage1) throw std::runtime_error("no tensor '" + missing.front() + "'");
+    if (old_stage1) {
+      torch::NoGradGuard ng;
+      const auto src = n->backbone->named_parameters(), src_b = n->backbone->named_buffers();
+      for (auto& p : n->stage1->backbone->named_parameters()) p.value().copy_(src[p.key()]);
+      for (auto& b : n->stage1->backbone->named_buffers()) b.value().copy_(src_b[b.key()]);
+      std::printf("%s: no stage-1 backbone yet; it starts as a copy of the shared one, and the step count restarts\n",
+                  path.c_str());
+      return 0;
+    }
     torch::Tensor step;
     a.read("step", step);
-    if (opt) {
+    if (opt && !old_stage1) {
       torch::serialize::InputArchive oa;
       a.read("optimizer", oa);
       opt->load(oa);
@@ -321,7 +365,7 @@ torch::Tensor random_ids(int64_t n, int batch, std::mt19937_64& rng) {
 
 void load_checkpoints(Networks& n, const std::string& run) {
   for (const char* st : {"backbone", "stage1", "stage2", "stage3"})
-    if (fs::exists(checkpoint_path(run, st))) load_checkpoint(module_of(n, st), nullptr, checkpoint_path(run, st));
+    if (fs::exists(checkpoint_path(run, st))) load_checkpoint(module_of(n, st), nullptr, checkpoint_path(run, st), &n);
 }
 
 std::string evaluate(Networks& n, Datasets& data, const std::string& stage) {
@@ -399,9 +443,21 @@ std::string evaluate(Networks& n, Datasets& data, const std::string& stage) {
 int fit(Networks& n, Datasets& data, const FitOptions& o) {
   torch::nn::Module& m = module_of(n, o.stage);
   const int batch = o.batch > 0 ? o.batch : default_batch(o.stage);
-  torch::optim::Adam opt(m.parameters(), torch::optim::AdamOptions(o.lr));
+  // Stage 1 fine-tunes its backbone copy at a tenth of the head's rate (o.backbone_lr_scale).
+  std::vector<torch::Tensor> head, tuned;
+  for (auto& p : m.named_parameters()) (o.stage == "stage1" && p.key().rfind("backbone.", 0) == 0 ? tuned : head).push_back(p.value());
+  std::vector<torch::optim::OptimizerParamGroup> param_groups{torch::optim::OptimizerParamGroup(head)};
+  if (!tuned.empty()) param_groups.emplace_back(tuned, std::make_unique<torch::optim::AdamOptions>(o.lr * o.backbone_lr_scale));
+  const std::vector<double> group_scale{1.0, o.backbone_lr_scale};
+  torch::optim::Adam opt(param_groups, torch::optim::AdamOptions(o.lr));
   const std::string ckpt = checkpoint_path(o.run_dir, o.stage);
-  int step = fs::exists(ckpt) ? load_checkpoint(m, &opt, ckpt) : 0;
+  int step = fs::exists(ckpt) ? load_checkpoint(m, &opt, ckpt, &n) : 0;
+  if (o.stage == "stage1" && !fs::exists(ckpt)) {  // the copy starts as the shared backbone
+    torch::NoGradGuard ng;
+    const auto src = n.backbone->named_parameters(), src_b = n.backbone->named_buffers();
+    for (auto& p : n.stage1->backbone->named_parameters()) p.value().copy_(src[p.key()]);
+    for (auto& b : n.stage1->backbone->named_buffers()) b.value().copy_(src_b[b.key()]);
+  }
   if (o.stage != "backbone" && !fs::exists(checkpoint_path(o.run_dir, "backbone")))
     throw std::runtime_error("stage '" + o.stage + "' trains on the frozen backbone: train the backbone first");
   if (step >= o.steps) {
@@ -421,9 +477,17 @@ int fit(Networks& n, Datasets& data, const FitOptions& o) {
   int loss_n = 0;
   while (step < o.steps && since(t0) < o.minutes * 60) {
     // Step decay: x0.1 for the last 30 % of the steps.
-    for (auto& g : opt.param_groups()) static_cast<torch::optim::AdamOptions&>(g.options()).lr(step < 0.7 * o.steps ? o.lr : 0.1 * o.lr);
+    for (size_t g = 0; g < opt.param_groups().size(); ++g)
+      static_cast<torch::optim::AdamOptions&>(opt.param_groups()[g].options())
+          .lr(group_scale[g] * (step < 0.7 * o.steps ? o.lr : 0.1 * o.lr));
     n.backbone->train(o.stage == "backbone");
     m.train();
+    // Stage 1's backbone keeps the batch-norm statistics it started with (the engine folds
+    // them); its weights still learn.
+    if (o.stage == "stage1") {
+      n.stage1->backbone->eval();
+      if (step % kDescriptorRefresh == 0 && step > 0) desc = object_descriptors(n, data.templates);
+    }
     torch::Tensor loss;
     if (o.stage == "backbone") {
       loss = correspondence_loss(n, data.pairs, random_ids(data.pairs.size(), batch, rng), data.diameters, rng);

@@ -37,6 +37,7 @@ struct FitOptions {
   double lr = 1e-3;
   int eval_every = 250;
   double ranking_weight = 1.0;  // stage 2: weight of the ranking term beside the triplet loss
+  double backbone_lr_scale = 0.1;  // stage 1: learning rate of its backbone copy / the head's
 };
 
 // The networks of a run, loaded from its checkpoints where they exist.
