@@ -31,6 +31,7 @@ run lmo_rgb_pnp_hyp5 "$LMO" --hypotheses 5
 run synth_rgbd_kabsch "$OUT/synth_lmo" --depth
 run synth_rgbd_kabsch_hyp5 "$OUT/synth_lmo" --depth --hypotheses 5
 run synth_rgbd_kabsch_hyp5_icp "$OUT/synth_lmo" --depth --hypotheses 5 --icp
+run synth_rgbd_kabsch_hyp25_icp "$OUT/synth_lmo" --depth --hypotheses 25 --icp  # the end-to-end test's configuration
 
 # Held-out stage metrics (GT-fed), real LM-O and synthetic.
 $OSOP eval-stages --dataset "$LMO" "${CACHE[@]}" "${TPL[@]}" | tee "$OUT/stages_lmo.txt"

@@ -1,10 +1,12 @@
 // Conformance of osop's network operators against an independent suite: the ONNX
 // project's node test vectors (Debian's libonnx-testdata). Every vector whose single node
 // is an operator osop implements is read (model.onnx attributes, input/output .pb
-// tensors), run on the engine and compared within 1e-4 (absolute, plus 1e-4 relative);
-// vectors outside what osop's operators do (batch > 1, 3-D pooling, asymmetric padding,
-// broadcasting, cubic resize, integer tensors, ...) are skipped with the reason. The test
-// prints how many ran, passed and were skipped, and fails on any mismatch.
+// tensors), run on the engine and compared within 1e-4 (absolute, plus 1e-4 relative),
+// every output (MaxPool's indices too); a vector outside what osop's operators do is
+// skipped with the reason. The test prints how many ran, passed and were skipped, and
+// fails on any mismatch. 1-D pooling runs as a 1 x w image, 3-D pooling as two separable
+// 2-D pools (exact without padding); uint8 tensors as exact f32 integers (Add/Sub/Mul wrap
+// modulo 256 in the kernel).
 #include <filesystem>
 #include <functional>
 #include <map>
@@ -58,6 +60,12 @@ std::vector<float> floats(const OTensor& t) { return std::vector<float>(t.values
 void need_float(const OTensor& t) {
   if (t.data_type != 1) throw Skip{"integer or non-f32 tensors"};
 }
+// f32, or uint8 (exact as f32): returns the wrap-around modulus (0 for f32).
+float need_float_or_u8(const OTensor& t) {
+  if (t.data_type == 2) return 256.0f;
+  need_float(t);
+  return 0.0f;
+}
 void need_4d_batch1(const OTensor& t) {
   if (t.dims.size() != 4) throw Skip{std::to_string(t.dims.size()) + "-D input (osop's operators are 2-D, batch 1)"};
   if (t.dims[0] != 1) throw Skip{"batch > 1"};
@@ -104,7 +112,9 @@ std::pair<int, int> symmetric_pads(const Node& n, int64_t h, int64_t w, int kh, 
   return {int(pads[0]), int(pads[1])};
 }
 
-std::vector<float> run_node(OnnxTest& t, const Node& n, int64_t opset, const std::vector<OTensor>& in, std::vector<int64_t>& out_dims) {
+// Runs the node; returns output 0 (its dims in out_dims) and any further outputs in extra.
+std::vector<float> run_node(OnnxTest& t, const Node& n, int64_t opset, const std::vector<OTensor>& in, std::vector<int64_t>& out_dims,
+                            std::vector<std::vector<float>>& extra) {
   vk::Context& ctx = t.ctx_public();
   const std::string& op = n.op_type;
   if (op == "Relu" || op == "Sigmoid") {
@@ -115,12 +125,19 @@ std::vector<float> run_node(OnnxTest& t, const Node& n, int64_t opset, const std
     return t.run_public([&](vk::Recorder& r) { nn::unary(ctx, r, op == "Relu" ? nn::Unary::ReLU : nn::Unary::Sigmoid, x, y); }, y);
   }
   if (op == "Add" || op == "Sub" || op == "Mul") {
-    need_float(in[0]), need_float(in[1]);
-    if (in[0].dims != in[1].dims) throw Skip{"broadcasting"};
+    const float modulo = need_float_or_u8(in[0]);
+    if (need_float_or_u8(in[1]) != modulo) throw Skip{"mixed element types"};
+    const nn::Eltwise e = op == "Add" ? nn::Eltwise::Add : op == "Sub" ? nn::Eltwise::Sub : nn::Eltwise::Mul;
+    if (in[0].dims != in[1].dims || modulo > 0) {
+      out_dims = nn::broadcast_dims(in[0].dims, in[1].dims);
+      const int64_t n_out = prod(out_dims, 0, out_dims.size());
+      nn::Tensor a = t.upload_public(floats(in[0]), 1, 1, int(in[0].numel())), b = t.upload_public(floats(in[1]), 1, 1, int(in[1].numel()));
+      nn::Tensor y = nn::make_tensor(ctx, 1, 1, int(n_out));
+      return t.run_public([&](vk::Recorder& r) { nn::eltwise_broadcast(ctx, r, e, a, in[0].dims, b, in[1].dims, y, modulo); }, y);
+    }
     const int W = int(in[0].numel());
     nn::Tensor a = t.upload_public(floats(in[0]), 1, 1, W), b = t.upload_public(floats(in[1]), 1, 1, W), y = nn::make_tensor(ctx, 1, 1, W);
     out_dims = in[0].dims;
-    const nn::Eltwise e = op == "Add" ? nn::Eltwise::Add : op == "Sub" ? nn::Eltwise::Sub : nn::Eltwise::Mul;
     return t.run_public([&](vk::Recorder& r) { nn::eltwise(ctx, r, e, a, b, y); }, y);
   }
   if (op == "Conv") {
@@ -141,21 +158,69 @@ std::vector<float> run_node(OnnxTest& t, const Node& n, int64_t opset, const std
     return t.run_public([&](vk::Recorder& r) { conv.record(r, x, y); }, y);
   }
   if (op == "MaxPool" || op == "AveragePool") {
-    need_float(in[0]), need_4d_batch1(in[0]);
-    if (n.outputs.size() > 1) throw Skip{"MaxPool's indices output"};
-    if (n.i("ceil_mode", 0)) throw Skip{"ceil_mode"};
-    if (n.i("count_include_pad", 0)) throw Skip{"count_include_pad"};
-    for (auto d : n.ints("dilations"))
-      if (d != 1) throw Skip{"pooling dilations"};
+    need_float_or_u8(in[0]);
     const auto& X = in[0];
-    const auto k = n.ints("kernel_shape"), st = n.ints("strides");
+    if (X.dims.size() < 3 || X.dims.size() > 5) throw Skip{std::to_string(X.dims.size()) + "-D input"};
+    if (X.dims[0] != 1) throw Skip{"batch > 1"};
+    const size_t sd = X.dims.size() - 2;  // spatial dims
+    const auto k = n.ints("kernel_shape");
+    auto st = n.ints("strides"), dil = n.ints("dilations"), pads = n.ints("pads");
+    if (st.empty()) st.assign(sd, 1);
+    if (dil.empty()) dil.assign(sd, 1);
+    const std::string ap = n.s("auto_pad", "NOTSET");
+    if (pads.empty() || ap == "VALID") pads.assign(2 * sd, 0);
+    if (ap == "SAME_UPPER" || ap == "SAME_LOWER")
+      for (size_t a = 0; a < sd; ++a) {
+        const int64_t in_n = X.dims[2 + a], out = (in_n + st[a] - 1) / st[a];
+        const int64_t total = std::max<int64_t>(0, (out - 1) * st[a] + (k[a] - 1) * dil[a] + 1 - in_n);
+        pads[a] = ap == "SAME_UPPER" ? total / 2 : total - total / 2, pads[a + sd] = total - pads[a];
+      }
     nn::PoolShape p;
     p.max = op == "MaxPool";
-    p.kh = int(k[0]), p.kw = int(k[1]), p.stride_y = st.empty() ? 1 : int(st[0]), p.stride_x = st.empty() ? 1 : int(st[1]);
-    std::tie(p.pad_y, p.pad_x) = symmetric_pads(n, X.dims[2], X.dims[3], p.kh, p.kw, p.stride_y, p.stride_x);
-    const int c = int(X.dims[1]), oh = p.out_h(int(X.dims[2])), ow = p.out_w(int(X.dims[3]));
-    nn::Tensor x = t.upload_public(floats(X), c, int(X.dims[2]), int(X.dims[3])), y = nn::make_tensor(ctx, c, oh, ow);
-    out_dims = {1, c, oh, ow};
+    p.ceil_mode = n.i("ceil_mode", 0) != 0;
+    p.count_include_pad = n.i("count_include_pad", 0) != 0;
+    const int c = int(X.dims[1]);
+    if (sd == 3) {  // two separable 2-D pools: H x W per depth slice, then depth
+      for (size_t a = 0; a < 6; ++a)
+        if (pads[a] != 0) throw Skip{"3-D pooling with padding (not separable)"};
+      if (p.ceil_mode || dil[0] != 1 || dil[1] != 1 || dil[2] != 1 || n.outputs.size() > 1) throw Skip{"3-D pooling with ceil, dilations or indices"};
+      const int D = int(X.dims[2]), H = int(X.dims[3]), W = int(X.dims[4]);
+      nn::PoolShape hw = p, dd = p;
+      hw.kh = int(k[1]), hw.kw = int(k[2]), hw.stride_y = int(st[1]), hw.stride_x = int(st[2]);
+      const int oh = hw.out_h(H), ow = hw.out_w(W);
+      nn::Tensor x = t.upload_public(floats(X), c * D, H, W), y1 = nn::make_tensor(ctx, c * D, oh, ow);
+      const auto slices = t.run_public([&](vk::Recorder& r) { nn::pool2d(ctx, r, hw, x, y1); }, y1);  // [c][d][oh][ow]
+      dd.kh = int(k[0]), dd.kw = 1, dd.stride_y = int(st[0]), dd.stride_x = 1;
+      const int od = dd.out_h(D);
+      nn::Tensor x2 = t.upload_public(slices, c, D, oh * ow), y2 = nn::make_tensor(ctx, c, od, oh * ow);
+      out_dims = {1, c, od, oh, ow};
+      return t.run_public([&](vk::Recorder& r) { nn::pool2d(ctx, r, dd, x2, y2); }, y2);
+    }
+    int H = 1, W = int(X.dims[2]);
+    if (sd == 1) {  // 1-D: a 1 x w image
+      p.kh = 1, p.kw = int(k[0]), p.stride_y = 1, p.stride_x = int(st[0]), p.dilation_x = int(dil[0]);
+      p.pad_x = int(pads[0]), p.pad_x_end = int(pads[1]), p.pad_y = p.pad_y_end = 0;
+    } else {
+      H = int(X.dims[2]), W = int(X.dims[3]);
+      p.kh = int(k[0]), p.kw = int(k[1]), p.stride_y = int(st[0]), p.stride_x = int(st[1]);
+      p.dilation_y = int(dil[0]), p.dilation_x = int(dil[1]);
+      p.pad_y = int(pads[0]), p.pad_x = int(pads[1]), p.pad_y_end = int(pads[2]), p.pad_x_end = int(pads[3]);
+    }
+    const int oh = p.out_h(H), ow = p.out_w(W);
+    nn::Tensor x = t.upload_public(floats(X), c, H, W), y = nn::make_tensor(ctx, c, oh, ow);
+    out_dims = X.dims;
+    if (sd == 1) out_dims[2] = ow;
+    else out_dims[2] = oh, out_dims[3] = ow;
+    if (n.outputs.size() > 1 && !n.outputs[1].empty()) {
+      if (!p.max) throw Skip{"indices of an average pool"};
+      const bool column_major = n.i("storage_order", 0) != 0;
+      nn::Tensor idx = nn::make_tensor(ctx, c, oh, ow);
+      const auto got = t.run_public([&](vk::Recorder& r) { nn::max_pool2d_indices(ctx, r, p, x, y, idx, column_major); }, y);
+      std::vector<float> ind = t.download_public(idx);  // plane index -> flat N x C x H x W index
+      for (size_t i = 0; i < ind.size(); ++i) ind[i] += float((i / size_t(oh * ow)) * size_t(H * W));
+      extra.push_back(ind);
+      return got;
+    }
     return t.run_public([&](vk::Recorder& r) { nn::pool2d(ctx, r, p, x, y); }, y);
   }
   if (op == "GlobalAveragePool") {
@@ -180,12 +245,12 @@ std::vector<float> run_node(OnnxTest& t, const Node& n, int64_t opset, const std
       out_dims = X.dims;
       return from_channels(t.run_public([&](vk::Recorder& r) { nn::softmax_channels(ctx, r, x, y); }, y), outer, len, inner);
     }
-    if (n.i("select_last_index", 0)) throw Skip{"select_last_index (osop's argmax takes the first of ties)"};
+    const bool last = n.i("select_last_index", 0) != 0;
     nn::Tensor y = nn::make_tensor(ctx, 1, int(outer), int(inner));
     out_dims = X.dims;
     if (n.i("keepdims", 1)) out_dims[ax] = 1;
     else out_dims.erase(out_dims.begin() + long(ax));
-    return t.run_public([&](vk::Recorder& r) { nn::argmax_channels(ctx, r, x, y); }, y);
+    return t.run_public([&](vk::Recorder& r) { nn::argmax_channels(ctx, r, x, y, last); }, y);
   }
   if (op == "Concat") {
     const size_t rank = in[0].dims.size(), ax = axis_of(n.i("axis", 0), rank);
@@ -209,16 +274,26 @@ std::vector<float> run_node(OnnxTest& t, const Node& n, int64_t opset, const std
     need_float(in[0]), need_4d_batch1(in[0]);
     const auto& X = in[0];
     const std::string mode = n.s("mode", "nearest"), coord = n.s("coordinate_transformation_mode", "half_pixel");
-    if (mode == "cubic") throw Skip{"cubic resize"};
     nn::ResizeSpec s;
-    s.linear = mode == "linear";
+    s.linear = mode == "linear", s.cubic = mode == "cubic";
+    s.cubic_a = float(n.f("cubic_coeff_a", -0.75)), s.exclude_outside = n.i("exclude_outside", 0) != 0;
+    s.extrapolation = float(n.f("extrapolation_value", 0.0));
     using C = nn::ResizeSpec::Coord;
     if (coord == "half_pixel") s.coord = C::HalfPixel;
     else if (coord == "align_corners") s.coord = C::AlignCorners;
     else if (coord == "asymmetric") s.coord = C::Asymmetric;
     else if (coord == "pytorch_half_pixel") s.coord = C::PytorchHalfPixel;
     else if (coord == "tf_half_pixel_for_nn") s.coord = C::TfHalfPixelForNn;
+    else if (coord == "tf_crop_and_resize") s.coord = C::TfCropAndResize;
     else throw Skip{"coordinate mode " + coord};
+    double roi_h = 1, roi_w = 1;  // the region's share of the image (scales apply to it)
+    if (s.coord == C::TfCropAndResize) {
+      const OTensor& roi = in[1];
+      if (roi.numel() != 8) throw Skip{"tf_crop_and_resize without an N C H W region"};
+      if (roi.values[0] != 0 || roi.values[1] != 0 || roi.values[4] != 1 || roi.values[5] != 1) throw Skip{"cropping batch or channels"};
+      s.roi_y0 = float(roi.values[2]), s.roi_x0 = float(roi.values[3]), s.roi_y1 = float(roi.values[6]), s.roi_x1 = float(roi.values[7]);
+      roi_h = roi.values[6] - roi.values[2], roi_w = roi.values[7] - roi.values[3];
+    }
     const std::string nm = n.s("nearest_mode", "round_prefer_floor");
     using N = nn::ResizeSpec::Nearest;
     s.nearest = nm == "round_prefer_ceil" ? N::RoundPreferCeil : nm == "floor" ? N::Floor : nm == "ceil" ? N::Ceil : N::RoundPreferFloor;
@@ -237,7 +312,7 @@ std::vector<float> run_node(OnnxTest& t, const Node& n, int64_t opset, const std
     } else if (scales) {
       if (scales->values[0] != 1 || scales->values[1] != 1) throw Skip{"resizing batch or channels"};
       s.scale_y = float(scales->values[2]), s.scale_x = float(scales->values[3]);
-      oh = int(std::floor(X.dims[2] * double(s.scale_y))), ow = int(std::floor(X.dims[3] * double(s.scale_x)));
+      oh = int(std::floor(X.dims[2] * roi_h * double(s.scale_y))), ow = int(std::floor(X.dims[3] * roi_w * double(s.scale_x)));
     } else {
       throw Skip{"no scales or sizes"};
     }
@@ -312,8 +387,9 @@ TEST_F(OnnxConformance, NodeTestVectors) {
       const std::string name = dir.filename().string() + "/" + set.path().filename().string();
       std::vector<int64_t> dims;
       std::vector<float> got;
+      std::vector<std::vector<float>> extra;
       try {
-        got = run_node(*this, node, m.opset, inputs, dims);
+        got = run_node(*this, node, m.opset, inputs, dims, extra);
       } catch (const Skip& s) {
         ++skipped, ++skip_reasons[node.op_type + ": " + s.why];
         continue;
@@ -326,8 +402,16 @@ TEST_F(OnnxConformance, NodeTestVectors) {
         worst = std::max(worst, err);
         ok = err <= tol;
       }
+      std::string bad_output;
+      for (size_t k = 0; ok && k < extra.size(); ++k) {  // further outputs (MaxPool's indices)
+        const OTensor w = onnx::read_tensor((set.path() / ("output_" + std::to_string(k + 1) + ".pb")).string());
+        ok = w.values.size() == extra[k].size();
+        for (size_t i = 0; ok && i < w.values.size(); ++i) ok = std::abs(extra[k][i] - w.values[i]) <= 1e-4 * (1 + std::abs(w.values[i]));
+        if (!ok) bad_output = "output " + std::to_string(k + 1) + " differs";
+      }
       if (ok) ++passed;
-      EXPECT_TRUE(ok) << name << ": " << (dims != want.dims ? "output shape differs" : "max abs error " + std::to_string(worst));
+      EXPECT_TRUE(ok) << name << ": "
+                      << (dims != want.dims ? "output shape differs" : !bad_output.empty() ? bad_output : "max abs error " + std::to_string(worst));
     }
   }
   std::printf("ONNX node conformance (%s): %d vectors ran, %d passed, %d skipped\n", kSuite, ran, passed, skipped);

@@ -1,9 +1,14 @@
 #include "nn/ops.hpp"
 
+#include <array>
+#include <functional>
+#include <numeric>
+
 #include <algorithm>
 #include <cmath>
 #include <string>
 
+#include "shaders/nn/bcast_params.h"
 #include "shaders/nn/op_params.h"
 #include "shaders/nn/resize_params.h"
 #include "shaders/nn/roi_align_params.h"
@@ -41,6 +46,51 @@ void eltwise(vk::Context& ctx, vk::Recorder& rec, Eltwise op, const Tensor& a, c
       params(a, out), {uint32_t(a.height * a.width), uint32_t(a.c4()), 1});
 }
 
+std::vector<int64_t> broadcast_dims(const std::vector<int64_t>& a, const std::vector<int64_t>& b) {
+  const size_t r = std::max(a.size(), b.size());
+  std::vector<int64_t> out(r);
+  for (size_t i = 0; i < r; ++i) {
+    const int64_t da = i < r - a.size() ? 1 : a[i - (r - a.size())], db = i < r - b.size() ? 1 : b[i - (r - b.size())];
+    if (da != db && da != 1 && db != 1) throw vk::Error("eltwise: shapes do not broadcast (" + std::to_string(da) + " vs " + std::to_string(db) + ")");
+    out[i] = std::max(da, db);
+  }
+  return out;
+}
+
+void eltwise_broadcast(vk::Context& ctx, vk::Recorder& rec, Eltwise op, const Tensor& a, const std::vector<int64_t>& a_dims,
+                       const Tensor& b, const std::vector<int64_t>& b_dims, const Tensor& out, float modulo) {
+  const std::vector<int64_t> od = broadcast_dims(a_dims, b_dims);
+  if (od.size() > 4) throw vk::Error("eltwise: broadcasting handles up to 4 dims, got " + std::to_string(od.size()));
+  const auto numel = [](const std::vector<int64_t>& d) { return std::accumulate(d.begin(), d.end(), int64_t(1), std::multiplies<>()); };
+  const auto flat = [](const Tensor& t, int64_t n) { return t.channels == 1 && t.height == 1 && t.width == n; };
+  if (!flat(a, numel(a_dims)) || !flat(b, numel(b_dims)) || !flat(out, numel(od)))
+    throw vk::Error("eltwise: broadcasting wants flat 1 x 1 x n tensors matching their dims, got " + a.shape() + ", " + b.shape() +
+                    ", " + out.shape());
+  // Right-aligned 4-D strides, 0 where a dim of 1 is broadcast.
+  const auto strides = [&](const std::vector<int64_t>& d) {
+    std::array<uint32_t, 4> st{0, 0, 0, 0};
+    int64_t s = 1;
+    for (int i = 3, j = int(d.size()) - 1; i >= 0; --i, --j) {
+      const int64_t len = j >= 0 ? d[size_t(j)] : 1;
+      const int64_t full = i - (4 - int(od.size())) >= 0 ? od[size_t(i - (4 - int(od.size())))] : 1;
+      st[size_t(i)] = len == 1 && full != 1 ? 0u : uint32_t(s);
+      s *= len;
+    }
+    return st;
+  };
+  const auto sa = strides(a_dims), sb = strides(b_dims);
+  std::array<uint32_t, 4> d4{1, 1, 1, 1};
+  for (size_t i = 0; i < od.size(); ++i) d4[4 - od.size() + i] = uint32_t(od[i]);
+  shader::BcastParams p{};
+  p.n = uint32_t(numel(od)), p.d1 = d4[1], p.d2 = d4[2], p.d3 = d4[3];
+  p.a0 = sa[0], p.a1 = sa[1], p.a2 = sa[2], p.a3 = sa[3], p.b0 = sb[0], p.b1 = sb[1], p.b2 = sb[2], p.b3 = sb[3];
+  p.modulo = modulo;
+  const char* name = op == Eltwise::Add ? "eltwise_bcast_add" : op == Eltwise::Sub ? "eltwise_bcast_sub" : "eltwise_bcast_mul";
+  vk::Kernel& k = ctx.kernels().get(name, {{0, kWg}});
+  rec.dispatch(k, {a.buffer.span().as_texels(kF4), b.buffer.span().as_texels(kF4), out.buffer.span().as_texels(kF4)}, p,
+               {p.n, 1, 1}, name);
+}
+
 void unary(vk::Context& ctx, vk::Recorder& rec, Unary op, const Tensor& x, const Tensor& y) {
   if (x.channels != y.channels || x.height != y.height || x.width != y.width)
     throw vk::Error("activation: input " + x.shape() + " and output " + y.shape() + " must match");
@@ -49,16 +99,38 @@ void unary(vk::Context& ctx, vk::Recorder& rec, Unary op, const Tensor& x, const
       {uint32_t(x.height * x.width), uint32_t(x.c4()), 1});
 }
 
-void pool2d(vk::Context& ctx, vk::Recorder& rec, const PoolShape& s, const Tensor& x, const Tensor& y) {
-  if (s.kh <= 0 || s.kw <= 0 || s.stride_y <= 0 || s.stride_x <= 0 || s.pad_y < 0 || s.pad_x < 0 || s.pad_y >= s.kh ||
-      s.pad_x >= s.kw)
-    throw vk::Error("pool2d: invalid window, stride or padding");
-  if (y.channels != x.channels || y.height != s.out_h(x.height) || y.width != s.out_w(x.width))
+namespace {
+shader::OpParams pool_params(const PoolShape& s, const Tensor& x, const Tensor& y) {
+  const int span_y = (s.kh - 1) * s.dilation_y + 1, span_x = (s.kw - 1) * s.dilation_x + 1;
+  if (s.kh <= 0 || s.kw <= 0 || s.stride_y <= 0 || s.stride_x <= 0 || s.dilation_y <= 0 || s.dilation_x <= 0 || s.pad_y < 0 ||
+      s.pad_x < 0 || s.bottom() < 0 || s.right() < 0 || s.pad_y >= span_y || s.pad_x >= span_x || s.bottom() >= span_y ||
+      s.right() >= span_x)
+    throw vk::Error("pool2d: invalid window, stride, dilation or padding");
+  if (y.channels != x.channels || y.height != s.out_h(x.height) || y.width != s.out_w(x.width) || y.height <= 0 || y.width <= 0)
     throw vk::Error("pool2d: input " + x.shape() + " gives " + std::to_string(x.channels) + "x" +
                     std::to_string(s.out_h(x.height)) + "x" + std::to_string(s.out_w(x.width)) + ", output is " + y.shape());
   shader::OpParams p = params(x, y);
   p.kh = s.kh, p.kw = s.kw, p.stride_y = s.stride_y, p.stride_x = s.stride_x, p.pad_y = s.pad_y, p.pad_x = s.pad_x;
-  run(ctx, rec, s.max ? "max_pool2d" : "avg_pool2d", {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p,
+  p.pad_y_end = s.bottom(), p.pad_x_end = s.right(), p.dil_y = s.dilation_y, p.dil_x = s.dilation_x;
+  p.flags = s.count_include_pad ? 1u : 0u;
+  return p;
+}
+}  // namespace
+
+void pool2d(vk::Context& ctx, vk::Recorder& rec, const PoolShape& s, const Tensor& x, const Tensor& y) {
+  run(ctx, rec, s.max ? "max_pool2d" : "avg_pool2d", {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)},
+      pool_params(s, x, y), {uint32_t(y.height * y.width), uint32_t(y.c4()), 1});
+}
+
+void max_pool2d_indices(vk::Context& ctx, vk::Recorder& rec, const PoolShape& s, const Tensor& x, const Tensor& y,
+                        const Tensor& indices, bool column_major) {
+  if (!s.max) throw vk::Error("max_pool2d_indices: an average pool has no indices");
+  if (indices.channels != y.channels || indices.height != y.height || indices.width != y.width)
+    throw vk::Error("max_pool2d_indices: indices " + indices.shape() + " must have the output's shape " + y.shape());
+  shader::OpParams p = pool_params(s, x, y);
+  p.flags |= column_major ? 2u : 0u;
+  run(ctx, rec, "max_pool2d_indices",
+      {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4), indices.buffer.span().as_texels(kF4)}, p,
       {uint32_t(y.height * y.width), uint32_t(y.c4()), 1});
 }
 
@@ -76,7 +148,9 @@ void resize(vk::Context& ctx, vk::Recorder& rec, const ResizeSpec& s, const Tens
   p.coord = uint32_t(s.coord), p.nearest = uint32_t(s.nearest);
   p.scale_y = s.scale_y > 0 ? s.scale_y : float(y.height) / float(x.height);
   p.scale_x = s.scale_x > 0 ? s.scale_x : float(y.width) / float(x.width);
-  const char* name = s.linear ? "resize_linear" : "resize_nearest";
+  p.cubic_a = s.cubic_a, p.exclude_outside = s.exclude_outside ? 1u : 0u;
+  p.roi_y0 = s.roi_y0, p.roi_x0 = s.roi_x0, p.roi_y1 = s.roi_y1, p.roi_x1 = s.roi_x1, p.extrapolation = s.extrapolation;
+  const char* name = s.cubic ? "resize_cubic" : s.linear ? "resize_linear" : "resize_nearest";
   vk::Kernel& k = ctx.kernels().get(name, {{0, kWg}});
   rec.dispatch(k, {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p,
                {uint32_t(y.height * y.width), uint32_t(y.c4()), 1}, name);
@@ -116,12 +190,13 @@ void softmax_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, cons
       {uint32_t(x.height * x.width), 1, 1});
 }
 
-void argmax_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const Tensor& y) {
+void argmax_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const Tensor& y, bool last_of_ties) {
   if (y.channels != 1 || y.height != x.height || y.width != x.width)
     throw vk::Error("argmax: input " + x.shape() + " needs a 1x" + std::to_string(x.height) + "x" + std::to_string(x.width) +
                     " output, got " + y.shape());
   shader::OpParams p = params(x, y);
   p.stride_y = uint32_t(x.channels);
+  p.flags = last_of_ties ? 1u : 0u;
   run(ctx, rec, "argmax_channels", {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p,
       {uint32_t(x.height * x.width), 1, 1});
 }

@@ -1,7 +1,7 @@
 #version 450
 // Operators along the channel axis of C4HW4 tensors, one invocation per pixel:
 //   OP=0 softmax: y = exp(x - max_c x) / sum_c exp(x - max_c x)   (y: same shape)
-//   OP=1 argmax:  y.x = index of the largest channel (first on ties), as a float; y is 1 x h x w
+//   OP=1 argmax:  y.x = index of the largest channel (first on ties; last with pc.flags & 1), as a float; y is 1 x h x w
 //   OP=2 concat:  y = [a; b] along channels (a has c channels, b has kh channels; push
 //                 constants reuse the pool fields: kh = channels of b, kw = channels of a)
 // Padding channels (beyond the real count) are ignored on input and written as 0.
@@ -41,7 +41,7 @@ void main() {
   int best = 0;
   for (int c = 1; c < C; ++c) {
     const float v = channel(c, p, n);
-    if (v > m) m = v, best = c;
+    if (v > m || ((pc.flags & 1u) != 0u && v == m)) m = v, best = c;
   }
   imageStore(Y, int(p), vec4(float(best), 0.0, 0.0, 0.0));
 #else

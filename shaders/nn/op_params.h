@@ -15,6 +15,12 @@ OSOP_PARAMS(OpParams) {
   int pad_y;
   int pad_x;
   uint mode;     // resize coordinates: 0 half_pixel, 1 align_corners, 2 asymmetric
+  int pad_y_end; // pool: bottom / right padding (pad_y, pad_x are top / left)
+  int pad_x_end;
+  uint dil_y;    // pool: window dilation
+  uint dil_x;
+  uint flags;    // pool: 1 count_include_pad, 2 column-major indices; argmax: 1 last of ties
+  float modulo;  // eltwise: results wrapped into [0, modulo) (integer tensors), 0 = none
 }
 OSOP_PARAMS_END(OpParams)
 OSOP_PARAMS_FINISH

@@ -1,37 +1,53 @@
 #version 450
-// Max (MAX=1) or average (MAX=0) pooling over kh x kw windows with stride and zero padding;
-// padded positions are ignored (ONNX: max pooling, and average with count_include_pad = 0).
-// Bindings: 0 x (RGBA32F texels), 1 y (rgba32f image). Grid: x = out_h*out_w, y = c4.
+// Max (MAX=1) or average (MAX=0) pooling over kh x kw windows (dilated by dil_y, dil_x)
+// with stride and zero padding (pad_y/pad_x before, pad_y_end/pad_x_end after), as ONNX
+// MaxPool / AveragePool compute it: padded positions never win a max; an average divides
+// by the in-image count, or (flags & 1, count_include_pad) by the count inside the padded
+// image (ceil-mode windows that overhang the padding do not count the overhang).
+// INDICES=1 (max only) also writes the argmax's index in the channel plane (row-major,
+// or column-major with flags & 2), first of ties.
+// Bindings: 0 x (RGBA32F texels), 1 y (rgba32f image), 2 indices (INDICES). Grid: x = out_h*out_w, y = c4.
 #extension GL_GOOGLE_include_directive : require
 layout(local_size_x_id = 0) in;
 layout(binding = 0) uniform samplerBuffer X;
 layout(binding = 1, rgba32f) uniform writeonly imageBuffer Y;
+#if INDICES
+layout(binding = 2, rgba32f) uniform writeonly imageBuffer I;
+#endif
 #include "op_params.h"
 void main() {
   const uint p = gl_GlobalInvocationID.x, c = gl_GlobalInvocationID.y;
   if (p >= pc.out_h * pc.out_w || c >= pc.c4) return;
   const int oy = int(p / pc.out_w), ox = int(p % pc.out_w);
-  const int plane = int(pc.in_h * pc.in_w);
+  const int plane = int(pc.in_h * pc.in_w), H = int(pc.in_h), W = int(pc.in_w);
 #if MAX
   vec4 acc = vec4(-3.402823466e38);
+  vec4 idx = vec4(-1.0);
 #else
   vec4 acc = vec4(0.0);
 #endif
-  int count = 0;
+  int count = 0, padded = 0;
   for (int ky = 0; ky < int(pc.kh); ++ky)
     for (int kx = 0; kx < int(pc.kw); ++kx) {
-      const int iy = oy * int(pc.stride_y) - pc.pad_y + ky, ix = ox * int(pc.stride_x) - pc.pad_x + kx;
-      if (iy < 0 || ix < 0 || iy >= int(pc.in_h) || ix >= int(pc.in_w)) continue;
-      const vec4 v = texelFetch(X, int(c) * plane + iy * int(pc.in_w) + ix);
+      const int iy = oy * int(pc.stride_y) - pc.pad_y + ky * int(pc.dil_y), ix = ox * int(pc.stride_x) - pc.pad_x + kx * int(pc.dil_x);
+      if (iy >= -pc.pad_y && ix >= -pc.pad_x && iy < H + pc.pad_y_end && ix < W + pc.pad_x_end) ++padded;
+      if (iy < 0 || ix < 0 || iy >= H || ix >= W) continue;
+      const vec4 v = texelFetch(X, int(c) * plane + iy * W + ix);
 #if MAX
-      acc = max(acc, v);
+      const float here = (pc.flags & 2u) != 0u ? float(ix * H + iy) : float(iy * W + ix);
+      const bvec4 better = greaterThan(v, acc);
+      acc = mix(acc, v, better);
+      idx = mix(idx, vec4(here), better);
 #else
       acc += v;
 #endif
       ++count;
     }
 #if !MAX
-  acc /= float(max(count, 1));
+  acc /= float(max((pc.flags & 1u) != 0u ? padded : count, 1));
 #endif
   imageStore(Y, int(c * pc.out_h * pc.out_w + p), acc);
+#if INDICES
+  imageStore(I, int(c * pc.out_h * pc.out_w + p), idx);
+#endif
 }
