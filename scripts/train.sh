@@ -10,7 +10,10 @@ T=build/tools/osop-train
 DATA=(--pairs 32000 --scenes 16000)
 $T data --run "$RUN" "${DATA[@]}"
 $T fit --run "$RUN" "${DATA[@]}" --stage backbone --steps 6000
-$T fit --run "$RUN" "${DATA[@]}" --stage stage1 --steps 4000
+# Stage 1 in two phases: the head on a frozen copy of the backbone, then the copy
+# fine-tuned with it (held-out IoU 0.39 -> 0.48; docs/networks.md).
+$T fit --run "$RUN" "${DATA[@]}" --stage stage1 --steps 4000 --backbone-lr-scale 0
+$T fit --run "$RUN" "${DATA[@]}" --stage stage1 --steps 3000 --phase 2 --lr 5e-4 --backbone-lr-scale 0.2
 # Stage 2: 3,000 steps of the paper's triplet loss, then 3,000 more with the ranking term
 # (block top-1 within 30 deg 0.36 -> 0.42; on LM-O synthetic scenes the share of best
 # templates under 15 deg went from 6 % to 20 %).

@@ -112,6 +112,8 @@ void write_text_atomic(const std::string& path, const std::string& text) {
 void print_times(const pipeline::StageTimes& t) {
   std::printf("times: stage 1 %.3f s, stage 2 %.3f s, stage 3 %.3f s, stage 4 %.3f s, total %.3f s\n", t.stage1, t.stage2,
               t.stage3, t.stage4, t.total);
+  std::printf("GPU (timestamp queries): stage 1 %.1f ms, stage 2 %.1f ms, stage 3 %.1f ms\n", t.gpu_stage1_ms, t.gpu_stage2_ms,
+              t.gpu_stage3_ms);
 }
 
 }  // namespace
@@ -138,7 +140,8 @@ int cmd_estimate(const EstimateArgs& a) {
   const pipeline::EstimateResult r = est.estimate(rgb, K, depth.empty() ? nullptr : &depth, obj);
   json out = {{"model", a.model}, {"image", a.rgb}, {"instances", json::array()},
               {"times_s", {{"stage1", r.times.stage1}, {"stage2", r.times.stage2}, {"stage3", r.times.stage3},
-                           {"stage4", r.times.stage4}, {"total", r.times.total}}}};
+                           {"stage4", r.times.stage4}, {"total", r.times.total}}},
+              {"gpu_ms", {{"stage1", r.times.gpu_stage1_ms}, {"stage2", r.times.gpu_stage2_ms}, {"stage3", r.times.gpu_stage3_ms}}}};
   for (const auto& e : r.estimates) out["instances"].push_back(pose_json(e));
   std::printf("%zu instance(s)\n", r.estimates.size());
   for (const auto& e : r.estimates)
@@ -222,6 +225,8 @@ int cmd_run_bop(const RunBopArgs& a) {
   pipeline::Estimator est(nets, estimator_options(a.m));
   std::map<int, std::unique_ptr<pipeline::ObjectModel>> objects;
   const std::string cache = a.cache.empty() ? (fs::path(a.out).parent_path() / "osop-cache").string() : a.cache;
+  pipeline::StageTimes sum;  // over every (image, object) estimate of this invocation
+  int runs = 0;
   bop::run_split(so, [&](const bop::SplitImage& img) {
     std::vector<bop::Detection> mine;
     for (int obj_id : img.obj_ids) {
@@ -233,6 +238,10 @@ int cmd_run_bop(const RunBopArgs& a) {
         std::printf("object %d ready (%zu templates) in %.1f s\n", obj_id, objects[obj_id]->bank.count(), since(t));
       }
       const auto r = est.estimate(img.rgb, img.K, img.depth_mm.empty() ? nullptr : &img.depth_mm, *objects[obj_id]);
+      const pipeline::StageTimes& t = r.times;
+      sum.stage1 += t.stage1, sum.stage2 += t.stage2, sum.stage3 += t.stage3, sum.stage4 += t.stage4, sum.total += t.total;
+      sum.gpu_stage1_ms += t.gpu_stage1_ms, sum.gpu_stage2_ms += t.gpu_stage2_ms, sum.gpu_stage3_ms += t.gpu_stage3_ms;
+      ++runs;
       for (const auto& e : r.estimates) {
         bop::Detection d;
         d.estimate.obj_id = obj_id, d.estimate.score = e.score, d.estimate.pose = e.pose;
@@ -242,6 +251,13 @@ int cmd_run_bop(const RunBopArgs& a) {
     }
     return mine;
   });
+  if (runs > 0) {
+    const double n = runs;
+    std::printf("per object and image (mean of %d): stage 1 %.3f s, stage 2 %.3f s, stage 3 %.3f s, stage 4 %.3f s, total %.3f s; "
+                "GPU stage 1 %.1f ms, stage 2 %.1f ms, stage 3 %.1f ms\n",
+                runs, sum.stage1 / n, sum.stage2 / n, sum.stage3 / n, sum.stage4 / n, sum.total / n, sum.gpu_stage1_ms / n,
+                sum.gpu_stage2_ms / n, sum.gpu_stage3_ms / n);
+  }
   return 0;
 }
 

@@ -76,6 +76,12 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
   const int W = rgb.width, H = rgb.height;
   if (W < 32 || H < 32 || rgb.channels < 3) throw std::invalid_argument("estimate: need an RGB image of at least 32x32");
   check_intrinsics(K, W, H);
+  // Submits a recording made with profiling and adds its GPU time (timestamp queries).
+  const auto run_timed = [&](vk::Recorder& rec, double& ms) {
+    const auto prof = rec.profile();
+    n_.sched.run(rec);
+    ms += prof->total_ms;
+  };
   if (depth && depth->size() != size_t(W) * H)
     throw std::invalid_argument("estimate: the depth map has " + std::to_string(depth->size()) + " pixels, the image " +
                                 std::to_string(W) + "x" + std::to_string(H));
@@ -87,13 +93,14 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
   const int w1 = std::max(m, int(std::lround(W * o_.stage1_scale / m)) * m), h1 = std::max(m, int(std::lround(H * o_.stage1_scale / m)) * m);
   const Image8 small = resize_area(rgb, w1, h1);
   {
-    vk::Recorder rec = n_.sched.record(o_.profile ? vk::Profiling::PerCommand : vk::Profiling::Off);
+    vk::Recorder rec = n_.sched.record(o_.profile ? vk::Profiling::PerCommand : vk::Profiling::Total);
     const auto levels = n_.features(rec, small, "image.", n_.stage1_backbone);
     const nn::Tensor& mask = n_.stage1.record(rec, levels, *obj.stage1, n_.arena);
     const auto prof = rec.profile();  // taken before the submit, which consumes the recording
     n_.sched.run(rec);
+    res.times.gpu_stage1_ms += prof->total_ms;
     res.mask = nets::download_chw(n_.sched, mask);
-    if (prof) {  // summed per label (a layer name, or the kernel's)
+    if (o_.profile) {  // summed per label (a layer name, or the kernel's)
       for (const auto& e : prof->entries) {
         auto it = std::find_if(res.stage1_layers_ms.begin(), res.stage1_layers_ms.end(), [&](const auto& x) { return x.first == e.label; });
         if (it == res.stage1_layers_ms.end()) res.stage1_layers_ms.push_back({e.label, e.ms});
@@ -135,19 +142,19 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     t = Clock::now();
     nets::Levels pl;
     {
-      vk::Recorder rec = n_.sched.record();
+      vk::Recorder rec = n_.sched.record(vk::Profiling::Total);
       pl = n_.features(rec, patch, "patch.", n_.backbone);
       n_.stage2.record(rec, pl, n_.arena, patch_vec);
-      n_.sched.run(rec);
+      run_timed(rec, res.times.gpu_stage2_ms);
     }
     std::vector<float> v = n_.sched.download<float>(patch_vec, dim);
     nets::mask_stage2_vector(v, pmask);
     n_.sched.upload(patch_vec, v.data(), v.size() * 4);
     {
-      vk::Recorder rec = n_.sched.record();
+      vk::Recorder rec = n_.sched.record(vk::Profiling::Total);
       gemm(n_.ctx, rec, matrix(patch_vec, 1, uint32_t(dim)), matrix(obj.stage2, uint32_t(count), uint32_t(dim)),
            matrix(sims, 1, uint32_t(count)), /*b_transposed=*/true);
-      n_.sched.run(rec);
+      run_timed(rec, res.times.gpu_stage2_ms);
     }
     const std::vector<float> sim = n_.sched.download<float>(sims, count);
     const std::vector<int> hyps = top_templates(sim, obj.bank, o_.hypotheses, o_.suppression_deg);
@@ -160,10 +167,10 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
       Image8 timg{T, T, 3, std::vector<uint8_t>(obj.bank.rgb_of(size_t(ti)), obj.bank.rgb_of(size_t(ti)) + size_t(T) * T * 3)};
       std::vector<float> out;
       {
-        vk::Recorder rec = n_.sched.record();
+        vk::Recorder rec = n_.sched.record(vk::Profiling::Total);
         const auto tl = n_.features(rec, timg, "templ.", n_.backbone);
         const nn::Tensor& o3 = n_.stage3.record(rec, pl, tl, n_.arena);
-        n_.sched.run(rec);
+        run_timed(rec, res.times.gpu_stage3_ms);
         out = nets::download_chw(n_.sched, o3);
       }
       const nets::Matches mt = nets::decode_stage3(out);

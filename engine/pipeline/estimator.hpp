@@ -40,7 +40,10 @@ struct EstimatorOptions {
 };
 
 struct StageTimes {
-  double stage1 = 0, stage2 = 0, stage3 = 0, stage4 = 0, total = 0;  // seconds
+  double stage1 = 0, stage2 = 0, stage3 = 0, stage4 = 0, total = 0;  // wall-clock seconds
+  // GPU time of each stage's command buffers, from timestamp queries (ms); stage 4 runs
+  // on the CPU (PnP, Kabsch, ICP) apart from the verification renders.
+  double gpu_stage1_ms = 0, gpu_stage2_ms = 0, gpu_stage3_ms = 0;
 };
 
 struct Estimate {

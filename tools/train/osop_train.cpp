@@ -262,6 +262,7 @@ int main(int argc, char** argv) {
   c_fit->add_option("--batch", fo.batch, "batch size (0 = the stage's default)");
   c_fit->add_option("--lr", fo.lr, "Adam learning rate");
   c_fit->add_option("--eval-every", fo.eval_every, "held-out evaluation interval, steps");
+  c_fit->add_option("--phase", fo.phase, "training phase: a higher one restarts the step count from the checkpoint's weights");
   c_fit->add_option("--backbone-lr-scale", fo.backbone_lr_scale, "stage 1: learning rate of its backbone copy relative to --lr");
   c_fit->add_option("--ranking-weight", fo.ranking_weight, "stage 2: weight of the ranking term (0 = the paper's triplet loss alone)");
   add_data_options(c_fit, data);

@@ -288,13 +288,14 @@ torch::Tensor stage3_loss(const Stage3Batch& b) {
   return loss + F::cross_entropy(lu, b.u.reshape({-1}).index({v})) + F::cross_entropy(lv, b.v.reshape({-1}).index({v}));
 }
 
-void save_checkpoint(torch::nn::Module& m, torch::optim::Optimizer& opt, int step, const std::string& path) {
+void save_checkpoint(torch::nn::Module& m, torch::optim::Optimizer& opt, int step, int phase, const std::string& path) {
   torch::serialize::OutputArchive a;
   m.save(a);
   torch::serialize::OutputArchive oa;
   opt.save(oa);
   a.write("optimizer", oa);
   a.write("step", torch::tensor(int64_t(step)));
+  a.write("phase", torch::tensor(int64_t(phase)));
   const std::string tmp = path + ".tmp";
   a.save_to(tmp);
   fs::rename(tmp, path);
@@ -321,10 +322,21 @@ void load_present(torch::nn::Module& m, torch::serialize::InputArchive& a, const
   }
 }
 
-// Loads a stage checkpoint. A stage-1 checkpoint from before stage 1 had its own backbone
-// loads too: the copy then starts from the shared backbone, and fine-tuning is a new
-// schedule (step 0, a fresh optimizer) from that head.
-int load_checkpoint(torch::nn::Module& m, torch::optim::Optimizer* opt, const std::string& path, Networks* n = nullptr) {
+// Stage 1's backbone copy := the shared backbone.
+void copy_shared_backbone(Networks& n) {
+  torch::NoGradGuard ng;
+  const auto src = n.backbone->named_parameters(), src_b = n.backbone->named_buffers();
+  for (auto& p : n.stage1->backbone->named_parameters()) p.value().copy_(src[p.key()]);
+  for (auto& b : n.stage1->backbone->named_buffers()) b.value().copy_(src_b[b.key()]);
+}
+
+// Loads a stage checkpoint and returns its step. A checkpoint of an earlier phase than
+// `phase` (a stage trained in phases, e.g. stage 1's head, then its backbone copy) gives
+// its weights but step 0 and no optimizer state: the new phase's schedule starts. A
+// stage-1 checkpoint from before stage 1 had its own backbone loads too, as phase 1 with
+// the copy starting from the shared backbone.
+int load_checkpoint(torch::nn::Module& m, torch::optim::Optimizer* opt, const std::string& path, Networks* n = nullptr,
+                    int phase = 0) {
   torch::serialize::InputArchive a;
   try {
     a.load_from(path);
@@ -333,17 +345,17 @@ int load_checkpoint(torch::nn::Module& m, torch::optim::Optimizer* opt, const st
     const bool old_stage1 = n && &m == n->stage1.get() && missing == std::vector<std::string>{"backbone.*"};
     if (!missing.empty() && !old_stage1) throw std::runtime_error("no tensor '" + missing.front() + "'");
     if (old_stage1) {
-      torch::NoGradGuard ng;
-      const auto src = n->backbone->named_parameters(), src_b = n->backbone->named_buffers();
-      for (auto& p : n->stage1->backbone->named_parameters()) p.value().copy_(src[p.key()]);
-      for (auto& b : n->stage1->backbone->named_buffers()) b.value().copy_(src_b[b.key()]);
-      std::printf("%s: no stage-1 backbone yet; it starts as a copy of the shared one, and the step count restarts\n",
-                  path.c_str());
+      copy_shared_backbone(*n);
+      std::printf("%s: no stage-1 backbone yet; it starts as a copy of the shared one\n", path.c_str());
+    }
+    torch::Tensor step, saved_phase = torch::tensor(int64_t(1));
+    a.read("step", step);
+    a.try_read("phase", saved_phase);
+    if (old_stage1 || saved_phase.item<int64_t>() < phase) {
+      std::printf("%s: phase %lld -> %d, the step count restarts\n", path.c_str(), (long long)saved_phase.item<int64_t>(), phase);
       return 0;
     }
-    torch::Tensor step;
-    a.read("step", step);
-    if (opt && !old_stage1) {
+    if (opt) {
       torch::serialize::InputArchive oa;
       a.read("optimizer", oa);
       opt->load(oa);
@@ -451,13 +463,8 @@ int fit(Networks& n, Datasets& data, const FitOptions& o) {
   const std::vector<double> group_scale{1.0, o.backbone_lr_scale};
   torch::optim::Adam opt(param_groups, torch::optim::AdamOptions(o.lr));
   const std::string ckpt = checkpoint_path(o.run_dir, o.stage);
-  int step = fs::exists(ckpt) ? load_checkpoint(m, &opt, ckpt, &n) : 0;
-  if (o.stage == "stage1" && !fs::exists(ckpt)) {  // the copy starts as the shared backbone
-    torch::NoGradGuard ng;
-    const auto src = n.backbone->named_parameters(), src_b = n.backbone->named_buffers();
-    for (auto& p : n.stage1->backbone->named_parameters()) p.value().copy_(src[p.key()]);
-    for (auto& b : n.stage1->backbone->named_buffers()) b.value().copy_(src_b[b.key()]);
-  }
+  int step = fs::exists(ckpt) ? load_checkpoint(m, &opt, ckpt, &n, o.phase) : 0;
+  if (o.stage == "stage1" && !fs::exists(ckpt)) copy_shared_backbone(n);  // the copy starts as the shared backbone
   if (o.stage != "backbone" && !fs::exists(checkpoint_path(o.run_dir, "backbone")))
     throw std::runtime_error("stage '" + o.stage + "' trains on the frozen backbone: train the backbone first");
   if (step >= o.steps) {
@@ -516,7 +523,7 @@ int fit(Networks& n, Datasets& data, const FitOptions& o) {
       loss_acc = 0, loss_n = 0;
     }
     if (since(last_ckpt) > o.checkpoint_minutes * 60 || last || since(t0) >= o.minutes * 60) {
-      save_checkpoint(m, opt, step, ckpt);
+      save_checkpoint(m, opt, step, o.phase, ckpt);
       last_ckpt = Clock::now();
     }
     if (step % o.eval_every == 0 || last) {
@@ -526,7 +533,7 @@ int fit(Networks& n, Datasets& data, const FitOptions& o) {
       log.flush();
     }
   }
-  save_checkpoint(m, opt, step, ckpt);
+  save_checkpoint(m, opt, step, o.phase, ckpt);
   return step;
 }
 

@@ -37,7 +37,8 @@ struct FitOptions {
   double lr = 1e-3;
   int eval_every = 250;
   double ranking_weight = 1.0;  // stage 2: weight of the ranking term beside the triplet loss
-  double backbone_lr_scale = 0.1;  // stage 1: learning rate of its backbone copy / the head's
+  double backbone_lr_scale = 0.1;  // stage 1: learning rate of its backbone copy / the head's (0: frozen)
+  int phase = 1;                   // a later phase restarts the schedule from an earlier phase's checkpoint
 };
 
 // The networks of a run, loaded from its checkpoints where they exist.
