@@ -313,6 +313,99 @@ TEST_F(NnTest, EltwisePoolingAndResize) {
   EXPECT_THROW(nn::global_avg_pool(ctx(), rec, a, a), vk::Error);
 }
 
+// Pooling with ONNX's every option at once (asymmetric pads, dilation, ceil mode, counting
+// the padding) and the max's indices, against a double reference on random data.
+TEST_F(NnTest, PoolingWithEveryOption) {
+  const int c = 6, h = 12, w = 9;
+  const auto x = random_chw(c * h * w, 31);
+  for (const bool is_max : {true, false})
+    for (const bool ceil : {false, true})
+      for (const bool include_pad : {false, true}) {
+        nn::PoolShape p;
+        p.max = is_max, p.ceil_mode = ceil, p.count_include_pad = include_pad;
+        p.kh = 3, p.kw = 2, p.stride_y = 2, p.stride_x = 3, p.dilation_y = 2, p.dilation_x = 1;
+        p.pad_y = 1, p.pad_y_end = 2, p.pad_x = 0, p.pad_x_end = 1;
+        const int oh = p.out_h(h), ow = p.out_w(w);
+        nn::Tensor xt = nn::make_tensor(ctx(), c, h, w, "x"), yt = nn::make_tensor(ctx(), c, oh, ow, "y"),
+                   it = nn::make_tensor(ctx(), c, oh, ow, "i");
+        const auto px = nn::pack_c4(x, c, h, w);
+        sched().upload(xt.buffer, px.data(), px.size() * 4);
+        vk::Recorder r = sched().record();
+        if (is_max) nn::max_pool2d_indices(ctx(), r, p, xt, yt, it);
+        else nn::pool2d(ctx(), r, p, xt, yt);
+        sched().run(r);
+        const auto got = nn::unpack_c4(sched().download<float>(yt.buffer, yt.texels() * 4), c, oh, ow);
+        const auto idx = nn::unpack_c4(sched().download<float>(it.buffer, it.texels() * 4), c, oh, ow);
+        for (int ch = 0; ch < c; ++ch)
+          for (int oy = 0; oy < oh; ++oy)
+            for (int ox = 0; ox < ow; ++ox) {
+              double acc = is_max ? -1e30 : 0.0;
+              int n = 0, padded = 0, arg = -1;
+              for (int ky = 0; ky < p.kh; ++ky)
+                for (int kx = 0; kx < p.kw; ++kx) {
+                  const int iy = oy * p.stride_y - p.pad_y + ky * p.dilation_y, ix = ox * p.stride_x - p.pad_x + kx * p.dilation_x;
+                  if (iy >= -p.pad_y && ix >= -p.pad_x && iy < h + p.pad_y_end && ix < w + p.pad_x_end) ++padded;
+                  if (iy < 0 || ix < 0 || iy >= h || ix >= w) continue;
+                  const double v = x[(size_t(ch) * h + iy) * w + ix];
+                  if (is_max && v > acc) acc = v, arg = iy * w + ix;
+                  if (!is_max) acc += v;
+                  ++n;
+                }
+              if (!is_max) acc /= std::max(1, include_pad ? padded : n);
+              const size_t o = (size_t(ch) * oh + oy) * ow + ox;
+              ASSERT_NEAR(got[o], acc, 1e-5) << (is_max ? "max" : "avg") << " ceil " << ceil << " include_pad " << include_pad;
+              if (is_max) ASSERT_EQ(int(idx[o]), arg) << "argmax index at " << o;
+            }
+      }
+  // ceil mode: 12 rows + 3 of padding, span 5, stride 2 -> ceil(10 / 2) + 1 = 6 (floor: 6 too);
+  // 9 + 1 columns, span 2, stride 3 -> floor 3, ceil 4 (the 4th window starts at column 9 = in the padding: dropped).
+  nn::PoolShape q;
+  q.kh = 3, q.kw = 2, q.stride_y = 2, q.stride_x = 3, q.dilation_y = 2, q.pad_y = 1, q.pad_y_end = 2, q.pad_x_end = 1;
+  EXPECT_EQ(q.out_w(w), 3);
+  q.ceil_mode = true;
+  EXPECT_EQ(q.out_w(w), 3);
+  EXPECT_EQ(q.out_h(h), 6);
+}
+
+// Broadcasting element-wise ops and uint8 wrap-around, against the host.
+TEST_F(NnTest, EltwiseBroadcastingAndIntegerWrap) {
+  const std::vector<int64_t> ad{2, 3, 4}, bd{3, 1};
+  const auto a = random_chw(24, 41), b = random_chw(3, 42);
+  nn::Tensor at = nn::make_tensor(ctx(), 1, 1, 24, "a"), bt = nn::make_tensor(ctx(), 1, 1, 3, "b"), yt = nn::make_tensor(ctx(), 1, 1, 24, "y");
+  const auto pa = nn::pack_c4(a, 1, 1, 24), pb = nn::pack_c4(b, 1, 1, 3);
+  sched().upload(at.buffer, pa.data(), pa.size() * 4);
+  sched().upload(bt.buffer, pb.data(), pb.size() * 4);
+  EXPECT_EQ(nn::broadcast_dims(ad, bd), ad);
+  EXPECT_THROW(nn::broadcast_dims({2, 3}, {4}), vk::Error);
+  for (const auto op : {nn::Eltwise::Add, nn::Eltwise::Sub, nn::Eltwise::Mul}) {
+    vk::Recorder r = sched().record();
+    nn::eltwise_broadcast(ctx(), r, op, at, ad, bt, bd, yt);
+    sched().run(r);
+    const auto got = nn::unpack_c4(sched().download<float>(yt.buffer, yt.texels() * 4), 1, 1, 24);
+    for (int i = 0; i < 24; ++i) {
+      const float bb = b[size_t((i / 4) % 3)];  // b (3 x 1) broadcast over the 2 x . x 4 of a
+      const float want = op == nn::Eltwise::Add ? a[size_t(i)] + bb : op == nn::Eltwise::Sub ? a[size_t(i)] - bb : a[size_t(i)] * bb;
+      ASSERT_NEAR(got[size_t(i)], want, 1e-6) << i;
+    }
+  }
+  // uint8: 200 + 100 = 44, 3 - 5 = 254, 200 * 100 = 32 (mod 256).
+  const std::vector<float> u{200, 3, 20}, v{100, 5, 30};
+  nn::Tensor ut = nn::make_tensor(ctx(), 1, 1, 3, "u"), vt = nn::make_tensor(ctx(), 1, 1, 3, "v"), ot = nn::make_tensor(ctx(), 1, 1, 3, "o");
+  const auto pu = nn::pack_c4(u, 1, 1, 3), pv = nn::pack_c4(v, 1, 1, 3);
+  sched().upload(ut.buffer, pu.data(), pu.size() * 4);
+  sched().upload(vt.buffer, pv.data(), pv.size() * 4);
+  const float want[3][3] = {{44, 8, 50}, {100, 254, 246}, {32, 15, 88}};  // add, sub, mul per element
+  int k = 0;
+  for (const auto op : {nn::Eltwise::Add, nn::Eltwise::Sub, nn::Eltwise::Mul}) {
+    vk::Recorder r = sched().record();
+    nn::eltwise_broadcast(ctx(), r, op, ut, {3}, vt, {3}, ot, 256.0f);
+    sched().run(r);
+    const auto got = nn::unpack_c4(sched().download<float>(ot.buffer, ot.texels() * 4), 1, 1, 3);
+    for (int i = 0; i < 3; ++i) EXPECT_EQ(got[size_t(i)], want[k][i]) << "op " << k << " element " << i;
+    ++k;
+  }
+}
+
 TEST_F(NnTest, StandaloneActivations) {
   const int c = 7, h = 5, w = 6;
   std::vector<float> x(size_t(c) * h * w);
