@@ -119,24 +119,9 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
       const pipeline::Crop crop = pipeline::square_crop((x0 + x1) / 2.0, (y0 + y1) / 2.0, side, T);
       const Image8 patch = pipeline::sample_crop(rgb, crop);
       const std::vector<float> pmask = pipeline::sample_crop(visible, W, H, crop);
-      const size_t count = obj.bank.count(), dim = nets::kStage2VectorSize;
-      vk::Buffer pv(ctx, dim * 4, vk::MemoryUsage::Device, "patch"), sims(ctx, count * 4, vk::MemoryUsage::Device, "sims");
-      nets::Levels pl;
-      {
-        vk::Recorder rec = sched.record();
-        pl = nets.features(rec, patch, "patch.", nets.backbone);
-        nets.stage2.record(rec, pl, nets.arena, pv);
-        sched.run(rec);
-      }
-      std::vector<float> v = sched.download<float>(pv, dim);
-      nets::mask_stage2_vector(v, pmask);
-      sched.upload(pv, v.data(), v.size() * 4);
-      {
-        vk::Recorder rec = sched.record();
-        gemm(ctx, rec, matrix(pv, 1, uint32_t(dim)), matrix(obj.stage2, uint32_t(count), uint32_t(dim)), matrix(sims, 1, uint32_t(count)), true);
-        sched.run(rec);
-      }
-      const auto sim = sched.download<float>(sims, count);
+      const size_t count = obj.bank.count();
+      const pipeline::Estimator::PatchMatch pm = est.match_templates(patch, pmask, obj);
+      const std::vector<float>& sim = pm.similarities;
       const size_t best = size_t(std::max_element(sim.begin(), sim.end()) - sim.begin());
       const Pose& g = gts[k].pose;
       const Eigen::Vector3d centre = ((obj.mesh.bbox_min + obj.mesh.bbox_max) * 0.5f).cast<double>();
@@ -149,16 +134,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
         const double e = angle_deg(obj.bank.views[i].pose.R, R_view);
         if (e < cbest) cbest = e, closest = i;
       }
-      Image8 timg{T, T, 3, std::vector<uint8_t>(obj.bank.rgb_of(closest), obj.bank.rgb_of(closest) + size_t(T) * T * 3)};
-      std::vector<float> out;
-      {
-        vk::Recorder rec = sched.record();
-        const auto tl = nets.features(rec, timg, "templ.", nets.backbone);
-        const nn::Tensor& o3 = nets.stage3.record(rec, pl, tl, nets.arena);
-        sched.run(rec);
-        out = nets::download_chw(sched, o3);
-      }
-      const nets::Matches mt = nets::decode_stage3(out);
+      const nets::Matches mt = est.match_pixels(pm.levels, obj, int(closest));
       std::vector<Eigen::Vector3d> tpts;
       std::vector<int> tpix;
       for (int p = 0; p < T * T; ++p)

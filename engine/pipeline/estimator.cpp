@@ -60,6 +60,50 @@ double depth_fit(Rasterizer& r, int mesh, const Pose& p, const Intrinsics& K, in
 
 }  // namespace
 
+Estimator::PatchMatch Estimator::match_templates(const Image8& patch, const std::vector<float>& mask, const ObjectModel& obj,
+                                                double* gpu_ms) {
+  const size_t count = obj.bank.count(), dim = nets::kStage2VectorSize;
+  vk::Buffer patch_vec(n_.ctx, dim * 4, vk::MemoryUsage::Device, "patch stage2");
+  vk::Buffer sims(n_.ctx, count * 4, vk::MemoryUsage::Device, "stage2 similarities");
+  const auto submit = [&](vk::Recorder& rec) {
+    const auto prof = rec.profile();
+    n_.sched.run(rec);
+    if (gpu_ms) *gpu_ms += prof->total_ms;
+  };
+  PatchMatch m;
+  {
+    vk::Recorder rec = n_.sched.record(vk::Profiling::Total);
+    m.levels = n_.features(rec, patch, "patch.", n_.backbone);
+    n_.stage2.record(rec, m.levels, n_.arena, patch_vec);
+    submit(rec);
+  }
+  std::vector<float> v = n_.sched.download<float>(patch_vec, dim);
+  nets::mask_stage2_vector(v, mask);
+  n_.sched.upload(patch_vec, v.data(), v.size() * 4);
+  {
+    vk::Recorder rec = n_.sched.record(vk::Profiling::Total);
+    gemm(n_.ctx, rec, matrix(patch_vec, 1, uint32_t(dim)), matrix(obj.stage2, uint32_t(count), uint32_t(dim)),
+         matrix(sims, 1, uint32_t(count)), /*b_transposed=*/true);
+    submit(rec);
+  }
+  m.similarities = n_.sched.download<float>(sims, count);
+  return m;
+}
+
+nets::Matches Estimator::match_pixels(const nets::Levels& patch, const ObjectModel& obj, int template_index, double* gpu_ms) {
+  const size_t ti = size_t(template_index);
+  if (ti >= obj.bank.count()) throw std::out_of_range("match_pixels: template " + std::to_string(template_index) + " of " +
+                                                      std::to_string(obj.bank.count()));
+  Image8 timg{T, T, 3, std::vector<uint8_t>(obj.bank.rgb_of(ti), obj.bank.rgb_of(ti) + size_t(T) * T * 3)};
+  vk::Recorder rec = n_.sched.record(vk::Profiling::Total);
+  const auto tl = n_.features(rec, timg, "templ.", n_.backbone);
+  const nn::Tensor& o3 = n_.stage3.record(rec, patch, tl, n_.arena);
+  const auto prof = rec.profile();
+  n_.sched.run(rec);
+  if (gpu_ms) *gpu_ms += prof->total_ms;
+  return nets::decode_stage3(nets::download_chw(n_.sched, o3));
+}
+
 void check_intrinsics(const Intrinsics& K, int w, int h) {
   if (!(K.fx > 0) || !(K.fy > 0) || !std::isfinite(K.fx) || !std::isfinite(K.fy))
     throw std::invalid_argument("intrinsics: focal lengths must be positive (fx " + std::to_string(K.fx) + ", fy " + std::to_string(K.fy) + ")");
@@ -115,8 +159,7 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
   std::unique_ptr<Rasterizer> raster;
   int raster_mesh = 0;
   const size_t count = obj.bank.count(), dim = nets::kStage2VectorSize;
-  vk::Buffer patch_vec(n_.ctx, dim * 4, vk::MemoryUsage::Device, "patch stage2");
-  vk::Buffer sims(n_.ctx, count * 4, vk::MemoryUsage::Device, "stage2 similarities");
+  (void)count, (void)dim;
   int instances = 0;
   for (const Component& c : components(res.mask, w1, h1, o_.mask_threshold)) {
     if (c.pixels < o_.min_instance_pixels || instances >= o_.max_instances) break;
@@ -140,23 +183,9 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
 
     // Stage 2.
     t = Clock::now();
-    nets::Levels pl;
-    {
-      vk::Recorder rec = n_.sched.record(vk::Profiling::Total);
-      pl = n_.features(rec, patch, "patch.", n_.backbone);
-      n_.stage2.record(rec, pl, n_.arena, patch_vec);
-      run_timed(rec, res.times.gpu_stage2_ms);
-    }
-    std::vector<float> v = n_.sched.download<float>(patch_vec, dim);
-    nets::mask_stage2_vector(v, pmask);
-    n_.sched.upload(patch_vec, v.data(), v.size() * 4);
-    {
-      vk::Recorder rec = n_.sched.record(vk::Profiling::Total);
-      gemm(n_.ctx, rec, matrix(patch_vec, 1, uint32_t(dim)), matrix(obj.stage2, uint32_t(count), uint32_t(dim)),
-           matrix(sims, 1, uint32_t(count)), /*b_transposed=*/true);
-      run_timed(rec, res.times.gpu_stage2_ms);
-    }
-    const std::vector<float> sim = n_.sched.download<float>(sims, count);
+    const PatchMatch pm = match_templates(patch, pmask, obj, &res.times.gpu_stage2_ms);
+    const nets::Levels& pl = pm.levels;
+    const std::vector<float>& sim = pm.similarities;
     const std::vector<int> hyps = top_templates(sim, obj.bank, o_.hypotheses, o_.suppression_deg);
     res.times.stage2 += since(t);
 
@@ -164,16 +193,7 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     std::vector<std::pair<double, Estimate>> fits;  // (verification score, estimate)
     for (int ti : hyps) {
       t = Clock::now();
-      Image8 timg{T, T, 3, std::vector<uint8_t>(obj.bank.rgb_of(size_t(ti)), obj.bank.rgb_of(size_t(ti)) + size_t(T) * T * 3)};
-      std::vector<float> out;
-      {
-        vk::Recorder rec = n_.sched.record(vk::Profiling::Total);
-        const auto tl = n_.features(rec, timg, "templ.", n_.backbone);
-        const nn::Tensor& o3 = n_.stage3.record(rec, pl, tl, n_.arena);
-        run_timed(rec, res.times.gpu_stage3_ms);
-        out = nets::download_chw(n_.sched, o3);
-      }
-      const nets::Matches mt = nets::decode_stage3(out);
+      const nets::Matches mt = match_pixels(pl, obj, ti, &res.times.gpu_stage3_ms);
       Estimate h = e;
       h.template_index = ti;
       h.similarity = sim[size_t(ti)];

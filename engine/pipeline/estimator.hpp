@@ -19,6 +19,7 @@
 #include <optional>
 #include <vector>
 
+#include "nets/stage3.hpp"
 #include "pipeline/image_ops.hpp"
 #include "pipeline/object_model.hpp"
 #include "pose/solvers.hpp"
@@ -72,6 +73,17 @@ class Estimator {
   // rgb: any size; K: its intrinsics; depth_mm: width*height (0 = missing) or null.
   EstimateResult estimate(const Image8& rgb, const Intrinsics& K, const std::vector<float>* depth_mm, const ObjectModel& obj);
   const EstimatorOptions& options() const { return o_; }
+
+  // The stages on their own (the estimator chains them; eval-stages feeds them ground truth).
+  // Stage 2: the 64 x 64 patch's features (valid until the next call) and its similarity
+  // to every template of obj, over the cells that `mask` (64 x 64, [0, 1]) covers.
+  struct PatchMatch {
+    nets::Levels levels;
+    std::vector<float> similarities;  // one per template
+  };
+  PatchMatch match_templates(const Image8& patch, const std::vector<float>& mask, const ObjectModel& obj, double* gpu_ms = nullptr);
+  // Stage 3: dense matches of the patch (levels from match_templates) to template `index`.
+  nets::Matches match_pixels(const nets::Levels& patch, const ObjectModel& obj, int index, double* gpu_ms = nullptr);
 
  private:
   Networks& n_;
