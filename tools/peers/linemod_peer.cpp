@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <opencv2/core/eigen.hpp>
 #include <random>
+#include <sstream>
 #include <stdexcept>
 
 #include "pose/solvers.hpp"
@@ -46,9 +47,11 @@ LinemodPeer::LinemodPeer(Rasterizer& raster, const Mesh& mesh, int obj_id, doubl
     for (int i = 0; i < 3; ++i) dist.push_back(o.distance_range[0] + (o.distance_range[1] - o.distance_range[0]) * i / 2.0);
   const std::string cls = class_name(obj_id);
   // Options that change the templates key the cache.
-  std::string key = std::string(kCacheFormat) + (o.depth ? " rgbd" : " rgb") + " views " + std::to_string(o.views) + " inplane " +
-                    std::to_string(o.inplane) + " f " + std::to_string(focal) + " model " + std::to_string(mesh.positions.size());
-  for (double d : dist) key += " " + std::to_string(d);
+  std::ostringstream ks;
+  ks << kCacheFormat << (o.depth ? " rgbd" : " rgb") << " views " << o.views << " inplane " << o.inplane << " f " << focal
+     << " model " << mesh.positions.size() << " diameter " << mesh.diameter << " distances";
+  for (double d : dist) ks << " " << d;
+  const std::string key = ks.str();
   bool loaded = false;
   if (!cache.empty() && fs::exists(cache)) {
     cv::FileStorage fs_in(cache, cv::FileStorage::READ);
