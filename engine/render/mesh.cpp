@@ -122,6 +122,19 @@ void write_ply(const std::string& path, const Mesh& m) {
   std::filesystem::rename(tmp, path);
 }
 
+std::vector<std::string> list_meshes(const std::string& dir) {
+  namespace fs = std::filesystem;
+  if (!fs::is_directory(dir)) throw std::runtime_error("model folder '" + dir + "' does not exist");
+  std::vector<std::string> files;
+  for (const auto& e : fs::recursive_directory_iterator(dir)) {
+    std::string ext = e.path().extension().string();
+    std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
+    if (e.is_regular_file() && (ext == ".ply" || ext == ".obj" || ext == ".gltf" || ext == ".glb")) files.push_back(e.path().string());
+  }
+  std::sort(files.begin(), files.end());
+  return files;
+}
+
 Mesh load_mesh(const std::string& path, const MeshOptions& options) {
   if (!std::filesystem::exists(path)) throw MeshError("model file '" + path + "' does not exist");
   std::string ext = std::filesystem::path(path).extension().string();

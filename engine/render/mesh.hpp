@@ -52,6 +52,10 @@ struct MeshOptions {
 // normals if absent, the bounding box and the diameter.
 Mesh load_mesh(const std::string& path, const MeshOptions& options = {});
 
+// The model files load_mesh reads (.ply .obj .gltf .glb, any case) under `dir`, recursively,
+// sorted; throws std::runtime_error naming the folder if it does not exist.
+std::vector<std::string> list_meshes(const std::string& dir);
+
 // Validation and derived quantities, shared by the format readers (and tests).
 void finalize_mesh(Mesh& m);
 double mesh_diameter(const std::vector<Eigen::Vector3f>& points);

@@ -54,12 +54,7 @@ SynthStats synthesize(vk::Context& ctx, vk::Scheduler& sched, const SynthOptions
     throw std::invalid_argument("synth: need width, height >= 16, scenes, images >= 1 and 1..255 objects per image");
   if (!fs::is_directory(o.models_dir)) throw std::runtime_error("synth: model folder '" + o.models_dir + "' does not exist");
   std::vector<fs::path> files;
-  for (const auto& e : fs::recursive_directory_iterator(o.models_dir)) {
-    std::string ext = e.path().extension().string();
-    std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
-    if (e.is_regular_file() && (ext == ".ply" || ext == ".obj" || ext == ".gltf" || ext == ".glb")) files.push_back(e.path());
-  }
-  std::sort(files.begin(), files.end());
+  for (const auto& f : list_meshes(o.models_dir)) files.push_back(f);
   if (files.empty()) throw std::runtime_error("synth: no .ply/.obj/.gltf/.glb models in '" + o.models_dir + "'");
   // Photos are read once (downscaled); without a folder the backgrounds are procedural.
   const BackgroundSource backgrounds(o.backgrounds_dir.empty() ? std::vector<std::string>{} : list_images(o.backgrounds_dir));

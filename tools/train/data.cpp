@@ -73,11 +73,7 @@ ObjectSet::ObjectSet(vk::Context& ctx, vk::Scheduler& sched, const ObjectSetOpti
   std::vector<fs::path> files;
   for (const auto& dir : o.mesh_dirs) {
     if (!fs::is_directory(dir)) throw std::runtime_error("training objects: folder '" + dir + "' does not exist");
-    for (const auto& e : fs::recursive_directory_iterator(dir)) {
-      std::string ext = e.path().extension().string();
-      std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
-      if (e.is_regular_file() && (ext == ".ply" || ext == ".obj" || ext == ".gltf" || ext == ".glb")) files.push_back(e.path());
-    }
+    for (const auto& f : list_meshes(dir)) files.push_back(f);
   }
   std::sort(files.begin(), files.end());
   for (const auto& f : files) {
