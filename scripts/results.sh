@@ -19,15 +19,28 @@ if [ ! -d "$OUT/synth_lmo" ]; then
   for f in "$LMO"/models/obj_*.ply; do ln -sf "$(realpath "$f")" "$OUT/synth_lmo/models/"; done
 fi
 
-run() {  # name dataset extra-args...
+run() {  # name dataset extra-args...   (TARGETS=file: only those targets)
   local name=$1 data=$2; shift 2
-  $OSOP run-bop --dataset "$data" --out "$OUT/$name.csv" "${CACHE[@]}" "${TPL[@]}" "$@"
-  $OSOP eval --dataset "$data" --results "$OUT/$name.csv" --detections "$OUT/$name.csv.detections.json" > "$OUT/$name.eval.txt"
-  $OSOP eval --dataset "$data" --results "$OUT/$name.csv" --json > "$OUT/$name.eval.json"
+  local T=(); [ -n "${TARGETS:-}" ] && T=(--targets "$TARGETS")
+  $OSOP run-bop --dataset "$data" --out "$OUT/$name.csv" "${CACHE[@]}" "${TPL[@]}" "${T[@]}" "$@"
+  $OSOP eval --dataset "$data" --results "$OUT/$name.csv" --detections "$OUT/$name.csv.detections.json" "${T[@]}" > "$OUT/$name.eval.txt"
+  $OSOP eval --dataset "$data" --results "$OUT/$name.csv" --json "${T[@]}" > "$OUT/$name.eval.json"
   echo "== $name"; cat "$OUT/$name.eval.txt"
 }
 run lmo_rgb_pnp "$LMO"
 run lmo_rgb_pnp_hyp5 "$LMO" --hypotheses 5
+
+# The subset's one real RGB-D frame: the targets of the images that have a depth map.
+python3 - "$LMO" "$OUT/lmo_rgbd_targets.json" <<'PY'
+import json, os, sys
+root, out = sys.argv[1], sys.argv[2]
+t = json.load(open(os.path.join(root, "test_targets_bop19.json")))
+keep = [x for x in t if os.path.exists(os.path.join(root, "test", "%06d" % x["scene_id"], "depth", "%06d.png" % x["im_id"]))]
+json.dump(keep, open(out, "w"))
+PY
+TARGETS="$OUT/lmo_rgbd_targets.json" run lmo_rgbd_kabsch "$LMO" --depth
+TARGETS="$OUT/lmo_rgbd_targets.json" run lmo_rgbd_kabsch_hyp5_icp "$LMO" --depth --hypotheses 5 --icp
+TARGETS="$OUT/lmo_rgbd_targets.json" run lmo_rgbd_kabsch_hyp25_icp "$LMO" --depth --hypotheses 25 --icp
 run synth_rgbd_kabsch "$OUT/synth_lmo" --depth
 run synth_rgbd_kabsch_hyp5 "$OUT/synth_lmo" --depth --hypotheses 5
 run synth_rgbd_kabsch_hyp5_icp "$OUT/synth_lmo" --depth --hypotheses 5 --icp

@@ -29,8 +29,11 @@ namespace {
 // Writes to a hidden temporary name in the same folder, then renames into place.
 void write_atomic(const std::string& path, int w, int h, int channels, OIIO::TypeDesc type, const void* data) {
   const std::filesystem::path final_path(path);
-  const std::string tmp = (final_path.parent_path() / ("." + final_path.filename().string() + ".tmp" +
-                                                       final_path.extension().string())).string();
+  std::string name = ".";  // built by appends: GCC 12 warns falsely (-Wrestrict) on "." + string
+  name += final_path.filename().string();
+  name += ".tmp";
+  name += final_path.extension().string();
+  const std::string tmp = (final_path.parent_path() / name).string();
   auto out = OIIO::ImageOutput::create(path);
   if (!out) throw std::runtime_error("no image writer for '" + path + "': " + OIIO::geterror());
   OIIO::ImageSpec spec(w, h, channels, type);
