@@ -30,6 +30,7 @@ add_library(osop
   render/synth.cpp
   io/bop.cpp
   io/bop_split.cpp
+  io/text_file.cpp
   eval/pose_error.cpp
   eval/bop_eval.cpp
   eval/detection.cpp

@@ -16,6 +16,7 @@
 #include "io/bop.hpp"
 #include "io/bop_split.hpp"
 #include "io/image.hpp"
+#include "io/text_file.hpp"
 #include "pipeline/estimator.hpp"
 #include "pipeline/visualize.hpp"
 #include "render/backgrounds.hpp"
@@ -97,16 +98,6 @@ json pose_json(const pipeline::Estimate& e) {
   for (int i = 0; i < 3; ++i) t.push_back(e.pose.t[i]);
   return {{"R", R}, {"t_mm", t}, {"score", e.score}, {"bbox", {e.bbox[0], e.bbox[1], e.bbox[2], e.bbox[3]}},
           {"template", e.template_index}, {"matches", e.matches}, {"inliers", e.inliers}};
-}
-
-void write_text_atomic(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream o(tmp);
-    o << text;
-    if (!o) throw std::runtime_error("cannot write '" + path + "'");
-  }
-  fs::rename(tmp, path);
 }
 
 void print_times(const pipeline::StageTimes& t) {

@@ -9,6 +9,8 @@
 #include <set>
 #include <unistd.h>
 
+#include "io/text_file.hpp"
+
 namespace osop::bop {
 
 namespace fs = std::filesystem;
@@ -17,16 +19,6 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
-
-void write_text_atomic(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream o(tmp);
-    o << text;
-    if (!o) throw BopError("cannot write '" + path + "'");
-  }
-  fs::rename(tmp, path);
-}
 
 }  // namespace
 
