@@ -120,12 +120,6 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
   const int W = rgb.width, H = rgb.height;
   if (W < 32 || H < 32 || rgb.channels < 3) throw std::invalid_argument("estimate: need an RGB image of at least 32x32");
   check_intrinsics(K, W, H);
-  // Submits a recording made with profiling and adds its GPU time (timestamp queries).
-  const auto run_timed = [&](vk::Recorder& rec, double& ms) {
-    const auto prof = rec.profile();
-    n_.sched.run(rec);
-    ms += prof->total_ms;
-  };
   if (depth && depth->size() != size_t(W) * H)
     throw std::invalid_argument("estimate: the depth map has " + std::to_string(depth->size()) + " pixels, the image " +
                                 std::to_string(W) + "x" + std::to_string(H));
@@ -158,8 +152,6 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
 
   std::unique_ptr<Rasterizer> raster;
   int raster_mesh = 0;
-  const size_t count = obj.bank.count(), dim = nets::kStage2VectorSize;
-  (void)count, (void)dim;
   int instances = 0;
   for (const Component& c : components(res.mask, w1, h1, o_.mask_threshold)) {
     if (c.pixels < o_.min_instance_pixels || instances >= o_.max_instances) break;
