@@ -14,6 +14,7 @@
 
 #include "io/bop.hpp"
 #include "io/image.hpp"
+#include "io/text_file.hpp"
 #include "render/backgrounds.hpp"
 #include "render/rasterizer.hpp"
 
@@ -30,16 +31,7 @@ struct Model {
   Mesh data;
 };
 
-void write_json(const fs::path& p, const json& j) {
-  const fs::path tmp = p.parent_path() / ("." + p.filename().string() + ".tmp");
-  {
-    std::ofstream out(tmp);
-    if (!out) throw std::runtime_error("cannot write '" + tmp.string() + "'");
-    out << j.dump(1);
-    if (!out) throw std::runtime_error("writing '" + tmp.string() + "' failed");
-  }
-  fs::rename(tmp, p);
-}
+void write_json(const fs::path& p, const json& j) { write_text_atomic(p.string(), j.dump(1)); }
 
 json bbox_json(int x0, int y0, int x1, int y1) {
   if (x1 < x0) return json::array({-1, -1, -1, -1});
