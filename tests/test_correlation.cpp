@@ -28,7 +28,7 @@ MatD pearson_ref(const MatF& x) {
 }
 
 TEST_F(CorrelationTest, PearsonNormalisesOddShapesAndZeroesPadding) {
-  for (const auto [rows, dim] : {std::pair{1, 1}, std::pair{7, 3}, std::pair{131, 67}, std::pair{65, 256}}) {
+  for (const auto& [rows, dim] : {std::pair{1, 1}, std::pair{7, 3}, std::pair{131, 67}, std::pair{65, 256}}) {
     MatF x = random_matrix(rows, dim, 31, -3.f, 5.f);
     vk::Buffer in = upload(ctx(), sched(), x);
     const uint32_t ld = padded_ld(dim) + 4;

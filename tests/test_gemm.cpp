@@ -33,7 +33,7 @@ TEST_P(GemmTest, MatchesDoubleReference) {
   vk::Buffer c = upload(ctx(), sched(), C0, ldc);
   const MatrixView av = matrix(a, M, K, lda), bv = nt ? matrix(b, N, K, ldb) : matrix(b, K, N, ldb);
   const MatrixView cv = matrix(c, M, N, ldc);
-  for (const auto [alpha, beta] : {std::pair{1.0f, 0.0f}, std::pair{0.5f, -2.0f}}) {
+  for (const auto& [alpha, beta] : {std::pair{1.0f, 0.0f}, std::pair{0.5f, -2.0f}}) {
     vk::Buffer cc = upload(ctx(), sched(), C0, ldc);
     vk::Recorder rec = sched().record();
     gemm(ctx(), rec, av, bv, matrix(cc, M, N, ldc), nt, alpha, beta);

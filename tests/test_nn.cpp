@@ -354,7 +354,9 @@ TEST_F(NnTest, PoolingWithEveryOption) {
               if (!is_max) acc /= std::max(1, include_pad ? padded : n);
               const size_t o = (size_t(ch) * oh + oy) * ow + ox;
               ASSERT_NEAR(got[o], acc, 1e-5) << (is_max ? "max" : "avg") << " ceil " << ceil << " include_pad " << include_pad;
-              if (is_max) ASSERT_EQ(int(idx[o]), arg) << "argmax index at " << o;
+              if (is_max) {
+                ASSERT_EQ(int(idx[o]), arg) << "argmax index at " << o;
+              }
             }
       }
   // ceil mode: 12 rows + 3 of padding, span 5, stride 2 -> ceil(10 / 2) + 1 = 6 (floor: 6 too);
