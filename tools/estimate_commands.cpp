@@ -207,15 +207,13 @@ int cmd_demo(const DemoArgs& a) {
 }
 
 int cmd_run_bop(const RunBopArgs& a) {
-  bop::SplitRunOptions so;
-  so.dataset = a.dataset, so.split = a.split, so.targets = a.targets, so.out = a.out, so.objects = a.objects;
-  so.depth = a.depth, so.max_images = a.max_images;
+  const bop::SplitRunOptions& so = a.split;
   vk::Context ctx;
   vk::Scheduler sched(ctx);
   pipeline::Networks nets(ctx, sched, a.m.weights.empty() ? default_weights() : a.m.weights);
   pipeline::Estimator est(nets, estimator_options(a.m));
   std::map<int, std::unique_ptr<pipeline::ObjectModel>> objects;
-  const std::string cache = a.cache.empty() ? (fs::path(a.out).parent_path() / "osop-cache").string() : a.cache;
+  const std::string cache = a.cache.empty() ? (fs::path(so.out).parent_path() / "osop-cache").string() : a.cache;
   pipeline::StageTimes sum;  // over every (image, object) estimate of this invocation
   int runs = 0;
   bop::run_split(so, [&](const bop::SplitImage& img) {
@@ -224,7 +222,7 @@ int cmd_run_bop(const RunBopArgs& a) {
       if (!objects.count(obj_id)) {
         const auto t = Clock::now();
         objects[obj_id] = std::make_unique<pipeline::ObjectModel>(pipeline::load_object(
-            nets, bop::model_path(a.dataset, obj_id), object_options(a.m, "mm", (fs::path(cache) / ("obj_" + bop::id6(obj_id))).string()),
+            nets, bop::model_path(so.dataset, obj_id), object_options(a.m, "mm", (fs::path(cache) / ("obj_" + bop::id6(obj_id))).string()),
             progress_line));
         std::printf("object %d ready (%zu templates) in %.1f s\n", obj_id, objects[obj_id]->bank.count(), since(t));
       }

@@ -5,6 +5,8 @@
 #include <string>
 #include <vector>
 
+#include "io/bop_split.hpp"
+
 namespace osop::cli {
 
 struct ModelArgs {
@@ -31,10 +33,8 @@ int cmd_demo(const DemoArgs& a);
 
 struct RunBopArgs {
   ModelArgs m;
-  std::string dataset, split = "test", targets, out, cache;
-  std::vector<int> objects;  // empty: all targets
-  bool depth = false;        // use the split's depth maps where present
-  int max_images = 0;        // 0: all
+  bop::SplitRunOptions split;  // dataset, targets, output, objects, depth, image limit
+  std::string cache;           // onboarding cache (default: the output's folder / osop-cache)
 };
 int cmd_run_bop(const RunBopArgs& a);
 

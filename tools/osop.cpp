@@ -18,6 +18,7 @@
 #include <unistd.h>
 
 #include "estimate_commands.hpp"
+#include "split_options.hpp"
 #include "eval_stages.hpp"
 #include "render/onboarding.hpp"
 #include "render/synth.hpp"
@@ -175,14 +176,9 @@ int main(int argc, char** argv) {
   CLI::App* run_bop = app.add_subcommand("run-bop", "estimate every target of a BOP split into a results CSV (resumable)");
   osop::cli::RunBopArgs ra;
   model_options(run_bop, ra.m);
-  run_bop->add_option("--dataset", ra.dataset, "BOP dataset folder")->required();
-  run_bop->add_option("--split", ra.split, "split folder")->capture_default_str();
-  run_bop->add_option("--targets", ra.targets, "targets JSON (default: DATASET/test_targets_bop19.json)");
-  run_bop->add_option("--out", ra.out, "results CSV to write")->required();
+  osop::cli::add_split_options(run_bop, ra.split);
   run_bop->add_option("--cache", ra.cache, "onboarding cache (default: OUT's folder / osop-cache)");
-  run_bop->add_option("--objects", ra.objects, "only these object ids");
-  run_bop->add_flag("--depth", ra.depth, "use depth maps where the split has them (Kabsch instead of PnP)");
-  run_bop->add_option("--max-images", ra.max_images, "stop after this many images");
+  run_bop->add_flag("--depth", ra.split.depth, "use depth maps where the split has them (Kabsch instead of PnP)");
 
   CLI::App* stages = app.add_subcommand("eval-stages", "held-out metrics of each network stage on a BOP split (GT-fed)");
   osop::cli::EvalStagesArgs sa;

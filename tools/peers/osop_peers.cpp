@@ -15,6 +15,7 @@
 #include "peers/ppf_peer.hpp"
 #include "render/mesh.hpp"
 #include "render/rasterizer.hpp"
+#include "split_options.hpp"
 #include "vk/context.hpp"
 #include "vk/scheduler.hpp"
 
@@ -28,16 +29,8 @@ int main(int argc, char** argv) {
   std::string cache;
   peers::LinemodOptions lo;
   peers::PpfOptions po;
-  const auto common = [&](CLI::App* c) {
-    c->add_option("--dataset", so.dataset, "BOP dataset folder")->required();
-    c->add_option("--split", so.split, "split folder")->capture_default_str();
-    c->add_option("--targets", so.targets, "targets JSON (default: DATASET/test_targets_bop19.json)");
-    c->add_option("--out", so.out, "results CSV to write (resumable)")->required();
-    c->add_option("--objects", so.objects, "only these object ids");
-    c->add_option("--max-images", so.max_images, "stop after this many images");
-  };
   CLI::App* lm = app.add_subcommand("linemod", "cv::linemod with templates rendered by osop");
-  common(lm);
+  cli::add_split_options(lm, so);
   lm->add_flag("--depth", so.depth, "RGB-D: gradients + surface normals, depth-corrected translation, ICP");
   lm->add_option("--views", lo.views, "template viewpoints")->capture_default_str();
   lm->add_option("--inplane", lo.inplane, "in-plane rotations per viewpoint")->capture_default_str();
@@ -45,7 +38,7 @@ int main(int argc, char** argv) {
   lm->add_option("--threshold", lo.threshold, "LINE-MOD similarity threshold (percent)")->capture_default_str();
   lm->add_option("--cache", cache, "template cache folder (default: OUT's folder / linemod-cache)");
   CLI::App* ppf = app.add_subcommand("ppf", "cv::ppf_match_3d (Drost PPF) + ICP on the depth maps");
-  common(ppf);
+  cli::add_split_options(ppf, so);
   ppf->add_option("--model-sampling", po.model_sampling, "model sampling step / diameter")->capture_default_str();
   ppf->add_option("--scene-distance", po.scene_distance, "scene sampling distance / diameter")->capture_default_str();
   ppf->add_option("--scene-stride", po.scene_stride, "depth pixels between scene points")->capture_default_str();
