@@ -58,6 +58,18 @@ double depth_fit(Rasterizer& r, int mesh, const Pose& p, const Intrinsics& K, in
   return on ? double(good) / on : 0.0;
 }
 
+// Submits a recording made with profiling; adds its GPU time (timestamp queries) to *ms.
+void run_timed(vk::Scheduler& sched, vk::Recorder& rec, double* ms) {
+  const auto prof = rec.profile();  // taken before the submit, which consumes the recording
+  sched.run(rec);
+  if (ms) *ms += prof->total_ms;
+}
+
+// Hypotheses best verification score first.
+void sort_by_fit(std::vector<std::pair<double, Estimate>>& fits) {
+  std::stable_sort(fits.begin(), fits.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+}
+
 }  // namespace
 
 Estimator::PatchMatch Estimator::match_templates(const Image8& patch, const std::vector<float>& mask, const ObjectModel& obj,
@@ -65,17 +77,12 @@ Estimator::PatchMatch Estimator::match_templates(const Image8& patch, const std:
   const size_t count = obj.bank.count(), dim = nets::kStage2VectorSize;
   vk::Buffer patch_vec(n_.ctx, dim * 4, vk::MemoryUsage::Device, "patch stage2");
   vk::Buffer sims(n_.ctx, count * 4, vk::MemoryUsage::Device, "stage2 similarities");
-  const auto submit = [&](vk::Recorder& rec) {
-    const auto prof = rec.profile();
-    n_.sched.run(rec);
-    if (gpu_ms) *gpu_ms += prof->total_ms;
-  };
   PatchMatch m;
   {
     vk::Recorder rec = n_.sched.record(vk::Profiling::Total);
     m.levels = n_.features(rec, patch, "patch.", n_.backbone);
     n_.stage2.record(rec, m.levels, n_.arena, patch_vec);
-    submit(rec);
+    run_timed(n_.sched, rec, gpu_ms);
   }
   std::vector<float> v = n_.sched.download<float>(patch_vec, dim);
   nets::mask_stage2_vector(v, mask);
@@ -84,7 +91,7 @@ Estimator::PatchMatch Estimator::match_templates(const Image8& patch, const std:
     vk::Recorder rec = n_.sched.record(vk::Profiling::Total);
     gemm(n_.ctx, rec, matrix(patch_vec, 1, uint32_t(dim)), matrix(obj.stage2, uint32_t(count), uint32_t(dim)),
          matrix(sims, 1, uint32_t(count)), /*b_transposed=*/true);
-    submit(rec);
+    run_timed(n_.sched, rec, gpu_ms);
   }
   m.similarities = n_.sched.download<float>(sims, count);
   return m;
@@ -98,9 +105,7 @@ nets::Matches Estimator::match_pixels(const nets::Levels& patch, const ObjectMod
   vk::Recorder rec = n_.sched.record(vk::Profiling::Total);
   const auto tl = n_.features(rec, timg, "templ.", n_.backbone);
   const nn::Tensor& o3 = n_.stage3.record(rec, patch, tl, n_.arena);
-  const auto prof = rec.profile();
-  n_.sched.run(rec);
-  if (gpu_ms) *gpu_ms += prof->total_ms;
+  run_timed(n_.sched, rec, gpu_ms);
   return nets::decode_stage3(nets::download_chw(n_.sched, o3));
 }
 
@@ -134,9 +139,8 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     vk::Recorder rec = n_.sched.record(o_.profile ? vk::Profiling::PerCommand : vk::Profiling::Total);
     const auto levels = n_.features(rec, small, "image.", n_.stage1_backbone);
     const nn::Tensor& mask = n_.stage1.record(rec, levels, *obj.stage1, n_.arena);
-    const auto prof = rec.profile();  // taken before the submit, which consumes the recording
-    n_.sched.run(rec);
-    res.times.gpu_stage1_ms += prof->total_ms;
+    const auto prof = rec.profile();  // kept for the per-layer times below
+    run_timed(n_.sched, rec, &res.times.gpu_stage1_ms);
     res.mask = nets::download_chw(n_.sched, mask);
     if (o_.profile) {  // summed per label (a layer name, or the kernel's)
       for (const auto& e : prof->entries) {
@@ -234,7 +238,7 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
       fits.push_back({fit, std::move(h)});
     }
     if (fits.empty()) continue;
-    std::stable_sort(fits.begin(), fits.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+    sort_by_fit(fits);
     t = Clock::now();
     if (depth && o_.icp) {
       // ICP from each of the best few hypotheses, then verify again: a hypothesis a few
@@ -257,13 +261,13 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
         if (r.ok) fits[k].second.pose = r.pose;
         fits[k].first = depth_fit(*raster, raster_mesh, fits[k].second.pose, K, W, H, *depth, 0.05 * obj.mesh.diameter);
       }
-      std::stable_sort(fits.begin(), fits.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+      sort_by_fit(fits);
     }
-    std::optional<Estimate> best = std::move(fits.front().second);
+    Estimate& best = fits.front().second;
     const double best_fit = fits.front().first;
     res.times.stage4 += since(t);
-    best->score = c.mean * (depth && (hyps.size() > 1 || o_.icp) ? best_fit : double(best->inliers) / std::max(1, best->matches));
-    res.estimates.push_back(std::move(*best));
+    best.score = c.mean * (depth && (hyps.size() > 1 || o_.icp) ? best_fit : double(best.inliers) / std::max(1, best.matches));
+    res.estimates.push_back(std::move(best));
   }
   std::sort(res.estimates.begin(), res.estimates.end(), [](const Estimate& a, const Estimate& b) { return a.score > b.score; });
   res.times.total = since(t_start);

@@ -134,6 +134,8 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
     const nn::WeightFile stored = nn::WeightFile::load(feat_path);
     stage2_host = stored.get("stage2", {int64_t(count), int64_t(dim)});
   }
+  // stage2_host now holds the stored (f16) vectors, unless they were just computed and not
+  // saved — then compute_stage2 already left them in m.stage2.
   if (stage2_cached || !feat_path.empty()) n.sched.upload(m.stage2, stage2_host.data(), stage2_host.size() * 4);
   m.stage1 = std::make_unique<nets::Stage1::Object>(n.ctx, n.sched, n.stage1, m.descriptor);
   m.onboard_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
