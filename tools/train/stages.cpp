@@ -165,11 +165,17 @@ struct Stage1Batch {
   torch::Tensor logits, target;
 };
 Stage1Batch stage1_forward(Networks& n, const SceneSet& s, const std::vector<torch::Tensor>& desc, const torch::Tensor& ids,
-                           std::mt19937_64& rng, bool train) {
+                           std::mt19937_64& rng, bool train, bool tune_backbone = false) {
   // Stage 1's own backbone, fine-tuned through the image path (the descriptors are
-  // constants between refreshes).
-  const std::vector<torch::Tensor> levels =
-      n.stage1->backbone->forward(train ? augment(s.rgb.index({ids}), rng) : normalize_input(s.rgb.index({ids})));
+  // constants between refreshes); frozen (phase 1), it needs no gradient.
+  const torch::Tensor x = train ? augment(s.rgb.index({ids}), rng) : normalize_input(s.rgb.index({ids}));
+  std::vector<torch::Tensor> levels;
+  if (tune_backbone) {
+    levels = n.stage1->backbone->forward(x);
+  } else {
+    torch::NoGradGuard ng;
+    levels = n.stage1->backbone->forward(x);
+  }
   std::vector<torch::Tensor> d;
   for (const auto& l : desc) d.push_back(l.index({s.obj.index({ids})}));
   return {n.stage1->forward(levels, d), s.mask.index({ids}).to(torch::kFloat32)};
@@ -499,7 +505,8 @@ int fit(Networks& n, Datasets& data, const FitOptions& o) {
     if (o.stage == "backbone") {
       loss = correspondence_loss(n, data.pairs, random_ids(data.pairs.size(), batch, rng), data.diameters, rng);
     } else if (o.stage == "stage1") {
-      const auto b = stage1_forward(n, data.scenes, desc, random_ids(data.scenes.size(), batch, rng), rng, true);
+      const auto b = stage1_forward(n, data.scenes, desc, random_ids(data.scenes.size(), batch, rng), rng, true,
+                                    o.backbone_lr_scale > 0);
       loss = dice_loss(b.logits, b.target);
     } else if (o.stage == "stage2") {
       // The paper's triplet loss plus the ranking among a block of templates.
