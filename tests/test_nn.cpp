@@ -1,4 +1,5 @@
 // Network operators against double-precision CPU references on odd shapes.
+#include <array>
 #include <random>
 
 #include "nn/conv2d.hpp"
@@ -367,6 +368,96 @@ TEST_F(NnTest, PoolingWithEveryOption) {
   q.ceil_mode = true;
   EXPECT_EQ(q.out_w(w), 3);
   EXPECT_EQ(q.out_h(h), 6);
+}
+
+// Resize's cubic and tf_crop_and_resize paths, and argmax's last-of-ties, against double
+// references on odd sizes (7 channels: a padded quad).
+TEST_F(NnTest, CubicCropResizeAndArgmaxTies) {
+  const int c = 7, h = 13, w = 11, oh = 9, ow = 17;
+  const auto x = random_chw(c * h * w, 51);
+  const auto at = [&](int ch, int y, int xx) {
+    return double(x[(size_t(ch) * h + std::clamp(y, 0, h - 1)) * w + std::clamp(xx, 0, w - 1)]);
+  };
+  // Keys weights of taps floor(s) - 1 .. floor(s) + 2; outside taps dropped if asked.
+  const auto weights = [](double s, int n, double A, bool exclude) {
+    const double t = s - std::floor(s);
+    const auto k = [A](double d) {  // the cubic kernel at distance d
+      d = std::abs(d);
+      return d <= 1 ? ((A + 2) * d - (A + 3)) * d * d + 1 : d < 2 ? ((A * d - 5 * A) * d + 8 * A) * d - 4 * A : 0.0;
+    };
+    std::array<double, 4> wt{k(t + 1), k(t), k(1 - t), k(2 - t)};
+    if (exclude) {
+      const int i0 = int(std::floor(s)) - 1;
+      double sum = 0;
+      for (int j = 0; j < 4; ++j) sum += (i0 + j < 0 || i0 + j >= n) ? (wt[size_t(j)] = 0) : wt[size_t(j)];
+      for (auto& v : wt) v /= sum;
+    }
+    return wt;
+  };
+  for (const bool exclude : {false, true}) {
+    nn::ResizeSpec spec;
+    spec.cubic = true, spec.cubic_a = exclude ? -0.5f : -0.75f, spec.exclude_outside = exclude;
+    const auto got = run_op(*this, ctx(), sched(), x, c, h, w, oh, ow,
+                            [&](vk::Recorder& r, const nn::Tensor& a, const nn::Tensor& y) { nn::resize(ctx(), r, spec, a, y); });
+    for (int ch = 0; ch < c; ++ch)
+      for (int oy = 0; oy < oh; ++oy)
+        for (int ox = 0; ox < ow; ++ox) {
+          const double sy = (oy + 0.5) * h / oh - 0.5, sx = (ox + 0.5) * w / ow - 0.5;  // half_pixel
+          const auto wy = weights(sy, h, spec.cubic_a, exclude), wx = weights(sx, w, spec.cubic_a, exclude);
+          double want = 0;
+          for (int i = 0; i < 4; ++i)
+            for (int j = 0; j < 4; ++j)
+              want += wy[size_t(i)] * wx[size_t(j)] * at(ch, int(std::floor(sy)) - 1 + i, int(std::floor(sx)) - 1 + j);
+          ASSERT_NEAR(got[(size_t(ch) * oh + oy) * ow + ox], want, 1e-4) << "cubic exclude " << exclude << " at " << oy << "," << ox;
+        }
+  }
+  {  // tf_crop_and_resize: a region reaching past the image, bilinear, extrapolation -7
+    nn::ResizeSpec spec;
+    spec.coord = nn::ResizeSpec::Coord::TfCropAndResize;
+    // (Region ends chosen so that no sample lands exactly on the image border.)
+    spec.roi_y0 = 0.21f, spec.roi_x0 = -0.13f, spec.roi_y1 = 0.87f, spec.roi_x1 = 0.71f, spec.extrapolation = -7.0f;
+    const double ry0 = spec.roi_y0, rx0 = spec.roi_x0, ry1 = spec.roi_y1, rx1 = spec.roi_x1;
+    const auto got = run_op(*this, ctx(), sched(), x, c, h, w, oh, ow,
+                            [&](vk::Recorder& r, const nn::Tensor& a, const nn::Tensor& y) { nn::resize(ctx(), r, spec, a, y); });
+    int outside = 0;
+    for (int ch = 0; ch < c; ++ch)
+      for (int oy = 0; oy < oh; ++oy)
+        for (int ox = 0; ox < ow; ++ox) {
+          const double sy = ry0 * (h - 1) + oy * (ry1 - ry0) * (h - 1) / (oh - 1);
+          const double sx = rx0 * (w - 1) + ox * (rx1 - rx0) * (w - 1) / (ow - 1);
+          double want = -7.0;
+          if (sy >= 0 && sx >= 0 && sy <= h - 1 && sx <= w - 1) {
+            const int y0 = int(std::floor(sy)), x0 = int(std::floor(sx));
+            const double fy = sy - y0, fx = sx - x0;
+            want = (1 - fy) * ((1 - fx) * at(ch, y0, x0) + fx * at(ch, y0, x0 + 1)) + fy * ((1 - fx) * at(ch, y0 + 1, x0) + fx * at(ch, y0 + 1, x0 + 1));
+          } else {
+            ++outside;
+          }
+          ASSERT_NEAR(got[(size_t(ch) * oh + oy) * ow + ox], want, 1e-4) << "tf_crop_and_resize at " << oy << "," << ox;
+        }
+    EXPECT_GT(outside, 0) << "the region should reach past the image";
+  }
+  {  // argmax with ties: values quantised to 3 levels, so most pixels tie
+    std::vector<float> q(x.size());
+    for (size_t i = 0; i < x.size(); ++i) q[i] = std::round(x[i] * 1.5f);
+    nn::Tensor xt = nn::make_tensor(ctx(), c, h, w, "q"), am = nn::make_tensor(ctx(), 1, h, w, "argmax");
+    const auto packed = nn::pack_c4(q, c, h, w);
+    sched().upload(xt.buffer, packed.data(), packed.size() * 4);
+    for (const bool last : {false, true}) {
+      vk::Recorder r = sched().record();
+      nn::argmax_channels(ctx(), r, xt, am, last);
+      sched().run(r);
+      const auto idx = nn::unpack_c4(sched().download<float>(am.buffer, am.texels() * 4), 1, h, w);
+      for (int i = 0; i < h * w; ++i) {
+        int best = 0;
+        for (int ch = 1; ch < c; ++ch) {
+          const float v = q[size_t(ch) * h * w + i], m = q[size_t(best) * h * w + i];
+          if (v > m || (last && v == m)) best = ch;
+        }
+        ASSERT_EQ(int(idx[size_t(i)]), best) << (last ? "last" : "first") << " of ties at " << i;
+      }
+    }
+  }
 }
 
 // Broadcasting element-wise ops and uint8 wrap-around, against the host.
