@@ -39,12 +39,14 @@ add_library(osop
   nn/conv2d.cpp
   nn/ops.cpp
   nn/safetensors.cpp
+  nn/tflite.cpp
   nn/arena.cpp
   nets/layers.cpp
   nets/backbone.cpp
   nets/stage1.cpp
   nets/stage2.cpp
   nets/stage3.cpp
+  nets/tflite_net.cpp
   pipeline/networks.cpp
   pipeline/image_ops.cpp
   pipeline/object_model.cpp
@@ -52,7 +54,7 @@ add_library(osop
   pipeline/visualize.cpp
 )
 target_include_directories(osop PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
-target_include_directories(osop PRIVATE ${OpenCV_INCLUDE_DIRS})
+target_include_directories(osop PRIVATE ${OpenCV_INCLUDE_DIRS} ${FLATBUFFERS_INCLUDE_DIR})
 target_link_libraries(osop PUBLIC Vulkan::Vulkan Eigen3::Eigen
                       PRIVATE osop_shaders Threads::Threads TinyGLTF::TinyGLTF
                               PkgConfig::OIIO PkgConfig::XXHASH

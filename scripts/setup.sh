@@ -14,7 +14,7 @@ PACKAGES=(
   build-essential cmake pkg-config
   libvulkan-dev vulkan-tools mesa-vulkan-drivers vulkan-validationlayers
   glslang-tools spirv-tools
-  libeigen3-dev libopencv-dev libopencv-contrib-dev libtinygltf-dev libopenimageio-dev nlohmann-json3-dev libxxhash-dev libcli11-dev libnanoflann-dev
+  libeigen3-dev libopencv-dev libopencv-contrib-dev libtinygltf-dev libopenimageio-dev nlohmann-json3-dev libxxhash-dev libcli11-dev libnanoflann-dev libflatbuffers-dev
   libgtest-dev libgmock-dev
   libonnx-testdata
 )

@@ -68,6 +68,7 @@ osop_shader(raster/raster_resolve.comp NAME raster_resolve)
 
 # --- nn: network operators --------------------------------------------------------
 osop_shader(nn/conv2d.comp NAME conv2d)
+osop_shader(nn/depthwise_conv.comp NAME depthwise_conv)
 osop_shader(nn/eltwise.comp NAME eltwise_add DEFINES OP=0)
 osop_shader(nn/eltwise.comp NAME eltwise_sub DEFINES OP=1)
 osop_shader(nn/eltwise.comp NAME eltwise_mul DEFINES OP=2)

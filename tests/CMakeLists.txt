@@ -91,6 +91,12 @@ target_compile_definitions(test_solvers PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_
 # Network operators.
 osop_test(test_nn)
 
+# TFLite import: the reader's refusals, MobileNetV2's operators, the pretrained files
+# (ImageNet top-1, DeepLab's dog mask; skip without ../shared/data/pretrained).
+osop_test(test_tflite)
+target_compile_definitions(test_tflite PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_DATA}")
+target_include_directories(test_tflite PRIVATE ${FLATBUFFERS_INCLUDE_DIR})
+
 # Weight files.
 add_executable(test_weights test_weights.cpp)
 target_link_libraries(test_weights PRIVATE osop GTest::gtest_main)

@@ -7,6 +7,7 @@
 // fails on any mismatch. 1-D pooling runs as a 1 x w image, 3-D pooling as two separable
 // 2-D pools (exact without padding); uint8 tensors as exact f32 integers (Add/Sub/Mul wrap
 // modulo 256 in the kernel).
+#include <array>
 #include <filesystem>
 #include <functional>
 #include <map>
@@ -93,13 +94,12 @@ std::vector<float> from_channels(const std::vector<float>& y, int64_t outer, int
   return x;
 }
 
-// Symmetric pads of a 2-D window op, from pads / auto_pad; throws Skip when asymmetric.
-std::pair<int, int> symmetric_pads(const Node& n, int64_t h, int64_t w, int kh, int kw, int sy, int sx, int dy = 1, int dx = 1) {
+// Conv's pads as top, left, bottom, right (the engine's conv takes asymmetric padding).
+std::array<int, 4> conv_pads(const Node& n, int64_t h, int64_t w, int kh, int kw, int sy, int sx, int dy, int dx) {
   const std::string ap = n.s("auto_pad", "NOTSET");
   std::vector<int64_t> pads = n.ints("pads");
-  if (ap == "VALID") pads = {0, 0, 0, 0};
+  if (ap == "VALID" || pads.empty()) pads = {0, 0, 0, 0};
   if (ap == "SAME_UPPER" || ap == "SAME_LOWER") {
-    pads.assign(4, 0);
     const int64_t in[2] = {h, w}, k[2] = {(kh - 1) * dy + 1, (kw - 1) * dx + 1}, s[2] = {sy, sx};
     for (int a = 0; a < 2; ++a) {
       const int64_t out = (in[a] + s[a] - 1) / s[a], total = std::max<int64_t>(0, (out - 1) * s[a] + k[a] - in[a]);
@@ -107,9 +107,8 @@ std::pair<int, int> symmetric_pads(const Node& n, int64_t h, int64_t w, int kh, 
       pads[size_t(a) + 2] = total - pads[size_t(a)];
     }
   }
-  if (pads.empty()) pads = {0, 0, 0, 0};
-  if (pads.size() != 4 || pads[0] != pads[2] || pads[1] != pads[3]) throw Skip{"asymmetric padding"};
-  return {int(pads[0]), int(pads[1])};
+  if (pads.size() != 4) throw Skip{"conv pads of rank " + std::to_string(pads.size() / 2)};
+  return {int(pads[0]), int(pads[1]), int(pads[2]), int(pads[3])};
 }
 
 // Runs the node; returns output 0 (its dims in out_dims) and any further outputs in extra.
@@ -150,11 +149,17 @@ std::vector<float> run_node(OnnxTest& t, const Node& n, int64_t opset, const std
     const auto st = n.ints("strides"), dil = n.ints("dilations");
     s.stride_y = st.empty() ? 1 : int(st[0]), s.stride_x = st.empty() ? 1 : int(st[1]);
     s.dilation_y = dil.empty() ? 1 : int(dil[0]), s.dilation_x = dil.empty() ? 1 : int(dil[1]);
-    std::tie(s.pad_y, s.pad_x) = symmetric_pads(n, X.dims[2], X.dims[3], s.kh, s.kw, s.stride_y, s.stride_x, s.dilation_y, s.dilation_x);
-    nn::Conv2d conv(ctx, t.sched_public(), s, floats(Wt), in.size() > 2 ? floats(in[2]) : std::vector<float>{});
+    const auto pads = conv_pads(n, X.dims[2], X.dims[3], s.kh, s.kw, s.stride_y, s.stride_x, s.dilation_y, s.dilation_x);
+    s.pad_y = pads[0], s.pad_x = pads[1], s.pad_y_end = pads[2], s.pad_x_end = pads[3];
+    const std::vector<float> bias = in.size() > 2 ? floats(in[2]) : std::vector<float>{};
     const int oh = s.out_h(int(X.dims[2])), ow = s.out_w(int(X.dims[3]));
     nn::Tensor x = t.upload_public(floats(X), s.in_c, int(X.dims[2]), int(X.dims[3])), y = nn::make_tensor(ctx, s.out_c, oh, ow);
     out_dims = {1, s.out_c, oh, ow};
+    if (s.groups > 1 && s.groups == s.in_c && s.groups == s.out_c) {  // depthwise: its own kernel
+      nn::DepthwiseConv2d dw(ctx, t.sched_public(), s, floats(Wt), bias);
+      return t.run_public([&](vk::Recorder& r) { dw.record(r, x, y); }, y);
+    }
+    nn::Conv2d conv(ctx, t.sched_public(), s, floats(Wt), bias);
     return t.run_public([&](vk::Recorder& r) { conv.record(r, x, y); }, y);
   }
   if (op == "MaxPool" || op == "AveragePool") {

@@ -1,5 +1,5 @@
 find_package(CLI11 REQUIRED)
-add_executable(osop_cli osop.cpp estimate_commands.cpp eval_stages.cpp)
+add_executable(osop_cli osop.cpp estimate_commands.cpp eval_stages.cpp tflite_commands.cpp)
 set_target_properties(osop_cli PROPERTIES OUTPUT_NAME osop)
 target_compile_definitions(osop_cli PRIVATE OSOP_ASSETS="${PROJECT_SOURCE_DIR}/assets")
 target_link_libraries(osop_cli PRIVATE osop CLI11::CLI11 nlohmann_json::nlohmann_json)

@@ -6,6 +6,8 @@
 //   osop estimate --model M --rgb I (--camera J | --K fx,fy,cx,cy)   poses in one image
 //   osop demo                            a synthetic scene of the bundled object, end to end
 //   osop run-bop --dataset DIR --out F   a BOP split -> results CSV (resumable)
+//   osop classify --tflite F IMAGE...    top-5 classes by an imported TFLite classifier
+//   osop tflite FILE                     a TFLite model's graph
 // Exit codes: 0 success, 1 runtime error (message names the input and the problem),
 // 2 usage error.
 #include <CLI/CLI.hpp>
@@ -20,6 +22,7 @@
 #include "estimate_commands.hpp"
 #include "split_options.hpp"
 #include "eval_stages.hpp"
+#include "tflite_commands.hpp"
 #include "render/onboarding.hpp"
 #include "render/synth.hpp"
 #include "eval/bop_eval.hpp"
@@ -192,6 +195,18 @@ int main(int argc, char** argv) {
   stages->add_option("--inplane", sa.inplane, "in-plane rotations")->capture_default_str();
   stages->add_option("--max-targets", sa.max_targets, "stop after this many instances");
 
+  CLI::App* classify = app.add_subcommand("classify", "top-5 ImageNet classes of images by a TFLite classifier (an imported network's check)");
+  osop::cli::ClassifyArgs ca;
+  classify->add_option("--tflite", ca.tflite, "TFLite classifier (e.g. ../shared/data/pretrained/mobilenet_v2_1.0_224_quant.tflite)")
+      ->required()->check(CLI::ExistingFile);
+  classify->add_option("--labels", ca.labels, "one label per line (default: a *labels.txt beside the model with as many lines as classes)");
+  classify->add_option("--top", ca.top, "classes to print")->capture_default_str();
+  classify->add_flag("--json", ca.json, "print JSON instead of text");
+  classify->add_option("images", ca.images, "images (any size; resized to the network input)")->required()->check(CLI::ExistingFile);
+  CLI::App* tflite_info = app.add_subcommand("tflite", "print a TFLite model's graph (operators, tensors, quantization)");
+  std::string tflite_path;
+  tflite_info->add_option("file", tflite_path, "the .tflite file")->required()->check(CLI::ExistingFile);
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -204,6 +219,8 @@ int main(int argc, char** argv) {
     if (*demo) return osop::cli::cmd_demo(da);
     if (*run_bop) return osop::cli::cmd_run_bop(ra);
     if (*stages) return osop::cli::cmd_eval_stages(sa);
+    if (*classify) return osop::cli::cmd_classify(ca);
+    if (*tflite_info) return osop::cli::cmd_tflite_info(tflite_path);
     if (*eval) {
       const auto ests = osop::bop::read_results(results);
       // The rasterizer renders model depth for VSD; without a Vulkan device VSD is skipped.

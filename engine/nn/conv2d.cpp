@@ -37,7 +37,7 @@ Conv2d::Conv2d(vk::Context& ctx, vk::Scheduler& sched, const ConvShape& s, const
                const std::vector<float>& b)
     : ctx_(ctx), s_(s) {
   if (s.in_c <= 0 || s.out_c <= 0 || s.kh <= 0 || s.kw <= 0 || s.stride_y <= 0 || s.stride_x <= 0 || s.pad_y < 0 ||
-      s.pad_x < 0 || s.dilation_y <= 0 || s.dilation_x <= 0 || s.groups <= 0 || s.in_c % s.groups || s.out_c % s.groups)
+      s.pad_x < 0 || s.pad_y_end < -1 || s.pad_x_end < -1 || s.dilation_y <= 0 || s.dilation_x <= 0 || s.groups <= 0 || s.in_c % s.groups || s.out_c % s.groups)
     throw vk::Error("conv2d: invalid shape (groups must divide both channel counts)");
   // Grouped weights are out_c x (in_c / groups) x kh x kw; the kernel runs them as one
   // dense convolution whose weights are zero across groups (exact; costs `groups` times
@@ -77,6 +77,7 @@ void Conv2d::record(vk::Recorder& rec, const Tensor& x, const Tensor& y) const {
     throw vk::Error("conv2d: output is " + y.shape() + " but the layer produces " + std::to_string(s_.out_c) + "x" +
                     std::to_string(oh) + "x" + std::to_string(ow));
   if (oh <= 0 || ow <= 0) throw vk::Error("conv2d: the input is smaller than the kernel");
+  const ConvShape::Pads pads = s_.pads(x.height, x.width);
   const auto& caps = ctx_.caps();
   // lavapipe, 3x3 64->64 at 128x128 (WG 16, TM x TN): 16x8 8.9, 32x8 6.8 (past LLVM's
   // cliff), 16x4 33.2, 8x8 35.1, 8x12 41.0 GFLOP/s. GPUs: untuned moderate tiles.
@@ -86,12 +87,66 @@ void Conv2d::record(vk::Recorder& rec, const Tensor& x, const Tensor& y) const {
   p.in_c4 = x.c4(), p.in_h = x.height, p.in_w = x.width;
   p.out_c4 = y.c4(), p.out_h = oh, p.out_w = ow;
   p.kh = s_.kh, p.kw = s_.kw, p.stride_y = s_.stride_y, p.stride_x = s_.stride_x;
-  p.pad_y = s_.pad_y, p.pad_x = s_.pad_x, p.dilation_y = s_.dilation_y, p.dilation_x = s_.dilation_x;
+  p.pad_y = pads.top, p.pad_x = pads.left, p.dilation_y = s_.dilation_y, p.dilation_x = s_.dilation_x;
   const uint32_t pixels = uint32_t(oh) * ow;
   const uint32_t gx = (pixels + wg * tn - 1) / (wg * tn), gy = (uint32_t(y.c4()) * 4 + tm - 1) / tm;
   rec.dispatch(k, {x.buffer.span().as_texels(kF4), weights_.span().as_texels(kF4), bias_.span().as_texels(kF4),
                    y.buffer.span().as_texels(kF4)},
                p, {gx * wg, gy, 1}, label_.c_str());
+}
+
+DepthwiseConv2d::DepthwiseConv2d(vk::Context& ctx, vk::Scheduler& sched, const ConvShape& s, const std::vector<float>& w,
+                                 const std::vector<float>& b)
+    : ctx_(ctx), s_(s) {
+  if (s.in_c <= 0 || s.out_c != s.in_c || s.groups != s.in_c || s.kh <= 0 || s.kw <= 0 || s.stride_y <= 0 || s.stride_x <= 0 ||
+      s.pad_y < 0 || s.pad_x < 0 || s.pad_y_end < -1 || s.pad_x_end < -1 || s.dilation_y <= 0 || s.dilation_x <= 0)
+    throw vk::Error("depthwise conv: invalid shape (in_c, out_c and groups must be equal: depth multiplier 1)");
+  const size_t taps = size_t(s.kh) * s.kw;
+  if (w.size() != size_t(s.out_c) * taps)
+    throw vk::Error("depthwise conv: weights hold " + std::to_string(w.size()) + " values, " + std::to_string(s.out_c) + "x1x" +
+                    std::to_string(s.kh) + "x" + std::to_string(s.kw) + " needs " + std::to_string(size_t(s.out_c) * taps));
+  if (!b.empty() && b.size() != size_t(s.out_c))
+    throw vk::Error("depthwise conv: bias holds " + std::to_string(b.size()) + " values for " + std::to_string(s.out_c) + " channels");
+  // [c4][kh][kw] texels of 4 channels; padded channels are zero.
+  const int c4 = (s.out_c + 3) / 4;
+  std::vector<float> packed(size_t(c4) * taps * 4, 0.0f), bias(size_t(c4) * 4, 0.0f);
+  for (int c = 0; c < s.out_c; ++c)
+    for (size_t t = 0; t < taps; ++t) packed[((size_t(c / 4) * taps) + t) * 4 + c % 4] = w[size_t(c) * taps + t];
+  std::copy(b.begin(), b.end(), bias.begin());
+  weights_ = vk::Buffer(ctx, packed.size() * 4, vk::MemoryUsage::Device, "depthwise weights");
+  bias_ = vk::Buffer(ctx, bias.size() * 4, vk::MemoryUsage::Device, "depthwise bias");
+  sched.upload(weights_, packed.data(), packed.size() * 4);
+  sched.upload(bias_, bias.data(), bias.size() * 4);
+}
+
+double DepthwiseConv2d::bytes(int in_h, int in_w) const {
+  return 16.0 * ((s_.in_c + 3) / 4) * (double(in_h) * in_w + double(s_.out_h(in_h)) * s_.out_w(in_w));
+}
+
+void DepthwiseConv2d::record(vk::Recorder& rec, const Tensor& x, const Tensor& y) const {
+  const int oh = s_.out_h(x.height), ow = s_.out_w(x.width);
+  if (x.channels != s_.in_c)
+    throw vk::Error("depthwise conv: input has " + std::to_string(x.channels) + " channels, the layer expects " +
+                    std::to_string(s_.in_c));
+  if (oh <= 0 || ow <= 0) throw vk::Error("depthwise conv: the input " + x.shape() + " is smaller than the kernel");
+  if (y.channels != s_.out_c || y.height != oh || y.width != ow)
+    throw vk::Error("depthwise conv: output is " + y.shape() + " but the layer produces " + std::to_string(s_.out_c) + "x" +
+                    std::to_string(oh) + "x" + std::to_string(ow));
+  const ConvShape::Pads pads = s_.pads(x.height, x.width);
+  const auto& caps = ctx_.caps();
+  const uint32_t wg = caps.is_cpu ? caps.subgroup_size : 64, tn = caps.is_cpu ? 4 : 1;
+  vk::Kernel& k = ctx_.kernels().get("depthwise_conv", {{0, wg}, {3, uint32_t(s_.kh)}, {4, uint32_t(s_.kw)},
+                                                        {5, uint32_t(s_.activation)}, {6, tn}});
+  shader::ConvParams p{};
+  p.in_c4 = x.c4(), p.in_h = x.height, p.in_w = x.width;
+  p.out_c4 = y.c4(), p.out_h = oh, p.out_w = ow;
+  p.kh = s_.kh, p.kw = s_.kw, p.stride_y = s_.stride_y, p.stride_x = s_.stride_x;
+  p.pad_y = pads.top, p.pad_x = pads.left, p.dilation_y = s_.dilation_y, p.dilation_x = s_.dilation_x;
+  const uint32_t pixels = uint32_t(oh) * ow;
+  const uint32_t gx = (pixels + wg * tn - 1) / (wg * tn);
+  rec.dispatch(k, {x.buffer.span().as_texels(kF4), weights_.span().as_texels(kF4), bias_.span().as_texels(kF4),
+                   y.buffer.span().as_texels(kF4)},
+               p, {gx * wg, uint32_t(y.c4()), 1}, label_.c_str());
 }
 
 }  // namespace osop::nn

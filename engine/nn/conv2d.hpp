@@ -3,8 +3,8 @@
 // Weights are packed once (upload) into the kernel's layout.
 #pragma once
 
+#include <algorithm>
 #include <string>
-
 #include <vector>
 
 #include "nn/tensor.hpp"
@@ -15,10 +15,32 @@ namespace osop::nn {
 struct ConvShape {
   int in_c = 0, out_c = 0, kh = 1, kw = 1;
   int stride_y = 1, stride_x = 1, pad_y = 0, pad_x = 0, dilation_y = 1, dilation_x = 1;
+  int pad_y_end = -1, pad_x_end = -1;  // bottom / right padding; -1: as top / left
+  // TensorFlow "SAME": the output is ceil(in / stride) and the padding is derived from the
+  // input size, the extra row / column at the bottom / right (pad_* are then ignored).
+  bool tf_same = false;
   int groups = 1;  // weights out_c x in_c / groups x kh x kw
-  enum class Activation { None, ReLU, Sigmoid } activation = Activation::None;  // fused
-  int out_h(int in_h) const { return (in_h + 2 * pad_y - dilation_y * (kh - 1) - 1) / stride_y + 1; }
-  int out_w(int in_w) const { return (in_w + 2 * pad_x - dilation_x * (kw - 1) - 1) / stride_x + 1; }
+  enum class Activation { None, ReLU, Sigmoid, ReLU6 } activation = Activation::None;  // fused
+  struct Pads {
+    int top, bottom, left, right;
+  };
+  Pads pads(int in_h, int in_w) const {
+    if (!tf_same) return {pad_y, pad_y_end < 0 ? pad_y : pad_y_end, pad_x, pad_x_end < 0 ? pad_x : pad_x_end};
+    const auto total = [](int in, int k, int s, int d) {
+      const int out = (in + s - 1) / s;
+      return std::max(0, (out - 1) * s + (k - 1) * d + 1 - in);
+    };
+    const int ty = total(in_h, kh, stride_y, dilation_y), tx = total(in_w, kw, stride_x, dilation_x);
+    return {ty / 2, ty - ty / 2, tx / 2, tx - tx / 2};
+  }
+  int out_h(int in_h) const {
+    const Pads p = pads(in_h, 1);
+    return (in_h + p.top + p.bottom - dilation_y * (kh - 1) - 1) / stride_y + 1;
+  }
+  int out_w(int in_w) const {
+    const Pads p = pads(1, in_w);
+    return (in_w + p.left + p.right - dilation_x * (kw - 1) - 1) / stride_x + 1;
+  }
 };
 
 // Folds an inference batch norm y = gamma (x - mean) / sqrt(var + eps) + beta into the
@@ -44,6 +66,28 @@ class Conv2d {
   ConvShape s_;
   vk::Buffer weights_, bias_;
   std::string label_ = "conv2d";
+};
+
+// Depthwise convolution (one kh x kw filter per channel, depth multiplier 1): its own
+// memory-bound kernel, not conv2d with groups = channels (which would run the
+// block-diagonal product densely). shape.in_c == shape.out_c == shape.groups.
+class DepthwiseConv2d {
+ public:
+  // weights: channels x 1 x kh x kw (PyTorch order); bias: channels (or empty).
+  DepthwiseConv2d(vk::Context& ctx, vk::Scheduler& sched, const ConvShape& shape, const std::vector<float>& weights,
+                  const std::vector<float>& bias);
+  const ConvShape& shape() const { return s_; }
+  void record(vk::Recorder& rec, const Tensor& x, const Tensor& y) const;
+  void set_label(std::string label) { label_ = std::move(label); }
+  double flops(int out_h, int out_w) const { return 2.0 * s_.out_c * s_.kh * s_.kw * out_h * out_w; }
+  // Bytes the kernel must move at least: input and output once (for GB/s figures).
+  double bytes(int in_h, int in_w) const;
+
+ private:
+  vk::Context& ctx_;
+  ConvShape s_;
+  vk::Buffer weights_, bias_;
+  std::string label_ = "depthwise_conv";
 };
 
 }  // namespace osop::nn

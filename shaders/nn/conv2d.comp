@@ -13,7 +13,7 @@
 layout(local_size_x_id = 0) in;
 layout(constant_id = 3) const uint TM = 16;  // output channels per invocation (multiple of 4)
 layout(constant_id = 4) const uint TN = 4;   // output pixels per invocation
-// Fused activation as a specialization constant (0 none, 1 ReLU, 2 sigmoid): a runtime
+// Fused activation as a specialization constant (0 none, 1 ReLU, 2 sigmoid, 3 ReLU6): a runtime
 // branch with exp() in the epilogue pushed LLVM off the register tile (41 -> 9 GFLOP/s).
 layout(constant_id = 5) const uint ACTIVATION = 0;
 layout(binding = 0) uniform samplerBuffer X;
@@ -69,6 +69,7 @@ void main() {
       vec4 v = vec4(acc[i4 * 4u][j], acc[i4 * 4u + 1u][j], acc[i4 * 4u + 2u][j], acc[i4 * 4u + 3u][j]) + b;
       if (ACTIVATION == 1u) v = max(v, vec4(0.0));
       if (ACTIVATION == 2u) v = 1.0 / (1.0 + exp(-v));
+      if (ACTIVATION == 3u) v = clamp(v, vec4(0.0), vec4(6.0));
       imageStore(Y, int(c4 * pixels + p), v);
     }
   }

@@ -1,0 +1,20 @@
+// osop classify and osop tflite: the user-facing checks of an imported TFLite network.
+#pragma once
+
+#include <string>
+#include <vector>
+
+namespace osop::cli {
+
+struct ClassifyArgs {
+  std::string tflite, labels;
+  std::vector<std::string> images;
+  int top = 5;
+  bool json = false;
+};
+// Top-k classes of each image (resized to the network input as PIL's bilinear does).
+int cmd_classify(const ClassifyArgs& a);
+// The graph: inputs, outputs, every operator with its tensors.
+int cmd_tflite_info(const std::string& path);
+
+}  // namespace osop::cli
