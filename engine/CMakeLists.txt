@@ -47,6 +47,7 @@ add_library(osop
   nets/stage2.cpp
   nets/stage3.cpp
   nets/tflite_net.cpp
+  nets/mobilenet_v2.cpp
   pipeline/networks.cpp
   pipeline/image_ops.cpp
   pipeline/object_model.cpp

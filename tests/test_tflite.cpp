@@ -11,7 +11,9 @@
 #include <functional>
 #include <random>
 
+#include "nets/arch.hpp"
 #include "nets/layers.hpp"
+#include "nets/mobilenet_v2.hpp"
 #include "nets/tflite_net.hpp"
 #include "nn/conv2d.hpp"
 #include "nn/tflite.hpp"
@@ -349,6 +351,73 @@ TEST_F(TfliteTest, DeepLabDogMask) {
   const double iou = double(inter) / std::max(1, uni);
   std::printf("DeepLab dog IoU %.4f (%d / %d)\n", iou, inter, uni);
   EXPECT_GE(iou, 0.85);
+}
+
+// The architecture-table network (nets/arch.hpp, weights imported from the file) against
+// the file's own graph, at OSOP's levels: the same values. Then at other input sizes.
+void mobilenet_parity(vk::Context& ctx, vk::Scheduler& sched, const std::string& file, bool dilated) {
+  const tfl::Model m = tfl::load(kPretrained + file);
+  std::vector<int> outputs;
+  const nn::WeightFile w = nets::import_mobilenet_v2(m, 17, &outputs);
+  ASSERT_EQ(outputs.size(), 17u);
+  nets::MobileNetV2 net(ctx, sched, w);
+  EXPECT_EQ(net.blocks(), 17);
+  EXPECT_EQ(net.dilated(), dilated);
+  const std::vector<int> taps{nets::kMobileNetV2LevelBlock[0], nets::kMobileNetV2LevelBlock[1], nets::kMobileNetV2LevelBlock[2], 16};
+  std::vector<int> keep;
+  int last_op = 0;
+  for (int b : taps) keep.push_back(outputs[size_t(b)]);
+  for (const auto& op : m.ops)
+    if (op.outputs[0] == keep.back()) last_op = op.index;
+  nets::TfliteNet ref(ctx, sched, m, last_op, keep);
+  const Image8 img = pipeline::resize_bilinear_pil(read_image8(kPretrained + "cat.bmp", 3), ref.input_width(), ref.input_height());
+  nn::Arena arena(ctx);
+  const nn::Tensor& x_ref = arena.tensor("x_ref", 3, ref.input_height(), ref.input_width());
+  nets::upload_chw(sched, ref.input_from_rgb(img), x_ref);  // the same input for both
+  vk::Recorder rec = sched.record();
+  const auto a = ref.record(rec, x_ref, arena);
+  const auto b = net.record(rec, x_ref, arena, taps);
+  sched.run(rec);
+  for (size_t k = 0; k < taps.size(); ++k) {
+    ASSERT_EQ(a[k]->shape(), b[k]->shape());
+    const auto va = nets::download_chw(sched, *a[k]), vb = nets::download_chw(sched, *b[k]);
+    double err = 0, mag = 0;
+    for (size_t i = 0; i < va.size(); ++i) err = std::max(err, double(std::abs(va[i] - vb[i]))), mag = std::max(mag, double(std::abs(va[i])));
+    EXPECT_LT(err, 1e-4 * mag) << file << " block " << taps[k] << " (" << a[k]->shape() << ")";
+  }
+  // Any input size: TF SAME padding follows it (ceil(size / stride) at every level).
+  for (const auto& [h, wd] : {std::pair{128, 96}, std::pair{67, 45}}) {
+    const nn::Tensor& xs = arena.tensor("xs", 3, h, wd);
+    nets::upload_chw(sched, std::vector<float>(size_t(3) * h * wd, 0.25f), xs);
+    vk::Recorder r2 = sched.record();
+    const auto lv = net.record(r2, xs, arena, taps, "sized.");
+    sched.run(r2);
+    for (size_t k = 0; k < 3; ++k) {
+      const int st = nets::kMobileNetV2LevelStride[k];
+      EXPECT_EQ(lv[k]->channels, nets::kMobileNetV2LevelDim[k]);
+      EXPECT_EQ(lv[k]->height, (h + st - 1) / st);
+      EXPECT_EQ(lv[k]->width, (wd + st - 1) / st);
+    }
+  }
+}
+
+TEST_F(TfliteTest, MobileNetV2FromArchMatchesTheFileGraph) {
+  SKIP_WITHOUT_PRETRAINED();
+  mobilenet_parity(ctx(), sched(), "mobilenet_v2_1.0_224_quant.tflite", false);
+  mobilenet_parity(ctx(), sched(), "tf2_mobilenet_v2_1.0_224_ptq.tflite", false);
+  mobilenet_parity(ctx(), sched(), "deeplabv3_mnv2_pascal_quant.tflite", true);
+}
+
+TEST_F(TfliteTest, ImportRefusesAnotherNetwork) {
+  SKIP_WITHOUT_PRETRAINED();
+  tfl::Model m = tfl::load(kPretrained + "mobilenet_v2_1.0_224_quant.tflite");
+  m.ops[4].stride_h = m.ops[4].stride_w = 1;  // block 1's depthwise no longer strides
+  try {
+    nets::import_mobilenet_v2(m);
+    FAIL() << "imported a graph that is not MobileNetV2";
+  } catch (const tfl::Error& e) {
+    EXPECT_NE(std::string(e.what()).find("operator 4 (DEPTHWISE_CONV_2D) (mnv2.block1.dw)"), std::string::npos) << e.what();
+  }
 }
 
 }  // namespace

@@ -112,4 +112,45 @@ inline constexpr std::array<ConvSpec, 4> kStage3Head{{
     {"stage3.out", 64, 1 + 2 * kStage3Bins, 1, 1, false, false},  // mask logit, u bins, v bins
 }};
 
+// ---- MobileNetV2: the pretrained feature extractor (Sandler et al. 2018) ------------------
+// The network of ../shared/data/pretrained (ImageNet classifiers; DeepLabv3's encoder), read
+// from TFLite by nets/mobilenet_v2.hpp (weights dequantized, batch norm already folded in
+// the file) and stored as "<kMobileNetV2Prefix>stem.weight", "...block<i>.expand.weight",
+// ".dw.weight", ".project.weight" (+ ".bias"), in PyTorch layout (out x in x kh x kw).
+// A block: 1x1 expand (ReLU6; absent when expand == 1), 3x3 depthwise (ReLU6), 1x1 project
+// (linear), plus the input when stride 1 and the channels agree. Padding is TF "SAME"
+// (the extra row / column at the bottom / right). Input: x = (rgb - 127.5) / 127.5.
+struct InvertedResidualSpec {
+  int expand, out_c, stride, dilation;
+};
+inline constexpr const char* kMobileNetV2Prefix = "mnv2.";
+inline constexpr int kMobileNetV2StemChannels = 32;  // 3x3 stride-2 conv, ReLU6
+inline constexpr float kMobileNetV2InputMean = 127.5f, kMobileNetV2InputScale = 1.0f / 127.5f;
+// The ImageNet network (output stride 32).
+inline constexpr std::array<InvertedResidualSpec, 17> kMobileNetV2Blocks{{
+    {1, 16, 1, 1},                                              // 0      stride 2
+    {6, 24, 2, 1}, {6, 24, 1, 1},                               // 1-2    stride 4
+    {6, 32, 2, 1}, {6, 32, 1, 1}, {6, 32, 1, 1},                // 3-5    stride 8
+    {6, 64, 2, 1}, {6, 64, 1, 1}, {6, 64, 1, 1}, {6, 64, 1, 1}, // 6-9    stride 16
+    {6, 96, 1, 1}, {6, 96, 1, 1}, {6, 96, 1, 1},                // 10-12
+    {6, 160, 2, 1}, {6, 160, 1, 1}, {6, 160, 1, 1},             // 13-15  stride 32
+    {6, 320, 1, 1},                                             // 16
+}};
+// DeepLabv3's encoder: output stride 16. As TF-slim builds it, the block that would
+// stride to 32 (13) runs at stride 1 and the blocks after it dilate by 2 instead.
+inline constexpr std::array<InvertedResidualSpec, 17> kMobileNetV2DilatedBlocks{{
+    {1, 16, 1, 1},
+    {6, 24, 2, 1}, {6, 24, 1, 1},
+    {6, 32, 2, 1}, {6, 32, 1, 1}, {6, 32, 1, 1},
+    {6, 64, 2, 1}, {6, 64, 1, 1}, {6, 64, 1, 1}, {6, 64, 1, 1},
+    {6, 96, 1, 1}, {6, 96, 1, 1}, {6, 96, 1, 1},
+    {6, 160, 1, 1}, {6, 160, 1, 2}, {6, 160, 1, 2},
+    {6, 320, 1, 2},
+}};
+// Which block's output is each of OSOP's levels (strides 4, 8, 16) — data, so a
+// measurement can move them: the last block of each stride.
+inline constexpr std::array<int, 3> kMobileNetV2LevelBlock{2, 5, 12};
+inline constexpr std::array<int, 3> kMobileNetV2LevelDim{24, 32, 96};
+inline constexpr std::array<int, 3> kMobileNetV2LevelStride{4, 8, 16};
+
 }  // namespace osop::nets

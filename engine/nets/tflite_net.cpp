@@ -119,25 +119,19 @@ TfliteNet::TfliteNet(vk::Context& ctx, vk::Scheduler& sched, const tfl::Model& m
         s.tf_same = op.padding == tfl::Padding::Same;
         s.activation = activation_of(m, op);
         if (s.stride_y < 1 || s.stride_x < 1) throw tfl::Error(what + ": stride must be at least 1");
-        const std::vector<float> w = m.dequantized(op.inputs[1]);  // OHWI, or 1HWC for depthwise
-        std::vector<float> oihw(w.size());
+        std::vector<float> oihw;
         if (depthwise) {
           const int mult = op.depth_multiplier == 0 ? 1 : op.depth_multiplier;
           if (ws[0] != 1 || mult != 1 || s.out_c != x.c)
             throw tfl::Error(what + ": depth multiplier " + std::to_string(mult) + " (weights " + m.describe_tensor(op.inputs[1]) +
                              ", " + std::to_string(x.c) + " input channels): osop runs depth multiplier 1");
           s.groups = s.in_c;
-          for (int c = 0; c < s.out_c; ++c)
-            for (int t = 0; t < s.kh * s.kw; ++t) oihw[size_t(c) * s.kh * s.kw + t] = w[size_t(t) * s.out_c + c];
+          oihw = m.depthwise_weights(op.inputs[1]);
         } else {
           if (ws[3] != x.c)
             throw tfl::Error(what + ": weights " + m.describe_tensor(op.inputs[1]) + " expect " + std::to_string(ws[3]) +
                              " input channels, the input has " + std::to_string(x.c));
-          for (int o = 0; o < s.out_c; ++o)
-            for (int y = 0; y < s.kh; ++y)
-              for (int xx = 0; xx < s.kw; ++xx)
-                for (int c = 0; c < s.in_c; ++c)
-                  oihw[((size_t(o) * s.in_c + c) * s.kh + y) * s.kw + xx] = w[((size_t(o) * s.kh + y) * s.kw + xx) * s.in_c + c];
+          oihw = m.conv_weights(op.inputs[1]);
         }
         expect(s.out_c, s.out_h(x.h), s.out_w(x.w));
         const std::string label = std::string(depthwise ? "dw" : "conv") + std::to_string(op.index);

@@ -36,6 +36,7 @@ class WeightFile {
   bool has(const std::string& name) const { return tensors_.count(name) > 0; }
   const std::map<std::string, WeightTensor>& tensors() const { return tensors_; }
   std::map<std::string, std::string>& metadata() { return metadata_; }
+  const std::map<std::string, std::string>& metadata() const { return metadata_; }
   const std::string& source() const { return source_; }
 
  private:

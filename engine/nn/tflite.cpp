@@ -245,6 +245,30 @@ std::vector<float> Model::dequantized(int t) const {
   return out;
 }
 
+std::vector<float> Model::conv_weights(int t) const {
+  const std::vector<float> w = dequantized(t);
+  const auto& s = tensors[size_t(t)].shape;
+  if (s.size() != 4) throw Error(source + ": " + describe_tensor(t) + ": convolution weights must have rank 4");
+  const size_t O = size_t(s[0]), KH = size_t(s[1]), KW = size_t(s[2]), I = size_t(s[3]);
+  std::vector<float> out(w.size());
+  for (size_t o = 0; o < O; ++o)
+    for (size_t y = 0; y < KH; ++y)
+      for (size_t x = 0; x < KW; ++x)
+        for (size_t c = 0; c < I; ++c) out[((o * I + c) * KH + y) * KW + x] = w[((o * KH + y) * KW + x) * I + c];
+  return out;
+}
+
+std::vector<float> Model::depthwise_weights(int t) const {
+  const std::vector<float> w = dequantized(t);
+  const auto& s = tensors[size_t(t)].shape;
+  if (s.size() != 4 || s[0] != 1) throw Error(source + ": " + describe_tensor(t) + ": depthwise weights must be 1 x KH x KW x C");
+  const size_t taps = size_t(s[1]) * s[2], C = size_t(s[3]);
+  std::vector<float> out(w.size());
+  for (size_t c = 0; c < C; ++c)
+    for (size_t k = 0; k < taps; ++k) out[c * taps + k] = w[k * C + c];
+  return out;
+}
+
 std::vector<int64_t> Model::integers(int t) const {
   if (!is_constant(t)) throw Error(source + ": " + describe_tensor(t) + " has no data (a constant was expected)");
   const Tensor& x = tensors[size_t(t)];

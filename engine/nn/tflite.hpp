@@ -101,6 +101,10 @@ struct Model {
   // where it has several scales; float32 as stored. Throws naming the tensor when it has
   // no data or a type that cannot be dequantized.
   std::vector<float> dequantized(int t) const;
+  // Convolution weights in PyTorch layout: CONV_2D's OHWI -> O x I x KH x KW, and
+  // DEPTHWISE_CONV_2D's 1 x KH x KW x C -> C x 1 x KH x KW (dequantized).
+  std::vector<float> conv_weights(int t) const;
+  std::vector<float> depthwise_weights(int t) const;
   // A constant int32 / int64 tensor's values (shapes, axes, sizes).
   std::vector<int64_t> integers(int t) const;
 };
