@@ -138,6 +138,37 @@ TEST_F(TfliteTest, Conv2dTfSamePaddingAndRelu6) {
   }
 }
 
+TEST_F(TfliteTest, BatchedConvolutionsEqualOneImageAtATime) {
+  // Three images stacked along the height run in one dispatch; each must equal its own
+  // double reference (no window may reach into the neighbouring image).
+  const int B = 3, c = 6, h = 11, w = 9;
+  for (const bool depthwise : {false, true})
+    for (const int stride : {1, 2}) {
+      nn::ConvShape s;
+      s.in_c = c, s.out_c = depthwise ? c : 10, s.groups = depthwise ? c : 1, s.kh = s.kw = 3, s.stride_y = s.stride_x = stride;
+      s.tf_same = true, s.activation = A::ReLU6;
+      const auto x = random_values(size_t(c) * h * B * w, 31u + stride, -2.f, 2.f);
+      const auto wt = random_values(size_t(s.out_c) * (c / s.groups) * 9, 37u, -1.f, 1.f), b = random_values(size_t(s.out_c), 41u, -1.f, 1.f);
+      const int oh = s.out_h(h), ow = s.out_w(w);
+      nn::Tensor tx = nn::make_tensor(ctx(), c, h * B, w), ty = nn::make_tensor(ctx(), s.out_c, oh * B, ow);
+      nets::upload_chw(sched(), x, tx);
+      vk::Recorder rec = sched().record();
+      std::unique_ptr<nn::Conv2d> conv;
+      std::unique_ptr<nn::DepthwiseConv2d> dw;
+      if (depthwise) dw = std::make_unique<nn::DepthwiseConv2d>(ctx(), sched(), s, wt, b), dw->record(rec, tx, ty, B);
+      else conv = std::make_unique<nn::Conv2d>(ctx(), sched(), s, wt, b), conv->record(rec, tx, ty, B);
+      sched().run(rec);
+      const auto got = nets::download_chw(sched(), ty);
+      for (int n = 0; n < B; ++n) {
+        std::vector<float> xn(size_t(c) * h * w), gn(size_t(s.out_c) * oh * ow);
+        for (int ch = 0; ch < c; ++ch) std::copy_n(x.begin() + long((size_t(ch) * h * B + size_t(n) * h) * w), size_t(h) * w, xn.begin() + long(size_t(ch) * h * w));
+        for (int ch = 0; ch < s.out_c; ++ch)
+          std::copy_n(got.begin() + long((size_t(ch) * oh * B + size_t(n) * oh) * ow), size_t(oh) * ow, gn.begin() + long(size_t(ch) * oh * ow));
+        EXPECT_LT(max_error(gn, conv_ref(xn, c, h, w, s, wt, b)), 1e-4) << (depthwise ? "depthwise" : "conv") << " stride " << stride << " image " << n;
+      }
+    }
+}
+
 // ---- the reader's refusals, on hand-built FlatBuffers ------------------------------------
 
 struct TinyModel {

@@ -15,6 +15,7 @@ if(OSOP_BUILD_BENCH)
   find_package(nlohmann_json 3 REQUIRED)
   # The reference must be Eigen at its best on this host: AVX2/AVX-512 code paths.
   target_compile_options(osop-bench PRIVATE -march=native -Wno-maybe-uninitialized)
+  target_compile_definitions(osop-bench PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_DATA}")
   find_package(OpenCV REQUIRED COMPONENTS core dnn imgproc)
   target_include_directories(osop-bench PRIVATE ${OpenCV_INCLUDE_DIRS})
   target_link_libraries(osop-bench PRIVATE osop Eigen3::Eigen OpenMP::OpenMP_CXX opencv_core opencv_dnn opencv_imgproc

@@ -202,6 +202,7 @@ int main(int argc, char** argv) {
   classify->add_option("--labels", ca.labels, "one label per line (default: a *labels.txt beside the model with as many lines as classes)");
   classify->add_option("--top", ca.top, "classes to print")->capture_default_str();
   classify->add_flag("--json", ca.json, "print JSON instead of text");
+  classify->add_flag("--profile", ca.profile, "per-layer GPU times of the first image (on stderr)");
   classify->add_option("images", ca.images, "images (any size; resized to the network input)")->required()->check(CLI::ExistingFile);
   CLI::App* tflite_info = app.add_subcommand("tflite", "print a TFLite model's graph (operators, tensors, quantization)");
   std::string tflite_path;

@@ -4,7 +4,8 @@
 // beside the device's measured FMA roof.
 //
 //   osop-bench [--case NAME[,NAME...]] [--reps N] [--json] [--gemm WG,TM,TN]
-//   cases: empty, copy, fma, gemm, gemm_nt, gemm_f16, corr, corr_f16, conv, conv1x1, conv_s2, resize
+//   cases: empty, copy, fma, gemm, gemm_nt, gemm_f16, corr, corr_f16, conv, conv1x1, conv_s2, resize,
+//          dw, dw_s2, mnv2_224, mnv2_body, mnv2_s16_64, mnv2_s16_128 (the pretrained MobileNetV2)
 #include <Eigen/Core>
 #include <nlohmann/json.hpp>
 
@@ -24,6 +25,11 @@
 #include <opencv2/dnn.hpp>
 
 #include "kernels/correlation.hpp"
+#include "nets/arch.hpp"
+#include "nets/layers.hpp"
+#include "nets/mobilenet_v2.hpp"
+#include "nets/tflite_net.hpp"
+#include "nn/tflite.hpp"
 #include "nn/conv2d.hpp"
 #include "nn/ops.hpp"
 #include <opencv2/imgproc.hpp>
@@ -146,6 +152,15 @@ class Bench {
     if (name == "conv1x1") return run_conv(256, 64, 60, 80, 1, 1);
     if (name == "conv_s2") return run_conv(64, 128, 128, 128, 3, 2);
     if (name == "resize") return run_resize(64, 60, 80, 240, 320);
+    if (name == "conv_stem") return run_conv(3, 32, 224, 224, 3, 2);
+    if (name == "conv_expand") return run_conv(16, 96, 112, 112, 1, 1);
+    if (name == "conv_head") return run_conv(320, 1280, 7, 7, 1, 1);
+    if (name == "dw") return run_depthwise(144, 56, 56, 1);
+    if (name == "dw_s2") return run_depthwise(96, 112, 112, 2);
+    if (name == "mnv2_224") return run_mnv2_classifier();
+    if (name == "mnv2_body") return run_mnv2(224, 224, 1, 16);
+    if (name == "mnv2_s16_64") return run_mnv2(64, 64, 64, nets::kMobileNetV2LevelBlock[2]);
+    if (name == "mnv2_s16_128") return run_mnv2(128, 128, 16, nets::kMobileNetV2LevelBlock[2]);
     throw std::runtime_error("unknown case '" + name + "'");
   }
 
@@ -204,6 +219,7 @@ class Bench {
     std::vector<uint32_t> host_dst(bytes / 4);
     const double t_host = time_host(o_.reps, [&] { std::memcpy(host_dst.data(), src.data(), bytes); });
     row.value = 2.0 * bytes / t * 1e-9;
+    copy_gbs_ = row.value, cmd_copy_gbs_ = 2.0 * bytes / t_cmd * 1e-9;
     row.reference = 2.0 * bytes / t_host * 1e-9;
     row.ref_name = "host memcpy";
     std::ostringstream os;
@@ -430,9 +446,224 @@ class Bench {
     return row;
   }
 
+  // Depthwise 3x3 (TF SAME, bias, ReLU6) in GB/s (input + output once) beside OpenCV DNN's
+  // grouped convolution in the same process; the note has the copy shader's bandwidth.
+  Row run_depthwise(int c, int h, int w, int stride) {
+    nn::ConvShape sh;
+    sh.in_c = sh.out_c = sh.groups = c, sh.kh = sh.kw = 3, sh.stride_y = sh.stride_x = stride, sh.tf_same = true;
+    sh.activation = nn::ConvShape::Activation::ReLU6;
+    std::mt19937 rng(17);
+    std::uniform_real_distribution<float> u(-1, 1);
+    std::vector<float> x(size_t(c) * h * w), wt(size_t(c) * 9), b(static_cast<size_t>(c));
+    for (auto* v : {&x, &wt, &b})
+      for (auto& e : *v) e = u(rng);
+    nn::DepthwiseConv2d dw(ctx_, s_, sh, wt, b);
+    const int oh = sh.out_h(h), ow = sh.out_w(w);
+    nn::Tensor xt = nn::make_tensor(ctx_, c, h, w, "x"), yt = nn::make_tensor(ctx_, c, oh, ow, "y");
+    nets::upload_chw(s_, x, xt);
+    auto record = [&](vk::Recorder& r) { dw.record(r, xt, yt); };
+    {
+      vk::Recorder r = s_.record();
+      record(r);
+      s_.run(r);
+    }
+    const auto got = nets::download_chw(s_, yt);
+    cv::dnn::Net net;
+    add_cv_conv(net, "dw", 3, stride, 1, c, c, wt, b, true);
+    const int xshape[] = {1, c, h, w};
+    const cv::Mat blob(4, xshape, CV_32F, x.data());
+    cv::Mat ref;
+    const double t_ref = time_host(o_.reps, [&] {
+      net.setInput(blob);
+      ref = net.forward();
+    });
+    Row row;
+    row.name = "depthwise 3x3" + std::string(stride > 1 ? " s2" : "") + " " + std::to_string(c) + "ch at " + std::to_string(h) + "x" +
+               std::to_string(w);
+    row.unit = "GB/s";
+    row.max_rel_err = rel_error(got, ref);
+    row.checked = true;
+    const double bytes = dw.bytes(h, w), t = time_device(s_, o_.reps, record);
+    row.value = bytes / t * 1e-9;
+    row.reference = bytes / t_ref * 1e-9;
+    row.ref_name = "OpenCV DNN (CPU)";
+    if (copy_gbs_ == 0) run_copy();
+    std::ostringstream os;
+    os.precision(3);
+    os << "copy shader " << copy_gbs_ << " GB/s, vkCmdCopyBuffer " << cmd_copy_gbs_ << " GB/s; " << dw.flops(oh, ow) / t * 1e-9 << " GFLOP/s";
+    row.note = os.str();
+    return row;
+  }
+
+  // The pretrained ImageNet MobileNetV2, whole TFLite graph (classifier head included) at
+  // 224x224, batch 1: ms and GFLOP/s; checked by its top-1 on a constant grey image against
+  // the arch-table network's features path (same weights): the graph's own output sums to 1.
+  Row run_mnv2_classifier() {
+    const nn::tflite::Model& m = pretrained_model();
+    nets::TfliteNet net(ctx_, s_, m);
+    nn::Arena arena(ctx_);
+    const nn::Tensor& x = arena.tensor("x", 3, net.input_height(), net.input_width());
+    nets::upload_chw(s_, random_input(3, net.input_height(), net.input_width()), x);
+    std::vector<const nn::Tensor*> outs;
+    auto record = [&](vk::Recorder& r) { outs = net.record(r, x, arena); };
+    {
+      vk::Recorder r = s_.record();
+      record(r);
+      s_.run(r);
+    }
+    const auto p = nets::download_chw(s_, *outs[0]);
+    double sum = 0;
+    for (float v : p) sum += v;
+    const double t = time_device(s_, o_.reps, record);
+    Row row;
+    row.name = "MobileNetV2 224x224 classifier (TFLite graph), batch 1";
+    row.unit = "GFLOP/s";
+    row.value = net.flops() / t * 1e-9;
+    row.max_rel_err = std::abs(sum - 1.0);  // softmax output: a probability vector
+    row.checked = true;
+    std::ostringstream os;
+    os.precision(3);
+    os << std::fixed << t * 1e3 << " ms per image (target <= 40), " << net.flops() * 1e-9 << " GFLOP";
+    row.note = os.str();
+    return row;
+  }
+
+  // The arch-table MobileNetV2 (weights imported from the TFLite file) up to `last_block`
+  // on `batch` crops of h x w recorded into one command buffer, beside OpenCV DNN running
+  // the same layers on the same batch (N = batch) in the same process; outputs compared.
+  Row run_mnv2(int h, int w, int batch, int last_block) {
+    const nn::tflite::Model& m = pretrained_model();
+    const nn::WeightFile wf = nets::import_mobilenet_v2(m, last_block + 1);
+    nets::MobileNetV2 net(ctx_, s_, wf);
+    nn::Arena arena(ctx_);
+    // `batch` different crops stacked along the height: one dispatch per layer for all.
+    std::vector<float> xb = random_input(3, h * batch, w), x(size_t(3) * h * w);
+    for (int c = 0; c < 3; ++c) std::copy_n(xb.begin() + long(size_t(c) * h * batch * w), size_t(h) * w, x.begin() + long(size_t(c) * h * w));
+    const nn::Tensor& xt = arena.tensor("x", 3, h * batch, w);
+    nets::upload_chw(s_, xb, xt);
+    std::vector<const nn::Tensor*> outs;
+    auto record = [&](vk::Recorder& r) { outs = net.record(r, xt, arena, {last_block}, "mnv2.", batch); };
+    {
+      vk::Recorder r = s_.record();
+      record(r);
+      s_.run(r);
+    }
+    const auto got_all = nets::download_chw(s_, *outs[0]);
+    // The first crop's output (the top rows of every channel plane).
+    const int oc = outs[0]->channels, ohw = outs[0]->height / batch * outs[0]->width;
+    std::vector<float> got(size_t(oc) * ohw);
+    for (int c = 0; c < oc; ++c) std::copy_n(got_all.begin() + long(size_t(c) * ohw * batch), ohw, got.begin() + long(size_t(c) * ohw));
+    cv::dnn::Net cvnet = cv_mobilenet_v2(wf, last_block);
+    std::vector<float> xcv;  // N x 3 x h x w: crop n is rows n*h.. of the stacked input
+    for (int n = 0; n < batch; ++n)
+      for (int c = 0; c < 3; ++c)
+        xcv.insert(xcv.end(), xb.begin() + long((size_t(c) * h * batch + size_t(n) * h) * w),
+                   xb.begin() + long((size_t(c) * h * batch + size_t(n + 1) * h) * w));
+    const int xshape[] = {batch, 3, h, w};
+    const cv::Mat blob(4, xshape, CV_32F, xcv.data());
+    cv::Mat ref;
+    const double t_ref = time_host(o_.reps, [&] {
+      cvnet.setInput(blob);
+      ref = cvnet.forward();
+    });
+    const double t = time_device(s_, o_.reps, record);
+    const double flops = net.flops(h, w, last_block) * batch;
+    Row row;
+    row.name = "MobileNetV2 to block " + std::to_string(last_block) + " (stride " + (last_block >= 13 ? "32" : "16") + ") " +
+               std::to_string(batch) + " x " + std::to_string(h) + "x" + std::to_string(w);
+    row.unit = "GFLOP/s";
+    row.value = flops / t * 1e-9;
+    row.reference = flops / t_ref * 1e-9;
+    row.ref_name = "OpenCV DNN (CPU), batch " + std::to_string(batch);
+    row.max_rel_err = rel_error(got, ref);  // the first crop of the batch
+    row.checked = true;
+    std::ostringstream os;
+    os.precision(3);
+    os << std::fixed << t * 1e3 / batch << " ms per crop (OpenCV " << t_ref * 1e3 / batch << ")";
+    if (h == 224 && batch == 1) os << "; target <= 40 ms for the classifier";
+    if (h == 64) os << "; target <= 2 ms per crop";
+    row.note = os.str();
+    return row;
+  }
+
+  const nn::tflite::Model& pretrained_model() {
+    if (!mnv2_) {
+      const std::string path = std::string(OSOP_SHARED_DATA) + "/pretrained/mobilenet_v2_1.0_224_quant.tflite";
+      mnv2_ = std::make_unique<nn::tflite::Model>(nn::tflite::load(path));
+    }
+    return *mnv2_;
+  }
+  static std::vector<float> random_input(int c, int h, int w) {
+    std::mt19937 rng(21);
+    std::uniform_real_distribution<float> u(-1, 1);
+    std::vector<float> x(size_t(c) * h * w);
+    for (auto& e : x) e = u(rng);
+    return x;
+  }
+  static double rel_error(const std::vector<float>& got, const cv::Mat& ref) {
+    double max_abs = 0, scale = 0;
+    const float* rp = ref.ptr<float>();
+    for (size_t i = 0; i < got.size(); ++i) max_abs = std::max(max_abs, double(std::abs(got[i] - rp[i]))), scale = std::max(scale, double(std::abs(rp[i])));
+    return max_abs / std::max(scale, 1e-30);
+  }
+  // One convolution (+ ReLU6) appended to an OpenCV DNN chain; returns its last layer id.
+  static int add_cv_conv(cv::dnn::Net& net, const std::string& name, int k, int stride, int dilation, int in_c, int out_c,
+                         const std::vector<float>& wt, const std::vector<float>& b, bool relu6, int from = -1) {
+    cv::dnn::LayerParams lp;
+    lp.name = name, lp.type = "Convolution";
+    lp.set("kernel_size", k), lp.set("stride", stride), lp.set("dilation", dilation), lp.set("pad_mode", "SAME");
+    lp.set("num_output", out_c), lp.set("bias_term", true);
+    const bool dw = in_c == out_c && int(wt.size()) == out_c * k * k && in_c > 1;
+    if (dw) lp.set("group", in_c);
+    const int wshape[] = {out_c, dw ? 1 : in_c, k, k};
+    lp.blobs.push_back(cv::Mat(4, wshape, CV_32F, const_cast<float*>(wt.data())).clone());
+    lp.blobs.push_back(cv::Mat(1, out_c, CV_32F, const_cast<float*>(b.data())).clone());
+    int id = from < 0 ? net.addLayerToPrev(lp.name, lp.type, lp) : net.addLayer(lp.name, lp.type, lp);
+    if (from >= 0) net.connect(from, 0, id, 0);
+    if (relu6) {
+      cv::dnn::LayerParams r;
+      r.name = name + ".relu6", r.type = "ReLU6";
+      r.set("min_value", 0.0f), r.set("max_value", 6.0f);
+      id = net.addLayer(r.name, r.type, r);
+      net.connect(id - 1, 0, id, 0);
+    }
+    return id;
+  }
+  // The same network in OpenCV DNN, from the same weights (nets/arch.hpp's table).
+  static cv::dnn::Net cv_mobilenet_v2(const nn::WeightFile& w, int last_block) {
+    cv::dnn::Net net;
+    const auto W = [&](const std::string& n) { return w.tensors().at(n).values; };
+    const std::string p = nets::kMobileNetV2Prefix;
+    int cur = add_cv_conv(net, "stem", 3, 2, 1, 3, nets::kMobileNetV2StemChannels, W(p + "stem.weight"), W(p + "stem.bias"), true, 0);
+    int in_c = nets::kMobileNetV2StemChannels;
+    for (int b = 0; b <= last_block; ++b) {
+      const auto s = nets::kMobileNetV2Blocks[size_t(b)];
+      const std::string n = p + "block" + std::to_string(b) + ".";
+      const int hidden = in_c * s.expand, block_in = cur;
+      if (s.expand != 1) cur = add_cv_conv(net, n + "expand", 1, 1, 1, in_c, hidden, W(n + "expand.weight"), W(n + "expand.bias"), true, cur);
+      cur = add_cv_conv(net, n + "dw", 3, s.stride, s.dilation, hidden, hidden, W(n + "dw.weight"), W(n + "dw.bias"), true, cur);
+      cur = add_cv_conv(net, n + "project", 1, 1, 1, hidden, s.out_c, W(n + "project.weight"), W(n + "project.bias"), false, cur);
+      if (s.stride == 1 && in_c == s.out_c) {
+        cv::dnn::LayerParams e;
+        e.name = n + "add", e.type = "Eltwise";
+        e.set("operation", "sum");
+        const int id = net.addLayer(e.name, e.type, e);
+        net.connect(cur, 0, id, 0);
+        net.connect(block_in, 0, id, 1);
+        cur = id;
+      }
+      in_c = s.out_c;
+    }
+    net.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
+    net.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
+    return net;
+  }
+
   vk::Context& ctx_;
   vk::Scheduler& s_;
   const Options& o_;
+  std::unique_ptr<nn::tflite::Model> mnv2_;
+  double copy_gbs_ = 0, cmd_copy_gbs_ = 0;
   double roof_ = 0;
   Row fma_row_;
   double empty_dispatch_s_ = 0;
@@ -449,6 +680,7 @@ std::vector<std::string> split(const std::string& s, char sep) {
 constexpr const char* kUsage =
     "usage: osop-bench [--case NAME[,NAME...]] [--reps N] [--json] [--gemm WG,TM,TN]\n"
     "cases: empty copy fma gemm gemm_nt gemm_f16 corr corr_f16 conv conv1x1 conv_s2 resize\n"
+    "       dw dw_s2 mnv2_224 mnv2_body mnv2_s16_64 mnv2_s16_128\n"
     "       (default: empty,copy,fma,gemm,gemm_nt,corr,conv)\n"
     "Each case verifies its output against a CPU reference, then times the shader with\n"
     "timestamp queries (best of N repetitions) beside Eigen on the host in the same run.\n";

@@ -67,9 +67,14 @@ int cmd_classify(const ClassifyArgs& a) {
     if (img.channels < 3) throw std::runtime_error(path + ": need an RGB image, it has " + std::to_string(img.channels) + " channel(s)");
     const Image8 in = pipeline::resize_bilinear_pil(img, net.input_width(), net.input_height());
     nets::upload_chw(sched, net.input_from_rgb(in), x);
-    vk::Recorder rec = sched.record();
+    const bool profile = a.profile && &path == &a.images.front();
+    vk::Recorder rec = sched.record(profile ? vk::Profiling::PerCommand : vk::Profiling::Total);
     const auto outs = net.record(rec, x, arena);
+    const auto prof = rec.profile();
     sched.run(rec);
+    if (prof) std::fprintf(stderr, "%s: %.2f ms on the device (%.2f GFLOP)\n", path.c_str(), prof->total_ms, net.flops() * 1e-9);
+    if (profile)
+      for (const auto& e : prof->entries) std::fprintf(stderr, "  %-24s %8.3f ms\n", e.label.c_str(), e.ms);
     const std::vector<float> p = nets::download_chw(sched, *outs[0]);
     std::vector<int> order(p.size());
     std::iota(order.begin(), order.end(), 0);

@@ -11,6 +11,7 @@ struct ClassifyArgs {
   std::vector<std::string> images;
   int top = 5;
   bool json = false;
+  bool profile = false;  // per-layer GPU times (timestamp queries) of the first image
 };
 // Top-k classes of each image (resized to the network input as PIL's bilinear does).
 int cmd_classify(const ClassifyArgs& a);

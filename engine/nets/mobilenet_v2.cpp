@@ -168,8 +168,9 @@ MobileNetV2::MobileNetV2(vk::Context& ctx, vk::Scheduler& sched, const nn::Weigh
 }
 
 std::vector<const nn::Tensor*> MobileNetV2::record(vk::Recorder& rec, const nn::Tensor& x, nn::Arena& arena, const std::vector<int>& taps,
-                                                   const std::string& prefix) const {
+                                                   const std::string& prefix, int batch) const {
   if (x.channels != 3 || x.height < 1 || x.width < 1) throw vk::Error("mobilenet_v2: input " + x.shape() + " must be 3 x H x W");
+  if (batch < 1 || x.height % batch) throw vk::Error("mobilenet_v2: input " + x.shape() + " does not hold " + std::to_string(batch) + " images");
   if (taps.empty()) throw vk::Error("mobilenet_v2: no output block asked for");
   const int last = *std::max_element(taps.begin(), taps.end());
   if (last >= blocks() || *std::min_element(taps.begin(), taps.end()) < 0)
@@ -189,16 +190,16 @@ std::vector<const nn::Tensor*> MobileNetV2::record(vk::Recorder& rec, const nn::
       const std::string name = prefix + slot;
       if (dry) {
         size_t& n = need[name];
-        n = std::max(n, size_t((s.c + 3) / 4) * s.h * s.w);
+        n = std::max(n, size_t((s.c + 3) / 4) * s.h * batch * s.w);
         return nullptr;
       }
-      return &arena.tensor(name, s.c, s.h, s.w);
+      return &arena.tensor(name, s.c, s.h * batch, s.w);
     };
     const auto& ss = stem_->shape();
-    Shape cur{ss.out_c, ss.out_h(x.height), ss.out_w(x.width)};
+    Shape cur{ss.out_c, ss.out_h(x.height / batch), ss.out_w(x.width)};  // per image
     const nn::Tensor* cur_t = tensor("a", cur);
     std::string cur_slot = "a";
-    if (!dry) stem_->record(rec, x, *cur_t);
+    if (!dry) stem_->record(rec, x, *cur_t, batch);
     for (int b = 0; b <= last; ++b) {
       const Block& blk = blocks_[size_t(b)];
       const nn::Tensor* in_t = cur_t;
@@ -207,12 +208,12 @@ std::vector<const nn::Tensor*> MobileNetV2::record(vk::Recorder& rec, const nn::
       if (blk.expand) {
         h.c = blk.expand->shape().out_c;
         e_t = tensor("expand", h);
-        if (!dry) blk.expand->record(rec, *in_t, *e_t);
+        if (!dry) blk.expand->record(rec, *in_t, *e_t, batch);
       }
       const auto& ds = blk.dw->shape();
       Shape d{h.c, ds.out_h(h.h), ds.out_w(h.w)};
       const nn::Tensor* d_t = tensor("dw", d);
-      if (!dry) blk.dw->record(rec, *e_t, *d_t);
+      if (!dry) blk.dw->record(rec, *e_t, *d_t, batch);
       Shape o{blk.project->shape().out_c, d.h, d.w};
       const auto tap = std::find(taps.begin(), taps.end(), b);
       const std::string out_slot = tap != taps.end() ? std::string("tap").append(std::to_string(b)) : cur_slot == "a" ? "b" : "a";
@@ -220,11 +221,11 @@ std::vector<const nn::Tensor*> MobileNetV2::record(vk::Recorder& rec, const nn::
       if (blk.residual) {
         const nn::Tensor* p_t = tensor("project", o);
         if (!dry) {
-          blk.project->record(rec, *d_t, *p_t);
+          blk.project->record(rec, *d_t, *p_t, batch);
           nn::eltwise(ctx_, rec, nn::Eltwise::Add, *in_t, *p_t, *o_t);
         }
       } else if (!dry) {
-        blk.project->record(rec, *d_t, *o_t);
+        blk.project->record(rec, *d_t, *o_t, batch);
       }
       for (size_t k = 0; k < taps.size(); ++k)
         if (taps[k] == b) out[k] = o_t;

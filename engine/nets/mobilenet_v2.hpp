@@ -34,9 +34,10 @@ class MobileNetV2 {
   bool dilated() const { return dilated_; }
   // Records the stem and blocks 0..max(taps) on x (3 x H x W, from input_chw); returns the
   // output of each tap block, alive in `arena` (slots named prefix + ...) until the next
-  // record with the same prefix.
+  // record with the same prefix. batch > 1: x holds that many images of the same size
+  // stacked along the height, and so do the outputs (one dispatch per layer for all).
   std::vector<const nn::Tensor*> record(vk::Recorder& rec, const nn::Tensor& x, nn::Arena& arena, const std::vector<int>& taps,
-                                        const std::string& prefix = "mnv2.") const;
+                                        const std::string& prefix = "mnv2.", int batch = 1) const;
   double flops(int height, int width, int last_block) const;
   // RGB(A) 8-bit -> (rgb - 127.5) / 127.5 as CHW floats.
   static std::vector<float> input_chw(const Image8& rgb);

@@ -69,26 +69,37 @@ Conv2d::Conv2d(vk::Context& ctx, vk::Scheduler& sched, const ConvShape& s, const
   sched.upload(bias_, bias.data(), bias.size() * 4);
 }
 
-void Conv2d::record(vk::Recorder& rec, const Tensor& x, const Tensor& y) const {
-  const int oh = s_.out_h(x.height), ow = s_.out_w(x.width);
+namespace {
+// The per-image input height of a batch stacked along the height.
+int image_height(const char* op, const Tensor& x, int batch) {
+  if (batch < 1 || x.height % batch)
+    throw vk::Error(std::string(op) + ": input " + x.shape() + " does not hold " + std::to_string(batch) + " images stacked along the height");
+  return x.height / batch;
+}
+}  // namespace
+
+void Conv2d::record(vk::Recorder& rec, const Tensor& x, const Tensor& y, int batch) const {
+  const int ih = image_height("conv2d", x, batch);
+  const int oh = s_.out_h(ih), ow = s_.out_w(x.width);
   if (x.channels != s_.in_c)
     throw vk::Error("conv2d: input has " + std::to_string(x.channels) + " channels, the layer expects " + std::to_string(s_.in_c));
-  if (y.channels != s_.out_c || y.height != oh || y.width != ow)
+  if (y.channels != s_.out_c || y.height != oh * batch || y.width != ow)
     throw vk::Error("conv2d: output is " + y.shape() + " but the layer produces " + std::to_string(s_.out_c) + "x" +
-                    std::to_string(oh) + "x" + std::to_string(ow));
+                    std::to_string(oh * batch) + "x" + std::to_string(ow));
   if (oh <= 0 || ow <= 0) throw vk::Error("conv2d: the input is smaller than the kernel");
-  const ConvShape::Pads pads = s_.pads(x.height, x.width);
+  const ConvShape::Pads pads = s_.pads(ih, x.width);
   const auto& caps = ctx_.caps();
   // lavapipe, 3x3 64->64 at 128x128 (WG 16, TM x TN): 16x8 8.9, 32x8 6.8 (past LLVM's
   // cliff), 16x4 33.2, 8x8 35.1, 8x12 41.0 GFLOP/s. GPUs: untuned moderate tiles.
   const uint32_t wg = caps.is_cpu ? caps.subgroup_size : 64, tm = caps.is_cpu ? 8 : 8, tn = caps.is_cpu ? 12 : 2;
   vk::Kernel& k = ctx_.kernels().get("conv2d", {{0, wg}, {3, tm}, {4, tn}, {5, uint32_t(s_.activation)}});
   shader::ConvParams p{};
-  p.in_c4 = x.c4(), p.in_h = x.height, p.in_w = x.width;
+  p.in_c4 = x.c4(), p.in_h = ih, p.in_w = x.width;
   p.out_c4 = y.c4(), p.out_h = oh, p.out_w = ow;
   p.kh = s_.kh, p.kw = s_.kw, p.stride_y = s_.stride_y, p.stride_x = s_.stride_x;
   p.pad_y = pads.top, p.pad_x = pads.left, p.dilation_y = s_.dilation_y, p.dilation_x = s_.dilation_x;
-  const uint32_t pixels = uint32_t(oh) * ow;
+  p.batch = uint32_t(batch);
+  const uint32_t pixels = uint32_t(oh) * ow * uint32_t(batch);
   const uint32_t gx = (pixels + wg * tn - 1) / (wg * tn), gy = (uint32_t(y.c4()) * 4 + tm - 1) / tm;
   rec.dispatch(k, {x.buffer.span().as_texels(kF4), weights_.span().as_texels(kF4), bias_.span().as_texels(kF4),
                    y.buffer.span().as_texels(kF4)},
@@ -123,26 +134,28 @@ double DepthwiseConv2d::bytes(int in_h, int in_w) const {
   return 16.0 * ((s_.in_c + 3) / 4) * (double(in_h) * in_w + double(s_.out_h(in_h)) * s_.out_w(in_w));
 }
 
-void DepthwiseConv2d::record(vk::Recorder& rec, const Tensor& x, const Tensor& y) const {
-  const int oh = s_.out_h(x.height), ow = s_.out_w(x.width);
+void DepthwiseConv2d::record(vk::Recorder& rec, const Tensor& x, const Tensor& y, int batch) const {
+  const int ih = image_height("depthwise conv", x, batch);
+  const int oh = s_.out_h(ih), ow = s_.out_w(x.width);
   if (x.channels != s_.in_c)
     throw vk::Error("depthwise conv: input has " + std::to_string(x.channels) + " channels, the layer expects " +
                     std::to_string(s_.in_c));
   if (oh <= 0 || ow <= 0) throw vk::Error("depthwise conv: the input " + x.shape() + " is smaller than the kernel");
-  if (y.channels != s_.out_c || y.height != oh || y.width != ow)
+  if (y.channels != s_.out_c || y.height != oh * batch || y.width != ow)
     throw vk::Error("depthwise conv: output is " + y.shape() + " but the layer produces " + std::to_string(s_.out_c) + "x" +
-                    std::to_string(oh) + "x" + std::to_string(ow));
-  const ConvShape::Pads pads = s_.pads(x.height, x.width);
+                    std::to_string(oh * batch) + "x" + std::to_string(ow));
+  const ConvShape::Pads pads = s_.pads(ih, x.width);
   const auto& caps = ctx_.caps();
   const uint32_t wg = caps.is_cpu ? caps.subgroup_size : 64, tn = caps.is_cpu ? 4 : 1;
   vk::Kernel& k = ctx_.kernels().get("depthwise_conv", {{0, wg}, {3, uint32_t(s_.kh)}, {4, uint32_t(s_.kw)},
                                                         {5, uint32_t(s_.activation)}, {6, tn}});
   shader::ConvParams p{};
-  p.in_c4 = x.c4(), p.in_h = x.height, p.in_w = x.width;
+  p.in_c4 = x.c4(), p.in_h = ih, p.in_w = x.width;
   p.out_c4 = y.c4(), p.out_h = oh, p.out_w = ow;
   p.kh = s_.kh, p.kw = s_.kw, p.stride_y = s_.stride_y, p.stride_x = s_.stride_x;
   p.pad_y = pads.top, p.pad_x = pads.left, p.dilation_y = s_.dilation_y, p.dilation_x = s_.dilation_x;
-  const uint32_t pixels = uint32_t(oh) * ow;
+  p.batch = uint32_t(batch);
+  const uint32_t pixels = uint32_t(oh) * ow * uint32_t(batch);
   const uint32_t gx = (pixels + wg * tn - 1) / (wg * tn);
   rec.dispatch(k, {x.buffer.span().as_texels(kF4), weights_.span().as_texels(kF4), bias_.span().as_texels(kF4),
                    y.buffer.span().as_texels(kF4)},

@@ -55,8 +55,9 @@ class Conv2d {
   Conv2d(vk::Context& ctx, vk::Scheduler& sched, const ConvShape& shape, const std::vector<float>& weights,
          const std::vector<float>& bias);
   const ConvShape& shape() const { return s_; }
-  // Records y = conv(x); y must be out_c x out_h x out_w.
-  void record(vk::Recorder& rec, const Tensor& x, const Tensor& y) const;
+  // Records y = conv(x); y must be out_c x out_h x out_w. batch > 1: x holds that many
+  // images stacked along the height (x.height = batch x in_h), y likewise.
+  void record(vk::Recorder& rec, const Tensor& x, const Tensor& y, int batch = 1) const;
   // The label of its dispatches in per-command profiles (default "conv2d"): the layer name.
   void set_label(std::string label) { label_ = std::move(label); }
   double flops(int out_h, int out_w) const { return 2.0 * s_.out_c * s_.in_c / s_.groups * s_.kh * s_.kw * out_h * out_w; }
@@ -77,7 +78,7 @@ class DepthwiseConv2d {
   DepthwiseConv2d(vk::Context& ctx, vk::Scheduler& sched, const ConvShape& shape, const std::vector<float>& weights,
                   const std::vector<float>& bias);
   const ConvShape& shape() const { return s_; }
-  void record(vk::Recorder& rec, const Tensor& x, const Tensor& y) const;
+  void record(vk::Recorder& rec, const Tensor& x, const Tensor& y, int batch = 1) const;  // as Conv2d
   void set_label(std::string label) { label_ = std::move(label); }
   double flops(int out_h, int out_w) const { return 2.0 * s_.out_c * s_.kh * s_.kw * out_h * out_w; }
   // Bytes the kernel must move at least: input and output once (for GB/s figures).

@@ -8,7 +8,7 @@
 //   acc[i][j] += dot(W[co0 + i][ky][kx][ci4], X[ci4][y_j*s + ky*d - p][x_j*s + kx*d - p])
 // Bindings: 0 input RGBA32F texels [in_c4][in_h][in_w], 1 weights RGBA32F texels
 // [out_c4*4][kh][kw][in_c4], 2 bias RGBA32F texels [out_c4], 3 output rgba32f image
-// [out_c4][out_h][out_w]. Grid: x = ceil(pixels / (TN * WG)) * WG, y = ceil(out_c4*4 / TM).
+// [out_c4][out_h][out_w]; with batch > 1 the images are stacked along the height. Grid: x = ceil(pixels / (TN * WG)) * WG, y = ceil(out_c4*4 / TM).
 #extension GL_GOOGLE_include_directive : require
 layout(local_size_x_id = 0) in;
 layout(constant_id = 3) const uint TM = 16;  // output channels per invocation (multiple of 4)
@@ -21,24 +21,28 @@ layout(binding = 1) uniform samplerBuffer Wt;
 layout(binding = 2) uniform samplerBuffer B;
 layout(binding = 3, rgba32f) uniform writeonly imageBuffer Y;
 #include "conv_params.h"
+#include "pixel_index.glsl"
 
 void main() {
   const uint WG = gl_WorkGroupSize.x;
-  const uint pixels = pc.out_h * pc.out_w;
+  const uint pixels = pc.batch * pc.out_h * pc.out_w;  // images stacked along the height
   const uint p0 = gl_WorkGroupID.x * WG * TN + gl_LocalInvocationID.x;
   const uint co0 = gl_WorkGroupID.y * TM;
   const uint out_c = pc.out_c4 * 4u;
-  ivec2 base[TN];  // top-left input coordinate of each pixel's window
+  ivec2 base[TN];  // top-left input coordinate of each pixel's window, in its image
+  int image[TN];   // first input texel of its image
   for (uint j = 0; j < TN; ++j) {
     const uint p = min(p0 + j * WG, pixels - 1u);
-    base[j] = ivec2(int(p % pc.out_w) * int(pc.stride_x) - pc.pad_x, int(p / pc.out_w) * int(pc.stride_y) - pc.pad_y);
+    const uvec2 xr = split_index(p, pc.out_w), yn = split_index(xr.y, pc.out_h);
+    base[j] = ivec2(int(xr.x) * int(pc.stride_x) - pc.pad_x, int(yn.x) * int(pc.stride_y) - pc.pad_y);
+    image[j] = int(yn.y * pc.in_h * pc.in_w);
   }
   int wrow[TM];  // first weight texel of each output channel (clamped; dropped at the store)
   for (uint i = 0; i < TM; ++i) wrow[i] = int(min(co0 + i, out_c - 1u) * pc.kh * pc.kw * pc.in_c4);
   float acc[TM][TN];
   for (uint i = 0; i < TM; ++i)
     for (uint j = 0; j < TN; ++j) acc[i][j] = 0.0;
-  const int plane = int(pc.in_h * pc.in_w);
+  const int plane = int(pc.batch * pc.in_h * pc.in_w);
   for (uint ky = 0; ky < pc.kh; ++ky)
     for (uint kx = 0; kx < pc.kw; ++kx) {
       int idx[TN];
@@ -46,7 +50,7 @@ void main() {
       for (uint j = 0; j < TN; ++j) {
         const ivec2 q = base[j] + ivec2(int(kx * pc.dilation_x), int(ky * pc.dilation_y));
         inside[j] = q.x >= 0 && q.y >= 0 && q.x < int(pc.in_w) && q.y < int(pc.in_h);
-        idx[j] = inside[j] ? q.y * int(pc.in_w) + q.x : 0;
+        idx[j] = inside[j] ? image[j] + q.y * int(pc.in_w) + q.x : 0;
       }
       const int woff = int((ky * pc.kw + kx) * pc.in_c4);
       for (int c4 = 0; c4 < int(pc.in_c4); ++c4) {

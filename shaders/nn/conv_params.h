@@ -16,6 +16,7 @@ OSOP_PARAMS(ConvParams) {
   int pad_x;
   uint dilation_y;
   uint dilation_x;
+  uint batch;     // images stacked along the height: in_h, out_h are per image
 }
 OSOP_PARAMS_END(ConvParams)
 OSOP_PARAMS_FINISH

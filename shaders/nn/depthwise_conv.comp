@@ -8,7 +8,8 @@
 // Padding is given for the top/left; the bottom/right need no number (bounds checks), so
 // TF SAME (extra row/column at the bottom/right), symmetric and VALID padding all run here.
 // Bindings: 0 input RGBA32F texels [c4][in_h][in_w], 1 weights RGBA32F texels
-// [c4][kh][kw], 2 bias RGBA32F texels [c4], 3 output rgba32f image [c4][out_h][out_w].
+// [c4][kh][kw], 2 bias RGBA32F texels [c4], 3 output rgba32f image [c4][out_h][out_w];
+// with batch > 1 the images are stacked along the height.
 // Grid: x = ceil(pixels / (TN * WG)) * WG, y = c4.
 #extension GL_GOOGLE_include_directive : require
 layout(local_size_x_id = 0) in;
@@ -21,13 +22,14 @@ layout(binding = 1) uniform samplerBuffer Wt;
 layout(binding = 2) uniform samplerBuffer B;
 layout(binding = 3, rgba32f) uniform writeonly imageBuffer Y;
 #include "conv_params.h"
+#include "pixel_index.glsl"
 
 void main() {
   const uint WG = gl_WorkGroupSize.x;
-  const uint pixels = pc.out_h * pc.out_w;
+  const uint pixels = pc.batch * pc.out_h * pc.out_w;  // images stacked along the height
   const uint c4 = gl_WorkGroupID.y;
   const uint p0 = gl_WorkGroupID.x * WG * TN + gl_LocalInvocationID.x;
-  const int plane = int(pc.in_h * pc.in_w);
+  const int plane = int(pc.batch * pc.in_h * pc.in_w);
   const int xoff = int(c4) * plane;
   vec4 w[KH * KW];
   for (uint t = 0; t < KH * KW; ++t) w[t] = texelFetch(Wt, int(c4 * KH * KW + t));
@@ -35,8 +37,9 @@ void main() {
   for (uint j = 0; j < TN; ++j) {
     const uint p = p0 + j * WG;
     if (p >= pixels) break;
-    const int ox = int(p % pc.out_w), oy = int(p / pc.out_w);
-    const int bx = ox * int(pc.stride_x) - pc.pad_x, by = oy * int(pc.stride_y) - pc.pad_y;
+    const uvec2 xr = split_index(p, pc.out_w), yn = split_index(xr.y, pc.out_h);
+    const int bx = int(xr.x) * int(pc.stride_x) - pc.pad_x, by = int(yn.x) * int(pc.stride_y) - pc.pad_y;
+    const int img = xoff + int(yn.y * pc.in_h * pc.in_w);
     vec4 acc = b;
     for (uint ky = 0; ky < KH; ++ky) {
       const int iy = by + int(ky * pc.dilation_y);
@@ -44,7 +47,7 @@ void main() {
       for (uint kx = 0; kx < KW; ++kx) {
         const int ix = bx + int(kx * pc.dilation_x);
         if (ix < 0 || ix >= int(pc.in_w)) continue;
-        acc = fma(w[ky * KW + kx], texelFetch(X, xoff + iy * int(pc.in_w) + ix), acc);
+        acc = fma(w[ky * KW + kx], texelFetch(X, img + iy * int(pc.in_w) + ix), acc);
       }
     }
     if (ACTIVATION == 1u) acc = max(acc, vec4(0.0));
