@@ -5,7 +5,8 @@
 //
 //   osop-bench [--case NAME[,NAME...]] [--reps N] [--json] [--gemm WG,TM,TN]
 //   cases: empty, copy, fma, gemm, gemm_nt, gemm_f16, corr, corr_f16, conv, conv1x1, conv_s2, resize,
-//          dw, dw_s2, mnv2_224, mnv2_body, mnv2_s16_64, mnv2_s16_128 (the pretrained MobileNetV2)
+//          dw, dw_s2, mnv2_224, mnv2_body, mnv2_s16_64, mnv2_s16_128 (the pretrained MobileNetV2),
+//          conv_stem, conv_expand, conv_project, conv_head (its convolution shapes)
 #include <Eigen/Core>
 #include <nlohmann/json.hpp>
 
@@ -14,8 +15,10 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <functional>
 #include <thread>
+#include <map>
 #include <random>
 #include <sstream>
 #include <string>
@@ -60,7 +63,7 @@ struct Row {
 };
 
 struct Options {
-  std::vector<std::string> cases = {"empty", "copy", "fma", "gemm", "gemm_nt", "corr", "conv"};
+  std::vector<std::string> cases = {"empty", "copy", "fma", "gemm", "gemm_nt", "corr", "conv", "dw", "mnv2_224", "mnv2_s16_64"};
   int reps = 5;
   bool json = false;
   GemmConfig gemm;
@@ -155,8 +158,14 @@ class Bench {
     if (name == "conv_stem") return run_conv(3, 32, 224, 224, 3, 2);
     if (name == "conv_expand") return run_conv(16, 96, 112, 112, 1, 1);
     if (name == "conv_head") return run_conv(320, 1280, 7, 7, 1, 1);
+    if (name == "conv_project") return run_conv(96, 16, 112, 112, 1, 1);
     if (name == "dw") return run_depthwise(144, 56, 56, 1);
     if (name == "dw_s2") return run_depthwise(96, 112, 112, 2);
+    if (name.rfind("mnv2", 0) == 0 && !std::filesystem::exists(pretrained_path())) {
+      Row row{"MobileNetV2 case '" + name + "'", "-"};
+      row.note = "skipped: " + pretrained_path() + " is absent (../shared/data)";
+      return row;
+    }
     if (name == "mnv2_224") return run_mnv2_classifier();
     if (name == "mnv2_body") return run_mnv2(224, 224, 1, 16);
     if (name == "mnv2_s16_64") return run_mnv2(64, 64, 64, nets::kMobileNetV2LevelBlock[2]);
@@ -586,11 +595,9 @@ class Bench {
     return row;
   }
 
+  static std::string pretrained_path() { return std::string(OSOP_SHARED_DATA) + "/pretrained/mobilenet_v2_1.0_224_quant.tflite"; }
   const nn::tflite::Model& pretrained_model() {
-    if (!mnv2_) {
-      const std::string path = std::string(OSOP_SHARED_DATA) + "/pretrained/mobilenet_v2_1.0_224_quant.tflite";
-      mnv2_ = std::make_unique<nn::tflite::Model>(nn::tflite::load(path));
-    }
+    if (!mnv2_) mnv2_ = std::make_unique<nn::tflite::Model>(nn::tflite::load(pretrained_path()));
     return *mnv2_;
   }
   static std::vector<float> random_input(int c, int h, int w) {
@@ -680,8 +687,9 @@ std::vector<std::string> split(const std::string& s, char sep) {
 constexpr const char* kUsage =
     "usage: osop-bench [--case NAME[,NAME...]] [--reps N] [--json] [--gemm WG,TM,TN]\n"
     "cases: empty copy fma gemm gemm_nt gemm_f16 corr corr_f16 conv conv1x1 conv_s2 resize\n"
-    "       dw dw_s2 mnv2_224 mnv2_body mnv2_s16_64 mnv2_s16_128\n"
-    "       (default: empty,copy,fma,gemm,gemm_nt,corr,conv)\n"
+    "       dw dw_s2 mnv2_224 mnv2_body mnv2_s16_64 mnv2_s16_128 (the pretrained MobileNetV2)\n"
+    "       conv_stem conv_expand conv_project conv_head (MobileNetV2's convolution shapes)\n"
+    "       (default: empty,copy,fma,gemm,gemm_nt,corr,conv,dw,mnv2_224,mnv2_s16_64)\n"
     "Each case verifies its output against a CPU reference, then times the shader with\n"
     "timestamp queries (best of N repetitions) beside Eigen on the host in the same run.\n";
 

@@ -91,7 +91,12 @@ void Conv2d::record(vk::Recorder& rec, const Tensor& x, const Tensor& y, int bat
   const auto& caps = ctx_.caps();
   // lavapipe, 3x3 64->64 at 128x128 (WG 16, TM x TN): 16x8 8.9, 32x8 6.8 (past LLVM's
   // cliff), 16x4 33.2, 8x8 35.1, 8x12 41.0 GFLOP/s. GPUs: untuned moderate tiles.
-  const uint32_t wg = caps.is_cpu ? caps.subgroup_size : 64, tm = caps.is_cpu ? 8 : 8, tn = caps.is_cpu ? 12 : 2;
+  // Small maps (MobileNetV2's 14x14 and 7x7 layers, a 1x1 classifier) leave most of a
+  // 16 x 12-pixel workgroup idle: there a taller channel tile over fewer pixels wins
+  // (320 -> 1280 at 7x7: 12 -> 27 GFLOP/s with 16 x 4).
+  const uint32_t pixels_all = uint32_t(oh) * ow * uint32_t(batch);
+  const bool small = caps.is_cpu && pixels_all <= 1024;
+  const uint32_t wg = caps.is_cpu ? caps.subgroup_size : 64, tm = small ? 16 : 8, tn = caps.is_cpu ? (small ? 4 : 12) : 2;
   vk::Kernel& k = ctx_.kernels().get("conv2d", {{0, wg}, {3, tm}, {4, tn}, {5, uint32_t(s_.activation)}});
   shader::ConvParams p{};
   p.in_c4 = x.c4(), p.in_h = ih, p.in_w = x.width;
@@ -146,20 +151,22 @@ void DepthwiseConv2d::record(vk::Recorder& rec, const Tensor& x, const Tensor& y
                     std::to_string(oh * batch) + "x" + std::to_string(ow));
   const ConvShape::Pads pads = s_.pads(ih, x.width);
   const auto& caps = ctx_.caps();
-  const uint32_t wg = caps.is_cpu ? caps.subgroup_size : 64, tn = caps.is_cpu ? 4 : 1;
+  // TN adjacent outputs per invocation share their window rows' fetches; on a GPU one
+  // output per invocation keeps more threads in flight.
+  const uint32_t wg = caps.is_cpu ? caps.subgroup_size : 64, tn = caps.is_cpu ? 8 : 1;
   vk::Kernel& k = ctx_.kernels().get("depthwise_conv", {{0, wg}, {3, uint32_t(s_.kh)}, {4, uint32_t(s_.kw)},
-                                                        {5, uint32_t(s_.activation)}, {6, tn}});
+                                                        {5, uint32_t(s_.activation)}, {6, tn}, {7, uint32_t(s_.stride_x)},
+                                                        {8, uint32_t(s_.dilation_x)}});
   shader::ConvParams p{};
   p.in_c4 = x.c4(), p.in_h = ih, p.in_w = x.width;
   p.out_c4 = y.c4(), p.out_h = oh, p.out_w = ow;
   p.kh = s_.kh, p.kw = s_.kw, p.stride_y = s_.stride_y, p.stride_x = s_.stride_x;
   p.pad_y = pads.top, p.pad_x = pads.left, p.dilation_y = s_.dilation_y, p.dilation_x = s_.dilation_x;
   p.batch = uint32_t(batch);
-  const uint32_t pixels = uint32_t(oh) * ow * uint32_t(batch);
-  const uint32_t gx = (pixels + wg * tn - 1) / (wg * tn);
+  const uint32_t runs = uint32_t(oh) * uint32_t(batch) * ((uint32_t(ow) + tn - 1) / tn);
   rec.dispatch(k, {x.buffer.span().as_texels(kF4), weights_.span().as_texels(kF4), bias_.span().as_texels(kF4),
                    y.buffer.span().as_texels(kF4)},
-               p, {gx * wg, uint32_t(y.c4()), 1}, label_.c_str());
+               p, {(runs + wg - 1) / wg * wg, uint32_t(y.c4()), 1}, label_.c_str());
 }
 
 }  // namespace osop::nn
