@@ -48,6 +48,7 @@ add_library(osop
   nets/stage3.cpp
   nets/tflite_net.cpp
   nets/mobilenet_v2.cpp
+  nets/pretrained_cells.cpp
   pipeline/networks.cpp
   pipeline/image_ops.cpp
   pipeline/object_model.cpp

@@ -19,13 +19,14 @@ namespace {
 
 namespace fs = std::filesystem;
 const std::string kWeights = OSOP_ASSETS "/weights/osop.safetensors";
+const std::string kPretrained = OSOP_ASSETS "/pretrained/mobilenet_v2_imagenet.safetensors";
 
 class PipelineTest : public VkTest {};
 
 TEST_F(PipelineTest, RecoversAnLmoPoseFromRgbd) {
   const std::string model = OSOP_SHARED_DATA "/lmo/models/obj_000008.ply";  // driller
   if (!fs::exists(model)) GTEST_SKIP() << model << " is absent (../shared/data): skipping the end-to-end case";
-  pipeline::Networks nets(ctx(), sched(), kWeights);
+  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
   pipeline::ObjectOptions oo;
   oo.onboard.views.views = 162, oo.onboard.views.inplane = 12, oo.onboard.views.size = 64;
   const pipeline::ObjectModel obj = pipeline::load_object(nets, model, oo);

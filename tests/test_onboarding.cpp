@@ -47,6 +47,7 @@ TEST(ViewSampling, CropsAreCentredAndHoldTheObject) {
   const Mesh m = lmo_or_box();
   TemplateViewOptions o;
   o.views = 42, o.inplane = 3, o.size = 48;
+  o.framing = TemplateViewOptions::Framing::Sphere;
   const auto views = template_views(m, o);
   ASSERT_EQ(views.size(), 126u);
   const Eigen::Vector3d centre = ((m.bbox_min + m.bbox_max) * 0.5f).cast<double>();
@@ -59,6 +60,31 @@ TEST(ViewSampling, CropsAreCentredAndHoldTheObject) {
       ASSERT_TRUE(q.x() > 0 && q.x() < o.size - 1 && q.y() > 0 && q.y() < o.size - 1) << "vertex outside the crop";
     }
   }
+}
+
+TEST(ViewSampling, BoundingBoxFramingMatchesTheEstimatorsCrop) {
+  // Every template framed as the estimator frames an image crop: the projected bounding
+  // box centred, its longer side crop_fill of the crop, whatever the in-plane rotation.
+  const Mesh m = lmo_or_box();
+  TemplateViewOptions o;
+  o.views = 42, o.inplane = 5, o.size = 64;
+  const auto views = template_views(m, o);
+  ASSERT_EQ(views.size(), 210u);
+  double min_side = 1e9, max_side = 0;
+  for (const auto& v : views) {
+    Eigen::Vector2d lo(1e9, 1e9), hi(-1e9, -1e9);
+    for (const auto& p : m.positions) {
+      const Eigen::Vector2d q = v.camera.project(v.pose.apply(p.cast<double>()));
+      lo = lo.cwiseMin(q), hi = hi.cwiseMax(q);
+    }
+    const double side = std::max(hi.x() - lo.x(), hi.y() - lo.y());
+    ASSERT_NEAR(side, o.crop_fill * o.size, 1e-6);
+    ASSERT_NEAR((lo.x() + hi.x()) / 2, (o.size - 1) / 2.0, 1e-6);
+    ASSERT_NEAR((lo.y() + hi.y()) / 2, (o.size - 1) / 2.0, 1e-6);
+    min_side = std::min(min_side, v.camera.fx), max_side = std::max(max_side, v.camera.fx);
+  }
+  // The scale follows the view (a sphere framing would give one focal length for all).
+  EXPECT_GT(max_side / min_side, 1.05);
 }
 
 class OnboardingTest : public VkTest {

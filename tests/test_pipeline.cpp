@@ -15,6 +15,7 @@ namespace {
 
 namespace fs = std::filesystem;
 const std::string kWeights = OSOP_ASSETS "/weights/osop.safetensors";
+const std::string kPretrained = OSOP_ASSETS "/pretrained/mobilenet_v2_imagenet.safetensors";
 
 class PipelineTest : public VkTest {};
 
@@ -31,7 +32,7 @@ TEST_F(PipelineTest, RejectsIntrinsicsThatDoNotFitTheImage) {
 
 TEST_F(PipelineTest, RejectsDepthOfAnotherSize) {
   if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
-  pipeline::Networks nets(ctx(), sched(), kWeights);
+  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
   pipeline::ObjectOptions oo;
   oo.onboard.views.views = 12, oo.onboard.views.inplane = 1, oo.onboard.views.size = 64;
   const pipeline::ObjectModel obj = pipeline::load_object(nets, OSOP_ASSETS "/demo/demo_object.obj", oo);

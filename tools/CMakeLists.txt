@@ -1,7 +1,7 @@
 find_package(CLI11 REQUIRED)
 add_executable(osop_cli osop.cpp estimate_commands.cpp eval_stages.cpp tflite_commands.cpp)
 set_target_properties(osop_cli PROPERTIES OUTPUT_NAME osop)
-target_compile_definitions(osop_cli PRIVATE OSOP_ASSETS="${PROJECT_SOURCE_DIR}/assets")
+target_compile_definitions(osop_cli PRIVATE OSOP_ASSETS="${PROJECT_SOURCE_DIR}/assets" OSOP_SHARED_DATA="${OSOP_SHARED_DATA}")
 target_link_libraries(osop_cli PRIVATE osop CLI11::CLI11 nlohmann_json::nlohmann_json)
 
 # The C++ API in a few lines (docs: engine/pipeline/estimator.hpp).

@@ -57,6 +57,9 @@ pipeline::EstimatorOptions estimator_options(const ModelArgs& m) {
   o.hypotheses = m.hypotheses;
   o.icp = m.icp;
   o.profile = m.profile;
+  if (m.stage2 != "trained" && m.stage2 != "cells") throw std::invalid_argument("--stage2 must be trained or cells, not '" + m.stage2 + "'");
+  o.stage2 = m.stage2 == "cells" ? pipeline::EstimatorOptions::Stage2::PretrainedCells : pipeline::EstimatorOptions::Stage2::Trained;
+  o.cells_masked = !m.cells_unmasked;
   return o;
 }
 
@@ -114,6 +117,16 @@ std::string default_weights() {
   return e && *e ? e : OSOP_ASSETS "/weights/osop.safetensors";
 }
 
+std::string default_pretrained() {
+  const char* e = std::getenv("OSOP_PRETRAINED");
+  return e && *e ? e : OSOP_ASSETS "/pretrained/mobilenet_v2_imagenet.safetensors";
+}
+
+std::unique_ptr<pipeline::Networks> make_networks(vk::Context& ctx, vk::Scheduler& sched, const ModelArgs& m) {
+  const std::string pre = m.stage2 == "cells" ? (m.pretrained.empty() ? default_pretrained() : m.pretrained) : "";
+  return std::make_unique<pipeline::Networks>(ctx, sched, m.weights.empty() ? default_weights() : m.weights, pre);
+}
+
 int cmd_estimate(const EstimateArgs& a) {
   if (!fs::exists(a.model)) throw std::runtime_error("model file '" + a.model + "' does not exist");
   const Image8 rgb = read_image8(a.rgb, 3);
@@ -124,7 +137,8 @@ int cmd_estimate(const EstimateArgs& a) {
   if (!a.depth.empty()) depth = bop::load_depth_mm(a.depth, rgb.width, rgb.height, a.depth_scale);
   vk::Context ctx;
   vk::Scheduler sched(ctx);
-  pipeline::Networks nets(ctx, sched, a.m.weights.empty() ? default_weights() : a.m.weights);
+  const auto nets_ptr = make_networks(ctx, sched, a.m);
+  pipeline::Networks& nets = *nets_ptr;
   const std::string cache = a.cache.empty() ? (fs::path(a.model).parent_path() / (fs::path(a.model).stem().string() + ".osop")).string() : a.cache;
   const pipeline::ObjectModel obj = pipeline::load_object(nets, a.model, object_options(a.m, a.units, cache), progress_line);
   pipeline::Estimator est(nets, estimator_options(a.m));
@@ -155,7 +169,8 @@ int cmd_demo(const DemoArgs& a) {
   fs::create_directories(a.out);
   vk::Context ctx;
   vk::Scheduler sched(ctx);
-  pipeline::Networks nets(ctx, sched, a.m.weights.empty() ? default_weights() : a.m.weights);
+  const auto nets_ptr = make_networks(ctx, sched, a.m);
+  pipeline::Networks& nets = *nets_ptr;
   ModelArgs m = a.m;
   const pipeline::ObjectModel obj = pipeline::load_object(nets, model, object_options(m, "mm", (fs::path(a.out) / "cache").string()), progress_line);
   std::printf("onboarded the demo object (%zu templates, diameter %.0f mm) in %.1f s\n", obj.bank.count(), obj.mesh.diameter,
@@ -210,7 +225,8 @@ int cmd_run_bop(const RunBopArgs& a) {
   const bop::SplitRunOptions& so = a.split;
   vk::Context ctx;
   vk::Scheduler sched(ctx);
-  pipeline::Networks nets(ctx, sched, a.m.weights.empty() ? default_weights() : a.m.weights);
+  const auto nets_ptr = make_networks(ctx, sched, a.m);
+  pipeline::Networks& nets = *nets_ptr;
   pipeline::Estimator est(nets, estimator_options(a.m));
   std::map<int, std::unique_ptr<pipeline::ObjectModel>> objects;
   const std::string cache = a.cache.empty() ? (fs::path(so.out).parent_path() / "osop-cache").string() : a.cache;

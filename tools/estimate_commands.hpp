@@ -2,6 +2,10 @@
 // of the bundled demo object, with its pose error), run-bop (a BOP split -> results CSV).
 #pragma once
 
+#include <memory>
+
+#include "pipeline/networks.hpp"
+#include "vk/fwd.hpp"
 #include <string>
 #include <vector>
 
@@ -15,6 +19,9 @@ struct ModelArgs {
   int hypotheses = 1;
   bool icp = false;
   bool profile = false;  // per-layer stage-1 times
+  std::string stage2 = "cells";    // cells (the pretrained extractor, untrained) | trained
+  bool cells_unmasked = false;     // cells: keep the crop's background (no stage-1 mask)
+  std::string pretrained;          // default: OSOP_PRETRAINED, else assets/pretrained
 };
 
 struct EstimateArgs {
@@ -39,5 +46,9 @@ struct RunBopArgs {
 int cmd_run_bop(const RunBopArgs& a);
 
 std::string default_weights();
+// The pretrained extractor: OSOP_PRETRAINED, else assets/pretrained/mobilenet_v2_imagenet.safetensors.
+std::string default_pretrained();
+// The networks of these options (the pretrained extractor loaded when stage 2 needs it).
+std::unique_ptr<pipeline::Networks> make_networks(vk::Context& ctx, vk::Scheduler& sched, const ModelArgs& m);
 
 }  // namespace osop::cli

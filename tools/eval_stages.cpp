@@ -13,11 +13,17 @@
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
+#include <fstream>
 #include <map>
+#include <nlohmann/json.hpp>
 
 #include "io/bop.hpp"
 #include "io/image.hpp"
 #include "kernels/gemm.hpp"
+#include "nets/mobilenet_v2.hpp"
+#include "nets/pretrained_cells.hpp"
+#include "nn/tflite.hpp"
 #include "pipeline/estimator.hpp"
 #include "pose/kdtree.hpp"
 #include "render/rasterizer.hpp"
@@ -41,6 +47,112 @@ double angle_deg(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
   return std::acos(std::clamp(((a.transpose() * b).trace() - 1) / 2, -1.0, 1.0)) * 180 / M_PI;
 }
 
+// ---- the stage-2 floors: descriptors every trained stage 2 must beat -----------------------
+
+std::vector<float> grey(const Image8& img) {
+  std::vector<float> g(size_t(img.width) * img.height);
+  for (size_t p = 0; p < g.size(); ++p)
+    g[p] = 0.299f * img.pixels[p * img.channels] + 0.587f * img.pixels[p * img.channels + 1] + 0.114f * img.pixels[p * img.channels + 2];
+  return g;
+}
+
+void normalise(std::vector<float>& v) {
+  double n = 0;
+  for (float x : v) n += double(x) * x;
+  const float s = n > 0 ? float(1 / std::sqrt(n)) : 0.f;
+  for (float& x : v) x *= s;
+}
+
+// Grey pixels 2x2-averaged to 32 x 32, unit length (a cosine).
+std::vector<float> raw_pixels(const Image8& img) {
+  const std::vector<float> g = grey(img);
+  const int w = img.width / 2, h = img.height / 2;
+  std::vector<float> v(size_t(w) * h);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x)
+      v[size_t(y) * w + x] = g[size_t(2 * y) * img.width + 2 * x] + g[size_t(2 * y) * img.width + 2 * x + 1] +
+                             g[size_t(2 * y + 1) * img.width + 2 * x] + g[size_t(2 * y + 1) * img.width + 2 * x + 1];
+  normalise(v);
+  return v;
+}
+
+// HOG: 8 x 8 cells of 9 unsigned orientation bins (central differences, magnitude
+// weighted), each cell L2-normalised, the whole unit length.
+std::vector<float> hog(const Image8& img) {
+  const std::vector<float> g = grey(img);
+  const int W = img.width, H = img.height, C = 8, bins = 9;
+  std::vector<float> v(size_t(C) * C * bins, 0.f);
+  for (int y = 1; y < H - 1; ++y)
+    for (int x = 1; x < W - 1; ++x) {
+      const float gx = g[size_t(y) * W + x + 1] - g[size_t(y) * W + x - 1], gy = g[size_t(y + 1) * W + x] - g[size_t(y - 1) * W + x];
+      const float mag = std::sqrt(gx * gx + gy * gy);
+      if (mag == 0) continue;
+      double ang = std::atan2(gy, gx);
+      if (ang < 0) ang += M_PI;
+      const int b = std::min(bins - 1, int(ang / M_PI * bins));
+      v[(size_t(y * C / H) * C + x * C / W) * bins + b] += mag;
+    }
+  for (int c = 0; c < C * C; ++c) {
+    double n = 0;
+    for (int b = 0; b < bins; ++b) n += double(v[size_t(c) * bins + b]) * v[size_t(c) * bins + b];
+    for (int b = 0; b < bins; ++b) v[size_t(c) * bins + b] *= n > 0 ? float(1 / std::sqrt(n)) : 0.f;
+  }
+  normalise(v);
+  return v;
+}
+
+// The crop with everything outside the mask (64 x 64 in [0, 1]) black, as templates are.
+Image8 masked(const Image8& img, const std::vector<float>& mask) {
+  Image8 out = img;
+  for (size_t p = 0; p < mask.size(); ++p)
+    if (mask[p] < 0.5f)
+      for (int c = 0; c < img.channels; ++c) out.pixels[p * img.channels + c] = 0;
+  return out;
+}
+
+struct Floor {
+  std::string name;
+  std::function<std::vector<float>(const std::vector<Image8>&)> describe;  // rows of dim floats
+  std::map<int, std::vector<float>> bank;  // object -> every template's descriptor
+  std::vector<double> errors[2];           // background left in, ground-truth mask applied
+};
+
+std::function<std::vector<float>(const std::vector<Image8>&)> per_image(std::vector<float> (*f)(const Image8&)) {
+  return [f](const std::vector<Image8>& imgs) {
+    std::vector<float> out;
+    for (const auto& i : imgs) {
+      const auto v = f(i);
+      out.insert(out.end(), v.begin(), v.end());
+    }
+    return out;
+  };
+}
+
+size_t best_row(const std::vector<float>& bank, const std::vector<float>& q) {
+  const size_t dim = q.size(), n = bank.size() / dim;
+  size_t best = 0;
+  double bs = -1e30;
+  for (size_t i = 0; i < n; ++i) {
+    double s = 0;
+    for (size_t d = 0; d < dim; ++d) s += double(bank[i * dim + d]) * q[d];
+    if (s > bs) bs = s, best = i;
+  }
+  return best;
+}
+
+struct Summary {
+  double median = 0, under15 = 0, under30 = 0;
+};
+Summary summarise(std::vector<double> e) {
+  Summary s;
+  if (e.empty()) return s;
+  std::sort(e.begin(), e.end());
+  s.median = e[e.size() / 2];
+  s.under15 = 100.0 * double(std::count_if(e.begin(), e.end(), [](double x) { return x < 15; })) / e.size();
+  s.under30 = 100.0 * double(std::count_if(e.begin(), e.end(), [](double x) { return x < 30; })) / e.size();
+  return s;
+}
+
 }  // namespace
 
 int cmd_eval_stages(const EvalStagesArgs& a) {
@@ -51,6 +163,36 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
   vk::Scheduler sched(ctx);
   pipeline::Networks nets(ctx, sched, a.weights.empty() ? default_weights() : a.weights);
   Rasterizer raster(ctx, sched);
+  // The floors of stage 2: raw pixels, HOG and untrained pretrained cells, each framed
+  // exactly as osop's stage 2 is (the same crop, the same bank).
+  std::vector<Floor> floors;
+  floors.push_back({"raw grey pixels 32x32", per_image(raw_pixels), {}, {}});
+  floors.push_back({"HOG 8x8 cells x 9 bins", per_image(hog), {}, {}});
+  const std::string pretrained = !a.pretrained.empty() ? a.pretrained : std::string(OSOP_SHARED_DATA) + "/pretrained/mobilenet_v2_1.0_224_quant.tflite";
+  std::unique_ptr<nets::PretrainedCells> cells;
+  if (fs::exists(pretrained)) {
+    nets::PretrainedCellsOptions po;
+    po.input = a.cells_input;
+    const nn::WeightFile w = nets::import_mobilenet_v2(nn::tflite::load(pretrained), po.block + 1);
+    cells = std::make_unique<nets::PretrainedCells>(ctx, sched, w, po);
+    floors.push_back({"pretrained MobileNetV2 block " + std::to_string(po.block) + ", 8x8 cells (untrained, " + std::to_string(po.input) + "^2)",
+                      [&](const std::vector<Image8>& imgs) { return cells->describe(imgs); }, {}, {}});
+  } else {
+    std::fprintf(stderr, "eval-stages: %s is absent: no pretrained-cells row\n", pretrained.c_str());
+  }
+  nlohmann::json sources;
+  if (a.from_source) {
+    std::ifstream f(models / "models_info.json");
+    if (!f) throw std::runtime_error("eval-stages --from-source: " + (models / "models_info.json").string() + " cannot be read");
+    sources = nlohmann::json::parse(f);
+  }
+  const auto model_file = [&](int obj_id) {
+    if (!a.from_source) return (models / ("obj_" + bop::id6(obj_id) + ".ply")).string();
+    const auto it = sources.find(std::to_string(obj_id));
+    if (it == sources.end() || !it->contains("source"))
+      throw std::runtime_error("eval-stages --from-source: models_info.json has no source for object " + std::to_string(obj_id));
+    return (*it)["source"].get<std::string>();
+  };
   std::map<int, std::unique_ptr<pipeline::ObjectModel>> objs;
   std::map<int, int> raster_ids;
   std::map<int, bop::Scene> scenes;
@@ -78,16 +220,20 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
       if (!objs.count(g.obj_id)) {
         pipeline::ObjectOptions oo;
         oo.onboard.views.views = a.views, oo.onboard.views.inplane = a.inplane, oo.onboard.views.size = T;
+        if (a.from_source) oo.onboard.mesh.unit = parse_length_unit(a.source_units);
+        oo.onboard.views.framing = a.framing == "sphere" ? TemplateViewOptions::Framing::Sphere : TemplateViewOptions::Framing::BoundingBox;
         oo.cache_dir = (fs::path(a.cache) / ("obj_" + bop::id6(g.obj_id))).string();
         objs[g.obj_id] = std::make_unique<pipeline::ObjectModel>(
-            pipeline::load_object(nets, (models / ("obj_" + bop::id6(g.obj_id) + ".ply")).string(), oo));
+            pipeline::load_object(nets, model_file(g.obj_id), oo));
         raster_ids[g.obj_id] = raster.add_mesh(objs[g.obj_id]->mesh);
       }
       rb.instances.push_back({raster_ids[g.obj_id], {g.pose}});
     }
     const RenderOutput gt_render = raster.render(rb);
     const pipeline::ObjectModel& obj = *objs[t.obj_id];
-    pipeline::Estimator est(nets);
+    pipeline::EstimatorOptions trained;  // the stage-2 row: osop's trained stage 2 (cells are a floor row)
+    trained.stage2 = pipeline::EstimatorOptions::Stage2::Trained;
+    pipeline::Estimator est(nets, trained);
     for (size_t k = 0; k < gts.size(); ++k) {
       if (gts[k].obj_id != t.obj_id) continue;
       const uint32_t inst = uint32_t(k + 1);
@@ -127,6 +273,19 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
       const Eigen::Vector3d centre = ((obj.mesh.bbox_min + obj.mesh.bbox_max) * 0.5f).cast<double>();
       const Eigen::Matrix3d R_view = centring_rotation(g.apply(centre)) * g.R;  // as a centred template would see it
       rot_errors.push_back(angle_deg(obj.bank.views[best].pose.R, R_view));
+      const Image8 patch_masked = masked(patch, pmask);
+      for (Floor& f : floors) {
+        if (!f.bank.count(t.obj_id)) {
+          std::vector<Image8> templ;
+          for (size_t i = 0; i < count; ++i)
+            templ.push_back(Image8{T, T, 3, std::vector<uint8_t>(obj.bank.rgb_of(i), obj.bank.rgb_of(i) + size_t(T) * T * 3)});
+          f.bank[t.obj_id] = f.describe(templ);
+        }
+        for (int m = 0; m < 2; ++m) {
+          const size_t b = best_row(f.bank[t.obj_id], f.describe({m ? patch_masked : patch}));
+          f.errors[m].push_back(angle_deg(obj.bank.views[b].pose.R, R_view));
+        }
+      }
       // Stage 3 with the template closest in rotation.
       size_t closest = 0;
       double cbest = 1e9;
@@ -137,9 +296,10 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
       const nets::Matches mt = est.match_pixels(pm.levels, obj, int(closest));
       std::vector<Eigen::Vector3d> tpts;
       std::vector<int> tpix;
+      const pipeline::TemplateMaps& tmaps = obj.stage3_template(nets, closest);
       for (int p = 0; p < T * T; ++p)
-        if (obj.bank.mask_of(closest)[p]) {
-          const _Float16* X = obj.bank.xyz_of(closest) + size_t(p) * 3;
+        if (tmaps.mask[size_t(p)]) {
+          const float* X = tmaps.xyz.data() + size_t(p) * 3;
           tpts.emplace_back(double(X[0]), double(X[1]), double(X[2]));
           tpix.push_back(p);
         }
@@ -169,7 +329,14 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
               objs.empty() ? size_t(0) : objs.begin()->second->bank.count());
   std::printf("stage 1  precision %.3f  recall %.3f  IoU %.3f   (paper, LM: 0.47 / 0.86 / 0.72)\n", tp / std::max(1.0, tp + fp),
               tp / std::max(1.0, tp + fn), tp / std::max(1.0, tp + fp + fn));
-  std::printf("stage 2  best-template rotation error: median %.1f deg, %.1f %% under 15 deg\n", median, 100 * under15);
+  std::printf("stage 2  trained stage 2, best-template rotation error: median %.1f deg, %.1f %% under 15 deg  (templates framed: %s)\n", median,
+              100 * under15, a.framing.c_str());
+  std::printf("stage 2  floors on the same crops and bank (median deg / %% < 15 / %% < 30), background left in | GT mask applied:\n");
+  for (const Floor& f : floors) {
+    const Summary in = summarise(f.errors[0]), gm = summarise(f.errors[1]);
+    std::printf("         %-58s %6.1f / %5.1f / %5.1f | %6.1f / %5.1f / %5.1f\n", f.name.c_str(), in.median, in.under15, in.under30,
+                gm.median, gm.under15, gm.under30);
+  }
   std::printf("stage 3  %.1f %% of %d visible pixels matched within 2 template pixels\n", 100 * within2 / std::max(1.0, matched),
               int(matched));
   return 0;

@@ -13,6 +13,15 @@ struct EvalStagesArgs {
   std::vector<int> objects;
   int views = 642, inplane = 12;
   int max_targets = 0;
+  std::string framing = "bbox";  // of the templates: bbox (as the estimator crops) or sphere
+  // The pretrained extractor for the stage-2 floor rows (untrained MobileNetV2 cells);
+  // empty: ../shared/data/pretrained's ImageNet file when it is there.
+  std::string pretrained;
+  int cells_input = 64;  // crops resized to this side for the pretrained cells
+  // Onboard from the files `osop synth` rendered (models_info.json "source", e.g. textured
+  // OBJs) instead of models/*.ply (geometry only for synth's output), in these units.
+  bool from_source = false;
+  std::string source_units = "mm";
 };
 int cmd_eval_stages(const EvalStagesArgs& a);
 

@@ -8,6 +8,7 @@
 //   osop run-bop --dataset DIR --out F   a BOP split -> results CSV (resumable)
 //   osop classify --tflite F IMAGE...    top-5 classes by an imported TFLite classifier
 //   osop tflite FILE                     a TFLite model's graph
+//   osop import-tflite FILE --out W      its MobileNetV2 as osop weights
 // Exit codes: 0 success, 1 runtime error (message names the input and the problem),
 // 2 usage error.
 #include <CLI/CLI.hpp>
@@ -153,6 +154,10 @@ int main(int argc, char** argv) {
         ->check(CLI::Range(1, 100));
     c->add_flag("--icp", m.icp, "refine with point-to-plane ICP (needs depth)");
     c->add_flag("--profile", m.profile, "print per-layer GPU times of stage 1");
+    c->add_option("--stage2", m.stage2, "stage-2 descriptor: cells (the pretrained MobileNetV2, untrained) or trained (osop's stage 2)")
+        ->check(CLI::IsMember({"cells", "trained"}))->capture_default_str();
+    c->add_flag("--cells-unmasked", m.cells_unmasked, "with --stage2 cells: keep the crop's background instead of the stage-1 mask");
+    c->add_option("--pretrained", m.pretrained, "pretrained extractor (default: $OSOP_PRETRAINED, else assets/pretrained)");
   };
   CLI::App* estimate = app.add_subcommand("estimate", "estimate the poses of a model's instances in one image");
   osop::cli::EstimateArgs ea;
@@ -194,6 +199,12 @@ int main(int argc, char** argv) {
   stages->add_option("--views", sa.views, "template viewpoints")->capture_default_str();
   stages->add_option("--inplane", sa.inplane, "in-plane rotations")->capture_default_str();
   stages->add_option("--max-targets", sa.max_targets, "stop after this many instances");
+  stages->add_option("--framing", sa.framing, "template framing: bbox (as the estimator crops) or sphere")
+      ->check(CLI::IsMember({"bbox", "sphere"}))->capture_default_str();
+  stages->add_option("--pretrained", sa.pretrained, "TFLite MobileNetV2 for the untrained-cells floor (default: ../shared/data/pretrained)");
+  stages->add_option("--cells-input", sa.cells_input, "crop side fed to the pretrained network")->capture_default_str();
+  stages->add_flag("--from-source", sa.from_source, "onboard the files osop synth rendered (models_info.json source: textures kept)");
+  stages->add_option("--source-units", sa.source_units, "units of those files")->check(CLI::IsMember({"mm", "cm", "m"}))->capture_default_str();
 
   CLI::App* classify = app.add_subcommand("classify", "top-5 ImageNet classes of images by a TFLite classifier (an imported network's check)");
   osop::cli::ClassifyArgs ca;
@@ -207,6 +218,15 @@ int main(int argc, char** argv) {
   CLI::App* tflite_info = app.add_subcommand("tflite", "print a TFLite model's graph (operators, tensors, quantization)");
   std::string tflite_path;
   tflite_info->add_option("file", tflite_path, "the .tflite file")->required()->check(CLI::ExistingFile);
+
+  CLI::App* import_tflite = app.add_subcommand("import-tflite", "convert a TFLite MobileNetV2 (ImageNet or DeepLab) into osop weights");
+  std::string import_in, import_out;
+  int import_blocks = 17;
+  bool import_f32 = false;
+  import_tflite->add_option("file", import_in, "the .tflite file")->required()->check(CLI::ExistingFile);
+  import_tflite->add_option("--out", import_out, "safetensors file to write")->required();
+  import_tflite->add_option("--blocks", import_blocks, "blocks to keep (13: up to stride 16)")->check(CLI::Range(1, 17))->capture_default_str();
+  import_tflite->add_flag("--f32", import_f32, "store float32 (default float16)");
 
   try {
     app.parse(argc, argv);
@@ -222,6 +242,7 @@ int main(int argc, char** argv) {
     if (*stages) return osop::cli::cmd_eval_stages(sa);
     if (*classify) return osop::cli::cmd_classify(ca);
     if (*tflite_info) return osop::cli::cmd_tflite_info(tflite_path);
+    if (*import_tflite) return osop::cli::cmd_import_tflite(import_in, import_out, import_blocks, !import_f32);
     if (*eval) {
       const auto ests = osop::bop::read_results(results);
       // The rasterizer renders model depth for VSD; without a Vulkan device VSD is skipped.

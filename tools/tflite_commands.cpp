@@ -10,6 +10,7 @@
 #include <stdexcept>
 
 #include "nets/layers.hpp"
+#include "nets/mobilenet_v2.hpp"
 #include "nets/tflite_net.hpp"
 #include "pipeline/image_ops.hpp"
 #include "vk/context.hpp"
@@ -110,6 +111,24 @@ int cmd_tflite_info(const std::string& path) {
     for (int t : op.inputs) std::printf(" %s", t < 0 ? "-" : m.describe_tensor(t).c_str());
     std::printf("\n      out: %s\n", m.describe_tensor(op.outputs[0]).c_str());
   }
+  return 0;
+}
+
+int cmd_import_tflite(const std::string& path, const std::string& out, int blocks, bool f16) {
+  const nn::tflite::Model m = nn::tflite::load(path);
+  nn::WeightFile w = nets::import_mobilenet_v2(m, blocks);
+  size_t params = 0;
+  nn::WeightFile stored;
+  for (const auto& [name, t] : w.tensors()) {
+    params += t.values.size();
+    stored.put(name, t.shape, t.values, f16);
+  }
+  for (const auto& [k, v] : w.metadata()) stored.metadata()[k] = v;
+  stored.metadata()["format"] = "osop-mobilenet-v2";
+  stored.save(out);
+  std::printf("imported %d MobileNetV2 blocks (%s) from %s: %zu tensors, %zu parameters, %s -> %s\n", blocks,
+              w.metadata().at("mnv2.dilated") == "1" ? "dilated DeepLab encoder" : "ImageNet", path.c_str(), w.tensors().size(), params,
+              f16 ? "float16" : "float32", out.c_str());
   return 0;
 }
 

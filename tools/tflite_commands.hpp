@@ -17,5 +17,7 @@ struct ClassifyArgs {
 int cmd_classify(const ClassifyArgs& a);
 // The graph: inputs, outputs, every operator with its tensors.
 int cmd_tflite_info(const std::string& path);
+// The MobileNetV2 of a TFLite file as osop weights (nets/arch.hpp names), safetensors.
+int cmd_import_tflite(const std::string& path, const std::string& out, int blocks, bool f16);
 
 }  // namespace osop::cli

@@ -84,10 +84,27 @@ Estimator::PatchMatch Estimator::match_templates(const Image8& patch, const std:
     n_.stage2.record(rec, m.levels, n_.arena, patch_vec);
     run_timed(n_.sched, rec, gpu_ms);
   }
-  std::vector<float> v = n_.sched.download<float>(patch_vec, dim);
-  nets::mask_stage2_vector(v, mask);
-  n_.sched.upload(patch_vec, v.data(), v.size() * 4);
-  {
+  if (o_.stage2 == EstimatorOptions::Stage2::PretrainedCells) {
+    if (!n_.cells || obj.cells.size() == 0)
+      throw std::invalid_argument("stage 2 from pretrained cells needs the pretrained extractor (Networks' pretrained_path)");
+    // The crop as the templates show the object: outside the mask black, when asked.
+    Image8 p = patch;
+    if (o_.cells_masked && !mask.empty())
+      for (size_t i = 0; i < mask.size(); ++i)
+        if (mask[i] < 0.5f)
+          for (int c = 0; c < p.channels; ++c) p.pixels[i * p.channels + c] = 0;
+    const std::vector<float> q = n_.cells->describe({p});
+    const size_t cdim = q.size();
+    vk::Buffer qbuf(n_.ctx, cdim * 4, vk::MemoryUsage::Device, "patch cells");
+    n_.sched.upload(qbuf, q.data(), cdim * 4);
+    vk::Recorder rec = n_.sched.record(vk::Profiling::Total);
+    gemm(n_.ctx, rec, matrix(qbuf, 1, uint32_t(cdim)), matrix(obj.cells, uint32_t(count), uint32_t(cdim)), matrix(sims, 1, uint32_t(count)),
+         /*b_transposed=*/true);
+    run_timed(n_.sched, rec, gpu_ms);
+  } else {
+    std::vector<float> v = n_.sched.download<float>(patch_vec, dim);
+    nets::mask_stage2_vector(v, mask);
+    n_.sched.upload(patch_vec, v.data(), v.size() * 4);
     vk::Recorder rec = n_.sched.record(vk::Profiling::Total);
     gemm(n_.ctx, rec, matrix(patch_vec, 1, uint32_t(dim)), matrix(obj.stage2, uint32_t(count), uint32_t(dim)),
          matrix(sims, 1, uint32_t(count)), /*b_transposed=*/true);
@@ -101,9 +118,9 @@ nets::Matches Estimator::match_pixels(const nets::Levels& patch, const ObjectMod
   const size_t ti = size_t(template_index);
   if (ti >= obj.bank.count()) throw std::out_of_range("match_pixels: template " + std::to_string(template_index) + " of " +
                                                       std::to_string(obj.bank.count()));
-  Image8 timg{T, T, 3, std::vector<uint8_t>(obj.bank.rgb_of(ti), obj.bank.rgb_of(ti) + size_t(T) * T * 3)};
+  const TemplateMaps& tm = obj.stage3_template(n_, ti);
   vk::Recorder rec = n_.sched.record(vk::Profiling::Total);
-  const auto tl = n_.features(rec, timg, "templ.", n_.backbone);
+  const auto tl = n_.features(rec, tm.rgb, "templ.", n_.backbone);
   const nn::Tensor& o3 = n_.stage3.record(rec, patch, tl, n_.arena);
   run_timed(n_.sched, rec, gpu_ms);
   return nets::decode_stage3(nets::download_chw(n_.sched, o3));
@@ -193,14 +210,15 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
       Estimate h = e;
       h.template_index = ti;
       h.similarity = sim[size_t(ti)];
-      const uint8_t* tmask = obj.bank.mask_of(size_t(ti));
-      const _Float16* txyz = obj.bank.xyz_of(size_t(ti));
+      const TemplateMaps& tm = obj.stage3_template(n_, size_t(ti));
+      const uint8_t* tmask = tm.mask.data();
+      const float* txyz = tm.xyz.data();
       const int O = nets::kStage3OutSize;
       for (int p = 0; p < O * O; ++p) {
         if (mt.mask[size_t(p)] < 0.5f) continue;
         const int u = mt.u[size_t(p)], vv = mt.v[size_t(p)];
         if (!tmask[size_t(vv) * T + u]) continue;
-        const _Float16* X = txyz + (size_t(vv) * T + u) * 3;
+        const float* X = txyz + (size_t(vv) * T + u) * 3;
         h.points3d.emplace_back(double(X[0]), double(X[1]), double(X[2]));
         h.points2d.push_back(e.crop.to_image(2.0 * (p % O) + 0.5, 2.0 * (p / O) + 0.5));
       }

@@ -31,7 +31,14 @@ struct EstimatorOptions {
   float mask_threshold = 0.5f;
   int min_instance_pixels = 12;  // at stage-1 resolution
   int max_instances = 3;
-  double crop_fill = 0.8;      // instance bbox side / crop side
+  double crop_fill = 0.8;      // instance bbox side / crop side (the bank's templates are framed alike)
+  // Stage 2's descriptor: the pretrained extractor's cells, untrained (nets/pretrained_cells.hpp;
+  // needs the Networks' pretrained extractor), or the trained projection of osop's own
+  // backbone (nets/stage2.hpp). Cells by default: on held-out renders of training objects
+  // (textured YCB) the cells' median best-template error was 72.6 deg against the trained
+  // stage 2's 108.9 deg, and the end-to-end RGB-D case needs them (docs/results.md).
+  enum class Stage2 { PretrainedCells, Trained } stage2 = Stage2::PretrainedCells;
+  bool cells_masked = true;    // PretrainedCells: black out the crop outside the stage-1 mask
   int hypotheses = 1;          // templates tried in stages 3-4 (paper: 25 with verification)
   double suppression_deg = 15;
   bool icp = false;            // with depth only

@@ -14,7 +14,7 @@ nn::WeightFile load_weights(const std::string& path) {
 }
 }  // namespace
 
-Networks::Networks(vk::Context& c, vk::Scheduler& s, const std::string& path)
+Networks::Networks(vk::Context& c, vk::Scheduler& s, const std::string& path, const std::string& pretrained_path)
     : ctx(c),
       sched(s),
       weights_path(path),
@@ -42,6 +42,26 @@ Networks::Networks(vk::Context& c, vk::Scheduler& s, const std::string& path)
   };
   features_hash = hash_of({"backbone.", "stage2."});
   descriptor_hash = hash_of({std::string(nets::kStage1BackbonePrefix) + "backbone."});
+  if (!pretrained_path.empty()) {
+    nn::WeightFile w;
+    try {
+      w = nn::WeightFile::load(pretrained_path);
+    } catch (const nn::WeightError& e) {
+      throw nn::WeightError(std::string(e.what()) + " (the pretrained extractor; the shipped one is assets/pretrained/mobilenet_v2_imagenet.safetensors)");
+    }
+    cells = std::make_unique<nets::PretrainedCells>(c, s, w);
+    XXH3_state_t* st = XXH3_createState();
+    XXH3_64bits_reset(st);
+    for (const auto& [name, t] : w.tensors()) {
+      XXH3_64bits_update(st, name.data(), name.size());
+      XXH3_64bits_update(st, t.values.data(), t.values.size() * sizeof(float));
+    }
+    const auto& po = cells->options();
+    const int key[3] = {po.block, po.input, po.cells};
+    XXH3_64bits_update(st, key, sizeof key);
+    cells_hash = XXH3_64bits_digest(st);
+    XXH3_freeState(st);
+  }
 }
 
 nets::Levels Networks::features(vk::Recorder& rec, const Image8& rgb, const std::string& prefix, const nets::Backbone& net) {

@@ -3,7 +3,10 @@
 
 #include <string>
 
+#include <memory>
+
 #include "nets/backbone.hpp"
+#include "nets/pretrained_cells.hpp"
 #include "nets/stage1.hpp"
 #include "nets/stage2.hpp"
 #include "nets/stage3.hpp"
@@ -11,7 +14,9 @@
 namespace osop::pipeline {
 
 struct Networks {
-  Networks(vk::Context& ctx, vk::Scheduler& sched, const std::string& weights_path);
+  // pretrained_path: the pretrained extractor (assets/pretrained, osop import-tflite) for
+  // the untrained-cells stage 2; empty: none.
+  Networks(vk::Context& ctx, vk::Scheduler& sched, const std::string& weights_path, const std::string& pretrained_path = "");
   vk::Context& ctx;
   vk::Scheduler& sched;
   std::string weights_path;
@@ -27,6 +32,9 @@ struct Networks {
   nets::Stage2 stage2;
   nets::Stage3 stage3;
   nn::Arena arena;
+  // Stage 2 from the pretrained extractor alone (nets/pretrained_cells.hpp), when given.
+  std::unique_ptr<nets::PretrainedCells> cells;
+  uint64_t cells_hash = 0;  // XXH3 of its weights: the bank's cell descriptors depend on nothing else
   // Uploads an RGB image (sides multiples of 16) into arena slot prefix + "input" and
   // records `net` (backbone or stage1_backbone) on it.
   nets::Levels features(vk::Recorder& rec, const Image8& rgb, const std::string& prefix, const nets::Backbone& net);

@@ -24,6 +24,7 @@ Image8 template_image(const TemplateBank& b, size_t i) {
 nets::Stage1Descriptor compute_descriptor(Networks& n, const Mesh& mesh) {
   TemplateViewOptions vo;
   vo.views = nets::kStage1Views, vo.inplane = nets::kStage1Inplane, vo.size = T;
+  vo.framing = TemplateViewOptions::Framing::Sphere;  // as the trainer frames stage 1's templates
   const auto views = template_views(mesh, vo);
   Rasterizer raster(n.ctx, n.sched);
   const int id = raster.add_mesh(mesh);
@@ -67,6 +68,37 @@ std::vector<float> compute_stage2(Networks& n, const TemplateBank& bank, vk::Buf
 }
 
 }  // namespace
+
+ObjectModel::ObjectModel() = default;
+ObjectModel::~ObjectModel() = default;
+ObjectModel::ObjectModel(ObjectModel&&) noexcept = default;
+ObjectModel& ObjectModel::operator=(ObjectModel&&) noexcept = default;
+
+const TemplateMaps& ObjectModel::stage3_template(Networks& n, size_t i) const {
+  if (i >= bank.count()) throw std::out_of_range("stage3_template: template " + std::to_string(i) + " of " + std::to_string(bank.count()));
+  if (auto it = stage3_.find(i); it != stage3_.end()) return it->second;
+  if (!raster_) raster_ = std::make_unique<Rasterizer>(n.ctx, n.sched), raster_mesh_ = raster_->add_mesh(mesh);
+  TemplateViewOptions vo = bank.options;
+  vo.framing = TemplateViewOptions::Framing::Sphere;
+  const TemplateFrame frame = template_frame(mesh, vo);
+  RenderBatch rb;
+  rb.width = rb.height = T;
+  rb.near_mm = std::max(1.0, 0.01 * mesh.diameter);
+  rb.cameras = {frame.camera};
+  rb.instances = {{raster_mesh_, {bank.views[i].pose}}};
+  const RenderOutput out = raster_->render(rb);
+  TemplateMaps t{Image8{T, T, 3, std::vector<uint8_t>(size_t(T) * T * 3)}, std::vector<uint8_t>(size_t(T) * T),
+                 std::vector<float>(size_t(T) * T * 3), frame.camera};
+  for (int p = 0; p < T * T; ++p) {
+    const bool on = out.instance[size_t(p)] != 0;
+    t.mask[size_t(p)] = on ? 255 : 0;
+    for (int c = 0; c < 3; ++c) {
+      t.rgb.pixels[size_t(p) * 3 + c] = on ? out.rgba[size_t(p) * 4 + c] : 0;
+      t.xyz[size_t(p) * 3 + c] = on ? out.xyz[size_t(p) * 4 + c] : 0.0f;
+    }
+  }
+  return stage3_.emplace(i, std::move(t)).first->second;
+}
 
 ObjectModel load_object(Networks& n, const std::string& model_path, const ObjectOptions& o,
                         const std::function<void(const char*, size_t, size_t)>& progress) {
@@ -138,6 +170,45 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
   // saved — then compute_stage2 already left them in m.stage2.
   if (stage2_cached || !feat_path.empty()) n.sched.upload(m.stage2, stage2_host.data(), stage2_host.size() * 4);
   m.stage1 = std::make_unique<nets::Stage1::Object>(n.ctx, n.sched, n.stage1, m.descriptor);
+  if (n.cells) {
+    // The untrained pretrained-cell descriptors of every template (nets/pretrained_cells.hpp).
+    const int64_t cdim = n.cells->dim();
+    const std::string cells_path = o.cache_dir.empty() ? "" : (fs::path(o.cache_dir) / "cells.safetensors").string();
+    const std::string key_c = std::to_string(n.cells_hash);
+    std::vector<float> cells;
+    if (!cells_path.empty() && !o.force && fs::exists(cells_path)) {
+      try {
+        nn::WeightFile f = nn::WeightFile::load(cells_path);
+        auto& md = f.metadata();
+        if (md["model_hash"] == key_model && md["count"] == std::to_string(count) && md["cells_hash"] == key_c)
+          cells = f.get("cells", {int64_t(count), cdim});
+      } catch (const nn::WeightError& e) {
+        throw nn::WeightError(std::string(e.what()) + " (the cell-descriptor cache; delete it to rebuild)");
+      }
+    }
+    if (cells.empty()) {
+      const size_t chunk = 256;
+      for (size_t b0 = 0; b0 < count; b0 += chunk) {
+        std::vector<Image8> imgs;
+        for (size_t i = b0; i < std::min(count, b0 + chunk); ++i) imgs.push_back(template_image(m.bank, i));
+        const std::vector<float> v = n.cells->describe(imgs);
+        cells.insert(cells.end(), v.begin(), v.end());
+        if (progress) progress("template cells", std::min(count, b0 + chunk), count);
+      }
+      if (!cells_path.empty()) {
+        nn::WeightFile f;
+        f.put("cells", {int64_t(count), cdim}, cells, /*f16=*/true);
+        f.metadata()["model_hash"] = key_model;
+        f.metadata()["cells_hash"] = key_c;
+        f.metadata()["count"] = std::to_string(count);
+        fs::create_directories(o.cache_dir);
+        f.save(cells_path);
+        cells = nn::WeightFile::load(cells_path).get("cells", {int64_t(count), cdim});  // what a cached run reads
+      }
+    }
+    m.cells = vk::Buffer(n.ctx, cells.size() * 4, vk::MemoryUsage::Device, "template cells");
+    n.sched.upload(m.cells, cells.data(), cells.size() * 4);
+  }
   m.onboard_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return m;
 }

@@ -3,28 +3,61 @@
 // vectors of every template (normalised 8 x 8 x 16 cells, 1024 floats each), kept on the
 // device for the template-matching GEMM.
 //
-// Cache: DIR/templates.osopbank (render/template_bank.hpp) and DIR/features.safetensors
+// Cache: DIR/templates.osopbank (render/template_bank.hpp), DIR/features.safetensors
 // (the descriptor and the stage-2 vectors, f16; metadata ties them to the model file's hash
-// and to the backbone and stage-2 weights, so features of other weights are recomputed).
+// and to the backbone and stage-2 weights, so features of other weights are recomputed)
+// and DIR/cells.safetensors (the pretrained-cell descriptors, keyed the same way).
 #pragma once
 
 #include <functional>
+#include <map>
 #include <string>
 
+#include <memory>
+
+#include "render/camera.hpp"
 #include "render/mesh.hpp"
 #include "pipeline/networks.hpp"
 #include "render/onboarding.hpp"
 #include "vk/buffer.hpp"
 
+namespace osop {
+class Rasterizer;
+}
+
 namespace osop::pipeline {
 
+
+
+// The template stage 3 matches against: a bank template's pose rendered on demand the way
+// the stage-3 network was trained (the bounding sphere framed at 0.9 of the crop, as
+// tools/train frames templates), whatever framing the bank's stage-2 templates use.
+struct TemplateMaps {
+  Image8 rgb;                 // 64 x 64 RGB, black background
+  std::vector<uint8_t> mask;  // 64 x 64, 255 on the object
+  std::vector<float> xyz;     // 64 x 64 x 3 model coordinates (0 off the object)
+  Intrinsics camera;
+};
+
 struct ObjectModel {
+  ObjectModel();
+  ~ObjectModel();
+  ObjectModel(ObjectModel&&) noexcept;
+  ObjectModel& operator=(ObjectModel&&) noexcept;
   Mesh mesh;
   TemplateBank bank;
   nets::Stage1Descriptor descriptor;
   std::unique_ptr<nets::Stage1::Object> stage1;
   vk::Buffer stage2;  // count x 1024 f32
+  vk::Buffer cells;   // count x cells->dim() f32, when the networks have the pretrained extractor
   double onboard_seconds = 0;
+  // Template `i` for stage 3 (see TemplateMaps): rendered once, then kept.
+  const TemplateMaps& stage3_template(Networks& nets, size_t i) const;
+
+ private:
+  mutable std::unique_ptr<Rasterizer> raster_;
+  mutable int raster_mesh_ = -1;
+  mutable std::map<size_t, TemplateMaps> stage3_;
 };
 
 struct ObjectOptions {

@@ -57,7 +57,7 @@ bool bank_is_current(const std::string& bank_path, const std::string& model_path
     const TemplateViewOptions& a = h.options;
     const TemplateViewOptions& b = o.views;
     return h.model_hash == hash_file(model_path) && a.views == b.views && a.inplane == b.inplane && a.size == b.size &&
-           a.distance_factor == b.distance_factor && a.fill == b.fill;
+           a.distance_factor == b.distance_factor && a.fill == b.fill && a.framing == b.framing && a.crop_fill == b.crop_fill;
   } catch (const BankError&) {
     return false;  // unreadable or another version: not current
   }

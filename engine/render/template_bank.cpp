@@ -20,6 +20,8 @@ struct Header {
   uint64_t model_hash;
   uint32_t views, inplane, size, count;
   double distance_factor, fill, diameter;
+  uint32_t framing;  // TemplateViewOptions::Framing
+  double crop_fill;
   float bbox_min[3], bbox_max[3];
   uint64_t payload_bytes;
   uint64_t payload_hash;
@@ -79,6 +81,7 @@ void TemplateBank::save(const std::string& path) const {
   h.model_hash = model_hash;
   h.views = options.views, h.inplane = options.inplane, h.size = options.size, h.count = uint32_t(n);
   h.distance_factor = options.distance_factor, h.fill = options.fill, h.diameter = diameter;
+  h.framing = uint32_t(options.framing), h.crop_fill = options.crop_fill;
   for (int i = 0; i < 3; ++i) h.bbox_min[i] = bbox_min[i], h.bbox_max[i] = bbox_max[i];
   h.payload_bytes = payload_bytes(n, px);
   std::snprintf(h.model_path, sizeof h.model_path, "%s", model_path.c_str());
@@ -118,6 +121,7 @@ TemplateBank TemplateBank::load_header(const std::string& path) {
   b.model_hash = h.model_hash;
   b.options.views = int(h.views), b.options.inplane = int(h.inplane), b.options.size = int(h.size);
   b.options.distance_factor = h.distance_factor, b.options.fill = h.fill;
+  b.options.framing = TemplateViewOptions::Framing(h.framing), b.options.crop_fill = h.crop_fill;
   b.diameter = h.diameter;
   for (int i = 0; i < 3; ++i) b.bbox_min[i] = h.bbox_min[i], b.bbox_max[i] = h.bbox_max[i];
   b.views.resize(h.count);

@@ -28,7 +28,7 @@ class BankError : public std::runtime_error {
 };
 
 struct TemplateBank {
-  static constexpr uint32_t kVersion = 1;
+  static constexpr uint32_t kVersion = 2;  // 2: the framing of the templates
   std::string model_path;
   uint64_t model_hash = 0;
   TemplateViewOptions options;

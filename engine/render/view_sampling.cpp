@@ -1,5 +1,7 @@
 #include "render/view_sampling.hpp"
 
+#include <algorithm>
+
 #include <Eigen/Geometry>
 #include <cmath>
 #include <map>
@@ -80,20 +82,81 @@ TemplateFrame template_frame(const Mesh& mesh, const TemplateViewOptions& o) {
   return t;
 }
 
+namespace {
+
+// The convex hull of 2-D points (Andrew's monotone chain): the bounding box of any
+// rotation of the points is the hull's.
+std::vector<Eigen::Vector2d> convex_hull(std::vector<Eigen::Vector2d> p) {
+  std::sort(p.begin(), p.end(), [](const auto& a, const auto& b) { return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y()); });
+  if (p.size() < 3) return p;
+  const auto cross = [](const Eigen::Vector2d& o, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+    return (a - o).x() * (b - o).y() - (a - o).y() * (b - o).x();
+  };
+  std::vector<Eigen::Vector2d> h(2 * p.size());
+  size_t k = 0;
+  for (size_t i = 0; i < p.size(); ++i) {
+    while (k >= 2 && cross(h[k - 2], h[k - 1], p[i]) <= 0) --k;
+    h[k++] = p[i];
+  }
+  for (size_t i = p.size() - 1, t = k + 1; i > 0; --i) {
+    while (k >= t && cross(h[k - 2], h[k - 1], p[i - 1]) <= 0) --k;
+    h[k++] = p[i - 1];
+  }
+  h.resize(k - 1);
+  return h;
+}
+
+}  // namespace
+
+Intrinsics bounding_box_crop(const Intrinsics& K, const std::vector<Eigen::Vector2d>& pts, double crop_fill, int size) {
+  if (pts.empty() || !(crop_fill > 0 && crop_fill <= 1) || size < 1)
+    throw std::invalid_argument("bounding_box_crop: need points, 0 < crop_fill <= 1 and a positive size");
+  Eigen::Vector2d lo = pts.front(), hi = pts.front();
+  for (const auto& q : pts) lo = lo.cwiseMin(q), hi = hi.cwiseMax(q);
+  // As the estimator crops (pipeline/image_ops.hpp square_crop): the box centre maps to the
+  // crop centre, one crop pixel spans side / size camera pixels.
+  const double side = std::max({hi.x() - lo.x(), hi.y() - lo.y(), 1e-3}) / crop_fill;
+  const double scale = size / side;
+  const double x0 = (lo.x() + hi.x()) / 2.0 - side / 2.0 + 0.5, y0 = (lo.y() + hi.y()) / 2.0 - side / 2.0 + 0.5;
+  return {K.fx * scale, K.fy * scale, (K.cx - x0 + 0.5) * scale - 0.5, (K.cy - y0 + 0.5) * scale - 0.5};
+}
+
 std::vector<TemplateView> template_views(const Mesh& mesh, const TemplateViewOptions& o) {
   const TemplateFrame frame = template_frame(mesh, o);
+  if (o.framing == TemplateViewOptions::Framing::BoundingBox && !(o.crop_fill > 0 && o.crop_fill <= 1))
+    throw std::invalid_argument("template views: crop_fill must lie in (0, 1]");
   const auto dirs = sphere_points(o.views);
   std::vector<TemplateView> out;
   out.reserve(size_t(o.views) * o.inplane);
-  for (int v = 0; v < int(dirs.size()); ++v)
+  const double c = frame.camera.cx;  // principal point on both axes: the optical axis
+  for (int v = 0; v < int(dirs.size()); ++v) {
+    // An in-plane rotation spins the projection about the principal point, so one hull of
+    // the view's projected vertices gives every in-plane template's bounding box.
+    std::vector<Eigen::Vector2d> hull;
+    if (o.framing == TemplateViewOptions::Framing::BoundingBox) {
+      const Pose p0 = frame.pose(look_at_rotation(dirs[v], 0.0));
+      std::vector<Eigen::Vector2d> proj;
+      proj.reserve(mesh.positions.size());
+      for (const auto& x : mesh.positions) proj.push_back(frame.camera.project(p0.apply(x.cast<double>())) - Eigen::Vector2d(c, c));
+      hull = convex_hull(std::move(proj));
+    }
     for (int k = 0; k < o.inplane; ++k) {
+      const double a = 2.0 * M_PI * k / o.inplane;
       TemplateView t;
-      t.pose = frame.pose(look_at_rotation(dirs[v], 2.0 * M_PI * k / o.inplane));
+      t.pose = frame.pose(look_at_rotation(dirs[v], a));
       t.camera = frame.camera;
+      if (!hull.empty()) {
+        const Eigen::Matrix2d rot = Eigen::Rotation2Dd(a).toRotationMatrix();
+        std::vector<Eigen::Vector2d> pts;
+        pts.reserve(hull.size());
+        for (const auto& h : hull) pts.push_back(rot * h + Eigen::Vector2d(c, c));
+        t.camera = bounding_box_crop(frame.camera, pts, o.crop_fill, o.size);
+      }
       t.view = v;
       t.inplane = k;
       out.push_back(t);
     }
+  }
   return out;
 }
 

@@ -33,11 +33,23 @@ struct TemplateViewOptions {
   int size = 64;                  // crop side in pixels
   double distance_factor = 3.0;   // camera distance = factor x diameter
   double fill = 0.9;              // the enclosing sphere's projection spans this much of the crop
+  // How each template is cropped. BoundingBox (the default) frames it the way the
+  // estimator frames an image crop: a square of side max(w, h) / crop_fill about the
+  // centre of the object's projected bounding box, so the object appears at the same scale
+  // in templates and in run-time crops whatever its shape and view. Sphere frames every
+  // view alike (the bounding sphere at `fill`), which disagrees with run-time crops by up
+  // to the object's aspect ratio. Poses are exact either way: each template keeps its
+  // own crop intrinsics.
+  enum class Framing { Sphere = 0, BoundingBox = 1 } framing = Framing::BoundingBox;
+  double crop_fill = 0.8;         // BoundingBox: the box's longer side over the crop's
 };
 
-// Crops centred on the bounding-box centre, scale fixed per object: the sphere about that
-// centre holding every vertex projects to `fill` of the crop whatever the view.
+// Templates on the view sphere times the in-plane rotations, cropped as `o.framing` says.
 std::vector<TemplateView> template_views(const Mesh& mesh, const TemplateViewOptions& o);
+
+// The crop camera that frames `points` (pixels of a camera) the estimator's way: a square
+// of side max(w, h) / crop_fill about their bounding box's centre, `size` pixels wide.
+Intrinsics bounding_box_crop(const Intrinsics& K, const std::vector<Eigen::Vector2d>& points, double crop_fill, int size);
 
 // The same template camera for any rotation (the trainer's templates, single views).
 struct TemplateFrame {

@@ -17,7 +17,9 @@ int main(int argc, char** argv) {
   try {
     osop::vk::Context ctx;                 // lavapipe or a GPU (OSOP_DEVICE picks one)
     osop::vk::Scheduler sched(ctx);
-    osop::pipeline::Networks nets(ctx, sched, OSOP_ASSETS "/weights/osop.safetensors");
+    // The trained networks and the pretrained extractor (stage 2's cells).
+    osop::pipeline::Networks nets(ctx, sched, OSOP_ASSETS "/weights/osop.safetensors",
+                                  OSOP_ASSETS "/pretrained/mobilenet_v2_imagenet.safetensors");
     osop::pipeline::ObjectOptions oo;      // templates: 642 views x 12 in-plane by default here
     oo.onboard.views.views = 642, oo.onboard.views.inplane = 12, oo.onboard.views.size = 64;
     oo.cache_dir = std::string(argv[1]) + ".osop";  // onboarding is cached

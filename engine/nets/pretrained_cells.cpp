@@ -1,0 +1,73 @@
+#include "nets/pretrained_cells.hpp"
+
+#include <cmath>
+
+#include "nets/arch.hpp"
+#include "nets/layers.hpp"
+#include "pipeline/image_ops.hpp"
+#include "vk/error.hpp"
+#include "vk/recorder.hpp"
+#include "vk/scheduler.hpp"
+
+namespace osop::nets {
+
+namespace {
+int block_channels(int block) {
+  if (block < 0 || block >= int(kMobileNetV2Blocks.size())) throw vk::Error("pretrained cells: block " + std::to_string(block) + " out of range");
+  return kMobileNetV2Blocks[size_t(block)].out_c;
+}
+}  // namespace
+
+PretrainedCells::PretrainedCells(vk::Context& ctx, vk::Scheduler& sched, const nn::WeightFile& w, PretrainedCellsOptions o)
+    : ctx_(ctx), sched_(sched), o_(o), net_(ctx, sched, w), arena_(ctx) {
+  if (o_.block >= net_.blocks()) throw vk::Error("pretrained cells: block " + std::to_string(o_.block) + " is not in the weights");
+  if (o_.input < 16 || o_.cells < 1 || o_.batch < 1) throw vk::Error("pretrained cells: input >= 16, cells >= 1, batch >= 1");
+  channels_ = block_channels(o_.block);
+  dim_ = o_.cells * o_.cells * channels_;
+}
+
+std::vector<float> PretrainedCells::describe(const std::vector<Image8>& crops) {
+  const int S = o_.input, C = o_.cells;
+  std::vector<float> out(crops.size() * size_t(dim_), 0.0f);
+  for (size_t b0 = 0; b0 < crops.size(); b0 += size_t(o_.batch)) {
+    const int B = int(std::min(crops.size() - b0, size_t(o_.batch)));
+    // The batch stacked along the height: one dispatch per layer for all crops.
+    std::vector<float> x(size_t(3) * S * S * B);
+    for (int n = 0; n < B; ++n) {
+      const Image8& c = crops[b0 + size_t(n)];
+      const Image8 r = c.width == S && c.height == S ? c : pipeline::resize_bilinear_pil(c, S, S);
+      const std::vector<float> chw = MobileNetV2::input_chw(r);
+      for (int ch = 0; ch < 3; ++ch)
+        std::copy_n(chw.begin() + long(size_t(ch) * S * S), size_t(S) * S, x.begin() + long((size_t(ch) * B + n) * S * S));
+    }
+    const nn::Tensor& xt = arena_.tensor("input", 3, S * B, S);
+    upload_chw(sched_, x, xt);
+    vk::Recorder rec = sched_.record();
+    const auto f = net_.record(rec, xt, arena_, {o_.block}, "cells.", B);
+    sched_.run(rec);
+    const std::vector<float> feat = download_chw(sched_, *f[0]);
+    const int fh = f[0]->height / B, fw = f[0]->width;
+    // Average-pool each crop's map into C x C cells (cell k covers rows [k*fh/C, (k+1)*fh/C)).
+    for (int n = 0; n < B; ++n) {
+      float* d = out.data() + (b0 + size_t(n)) * size_t(dim_);
+      for (int cy = 0; cy < C; ++cy)
+        for (int cx = 0; cx < C; ++cx) {
+          const int y0 = cy * fh / C, y1 = std::max(y0 + 1, (cy + 1) * fh / C), x0 = cx * fw / C, x1 = std::max(x0 + 1, (cx + 1) * fw / C);
+          float* cell = d + (size_t(cy) * C + cx) * channels_;
+          double norm = 0;
+          for (int ch = 0; ch < channels_; ++ch) {
+            double acc = 0;
+            for (int y = y0; y < y1; ++y)
+              for (int xx = x0; xx < x1; ++xx) acc += feat[(size_t(ch) * fh * B + size_t(n) * fh + y) * fw + xx];
+            cell[ch] = float(acc / ((y1 - y0) * (x1 - x0)));
+            norm += double(cell[ch]) * cell[ch];
+          }
+          const float s = norm > 0 ? float(1.0 / (std::sqrt(norm) * C)) : 0.0f;
+          for (int ch = 0; ch < channels_; ++ch) cell[ch] *= s;
+        }
+    }
+  }
+  return out;
+}
+
+}  // namespace osop::nets

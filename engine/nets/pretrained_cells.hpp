@@ -1,0 +1,42 @@
+// Template-matching descriptors from the pretrained extractor alone (no training): a crop's
+// MobileNetV2 features at one block (stride 8: block 5, 32 channels) average-pooled into
+// cells x cells cells, every cell L2-normalised and scaled by 1 / cells, so that the dot
+// product of two descriptors is the mean cosine of their cells (PRETRAINED.md measured
+// this on real LM-O crops: 18.8 deg median best-template error with the background in).
+// The baseline every trained stage 2 must beat, and a stage 2 that needs no training.
+#pragma once
+
+#include <memory>
+#include <vector>
+
+#include "io/image.hpp"
+#include "nets/mobilenet_v2.hpp"
+#include "nn/arena.hpp"
+
+namespace osop::nets {
+
+struct PretrainedCellsOptions {
+  int block = 5;      // MobileNetV2 block whose output is described (arch.hpp kMobileNetV2LevelBlock)
+  int input = 128;    // crops are resized to input x input before the network
+  int cells = 8;      // per side
+  int batch = 32;     // crops per dispatch
+};
+
+class PretrainedCells {
+ public:
+  PretrainedCells(vk::Context& ctx, vk::Scheduler& sched, const nn::WeightFile& mobilenet_v2, PretrainedCellsOptions o = {});
+  int dim() const { return dim_; }
+  const PretrainedCellsOptions& options() const { return o_; }
+  // One descriptor (dim() floats) per crop, in order; crops of any square size.
+  std::vector<float> describe(const std::vector<Image8>& crops);
+
+ private:
+  vk::Context& ctx_;
+  vk::Scheduler& sched_;
+  PretrainedCellsOptions o_;
+  MobileNetV2 net_;
+  nn::Arena arena_;
+  int dim_ = 0, channels_ = 0;
+};
+
+}  // namespace osop::nets
