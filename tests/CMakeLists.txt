@@ -115,6 +115,14 @@ if(OSOP_BUILD_TRAINER)
   add_test(NAME trainer.parity_engine COMMAND test_nets --gtest_filter=NetsTest.EngineMatchesTrainer)
   set_tests_properties(trainer.parity_engine PROPERTIES FIXTURES_REQUIRED trainer_parity
                        ENVIRONMENT "OSOP_NETS_WEIGHTS=${_parity_dir}/w.safetensors;OSOP_NETS_PARITY=${_parity_dir}/p.safetensors")
+  # The pretrained MobileNetV2: a fresh pair from the trainer's libtorch module, then the engine.
+  add_test(NAME trainer.mobilenet_parity_export
+           COMMAND $<TARGET_FILE:osop-train> parity-mobilenet --weights ${PROJECT_SOURCE_DIR}/assets/pretrained/mobilenet_v2_imagenet.safetensors
+                   --out ${_parity_dir}/mnv2.safetensors)
+  set_tests_properties(trainer.mobilenet_parity_export PROPERTIES FIXTURES_SETUP trainer_mnv2_parity)
+  add_test(NAME trainer.mobilenet_parity_engine COMMAND test_nets --gtest_filter=MobileNetV2Parity.*)
+  set_tests_properties(trainer.mobilenet_parity_engine PROPERTIES FIXTURES_REQUIRED trainer_mnv2_parity
+                       ENVIRONMENT "OSOP_VALIDATION=1;OSOP_MNV2_PARITY=${_parity_dir}/mnv2.safetensors")
 endif()
 
 # ONNX node test vectors (Debian's libonnx-testdata) through osop's operators.

@@ -5,7 +5,10 @@
 #include <cstdlib>
 #include <filesystem>
 
+#include "nets/arch.hpp"
 #include "nets/backbone.hpp"
+#include "nets/layers.hpp"
+#include "nets/mobilenet_v2.hpp"
 #include "nets/stage1.hpp"
 #include "nets/stage2.hpp"
 #include "nets/stage3.hpp"
@@ -145,6 +148,42 @@ TEST_F(NetsTest, MissingOrMisshapenTensorIsNamed) {
     FAIL() << "a misshapen tensor was accepted";
   } catch (const nn::WeightError& e) {
     EXPECT_NE(std::string(e.what()).find("stage1.dec0.weight"), std::string::npos) << e.what();
+  }
+}
+
+// The pretrained MobileNetV2: the engine (nets/mobilenet_v2) and the trainer's libtorch
+// module, both built from arch.hpp's table, on the same imported weights and inputs. The
+// stored pair is assets/pretrained/parity.safetensors (osop-train parity-mobilenet);
+// OSOP_MNV2_PARITY points at a fresh one (the trainer's ctest).
+class MobileNetV2Parity : public VkTest {};
+
+TEST_F(MobileNetV2Parity, EngineMatchesTrainer) {
+  const std::string wp = OSOP_ASSETS "/pretrained/mobilenet_v2_imagenet.safetensors";
+  const std::string pp = path_from("OSOP_MNV2_PARITY", OSOP_ASSETS "/pretrained/parity.safetensors");
+  ASSERT_TRUE(std::filesystem::exists(wp) && std::filesystem::exists(pp)) << "missing " << wp << " or " << pp;
+  const nn::WeightFile w = nn::WeightFile::load(wp), pair = nn::WeightFile::load(pp);
+  vk::Context& ctx = this->ctx();
+  vk::Scheduler& sched = this->sched();
+  nets::MobileNetV2 net(ctx, sched, w);
+  nn::Arena arena(ctx);
+  const std::vector<int> taps(nets::kMobileNetV2LevelBlock.begin(), nets::kMobileNetV2LevelBlock.end());
+  for (const auto& [h, wd] : {std::pair{128, 128}, std::pair{67, 45}}) {
+    const std::string key = std::to_string(h) + "x" + std::to_string(wd);
+    const nn::Tensor& x = arena.tensor("x" + key, 3, h, wd);
+    nets::upload_chw(sched, pair.get("in." + key, {3, h, wd}), x);
+    vk::Recorder rec = sched.record();
+    const auto levels = net.record(rec, x, arena, taps, key + ".");
+    sched.run(rec);
+    for (size_t k = 0; k < taps.size(); ++k) {
+      const int st = nets::kMobileNetV2LevelStride[k], c = nets::kMobileNetV2LevelDim[k];
+      const auto& want = pair.get("out." + key + ".block" + std::to_string(taps[k]), {c, (h + st - 1) / st, (wd + st - 1) / st});
+      const auto got = nets::download_chw(sched, *levels[k]);
+      ASSERT_EQ(got.size(), want.size());
+      double err = 0, lo = want[0], hi = want[0];
+      for (size_t i = 0; i < want.size(); ++i) err = std::max(err, double(std::abs(got[i] - want[i]))), lo = std::min(lo, double(want[i])), hi = std::max(hi, double(want[i]));
+      EXPECT_LE(err, 1e-4 * (hi - lo)) << key << " block " << taps[k];
+      std::printf("MobileNetV2 %s block %d: max abs error %.3g over a range of %.3g\n", key.c_str(), taps[k], err, hi - lo);
+    }
   }
 }
 

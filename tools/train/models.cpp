@@ -1,5 +1,7 @@
 #include "train/models.hpp"
 
+#include <algorithm>
+
 namespace osop::train {
 
 namespace F = torch::nn::functional;
@@ -148,4 +150,72 @@ void export_blocks(const std::vector<ConvBlock>& blocks, std::vector<ExportTenso
   }
 }
 
+namespace {
+
+// TF SAME: out = ceil(in / stride); the padding's extra row / column at the bottom / right.
+torch::Tensor tf_same_pad(const torch::Tensor& x, int k, int stride, int dilation) {
+  const auto total = [&](int64_t in) {
+    const int64_t out = (in + stride - 1) / stride;
+    return std::max<int64_t>(0, (out - 1) * stride + (k - 1) * dilation + 1 - in);
+  };
+  const int64_t th = total(x.size(2)), tw = total(x.size(3));
+  if (th == 0 && tw == 0) return x;
+  return F::pad(x, F::PadFuncOptions({tw / 2, tw - tw / 2, th / 2, th - th / 2}));
+}
+
+torch::nn::Conv2d loaded_conv(torch::nn::Module& m, const nn::WeightFile& w, const std::string& name, int in_c, int out_c, int k,
+                              int stride, int dilation, int groups) {
+  std::string module = name;  // libtorch names may not contain dots: "block3_dw"
+  std::replace(module.begin(), module.end(), '.', '_');
+  auto conv = m.register_module(module, torch::nn::Conv2d(torch::nn::Conv2dOptions(in_c, out_c, k).stride(stride).dilation(dilation)
+                                                            .groups(groups).padding(0).bias(true)));
+  const std::string full = std::string(nets::kMobileNetV2Prefix) + name;
+  const auto& wt = w.get(full + ".weight", {out_c, in_c / groups, k, k});
+  const auto& b = w.get(full + ".bias", {out_c});
+  torch::NoGradGuard ng;
+  conv->weight.copy_(torch::from_blob(const_cast<float*>(wt.data()), {out_c, in_c / groups, k, k}).clone());
+  conv->bias.copy_(torch::from_blob(const_cast<float*>(b.data()), {out_c}).clone());
+  return conv;
+}
+
+}  // namespace
+
+MobileNetV2Impl::MobileNetV2Impl(const nn::WeightFile& w) {
+  const auto it = w.metadata().find("mnv2.dilated");
+  const bool dilated = it != w.metadata().end() && it->second == "1";
+  stem = loaded_conv(*this, w, "stem", 3, nets::kMobileNetV2StemChannels, 3, 2, 1, 1);
+  int in_c = nets::kMobileNetV2StemChannels;
+  for (int b = 0; b < int(nets::kMobileNetV2Blocks.size()); ++b) {
+    const std::string n = "block" + std::to_string(b);
+    if (!w.has(std::string(nets::kMobileNetV2Prefix) + n + ".dw.weight")) break;
+    const nets::InvertedResidualSpec s = (dilated ? nets::kMobileNetV2DilatedBlocks : nets::kMobileNetV2Blocks)[size_t(b)];
+    const int hidden = in_c * s.expand;
+    Block blk;
+    if (s.expand != 1) blk.expand = loaded_conv(*this, w, n + ".expand", in_c, hidden, 1, 1, 1, 1);
+    blk.dw = loaded_conv(*this, w, n + ".dw", hidden, hidden, 3, s.stride, s.dilation, hidden);
+    blk.project = loaded_conv(*this, w, n + ".project", hidden, s.out_c, 1, 1, 1, 1);
+    blk.stride = s.stride, blk.dilation = s.dilation, blk.residual = s.stride == 1 && in_c == s.out_c;
+    blocks.push_back(blk);
+    in_c = s.out_c;
+  }
+}
+
+std::vector<torch::Tensor> MobileNetV2Impl::forward(const torch::Tensor& x, const std::vector<int>& taps) {
+  const auto relu6 = [](const torch::Tensor& t) { return t.clamp(0.0, 6.0); };
+  torch::Tensor cur = relu6(stem(tf_same_pad(x, 3, 2, 1)));
+  const int last = *std::max_element(taps.begin(), taps.end());
+  std::vector<torch::Tensor> out(taps.size());
+  for (int b = 0; b <= last && b < int(blocks.size()); ++b) {
+    Block& blk = blocks[size_t(b)];
+    torch::Tensor h = blk.expand ? relu6(blk.expand(cur)) : cur;
+    h = relu6(blk.dw(tf_same_pad(h, 3, blk.stride, blk.dilation)));
+    h = blk.project(h);
+    cur = blk.residual ? cur + h : h;
+    for (size_t k = 0; k < taps.size(); ++k)
+      if (taps[k] == b) out[k] = cur;
+  }
+  return out;
+}
+
 }  // namespace osop::train
+

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "nets/arch.hpp"
+#include "nn/safetensors.hpp"
 
 namespace osop::train {
 
@@ -91,4 +92,23 @@ struct ExportTensor {
 };
 void export_blocks(const std::vector<ConvBlock>& blocks, std::vector<ExportTensor>& out, const std::string& prefix = "");
 
+// The pretrained MobileNetV2 (nets/arch.hpp kMobileNetV2Blocks, the table the engine's
+// nets/mobilenet_v2 builds from), with the weights of an osop MobileNetV2 file (osop
+// import-tflite: batch norm already folded). TF "SAME" padding is computed from the input
+// size, the extra row / column at the bottom / right, as the engine does.
+struct MobileNetV2Impl : torch::nn::Module {
+  explicit MobileNetV2Impl(const nn::WeightFile& w);
+  // x: B x 3 x H x W, (rgb - 127.5) / 127.5. Returns the outputs of the `taps` blocks.
+  std::vector<torch::Tensor> forward(const torch::Tensor& x, const std::vector<int>& taps);
+  struct Block {
+    torch::nn::Conv2d expand{nullptr}, dw{nullptr}, project{nullptr};
+    int stride = 1, dilation = 1;
+    bool residual = false;
+  };
+  torch::nn::Conv2d stem{nullptr};
+  std::vector<Block> blocks;
+};
+TORCH_MODULE(MobileNetV2);
+
 }  // namespace osop::train
+

@@ -238,6 +238,36 @@ void write_parity(Networks& n, const std::string& path) {
   std::printf("wrote the parity pair to %s\n", path.c_str());
 }
 
+// The pretrained MobileNetV2's stored input/output pair (assets/pretrained/parity.safetensors):
+// random inputs at two sizes (an odd one exercises TF SAME's asymmetric padding) through
+// the libtorch MobileNetV2 built from arch.hpp; the engine must reproduce the level taps.
+void write_mobilenet_parity(const std::string& weights, const std::string& path) {
+  torch::NoGradGuard ng;
+  const nn::WeightFile w = nn::WeightFile::load(weights);
+  MobileNetV2 net(w);
+  net->eval();
+  torch::manual_seed(11);
+  nn::WeightFile out;
+  const auto put = [&](const std::string& name, const torch::Tensor& t) {
+    const torch::Tensor c = t.contiguous().to(torch::kFloat32);
+    std::vector<int64_t> shape = c.sizes().vec();
+    shape.erase(shape.begin());  // batch 1
+    out.put(name, shape, std::vector<float>(c.data_ptr<float>(), c.data_ptr<float>() + c.numel()));
+  };
+  const std::vector<int> taps(nets::kMobileNetV2LevelBlock.begin(), nets::kMobileNetV2LevelBlock.end());
+  for (const auto& [h, wd] : {std::pair{128, 128}, std::pair{67, 45}}) {
+    const std::string key = std::to_string(h) + "x" + std::to_string(wd);
+    const torch::Tensor x = torch::rand({1, 3, h, wd}) * 2 - 1;
+    put("in." + key, x);
+    const auto levels = net->forward(x, taps);
+    for (size_t k = 0; k < taps.size(); ++k) put("out." + key + ".block" + std::to_string(taps[k]), levels[k]);
+  }
+  out.metadata()["format"] = "osop-mobilenet-v2-parity";
+  out.metadata()["weights"] = fs::path(weights).filename().string();
+  out.save(path);
+  std::printf("wrote the MobileNetV2 parity pair to %s\n", path.c_str());
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -283,6 +313,11 @@ int main(int argc, char** argv) {
   c_parity->add_option("--weights", out, "where to write the weights");
   c_parity->add_option("--out", parity_out, "where to write the pair");
 
+  auto* c_mparity = app.add_subcommand("parity-mobilenet", "a stored input/output pair of the pretrained MobileNetV2 for the engine's parity test");
+  std::string mnv2_weights = "assets/pretrained/mobilenet_v2_imagenet.safetensors", mnv2_out = "assets/pretrained/parity.safetensors";
+  c_mparity->add_option("--weights", mnv2_weights, "MobileNetV2 weights (osop import-tflite)")->capture_default_str();
+  c_mparity->add_option("--out", mnv2_out, "where to write the pair")->capture_default_str();
+
   auto* c_demo = app.add_subcommand("demo-object", "write a procedural object never trained on (assets/demo)");
   std::string demo_out = "assets/demo/demo_object.obj";
   uint64_t demo_seed = 2026;
@@ -304,6 +339,11 @@ int main(int argc, char** argv) {
       fs::create_directories(fs::path(demo_out).parent_path());
       write_obj(demo_out, m);
       std::printf("wrote %s: %zu vertices, diameter %.1f mm\n", demo_out.c_str(), m.positions.size(), m.diameter);
+      return 0;
+    }
+    if (c_mparity->parsed()) {
+      if (!fs::path(mnv2_out).parent_path().empty()) fs::create_directories(fs::path(mnv2_out).parent_path());
+      write_mobilenet_parity(mnv2_weights, mnv2_out);
       return 0;
     }
     if (c_parity->parsed()) {
