@@ -97,6 +97,19 @@ osop_test(test_tflite)
 target_compile_definitions(test_tflite PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_DATA}")
 target_include_directories(test_tflite PRIVATE ${FLATBUFFERS_INCLUDE_DIR})
 
+# osop classify as a user runs it: the three check photos' expected top-1, and a file that
+# is not a TFLite model refused by name (skipped without ../shared/data/pretrained).
+set(_pre ${OSOP_SHARED_DATA}/pretrained)
+if(EXISTS ${_pre}/mobilenet_v2_1.0_224_quant.tflite)
+  add_test(NAME cli.classify_check_photos
+           COMMAND $<TARGET_FILE:osop_cli> classify --top 1 --tflite ${_pre}/tf2_mobilenet_v2_1.0_224_ptq.tflite
+                   ${_pre}/cat.bmp ${_pre}/grace_hopper.bmp ${_pre}/bird.bmp)
+  set_tests_properties(cli.classify_check_photos PROPERTIES
+                       PASS_REGULAR_EXPRESSION "Egyptian cat[^\n]*\n[^\n]*\n  1\. military uniform[^\n]*\n[^\n]*\n  1\. chickadee")
+  add_test(NAME cli.classify_not_a_model COMMAND $<TARGET_FILE:osop_cli> classify --tflite ${_pre}/cat.bmp ${_pre}/cat.bmp)
+  set_tests_properties(cli.classify_not_a_model PROPERTIES PASS_REGULAR_EXPRESSION "cat.bmp: not a TFLite model")
+endif()
+
 # Weight files.
 add_executable(test_weights test_weights.cpp)
 target_link_libraries(test_weights PRIVATE osop GTest::gtest_main)

@@ -17,7 +17,6 @@
 #include "nets/tflite_net.hpp"
 #include "nn/conv2d.hpp"
 #include "nn/tflite.hpp"
-#include "pipeline/image_ops.hpp"
 #include "vk/error.hpp"
 #include "vk/recorder.hpp"
 #include "vk_fixture.hpp"
@@ -328,7 +327,7 @@ void classify(vk::Context& ctx, vk::Scheduler& sched, const std::string& file, c
   nn::Arena arena(ctx);
   const nn::Tensor& x = arena.tensor("input", 3, net.input_height(), net.input_width());
   for (const Check& c : checks) {
-    const Image8 img = pipeline::resize_bilinear_pil(read_image8(kPretrained + c.image, 3), net.input_width(), net.input_height());
+    const Image8 img = resize_bilinear_pil(read_image8(kPretrained + c.image, 3), net.input_width(), net.input_height());
     nets::upload_chw(sched, net.input_from_rgb(img), x);
     vk::Recorder rec = sched.record();
     const auto outs = net.record(rec, x, arena);
@@ -357,7 +356,7 @@ TEST_F(TfliteTest, DeepLabDogMask) {
   const tfl::Model m = tfl::load(kPretrained + "deeplabv3_mnv2_pascal_quant.tflite");
   nets::TfliteNet net(ctx(), sched(), m);
   const Image8 dog = read_image8(kPretrained + "dog_segmentation.bmp", 3);
-  const Image8 in = pipeline::resize_bilinear_pil(dog, net.input_width(), net.input_height());
+  const Image8 in = resize_bilinear_pil(dog, net.input_width(), net.input_height());
   nn::Arena arena(ctx());
   const nn::Tensor& x = arena.tensor("input", 3, net.input_height(), net.input_width());
   nets::upload_chw(sched(), net.input_from_rgb(in), x);
@@ -401,7 +400,7 @@ void mobilenet_parity(vk::Context& ctx, vk::Scheduler& sched, const std::string&
   for (const auto& op : m.ops)
     if (op.outputs[0] == keep.back()) last_op = op.index;
   nets::TfliteNet ref(ctx, sched, m, last_op, keep);
-  const Image8 img = pipeline::resize_bilinear_pil(read_image8(kPretrained + "cat.bmp", 3), ref.input_width(), ref.input_height());
+  const Image8 img = resize_bilinear_pil(read_image8(kPretrained + "cat.bmp", 3), ref.input_width(), ref.input_height());
   nn::Arena arena(ctx);
   const nn::Tensor& x_ref = arena.tensor("x_ref", 3, ref.input_height(), ref.input_width());
   nets::upload_chw(sched, ref.input_from_rgb(img), x_ref);  // the same input for both

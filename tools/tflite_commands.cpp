@@ -12,7 +12,6 @@
 #include "nets/layers.hpp"
 #include "nets/mobilenet_v2.hpp"
 #include "nets/tflite_net.hpp"
-#include "pipeline/image_ops.hpp"
 #include "vk/context.hpp"
 #include "vk/recorder.hpp"
 #include "vk/scheduler.hpp"
@@ -64,9 +63,8 @@ int cmd_classify(const ClassifyArgs& a) {
   const nn::Tensor& x = arena.tensor("input", net.input_channels(), net.input_height(), net.input_width());
   nlohmann::json out = nlohmann::json::array();
   for (const std::string& path : a.images) {
-    const Image8 img = read_image8(path, 3);
-    if (img.channels < 3) throw std::runtime_error(path + ": need an RGB image, it has " + std::to_string(img.channels) + " channel(s)");
-    const Image8 in = pipeline::resize_bilinear_pil(img, net.input_width(), net.input_height());
+    const Image8 img = to_rgb(read_image8(path, 3));  // a grey photo is classified as grey RGB
+    const Image8 in = resize_bilinear_pil(img, net.input_width(), net.input_height());
     nets::upload_chw(sched, net.input_from_rgb(in), x);
     const bool profile = a.profile && &path == &a.images.front();
     vk::Recorder rec = sched.record(profile ? vk::Profiling::PerCommand : vk::Profiling::Total);

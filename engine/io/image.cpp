@@ -1,5 +1,8 @@
 #include "io/image.hpp"
 
+#include <algorithm>
+#include <cmath>
+
 #include <OpenImageIO/imageio.h>
 
 #include <cstdio>
@@ -66,6 +69,66 @@ std::vector<uint16_t> read_image16(const std::string& path, int* width, int* hei
   if (!in->read_image(0, 0, 0, 1, OIIO::TypeDesc::UINT16, px.data()))
     throw std::runtime_error("cannot decode image '" + path + "': " + in->geterror());
   return px;
+}
+
+namespace {
+// One separable pass of PIL's resampling (ImagingResampleHorizontal/Vertical): output
+// sample i is centred at (i + 0.5) * scale in the input, the triangle's support is
+// max(scale, 1), weights normalised over the taps inside the image.
+struct Taps {
+  std::vector<int> first;
+  std::vector<std::vector<double>> w;
+};
+Taps triangle_taps(int in, int out) {
+  const double scale = double(in) / out, fs = std::max(scale, 1.0), support = fs;
+  Taps t;
+  for (int i = 0; i < out; ++i) {
+    const double centre = (i + 0.5) * scale;
+    const int x0 = std::max(int(centre - support + 0.5), 0), x1 = std::min(int(centre + support + 0.5), in);
+    std::vector<double> w;
+    double sum = 0;
+    for (int x = x0; x < x1; ++x) {
+      const double d = std::abs((x - centre + 0.5) / fs);
+      w.push_back(d < 1 ? 1 - d : 0), sum += w.back();
+    }
+    for (double& v : w) v = sum > 0 ? v / sum : 0;
+    t.first.push_back(x0), t.w.push_back(std::move(w));
+  }
+  return t;
+}
+uint8_t to_u8(double v) { return uint8_t(std::clamp(std::lround(v), 0L, 255L)); }
+}  // namespace
+
+Image8 to_rgb(const Image8& img) {
+  if (img.channels == 3) return img;
+  if (img.channels < 1) throw std::invalid_argument("to_rgb: an image without channels");
+  Image8 out{img.width, img.height, 3, std::vector<uint8_t>(size_t(img.width) * img.height * 3)};
+  for (size_t p = 0; p < size_t(img.width) * img.height; ++p)
+    for (int c = 0; c < 3; ++c) out.pixels[p * 3 + c] = img.pixels[p * img.channels + (img.channels >= 3 ? c : 0)];
+  return out;
+}
+
+Image8 resize_bilinear_pil(const Image8& img, int w, int h) {
+  if (img.channels < 3 || w <= 0 || h <= 0) throw std::invalid_argument("resize_bilinear_pil: need an RGB image and a positive size");
+  const Taps tx = triangle_taps(img.width, w), ty = triangle_taps(img.height, h);
+  std::vector<uint8_t> mid(size_t(w) * img.height * 3);
+  for (int y = 0; y < img.height; ++y)
+    for (int x = 0; x < w; ++x)
+      for (int c = 0; c < 3; ++c) {
+        double acc = 0;
+        for (size_t k = 0; k < tx.w[size_t(x)].size(); ++k) acc += tx.w[size_t(x)][k] * img.at(tx.first[size_t(x)] + int(k), y)[c];
+        mid[(size_t(y) * w + x) * 3 + c] = to_u8(acc);
+      }
+  Image8 out{w, h, 3, std::vector<uint8_t>(size_t(w) * h * 3)};
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x)
+      for (int c = 0; c < 3; ++c) {
+        double acc = 0;
+        for (size_t k = 0; k < ty.w[size_t(y)].size(); ++k)
+          acc += ty.w[size_t(y)][k] * mid[(size_t(ty.first[size_t(y)] + int(k)) * w + x) * 3 + c];
+        out.pixels[(size_t(y) * w + x) * 3 + c] = to_u8(acc);
+      }
+  return out;
 }
 
 }  // namespace osop

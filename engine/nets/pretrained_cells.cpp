@@ -4,7 +4,6 @@
 
 #include "nets/arch.hpp"
 #include "nets/layers.hpp"
-#include "pipeline/image_ops.hpp"
 #include "vk/error.hpp"
 #include "vk/recorder.hpp"
 #include "vk/scheduler.hpp"
@@ -35,7 +34,7 @@ std::vector<float> PretrainedCells::describe(const std::vector<Image8>& crops) {
     std::vector<float> x(size_t(3) * S * S * B);
     for (int n = 0; n < B; ++n) {
       const Image8& c = crops[b0 + size_t(n)];
-      const Image8 r = c.width == S && c.height == S ? c : pipeline::resize_bilinear_pil(c, S, S);
+      const Image8 r = c.width == S && c.height == S ? c : resize_bilinear_pil(c, S, S);
       const std::vector<float> chw = MobileNetV2::input_chw(r);
       for (int ch = 0; ch < 3; ++ch)
         std::copy_n(chw.begin() + long(size_t(ch) * S * S), size_t(S) * S, x.begin() + long((size_t(ch) * B + n) * S * S));

@@ -11,10 +11,6 @@ namespace osop::pipeline {
 
 // Area-averaged resize of an RGB(A) image to w x h RGB (any scale factor).
 Image8 resize_area(const Image8& img, int w, int h);
-// Bilinear resize as PIL's Image.resize(BILINEAR) does it (the preprocessing pretrained
-// classifiers are checked with): a triangle filter widened by the scale when shrinking,
-// horizontal pass first, 8-bit rounding between the passes. RGB(A) -> RGB.
-Image8 resize_bilinear_pil(const Image8& img, int w, int h);
 
 // A square crop: image pixel x = x0 + (u + 0.5) / scale - 0.5 for crop pixel u.
 struct Crop {
