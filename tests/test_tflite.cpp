@@ -117,7 +117,10 @@ TEST_F(TfliteTest, Conv2dTfSamePaddingAndRelu6) {
   // pads nothing above. 1x1 pointwise (the GEMM-shaped bulk of MobileNetV2) too.
   struct C { int ic, oc, h, w, k, stride; A act; };
   for (const C& c : {C{3, 9, 16, 14, 3, 2, A::ReLU6}, C{5, 7, 15, 13, 3, 2, A::ReLU6}, C{17, 6, 11, 9, 1, 1, A::None},
-                     C{6, 13, 10, 12, 3, 1, A::ReLU6}}) {
+                     C{6, 13, 10, 12, 3, 1, A::ReLU6},
+                     // fewer pixels than lanes (the lanes then take output channels): a
+                     // fully connected layer on a 1x1 map, and a 3x3 window on a 2x3 map
+                     C{37, 29, 1, 1, 1, 1, A::ReLU6}, C{9, 21, 2, 3, 3, 1, A::None}}) {
     nn::ConvShape s;
     s.in_c = c.ic, s.out_c = c.oc, s.kh = s.kw = c.k, s.stride_y = s.stride_x = c.stride, s.tf_same = true, s.activation = c.act;
     const auto x = random_values(size_t(c.ic) * c.h * c.w, 3u + c.h, -2.f, 2.f);

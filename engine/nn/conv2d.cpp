@@ -76,6 +76,19 @@ int image_height(const char* op, const Tensor& x, int batch) {
     throw vk::Error(std::string(op) + ": input " + x.shape() + " does not hold " + std::to_string(batch) + " images stacked along the height");
   return x.height / batch;
 }
+
+// The push constants of both convolution kernels (conv2d.comp, depthwise_conv.comp).
+shader::ConvParams conv_params(const ConvShape& s, const Tensor& x, const Tensor& y, int batch) {
+  const int ih = x.height / batch;
+  const ConvShape::Pads pads = s.pads(ih, x.width);
+  shader::ConvParams p{};
+  p.in_c4 = x.c4(), p.in_h = ih, p.in_w = x.width;
+  p.out_c4 = y.c4(), p.out_h = s.out_h(ih), p.out_w = s.out_w(x.width);
+  p.kh = s.kh, p.kw = s.kw, p.stride_y = s.stride_y, p.stride_x = s.stride_x;
+  p.pad_y = pads.top, p.pad_x = pads.left, p.dilation_y = s.dilation_y, p.dilation_x = s.dilation_x;
+  p.batch = uint32_t(batch);
+  return p;
+}
 }  // namespace
 
 void Conv2d::record(vk::Recorder& rec, const Tensor& x, const Tensor& y, int batch) const {
@@ -87,25 +100,22 @@ void Conv2d::record(vk::Recorder& rec, const Tensor& x, const Tensor& y, int bat
     throw vk::Error("conv2d: output is " + y.shape() + " but the layer produces " + std::to_string(s_.out_c) + "x" +
                     std::to_string(oh * batch) + "x" + std::to_string(ow));
   if (oh <= 0 || ow <= 0) throw vk::Error("conv2d: the input is smaller than the kernel");
-  const ConvShape::Pads pads = s_.pads(ih, x.width);
   const auto& caps = ctx_.caps();
   // lavapipe, 3x3 64->64 at 128x128 (WG 16, TM x TN): 16x8 8.9, 32x8 6.8 (past LLVM's
   // cliff), 16x4 33.2, 8x8 35.1, 8x12 41.0 GFLOP/s. GPUs: untuned moderate tiles.
   // Small maps (MobileNetV2's 14x14 and 7x7 layers, a 1x1 classifier) leave most of a
   // 16 x 12-pixel workgroup idle: there a taller channel tile over fewer pixels wins
   // (320 -> 1280 at 7x7: 12 -> 27 GFLOP/s with 16 x 4).
-  const uint32_t pixels_all = uint32_t(oh) * ow * uint32_t(batch);
-  const bool small = caps.is_cpu && pixels_all <= 1024;
+  const uint32_t pixels = uint32_t(oh) * ow * uint32_t(batch);  // all images
+  const bool small = caps.is_cpu && pixels <= 1024;
   const uint32_t wg = caps.is_cpu ? caps.subgroup_size : 64, tm = small ? 16 : 8, tn = caps.is_cpu ? (small ? 4 : 12) : 2;
-  vk::Kernel& k = ctx_.kernels().get("conv2d", {{0, wg}, {3, tm}, {4, tn}, {5, uint32_t(s_.activation)}});
-  shader::ConvParams p{};
-  p.in_c4 = x.c4(), p.in_h = ih, p.in_w = x.width;
-  p.out_c4 = y.c4(), p.out_h = oh, p.out_w = ow;
-  p.kh = s_.kh, p.kw = s_.kw, p.stride_y = s_.stride_y, p.stride_x = s_.stride_x;
-  p.pad_y = pads.top, p.pad_x = pads.left, p.dilation_y = s_.dilation_y, p.dilation_x = s_.dilation_x;
-  p.batch = uint32_t(batch);
-  const uint32_t pixels = uint32_t(oh) * ow * uint32_t(batch);
-  const uint32_t gx = (pixels + wg * tn - 1) / (wg * tn), gy = (uint32_t(y.c4()) * 4 + tm - 1) / tm;
+  // Fewer pixels than lanes (a fully connected layer on a 1x1 map): lanes over channels.
+  const uint32_t channel_lanes = pixels < wg ? 1 : 0;
+  vk::Kernel& k = ctx_.kernels().get("conv2d", {{0, wg}, {3, tm}, {4, tn}, {5, uint32_t(s_.activation)}, {6, channel_lanes}});
+  const shader::ConvParams p = conv_params(s_, x, y, batch);
+  const uint32_t out_ch = uint32_t(y.c4()) * 4;
+  const uint32_t gx = channel_lanes ? (pixels + tn - 1) / tn : (pixels + wg * tn - 1) / (wg * tn);
+  const uint32_t gy = channel_lanes ? (out_ch + tm * wg - 1) / (tm * wg) : (out_ch + tm - 1) / tm;
   rec.dispatch(k, {x.buffer.span().as_texels(kF4), weights_.span().as_texels(kF4), bias_.span().as_texels(kF4),
                    y.buffer.span().as_texels(kF4)},
                p, {gx * wg, gy, 1}, label_.c_str());
@@ -149,7 +159,6 @@ void DepthwiseConv2d::record(vk::Recorder& rec, const Tensor& x, const Tensor& y
   if (y.channels != s_.out_c || y.height != oh * batch || y.width != ow)
     throw vk::Error("depthwise conv: output is " + y.shape() + " but the layer produces " + std::to_string(s_.out_c) + "x" +
                     std::to_string(oh * batch) + "x" + std::to_string(ow));
-  const ConvShape::Pads pads = s_.pads(ih, x.width);
   const auto& caps = ctx_.caps();
   // TN adjacent outputs per invocation share their window rows' fetches; on a GPU one
   // output per invocation keeps more threads in flight.
@@ -157,12 +166,7 @@ void DepthwiseConv2d::record(vk::Recorder& rec, const Tensor& x, const Tensor& y
   vk::Kernel& k = ctx_.kernels().get("depthwise_conv", {{0, wg}, {3, uint32_t(s_.kh)}, {4, uint32_t(s_.kw)},
                                                         {5, uint32_t(s_.activation)}, {6, tn}, {7, uint32_t(s_.stride_x)},
                                                         {8, uint32_t(s_.dilation_x)}});
-  shader::ConvParams p{};
-  p.in_c4 = x.c4(), p.in_h = ih, p.in_w = x.width;
-  p.out_c4 = y.c4(), p.out_h = oh, p.out_w = ow;
-  p.kh = s_.kh, p.kw = s_.kw, p.stride_y = s_.stride_y, p.stride_x = s_.stride_x;
-  p.pad_y = pads.top, p.pad_x = pads.left, p.dilation_y = s_.dilation_y, p.dilation_x = s_.dilation_x;
-  p.batch = uint32_t(batch);
+  const shader::ConvParams p = conv_params(s_, x, y, batch);
   const uint32_t runs = uint32_t(oh) * uint32_t(batch) * ((uint32_t(ow) + tn - 1) / tn);
   rec.dispatch(k, {x.buffer.span().as_texels(kF4), weights_.span().as_texels(kF4), bias_.span().as_texels(kF4),
                    y.buffer.span().as_texels(kF4)},

@@ -16,6 +16,10 @@ layout(constant_id = 4) const uint TN = 4;   // output pixels per invocation
 // Fused activation as a specialization constant (0 none, 1 ReLU, 2 sigmoid, 3 ReLU6): a runtime
 // branch with exp() in the epilogue pushed LLVM off the register tile (41 -> 9 GFLOP/s).
 layout(constant_id = 5) const uint ACTIVATION = 0;
+// 1: the lanes of a workgroup differ in the output channel and share the pixels, for maps
+// smaller than a workgroup (a 1x1 classifier would give every lane the same pixel).
+// Grid then: x = ceil(pixels / TN) * WG, y = ceil(out_c4*4 / (TM * WG)).
+layout(constant_id = 6) const uint CHANNEL_LANES = 0;
 layout(binding = 0) uniform samplerBuffer X;
 layout(binding = 1) uniform samplerBuffer Wt;
 layout(binding = 2) uniform samplerBuffer B;
@@ -26,13 +30,15 @@ layout(binding = 3, rgba32f) uniform writeonly imageBuffer Y;
 void main() {
   const uint WG = gl_WorkGroupSize.x;
   const uint pixels = pc.batch * pc.out_h * pc.out_w;  // images stacked along the height
-  const uint p0 = gl_WorkGroupID.x * WG * TN + gl_LocalInvocationID.x;
-  const uint co0 = gl_WorkGroupID.y * TM;
+  const uint lane = gl_LocalInvocationID.x;
+  const uint p0 = CHANNEL_LANES == 1u ? gl_WorkGroupID.x * TN : gl_WorkGroupID.x * WG * TN + lane;
+  const uint pstep = CHANNEL_LANES == 1u ? 1u : WG;  // between an invocation's pixels
+  const uint co0 = CHANNEL_LANES == 1u ? (gl_WorkGroupID.y * WG + lane) * TM : gl_WorkGroupID.y * TM;
   const uint out_c = pc.out_c4 * 4u;
   ivec2 base[TN];  // top-left input coordinate of each pixel's window, in its image
   int image[TN];   // first input texel of its image
   for (uint j = 0; j < TN; ++j) {
-    const uint p = min(p0 + j * WG, pixels - 1u);
+    const uint p = min(p0 + j * pstep, pixels - 1u);
     const uvec2 xr = split_index(p, pc.out_w), yn = split_index(xr.y, pc.out_h);
     base[j] = ivec2(int(xr.x) * int(pc.stride_x) - pc.pad_x, int(yn.x) * int(pc.stride_y) - pc.pad_y);
     image[j] = int(yn.y * pc.in_h * pc.in_w);
@@ -68,7 +74,7 @@ void main() {
     if (c4 >= pc.out_c4) break;
     const vec4 b = texelFetch(B, int(c4));
     for (uint j = 0; j < TN; ++j) {
-      const uint p = p0 + j * WG;
+      const uint p = p0 + j * pstep;
       if (p >= pixels) continue;
       vec4 v = vec4(acc[i4 * 4u][j], acc[i4 * 4u + 1u][j], acc[i4 * 4u + 2u][j], acc[i4 * 4u + 3u][j]) + b;
       if (ACTIVATION == 1u) v = max(v, vec4(0.0));
