@@ -29,6 +29,7 @@ run() {  # name dataset extra-args...   (TARGETS=file: only those targets)
 }
 run lmo_rgb_pnp "$LMO"
 run lmo_rgb_pnp_hyp5 "$LMO" --hypotheses 5
+run lmo_rgb_pnp_trained "$LMO" --stage2 trained   # osop's own trained stage 2 instead of the pretrained cells
 
 # The subset's one real RGB-D frame: the targets of the images that have a depth map.
 python3 - "$LMO" "$OUT/lmo_rgbd_targets.json" <<'PY'
@@ -46,6 +47,15 @@ run synth_rgbd_kabsch_hyp5 "$OUT/synth_lmo" --depth --hypotheses 5
 run synth_rgbd_kabsch_hyp5_icp "$OUT/synth_lmo" --depth --hypotheses 5 --icp
 run synth_rgbd_kabsch_hyp25_icp "$OUT/synth_lmo" --depth --hypotheses 25 --icp  # the end-to-end test's configuration
 
-# Held-out stage metrics (GT-fed), real LM-O and synthetic.
+# Held-out stage metrics (GT-fed), real LM-O and synthetic; then textured renders of six
+# YCB training objects (the evidence stage 2's default was chosen on, docs/networks.md).
 $OSOP eval-stages --dataset "$LMO" "${CACHE[@]}" "${TPL[@]}" | tee "$OUT/stages_lmo.txt"
 $OSOP eval-stages --dataset "$OUT/synth_lmo" "${CACHE[@]}" "${TPL[@]}" | tee "$OUT/stages_synth.txt"
+if [ ! -d "$OUT/synth_ycb" ]; then
+  mkdir -p "$OUT/ycb6"
+  for o in 011_banana 037_scissors 050_medium_clamp 072-c_toy_airplane 033_spatula 051_large_clamp; do
+    mkdir -p "$OUT/ycb6/$o" && cp ../shared/data/ycb/$o/* "$OUT/ycb6/$o/"
+  done
+  $OSOP synth --models "$OUT/ycb6" --out "$OUT/synth_ycb" --scenes 1 --images 15 --objects 3 --units m --seed 3
+fi
+$OSOP eval-stages --dataset "$OUT/synth_ycb" --from-source --source-units m --cache "$OUT/cache_ycb" "${TPL[@]}" | tee "$OUT/stages_ycb.txt"
