@@ -209,9 +209,11 @@ std::string Operator::describe() const { return "operator " + std::to_string(ind
 std::string Model::describe_tensor(int t) const {
   if (t < 0 || size_t(t) >= tensors.size()) return "tensor " + std::to_string(t) + " (out of range)";
   const Tensor& x = tensors[size_t(t)];
-  std::string dims;
-  for (size_t i = 0; i < x.shape.size(); ++i) dims += (i ? "x" : "") + std::to_string(x.shape[i]);
-  return "tensor " + std::to_string(t) + " '" + x.name + "' (" + (dims.empty() ? "scalar" : dims) + " " + type_name(x.type) + ")";
+  std::string out = "tensor ";  // appended piece by piece (GCC 12 warns falsely on "..." + string)
+  out.append(std::to_string(t)).append(" '").append(x.name).append("' (");
+  if (x.shape.empty()) out.append("scalar");
+  for (size_t i = 0; i < x.shape.size(); ++i) out.append(i ? "x" : "").append(std::to_string(x.shape[i]));
+  return out.append(" ").append(type_name(x.type)).append(")");
 }
 
 std::vector<float> Model::dequantized(int t) const {

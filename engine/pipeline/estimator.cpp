@@ -80,8 +80,8 @@ Estimator::PatchMatch Estimator::match_templates(const Image8& patch, const std:
   PatchMatch m;
   {
     vk::Recorder rec = n_.sched.record(vk::Profiling::Total);
-    m.levels = n_.features(rec, patch, "patch.", n_.backbone);
-    n_.stage2.record(rec, m.levels, n_.arena, patch_vec);
+    m.levels = n_.features(rec, patch, "patch.", n_.backbone);  // stage 3 needs them either way
+    if (o_.stage2 == EstimatorOptions::Stage2::Trained) n_.stage2.record(rec, m.levels, n_.arena, patch_vec);
     run_timed(n_.sched, rec, gpu_ms);
   }
   if (o_.stage2 == EstimatorOptions::Stage2::PretrainedCells) {

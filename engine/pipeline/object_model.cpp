@@ -14,6 +14,7 @@ namespace fs = std::filesystem;
 namespace {
 
 constexpr int T = nets::kTemplateSize;
+constexpr size_t kStage3Cached = 512;  // stage-3 templates kept per object
 
 Image8 template_image(const TemplateBank& b, size_t i) {
   Image8 img{T, T, 3, std::vector<uint8_t>(b.rgb_of(i), b.rgb_of(i) + size_t(T) * T * 3)};
@@ -77,6 +78,7 @@ ObjectModel& ObjectModel::operator=(ObjectModel&&) noexcept = default;
 const TemplateMaps& ObjectModel::stage3_template(Networks& n, size_t i) const {
   if (i >= bank.count()) throw std::out_of_range("stage3_template: template " + std::to_string(i) + " of " + std::to_string(bank.count()));
   if (auto it = stage3_.find(i); it != stage3_.end()) return it->second;
+  if (stage3_.size() >= kStage3Cached) stage3_.clear();  // bounded: ~65 KB a template
   if (!raster_) raster_ = std::make_unique<Rasterizer>(n.ctx, n.sched), raster_mesh_ = raster_->add_mesh(mesh);
   TemplateViewOptions vo = bank.options;
   vo.framing = TemplateViewOptions::Framing::Sphere;

@@ -51,7 +51,8 @@ struct ObjectModel {
   vk::Buffer stage2;  // count x 1024 f32
   vk::Buffer cells;   // count x cells->dim() f32, when the networks have the pretrained extractor
   double onboard_seconds = 0;
-  // Template `i` for stage 3 (see TemplateMaps): rendered once, then kept.
+  // Template `i` for stage 3 (see TemplateMaps): rendered on first use and kept (the last
+  // few hundred); the reference is valid until the next call.
   const TemplateMaps& stage3_template(Networks& nets, size_t i) const;
 
  private:
