@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include "eval/pose_error.hpp"
+#include "nets/stage2.hpp"
 #include "pipeline/estimator.hpp"
 #include "render/backgrounds.hpp"
 #include "render/rasterizer.hpp"
@@ -45,6 +46,39 @@ TEST_F(PipelineTest, RejectsDepthOfAnotherSize) {
   } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("depth map has 4800 pixels"), std::string::npos) << e.what();
   }
+}
+
+TEST_F(PipelineTest, FeatureCacheFollowsTheTemplatesFraming) {
+  // A bank rebuilt with another framing has the same template count but other images:
+  // the cached stage-2 vectors and cells must be recomputed, not reused.
+  if (!fs::exists(kWeights) || !fs::exists(kPretrained)) GTEST_SKIP() << "no weights";
+  const fs::path dir = fs::temp_directory_path() / ("osop_framing_cache_" + std::to_string(::getpid()));
+  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
+  pipeline::ObjectOptions oo;
+  oo.onboard.views.views = 12, oo.onboard.views.inplane = 1, oo.onboard.views.size = 64;
+  oo.cache_dir = dir.string();
+  const auto vectors = [&](const pipeline::ObjectModel& o) {
+    return std::make_pair(sched().download<float>(o.stage2, o.bank.count() * nets::kStage2VectorSize),
+                          sched().download<float>(o.cells, o.bank.count() * size_t(nets.cells->dim())));
+  };
+  const auto fresh = [&](TemplateViewOptions::Framing f) {  // computed without a cache
+    pipeline::ObjectOptions no_cache = oo;
+    no_cache.cache_dir.clear(), no_cache.onboard.views.framing = f;
+    return vectors(pipeline::load_object(nets, OSOP_ASSETS "/demo/demo_object.obj", no_cache));
+  };
+  oo.onboard.views.framing = TemplateViewOptions::Framing::BoundingBox;
+  const auto bbox = vectors(pipeline::load_object(nets, OSOP_ASSETS "/demo/demo_object.obj", oo));
+  oo.onboard.views.framing = TemplateViewOptions::Framing::Sphere;  // same cache folder
+  const auto sphere = vectors(pipeline::load_object(nets, OSOP_ASSETS "/demo/demo_object.obj", oo));
+  EXPECT_NE(bbox.first, sphere.first);
+  const auto want = fresh(TemplateViewOptions::Framing::Sphere);
+  ASSERT_EQ(sphere.first.size(), want.first.size());
+  double e2 = 0, ec = 0;  // the cache stores f16
+  for (size_t i = 0; i < want.first.size(); ++i) e2 = std::max(e2, double(std::abs(sphere.first[i] - want.first[i])));
+  for (size_t i = 0; i < want.second.size(); ++i) ec = std::max(ec, double(std::abs(sphere.second[i] - want.second[i])));
+  EXPECT_LT(e2, 2e-3);
+  EXPECT_LT(ec, 2e-3);
+  fs::remove_all(dir);
 }
 
 TEST_F(PipelineTest, CorruptWeightFileIsRejected) {

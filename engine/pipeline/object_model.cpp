@@ -125,7 +125,11 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
   m.stage2 = vk::Buffer(n.ctx, count * dim * 4, vk::MemoryUsage::Device, "stage2 templates");
   // The cache holds two parts with their own keys: the stage-2 vectors (shared backbone +
   // stage 2) and the stage-1 descriptor (stage 1's backbone); each is rebuilt on its own.
-  const std::string key_model = std::to_string(m.bank.model_hash), key_w = std::to_string(n.features_hash),
+  // The templates' identity: the model file, and how the bank frames them (a rebuilt bank
+  // of another framing has the same count but other images).
+  const std::string key_model = std::to_string(m.bank.model_hash) + ":bank" + std::to_string(TemplateBank::kVersion) + ":framing" +
+                                std::to_string(int(m.bank.options.framing)) + ":" + std::to_string(m.bank.options.crop_fill),
+                    key_w = std::to_string(n.features_hash),
                     key_d = std::to_string(n.descriptor_hash);
   bool stage2_cached = false, desc_cached = false;
   std::vector<float> stage2_host;
