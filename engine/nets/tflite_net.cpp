@@ -21,7 +21,6 @@ Chw chw_of(const tfl::Model& m, int t) {
 
 struct TfliteNet::Node {
   enum class Kind { Conv, Depthwise, Add, Pool, GlobalPool, Resize, Concat, Softmax, ArgMax, Sigmoid, ReLU, View } kind;
-  const tfl::Operator* op = nullptr;
   std::vector<int> inputs;  // activation tensors read
   int output = 0;
   std::unique_ptr<nn::Conv2d> conv;
@@ -46,14 +45,6 @@ void require_no_activation(const tfl::Model& m, const tfl::Operator& op) {
     throw tfl::Error(m.source + ": " + op.describe() + ": a fused activation on this operator is not supported");
 }
 
-// TF padding of one axis: SAME gives ceil(in / stride) outputs, the extra at the end.
-std::pair<int, int> tf_pads(tfl::Padding p, int in, int k, int stride, int dilation) {
-  if (p == tfl::Padding::Valid) return {0, 0};
-  const int out = (in + stride - 1) / stride;
-  const int total = std::max(0, (out - 1) * stride + (k - 1) * dilation + 1 - in);
-  return {total / 2, total - total / 2};
-}
-
 }  // namespace
 
 TfliteNet::TfliteNet(vk::Context& ctx, vk::Scheduler& sched, const tfl::Model& m, int last_op, std::vector<int> keep)
@@ -74,7 +65,6 @@ TfliteNet::TfliteNet(vk::Context& ctx, vk::Scheduler& sched, const tfl::Model& m
     const tfl::Operator& op = m.ops[size_t(i)];
     const std::string what = src + ": " + op.describe();
     auto node = std::make_unique<Node>();
-    node->op = &op;
     node->output = op.outputs[0];
     const Chw out = chw_of(m, node->output);
     const auto activation_input = [&](size_t k) {
@@ -178,8 +168,12 @@ TfliteNet::TfliteNet(vk::Context& ctx, vk::Scheduler& sched, const tfl::Model& m
         p.max = op.code == tfl::OpCode::MaxPool2d;
         p.kh = op.filter_h, p.kw = op.filter_w, p.stride_y = op.stride_h, p.stride_x = op.stride_w;
         if (p.kh < 1 || p.kw < 1 || p.stride_y < 1 || p.stride_x < 1) throw tfl::Error(what + ": window and stride must be at least 1");
-        std::tie(p.pad_y, p.pad_y_end) = tf_pads(op.padding, x.h, p.kh, p.stride_y, 1);
-        std::tie(p.pad_x, p.pad_x_end) = tf_pads(op.padding, x.w, p.kw, p.stride_x, 1);
+        if (op.padding == tfl::Padding::Same) {
+          const nn::AxisPads py = nn::tf_same_padding(x.h, p.kh, p.stride_y, 1), px = nn::tf_same_padding(x.w, p.kw, p.stride_x, 1);
+          p.pad_y = py.before, p.pad_y_end = py.after, p.pad_x = px.before, p.pad_x_end = px.after;
+        } else {
+          p.pad_y = p.pad_y_end = p.pad_x = p.pad_x_end = 0;
+        }
         p.count_include_pad = false;  // TF averages over the window's pixels inside the image
         expect(x.c, p.out_h(x.h), p.out_w(x.w));
         node->kind = Node::Kind::Pool;

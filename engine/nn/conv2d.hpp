@@ -12,6 +12,17 @@
 
 namespace osop::nn {
 
+// TensorFlow "SAME" padding of one axis: ceil(in / stride) outputs, the padding split
+// with the extra row / column at the end (bottom / right). {before, after}.
+struct AxisPads {
+  int before, after;
+};
+inline AxisPads tf_same_padding(int in, int k, int stride, int dilation) {
+  const int out = (in + stride - 1) / stride;
+  const int total = std::max(0, (out - 1) * stride + (k - 1) * dilation + 1 - in);
+  return {total / 2, total - total / 2};
+}
+
 struct ConvShape {
   int in_c = 0, out_c = 0, kh = 1, kw = 1;
   int stride_y = 1, stride_x = 1, pad_y = 0, pad_x = 0, dilation_y = 1, dilation_x = 1;
@@ -26,12 +37,8 @@ struct ConvShape {
   };
   Pads pads(int in_h, int in_w) const {
     if (!tf_same) return {pad_y, pad_y_end < 0 ? pad_y : pad_y_end, pad_x, pad_x_end < 0 ? pad_x : pad_x_end};
-    const auto total = [](int in, int k, int s, int d) {
-      const int out = (in + s - 1) / s;
-      return std::max(0, (out - 1) * s + (k - 1) * d + 1 - in);
-    };
-    const int ty = total(in_h, kh, stride_y, dilation_y), tx = total(in_w, kw, stride_x, dilation_x);
-    return {ty / 2, ty - ty / 2, tx / 2, tx - tx / 2};
+    const AxisPads y = tf_same_padding(in_h, kh, stride_y, dilation_y), x = tf_same_padding(in_w, kw, stride_x, dilation_x);
+    return {y.before, y.after, x.before, x.after};
   }
   int out_h(int in_h) const {
     const Pads p = pads(in_h, 1);

@@ -1,5 +1,7 @@
 #include "train/models.hpp"
 
+#include "nn/conv2d.hpp"
+
 #include <algorithm>
 
 namespace osop::train {
@@ -152,15 +154,12 @@ void export_blocks(const std::vector<ConvBlock>& blocks, std::vector<ExportTenso
 
 namespace {
 
-// TF SAME: out = ceil(in / stride); the padding's extra row / column at the bottom / right.
+// TF SAME padding as the engine computes it (nn::tf_same_padding).
 torch::Tensor tf_same_pad(const torch::Tensor& x, int k, int stride, int dilation) {
-  const auto total = [&](int64_t in) {
-    const int64_t out = (in + stride - 1) / stride;
-    return std::max<int64_t>(0, (out - 1) * stride + (k - 1) * dilation + 1 - in);
-  };
-  const int64_t th = total(x.size(2)), tw = total(x.size(3));
-  if (th == 0 && tw == 0) return x;
-  return F::pad(x, F::PadFuncOptions({tw / 2, tw - tw / 2, th / 2, th - th / 2}));
+  const nn::AxisPads py = nn::tf_same_padding(int(x.size(2)), k, stride, dilation);
+  const nn::AxisPads px = nn::tf_same_padding(int(x.size(3)), k, stride, dilation);
+  if (py.before + py.after + px.before + px.after == 0) return x;
+  return F::pad(x, F::PadFuncOptions({px.before, px.after, py.before, py.after}));
 }
 
 torch::nn::Conv2d loaded_conv(torch::nn::Module& m, const nn::WeightFile& w, const std::string& name, int in_c, int out_c, int k,
