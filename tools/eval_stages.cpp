@@ -278,7 +278,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
         if (!f.bank.count(t.obj_id)) {
           std::vector<Image8> templ;
           for (size_t i = 0; i < count; ++i)
-            templ.push_back(Image8{T, T, 3, std::vector<uint8_t>(obj.bank.rgb_of(i), obj.bank.rgb_of(i) + size_t(T) * T * 3)});
+            templ.push_back(obj.bank.rgb_image(i));
           f.bank[t.obj_id] = f.describe(templ);
         }
         for (int m = 0; m < 2; ++m) {

@@ -16,11 +16,6 @@ namespace {
 constexpr int T = nets::kTemplateSize;
 constexpr size_t kStage3Cached = 512;  // stage-3 templates kept per object
 
-Image8 template_image(const TemplateBank& b, size_t i) {
-  Image8 img{T, T, 3, std::vector<uint8_t>(b.rgb_of(i), b.rgb_of(i) + size_t(T) * T * 3)};
-  return img;
-}
-
 // The stage-1 grid (arch.hpp: 42 views x 4 in-plane), rendered as the trainer renders it.
 nets::Stage1Descriptor compute_descriptor(Networks& n, const Mesh& mesh) {
   TemplateViewOptions vo;
@@ -59,7 +54,7 @@ std::vector<float> compute_stage2(Networks& n, const TemplateBank& bank, vk::Buf
   for (size_t b0 = 0; b0 < count; b0 += batch) {
     vk::Recorder rec = n.sched.record();
     for (size_t i = b0; i < std::min(count, b0 + batch); ++i) {
-      const auto levels = n.features(rec, template_image(bank, i), "bank" + std::to_string(i - b0) + ".", n.backbone);
+      const auto levels = n.features(rec, bank.rgb_image(i), "bank" + std::to_string(i - b0) + ".", n.backbone);
       n.stage2.record(rec, levels, n.arena, out, i * dim);
     }
     n.sched.run(rec);
@@ -196,7 +191,7 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
       const size_t chunk = 256;
       for (size_t b0 = 0; b0 < count; b0 += chunk) {
         std::vector<Image8> imgs;
-        for (size_t i = b0; i < std::min(count, b0 + chunk); ++i) imgs.push_back(template_image(m.bank, i));
+        for (size_t i = b0; i < std::min(count, b0 + chunk); ++i) imgs.push_back(m.bank.rgb_image(i));
         const std::vector<float> v = n.cells->describe(imgs);
         cells.insert(cells.end(), v.begin(), v.end());
         if (progress) progress("template cells", std::min(count, b0 + chunk), count);

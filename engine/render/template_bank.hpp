@@ -17,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "io/image.hpp"
 #include "render/camera.hpp"
 #include "render/view_sampling.hpp"
 
@@ -43,6 +44,9 @@ struct TemplateBank {
   const uint8_t* rgb_of(size_t i) const { return rgb.data() + i * pixels() * 3; }
   const uint8_t* mask_of(size_t i) const { return mask.data() + i * pixels(); }
   const _Float16* xyz_of(size_t i) const { return xyz.data() + i * pixels() * 3; }
+  Image8 rgb_image(size_t i) const {  // template i as an RGB image (black background)
+    return {options.size, options.size, 3, std::vector<uint8_t>(rgb_of(i), rgb_of(i) + pixels() * 3)};
+  }
 
   void save(const std::string& path) const;
   static TemplateBank load(const std::string& path);
