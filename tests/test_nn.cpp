@@ -13,28 +13,6 @@ namespace {
 
 class NnTest : public VkTest {};
 
-std::vector<double> conv_ref(const std::vector<float>& x, int c, int h, int w, const nn::ConvShape& s,
-                             const std::vector<float>& wt, const std::vector<float>& b) {
-  const int oh = s.out_h(h), ow = s.out_w(w);
-  std::vector<double> y(size_t(s.out_c) * oh * ow);
-  for (int co = 0; co < s.out_c; ++co)
-    for (int oy = 0; oy < oh; ++oy)
-      for (int ox = 0; ox < ow; ++ox) {
-        double acc = b.empty() ? 0.0 : b[co];
-        const int gin = c / s.groups, gout = s.out_c / s.groups;
-        for (int ci = (co / gout) * gin; ci < (co / gout + 1) * gin; ++ci)
-          for (int ky = 0; ky < s.kh; ++ky)
-            for (int kx = 0; kx < s.kw; ++kx) {
-              const int iy = oy * s.stride_y + ky * s.dilation_y - s.pad_y, ix = ox * s.stride_x + kx * s.dilation_x - s.pad_x;
-              if (iy < 0 || ix < 0 || iy >= h || ix >= w) continue;
-              acc += double(wt[((size_t(co) * gin + ci % gin) * s.kh + ky) * s.kw + kx]) * x[(size_t(ci) * h + iy) * w + ix];
-            }
-        using A = nn::ConvShape::Activation;
-        y[(size_t(co) * oh + oy) * ow + ox] =
-            s.activation == A::ReLU ? std::max(0.0, acc) : s.activation == A::Sigmoid ? 1.0 / (1.0 + std::exp(-acc)) : acc;
-      }
-  return y;
-}
 
 struct Case {
   int c, h, w;
@@ -75,7 +53,7 @@ TEST_F(NnTest, Conv2dMatchesDoubleReference) {
     conv.record(rec, xt, yt);
     sched().run(rec);
     const auto got = nn::unpack_c4(sched().download<float>(yt.buffer, yt.texels() * 4), cs.s.out_c, oh, ow);
-    const auto want = conv_ref(x, cs.c, cs.h, cs.w, cs.s, wt, b);
+    const auto want = conv_reference(x, cs.c, cs.h, cs.w, cs.s, wt, b);
     double max_abs = 0, scale = 0;
     for (size_t i = 0; i < want.size(); ++i) max_abs = std::max(max_abs, std::abs(got[i] - want[i])), scale = std::max(scale, std::abs(want[i]));
     EXPECT_LE(max_abs / std::max(scale, 1e-12), 1e-4) << cs.c << "->" << cs.s.out_c << " k" << cs.s.kh << "x" << cs.s.kw
@@ -93,7 +71,7 @@ TEST_F(NnTest, FoldBatchNormMatchesBatchNormAfterConv) {
   std::vector<float> x(size_t(c) * h * w), wt(size_t(oc) * c * 9), b(oc), gamma(oc), beta(oc), mean(oc), var(oc);
   for (auto* v : {&x, &wt, &b, &gamma, &beta, &mean}) for (auto& e : *v) e = u(rng);
   for (auto& e : var) e = pos(rng);
-  const auto plain = conv_ref(x, c, h, w, s, wt, b);
+  const auto plain = conv_reference(x, c, h, w, s, wt, b);
   auto wf = wt, bf = b;
   nn::fold_batch_norm(wf, bf, gamma, beta, mean, var, 1e-5f);
   nn::Conv2d conv(ctx(), sched(), s, wf, bf);

@@ -37,30 +37,6 @@ class TfliteTest : public VkTest {};
 
 using A = nn::ConvShape::Activation;
 
-// y = conv(x) in double, for any ConvShape (asymmetric or TF SAME padding, groups).
-std::vector<double> conv_ref(const std::vector<float>& x, int c, int h, int w, const nn::ConvShape& s, const std::vector<float>& wt,
-                             const std::vector<float>& b) {
-  const int oh = s.out_h(h), ow = s.out_w(w);
-  const nn::ConvShape::Pads p = s.pads(h, w);
-  const int gin = c / s.groups, gout = s.out_c / s.groups;
-  std::vector<double> y(size_t(s.out_c) * oh * ow);
-  for (int co = 0; co < s.out_c; ++co)
-    for (int oy = 0; oy < oh; ++oy)
-      for (int ox = 0; ox < ow; ++ox) {
-        double acc = b.empty() ? 0.0 : b[size_t(co)];
-        for (int ci = (co / gout) * gin; ci < (co / gout + 1) * gin; ++ci)
-          for (int ky = 0; ky < s.kh; ++ky)
-            for (int kx = 0; kx < s.kw; ++kx) {
-              const int iy = oy * s.stride_y + ky * s.dilation_y - p.top, ix = ox * s.stride_x + kx * s.dilation_x - p.left;
-              if (iy < 0 || ix < 0 || iy >= h || ix >= w) continue;
-              acc += double(wt[((size_t(co) * gin + ci % gin) * s.kh + ky) * s.kw + kx]) * x[(size_t(ci) * h + iy) * w + ix];
-            }
-        if (s.activation == A::ReLU) acc = std::max(0.0, acc);
-        if (s.activation == A::ReLU6) acc = std::clamp(acc, 0.0, 6.0);
-        y[(size_t(co) * oh + oy) * ow + ox] = acc;
-      }
-  return y;
-}
 
 std::vector<float> random_values(size_t n, uint32_t seed, float lo, float hi) {
   std::mt19937 rng(seed);
@@ -108,7 +84,7 @@ TEST_F(TfliteTest, DepthwiseMatchesDoubleReference) {
     dw.record(rec, tx, ty);
     sched().run(rec);
     const auto got = nets::download_chw(sched(), ty);
-    EXPECT_LT(max_error(got, conv_ref(x, d.c, d.h, d.w, s, w, b)), 1e-5) << d.c << "x" << d.h << "x" << d.w << " k" << d.k << " s" << d.stride;
+    EXPECT_LT(max_error(got, conv_reference(x, d.c, d.h, d.w, s, w, b)), 1e-5) << d.c << "x" << d.h << "x" << d.w << " k" << d.k << " s" << d.stride;
   }
 }
 
@@ -136,7 +112,7 @@ TEST_F(TfliteTest, Conv2dTfSamePaddingAndRelu6) {
     vk::Recorder rec = sched().record();
     conv.record(rec, tx, ty);
     sched().run(rec);
-    EXPECT_LT(max_error(nets::download_chw(sched(), ty), conv_ref(x, c.ic, c.h, c.w, s, w, b)), 1e-4) << c.ic << "->" << c.oc;
+    EXPECT_LT(max_error(nets::download_chw(sched(), ty), conv_reference(x, c.ic, c.h, c.w, s, w, b)), 1e-4) << c.ic << "->" << c.oc;
   }
 }
 
@@ -166,7 +142,7 @@ TEST_F(TfliteTest, BatchedConvolutionsEqualOneImageAtATime) {
         for (int ch = 0; ch < c; ++ch) std::copy_n(x.begin() + long((size_t(ch) * h * B + size_t(n) * h) * w), size_t(h) * w, xn.begin() + long(size_t(ch) * h * w));
         for (int ch = 0; ch < s.out_c; ++ch)
           std::copy_n(got.begin() + long((size_t(ch) * oh * B + size_t(n) * oh) * ow), size_t(oh) * ow, gn.begin() + long(size_t(ch) * oh * ow));
-        EXPECT_LT(max_error(gn, conv_ref(xn, c, h, w, s, wt, b)), 1e-4) << (depthwise ? "depthwise" : "conv") << " stride " << stride << " image " << n;
+        EXPECT_LT(max_error(gn, conv_reference(xn, c, h, w, s, wt, b)), 1e-4) << (depthwise ? "depthwise" : "conv") << " stride " << stride << " image " << n;
       }
     }
 }

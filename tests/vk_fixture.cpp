@@ -1,5 +1,7 @@
 #include "vk_fixture.hpp"
 
+#include <algorithm>
+#include <cmath>
 #include <limits>
 #include <vector>
 
@@ -61,6 +63,32 @@ MatF download(vk::Scheduler& s, const vk::Buffer& b, int rows, int cols, uint32_
   for (int r = 0; r < rows; ++r)
     for (int c = 0; c < cols; ++c) m(r, c) = host[size_t(r) * ld + c];
   return m;
+}
+
+std::vector<double> conv_reference(const std::vector<float>& x, int c, int h, int w, const nn::ConvShape& s,
+                                   const std::vector<float>& wt, const std::vector<float>& b) {
+  const int oh = s.out_h(h), ow = s.out_w(w);
+  const nn::ConvShape::Pads p = s.pads(h, w);
+  const int gin = c / s.groups, gout = s.out_c / s.groups;
+  std::vector<double> y(size_t(s.out_c) * oh * ow);
+  using A = nn::ConvShape::Activation;
+  for (int co = 0; co < s.out_c; ++co)
+    for (int oy = 0; oy < oh; ++oy)
+      for (int ox = 0; ox < ow; ++ox) {
+        double acc = b.empty() ? 0.0 : b[size_t(co)];
+        for (int ci = (co / gout) * gin; ci < (co / gout + 1) * gin; ++ci)
+          for (int ky = 0; ky < s.kh; ++ky)
+            for (int kx = 0; kx < s.kw; ++kx) {
+              const int iy = oy * s.stride_y + ky * s.dilation_y - p.top, ix = ox * s.stride_x + kx * s.dilation_x - p.left;
+              if (iy < 0 || ix < 0 || iy >= h || ix >= w) continue;
+              acc += double(wt[((size_t(co) * gin + ci % gin) * s.kh + ky) * s.kw + kx]) * x[(size_t(ci) * h + iy) * w + ix];
+            }
+        if (s.activation == A::ReLU) acc = std::max(0.0, acc);
+        if (s.activation == A::ReLU6) acc = std::clamp(acc, 0.0, 6.0);
+        if (s.activation == A::Sigmoid) acc = 1.0 / (1.0 + std::exp(-acc));
+        y[(size_t(co) * oh + oy) * ow + ox] = acc;
+      }
+  return y;
 }
 
 }  // namespace osop::test

@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <random>
 
+#include "nn/conv2d.hpp"
 #include "vk/buffer.hpp"
 #include "vk/context.hpp"
 #include "vk/scheduler.hpp"
@@ -46,5 +47,11 @@ ErrorStats compare(const MatF& got, const MatD& want);
 vk::Buffer upload(vk::Context& ctx, vk::Scheduler& s, const MatF& m, uint32_t ld = 0,
                   size_t extra_bytes = 0);
 MatF download(vk::Scheduler& s, const vk::Buffer& b, int rows, int cols, uint32_t ld = 0);
+
+// y = conv(x) accumulated in double for any nn::ConvShape (padding as ConvShape::pads
+// gives it, groups, every fused activation): x is C x H x W, weights out_c x in_c/groups x
+// kh x kw, bias out_c or empty; y is out_c x out_h x out_w.
+std::vector<double> conv_reference(const std::vector<float>& x, int c, int h, int w, const nn::ConvShape& s,
+                                   const std::vector<float>& weights, const std::vector<float>& bias);
 
 }  // namespace osop::test
