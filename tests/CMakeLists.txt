@@ -123,11 +123,15 @@ target_compile_definitions(test_nets PRIVATE OSOP_ASSETS="${PROJECT_SOURCE_DIR}/
 if(OSOP_BUILD_TRAINER)
   set(_parity_dir ${CMAKE_CURRENT_BINARY_DIR}/parity)
   add_test(NAME trainer.parity_export
-           COMMAND $<TARGET_FILE:osop-train> parity --random --weights ${_parity_dir}/w.safetensors --out ${_parity_dir}/p.safetensors)
+           COMMAND $<TARGET_FILE:osop-train> --pretrained ${PROJECT_SOURCE_DIR}/assets/pretrained/mobilenet_v2_imagenet.safetensors
+                   parity --random --weights ${_parity_dir}/w.safetensors --out ${_parity_dir}/p.safetensors)
   set_tests_properties(trainer.parity_export PROPERTIES FIXTURES_SETUP trainer_parity)
   add_test(NAME trainer.parity_engine COMMAND test_nets --gtest_filter=NetsTest.EngineMatchesTrainer)
   set_tests_properties(trainer.parity_engine PROPERTIES FIXTURES_REQUIRED trainer_parity
                        ENVIRONMENT "OSOP_NETS_WEIGHTS=${_parity_dir}/w.safetensors;OSOP_NETS_PARITY=${_parity_dir}/p.safetensors")
+  add_test(NAME trainer.parity_stage1m COMMAND test_nets --gtest_filter=NetsTest.PretrainedStage1MatchesTrainer)
+  set_tests_properties(trainer.parity_stage1m PROPERTIES FIXTURES_REQUIRED trainer_parity
+                       ENVIRONMENT "OSOP_NETS_WEIGHTS=${_parity_dir}/w.safetensors;OSOP_NETS_PARITY_S1M=${_parity_dir}/p.safetensors")
   # The pretrained MobileNetV2: a fresh pair from the trainer's libtorch module, then the engine.
   add_test(NAME trainer.mobilenet_parity_export
            COMMAND $<TARGET_FILE:osop-train> parity-mobilenet --weights ${PROJECT_SOURCE_DIR}/assets/pretrained/mobilenet_v2_imagenet.safetensors

@@ -131,6 +131,54 @@ TEST_F(NetsTest, EngineMatchesTrainer) {
   }
 }
 
+// Stage 1 on the pretrained extractor (weights "pretrained.stage1.*"): the engine's
+// MobileNetV2 taps of the stored scene and templates, the descriptor vectors and the mask
+// against the trainer's. The pair: assets/weights/parity_stage1m.safetensors (osop-train
+// export-stage1m), or OSOP_NETS_PARITY_S1M (the trainer's random-init ctest).
+TEST_F(NetsTest, PretrainedStage1MatchesTrainer) {
+  ASSERT_TRUE(nets::Stage1::available(weights, nets::Stage1Features::Pretrained)) << "the weights hold no pretrained-feature stage 1";
+  const std::string pp = path_from("OSOP_NETS_PARITY_S1M", OSOP_ASSETS "/weights/parity_stage1m.safetensors");
+  const std::string mp = path_from("OSOP_MNV2_WEIGHTS", OSOP_ASSETS "/pretrained/mobilenet_v2_imagenet.safetensors");
+  ASSERT_TRUE(std::filesystem::exists(pp)) << "missing parity pair " << pp;
+  const nn::WeightFile p = nn::WeightFile::load(pp);
+  const nets::MobileNetV2 mnv2(ctx(), sched(), nn::WeightFile::load(mp));
+  const int T = nets::kTemplateSize, S = 128, N = nets::kStage1Templates;
+  const std::vector<int> taps(nets::kMobileNetV2LevelBlock.begin(), nets::kMobileNetV2LevelBlock.end());
+  nn::Arena arena(ctx());
+  const auto run = [&](const std::vector<float>& rgb255, int side, const std::string& prefix) {
+    Image8 img{side, side, 3, std::vector<uint8_t>(size_t(side) * side * 3)};
+    for (int c = 0; c < 3; ++c)
+      for (int i = 0; i < side * side; ++i) img.pixels[size_t(i) * 3 + c] = uint8_t(std::lround(rgb255[size_t(c) * side * side + i]));
+    const nn::Tensor& x = arena.tensor(prefix + "input", 3, side, side);
+    nets::upload_chw(sched(), nets::MobileNetV2::input_chw(img), x);
+    vk::Recorder r = sched().record();
+    const auto t = mnv2.record(r, x, arena, taps, prefix);
+    sched().run(r);
+    return nets::Levels{t[0], t[1], t[2]};
+  };
+  const auto dim = [](int k) { return nets::stage1_level_dim(nets::Stage1Features::Pretrained, k); };
+  for (int i = 0; i < 4; ++i) {
+    const auto& all = p.get("in.templates_rgb", {4, 3, T, T});
+    const auto& masks = p.get("in.templates_mask", {4, 1, T, T});
+    const auto tl = run(std::vector<float>(all.begin() + size_t(i) * 3 * T * T, all.begin() + size_t(i + 1) * 3 * T * T), T, "templ.");
+    const auto vec = nets::template_vectors(sched(), tl, std::vector<float>(masks.begin() + size_t(i) * T * T, masks.begin() + size_t(i + 1) * T * T), T, T);
+    for (int k = 0; k < nets::kLevels; ++k) {
+      const auto& want = p.get("in.pdesc" + std::to_string(k), {N, dim(k)});
+      expect_close(vec[size_t(k)], std::vector<float>(want.begin() + size_t(i) * dim(k), want.begin() + size_t(i + 1) * dim(k)),
+                   "pretrained descriptor t" + std::to_string(i) + " l" + std::to_string(k));
+    }
+  }
+  const auto levels = run(p.get("in.scene", {3, S, S}), S, "scene.");
+  nets::Stage1 s1(ctx(), sched(), weights, nets::Stage1Features::Pretrained);
+  nets::Stage1Descriptor d;
+  for (int k = 0; k < nets::kLevels; ++k) d.vectors[size_t(k)] = p.get("in.pdesc" + std::to_string(k), {N, dim(k)});
+  nets::Stage1::Object obj(ctx(), sched(), s1, d);
+  vk::Recorder r = sched().record();
+  const nn::Tensor& mask = s1.record(r, levels, obj, arena);
+  sched().run(r);
+  expect_close(nets::download_chw(sched(), mask), p.get("out.stage1m_mask", {1, S, S}), "pretrained stage 1 mask");
+}
+
 TEST_F(NetsTest, MissingOrMisshapenTensorIsNamed) {
   nn::WeightFile w = weights;
   nn::WeightFile broken;

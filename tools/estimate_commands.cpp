@@ -122,9 +122,17 @@ std::string default_pretrained() {
   return e && *e ? e : OSOP_ASSETS "/pretrained/mobilenet_v2_imagenet.safetensors";
 }
 
+pipeline::Networks::Stage1Choice stage1_choice(const std::string& s) {
+  if (s == "auto") return pipeline::Networks::Stage1Choice::Auto;
+  if (s == "pretrained") return pipeline::Networks::Stage1Choice::Pretrained;
+  if (s == "scratch") return pipeline::Networks::Stage1Choice::Scratch;
+  throw std::invalid_argument("--stage1 must be auto, pretrained or scratch, not '" + s + "'");
+}
+
 std::unique_ptr<pipeline::Networks> make_networks(vk::Context& ctx, vk::Scheduler& sched, const ModelArgs& m) {
-  const std::string pre = m.stage2 == "cells" ? (m.pretrained.empty() ? default_pretrained() : m.pretrained) : "";
-  return std::make_unique<pipeline::Networks>(ctx, sched, m.weights.empty() ? default_weights() : m.weights, pre);
+  const bool needs = m.stage2 == "cells" || m.stage1 != "scratch";  // the pretrained extractor
+  const std::string pre = needs ? (m.pretrained.empty() ? default_pretrained() : m.pretrained) : "";
+  return std::make_unique<pipeline::Networks>(ctx, sched, m.weights.empty() ? default_weights() : m.weights, pre, stage1_choice(m.stage1));
 }
 
 int cmd_estimate(const EstimateArgs& a) {

@@ -22,6 +22,7 @@ struct ModelArgs {
   std::string stage2 = "cells";    // cells (the pretrained extractor, untrained) | trained
   bool cells_unmasked = false;     // cells: keep the crop's background (no stage-1 mask)
   std::string pretrained;          // default: OSOP_PRETRAINED, else assets/pretrained
+  std::string stage1 = "auto";     // auto (pretrained where the weights have it) | pretrained | scratch
 };
 
 struct EstimateArgs {
@@ -49,6 +50,8 @@ std::string default_weights();
 // The pretrained extractor: OSOP_PRETRAINED, else assets/pretrained/mobilenet_v2_imagenet.safetensors.
 std::string default_pretrained();
 // The networks of these options (the pretrained extractor loaded when stage 2 needs it).
+// --stage1's value as the Networks' choice (auto | pretrained | scratch).
+pipeline::Networks::Stage1Choice stage1_choice(const std::string& s);
 std::unique_ptr<pipeline::Networks> make_networks(vk::Context& ctx, vk::Scheduler& sched, const ModelArgs& m);
 
 }  // namespace osop::cli

@@ -161,7 +161,10 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
   const fs::path models = fs::exists(root / "models") ? root / "models" : root / "models_eval";
   vk::Context ctx;
   vk::Scheduler sched(ctx);
-  pipeline::Networks nets(ctx, sched, a.weights.empty() ? default_weights() : a.weights);
+  // Stage 1 as the estimator runs it (on the shipped pretrained extractor unless --stage1 scratch).
+  pipeline::Networks nets(ctx, sched, a.weights.empty() ? default_weights() : a.weights, a.stage1 == "scratch" ? "" : default_pretrained(),
+                          stage1_choice(a.stage1));
+  std::printf("stage 1 on %s features\n", nets.stage1.features() == nets::Stage1Features::Pretrained ? "pretrained MobileNetV2" : "osop's backbone");
   Rasterizer raster(ctx, sched);
   // The floors of stage 2: raw pixels, HOG and untrained pretrained cells, each framed
   // exactly as osop's stage 2 is (the same crop, the same bank).
@@ -198,7 +201,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
   std::map<int, bop::Scene> scenes;
   double tp = 0, fp = 0, fn = 0;
   std::vector<double> rot_errors;
-  double within2 = 0, matched = 0;
+  double within2 = 0, matched = 0, decoded = 0, decoded_right = 0;
   int done = 0;
   for (const auto& t : targets) {
     if (a.max_targets > 0 && done >= a.max_targets) break;
@@ -306,6 +309,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
       if (tpts.empty()) continue;
       const pose::KdTree tree(tpts);
       const int O = nets::kStage3OutSize;
+      std::vector<int> gt_uv(size_t(O) * O, -1);  // the GT template pixel of each output pixel (v * T + u), -1: none
       for (int p = 0; p < O * O; ++p) {
         // The GT 3D point at this output pixel (patch pixel 2j + 0.5: sample the image there).
         const Eigen::Vector2d q = crop.to_image(2.0 * (p % O) + 0.5, 2.0 * (p / O) + 0.5);
@@ -317,8 +321,15 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
         const size_t nn = tree.nearest(X, &d2);
         if (std::sqrt(d2) > 0.03 * obj.mesh.diameter) continue;  // not visible in the template
         const int tu = tpix[nn] % T, tv = tpix[nn] / T;
+        gt_uv[size_t(p)] = tpix[nn];
         ++matched;
         if (std::hypot(mt.u[size_t(p)] - tu, mt.v[size_t(p)] - tv) <= 2.0) ++within2;
+      }
+      // The correspondences the estimator keeps (the same decode): how many are right.
+      for (int p : pipeline::decode_correspondences(mt, tmaps, crop).output_pixel) {
+        ++decoded;
+        const int g = gt_uv[size_t(p)];
+        if (g >= 0 && std::hypot(mt.u[size_t(p)] - g % T, mt.v[size_t(p)] - g / T) <= 2.0) ++decoded_right;
       }
     }
   }
@@ -337,8 +348,8 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
     std::printf("         %-58s %6.1f / %5.1f / %5.1f | %6.1f / %5.1f / %5.1f\n", f.name.c_str(), in.median, in.under15, in.under30,
                 gm.median, gm.under15, gm.under30);
   }
-  std::printf("stage 3  %.1f %% of %d visible pixels matched within 2 template pixels\n", 100 * within2 / std::max(1.0, matched),
-              int(matched));
+  std::printf("stage 3  %.1f %% of %d visible pixels matched within 2 template pixels; of the %d correspondences the estimator keeps, %.1f %% are\n",
+              100 * within2 / std::max(1.0, matched), int(matched), int(decoded), 100 * decoded_right / std::max(1.0, decoded));
   return 0;
 }
 

@@ -17,6 +17,7 @@ struct EvalStagesArgs {
   // The pretrained extractor for the stage-2 floor rows (untrained MobileNetV2 cells);
   // empty: ../shared/data/pretrained's ImageNet file when it is there.
   std::string pretrained;
+  std::string stage1 = "auto";  // auto | pretrained | scratch (the estimator's --stage1)
   int cells_input = 64;  // crops resized to this side for the pretrained cells
   // Onboard from the files `osop synth` rendered (models_info.json "source", e.g. textured
   // OBJs) instead of models/*.ply (geometry only for synth's output), in these units.

@@ -158,6 +158,8 @@ int main(int argc, char** argv) {
         ->check(CLI::IsMember({"cells", "trained"}))->capture_default_str();
     c->add_flag("--cells-unmasked", m.cells_unmasked, "with --stage2 cells: keep the crop's background instead of the stage-1 mask");
     c->add_option("--pretrained", m.pretrained, "pretrained extractor (default: $OSOP_PRETRAINED, else assets/pretrained)");
+    c->add_option("--stage1", m.stage1, "stage-1 features: auto (pretrained where the weights have that stage 1), pretrained or scratch")
+        ->check(CLI::IsMember({"auto", "pretrained", "scratch"}))->capture_default_str();
   };
   CLI::App* estimate = app.add_subcommand("estimate", "estimate the poses of a model's instances in one image");
   osop::cli::EstimateArgs ea;
@@ -199,6 +201,8 @@ int main(int argc, char** argv) {
   stages->add_option("--views", sa.views, "template viewpoints")->capture_default_str();
   stages->add_option("--inplane", sa.inplane, "in-plane rotations")->capture_default_str();
   stages->add_option("--max-targets", sa.max_targets, "stop after this many instances");
+  stages->add_option("--stage1", sa.stage1, "stage-1 features: auto, pretrained or scratch (as estimate's --stage1)")
+      ->check(CLI::IsMember({"auto", "pretrained", "scratch"}))->capture_default_str();
   stages->add_option("--framing", sa.framing, "template framing: bbox (as the estimator crops) or sphere")
       ->check(CLI::IsMember({"bbox", "sphere"}))->capture_default_str();
   stages->add_option("--pretrained", sa.pretrained, "TFLite MobileNetV2 for the untrained-cells floor (default: ../shared/data/pretrained)");

@@ -91,6 +91,19 @@ inline constexpr std::array<ConvSpec, 6> kStage1Decoder{{
     {"stage1.mask", 8, 1, 1, 1, false, false},  // logit; sigmoid at inference
 }};
 
+// Stage 1 on the pretrained extractor (the paper's F_FE): the same head, fed MobileNetV2's
+// level taps (kMobileNetV2LevelBlock: 24 / 32 / 96 channels at strides 4 / 8 / 16) of the
+// image and of the descriptor templates instead of a backbone copy; only the attended-
+// feature convs' input widths differ. Weights "<kStage1PretrainedPrefix><entry name>.*".
+inline constexpr const char* kStage1PretrainedPrefix = "pretrained.";
+enum class Stage1Features { Scratch, Pretrained };
+constexpr int stage1_level_dim(Stage1Features f, int k);
+constexpr ConvSpec stage1_feat_spec(Stage1Features f, int k) {
+  ConvSpec s = kStage1Feat[size_t(k)];
+  s.in_c = stage1_level_dim(f, k);
+  return s;
+}
+
 // ---- stage 2: template matching ----------------------------------------------------------
 inline constexpr int kStage2Level = 1;  // stride 8: 8x8 cells on a 64x64 crop
 inline constexpr int kStage2Dim = 16;   // D'
@@ -152,5 +165,9 @@ inline constexpr std::array<InvertedResidualSpec, 17> kMobileNetV2DilatedBlocks{
 inline constexpr std::array<int, 3> kMobileNetV2LevelBlock{2, 5, 12};
 inline constexpr std::array<int, 3> kMobileNetV2LevelDim{24, 32, 96};
 inline constexpr std::array<int, 3> kMobileNetV2LevelStride{4, 8, 16};
+
+constexpr int stage1_level_dim(Stage1Features f, int k) {
+  return f == Stage1Features::Pretrained ? kMobileNetV2LevelDim[size_t(k)] : kLevelDim[size_t(k)];
+}
 
 }  // namespace osop::nets

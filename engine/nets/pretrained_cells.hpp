@@ -27,6 +27,7 @@ class PretrainedCells {
   PretrainedCells(vk::Context& ctx, vk::Scheduler& sched, const nn::WeightFile& mobilenet_v2, PretrainedCellsOptions o = {});
   int dim() const { return dim_; }
   const PretrainedCellsOptions& options() const { return o_; }
+  const MobileNetV2& network() const { return net_; }  // also stage 1's extractor (pipeline::Networks)
   // One descriptor (dim() floats) per crop, in order; crops of any square size.
   std::vector<float> describe(const std::vector<Image8>& crops);
 

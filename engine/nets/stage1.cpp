@@ -39,23 +39,33 @@ std::array<std::vector<float>, kLevels> template_vectors(vk::Scheduler& sched, c
   return out;
 }
 
-Stage1::Stage1(vk::Context& ctx, vk::Scheduler& sched, const nn::WeightFile& w) : ctx_(ctx) {
+namespace {
+std::string weight_prefix(Stage1Features f) { return f == Stage1Features::Pretrained ? kStage1PretrainedPrefix : ""; }
+}  // namespace
+
+bool Stage1::available(const nn::WeightFile& w, Stage1Features f) {
+  return w.has(weight_prefix(f) + kStage1Decoder.back().name + ".weight");
+}
+
+Stage1::Stage1(vk::Context& ctx, vk::Scheduler& sched, const nn::WeightFile& w, Stage1Features f) : ctx_(ctx), features_(f) {
+  const std::string prefix = weight_prefix(f);
   for (int k = 0; k < kLevels; ++k) {
     const ConvSpec& c = kStage1Corr[size_t(k)];
-    corr_weights_[size_t(k)] = w.get(std::string(c.name) + ".weight", {c.out_c, c.in_c, 1, 1});
+    const std::string name = prefix + c.name;
+    corr_weights_[size_t(k)] = w.get(name + ".weight", {c.out_c, c.in_c, 1, 1});
     // W^k has no bias by construction (the collapse M = W Ô is exact only without one).
-    const auto& b = w.get(std::string(c.name) + ".bias", {c.out_c});
+    const auto& b = w.get(name + ".bias", {c.out_c});
     for (float v : b)
-      if (v != 0.0f) throw nn::WeightError(std::string("tensor '") + c.name + ".bias' must be zero (stage-1 correlation conv)");
-    feat_[size_t(k)] = load_conv(ctx, sched, kStage1Feat[size_t(k)], w);
+      if (v != 0.0f) throw nn::WeightError("tensor '" + name + ".bias' must be zero (stage-1 correlation conv)");
+    feat_[size_t(k)] = load_conv(ctx, sched, stage1_feat_spec(f, k), w, false, prefix);
   }
   for (size_t i = 0; i < kStage1Decoder.size(); ++i)
-    dec_.push_back(load_conv(ctx, sched, kStage1Decoder[i], w, /*sigmoid=*/i + 1 == kStage1Decoder.size()));
+    dec_.push_back(load_conv(ctx, sched, kStage1Decoder[i], w, /*sigmoid=*/i + 1 == kStage1Decoder.size(), prefix));
 }
 
 Stage1::Object::Object(vk::Context& ctx, vk::Scheduler& sched, const Stage1& net, const Stage1Descriptor& d) {
   for (int k = 0; k < kLevels; ++k) {
-    const uint32_t n = kStage1Templates, dim = uint32_t(kLevelDim[size_t(k)]), l = kStage1CorrChannels;
+    const uint32_t n = kStage1Templates, dim = uint32_t(stage1_level_dim(net.features(), k)), l = kStage1CorrChannels;
     if (d.vectors[size_t(k)].size() != size_t(n) * dim)
       throw vk::Error("stage 1: level " + std::to_string(k) + " descriptor holds " + std::to_string(d.vectors[size_t(k)].size()) +
                       " values, expected " + std::to_string(n) + " x " + std::to_string(dim));

@@ -28,7 +28,12 @@ std::array<std::vector<float>, kLevels> template_vectors(vk::Scheduler& sched, c
 
 class Stage1 {
  public:
-  Stage1(vk::Context& ctx, vk::Scheduler& sched, const nn::WeightFile& w);
+  // features: which extractor's levels it is fed (Scratch: osop's backbone copy, weights
+  // "stage1.*"; Pretrained: MobileNetV2's taps, weights kStage1PretrainedPrefix + "stage1.*").
+  Stage1(vk::Context& ctx, vk::Scheduler& sched, const nn::WeightFile& w, Stage1Features features = Stage1Features::Scratch);
+  // Whether `w` holds the stage-1 weights for these features.
+  static bool available(const nn::WeightFile& w, Stage1Features features);
+  Stage1Features features() const { return features_; }
 
   // The per-object part: M^k = W^k Ô^k and s^k, computed once (at onboarding).
   class Object {
@@ -44,6 +49,7 @@ class Stage1 {
  private:
   friend class Object;
   vk::Context& ctx_;
+  Stage1Features features_;
   std::array<std::vector<float>, kLevels> corr_weights_;  // W^k, L x N
   std::array<std::unique_ptr<nn::Conv2d>, kLevels> feat_;
   std::vector<std::unique_ptr<nn::Conv2d>> dec_;

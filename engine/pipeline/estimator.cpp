@@ -40,34 +40,11 @@ std::vector<int> top_templates(const std::vector<float>& sim, const TemplateBank
   return out;
 }
 
-// Share of the model's rendered pixels whose observed depth agrees within tol (RGB-D
-// verification); pixels without a measurement are ignored.
-double depth_fit(Rasterizer& r, int mesh, const Pose& p, const Intrinsics& K, int w, int h, const std::vector<float>& depth,
-                 double tol) {
-  RenderBatch b;
-  b.width = w, b.height = h;
-  b.cameras = {K};
-  b.instances = {{mesh, {p}}};
-  const RenderOutput out = r.render(b);
-  int on = 0, good = 0;
-  for (size_t i = 0; i < out.depth.size(); ++i) {
-    if (out.depth[i] <= 0 || depth[i] <= 0) continue;
-    ++on;
-    if (std::abs(out.depth[i] - depth[i]) < tol) ++good;
-  }
-  return on ? double(good) / on : 0.0;
-}
-
 // Submits a recording made with profiling; adds its GPU time (timestamp queries) to *ms.
 void run_timed(vk::Scheduler& sched, vk::Recorder& rec, double* ms) {
   const auto prof = rec.profile();  // taken before the submit, which consumes the recording
   sched.run(rec);
   if (ms) *ms += prof->total_ms;
-}
-
-// Hypotheses best verification score first.
-void sort_by_fit(std::vector<std::pair<double, Estimate>>& fits) {
-  std::stable_sort(fits.begin(), fits.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
 }
 
 }  // namespace
@@ -137,6 +114,170 @@ void check_intrinsics(const Intrinsics& K, int w, int h) {
 
 Estimator::Estimator(Networks& nets, EstimatorOptions o) : n_(nets), o_(o) {}
 
+// Share of the model's rendered pixels whose observed depth agrees within tol (RGB-D
+// verification); pixels without a measurement are ignored.
+class Estimator::Verifier {
+ public:
+  Verifier(Networks& n, const Mesh& mesh) : n_(n), mesh_(mesh) {}
+  double depth_fit(const Pose& p, const Intrinsics& K, int w, int h, const std::vector<float>& depth, double tol) {
+    if (!raster_) raster_ = std::make_unique<Rasterizer>(n_.ctx, n_.sched), id_ = raster_->add_mesh(mesh_);
+    RenderBatch b;
+    b.width = w, b.height = h;
+    b.cameras = {K};
+    b.instances = {{id_, {p}}};
+    const RenderOutput out = raster_->render(b);
+    int on = 0, good = 0;
+    for (size_t i = 0; i < out.depth.size(); ++i) {
+      if (out.depth[i] <= 0 || depth[i] <= 0) continue;
+      ++on;
+      if (std::abs(out.depth[i] - depth[i]) < tol) ++good;
+    }
+    return on ? double(good) / on : 0.0;
+  }
+
+ private:
+  Networks& n_;
+  const Mesh& mesh_;
+  std::unique_ptr<Rasterizer> raster_;
+  int id_ = 0;
+};
+
+struct Estimator::Instance {
+  Estimate estimate;          // bbox and crop filled in
+  Image8 patch;               // the 64 x 64 crop
+  std::vector<float> mask;    // this component's stage-1 mask in the crop
+  double stage1_score = 0;    // the component's mean probability
+};
+
+Correspondences decode_correspondences(const nets::Matches& m, const TemplateMaps& t, const Crop& crop) {
+  Correspondences c;
+  const int O = nets::kStage3OutSize;
+  for (int p = 0; p < O * O; ++p) {
+    if (m.mask[size_t(p)] < 0.5f) continue;
+    const int u = m.u[size_t(p)], v = m.v[size_t(p)];
+    if (!t.mask[size_t(v) * T + u]) continue;
+    const float* X = t.xyz.data() + (size_t(v) * T + u) * 3;
+    c.model.emplace_back(double(X[0]), double(X[1]), double(X[2]));
+    // Output pixel j covers patch pixels 2j, 2j + 1: its centre is patch pixel 2j + 0.5.
+    c.image.push_back(crop.to_image(2.0 * (p % O) + 0.5, 2.0 * (p / O) + 0.5));
+    c.output_pixel.push_back(p);
+  }
+  return c;
+}
+
+// Stage 1 at reduced resolution (sides multiples of 16) -> res.mask.
+void Estimator::run_stage1(const Image8& rgb, const ObjectModel& obj, EstimateResult& res) {
+  const int m = nets::kInputMultiple;
+  const int w1 = std::max(m, int(std::lround(rgb.width * o_.stage1_scale / m)) * m);
+  const int h1 = std::max(m, int(std::lround(rgb.height * o_.stage1_scale / m)) * m);
+  const Image8 small = resize_area(rgb, w1, h1);
+  vk::Recorder rec = n_.sched.record(o_.profile ? vk::Profiling::PerCommand : vk::Profiling::Total);
+  const auto levels = n_.stage1_levels(rec, small, "image.");
+  const nn::Tensor& mask = n_.stage1.record(rec, levels, *obj.stage1, n_.arena);
+  const auto prof = rec.profile();  // kept for the per-layer times below
+  run_timed(n_.sched, rec, &res.times.gpu_stage1_ms);
+  res.mask = nets::download_chw(n_.sched, mask);
+  res.mask_width = w1, res.mask_height = h1;
+  if (o_.profile) {  // summed per label (a layer name, or the kernel's)
+    for (const auto& e : prof->entries) {
+      auto it = std::find_if(res.stage1_layers_ms.begin(), res.stage1_layers_ms.end(), [&](const auto& x) { return x.first == e.label; });
+      if (it == res.stage1_layers_ms.end()) res.stage1_layers_ms.push_back({e.label, e.ms});
+      else it->second += e.ms;
+    }
+  }
+}
+
+// A component's square crop (side = bbox / crop_fill, as the bank frames its templates)
+// and its own mask in the crop.
+Estimator::Instance Estimator::crop_instance(const Component& c, const Image8& rgb, const EstimateResult& res) const {
+  const int w1 = res.mask_width, h1 = res.mask_height;
+  const double sx = double(rgb.width) / w1, sy = double(rgb.height) / h1;
+  Instance in;
+  Estimate& e = in.estimate;
+  e.bbox[0] = int(std::floor(c.x0 * sx)), e.bbox[1] = int(std::floor(c.y0 * sy));
+  e.bbox[2] = int(std::ceil((c.x1 + 1) * sx)) - e.bbox[0], e.bbox[3] = int(std::ceil((c.y1 + 1) * sy)) - e.bbox[1];
+  const double side = std::max(o_.min_crop_side, std::max(e.bbox[2], e.bbox[3]) / o_.crop_fill);
+  e.crop = square_crop(e.bbox[0] + e.bbox[2] / 2.0 - 0.5, e.bbox[1] + e.bbox[3] / 2.0 - 0.5, side, T);
+  in.patch = sample_crop(rgb, e.crop);
+  // The same crop in stage-1 pixels (x_map = (x + 0.5) / sx - 0.5), restricted to this
+  // component: other instances' pixels do not describe this one.
+  Crop cm = e.crop;
+  cm.x0 = e.crop.x0 / sx, cm.y0 = e.crop.y0 / sy, cm.scale = e.crop.scale * sx;
+  std::vector<float> only(res.mask.size(), 0.0f);
+  for (int i : c.indices) only[size_t(i)] = res.mask[size_t(i)];
+  in.mask = sample_crop(only, w1, h1, cm);
+  in.stage1_score = c.mean;
+  return in;
+}
+
+std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const nets::Levels& patch, int ti, const std::vector<float>& sim,
+                                               bool verify, const Intrinsics& K, int W, int H, const std::vector<float>* depth,
+                                               const ObjectModel& obj, Verifier& verifier, EstimateResult& res) {
+  auto t = Clock::now();
+  const nets::Matches mt = match_pixels(patch, obj, ti, &res.times.gpu_stage3_ms);
+  Estimate h = base;
+  h.template_index = ti;
+  h.similarity = sim[size_t(ti)];
+  Correspondences c = decode_correspondences(mt, obj.stage3_template(n_, size_t(ti)), base.crop);
+  h.points2d = std::move(c.image), h.points3d = std::move(c.model);
+  h.matches = int(h.points2d.size());
+  res.times.stage3 += since(t);
+  t = Clock::now();
+  const double d = obj.mesh.diameter;
+  double score = 0;
+  if (depth) {  // Kabsch on back-projected depth
+    std::vector<Eigen::Vector3d> src, dst;
+    for (size_t i = 0; i < h.points2d.size(); ++i) {
+      const int x = int(std::lround(h.points2d[i].x())), y = int(std::lround(h.points2d[i].y()));
+      if (x < 0 || y < 0 || x >= W || y >= H) continue;
+      const float z = (*depth)[size_t(y) * W + x];
+      if (z <= 0) continue;
+      src.push_back(h.points3d[i]);
+      dst.emplace_back((h.points2d[i].x() - K.cx) * z / K.fx, (h.points2d[i].y() - K.cy) * z / K.fy, z);
+    }
+    pose::KabschOptions ko;
+    ko.inlier_mm = o_.kabsch_inlier_d * d;
+    const pose::PoseResult r = src.size() >= 3 ? pose::kabsch_ransac(src, dst, ko) : pose::PoseResult{};
+    res.times.stage4 += since(t);
+    if (!r.ok) return std::nullopt;
+    h.pose = r.pose, h.inliers = int(r.inliers.size());
+    score = verify ? verifier.depth_fit(h.pose, K, W, H, *depth, o_.depth_fit_d * d) : r.score;
+  } else {
+    pose::PnpOptions po = o_.pnp;
+    po.reprojection_px = std::max(o_.pnp.reprojection_px, o_.pnp_template_px / base.crop.scale);
+    const pose::PoseResult r = h.matches >= 6 ? pose::solve_pnp_ransac(h.points3d, h.points2d, K, po) : pose::PoseResult{};
+    res.times.stage4 += since(t);
+    if (!r.ok) return std::nullopt;
+    h.pose = r.pose, h.inliers = int(r.inliers.size());
+    score = double(h.inliers) / std::max(1, h.matches) * std::sqrt(double(h.inliers));  // share and support
+  }
+  return Fit{score, std::move(h)};
+}
+
+// ICP from each of the best few hypotheses, then verify again: a hypothesis a few degrees
+// off fits worse than a wrong one before ICP, and better after.
+void Estimator::refine_icp(std::vector<Fit>& fits, const Estimate& base, const Intrinsics& K, int W, int H, const std::vector<float>& depth,
+                           const ObjectModel& obj, Verifier& verifier) const {
+  std::vector<Eigen::Vector3d> pts, normals, model;
+  std::vector<float> crop_depth(depth.size(), 0.0f);
+  // The observed surface near the instance only (its bbox, grown).
+  const int gx = int(base.bbox[2] * o_.icp_region_grow), gy = int(base.bbox[3] * o_.icp_region_grow);
+  for (int y = std::max(0, base.bbox[1] - gy); y < std::min(H, base.bbox[1] + base.bbox[3] + gy); ++y)
+    for (int x = std::max(0, base.bbox[0] - gx); x < std::min(W, base.bbox[0] + base.bbox[2] + gx); ++x)
+      crop_depth[size_t(y) * W + x] = depth[size_t(y) * W + x];
+  pose::depth_to_cloud(crop_depth, W, H, K, &pts, &normals);
+  const size_t step = std::max<size_t>(1, obj.mesh.positions.size() / size_t(std::max(1, o_.icp_model_points)));
+  for (size_t i = 0; i < obj.mesh.positions.size(); i += step) model.push_back(obj.mesh.positions[i].cast<double>());
+  pose::IcpOptions io;
+  io.max_distance_mm = o_.icp_max_distance_d * obj.mesh.diameter;
+  for (size_t k = 0; k < std::min(fits.size(), size_t(std::max(1, o_.icp_hypotheses))); ++k) {
+    const pose::PoseResult r = pose::icp_point_to_plane(model, fits[k].estimate.pose, pts, normals, io);
+    if (r.ok) fits[k].estimate.pose = r.pose;
+    fits[k].score = verifier.depth_fit(fits[k].estimate.pose, K, W, H, depth, o_.depth_fit_d * obj.mesh.diameter);
+  }
+  std::stable_sort(fits.begin(), fits.end(), [](const Fit& a, const Fit& b) { return a.score > b.score; });
+}
+
 EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const std::vector<float>* depth, const ObjectModel& obj) {
   const auto t_start = Clock::now();
   const int W = rgb.width, H = rgb.height;
@@ -146,145 +287,35 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     throw std::invalid_argument("estimate: the depth map has " + std::to_string(depth->size()) + " pixels, the image " +
                                 std::to_string(W) + "x" + std::to_string(H));
   EstimateResult res;
-
-  // Stage 1 at reduced resolution.
   auto t = Clock::now();
-  const int m = nets::kInputMultiple;
-  const int w1 = std::max(m, int(std::lround(W * o_.stage1_scale / m)) * m), h1 = std::max(m, int(std::lround(H * o_.stage1_scale / m)) * m);
-  const Image8 small = resize_area(rgb, w1, h1);
-  {
-    vk::Recorder rec = n_.sched.record(o_.profile ? vk::Profiling::PerCommand : vk::Profiling::Total);
-    const auto levels = n_.features(rec, small, "image.", n_.stage1_backbone);
-    const nn::Tensor& mask = n_.stage1.record(rec, levels, *obj.stage1, n_.arena);
-    const auto prof = rec.profile();  // kept for the per-layer times below
-    run_timed(n_.sched, rec, &res.times.gpu_stage1_ms);
-    res.mask = nets::download_chw(n_.sched, mask);
-    if (o_.profile) {  // summed per label (a layer name, or the kernel's)
-      for (const auto& e : prof->entries) {
-        auto it = std::find_if(res.stage1_layers_ms.begin(), res.stage1_layers_ms.end(), [&](const auto& x) { return x.first == e.label; });
-        if (it == res.stage1_layers_ms.end()) res.stage1_layers_ms.push_back({e.label, e.ms});
-        else it->second += e.ms;
-      }
-    }
-  }
-  res.mask_width = w1, res.mask_height = h1;
+  run_stage1(rgb, obj, res);
   res.times.stage1 = since(t);
-  const double sx = double(W) / w1, sy = double(H) / h1;
 
-  std::unique_ptr<Rasterizer> raster;
-  int raster_mesh = 0;
+  Verifier verifier(n_, obj.mesh);
   int instances = 0;
-  for (const Component& c : components(res.mask, w1, h1, o_.mask_threshold)) {
+  for (const Component& c : components(res.mask, res.mask_width, res.mask_height, o_.mask_threshold)) {
     if (c.pixels < o_.min_instance_pixels || instances >= o_.max_instances) break;
     ++instances;
-    Estimate e;
-    e.bbox[0] = int(std::floor(c.x0 * sx)), e.bbox[1] = int(std::floor(c.y0 * sy));
-    e.bbox[2] = int(std::ceil((c.x1 + 1) * sx)) - e.bbox[0], e.bbox[3] = int(std::ceil((c.y1 + 1) * sy)) - e.bbox[1];
-    const double side = std::max(16.0, std::max(e.bbox[2], e.bbox[3]) / o_.crop_fill);
-    e.crop = square_crop(e.bbox[0] + e.bbox[2] / 2.0 - 0.5, e.bbox[1] + e.bbox[3] / 2.0 - 0.5, side, T);
-    const Image8 patch = sample_crop(rgb, e.crop);
-    // The mask in the crop: the same crop in stage-1 pixels (x_map = (x + 0.5) / sx - 0.5).
-    Crop cm = e.crop;
-    cm.x0 = e.crop.x0 / sx, cm.y0 = e.crop.y0 / sy, cm.scale = e.crop.scale * sx;
-    std::vector<float> pmask;
-    // Restrict to this component: other instances' pixels do not describe this one.
-    {
-      std::vector<float> only(res.mask.size(), 0.0f);
-      for (int i : c.indices) only[size_t(i)] = res.mask[size_t(i)];
-      pmask = sample_crop(only, w1, h1, cm);
-    }
+    const Instance in = crop_instance(c, rgb, res);
 
-    // Stage 2.
-    t = Clock::now();
-    const PatchMatch pm = match_templates(patch, pmask, obj, &res.times.gpu_stage2_ms);
-    const nets::Levels& pl = pm.levels;
-    const std::vector<float>& sim = pm.similarities;
-    const std::vector<int> hyps = top_templates(sim, obj.bank, o_.hypotheses, o_.suppression_deg);
+    t = Clock::now();  // stage 2
+    const PatchMatch pm = match_templates(in.patch, in.mask, obj, &res.times.gpu_stage2_ms);
+    const std::vector<int> hyps = top_templates(pm.similarities, obj.bank, o_.hypotheses, o_.suppression_deg);
     res.times.stage2 += since(t);
+    // With depth, hypotheses are ranked by how well the rendered model fits the depth map
+    // (several hypotheses or ICP); a single one keeps Kabsch's own inlier score.
+    const bool verify = depth && (hyps.size() > 1 || o_.icp);
 
-    // Stages 3-4 per hypothesis.
-    std::vector<std::pair<double, Estimate>> fits;  // (verification score, estimate)
-    for (int ti : hyps) {
-      t = Clock::now();
-      const nets::Matches mt = match_pixels(pl, obj, ti, &res.times.gpu_stage3_ms);
-      Estimate h = e;
-      h.template_index = ti;
-      h.similarity = sim[size_t(ti)];
-      const TemplateMaps& tm = obj.stage3_template(n_, size_t(ti));
-      const uint8_t* tmask = tm.mask.data();
-      const float* txyz = tm.xyz.data();
-      const int O = nets::kStage3OutSize;
-      for (int p = 0; p < O * O; ++p) {
-        if (mt.mask[size_t(p)] < 0.5f) continue;
-        const int u = mt.u[size_t(p)], vv = mt.v[size_t(p)];
-        if (!tmask[size_t(vv) * T + u]) continue;
-        const float* X = txyz + (size_t(vv) * T + u) * 3;
-        h.points3d.emplace_back(double(X[0]), double(X[1]), double(X[2]));
-        h.points2d.push_back(e.crop.to_image(2.0 * (p % O) + 0.5, 2.0 * (p / O) + 0.5));
-      }
-      res.times.stage3 += since(t);
-      t = Clock::now();
-      h.matches = int(h.points2d.size());
-      double fit = 0;
-      if (depth) {  // Kabsch on back-projected depth
-        std::vector<Eigen::Vector3d> src, dst;
-        for (size_t i = 0; i < h.points2d.size(); ++i) {
-          const int x = int(std::lround(h.points2d[i].x())), y = int(std::lround(h.points2d[i].y()));
-          if (x < 0 || y < 0 || x >= W || y >= H) continue;
-          const float d = (*depth)[size_t(y) * W + x];
-          if (d <= 0) continue;
-          src.push_back(h.points3d[i]);
-          dst.emplace_back((h.points2d[i].x() - K.cx) * d / K.fx, (h.points2d[i].y() - K.cy) * d / K.fy, d);
-        }
-        pose::KabschOptions ko;
-        ko.inlier_mm = 0.05 * obj.mesh.diameter;
-        const pose::PoseResult r = src.size() >= 3 ? pose::kabsch_ransac(src, dst, ko) : pose::PoseResult{};
-        if (!r.ok) continue;
-        h.pose = r.pose, h.inliers = int(r.inliers.size());
-        if (!raster) raster = std::make_unique<Rasterizer>(n_.ctx, n_.sched), raster_mesh = raster->add_mesh(obj.mesh);
-        fit = hyps.size() > 1 || o_.icp ? depth_fit(*raster, raster_mesh, h.pose, K, W, H, *depth, 0.05 * obj.mesh.diameter)
-                                        : r.score;
-      } else {
-        pose::PnpOptions po = o_.pnp;
-        po.reprojection_px = std::max(o_.pnp.reprojection_px, 1.5 / e.crop.scale);  // ~1.5 template pixels
-        const pose::PoseResult r = h.matches >= 6 ? pose::solve_pnp_ransac(h.points3d, h.points2d, K, po) : pose::PoseResult{};
-        if (!r.ok) continue;
-        h.pose = r.pose, h.inliers = int(r.inliers.size());
-        fit = double(h.inliers) / std::max(1, h.matches) * std::sqrt(double(h.inliers));  // share and support
-      }
-      res.times.stage4 += since(t);
-      fits.push_back({fit, std::move(h)});
-    }
+    std::vector<Fit> fits;  // stages 3-4 per hypothesis
+    for (int ti : hyps)
+      if (auto f = solve(in.estimate, pm.levels, ti, pm.similarities, verify, K, W, H, depth, obj, verifier, res)) fits.push_back(std::move(*f));
     if (fits.empty()) continue;
-    sort_by_fit(fits);
+    std::stable_sort(fits.begin(), fits.end(), [](const Fit& a, const Fit& b) { return a.score > b.score; });
     t = Clock::now();
-    if (depth && o_.icp) {
-      // ICP from each of the best few hypotheses, then verify again: a hypothesis a few
-      // degrees off fits worse than a wrong one before ICP, and better after.
-      std::vector<Eigen::Vector3d> pts, normals, model;
-      std::vector<float> crop_depth(depth->size(), 0.0f);
-      // The observed surface near the instance only (its bbox, grown by a quarter).
-      const int gx = e.bbox[2] / 4, gy = e.bbox[3] / 4;
-      for (int y = std::max(0, e.bbox[1] - gy); y < std::min(H, e.bbox[1] + e.bbox[3] + gy); ++y)
-        for (int x = std::max(0, e.bbox[0] - gx); x < std::min(W, e.bbox[0] + e.bbox[2] + gx); ++x)
-          crop_depth[size_t(y) * W + x] = (*depth)[size_t(y) * W + x];
-      pose::depth_to_cloud(crop_depth, W, H, K, &pts, &normals);
-      for (size_t i = 0; i < obj.mesh.positions.size(); i += std::max<size_t>(1, obj.mesh.positions.size() / 2000))
-        model.push_back(obj.mesh.positions[i].cast<double>());
-      pose::IcpOptions io;
-      io.max_distance_mm = 0.1 * obj.mesh.diameter;
-      if (!raster) raster = std::make_unique<Rasterizer>(n_.ctx, n_.sched), raster_mesh = raster->add_mesh(obj.mesh);
-      for (size_t k = 0; k < std::min(fits.size(), size_t(std::max(1, o_.icp_hypotheses))); ++k) {
-        const pose::PoseResult r = pose::icp_point_to_plane(model, fits[k].second.pose, pts, normals, io);
-        if (r.ok) fits[k].second.pose = r.pose;
-        fits[k].first = depth_fit(*raster, raster_mesh, fits[k].second.pose, K, W, H, *depth, 0.05 * obj.mesh.diameter);
-      }
-      sort_by_fit(fits);
-    }
-    Estimate& best = fits.front().second;
-    const double best_fit = fits.front().first;
+    if (depth && o_.icp) refine_icp(fits, in.estimate, K, W, H, *depth, obj, verifier);
     res.times.stage4 += since(t);
-    best.score = c.mean * (depth && (hyps.size() > 1 || o_.icp) ? best_fit : double(best.inliers) / std::max(1, best.matches));
+    Estimate& best = fits.front().estimate;
+    best.score = in.stage1_score * (verify ? fits.front().score : double(best.inliers) / std::max(1, best.matches));
     res.estimates.push_back(std::move(best));
   }
   std::sort(res.estimates.begin(), res.estimates.end(), [](const Estimate& a, const Estimate& b) { return a.score > b.score; });

@@ -16,6 +16,7 @@
 //   for (const Estimate& e : est.estimate(rgb, K, nullptr, obj)) use(e.pose, e.score);
 #pragma once
 
+#include <memory>
 #include <optional>
 #include <vector>
 
@@ -23,6 +24,7 @@
 #include "pipeline/image_ops.hpp"
 #include "pipeline/object_model.hpp"
 #include "pose/solvers.hpp"
+#include "render/rasterizer.hpp"
 
 namespace osop::pipeline {
 
@@ -43,8 +45,18 @@ struct EstimatorOptions {
   double suppression_deg = 15;
   bool icp = false;            // with depth only
   int icp_hypotheses = 5;      // ICP from the best this many verified hypotheses, then re-verify
-  pose::PnpOptions pnp;        // reprojection threshold scaled with the crop (see .cpp)
+  pose::PnpOptions pnp;        // reprojection threshold: at least pnp_template_px template pixels
   bool profile = false;        // per-layer GPU times of stage 1 (timestamp queries)
+
+  // Tolerances. Lengths are shares of the object's diameter d, so one setting serves
+  // objects of every size.
+  double min_crop_side = 16;          // image px: a smaller instance is cropped at 16 px (less would upsample noise only)
+  double pnp_template_px = 1.5;       // PnP inlier: reprojection within ~1.5 template pixels (stage 3 predicts at 2-px bins)
+  double kabsch_inlier_d = 0.05;      // Kabsch inlier: 3D distance < 0.05 d (half of ADD's 0.1 d threshold)
+  double depth_fit_d = 0.05;          // verification: a rendered pixel agrees with the depth map within 0.05 d
+  double icp_max_distance_d = 0.1;    // ICP correspondences beyond 0.1 d are outliers (a pose within ADD 0.1 d converges)
+  int icp_model_points = 2000;        // model vertices ICP aligns (its cost is linear in them)
+  double icp_region_grow = 0.25;      // ICP's observed points: the instance's bbox grown by this share per side
 };
 
 struct StageTimes {
@@ -93,9 +105,35 @@ class Estimator {
   nets::Matches match_pixels(const nets::Levels& patch, const ObjectModel& obj, int index, double* gpu_ms = nullptr);
 
  private:
+  struct Instance;  // one stage-1 component: its crop, patch and mask
+  class Verifier;   // renders the model at a pose against the depth map (made on first use)
+  struct Fit {      // one hypothesis with a pose and its verification score
+    double score;
+    Estimate estimate;
+  };
+  void run_stage1(const Image8& rgb, const ObjectModel& obj, EstimateResult& res);
+  Instance crop_instance(const Component& c, const Image8& rgb, const EstimateResult& res) const;
+  // Stages 3-4 for template `ti`: the matches, then PnP (RGB) or Kabsch (RGB-D) and the
+  // score hypotheses are ranked by; nothing when no pose is found.
+  std::optional<Fit> solve(const Estimate& base, const nets::Levels& patch, int ti, const std::vector<float>& sim, bool verify,
+                           const Intrinsics& K, int width, int height, const std::vector<float>* depth, const ObjectModel& obj,
+                           Verifier& verifier, EstimateResult& res);
+  // RGB-D: point-to-plane ICP from the best few fits, each verified again; best first.
+  void refine_icp(std::vector<Fit>& fits, const Estimate& base, const Intrinsics& K, int width, int height,
+                  const std::vector<float>& depth, const ObjectModel& obj, Verifier& verifier) const;
   Networks& n_;
   EstimatorOptions o_;
 };
+
+// Stage 3's matches as 2D-3D correspondences: every output pixel the head calls object
+// whose matched template pixel is on the template, mapped to the image (through the
+// crop) and to the model (through the template's coordinates).
+struct Correspondences {
+  std::vector<Eigen::Vector2d> image;  // image pixels
+  std::vector<Eigen::Vector3d> model;  // model points (mm)
+  std::vector<int> output_pixel;       // stage-3 output pixel index (row-major, 32 x 32)
+};
+Correspondences decode_correspondences(const nets::Matches& m, const TemplateMaps& t, const Crop& crop);
 
 // Checks intrinsics against an image of w x h: positive focal lengths and a principal
 // point inside the image; throws std::invalid_argument saying what is wrong.

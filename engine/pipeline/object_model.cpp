@@ -40,7 +40,7 @@ nets::Stage1Descriptor compute_descriptor(Networks& n, const Mesh& mesh) {
       mask[size_t(p)] = on ? 1.f : 0.f;
     }
     vk::Recorder rec = n.sched.record();
-    const auto levels = n.features(rec, img, "desc.", n.stage1_backbone);
+    const auto levels = n.stage1_levels(rec, img, "desc.");
     n.sched.run(rec);
     const auto vec = nets::template_vectors(n.sched, levels, mask, T, T);
     for (int k = 0; k < nets::kLevels; ++k) d.vectors[size_t(k)].insert(d.vectors[size_t(k)].end(), vec[size_t(k)].begin(), vec[size_t(k)].end());
@@ -126,6 +126,7 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
                                 std::to_string(int(m.bank.options.framing)) + ":" + std::to_string(m.bank.options.crop_fill),
                     key_w = std::to_string(n.features_hash),
                     key_d = std::to_string(n.descriptor_hash);
+  const auto desc_dim = [&](int k) { return nets::stage1_level_dim(n.stage1.features(), k); };
   bool stage2_cached = false, desc_cached = false;
   std::vector<float> stage2_host;
   if (!feat_path.empty() && !o.force && fs::exists(feat_path)) {
@@ -143,7 +144,7 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
       }
       if (md["descriptor_hash"] == key_d) {
         for (int k = 0; k < nets::kLevels; ++k)
-          m.descriptor.vectors[size_t(k)] = f.get("desc" + std::to_string(k), {nets::kStage1Templates, nets::kLevelDim[size_t(k)]});
+          m.descriptor.vectors[size_t(k)] = f.get("desc" + std::to_string(k), {nets::kStage1Templates, desc_dim(k)});
         desc_cached = true;
       }
     }
@@ -157,7 +158,7 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
     nn::WeightFile f;
     f.put("stage2", {int64_t(count), int64_t(dim)}, std::move(stage2_host), /*f16=*/true);
     for (int k = 0; k < nets::kLevels; ++k)
-      f.put("desc" + std::to_string(k), {nets::kStage1Templates, nets::kLevelDim[size_t(k)]}, m.descriptor.vectors[size_t(k)]);
+      f.put("desc" + std::to_string(k), {nets::kStage1Templates, desc_dim(k)}, m.descriptor.vectors[size_t(k)]);
     f.metadata()["model_hash"] = key_model;
     f.metadata()["features_hash"] = key_w;
     f.metadata()["descriptor_hash"] = key_d;

@@ -33,6 +33,8 @@ torch::Tensor normalize_input(const torch::Tensor& rgb_u8) {
   return (rgb_u8.to(torch::kFloat32) / 255.0 - nets::kInputMean) / nets::kInputStd;
 }
 
+torch::Tensor pretrained_input(const torch::Tensor& rgb01) { return rgb01 * (255.0 / 127.5) - 1.0; }
+
 torch::Tensor upsample_to(const torch::Tensor& x, int64_t h, int64_t w) {
   return F::interpolate(x, F::InterpolateFuncOptions().size(std::vector<int64_t>{h, w}).mode(torch::kBilinear).align_corners(false));
 }
@@ -74,13 +76,13 @@ torch::Tensor pixel_attention(const torch::Tensor& raw, const torch::Tensor& las
   return torch::where(mx > 0, a / mx.clamp_min(1e-30), torch::zeros_like(a));
 }
 
-Stage1Impl::Stage1Impl() {
+Stage1Impl::Stage1Impl(nets::Stage1Features f) : features(f) {
   for (int k = 0; k < nets::kLevels; ++k) {
     corr.push_back(register_module("corr" + std::to_string(k), ConvBlock(nets::kStage1Corr[k])));
-    feat.push_back(register_module("feat" + std::to_string(k), ConvBlock(nets::kStage1Feat[k])));
+    feat.push_back(register_module("feat" + std::to_string(k), ConvBlock(nets::stage1_feat_spec(f, k))));
   }
   for (const auto& s : nets::kStage1Decoder) dec.push_back(register_module(std::string(s.name).substr(7), ConvBlock(s)));
-  backbone = register_module("backbone", Backbone(nets::kStage1BackbonePrefix));
+  if (f == nets::Stage1Features::Scratch) backbone = register_module("backbone", Backbone(nets::kStage1BackbonePrefix));
 }
 
 torch::Tensor Stage1Impl::forward(const std::vector<torch::Tensor>& levels, const std::vector<torch::Tensor>& desc) {

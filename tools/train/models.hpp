@@ -32,6 +32,7 @@ TORCH_MODULE(ConvBlock);
 // Pearson normalisation along `dim` (the engine's rule for constant vectors).
 torch::Tensor pearson(const torch::Tensor& x, int64_t dim = 1);
 torch::Tensor normalize_input(const torch::Tensor& rgb_u8);  // B x 3 x H x W uint8 -> float
+torch::Tensor pretrained_input(const torch::Tensor& rgb01);   // [0, 1] floats -> MobileNetV2's (rgb - 127.5) / 127.5
 torch::Tensor upsample2(const torch::Tensor& x);              // bilinear, half-pixel, x2
 torch::Tensor upsample_to(const torch::Tensor& x, int64_t h, int64_t w);
 
@@ -52,12 +53,15 @@ std::vector<torch::Tensor> template_descriptors(const std::vector<torch::Tensor>
 torch::Tensor pixel_attention(const torch::Tensor& raw, const torch::Tensor& last);
 
 struct Stage1Impl : torch::nn::Module {
-  Stage1Impl();
+  // Scratch: with its own copy of osop's backbone; Pretrained: fed the frozen pretrained
+  // MobileNetV2's level taps (no backbone of its own).
+  explicit Stage1Impl(nets::Stage1Features features = nets::Stage1Features::Scratch);
   // levels: backbone outputs of the image; desc[k]: B x N x D_k raw template vectors.
   // Returns mask logits B x 1 x H x W (input size).
   torch::Tensor forward(const std::vector<torch::Tensor>& levels, const std::vector<torch::Tensor>& desc);
   std::vector<ConvBlock> corr, feat, dec;
-  Backbone backbone{nullptr};  // stage 1's own feature extractor (nets::kStage1BackbonePrefix)
+  Backbone backbone{nullptr};  // stage 1's own feature extractor (nets::kStage1BackbonePrefix); Scratch only
+  nets::Stage1Features features;
 };
 TORCH_MODULE(Stage1);
 

@@ -140,7 +140,8 @@ void write_preview(const std::string& run, const Datasets& d) {
   write_image8(run + "/preview.png", img);
 }
 
-void export_weights(Networks& n, const std::string& out) {
+// stage1m: also stage 1 on the pretrained extractor (names kStage1PretrainedPrefix + ...).
+void export_weights(Networks& n, const std::string& out, bool stage1m) {
   std::vector<ExportTensor> t;
   export_blocks(n.backbone->layers, t);
   export_blocks(n.stage1->backbone->layers, t, n.stage1->backbone->prefix);
@@ -148,6 +149,12 @@ void export_weights(Networks& n, const std::string& out) {
   s1.insert(s1.end(), n.stage1->feat.begin(), n.stage1->feat.end());
   s1.insert(s1.end(), n.stage1->dec.begin(), n.stage1->dec.end());
   export_blocks(s1, t);
+  if (stage1m) {
+    std::vector<ConvBlock> s1m = n.stage1m->corr;
+    s1m.insert(s1m.end(), n.stage1m->feat.begin(), n.stage1m->feat.end());
+    s1m.insert(s1m.end(), n.stage1m->dec.begin(), n.stage1m->dec.end());
+    export_blocks(s1m, t, nets::kStage1PretrainedPrefix);
+  }
   export_blocks({n.stage2->proj}, t);
   std::vector<ConvBlock> s3{n.stage3->feat};
   s3.insert(s3.end(), n.stage3->head.begin(), n.stage3->head.end());
@@ -180,6 +187,74 @@ torch::Tensor image_tensor(const Image8& img) {  // 1 x 3 x H x W floats in [0, 
     for (int x = 0; x < img.width; ++x)
       for (int c = 0; c < 3; ++c) a[0][c][y][x] = img.at(x, y)[c];
   return t;
+}
+
+// Stage 1 on the pretrained extractor: descriptors of the templates (rgb 0..255 x mask) and
+// the scene's mask from MobileNetV2's taps, as "in.pdesc<k>" and "out.stage1m_mask" (plus
+// the inputs, unless already there).
+void put_stage1m_parity(Networks& n, const torch::Tensor& trgb, const torch::Tensor& tmask, const torch::Tensor& scene, nn::WeightFile& w) {
+  torch::NoGradGuard ng;
+  n.stage1m->eval();
+  const auto put = [&](const std::string& name, const torch::Tensor& t, bool f16) {
+    if (w.has(name)) return;
+    const torch::Tensor c = t.contiguous().to(torch::kFloat32);
+    std::vector<int64_t> shape = c.sizes().vec();
+    if (!shape.empty() && shape[0] == 1 && shape.size() == 4) shape.erase(shape.begin());
+    w.put(name, shape, std::vector<float>(c.data_ptr<float>(), c.data_ptr<float>() + c.numel()), f16);
+  };
+  const std::vector<int> taps(nets::kMobileNetV2LevelBlock.begin(), nets::kMobileNetV2LevelBlock.end());
+  const torch::Tensor masked = trgb * tmask;
+  const auto pdesc = template_descriptors(n.mnv2->forward(pretrained_input(masked / 255.0), taps), tmask);
+  std::vector<torch::Tensor> pd;
+  for (int k = 0; k < nets::kLevels; ++k) {
+    put("in.pdesc" + std::to_string(k), pdesc[size_t(k)], false);
+    pd.push_back(pdesc[size_t(k)].unsqueeze(0));
+  }
+  put("in.scene", scene, true);
+  put("in.templates_rgb", masked.slice(0, 0, 4), true);
+  put("in.templates_mask", tmask.slice(0, 0, 4), true);
+  put("out.stage1m_mask", torch::sigmoid(n.stage1m->forward(n.mnv2->forward(pretrained_input(scene / 255.0), taps), pd)), false);
+}
+
+// The stored pair of the pretrained-feature stage 1 alone (assets/weights/parity_stage1m.safetensors),
+// from a run's stage1m checkpoint: procedural templates (disc masks) and scene.
+void write_stage1m_parity(Networks& n, const std::string& path) {
+  std::mt19937_64 rng(6);
+  const int T = nets::kTemplateSize, S = 128, N = nets::kStage1Templates;
+  std::vector<torch::Tensor> timgs, tmasks;
+  std::uniform_real_distribution<double> u(0, 1);
+  for (int i = 0; i < N; ++i) {
+    timgs.push_back(image_tensor(procedural_texture(T, T, rng)));
+    torch::Tensor m = torch::zeros({1, 1, T, T});
+    auto a = m.accessor<float, 4>();
+    const double cx = 20 + 24 * u(rng), cy = 20 + 24 * u(rng), r = 10 + 16 * u(rng);
+    for (int y = 0; y < T; ++y)
+      for (int x = 0; x < T; ++x) a[0][0][y][x] = (x - cx) * (x - cx) + (y - cy) * (y - cy) < r * r ? 1.f : 0.f;
+    tmasks.push_back(m);
+  }
+  nn::WeightFile w;
+  put_stage1m_parity(n, torch::cat(timgs), torch::cat(tmasks), image_tensor(procedural_texture(S, S, rng)), w);
+  w.metadata()["format"] = "osop-parity";
+  w.save(path);
+  std::printf("wrote the stage1m parity pair to %s\n", path.c_str());
+}
+
+// Adds (or replaces) the pretrained-feature stage 1 of a run in an existing weights file,
+// leaving its other networks as they are.
+void merge_stage1m(Networks& n, const std::string& into) {
+  const nn::WeightFile base = nn::WeightFile::load(into);
+  nn::WeightFile w;
+  for (const auto& [name, t] : base.tensors())
+    if (name.rfind(nets::kStage1PretrainedPrefix, 0) != 0) w.put(name, t.shape, t.values, t.f16);
+  w.metadata() = base.metadata();
+  std::vector<ExportTensor> t;
+  std::vector<ConvBlock> s1m = n.stage1m->corr;
+  s1m.insert(s1m.end(), n.stage1m->feat.begin(), n.stage1m->feat.end());
+  s1m.insert(s1m.end(), n.stage1m->dec.begin(), n.stage1m->dec.end());
+  export_blocks(s1m, t, nets::kStage1PretrainedPrefix);
+  for (auto& e : t) w.put(e.name, e.shape, std::move(e.values), /*f16=*/false);
+  w.save(into);
+  std::printf("wrote %zu stage1m tensors into %s\n", t.size(), into.c_str());
 }
 
 // A stored input/output pair of every network (assets/weights/parity.safetensors): the
@@ -231,6 +306,7 @@ void write_parity(Networks& n, const std::string& path) {
     put("out.scene_level" + std::to_string(k), levels[size_t(k)], false);
   }
   put("out.stage1_mask", mask, false);
+  if (n.mnv2) put_stage1m_parity(n, trgb, tmask, scene, w);
   put("out.stage2", s2, false);
   put("out.stage3", s3, false);
   w.metadata()["format"] = "osop-parity";
@@ -279,6 +355,8 @@ int main(int argc, char** argv) {
   std::string out = "assets/weights/osop.safetensors";
   int threads = 2;
   app.add_option("--threads", threads, "libtorch threads");
+  std::string pretrained = "assets/pretrained/mobilenet_v2_imagenet.safetensors";
+  app.add_option("--pretrained", pretrained, "the pretrained MobileNetV2 (osop import-tflite) that stage1m runs on")->capture_default_str();
 
   auto* c_data = app.add_subcommand("data", "render the training and held-out sets into the run folder");
   c_data->add_option("--run", run, "run folder")->required();
@@ -286,7 +364,7 @@ int main(int argc, char** argv) {
 
   auto* c_fit = app.add_subcommand("fit", "train one stage (resumes from its checkpoint)");
   c_fit->add_option("--run", run, "run folder")->required();
-  c_fit->add_option("--stage", fo.stage, "backbone, stage1, stage2 or stage3")->required();
+  c_fit->add_option("--stage", fo.stage, "backbone, stage1, stage1m (stage 1 on the pretrained extractor), stage2 or stage3")->required();
   c_fit->add_option("--steps", fo.steps, "total steps of the stage")->required();
   c_fit->add_option("--minutes", fo.minutes, "stop (with a checkpoint) after this long");
   c_fit->add_option("--batch", fo.batch, "batch size (0 = the stage's default)");
@@ -313,6 +391,12 @@ int main(int argc, char** argv) {
   c_parity->add_option("--weights", out, "where to write the weights");
   c_parity->add_option("--out", parity_out, "where to write the pair");
 
+  auto* c_s1m = app.add_subcommand("export-stage1m", "add a run's pretrained-feature stage 1 to a weights file, and write its parity pair");
+  std::string s1m_into = "assets/weights/osop.safetensors", s1m_parity = "assets/weights/parity_stage1m.safetensors";
+  c_s1m->add_option("--run", run, "run folder (its ckpt_stage1m.pt)")->required();
+  c_s1m->add_option("--into", s1m_into, "weights file to add the tensors to")->capture_default_str();
+  c_s1m->add_option("--parity", s1m_parity, "where to write the stage1m parity pair")->capture_default_str();
+
   auto* c_mparity = app.add_subcommand("parity-mobilenet", "a stored input/output pair of the pretrained MobileNetV2 for the engine's parity test");
   std::string mnv2_weights = "assets/pretrained/mobilenet_v2_imagenet.safetensors", mnv2_out = "assets/pretrained/parity.safetensors";
   c_mparity->add_option("--weights", mnv2_weights, "MobileNetV2 weights (osop import-tflite)")->capture_default_str();
@@ -328,6 +412,7 @@ int main(int argc, char** argv) {
   torch::set_num_threads(threads);
   try {
     Networks n{Backbone(), Stage1(), Stage2(), Stage3()};
+    if (!pretrained.empty() && fs::exists(pretrained)) n.mnv2 = MobileNetV2(nn::WeightFile::load(pretrained));
     if (c_demo->parsed()) {
       std::mt19937_64 rng(demo_seed);
       Mesh m;
@@ -341,6 +426,14 @@ int main(int argc, char** argv) {
       std::printf("wrote %s: %zu vertices, diameter %.1f mm\n", demo_out.c_str(), m.positions.size(), m.diameter);
       return 0;
     }
+    if (c_s1m->parsed()) {
+      if (!n.mnv2) throw std::runtime_error("export-stage1m: the pretrained extractor '" + pretrained + "' is absent");
+      if (!fs::exists(run + "/ckpt_stage1m.pt")) throw std::runtime_error("export-stage1m: " + run + " has no ckpt_stage1m.pt");
+      load_checkpoints(n, run);
+      merge_stage1m(n, s1m_into);
+      write_stage1m_parity(n, s1m_parity);
+      return 0;
+    }
     if (c_mparity->parsed()) {
       if (!fs::path(mnv2_out).parent_path().empty()) fs::create_directories(fs::path(mnv2_out).parent_path());
       write_mobilenet_parity(mnv2_weights, mnv2_out);
@@ -349,22 +442,25 @@ int main(int argc, char** argv) {
     if (c_parity->parsed()) {
       if (random_init) {
         torch::manual_seed(3);
+        MobileNetV2 mnv2 = n.mnv2;
         n = Networks{Backbone(), Stage1(), Stage2(), Stage3()};
-        for (torch::nn::Module* m : std::initializer_list<torch::nn::Module*>{n.backbone.get(), n.stage1.get(), n.stage2.get(), n.stage3.get()})
+        n.mnv2 = mnv2;
+        for (torch::nn::Module* m : std::initializer_list<torch::nn::Module*>{n.backbone.get(), n.stage1.get(), n.stage1m.get(),
+                                                                              n.stage2.get(), n.stage3.get()})
           randomize_batch_norms(*m);
       } else {
         load_checkpoints(n, run);
       }
       for (const auto& f : {out, parity_out})
         if (!fs::path(f).parent_path().empty()) fs::create_directories(fs::path(f).parent_path());
-      export_weights(n, out);
+      export_weights(n, out, /*stage1m=*/bool(n.mnv2));
       write_parity(n, parity_out);
       return 0;
     }
     if (c_export->parsed()) {
       load_checkpoints(n, run);
       fs::create_directories(fs::path(out).parent_path().empty() ? "." : fs::path(out).parent_path());
-      export_weights(n, out);
+      export_weights(n, out, fs::exists(run + "/ckpt_stage1m.pt"));
       return 0;
     }
     Datasets d = prepare(run, data);
@@ -374,7 +470,7 @@ int main(int argc, char** argv) {
     }
     load_checkpoints(n, run);
     if (c_eval->parsed()) {
-      for (const char* st : {"backbone", "stage1", "stage2", "stage3"})
+      for (const char* st : {"backbone", "stage1", "stage1m", "stage2", "stage3"})
         if (fs::exists(run + "/ckpt_" + st + ".pt")) std::printf("%s: %s\n", st, evaluate(n, d, st).c_str());
       return 0;
     }

@@ -21,7 +21,7 @@ double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::
 
 int default_batch(const std::string& stage) {
   if (stage == "backbone") return 32;
-  if (stage == "stage1") return 16;
+  if (stage == "stage1" || stage == "stage1m") return 16;
   if (stage == "stage2") return 64;
   return 16;
 }
@@ -33,18 +33,37 @@ constexpr int kDescriptorRefresh = 200;
 torch::nn::Module& module_of(Networks& n, const std::string& stage) {
   if (stage == "backbone") return *n.backbone;
   if (stage == "stage1") return *n.stage1;
+  if (stage == "stage1m") {
+    if (!n.mnv2) throw std::runtime_error("stage 'stage1m' needs the pretrained extractor (--pretrained)");
+    return *n.stage1m;
+  }
   if (stage == "stage2") return *n.stage2;
   if (stage == "stage3") return *n.stage3;
-  throw std::runtime_error("unknown stage '" + stage + "' (backbone, stage1, stage2, stage3)");
+  throw std::runtime_error("unknown stage '" + stage + "' (backbone, stage1, stage1m, stage2, stage3)");
 }
 
 std::string checkpoint_path(const std::string& run, const std::string& stage) { return run + "/ckpt_" + stage + ".pt"; }
 
 // Photometric augmentation of real-looking inputs (not of templates): brightness,
 // contrast, per-channel gain, sensor noise; returns the normalised network input.
+torch::Tensor photometric(const torch::Tensor& rgb_u8, std::mt19937_64& rng, bool blur);
 torch::Tensor augment(const torch::Tensor& rgb_u8, std::mt19937_64& rng) {
+  return (photometric(rgb_u8, rng, false) - nets::kInputMean) / nets::kInputStd;
+}
+
+// Brightness, contrast, per-channel gain, sensor noise and (blur) a random Gaussian
+// defocus in a third of the images; u8 B x 3 x H x W -> floats in [0, 1].
+torch::Tensor photometric(const torch::Tensor& rgb_u8, std::mt19937_64& rng, bool blur) {
   const auto B = rgb_u8.size(0);
   torch::Tensor x = rgb_u8.to(torch::kFloat32) / 255.0;
+  if (blur && std::uniform_real_distribution<double>(0, 1)(rng) < 0.33) {
+    const double sigma = std::uniform_real_distribution<double>(0.4, 1.2)(rng);
+    const torch::Tensor r = torch::arange(-2, 3).to(torch::kFloat32);
+    torch::Tensor g = torch::exp(-(r * r) / (2 * sigma * sigma));
+    g = g / g.sum();
+    const torch::Tensor k = (g.reshape({5, 1}) * g.reshape({1, 5})).reshape({1, 1, 5, 5}).repeat({3, 1, 1, 1});
+    x = F::conv2d(F::pad(x, F::PadFuncOptions({2, 2, 2, 2}).mode(torch::kReplicate)), k, F::Conv2dFuncOptions().groups(3));
+  }
   const torch::Tensor bright = torch::empty({B, 1, 1, 1}).uniform_(0.7, 1.3);
   const torch::Tensor gain = torch::empty({B, 3, 1, 1}).uniform_(0.85, 1.15);
   const torch::Tensor contrast = torch::empty({B, 1, 1, 1}).uniform_(0.7, 1.3);
@@ -52,8 +71,7 @@ torch::Tensor augment(const torch::Tensor& rgb_u8, std::mt19937_64& rng) {
   x = (x - mean) * contrast + mean;
   x = x * bright * gain;
   x = x + torch::randn_like(x) * torch::empty({B, 1, 1, 1}).uniform_(0.0, 0.04);
-  x = x.clamp(0, 1);
-  return (x - nets::kInputMean) / nets::kInputStd;
+  return x.clamp(0, 1);
 }
 
 torch::Tensor dice_loss(const torch::Tensor& logits, const torch::Tensor& target) {
@@ -161,6 +179,21 @@ std::vector<torch::Tensor> object_descriptors(Networks& n, const TemplateSet& t)
   return out;
 }
 
+// The same from the frozen pretrained MobileNetV2 (stage1m).
+std::vector<torch::Tensor> pretrained_descriptors(Networks& n, const TemplateSet& t) {
+  torch::NoGradGuard ng;
+  const std::vector<int> taps(nets::kMobileNetV2LevelBlock.begin(), nets::kMobileNetV2LevelBlock.end());
+  std::vector<std::vector<torch::Tensor>> per_level(nets::kLevels);
+  for (int64_t o = 0; o < t.rgb.size(0); ++o) {
+    const auto f = n.mnv2->forward(pretrained_input(t.rgb[o].to(torch::kFloat32) / 255.0), taps);
+    const auto d = template_descriptors(f, t.mask[o]);
+    for (int k = 0; k < nets::kLevels; ++k) per_level[k].push_back(d[k]);
+  }
+  std::vector<torch::Tensor> out;
+  for (auto& l : per_level) out.push_back(torch::stack(l));  // O x N x D
+  return out;
+}
+
 struct Stage1Batch {
   torch::Tensor logits, target;
 };
@@ -179,6 +212,22 @@ Stage1Batch stage1_forward(Networks& n, const SceneSet& s, const std::vector<tor
   std::vector<torch::Tensor> d;
   for (const auto& l : desc) d.push_back(l.index({s.obj.index({ids})}));
   return {n.stage1->forward(levels, d), s.mask.index({ids}).to(torch::kFloat32)};
+}
+
+// Stage 1 on the frozen pretrained extractor: photometric augmentation and blur on the
+// image, no gradient through MobileNetV2.
+Stage1Batch stage1m_forward(Networks& n, const SceneSet& s, const std::vector<torch::Tensor>& desc, const torch::Tensor& ids,
+                            std::mt19937_64& rng, bool train) {
+  const torch::Tensor rgb = s.rgb.index({ids});
+  const torch::Tensor x = pretrained_input(train ? photometric(rgb, rng, true) : rgb.to(torch::kFloat32) / 255.0);
+  std::vector<torch::Tensor> levels;
+  {
+    torch::NoGradGuard ng;
+    levels = n.mnv2->forward(x, std::vector<int>(nets::kMobileNetV2LevelBlock.begin(), nets::kMobileNetV2LevelBlock.end()));
+  }
+  std::vector<torch::Tensor> d;
+  for (const auto& l : desc) d.push_back(l.index({s.obj.index({ids})}));
+  return {n.stage1m->forward(levels, d), s.mask.index({ids}).to(torch::kFloat32)};
 }
 
 double rotation_angle(const torch::Tensor& Ra, const torch::Tensor& Rb) {  // 3x3 each, radians
@@ -382,13 +431,13 @@ torch::Tensor random_ids(int64_t n, int batch, std::mt19937_64& rng) {
 }  // namespace
 
 void load_checkpoints(Networks& n, const std::string& run) {
-  for (const char* st : {"backbone", "stage1", "stage2", "stage3"})
+  for (const char* st : {"backbone", "stage1", "stage1m", "stage2", "stage3"})
     if (fs::exists(checkpoint_path(run, st))) load_checkpoint(module_of(n, st), nullptr, checkpoint_path(run, st), &n);
 }
 
 std::string evaluate(Networks& n, Datasets& data, const std::string& stage) {
   torch::NoGradGuard ng;
-  n.backbone->eval(), n.stage1->eval(), n.stage2->eval(), n.stage3->eval();
+  n.backbone->eval(), n.stage1->eval(), n.stage1m->eval(), n.stage2->eval(), n.stage3->eval();
   std::mt19937_64 rng(7);
   std::ostringstream out;
   const int B = 32;
@@ -401,12 +450,14 @@ std::string evaluate(Networks& n, Datasets& data, const std::string& stage) {
       acc_sum += acc;
     }
     out << "val_loss=" << loss_sum / std::max(1, batches) << " val_cell_top1=" << acc_sum / std::max(1, batches);
-  } else if (stage == "stage1") {
-    const auto desc = object_descriptors(n, data.templates);
+  } else if (stage == "stage1" || stage == "stage1m") {
+    const bool pre = stage == "stage1m";
+    const auto desc = pre ? pretrained_descriptors(n, data.templates) : object_descriptors(n, data.templates);
     double tp = 0, fp = 0, fn = 0, loss = 0;
     int batches = 0;
     for (int64_t s = 0; s + 16 <= data.val_scenes.size(); s += 16, ++batches) {
-      const auto b = stage1_forward(n, data.val_scenes, desc, torch::arange(s, s + 16), rng, false);
+      const torch::Tensor ids = torch::arange(s, s + 16);
+      const auto b = pre ? stage1m_forward(n, data.val_scenes, desc, ids, rng, false) : stage1_forward(n, data.val_scenes, desc, ids, rng, false);
       loss += dice_loss(b.logits, b.target).item<double>();
       const torch::Tensor pred = b.logits > 0;
       const torch::Tensor gt = b.target > 0.5;
@@ -471,7 +522,7 @@ int fit(Networks& n, Datasets& data, const FitOptions& o) {
   const std::string ckpt = checkpoint_path(o.run_dir, o.stage);
   int step = fs::exists(ckpt) ? load_checkpoint(m, &opt, ckpt, &n, o.phase) : 0;
   if (o.stage == "stage1" && !fs::exists(ckpt)) copy_shared_backbone(n);  // the copy starts as the shared backbone
-  if (o.stage != "backbone" && !fs::exists(checkpoint_path(o.run_dir, "backbone")))
+  if (o.stage != "backbone" && o.stage != "stage1m" && !fs::exists(checkpoint_path(o.run_dir, "backbone")))
     throw std::runtime_error("stage '" + o.stage + "' trains on the frozen backbone: train the backbone first");
   if (step >= o.steps) {
     std::printf("%s: already at step %d of %d\n", o.stage.c_str(), step, o.steps);
@@ -482,6 +533,7 @@ int fit(Networks& n, Datasets& data, const FitOptions& o) {
   torch::manual_seed(uint64_t(step));
   std::vector<torch::Tensor> desc;
   if (o.stage == "stage1") desc = object_descriptors(n, data.templates);
+  if (o.stage == "stage1m") desc = pretrained_descriptors(n, data.templates);  // constant: the extractor is frozen
   const auto groups = by_object(data.pairs, data.diameters.size(0));
   std::ofstream log(o.run_dir + "/log_" + o.stage + ".tsv", std::ios::app);
   const auto t0 = Clock::now();
@@ -508,13 +560,20 @@ int fit(Networks& n, Datasets& data, const FitOptions& o) {
       const auto b = stage1_forward(n, data.scenes, desc, random_ids(data.scenes.size(), batch, rng), rng, true,
                                     o.backbone_lr_scale > 0);
       loss = dice_loss(b.logits, b.target);
+    } else if (o.stage == "stage1m") {
+      // Dice for the shape, plus per-pixel cross-entropy so that background far from the
+      // object is pushed below the estimator's 0.5 threshold too (absent targets: 10 %).
+      const auto b = stage1m_forward(n, data.scenes, desc, random_ids(data.scenes.size(), batch, rng), rng, true);
+      loss = dice_loss(b.logits, b.target) + 0.5 * F::binary_cross_entropy_with_logits(b.logits, b.target);
     } else if (o.stage == "stage2") {
       // The paper's triplet loss plus the ranking among a block of templates.
       loss = triplets(n, data.pairs, random_ids(data.pairs.size(), batch, rng), groups, rng, true).loss;
       if (o.ranking_weight > 0)
         loss = loss + o.ranking_weight * ranking_loss(n, data.pairs, int64_t(rng() % uint64_t(data.pairs.size() / 32)), rng, true);
-    } else {
+    } else if (o.stage == "stage3") {
       loss = stage3_loss(stage3_forward(n, data.pairs, random_ids(data.pairs.size(), batch, rng), data.diameters, rng, true));
+    } else {
+      throw std::runtime_error("unknown stage '" + o.stage + "'");
     }
     opt.zero_grad();
     loss.backward();

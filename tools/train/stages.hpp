@@ -6,6 +6,8 @@
 //             all three levels) — a learned replacement for the paper's ImageNet features;
 //   stage1    Dice loss of the segmentation of the target in 128x128 scenes, conditioned
 //             on the target's descriptor grid;
+//   stage1m   the same on the frozen pretrained MobileNetV2's features (image and
+//             descriptor templates alike): needs no backbone stage;
 //   stage2    the paper's triplet loss, 1 - s+ / (s- + m), m = the anchor-puller angle,
 //             plus (weight --ranking-weight) a ranking term among 32 templates of one object;
 //   stage3    Dice on the patch mask + cross-entropy of the u and v bins of the template
@@ -47,6 +49,10 @@ struct Networks {
   Stage1 stage1;
   Stage2 stage2;
   Stage3 stage3;
+  // Stage 1 on the pretrained extractor ("stage1m"), and that extractor (frozen; loaded from
+  // --pretrained when the file exists).
+  Stage1 stage1m = Stage1(nets::Stage1Features::Pretrained);
+  MobileNetV2 mnv2{nullptr};
 };
 
 // Trains one stage until `steps` (resuming from its checkpoint); returns the steps done.
