@@ -22,3 +22,12 @@ $T fit --run "$RUN" "${DATA[@]}" --stage stage2 --steps 6000 --ranking-weight 1
 $T fit --run "$RUN" "${DATA[@]}" --stage stage3 --steps 6000
 $T eval --run "$RUN" "${DATA[@]}"
 $T export --run "$RUN" --out assets/weights/osop.safetensors
+
+# Stage 1 on the pretrained MobileNetV2 (assets/pretrained; the paper's F_FE, frozen): its
+# own small run folder (it needs only scenes and the descriptor templates), then merged
+# into the weights file beside the networks above, with its parity pair.
+RUN1M=${RUN1M:-train-run-stage1m}
+DATA1M=(--pairs 256 --val-pairs 256 --scenes 12000 --val-scenes 512)
+$T data --run "$RUN1M" "${DATA1M[@]}"
+$T fit --run "$RUN1M" "${DATA1M[@]}" --stage stage1m --steps 6000 --eval-every 1500
+$T export-stage1m --run "$RUN1M" --into assets/weights/osop.safetensors --parity assets/weights/parity_stage1m.safetensors

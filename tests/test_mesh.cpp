@@ -66,9 +66,9 @@ TEST(Mesh, TexturedPlyAndObj) {
   for (const auto& uv : banana.uvs) ASSERT_TRUE(uv.allFinite());
 }
 
-TEST(Mesh, GltfWithNodeTransformAndTexture) {
+// One triangle, translated by (10, 20, 30) by its node; coordinates in metres.
+tinygltf::Model triangle_gltf() {
   tinygltf::Model g;
-  // One triangle, translated by (10, 20, 30) by its node; coordinates in metres.
   const float pos[9] = {0, 0, 0, 1, 0, 0, 0, 1, 0};
   const uint16_t idx[3] = {0, 1, 2};
   tinygltf::Buffer buf;
@@ -104,9 +104,20 @@ TEST(Mesh, GltfWithNodeTransformAndTexture) {
   scene.nodes = {0};
   g.scenes.push_back(scene);
   g.defaultScene = 0;
-  const fs::path p = fs::temp_directory_path() / "osop_test_tri.gltf";
+  return g;
+}
+
+fs::path write_gltf(const tinygltf::Model& g, const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / name;
+  tinygltf::Model copy = g;
   tinygltf::TinyGLTF w;
-  ASSERT_TRUE(w.WriteGltfSceneToFile(&g, p.string(), true, true, true, false));
+  EXPECT_TRUE(w.WriteGltfSceneToFile(&copy, p.string(), true, true, true, false));
+  return p;
+}
+
+TEST(Mesh, GltfWithNodeTransformAndTexture) {
+  const tinygltf::Model g = triangle_gltf();
+  const fs::path p = write_gltf(g, "osop_test_tri.gltf");
   MeshOptions metres;
   metres.unit = LengthUnit::Metre;
   const Mesh m = load_mesh(p.string(), metres);
@@ -155,6 +166,58 @@ TEST(Mesh, BadInputsGiveClearErrors) {
   expect_error(temp_file("badindex.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n"), "out of range");
   expect_error(temp_file("degenerate.obj", "v 1 1 1\nv 1 1 1\nv 1 1 1\nf 1 2 3\n"), "degenerate");
   expect_error(temp_file("broken.gltf", "{ not json"), "cannot read glTF");
+}
+
+// Hostile files: refused with a message naming the file and the problem, never a crash,
+// an unbounded allocation or undefined behaviour (issue: hostile input).
+TEST(Mesh, HostileFilesAreRefused) {
+  auto expect_error = [](const fs::path& p, const std::string& needle) {
+    try {
+      load_mesh(p.string());
+      ADD_FAILURE() << p << ": no error";
+    } catch (const MeshError& e) {
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(p.filename().string()), std::string::npos) << e.what();
+    }
+  };
+  // A face list claiming 2e9 corners (allocated 16 GB before), a float list count beyond
+  // size_t, a vertex index beyond int, a coordinate beyond float.
+  expect_error(temp_file("hugelist.ply", std::string(kPlyHeader) + "0 0 0\n1 0 0\n0 1 0\n2000000000 0 1 2\n"), "list of");
+  expect_error(temp_file("floatcount.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+                                           "element face 1\nproperty list float int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n1e30 0 1 2\n"),
+               "list of");
+  expect_error(temp_file("bigindex.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+                                         "element face 1\nproperty list uchar double vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 1e300\n"),
+               "refers to vertex");
+  expect_error(temp_file("bigcoord.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty double x\nproperty double y\nproperty double z\n"
+                                         "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1e300 0 0\n0 1 0\n3 0 1 2\n"),
+               "not finite");
+  // glTF: a node that is its own child (a stack overflow before), a node with two parents,
+  // indices out of range (a raw vector::_M_range_check before), a vertex index beyond the
+  // primitive's vertices.
+  tinygltf::Model g = triangle_gltf();
+  g.nodes[0].children = {0};
+  expect_error(write_gltf(g, "cycle.gltf"), "own ancestor");
+  g = triangle_gltf();
+  tinygltf::Node parent;
+  parent.children = {0};
+  g.nodes.push_back(parent);
+  g.nodes.push_back(parent);
+  g.scenes[0].nodes = {1, 2};
+  expect_error(write_gltf(g, "twoparents.gltf"), "more than one parent");
+  g = triangle_gltf();
+  g.nodes[0].mesh = 7;
+  expect_error(write_gltf(g, "badmesh.gltf"), "mesh index 7 out of range");
+  g = triangle_gltf();
+  g.scenes[0].nodes = {5};
+  expect_error(write_gltf(g, "badnode.gltf"), "node index 5 out of range");
+  g = triangle_gltf();
+  g.meshes[0].primitives[0].material = 3;
+  expect_error(write_gltf(g, "badmaterial.gltf"), "material index 3 out of range");
+  g = triangle_gltf();
+  uint16_t big = 60000;
+  std::memcpy(g.buffers[0].data.data() + 9 * sizeof(float) + 2, &big, 2);
+  expect_error(write_gltf(g, "badvertex.gltf"), "beyond the primitive's 3 vertices");
 }
 
 TEST(Mesh, MissingTextureFallsBackToVertexColours) {

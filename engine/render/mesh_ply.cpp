@@ -14,6 +14,16 @@
 namespace osop {
 namespace {
 
+constexpr size_t kMaxListItems = 1 << 20;  // items in one PLY list (a polygon's corners)
+
+// double -> float without undefined behaviour: beyond float's range is infinite (and the
+// mesh checks refuse it as not finite).
+float narrow(double v) {
+  if (v > 3.4028234663852886e38) return INFINITY;
+  if (v < -3.4028234663852886e38) return -INFINITY;
+  return float(v);
+}
+
 enum class Type { I8, U8, I16, U16, I32, U32, F32, F64 };
 
 Type parse_type(const std::string& s, const std::string& file) {
@@ -157,33 +167,43 @@ Mesh read_ply(const std::string& path) {
       bool has_n = false, has_c = false, has_uv = false;
       for (const Property& p : e.props) {
         if (p.is_list) {
-          const size_t cnt = static_cast<size_t>(r.read(p.count_type));
-          std::vector<double> items(cnt);
-          for (auto& v : items) v = r.read(p.type);
+          // Checked before any cast or allocation: a count is a small non-negative integer
+          // (a float beyond size_t is undefined behaviour, and a huge count would allocate
+          // gigabytes before the truncated file gave itself away).
+          const double cnt_d = r.read(p.count_type);
+          if (!(cnt_d >= 0 && cnt_d <= double(kMaxListItems)) || cnt_d != std::floor(cnt_d))
+            throw MeshError("PLY '" + path + "': " + e.name + " " + std::to_string(i) + " has a list of " + std::to_string(cnt_d) +
+                            " items (at most " + std::to_string(kMaxListItems) + ")");
+          const size_t cnt = static_cast<size_t>(cnt_d);
+          std::vector<double> items;
+          for (size_t k = 0; k < cnt; ++k) items.push_back(r.read(p.type));
           if (is_face && (p.name == "vertex_indices" || p.name == "vertex_index")) {
             if (cnt < 3) throw MeshError("PLY '" + path + "': face " + std::to_string(i) + " has fewer than 3 vertices");
+            for (double v : items)
+              if (!(v >= 0 && v < 2147483647.0))
+                throw MeshError("PLY '" + path + "': face " + std::to_string(i) + " refers to vertex " + std::to_string(v));
             for (size_t k = 1; k + 1 < cnt; ++k)  // fan triangulation of polygons
               m.faces.emplace_back(int(items[0]), int(items[k]), int(items[k + 1]));
           } else if (is_face && p.name == "texcoord") {
             if (cnt != 6) throw MeshError("PLY '" + path + "': face texcoord lists must hold 6 values (triangles)");
-            for (int k = 0; k < 3; ++k) corner_uvs.emplace_back(float(items[2 * k]), float(items[2 * k + 1]));
+            for (int k = 0; k < 3; ++k) corner_uvs.emplace_back(narrow(items[2 * k]), narrow(items[2 * k + 1]));
           }
           continue;
         }
         const double v = r.read(p.type);
         if (!is_vertex) continue;
         const std::string& n = p.name;
-        if (n == "x") pos.x() = float(v);
-        else if (n == "y") pos.y() = float(v);
-        else if (n == "z") pos.z() = float(v);
-        else if (n == "nx") nrm.x() = float(v), has_n = true;
-        else if (n == "ny") nrm.y() = float(v), has_n = true;
-        else if (n == "nz") nrm.z() = float(v), has_n = true;
-        else if (n == "red" || n == "diffuse_red") col.x() = float(v), has_c = true;
-        else if (n == "green" || n == "diffuse_green") col.y() = float(v), has_c = true;
-        else if (n == "blue" || n == "diffuse_blue") col.z() = float(v), has_c = true;
-        else if (n == "texture_u" || n == "u" || n == "s") uv.x() = float(v), has_uv = true;
-        else if (n == "texture_v" || n == "v" || n == "t") uv.y() = float(v), has_uv = true;
+        if (n == "x") pos.x() = narrow(v);
+        else if (n == "y") pos.y() = narrow(v);
+        else if (n == "z") pos.z() = narrow(v);
+        else if (n == "nx") nrm.x() = narrow(v), has_n = true;
+        else if (n == "ny") nrm.y() = narrow(v), has_n = true;
+        else if (n == "nz") nrm.z() = narrow(v), has_n = true;
+        else if (n == "red" || n == "diffuse_red") col.x() = narrow(v), has_c = true;
+        else if (n == "green" || n == "diffuse_green") col.y() = narrow(v), has_c = true;
+        else if (n == "blue" || n == "diffuse_blue") col.z() = narrow(v), has_c = true;
+        else if (n == "texture_u" || n == "u" || n == "s") uv.x() = narrow(v), has_uv = true;
+        else if (n == "texture_v" || n == "v" || n == "t") uv.y() = narrow(v), has_uv = true;
       }
       if (is_vertex) {
         m.positions.push_back(pos);
