@@ -17,6 +17,7 @@ function(osop_test name)
 endfunction()
 
 osop_test(test_runtime)
+osop_test(test_image)
 osop_test(test_gemm)
 osop_test(test_correlation)
 # The same kernels with every binding capped at 1 MiB (the test sets
@@ -178,6 +179,18 @@ add_test(NAME cli.estimate_K_does_not_fit
 add_test(NAME cli.estimate_depth_of_another_size
          COMMAND ${_fail} "depth map .* is 160x120 but the image is 80x60"
                  $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_cli}/small.png --depth ${_cli}/test/000000/depth/000000.png --K 75,75,40,30)
+# Depth mistakes (they were accepted silently before): a zero scale, a colour image given
+# as depth, ICP without depth.
+add_test(NAME cli.estimate_depth_scale_zero
+         COMMAND ${_fail} "the depth scale must be a positive number"
+                 $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_img} --depth ${_cli}/test/000000/depth/000000.png --depth-scale 0 --K 150,150,80,60)
+add_test(NAME cli.estimate_rgb_as_depth
+         COMMAND ${_fail} "000000.png' has 3 channels; a depth map has one"
+                 $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_img} --depth ${_img} --K 150,150,80,60)
+add_test(NAME cli.estimate_icp_without_depth
+         COMMAND ${_fail} "icp refines with the depth map"
+                 $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_img} --icp --K 150,150,80,60)
+set_tests_properties(cli.estimate_depth_scale_zero cli.estimate_rgb_as_depth cli.estimate_icp_without_depth PROPERTIES FIXTURES_REQUIRED cli_inputs)
 add_test(NAME cli.estimate_depth_setup COMMAND $<TARGET_FILE:osop_cli> synth --models ${PROJECT_SOURCE_DIR}/assets/demo --out ${_cli}/small_set --images 1 --width 80 --height 60)
 add_test(NAME cli.estimate_depth_copy COMMAND ${CMAKE_COMMAND} -E copy ${_cli}/small_set/test/000000/rgb/000000.png ${_cli}/small.png)
 set_tests_properties(cli.estimate_depth_setup PROPERTIES FIXTURES_SETUP cli_small FIXTURES_REQUIRED cli_inputs)

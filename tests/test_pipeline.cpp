@@ -48,6 +48,22 @@ TEST_F(PipelineTest, RejectsDepthOfAnotherSize) {
   }
 }
 
+// An ordinary 5 MP photo (it failed before: stage 1's 'attend' kernel asked for more
+// workgroups than a dispatch may have): stage 1 runs at most stage1_max_side a side.
+TEST_F(PipelineTest, LargePhotoRuns) {
+  if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
+  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
+  pipeline::ObjectOptions oo;
+  oo.onboard.views.views = 12, oo.onboard.views.inplane = 1, oo.onboard.views.size = 64;
+  const pipeline::ObjectModel obj = pipeline::load_object(nets, OSOP_ASSETS "/demo/demo_object.obj", oo);
+  pipeline::Estimator est(nets);
+  Image8 rgb{2560, 1920, 3, std::vector<uint8_t>(size_t(2560) * 1920 * 3)};
+  for (size_t i = 0; i < rgb.pixels.size(); ++i) rgb.pixels[i] = uint8_t((i * 2654435761u) >> 24);
+  const pipeline::EstimateResult r = est.estimate(rgb, {2000, 2000, 1280, 960}, nullptr, obj);
+  EXPECT_EQ(r.mask_width, 640);
+  EXPECT_EQ(r.mask_height, 480);
+}
+
 TEST_F(PipelineTest, FeatureCacheFollowsTheTemplatesFraming) {
   // A bank rebuilt with another framing has the same template count but other images:
   // the cached stage-2 vectors and cells must be recomputed, not reused.

@@ -1,3 +1,4 @@
+#include <cmath>
 #include "io/bop_split.hpp"
 
 #include <chrono>
@@ -32,6 +33,8 @@ std::string model_path(const std::string& dataset, int obj_id) {
 }
 
 std::vector<float> load_depth_mm(const std::string& path, int w, int h, double scale) {
+  if (!(scale > 0) || !std::isfinite(scale))
+    throw std::invalid_argument("depth map '" + path + "': the depth scale must be a positive number of mm per unit, not " + std::to_string(scale));
   int dw = 0, dh = 0;
   const std::vector<uint16_t> d = read_image16(path, &dw, &dh);
   if (dw != w || dh != h)
@@ -86,7 +89,7 @@ void run_split(const SplitRunOptions& o, const std::function<std::vector<Detecti
     img.K = cam->second.K;
     fs::path rgb_path = sdir / "rgb" / (id6(img.im_id) + ".png");
     if (!fs::exists(rgb_path)) rgb_path = sdir / "rgb" / (id6(img.im_id) + ".jpg");
-    img.rgb = read_image8(rgb_path.string(), 3);
+    img.rgb = to_rgb(read_image8(rgb_path.string(), 3));  // a grey photo runs as grey RGB
     const fs::path dpath = sdir / "depth" / (id6(img.im_id) + ".png");
     if (o.depth && fs::exists(dpath)) img.depth_mm = load_depth_mm(dpath.string(), img.rgb.width, img.rgb.height, cam->second.depth_scale);
     const auto t_img = Clock::now();

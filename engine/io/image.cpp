@@ -11,12 +11,21 @@
 
 namespace osop {
 
+namespace {
+// The header's size, checked before anything is allocated (a 74-byte PNG may claim 100000^2).
+void check_size(const std::string& path, const OIIO::ImageSpec& spec) {
+  if (spec.width <= 0 || spec.height <= 0 || spec.nchannels <= 0) throw std::runtime_error("image '" + path + "' has no pixels");
+  if (int64_t(spec.width) * spec.height > kMaxImagePixels)
+    throw std::runtime_error("image '" + path + "' is " + std::to_string(spec.width) + "x" + std::to_string(spec.height) +
+                             ": more than osop's limit of " + std::to_string(kMaxImagePixels / 1000000) + " megapixels (8192 x 8192)");
+}
+}  // namespace
+
 Image8 read_image8(const std::string& path, int max_channels) {
   auto in = OIIO::ImageInput::open(path);
   if (!in) throw std::runtime_error("cannot read image '" + path + "': " + OIIO::geterror());
   const OIIO::ImageSpec& spec = in->spec();
-  if (spec.width <= 0 || spec.height <= 0 || spec.nchannels <= 0)
-    throw std::runtime_error("image '" + path + "' has no pixels");
+  check_size(path, spec);
   Image8 img;
   img.width = spec.width;
   img.height = spec.height;
@@ -63,6 +72,13 @@ std::vector<uint16_t> read_image16(const std::string& path, int* width, int* hei
   auto in = OIIO::ImageInput::open(path);
   if (!in) throw std::runtime_error("cannot read image '" + path + "': " + OIIO::geterror());
   const OIIO::ImageSpec& spec = in->spec();
+  check_size(path, spec);
+  // A depth map is one channel of 16-bit (or wider) integers: an 8-bit or colour image
+  // given as depth is a mistake, not a coarse depth map.
+  if (spec.nchannels != 1)
+    throw std::runtime_error("depth image '" + path + "' has " + std::to_string(spec.nchannels) + " channels; a depth map has one");
+  if (spec.format == OIIO::TypeDesc::UINT8 || spec.format == OIIO::TypeDesc::INT8)
+    throw std::runtime_error("depth image '" + path + "' is 8-bit; a depth map is 16-bit (values in depth_scale units)");
   *width = spec.width;
   *height = spec.height;
   std::vector<uint16_t> px(size_t(spec.width) * spec.height);

@@ -17,6 +17,8 @@ struct Image8 {
 
 // Reads any OpenImageIO format as 8-bit, keeping up to `max_channels` channels.
 // Throws std::runtime_error naming the file and the problem.
+// Images larger than this are refused from their header, before any allocation.
+inline constexpr int64_t kMaxImagePixels = int64_t(8192) * 8192;
 Image8 read_image8(const std::string& path, int max_channels = 4);
 // The image as 3-channel RGB: grey (1 or 2 channels) replicated, alpha dropped.
 Image8 to_rgb(const Image8& img);

@@ -168,8 +168,9 @@ Correspondences decode_correspondences(const nets::Matches& m, const TemplateMap
 // Stage 1 at reduced resolution (sides multiples of 16) -> res.mask.
 void Estimator::run_stage1(const Image8& rgb, const ObjectModel& obj, EstimateResult& res) {
   const int m = nets::kInputMultiple;
-  const int w1 = std::max(m, int(std::lround(rgb.width * o_.stage1_scale / m)) * m);
-  const int h1 = std::max(m, int(std::lround(rgb.height * o_.stage1_scale / m)) * m);
+  const double scale = std::min(o_.stage1_scale, o_.stage1_max_side / std::max(rgb.width, rgb.height));
+  const int w1 = std::max(m, int(std::lround(rgb.width * scale / m)) * m);
+  const int h1 = std::max(m, int(std::lround(rgb.height * scale / m)) * m);
   const Image8 small = resize_area(rgb, w1, h1);
   vk::Recorder rec = n_.sched.record(o_.profile ? vk::Profiling::PerCommand : vk::Profiling::Total);
   const auto levels = n_.stage1_levels(rec, small, "image.");

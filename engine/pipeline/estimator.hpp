@@ -29,7 +29,9 @@
 namespace osop::pipeline {
 
 struct EstimatorOptions {
-  double stage1_scale = 0.5;   // stage-1 input size relative to the image
+  double stage1_scale = 0.5;   // stage-1 input size relative to the image ...
+  double stage1_max_side = 640;  // ... at most this many pixels a side (a 12 MP photo is segmented at 640 x 480;
+                                 // the crops of stages 2-3 still come from the full image)
   float mask_threshold = 0.5f;
   int min_instance_pixels = 12;  // at stage-1 resolution
   int max_instances = 3;

@@ -1,0 +1,99 @@
+// Image readers on hostile files: sizes are checked from the header before anything is
+// allocated; depth maps must be one 16-bit channel.
+#include <gtest/gtest.h>
+
+#include <cstdint>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "io/image.hpp"
+
+namespace osop::test {
+namespace {
+
+namespace fs = std::filesystem;
+
+uint32_t crc32(const uint8_t* p, size_t n) {  // PNG's CRC (ISO 3309)
+  uint32_t c = 0xffffffffu;
+  for (size_t i = 0; i < n; ++i) {
+    c ^= p[i];
+    for (int k = 0; k < 8; ++k) c = (c >> 1) ^ (0xedb88320u & (0u - (c & 1u)));
+  }
+  return c ^ 0xffffffffu;
+}
+
+void put32(std::vector<uint8_t>& v, uint32_t x) {
+  for (int s = 24; s >= 0; s -= 8) v.push_back(uint8_t(x >> s));
+}
+
+// A valid PNG signature and IHDR claiming w x h RGB, then an empty IDAT and IEND: a few
+// dozen bytes that ask for w * h * 3 bytes.
+fs::path tiny_png_claiming(uint32_t w, uint32_t h, const std::string& name) {
+  std::vector<uint8_t> f{0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+  const auto chunk = [&](const char* type, const std::vector<uint8_t>& data) {
+    put32(f, uint32_t(data.size()));
+    std::vector<uint8_t> td(type, type + 4);
+    td.insert(td.end(), data.begin(), data.end());
+    f.insert(f.end(), td.begin(), td.end());
+    put32(f, crc32(td.data(), td.size()));
+  };
+  std::vector<uint8_t> ihdr;
+  put32(ihdr, w), put32(ihdr, h);
+  ihdr.insert(ihdr.end(), {8, 2, 0, 0, 0});  // 8-bit RGB
+  chunk("IHDR", ihdr);
+  chunk("IDAT", {});
+  chunk("IEND", {});
+  const fs::path p = fs::temp_directory_path() / name;
+  std::ofstream(p, std::ios::binary).write(reinterpret_cast<const char*>(f.data()), std::streamsize(f.size()));
+  return p;
+}
+
+TEST(Image, HugeHeaderIsRefusedBeforeAllocating) {
+  const fs::path p = tiny_png_claiming(100000, 100000, "osop_huge_header.png");
+  ASSERT_LT(fs::file_size(p), 100u);
+  try {
+    read_image8(p.string(), 3);
+    FAIL() << "a 100000^2 header was accepted";
+  } catch (const std::runtime_error& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("osop_huge_header.png"), std::string::npos) << m;
+    EXPECT_NE(m.find("100000x100000"), std::string::npos) << m;
+    EXPECT_NE(m.find("megapixels"), std::string::npos) << m;
+  }
+  int w = 0, h = 0;
+  EXPECT_THROW(read_image16(p.string(), &w, &h), std::runtime_error);
+}
+
+TEST(Image, DepthMustBeOneSixteenBitChannel) {
+  const fs::path rgb = fs::temp_directory_path() / "osop_rgb_as_depth.png";
+  write_image8(rgb.string(), Image8{8, 8, 3, std::vector<uint8_t>(8 * 8 * 3, 7)});
+  const fs::path grey = fs::temp_directory_path() / "osop_grey8_as_depth.png";
+  write_image8(grey.string(), Image8{8, 8, 1, std::vector<uint8_t>(8 * 8, 7)});
+  int w = 0, h = 0;
+  for (const auto& [p, needle] : {std::pair{rgb, std::string("3 channels")}, std::pair{grey, std::string("8-bit")}}) {
+    try {
+      read_image16(p.string(), &w, &h);
+      ADD_FAILURE() << p << " was read as depth";
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+    }
+  }
+  const fs::path d16 = fs::temp_directory_path() / "osop_depth16.png";
+  write_image16(d16.string(), 8, 8, std::vector<uint16_t>(64, 1234));
+  const auto d = read_image16(d16.string(), &w, &h);
+  ASSERT_EQ(d.size(), 64u);
+  EXPECT_EQ(d[5], 1234);
+}
+
+TEST(Image, GreyPhotoBecomesGreyRgb) {
+  const Image8 g{4, 2, 1, {0, 50, 100, 150, 200, 250, 10, 20}};
+  const Image8 rgb = to_rgb(g);
+  ASSERT_EQ(rgb.channels, 3);
+  EXPECT_EQ(rgb.pixels[3 * 3 + 0], 150);
+  EXPECT_EQ(rgb.pixels[3 * 3 + 2], 150);
+}
+
+}  // namespace
+}  // namespace osop::test
