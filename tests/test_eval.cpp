@@ -80,6 +80,23 @@ TEST(BopResults, CsvRoundTripAndErrors) {
   } catch (const bop::BopError& err) {
     EXPECT_NE(std::string(err.what()).find("line 2"), std::string::npos) << err.what();
   }
+  // Each field whole and sane (these were read as 2, used as NaN, or taken as a pose).
+  const std::string header = "scene_id,im_id,obj_id,score,R,t,time\n", I = "1 0 0 0 1 0 0 0 1";
+  for (const auto& [row, needle] : std::vector<std::pair<std::string, std::string>>{
+           {"2.5,3,5,0.5," + I + ",0 0 1,1", "scene_id '2.5' is not an integer"},
+           {"2,3,5,nan," + I + ",0 0 1,1", "score: nan is not finite"},
+           {"2,3,5,0.5,1 0 0 0 nan 0 0 0 1,0 0 1,1", "R: nan is not finite"},
+           {"2,3,5,0.5,1 0 0 0 2 0 0 0 1,0 0 1,1", "R is not a rotation"},
+           {"2,3,5,0.5,-1 0 0 0 1 0 0 0 1,0 0 1,1", "R is not a rotation"},
+           {"2,3,5,0.5," + I + ",0 0 1x,1", "t: '1x' is not a number"}}) {
+    std::ofstream(p) << header << row << "\n";
+    try {
+      bop::read_results(p.string());
+      ADD_FAILURE() << row << " was accepted";
+    } catch (const bop::BopError& err) {
+      EXPECT_NE(std::string(err.what()).find(needle), std::string::npos) << err.what();
+    }
+  }
   std::ofstream(p) << "wrong,header\n";
   EXPECT_THROW(bop::read_results(p.string()), bop::BopError);
   EXPECT_THROW(bop::read_results("/nonexistent.csv"), bop::BopError);
@@ -119,6 +136,19 @@ TEST(BopEval, ReproducesTheToolkitOnLmo) {
 
 namespace osop::test {
 namespace {
+
+TEST(BopEval, UnknownObjectIsRefused) {
+  const fs::path root = fs::path(OSOP_SHARED_DATA) / "lmo";
+  if (!fs::exists(root / "test_targets_bop19.json")) GTEST_SKIP() << "shared LM-O data absent";
+  bop::Estimate e;
+  e.scene_id = 2, e.im_id = 3, e.obj_id = 999, e.score = 1;
+  try {
+    eval::evaluate(root.string(), {e}, {});
+    FAIL() << "an unknown object id was accepted";
+  } catch (const bop::BopError& err) {
+    EXPECT_NE(std::string(err.what()).find("object 999"), std::string::npos) << err.what();
+  }
+}
 
 TEST(Detection, IouAndBestF1Sweep) {
   EXPECT_DOUBLE_EQ(eval::box_iou({0, 0, 10, 10}, {0, 0, 10, 10}), 1.0);

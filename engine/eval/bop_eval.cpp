@@ -105,9 +105,15 @@ EvalResult evaluate(const std::string& root, const std::vector<bop::Estimate>& r
   const auto infos = bop::load_models_info(models_dir + "/models_info.json");
   const int im_width = fs::exists(root + "/camera.json") ? bop::load_camera(root + "/camera.json").width : 640;
 
-  // Estimates by (scene, im, obj) in file order.
+  // Estimates by (scene, im, obj) in file order; an object the dataset lacks is a mistake
+  // (another dataset's results), not an estimate to ignore.
   std::map<std::tuple<int, int, int>, std::vector<const bop::Estimate*>> ests;
-  for (const auto& e : results) ests[{e.scene_id, e.im_id, e.obj_id}].push_back(&e);
+  for (const auto& e : results) {
+    if (!infos.count(e.obj_id))
+      throw bop::BopError("the results name object " + std::to_string(e.obj_id) + " (scene " + std::to_string(e.scene_id) + ", image " +
+                          std::to_string(e.im_id) + "), which " + models_dir + "/models_info.json does not have");
+    ests[{e.scene_id, e.im_id, e.obj_id}].push_back(&e);
+  }
 
   std::map<int, Points> points;
   std::map<int, std::vector<bop::Symmetry>> syms;

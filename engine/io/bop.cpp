@@ -1,6 +1,8 @@
 #include "io/bop.hpp"
 
 #include <cmath>
+
+#include <Eigen/LU>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -154,19 +156,45 @@ std::vector<Estimate> read_results(const std::string& path) {
     auto fail = [&](const std::string& why) { throw BopError("results '" + path + "' line " + std::to_string(n) + ": " + why); };
     if (f.size() != 7) fail("expected 7 comma-separated fields");
     Estimate e;
-    try {
-      e.scene_id = std::stoi(f[0]), e.im_id = std::stoi(f[1]), e.obj_id = std::stoi(f[2]);
-      e.score = std::stod(f[3]), e.time = std::stod(f[6]);
-      std::stringstream rs(f[4]), ts(f[5]);
-      for (int i = 0; i < 9; ++i)
-        if (!(rs >> e.pose.R(i / 3, i % 3))) fail("R needs 9 space-separated values");
-      for (int i = 0; i < 3; ++i)
-        if (!(ts >> e.pose.t[i])) fail("t needs 3 space-separated values");
-    } catch (const std::invalid_argument&) {
-      fail("malformed number");
-    } catch (const std::out_of_range&) {
-      fail("number out of range");
-    }
+    // Every field whole: "2.5" is not a scene id, "nan" not a score, and R a rotation.
+    const auto integer = [&](const std::string& x, const char* what) {
+      size_t used = 0;
+      int v = 0;
+      try {
+        v = std::stoi(x, &used);
+      } catch (const std::exception&) {
+        fail(std::string(what) + " '" + x + "' is not an integer");
+      }
+      if (used != x.size()) fail(std::string(what) + " '" + x + "' is not an integer");
+      return v;
+    };
+    const auto numbers = [&](const std::string& x, int count, const char* what) {
+      std::vector<double> v;
+      std::stringstream ss(x);
+      for (std::string tok; ss >> tok;) {
+        size_t used = 0;
+        double d = 0;
+        try {
+          d = std::stod(tok, &used);
+        } catch (const std::exception&) {
+          used = 0;
+        }
+        if (used != tok.size()) fail(std::string(what) + ": '" + tok + "' is not a number");
+        if (!std::isfinite(d)) fail(std::string(what) + ": " + tok + " is not finite");
+        v.push_back(d);
+      }
+      if (int(v.size()) != count) fail(std::string(what) + " needs " + std::to_string(count) + " space-separated values, got " + std::to_string(v.size()));
+      return v;
+    };
+    e.scene_id = integer(f[0], "scene_id"), e.im_id = integer(f[1], "im_id"), e.obj_id = integer(f[2], "obj_id");
+    e.score = numbers(f[3], 1, "score")[0];
+    e.time = numbers(f[6], 1, "time")[0];
+    const auto R = numbers(f[4], 9, "R"), t = numbers(f[5], 3, "t");
+    for (int i = 0; i < 9; ++i) e.pose.R(i / 3, i % 3) = R[size_t(i)];
+    for (int i = 0; i < 3; ++i) e.pose.t[i] = t[size_t(i)];
+    const double ortho = (e.pose.R.transpose() * e.pose.R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff();
+    if (ortho > 1e-3 || e.pose.R.determinant() < 0)
+      fail("R is not a rotation (|R^T R - I| = " + std::to_string(ortho) + ", det " + std::to_string(e.pose.R.determinant()) + ")");
     out.push_back(e);
   }
   return out;
