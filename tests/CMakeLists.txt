@@ -191,6 +191,22 @@ add_test(NAME cli.estimate_icp_without_depth
          COMMAND ${_fail} "icp refines with the depth map"
                  $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_img} --icp --K 150,150,80,60)
 set_tests_properties(cli.estimate_depth_scale_zero cli.estimate_rgb_as_depth cli.estimate_icp_without_depth PROPERTIES FIXTURES_REQUIRED cli_inputs)
+# run-bop: a resumed run with other settings, an object without targets and --max-images 0
+# were accepted before (mixed CSV rows, an empty CSV, every image).
+add_test(NAME cli.runbop_first
+         COMMAND $<TARGET_FILE:osop_cli> run-bop --dataset ${_cli} --out ${_cli}/rb/r.csv --views 12 --inplane 1 --max-images 1)
+set_tests_properties(cli.runbop_first PROPERTIES FIXTURES_SETUP cli_runbop FIXTURES_REQUIRED cli_inputs)
+add_test(NAME cli.runbop_resume_other_settings
+         COMMAND ${_fail} "was made with other settings"
+                 $<TARGET_FILE:osop_cli> run-bop --dataset ${_cli} --out ${_cli}/rb/r.csv --views 12 --inplane 1 --hypotheses 2)
+add_test(NAME cli.runbop_unknown_object
+         COMMAND ${_fail} "object 999 has no target"
+                 $<TARGET_FILE:osop_cli> run-bop --dataset ${_cli} --out ${_cli}/rb/other.csv --views 12 --inplane 1 --objects 999)
+add_test(NAME cli.runbop_max_images_zero
+         COMMAND ${_fail} "max-images"
+                 $<TARGET_FILE:osop_cli> run-bop --dataset ${_cli} --out ${_cli}/rb/other.csv --views 12 --inplane 1 --max-images 0)
+set_tests_properties(cli.runbop_resume_other_settings cli.runbop_unknown_object cli.runbop_max_images_zero
+                     PROPERTIES FIXTURES_REQUIRED "cli_inputs;cli_runbop")
 add_test(NAME cli.estimate_depth_setup COMMAND $<TARGET_FILE:osop_cli> synth --models ${PROJECT_SOURCE_DIR}/assets/demo --out ${_cli}/small_set --images 1 --width 80 --height 60)
 add_test(NAME cli.estimate_depth_copy COMMAND ${CMAKE_COMMAND} -E copy ${_cli}/small_set/test/000000/rgb/000000.png ${_cli}/small.png)
 set_tests_properties(cli.estimate_depth_setup PROPERTIES FIXTURES_SETUP cli_small FIXTURES_REQUIRED cli_inputs)

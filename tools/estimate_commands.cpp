@@ -231,11 +231,16 @@ int cmd_demo(const DemoArgs& a) {
 }
 
 int cmd_run_bop(const RunBopArgs& a) {
-  const bop::SplitRunOptions& so = a.split;
+  bop::SplitRunOptions so = a.split;
   vk::Context ctx;
   vk::Scheduler sched(ctx);
   const auto nets_ptr = make_networks(ctx, sched, a.m);
   pipeline::Networks& nets = *nets_ptr;
+  // What the results depend on: a resumed run must match (bop::SplitRunOptions::settings).
+  so.settings = "weights=" + std::to_string(nets.weights_hash) + "\nviews=" + std::to_string(a.m.views) + "x" + std::to_string(a.m.inplane) +
+                "\nhypotheses=" + std::to_string(a.m.hypotheses) + "\nicp=" + std::to_string(a.m.icp) + "\nstage1=" +
+                (nets.stage1.features() == nets::Stage1Features::Pretrained ? "pretrained" : "scratch") + "\nstage2=" + a.m.stage2 +
+                (a.m.cells_unmasked ? " unmasked" : "");
   pipeline::Estimator est(nets, estimator_options(a.m));
   std::map<int, std::unique_ptr<pipeline::ObjectModel>> objects;
   const std::string cache = a.cache.empty() ? (fs::path(so.out).parent_path() / "osop-cache").string() : a.cache;

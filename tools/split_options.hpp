@@ -14,7 +14,7 @@ inline void add_split_options(CLI::App* c, bop::SplitRunOptions& o) {
   c->add_option("--targets", o.targets, "targets JSON (default: DATASET/test_targets_bop19.json)");
   c->add_option("--out", o.out, "results CSV to write (resumable)")->required();
   c->add_option("--objects", o.objects, "only these object ids");
-  c->add_option("--max-images", o.max_images, "stop after this many images");
+  c->add_option("--max-images", o.max_images, "stop after this many images (default: all)")->check(CLI::Range(1, 1 << 30));
 }
 
 }  // namespace osop::cli

@@ -1,5 +1,6 @@
-#include <cmath>
 #include "io/bop_split.hpp"
+
+#include <cmath>
 
 #include <chrono>
 #include <cstdio>
@@ -52,12 +53,27 @@ void run_split(const SplitRunOptions& o, const std::function<std::vector<Detecti
   for (const auto& t : load_targets(targets_path))
     if (o.objects.empty() || std::find(o.objects.begin(), o.objects.end(), t.obj_id) != o.objects.end())
       images[{t.scene_id, t.im_id}].push_back(t.obj_id);
-  // Resume: images listed in OUT.done are skipped, their rows kept.
+  for (int id : o.objects) {
+    bool found = false;
+    for (const auto& [key, objs] : images) found = found || std::find(objs.begin(), objs.end(), id) != objs.end();
+    if (!found) throw BopError("object " + std::to_string(id) + " has no target in " + targets_path);
+  }
+  // Resume: images listed in OUT.done are skipped, their rows kept — if OUT.settings says
+  // they were made the same way.
   std::vector<Estimate> done;
   std::set<std::pair<int, int>> finished;
-  const std::string done_list = o.out + ".done", det_path = o.out + ".detections.json";
+  const std::string done_list = o.out + ".done", det_path = o.out + ".detections.json", settings_path = o.out + ".settings";
+  std::string objects_list;
+  for (int id : o.objects) objects_list += std::to_string(id) + " ";
+  const std::string settings = "dataset=" + fs::weakly_canonical(root).string() + "\nsplit=" + o.split + "\ntargets=" + targets_path +
+                               "\nobjects=" + objects_list + "\ndepth=" + std::to_string(o.depth) + "\n" + o.settings + "\n";
   json detections = json::array();
   if (fs::exists(o.out) && fs::exists(done_list)) {
+    std::ifstream sf(settings_path);
+    const std::string before((std::istreambuf_iterator<char>(sf)), std::istreambuf_iterator<char>());
+    if (before != settings)
+      throw BopError("'" + o.out + "' was made with other settings (" + settings_path + (sf ? "" : " is missing") +
+                     "): delete it or give another --out.\nthen:\n" + before + "now:\n" + settings);
     done = read_results(o.out);
     std::ifstream f(done_list);
     int s, i;
@@ -71,6 +87,11 @@ void run_split(const SplitRunOptions& o, const std::function<std::vector<Detecti
     fs::remove(done_list);  // a stale list without its results file
   }
   if (!fs::path(o.out).parent_path().empty()) fs::create_directories(fs::path(o.out).parent_path());
+  {
+    std::ofstream sf(settings_path);
+    sf << settings;
+    if (!sf) throw BopError("cannot write '" + settings_path + "'");
+  }
   std::map<int, Scene> scenes;
   size_t n = 0;
   const size_t total = o.max_images > 0 ? std::min(images.size(), size_t(o.max_images)) : images.size();

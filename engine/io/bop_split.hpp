@@ -34,6 +34,10 @@ struct SplitRunOptions {
   bool depth = false;                            // load depth maps where the split has them
   int max_images = 0;                            // 0: all
   std::string name = "run-bop";                  // for the progress line
+  // What the results depend on (the estimator's settings), stored beside the CSV as
+  // OUT.settings: a resumed run with other settings (or other objects or targets) is
+  // refused instead of mixing two configurations in one file.
+  std::string settings;
 };
 
 // The models folder of a dataset: models/ if present, else models_eval/.

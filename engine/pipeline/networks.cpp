@@ -55,6 +55,7 @@ Networks::Networks(vk::Context& c, vk::Scheduler& s, const std::string& path, co
       weights_path(path),
       features_hash(0),
       descriptor_hash(0),
+      weights_hash(0),
       weights(load_weights(path)),
       pretrained(load_pretrained(pretrained_path)),
       backbone(c, s, weights),
@@ -64,6 +65,7 @@ Networks::Networks(vk::Context& c, vk::Scheduler& s, const std::string& path, co
       stage3(c, s, weights),
       arena(c) {
   features_hash = hash_tensors(weights, {"backbone.", "stage2."});
+  weights_hash = hash_tensors(weights, {""}, hash_tensors(pretrained, {""}));
   if (!pretrained_path.empty()) {
     cells = std::make_unique<nets::PretrainedCells>(c, s, pretrained);
     const auto& po = cells->options();

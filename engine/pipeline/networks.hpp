@@ -31,6 +31,7 @@ struct Networks {
   // XXH3 of the stage-1 descriptor's extractor (stage 1's backbone copy, or the pretrained
   // network) and which one it is: the stage-1 descriptor depends on nothing else.
   uint64_t descriptor_hash;
+  uint64_t weights_hash;  // XXH3 of every tensor of the weights file and the pretrained one: what results depend on
   nn::WeightFile weights;
   nn::WeightFile pretrained;       // empty without a pretrained_path
   nets::Backbone backbone;         // stages 2 and 3: patches, templates
