@@ -190,7 +190,11 @@ add_test(NAME cli.estimate_rgb_as_depth
 add_test(NAME cli.estimate_icp_without_depth
          COMMAND ${_fail} "icp refines with the depth map"
                  $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_img} --icp --K 150,150,80,60)
-set_tests_properties(cli.estimate_depth_scale_zero cli.estimate_rgb_as_depth cli.estimate_icp_without_depth PROPERTIES FIXTURES_REQUIRED cli_inputs)
+add_test(NAME cli.estimate_vis_over_input
+         COMMAND ${_fail} "is the input .* refusing to overwrite it"
+                 $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_img} --vis ${_img} --K 150,150,80,60)
+set_tests_properties(cli.estimate_depth_scale_zero cli.estimate_rgb_as_depth cli.estimate_icp_without_depth cli.estimate_vis_over_input
+                     PROPERTIES FIXTURES_REQUIRED cli_inputs)
 # run-bop: a resumed run with other settings, an object without targets and --max-images 0
 # were accepted before (mixed CSV rows, an empty CSV, every image).
 add_test(NAME cli.runbop_first

@@ -1,5 +1,6 @@
-// Image readers on hostile files: sizes are checked from the header before anything is
-// allocated; depth maps must be one 16-bit channel.
+// Image readers on hostile files (sizes are checked from the header before anything is
+// allocated; depth maps must be one 16-bit channel) and the writers every output goes
+// through (io/text_file.hpp).
 #include <gtest/gtest.h>
 
 #include <cstdint>
@@ -9,6 +10,10 @@
 #include <vector>
 
 #include "io/image.hpp"
+#include "io/text_file.hpp"
+
+#include <sys/stat.h>
+#include <unistd.h>
 
 namespace osop::test {
 namespace {
@@ -93,6 +98,43 @@ TEST(Image, GreyPhotoBecomesGreyRgb) {
   ASSERT_EQ(rgb.channels, 3);
   EXPECT_EQ(rgb.pixels[3 * 3 + 0], 150);
   EXPECT_EQ(rgb.pixels[3 * 3 + 2], 150);
+}
+
+// Outputs: a symlink, FIFO or directory as the target is refused (renaming a temporary
+// over it replaced it before), a failed write leaves no temporary, temporaries are unique.
+TEST(Output, NonRegularTargetsAndFailedWrites) {
+  const fs::path dir = fs::temp_directory_path() / ("osop_out_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const fs::path real = dir / "real.txt", link = dir / "link.txt", fifo = dir / "fifo.txt";
+  write_text_atomic(real.string(), "keep\n");
+  fs::create_symlink(real, link);
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  for (const auto& [p, needle] : {std::pair{link, std::string("symbolic link")}, std::pair{fifo, std::string("not a regular file")},
+                                  std::pair{dir, std::string("not a regular file")}}) {
+    try {
+      write_text_atomic(p.string(), "x");
+      ADD_FAILURE() << p << " was written";
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+    }
+  }
+  EXPECT_TRUE(fs::is_symlink(fs::symlink_status(link)));
+  EXPECT_TRUE(fs::is_fifo(fs::status(fifo)));
+  std::ifstream kept(real);
+  std::string line;
+  std::getline(kept, line);
+  EXPECT_EQ(line, "keep");
+  // A writer that fails half-way: the target is untouched and no temporary is left.
+  EXPECT_THROW(write_file_atomic(real.string(), [](std::ostream& o) { o << "half"; throw std::runtime_error("boom"); }), std::runtime_error);
+  size_t files = 0;
+  for (const auto& e : fs::directory_iterator(dir)) (void)e, ++files;
+  EXPECT_EQ(files, 3u) << "a temporary was left behind";
+  EXPECT_NE(unique_temp_path(real.string()), unique_temp_path(real.string()));
+  // Writing a result over an input is refused, by any path to it.
+  EXPECT_THROW(check_not_an_input((dir / "." / "real.txt").string(), {real.string()}), std::runtime_error);
+  EXPECT_NO_THROW(check_not_an_input((dir / "new.txt").string(), {real.string()}));
+  fs::remove_all(dir);
 }
 
 }  // namespace

@@ -137,6 +137,7 @@ std::unique_ptr<pipeline::Networks> make_networks(vk::Context& ctx, vk::Schedule
 
 int cmd_estimate(const EstimateArgs& a) {
   if (!fs::exists(a.model)) throw std::runtime_error("model file '" + a.model + "' does not exist");
+  for (const auto& out : {a.out, a.vis}) check_not_an_input(out, {a.model, a.rgb, a.depth, a.camera});
   const Image8 rgb = to_rgb(read_image8(a.rgb, 3));  // a grey photo runs as grey RGB
   if (a.m.icp && a.depth.empty()) throw std::invalid_argument("--icp refines with the depth map: give --depth too");
   if (a.camera.empty() == a.K.empty()) throw std::runtime_error("give the intrinsics with exactly one of --camera or --K");

@@ -200,7 +200,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
   std::map<int, int> raster_ids;
   std::map<int, bop::Scene> scenes;
   double tp = 0, fp = 0, fn = 0;
-  std::vector<double> rot_errors;
+  std::vector<double> rot_errors, stage1_crop_errors;
   double within2 = 0, matched = 0, decoded = 0, decoded_right = 0;
   int done = 0;
   for (const auto& t : targets) {
@@ -237,6 +237,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
     pipeline::EstimatorOptions trained;  // the stage-2 row: osop's trained stage 2 (cells are a floor row)
     trained.stage2 = pipeline::EstimatorOptions::Stage2::Trained;
     pipeline::Estimator est(nets, trained);
+    pipeline::Estimator est_default(nets);  // the estimator as it runs (stage 2 = pretrained cells, masked by stage 1)
     for (size_t k = 0; k < gts.size(); ++k) {
       if (gts[k].obj_id != t.obj_id) continue;
       const uint32_t inst = uint32_t(k + 1);
@@ -251,7 +252,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
       if (px < 16) continue;
       ++done;
       // Stage 1 (the whole image; the estimator's own input size).
-      const pipeline::EstimateResult r = est.estimate(rgb, K, nullptr, obj);
+      const pipeline::EstimateResult r = est_default.estimate(rgb, K, nullptr, obj);
       const int mw = r.mask_width, mh = r.mask_height;
       for (int y = 0; y < mh; ++y)
         for (int x = 0; x < mw; ++x) {
@@ -263,6 +264,23 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
           const bool g = on * 2 > all, p = r.mask[size_t(y) * mw + x] > 0.5f;
           tp += g && p, fp += !g && p, fn += g && !p;
         }
+      // Stage 2 as the estimator runs it, on stage 1's own crop of this instance: the
+      // estimate whose box overlaps the visible GT box best (IoU >= 0.5).
+      {
+        double best_iou = 0;
+        const pipeline::Estimate* hit = nullptr;
+        for (const auto& e : r.estimates) {
+          const double ix = std::max(0, std::min(e.bbox[0] + e.bbox[2], x1 + 1) - std::max(e.bbox[0], x0));
+          const double iy = std::max(0, std::min(e.bbox[1] + e.bbox[3], y1 + 1) - std::max(e.bbox[1], y0));
+          const double inter = ix * iy, uni = double(e.bbox[2]) * e.bbox[3] + double(x1 - x0 + 1) * (y1 - y0 + 1) - inter;
+          if (uni > 0 && inter / uni > best_iou) best_iou = inter / uni, hit = &e;
+        }
+        if (hit && best_iou >= 0.5) {
+          const Pose& g = gts[k].pose;
+          const Eigen::Vector3d centre = ((obj.mesh.bbox_min + obj.mesh.bbox_max) * 0.5f).cast<double>();
+          stage1_crop_errors.push_back(angle_deg(obj.bank.views[size_t(hit->template_index)].pose.R, centring_rotation(g.apply(centre)) * g.R));
+        }
+      }
       // Stage 2 on the GT crop, masked by the GT visible mask.
       const double side = std::max(16.0, std::max(x1 - x0 + 1, y1 - y0 + 1) / 0.8);
       const pipeline::Crop crop = pipeline::square_crop((x0 + x1) / 2.0, (y0 + y1) / 2.0, side, T);
@@ -342,6 +360,12 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
               tp / std::max(1.0, tp + fn), tp / std::max(1.0, tp + fp + fn));
   std::printf("stage 2  trained stage 2, best-template rotation error: median %.1f deg, %.1f %% under 15 deg  (templates framed: %s)\n", median,
               100 * under15, a.framing.c_str());
+  {
+    const Summary s1 = summarise(stage1_crop_errors);
+    std::printf("stage 2  the estimator's own (cells on stage 1's crop and mask): %zu of %d instances detected (box IoU >= 0.5), "
+                "their template's error median %.1f deg, %.1f %% < 15, %.1f %% < 30\n",
+                stage1_crop_errors.size(), done, s1.median, s1.under15, s1.under30);
+  }
   std::printf("stage 2  floors on the same crops and bank (median deg / %% < 15 / %% < 30), background left in | GT mask applied:\n");
   for (const Floor& f : floors) {
     const Summary in = summarise(f.errors[0]), gm = summarise(f.errors[1]);

@@ -1,5 +1,7 @@
 #include "io/bop.hpp"
 
+#include "io/text_file.hpp"
+
 #include <cmath>
 
 #include <Eigen/LU>
@@ -201,26 +203,25 @@ std::vector<Estimate> read_results(const std::string& path) {
 }
 
 void write_results(const std::string& path, const std::vector<Estimate>& ests) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp);
-    if (!out) throw BopError("cannot write results '" + tmp + "'");
-    out << "scene_id,im_id,obj_id,score,R,t,time\n";
-    char buf[64];
-    auto num = [&](double v) {
-      std::snprintf(buf, sizeof buf, "%.17g", v);
-      return std::string(buf);
-    };
-    for (const auto& e : ests) {
-      out << e.scene_id << "," << e.im_id << "," << e.obj_id << "," << num(e.score) << ",";
-      for (int i = 0; i < 9; ++i) out << (i ? " " : "") << num(e.pose.R(i / 3, i % 3));
-      out << ",";
-      for (int i = 0; i < 3; ++i) out << (i ? " " : "") << num(e.pose.t[i]);
-      out << "," << num(e.time) << "\n";
-    }
-    if (!out) throw BopError("writing results '" + tmp + "' failed");
+  try {
+    write_file_atomic(path, [&](std::ostream& out) {
+      out << "scene_id,im_id,obj_id,score,R,t,time\n";
+      char buf[64];
+      auto num = [&](double v) {
+        std::snprintf(buf, sizeof buf, "%.17g", v);
+        return std::string(buf);
+      };
+      for (const auto& e : ests) {
+        out << e.scene_id << "," << e.im_id << "," << e.obj_id << "," << num(e.score) << ",";
+        for (int i = 0; i < 9; ++i) out << (i ? " " : "") << num(e.pose.R(i / 3, i % 3));
+        out << ",";
+        for (int i = 0; i < 3; ++i) out << (i ? " " : "") << num(e.pose.t[i]);
+        out << "," << num(e.time) << "\n";
+      }
+    }, "results");
+  } catch (const std::runtime_error& e) {
+    throw BopError(e.what());
   }
-  std::filesystem::rename(tmp, path);
 }
 
 }  // namespace osop::bop

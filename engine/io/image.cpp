@@ -1,5 +1,7 @@
 #include "io/image.hpp"
 
+#include "io/text_file.hpp"
+
 #include <algorithm>
 #include <cmath>
 
@@ -41,11 +43,8 @@ namespace {
 // Writes to a hidden temporary name in the same folder, then renames into place.
 void write_atomic(const std::string& path, int w, int h, int channels, OIIO::TypeDesc type, const void* data) {
   const std::filesystem::path final_path(path);
-  std::string name = ".";  // built by appends: GCC 12 warns falsely (-Wrestrict) on "." + string
-  name += final_path.filename().string();
-  name += ".tmp";
-  name += final_path.extension().string();
-  const std::string tmp = (final_path.parent_path() / name).string();
+  check_output_target(path);
+  const std::string tmp = unique_temp_path(path);
   auto out = OIIO::ImageOutput::create(path);
   if (!out) throw std::runtime_error("no image writer for '" + path + "': " + OIIO::geterror());
   OIIO::ImageSpec spec(w, h, channels, type);

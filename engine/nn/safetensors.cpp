@@ -1,5 +1,7 @@
 #include "nn/safetensors.hpp"
 
+#include "io/text_file.hpp"
+
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -101,19 +103,18 @@ void WeightFile::save(const std::string& path) const {
   if (!metadata_.empty()) j["__metadata__"] = metadata_;
   std::string header = j.dump();
   while (header.size() % 8) header += ' ';  // keep the data 8-byte aligned
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw WeightError("cannot write weight file '" + tmp + "'");
-    unsigned char lenb[8];
-    uint64_t len = header.size();
-    for (int i = 0; i < 8; ++i) lenb[i] = uint8_t(len >> (8 * i));
-    out.write(reinterpret_cast<const char*>(lenb), 8);
-    out.write(header.data(), std::streamsize(header.size()));
-    out.write(data.data(), std::streamsize(data.size()));
-    if (!out) throw WeightError("writing weight file '" + tmp + "' failed");
+  try {
+    write_file_atomic(path, [&](std::ostream& out) {
+      unsigned char lenb[8];
+      uint64_t len = header.size();
+      for (int i = 0; i < 8; ++i) lenb[i] = uint8_t(len >> (8 * i));
+      out.write(reinterpret_cast<const char*>(lenb), 8);
+      out.write(header.data(), std::streamsize(header.size()));
+      out.write(data.data(), std::streamsize(data.size()));
+    }, "weight file");
+  } catch (const std::runtime_error& e) {
+    throw WeightError(e.what());
   }
-  std::filesystem::rename(tmp, path);
 }
 
 const std::vector<float>& WeightFile::get(const std::string& name, const std::vector<int64_t>& shape) const {

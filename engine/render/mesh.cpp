@@ -1,5 +1,7 @@
 #include "render/mesh.hpp"
 
+#include "io/text_file.hpp"
+
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
@@ -87,7 +89,12 @@ void finalize_mesh(Mesh& m) {
 }
 
 void write_ply(const std::string& path, const Mesh& m) {
-  const std::string tmp = path + ".tmp";
+  try {
+    check_output_target(path);
+  } catch (const std::runtime_error& e) {
+    throw MeshError(e.what());
+  }
+  const std::string tmp = unique_temp_path(path);
   {
     std::FILE* f = std::fopen(tmp.c_str(), "wb");
     if (!f) throw MeshError("cannot write '" + tmp + "'");
@@ -116,7 +123,7 @@ void write_ply(const std::string& path, const Mesh& m) {
     std::fclose(f);
     if (!ok) {
       std::remove(tmp.c_str());
-      throw MeshError("writing '" + tmp + "' failed");
+      throw MeshError("writing '" + path + "' failed (disk full?)");
     }
   }
   std::filesystem::rename(tmp, path);

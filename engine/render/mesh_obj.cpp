@@ -11,6 +11,8 @@
 
 #include "render/mesh.hpp"
 
+#include "io/text_file.hpp"
+
 namespace osop {
 namespace {
 
@@ -174,33 +176,32 @@ void write_obj(const std::string& path, const Mesh& m) {
   const fs::path dir = p.parent_path().empty() ? fs::path(".") : p.parent_path();
   const bool tex = m.textured();
   if (tex) write_image8((dir / (stem + ".png")).string(), m.texture);
-  {
-    std::ofstream mtl(dir / (stem + ".mtl.tmp"));
-    mtl << "newmtl material\nKd " << m.color_factor.x() << " " << m.color_factor.y() << " " << m.color_factor.z() << "\n";
-    if (tex) mtl << "map_Kd " << stem << ".png\n";
-    if (!mtl) throw MeshError("cannot write '" + (dir / (stem + ".mtl")).string() + "'");
-  }
-  fs::rename(dir / (stem + ".mtl.tmp"), dir / (stem + ".mtl"));
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream o(tmp);
-    o << "# osop mesh (mm)\nmtllib " << stem << ".mtl\nusemtl material\n";
-    for (const auto& v : m.positions) o << "v " << v.x() << " " << v.y() << " " << v.z() << "\n";
-    // OBJ's v runs upwards; osop's uv has v = 0 at the image top.
-    if (tex)
-      for (const auto& t : m.uvs) o << "vt " << t.x() << " " << 1.0f - t.y() << "\n";
-    for (const auto& n : m.normals) o << "vn " << n.x() << " " << n.y() << " " << n.z() << "\n";
-    for (const auto& f : m.faces) {
-      o << "f";
-      for (int c = 0; c < 3; ++c) {
-        const int i = f[c] + 1;
-        o << " " << i << "/" << (tex ? std::to_string(i) : "") << "/" << i;
+  try {
+    write_file_atomic((dir / (stem + ".mtl")).string(), [&](std::ostream& mtl) {
+      mtl << "newmtl material\nKd " << m.color_factor.x() << " " << m.color_factor.y() << " " << m.color_factor.z() << "\n";
+      if (tex) mtl << "map_Kd " << stem << ".png\n";
+    }, "material");
+    write_file_atomic(path, [&](std::ostream& o) {
+      o << "# osop mesh (mm)\nmtllib " << stem << ".mtl\nusemtl material\n";
+      for (const auto& v : m.positions) o << "v " << v.x() << " " << v.y() << " " << v.z() << "\n";
+      // OBJ's v runs upwards; osop's uv has v = 0 at the image top.
+      if (tex)
+        for (const auto& t : m.uvs) o << "vt " << t.x() << " " << 1.0f - t.y() << "\n";
+      for (const auto& n : m.normals) o << "vn " << n.x() << " " << n.y() << " " << n.z() << "\n";
+      for (const auto& f : m.faces) {
+        o << "f";
+        for (int c = 0; c < 3; ++c) {
+          const int i = f[c] + 1;
+          o << " " << i << "/" << (tex ? std::to_string(i) : "") << "/" << i;
+        }
+        o << "\n";
       }
-      o << "\n";
-    }
-    if (!o) throw MeshError("cannot write '" + path + "'");
+    }, "mesh");
+  } catch (const MeshError&) {
+    throw;
+  } catch (const std::runtime_error& e) {
+    throw MeshError(e.what());
   }
-  fs::rename(tmp, path);
 }
 
 }  // namespace osop

@@ -1,5 +1,7 @@
 #include "render/template_bank.hpp"
 
+#include "io/text_file.hpp"
+
 #include <xxhash.h>
 
 #include <cstdio>
@@ -96,20 +98,14 @@ void TemplateBank::save(const std::string& path) const {
 
   const std::filesystem::path final_path(path);
   if (final_path.has_parent_path()) std::filesystem::create_directories(final_path.parent_path());
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw BankError("cannot write template bank '" + tmp + "'");
-    out.write(reinterpret_cast<const char*>(&h), sizeof h);
-    for (const auto& [p, sz] : parts) out.write(static_cast<const char*>(p), std::streamsize(sz));
-    out.flush();
-    if (!out) {
-      out.close();
-      std::filesystem::remove(tmp);
-      throw BankError("writing template bank '" + tmp + "' failed (disk full?)");
-    }
+  try {
+    write_file_atomic(path, [&](std::ostream& out) {
+      out.write(reinterpret_cast<const char*>(&h), sizeof h);
+      for (const auto& [p, sz] : parts) out.write(static_cast<const char*>(p), std::streamsize(sz));
+    }, "template bank");
+  } catch (const std::runtime_error& e) {
+    throw BankError(e.what());
   }
-  std::filesystem::rename(tmp, final_path);  // atomic on one file system
 }
 
 TemplateBank TemplateBank::load_header(const std::string& path) {
