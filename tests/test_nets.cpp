@@ -176,7 +176,15 @@ TEST_F(NetsTest, PretrainedStage1MatchesTrainer) {
   vk::Recorder r = sched().record();
   const nn::Tensor& mask = s1.record(r, levels, obj, arena);
   sched().run(r);
-  expect_close(nets::download_chw(sched(), mask), p.get("out.stage1m_mask", {1, S, S}), "pretrained stage 1 mask");
+  // Probabilities near 0 or 1 hide differences (a trained stage 1 sees no object in this
+  // procedural scene): the logits log(p / (1 - p)) too.
+  const auto logits = [](std::vector<float> q) {
+    for (auto& v : q) v = std::log(std::max(v, 1e-30f) / std::max(1.0f - v, 1e-7f));
+    return q;
+  };
+  const auto got = nets::download_chw(sched(), mask);
+  expect_close(got, p.get("out.stage1m_mask", {1, S, S}), "pretrained stage 1 mask");
+  expect_close(logits(got), logits(p.get("out.stage1m_mask", {1, S, S})), "pretrained stage 1 logits");
 }
 
 TEST_F(NetsTest, MissingOrMisshapenTensorIsNamed) {
