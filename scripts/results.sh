@@ -30,6 +30,7 @@ run() {  # name dataset extra-args...   (TARGETS=file: only those targets)
 run lmo_rgb_pnp "$LMO"
 run lmo_rgb_pnp_hyp5 "$LMO" --hypotheses 5
 run lmo_rgb_pnp_trained "$LMO" --stage2 trained   # osop's own trained stage 2 instead of the pretrained cells
+run lmo_rgb_pnp_scratch_stage1 "$LMO" --stage1 scratch  # the from-scratch stage 1 instead of the pretrained-feature one
 
 # The subset's one real RGB-D frame: the targets of the images that have a depth map.
 python3 - "$LMO" "$OUT/lmo_rgbd_targets.json" <<'PY'
@@ -59,3 +60,17 @@ if [ ! -d "$OUT/synth_ycb" ]; then
   $OSOP synth --models "$OUT/ycb6" --out "$OUT/synth_ycb" --scenes 1 --images 15 --objects 3 --units m --seed 3
 fi
 $OSOP eval-stages --dataset "$OUT/synth_ycb" --from-source --source-units m --cache "$OUT/cache_ycb" "${TPL[@]}" | tee "$OUT/stages_ycb.txt"
+
+# Stage 1's selection evidence: synthetic scenes of the three YCB objects the trainer held
+# out (028_skillet_lid, 044_flat_screwdriver, 062_dice; never trained on), per stage 1.
+if [ ! -d "$OUT/synth_ycb_heldout" ]; then
+  for o in 028_skillet_lid 044_flat_screwdriver 062_dice; do
+    mkdir -p "$OUT/ycb_heldout/$o" && cp ../shared/data/ycb/$o/* "$OUT/ycb_heldout/$o/"
+  done
+  $OSOP synth --models "$OUT/ycb_heldout" --out "$OUT/synth_ycb_heldout" --scenes 1 --images 20 --objects 3 --units m --seed 5 \
+    --backgrounds /usr/share/backgrounds
+fi
+for s1 in pretrained scratch; do
+  $OSOP eval-stages --dataset "$OUT/synth_ycb_heldout" --from-source --source-units m --cache "$OUT/cache_ycb_heldout" "${TPL[@]}" \
+    --stage1 $s1 | tee "$OUT/stages_ycb_heldout_$s1.txt"
+done

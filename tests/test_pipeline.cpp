@@ -31,6 +31,31 @@ TEST_F(PipelineTest, RejectsIntrinsicsThatDoNotFitTheImage) {
   }
 }
 
+// Instances from the stage-1 mask: components above the threshold, largest first; with
+// hysteresis each grows through connected pixels above the lower threshold, so two
+// confident pieces of one object joined by a weaker band become one instance with the
+// object's extent.
+TEST(Components, ThresholdAndHysteresis) {
+  const int w = 12, h = 5;
+  std::vector<float> m(size_t(w) * h, 0.0f);
+  for (int y = 1; y <= 3; ++y) {
+    for (int x = 1; x <= 3; ++x) m[size_t(y) * w + x] = 0.9f;   // a confident piece
+    for (int x = 4; x <= 6; ++x) m[size_t(y) * w + x] = 0.3f;   // a weaker band
+    for (int x = 7; x <= 8; ++x) m[size_t(y) * w + x] = 0.8f;   // another confident piece
+  }
+  m[size_t(2) * w + 11] = 0.3f;  // weak and alone: never an instance
+  const auto plain = pipeline::components(m, w, h, 0.5f);
+  ASSERT_EQ(plain.size(), 2u);
+  EXPECT_EQ(plain[0].pixels, 9);
+  EXPECT_EQ(plain[0].x1 - plain[0].x0 + 1, 3);
+  const auto grown = pipeline::components(m, w, h, 0.5f, 0.25f);
+  ASSERT_EQ(grown.size(), 1u);
+  EXPECT_EQ(grown[0].pixels, 24);
+  EXPECT_EQ(grown[0].x0, 1);
+  EXPECT_EQ(grown[0].x1, 8);
+  EXPECT_NEAR(grown[0].mean, (9 * 0.9 + 9 * 0.3 + 6 * 0.8) / 24, 1e-6);
+}
+
 TEST_F(PipelineTest, RejectsDepthOfAnotherSize) {
   if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);

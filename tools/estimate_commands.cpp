@@ -60,6 +60,7 @@ pipeline::EstimatorOptions estimator_options(const ModelArgs& m) {
   if (m.stage2 != "trained" && m.stage2 != "cells") throw std::invalid_argument("--stage2 must be trained or cells, not '" + m.stage2 + "'");
   o.stage2 = m.stage2 == "cells" ? pipeline::EstimatorOptions::Stage2::PretrainedCells : pipeline::EstimatorOptions::Stage2::Trained;
   o.cells_masked = !m.cells_unmasked;
+  o.mask_grow_threshold = m.mask_grow;
   return o;
 }
 
@@ -241,7 +242,7 @@ int cmd_run_bop(const RunBopArgs& a) {
   so.settings = "weights=" + std::to_string(nets.weights_hash) + "\nviews=" + std::to_string(a.m.views) + "x" + std::to_string(a.m.inplane) +
                 "\nhypotheses=" + std::to_string(a.m.hypotheses) + "\nicp=" + std::to_string(a.m.icp) + "\nstage1=" +
                 (nets.stage1.features() == nets::Stage1Features::Pretrained ? "pretrained" : "scratch") + "\nstage2=" + a.m.stage2 +
-                (a.m.cells_unmasked ? " unmasked" : "");
+                (a.m.cells_unmasked ? " unmasked" : "") + "\nmask_grow=" + std::to_string(a.m.mask_grow);
   pipeline::Estimator est(nets, estimator_options(a.m));
   std::map<int, std::unique_ptr<pipeline::ObjectModel>> objects;
   const std::string cache = a.cache.empty() ? (fs::path(so.out).parent_path() / "osop-cache").string() : a.cache;

@@ -23,6 +23,7 @@ struct ModelArgs {
   bool cells_unmasked = false;     // cells: keep the crop's background (no stage-1 mask)
   std::string pretrained;          // default: OSOP_PRETRAINED, else assets/pretrained
   std::string stage1 = "auto";     // auto (pretrained where the weights have it) | pretrained | scratch
+  float mask_grow = 0.25f;         // instance extent by hysteresis (EstimatorOptions::mask_grow_threshold)
 };
 
 struct EstimateArgs {

@@ -237,7 +237,9 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
     pipeline::EstimatorOptions trained;  // the stage-2 row: osop's trained stage 2 (cells are a floor row)
     trained.stage2 = pipeline::EstimatorOptions::Stage2::Trained;
     pipeline::Estimator est(nets, trained);
-    pipeline::Estimator est_default(nets);  // the estimator as it runs (stage 2 = pretrained cells, masked by stage 1)
+    pipeline::EstimatorOptions as_run;  // the estimator as it runs (stage 2 = pretrained cells, masked by stage 1)
+    as_run.mask_grow_threshold = a.mask_grow;
+    pipeline::Estimator est_default(nets, as_run);
     for (size_t k = 0; k < gts.size(); ++k) {
       if (gts[k].obj_id != t.obj_id) continue;
       const uint32_t inst = uint32_t(k + 1);

@@ -18,6 +18,7 @@ struct EvalStagesArgs {
   // empty: ../shared/data/pretrained's ImageNet file when it is there.
   std::string pretrained;
   std::string stage1 = "auto";  // auto | pretrained | scratch (the estimator's --stage1)
+  float mask_grow = 0.25f;      // the estimator's --mask-grow
   int cells_input = 64;  // crops resized to this side for the pretrained cells
   // Onboard from the files `osop synth` rendered (models_info.json "source", e.g. textured
   // OBJs) instead of models/*.ply (geometry only for synth's output), in these units.

@@ -160,6 +160,8 @@ int main(int argc, char** argv) {
     c->add_option("--pretrained", m.pretrained, "pretrained extractor (default: $OSOP_PRETRAINED, else assets/pretrained)");
     c->add_option("--stage1", m.stage1, "stage-1 features: auto (pretrained where the weights have that stage 1), pretrained or scratch")
         ->check(CLI::IsMember({"auto", "pretrained", "scratch"}))->capture_default_str();
+    c->add_option("--mask-grow", m.mask_grow, "instance extent: connected stage-1 pixels above this around those above 0.5")
+        ->check(CLI::Range(0.0, 1.0))->capture_default_str();
   };
   CLI::App* estimate = app.add_subcommand("estimate", "estimate the poses of a model's instances in one image");
   osop::cli::EstimateArgs ea;
@@ -203,6 +205,7 @@ int main(int argc, char** argv) {
   stages->add_option("--max-targets", sa.max_targets, "stop after this many instances");
   stages->add_option("--stage1", sa.stage1, "stage-1 features: auto, pretrained or scratch (as estimate's --stage1)")
       ->check(CLI::IsMember({"auto", "pretrained", "scratch"}))->capture_default_str();
+  stages->add_option("--mask-grow", sa.mask_grow, "as estimate's --mask-grow")->check(CLI::Range(0.0, 1.0))->capture_default_str();
   stages->add_option("--framing", sa.framing, "template framing: bbox (as the estimator crops) or sphere")
       ->check(CLI::IsMember({"bbox", "sphere"}))->capture_default_str();
   stages->add_option("--pretrained", sa.pretrained, "TFLite MobileNetV2 for the untrained-cells floor (default: ../shared/data/pretrained)");

@@ -294,7 +294,7 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
 
   Verifier verifier(n_, obj.mesh);
   int instances = 0;
-  for (const Component& c : components(res.mask, res.mask_width, res.mask_height, o_.mask_threshold)) {
+  for (const Component& c : components(res.mask, res.mask_width, res.mask_height, o_.mask_threshold, o_.mask_grow_threshold)) {
     if (c.pixels < o_.min_instance_pixels || instances >= o_.max_instances) break;
     ++instances;
     const Instance in = crop_instance(c, rgb, res);

@@ -33,6 +33,10 @@ struct EstimatorOptions {
   double stage1_max_side = 640;  // ... at most this many pixels a side (a 12 MP photo is segmented at 640 x 480;
                                  // the crops of stages 2-3 still come from the full image)
   float mask_threshold = 0.5f;
+  // An instance's extent: the connected pixels above this around its pixels above
+  // mask_threshold (hysteresis). A mask confident on only part of an object would
+  // otherwise frame the crop on that part. mask_threshold: off.
+  float mask_grow_threshold = 0.25f;  // chosen on held-out YCB scenes (docs/results.md)
   int min_instance_pixels = 12;  // at stage-1 resolution
   int max_instances = 3;
   double crop_fill = 0.8;      // instance bbox side / crop side (the bank's templates are framed alike)

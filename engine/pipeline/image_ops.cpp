@@ -72,7 +72,8 @@ std::vector<float> sample_crop(const std::vector<float>& map, int w, int h, cons
   return out;
 }
 
-std::vector<Component> components(const std::vector<float>& map, int w, int h, float threshold) {
+std::vector<Component> components(const std::vector<float>& map, int w, int h, float threshold, float grow) {
+  grow = std::min(grow < 0 ? threshold : grow, threshold);
   std::vector<int> label(map.size(), -1);
   std::vector<Component> out;
   std::vector<int> stack;
@@ -94,7 +95,7 @@ std::vector<Component> components(const std::vector<float>& map, int w, int h, f
           const int nx = x + dx, ny = y + dy;
           if (nx < 0 || ny < 0 || nx >= w || ny >= h) continue;
           const int q = ny * w + nx;
-          if (label[size_t(q)] >= 0 || !(map[size_t(q)] > threshold)) continue;
+          if (label[size_t(q)] >= 0 || !(map[size_t(q)] > grow)) continue;
           label[size_t(q)] = int(out.size());
           stack.push_back(q);
         }

@@ -28,13 +28,15 @@ Image8 sample_crop(const Image8& img, const Crop& c);
 // Samples a float map (w x h) into the crop, bilinear; 0 outside.
 std::vector<float> sample_crop(const std::vector<float>& map, int w, int h, const Crop& c);
 
-// Connected components (8-neighbourhood) of map > threshold, largest first.
+// Connected components (8-neighbourhood) of map > threshold, largest first; with `grow`
+// (< threshold), each grows through the connected pixels above `grow` (hysteresis: the
+// extent of an object whose confident part is only a piece of it).
 struct Component {
   int pixels = 0;
   double mean = 0;             // mean map value inside
   int x0 = 0, y0 = 0, x1 = 0, y1 = 0;  // inclusive bounding box
   std::vector<int> indices;    // pixel indices y * w + x
 };
-std::vector<Component> components(const std::vector<float>& map, int w, int h, float threshold);
+std::vector<Component> components(const std::vector<float>& map, int w, int h, float threshold, float grow = -1);
 
 }  // namespace osop::pipeline
