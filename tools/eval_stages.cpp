@@ -239,6 +239,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
     pipeline::Estimator est(nets, trained);
     pipeline::EstimatorOptions as_run;  // the estimator as it runs (stage 2 = pretrained cells, masked by stage 1)
     as_run.mask_grow_threshold = a.mask_grow;
+    as_run.cells_masked = !a.cells_unmasked;
     pipeline::Estimator est_default(nets, as_run);
     for (size_t k = 0; k < gts.size(); ++k) {
       if (gts[k].obj_id != t.obj_id) continue;

@@ -205,6 +205,7 @@ int main(int argc, char** argv) {
   stages->add_option("--max-targets", sa.max_targets, "stop after this many instances");
   stages->add_option("--stage1", sa.stage1, "stage-1 features: auto, pretrained or scratch (as estimate's --stage1)")
       ->check(CLI::IsMember({"auto", "pretrained", "scratch"}))->capture_default_str();
+  stages->add_flag("--cells-unmasked", sa.cells_unmasked, "as estimate's --cells-unmasked");
   stages->add_option("--mask-grow", sa.mask_grow, "as estimate's --mask-grow")->check(CLI::Range(0.0, 1.0))->capture_default_str();
   stages->add_option("--framing", sa.framing, "template framing: bbox (as the estimator crops) or sphere")
       ->check(CLI::IsMember({"bbox", "sphere"}))->capture_default_str();

@@ -1,6 +1,7 @@
 // The OSOP estimator: every instance of an onboarded object in one image.
-//   stage 1  the image at half resolution (sides rounded to multiples of 16) -> mask;
-//            instances = connected components above 0.5, largest first
+//   stage 1  the image at half resolution (at most 640 px a side, sides multiples of 16)
+//            -> mask; instances = connected components above 0.5, each grown through
+//            connected pixels above 0.25 (hysteresis), largest first
 //   stage 2  a square crop per instance (64 x 64, side = bbox / 0.8), its masked cell
 //            descriptors against every template's (one GEMM), top-N templates after
 //            suppressing those within `suppression_deg` of a better one
