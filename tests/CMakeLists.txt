@@ -197,9 +197,11 @@ set_tests_properties(cli.estimate_depth_scale_zero cli.estimate_rgb_as_depth cli
                      PROPERTIES FIXTURES_REQUIRED cli_inputs)
 # run-bop: a resumed run with other settings, an object without targets and --max-images 0
 # were accepted before (mixed CSV rows, an empty CSV, every image).
+add_test(NAME cli.runbop_clean COMMAND ${CMAKE_COMMAND} -E rm -rf ${_cli}/rb)  # a rerun starts from no CSV
 add_test(NAME cli.runbop_first
          COMMAND $<TARGET_FILE:osop_cli> run-bop --dataset ${_cli} --out ${_cli}/rb/r.csv --views 12 --inplane 1 --max-images 1)
-set_tests_properties(cli.runbop_first PROPERTIES FIXTURES_SETUP cli_runbop FIXTURES_REQUIRED cli_inputs)
+set_tests_properties(cli.runbop_clean PROPERTIES FIXTURES_SETUP cli_runbop FIXTURES_REQUIRED cli_inputs)
+set_tests_properties(cli.runbop_first PROPERTIES FIXTURES_SETUP cli_runbop FIXTURES_REQUIRED cli_inputs DEPENDS cli.runbop_clean)
 add_test(NAME cli.runbop_resume_other_settings
          COMMAND ${_fail} "was made with other settings"
                  $<TARGET_FILE:osop_cli> run-bop --dataset ${_cli} --out ${_cli}/rb/r.csv --views 12 --inplane 1 --hypotheses 2)

@@ -56,6 +56,30 @@ TEST(Components, ThresholdAndHysteresis) {
   EXPECT_NEAR(grown[0].mean, (9 * 0.9 + 9 * 0.3 + 6 * 0.8) / 24, 1e-6);
 }
 
+// A corrupt onboarding cache is found by its checksum and rebuilt, never used.
+TEST_F(PipelineTest, CorruptCacheIsRebuilt) {
+  if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
+  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
+  pipeline::ObjectOptions oo;
+  oo.onboard.views.views = 12, oo.onboard.views.inplane = 1, oo.onboard.views.size = 64;
+  oo.cache_dir = (fs::temp_directory_path() / ("osop_corrupt_cache_" + std::to_string(::getpid()))).string();
+  fs::remove_all(oo.cache_dir);
+  const pipeline::ObjectModel fresh = pipeline::load_object(nets, OSOP_ASSETS "/demo/demo_object.obj", oo);
+  const size_t n = fresh.bank.count() * nets::kStage2VectorSize;
+  const auto want = sched().download<float>(fresh.stage2, n);
+  for (const char* name : {"features.safetensors", "cells.safetensors", "templates.osopbank"}) {
+    const fs::path f = fs::path(oo.cache_dir) / name;
+    ASSERT_TRUE(fs::exists(f)) << f;
+    std::fstream io(f, std::ios::in | std::ios::out | std::ios::binary);
+    io.seekp(std::streamoff(fs::file_size(f) - 64));
+    io.put('\x5a');
+  }
+  const pipeline::ObjectModel again = pipeline::load_object(nets, OSOP_ASSETS "/demo/demo_object.obj", oo);
+  EXPECT_EQ(sched().download<float>(again.stage2, n), want);
+  EXPECT_EQ(again.bank.count(), fresh.bank.count());
+  fs::remove_all(oo.cache_dir);
+}
+
 TEST_F(PipelineTest, RejectsDepthOfAnotherSize) {
   if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);

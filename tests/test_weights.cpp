@@ -54,6 +54,38 @@ TEST(Weights, RoundTripF32AndF16) {
   fs::remove(p);
 }
 
+// osop's files carry a checksum of header and data: a flipped byte anywhere is refused,
+// naming the file (before, 5,000 flipped bytes in the weights were used without a word).
+TEST(Weights, FlippedBytesAreFoundByTheChecksum) {
+  const fs::path p = fs::temp_directory_path() / "osop_test_checksum.safetensors";
+  nn::WeightFile w;
+  w.put("a", {4, 8}, std::vector<float>(32, 0.25f));
+  w.put("b", {3}, {1.f, 2.f, 3.f}, /*f16=*/true);
+  w.metadata()["k"] = "v";
+  w.save(p.string());
+  const nn::WeightFile back = nn::WeightFile::load(p.string());
+  EXPECT_EQ(back.metadata().count("osop.xxh3"), 0u) << "the checksum is not user metadata";
+  EXPECT_EQ(back.metadata().at("k"), "v");
+  std::string bytes;
+  {
+    std::ifstream in(p, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  for (const size_t at : {bytes.size() - 3, bytes.size() - 40}) {  // in the data of b, then of a
+    std::string bad = bytes;
+    bad[at] = char(bad[at] ^ 0x10);
+    std::ofstream(p, std::ios::binary | std::ios::trunc) << bad;
+    try {
+      nn::WeightFile::load(p.string());
+      ADD_FAILURE() << "a flipped byte at " << at << " was not found";
+    } catch (const nn::WeightError& e) {
+      EXPECT_NE(std::string(e.what()).find("corrupt"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(p.filename().string()), std::string::npos) << e.what();
+    }
+  }
+  fs::remove(p);
+}
+
 TEST(Weights, BadFilesAndLookupsNameTheProblem) {
   auto expect = [](const fs::path& p, const std::string& needle) {
     try {

@@ -2,6 +2,9 @@
 
 #include "io/text_file.hpp"
 
+#include <xxhash.h>
+#include <cstdio>
+
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -22,6 +25,21 @@ int64_t count(const std::vector<int64_t>& s) {
   return n;
 }
 
+}  // namespace
+
+namespace {
+constexpr const char* kChecksumKey = "osop.xxh3";
+std::string checksum(const std::string& header, const char* data, size_t size) {
+  XXH3_state_t* st = XXH3_createState();
+  XXH3_64bits_reset(st);
+  XXH3_64bits_update(st, header.data(), header.size());
+  XXH3_64bits_update(st, data, size);
+  const uint64_t h = XXH3_64bits_digest(st);
+  XXH3_freeState(st);
+  char buf[17];
+  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
+  return buf;
+}
 }  // namespace
 
 WeightFile WeightFile::load(const std::string& path) {
@@ -45,6 +63,15 @@ WeightFile WeightFile::load(const std::string& path) {
   const uint64_t data_start = 8 + header_len, data_size = file_size - data_start;
   std::vector<char> data(data_size);
   if (!in.read(data.data(), std::streamsize(data_size))) throw WeightError("weight file '" + path + "' is truncated");
+  // osop's files carry an XXH3 of their header (without the checksum) and data: a flipped
+  // byte anywhere is found here, not used. Files from elsewhere have none and load as they are.
+  if (j.contains("__metadata__") && j["__metadata__"].is_object() && j["__metadata__"].contains(kChecksumKey)) {
+    const std::string want = j["__metadata__"][kChecksumKey].is_string() ? j["__metadata__"][kChecksumKey].get<std::string>() : "";
+    j["__metadata__"].erase(kChecksumKey);
+    if (j["__metadata__"].empty()) j.erase("__metadata__");
+    if (checksum(j.dump(), data.data(), data.size()) != want)
+      throw WeightError("weight file '" + path + "' is corrupt: its checksum does not match its bytes");
+  }
   WeightFile w;
   w.source_ = path;
   for (const auto& [name, v] : j.items()) {
@@ -101,6 +128,7 @@ void WeightFile::save(const std::string& path) const {
     j[name] = {{"dtype", t.f16 ? "F16" : "F32"}, {"shape", t.shape}, {"data_offsets", {begin, uint64_t(data.size())}}};
   }
   if (!metadata_.empty()) j["__metadata__"] = metadata_;
+  j["__metadata__"][kChecksumKey] = checksum(j.dump(), data.data(), data.size());
   std::string header = j.dump();
   while (header.size() % 8) header += ' ';  // keep the data 8-byte aligned
   try {

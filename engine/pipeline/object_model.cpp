@@ -1,6 +1,7 @@
 #include "pipeline/object_model.hpp"
 
 #include <chrono>
+#include <cstdio>
 #include <filesystem>
 
 #include "render/rasterizer.hpp"
@@ -107,9 +108,16 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
   m.mesh = load_mesh(model_path, o.onboard.mesh);
   const std::string bank_path = o.cache_dir.empty() ? "" : (fs::path(o.cache_dir) / "templates.osopbank").string();
   const std::string feat_path = o.cache_dir.empty() ? "" : (fs::path(o.cache_dir) / "features.safetensors").string();
+  bool bank_loaded = false;
   if (!bank_path.empty() && !o.force && bank_is_current(bank_path, model_path, o.onboard)) {
-    m.bank = TemplateBank::load(bank_path);
-  } else {
+    try {
+      m.bank = TemplateBank::load(bank_path);
+      bank_loaded = true;
+    } catch (const BankError& e) {  // a corrupt cache is rebuilt, not used
+      std::fprintf(stderr, "osop: %s; rebuilding it\n", e.what());
+    }
+  }
+  if (!bank_loaded) {
     m.bank = onboard(n.ctx, n.sched, model_path, o.onboard, [&](size_t d, size_t t) { if (progress) progress("templates", d, t); });
     if (!bank_path.empty()) {
       fs::create_directories(o.cache_dir);
@@ -133,8 +141,8 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
     nn::WeightFile f;
     try {
       f = nn::WeightFile::load(feat_path);
-    } catch (const nn::WeightError& e) {
-      throw nn::WeightError(std::string(e.what()) + " (the feature cache; delete it, or pass --force, to rebuild)");
+    } catch (const nn::WeightError& e) {  // a corrupt cache is rebuilt, not used
+      std::fprintf(stderr, "osop: %s (the feature cache); rebuilding it\n", e.what());
     }
     auto& md = f.metadata();
     if (md["model_hash"] == key_model && md["count"] == std::to_string(count)) {
@@ -184,8 +192,9 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
         auto& md = f.metadata();
         if (md["model_hash"] == key_model && md["count"] == std::to_string(count) && md["cells_hash"] == key_c)
           cells = f.get("cells", {int64_t(count), cdim});
-      } catch (const nn::WeightError& e) {
-        throw nn::WeightError(std::string(e.what()) + " (the cell-descriptor cache; delete it to rebuild)");
+      } catch (const nn::WeightError& e) {  // a corrupt cache is rebuilt, not used
+        std::fprintf(stderr, "osop: %s (the cell-descriptor cache); rebuilding it\n", e.what());
+        cells.clear();
       }
     }
     if (cells.empty()) {
