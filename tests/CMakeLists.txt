@@ -197,6 +197,11 @@ set_tests_properties(cli.estimate_depth_scale_zero cli.estimate_rgb_as_depth cli
                      PROPERTIES FIXTURES_REQUIRED cli_inputs)
 # run-bop: a resumed run with other settings, an object without targets and --max-images 0
 # were accepted before (mixed CSV rows, an empty CSV, every image).
+# A bank that cannot fit is refused from the options (std::bad_alloc before).
+add_test(NAME cli.onboard_too_many_templates
+         COMMAND ${_fail} "1000000 views x 36 in-plane templates of 64.2 pixels need 1483.8 GB"
+                 $<TARGET_FILE:osop_cli> onboard ${_model} --views 1000000 --out ${_cli}/huge)
+set_tests_properties(cli.onboard_too_many_templates PROPERTIES FIXTURES_REQUIRED cli_inputs)
 add_test(NAME cli.runbop_clean COMMAND ${CMAKE_COMMAND} -E rm -rf ${_cli}/rb)  # a rerun starts from no CSV
 add_test(NAME cli.runbop_first
          COMMAND $<TARGET_FILE:osop_cli> run-bop --dataset ${_cli} --out ${_cli}/rb/r.csv --views 12 --inplane 1 --max-images 1)

@@ -3,6 +3,7 @@
 // added by the network stages.
 #pragma once
 
+#include <cstdint>
 #include <functional>
 #include <string>
 
@@ -17,6 +18,8 @@ struct OnboardOptions {
   int batch = 2048;  // views per render call
 };
 
+// Template banks larger than this are refused from the options, before allocating.
+inline constexpr int64_t kMaxBankBytes = int64_t(8) << 30;
 // progress(done, total) is called after every batch.
 TemplateBank onboard(vk::Context& ctx, vk::Scheduler& sched, const std::string& model_path,
                      const OnboardOptions& options,
