@@ -18,6 +18,7 @@
 #include <map>
 #include <nlohmann/json.hpp>
 
+#include "eval/detection.hpp"
 #include "io/bop.hpp"
 #include "io/image.hpp"
 #include "kernels/gemm.hpp"
@@ -267,22 +268,20 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
           const bool g = on * 2 > all, p = r.mask[size_t(y) * mw + x] > 0.5f;
           tp += g && p, fp += !g && p, fn += g && !p;
         }
+      const Pose& g = gts[k].pose;
+      const Eigen::Vector3d centre = ((obj.mesh.bbox_min + obj.mesh.bbox_max) * 0.5f).cast<double>();
+      const Eigen::Matrix3d R_view = centring_rotation(g.apply(centre)) * g.R;  // as a centred template would see it
       // Stage 2 as the estimator runs it, on stage 1's own crop of this instance: the
       // estimate whose box overlaps the visible GT box best (IoU >= 0.5).
       {
+        const eval::Box gt_box{double(x0), double(y0), double(x1 - x0 + 1), double(y1 - y0 + 1)};
         double best_iou = 0;
         const pipeline::Estimate* hit = nullptr;
         for (const auto& e : r.estimates) {
-          const double ix = std::max(0, std::min(e.bbox[0] + e.bbox[2], x1 + 1) - std::max(e.bbox[0], x0));
-          const double iy = std::max(0, std::min(e.bbox[1] + e.bbox[3], y1 + 1) - std::max(e.bbox[1], y0));
-          const double inter = ix * iy, uni = double(e.bbox[2]) * e.bbox[3] + double(x1 - x0 + 1) * (y1 - y0 + 1) - inter;
-          if (uni > 0 && inter / uni > best_iou) best_iou = inter / uni, hit = &e;
+          const double iou = eval::box_iou({double(e.bbox[0]), double(e.bbox[1]), double(e.bbox[2]), double(e.bbox[3])}, gt_box);
+          if (iou > best_iou) best_iou = iou, hit = &e;
         }
-        if (hit && best_iou >= 0.5) {
-          const Pose& g = gts[k].pose;
-          const Eigen::Vector3d centre = ((obj.mesh.bbox_min + obj.mesh.bbox_max) * 0.5f).cast<double>();
-          stage1_crop_errors.push_back(angle_deg(obj.bank.views[size_t(hit->template_index)].pose.R, centring_rotation(g.apply(centre)) * g.R));
-        }
+        if (hit && best_iou >= 0.5) stage1_crop_errors.push_back(angle_deg(obj.bank.views[size_t(hit->template_index)].pose.R, R_view));
       }
       // Stage 2 on the GT crop, masked by the GT visible mask.
       const double side = std::max(16.0, std::max(x1 - x0 + 1, y1 - y0 + 1) / 0.8);
@@ -293,9 +292,6 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
       const pipeline::Estimator::PatchMatch pm = est.match_templates(patch, pmask, obj);
       const std::vector<float>& sim = pm.similarities;
       const size_t best = size_t(std::max_element(sim.begin(), sim.end()) - sim.begin());
-      const Pose& g = gts[k].pose;
-      const Eigen::Vector3d centre = ((obj.mesh.bbox_min + obj.mesh.bbox_max) * 0.5f).cast<double>();
-      const Eigen::Matrix3d R_view = centring_rotation(g.apply(centre)) * g.R;  // as a centred template would see it
       rot_errors.push_back(angle_deg(obj.bank.views[best].pose.R, R_view));
       const Image8 patch_masked = masked(patch, pmask);
       for (Floor& f : floors) {

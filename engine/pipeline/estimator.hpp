@@ -17,7 +17,6 @@
 //   for (const Estimate& e : est.estimate(rgb, K, nullptr, obj)) use(e.pose, e.score);
 #pragma once
 
-#include <memory>
 #include <optional>
 #include <vector>
 
@@ -25,7 +24,6 @@
 #include "pipeline/image_ops.hpp"
 #include "pipeline/object_model.hpp"
 #include "pose/solvers.hpp"
-#include "render/rasterizer.hpp"
 
 namespace osop::pipeline {
 

@@ -47,6 +47,10 @@ uint64_t hash_tensors(const nn::WeightFile& w, const std::vector<std::string>& p
   XXH3_freeState(st);
   return h;
 }
+uint64_t mix(uint64_t a, uint64_t b) {
+  const uint64_t v[2] = {a, b};
+  return XXH3_64bits(v, sizeof v);
+}
 }  // namespace
 
 Networks::Networks(vk::Context& c, vk::Scheduler& s, const std::string& path, const std::string& pretrained_path, Stage1Choice choice)
@@ -65,14 +69,17 @@ Networks::Networks(vk::Context& c, vk::Scheduler& s, const std::string& path, co
       stage3(c, s, weights),
       arena(c) {
   features_hash = hash_tensors(weights, {"backbone.", "stage2."});
-  weights_hash = hash_tensors(weights, {""}, hash_tensors(pretrained, {""}));
+  // The pretrained extractor hashed once; the keys that depend on it mix in what else
+  // they depend on.
+  const uint64_t pretrained_hash = hash_tensors(pretrained, {""});
+  weights_hash = hash_tensors(weights, {""}, pretrained_hash);
   if (!pretrained_path.empty()) {
     cells = std::make_unique<nets::PretrainedCells>(c, s, pretrained);
     const auto& po = cells->options();
-    cells_hash = hash_tensors(pretrained, {""}, (uint64_t(po.block) << 40) ^ (uint64_t(po.input) << 20) ^ uint64_t(po.cells));
+    cells_hash = mix(pretrained_hash, (uint64_t(po.block) << 40) ^ (uint64_t(po.input) << 20) ^ uint64_t(po.cells));
   }
   descriptor_hash = stage1.features() == nets::Stage1Features::Pretrained
-                        ? hash_tensors(pretrained, {""}, /*the pretrained variant*/ 1)
+                        ? mix(pretrained_hash, /*the pretrained variant*/ 1)
                         : hash_tensors(weights, {std::string(nets::kStage1BackbonePrefix) + "backbone."});
 }
 
@@ -81,10 +88,6 @@ nets::Levels Networks::features(vk::Recorder& rec, const Image8& rgb, const std:
   nets::upload_chw(sched, nets::normalized_chw(rgb), x);
   return net.record(rec, x, arena, prefix);
 }
-
-}  // namespace osop::pipeline
-
-namespace osop::pipeline {
 
 nets::Levels Networks::stage1_levels(vk::Recorder& rec, const Image8& rgb, const std::string& prefix) {
   if (stage1.features() == nets::Stage1Features::Scratch) return features(rec, rgb, prefix, stage1_backbone);
