@@ -85,6 +85,13 @@ Stage1Impl::Stage1Impl(nets::Stage1Features f) : features(f) {
   if (f == nets::Stage1Features::Scratch) backbone = register_module("backbone", Backbone(nets::kStage1BackbonePrefix));
 }
 
+std::vector<ConvBlock> Stage1Impl::blocks() const {
+  std::vector<ConvBlock> b = corr;
+  b.insert(b.end(), feat.begin(), feat.end());
+  b.insert(b.end(), dec.begin(), dec.end());
+  return b;
+}
+
 torch::Tensor Stage1Impl::forward(const std::vector<torch::Tensor>& levels, const std::vector<torch::Tensor>& desc) {
   std::array<torch::Tensor, nets::kLevels> stacked, attention;
   for (int k = nets::kLevels - 1; k >= 0; --k) {
@@ -218,5 +225,8 @@ std::vector<torch::Tensor> MobileNetV2Impl::forward(const torch::Tensor& x, cons
   return out;
 }
 
-}  // namespace osop::train
+std::vector<torch::Tensor> MobileNetV2Impl::levels(const torch::Tensor& x) {
+  return forward(x, std::vector<int>(nets::kMobileNetV2LevelBlock.begin(), nets::kMobileNetV2LevelBlock.end()));
+}
 
+}  // namespace osop::train

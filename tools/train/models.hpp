@@ -59,6 +59,8 @@ struct Stage1Impl : torch::nn::Module {
   // levels: backbone outputs of the image; desc[k]: B x N x D_k raw template vectors.
   // Returns mask logits B x 1 x H x W (input size).
   torch::Tensor forward(const std::vector<torch::Tensor>& levels, const std::vector<torch::Tensor>& desc);
+  // The head's blocks in export order: correlation reductions, attended-feature convs, decoder.
+  std::vector<ConvBlock> blocks() const;
   std::vector<ConvBlock> corr, feat, dec;
   Backbone backbone{nullptr};  // stage 1's own feature extractor (nets::kStage1BackbonePrefix); Scratch only
   nets::Stage1Features features;
@@ -104,6 +106,8 @@ struct MobileNetV2Impl : torch::nn::Module {
   explicit MobileNetV2Impl(const nn::WeightFile& w);
   // x: B x 3 x H x W, (rgb - 127.5) / 127.5. Returns the outputs of the `taps` blocks.
   std::vector<torch::Tensor> forward(const torch::Tensor& x, const std::vector<int>& taps);
+  // OSOP's three levels (nets::kMobileNetV2LevelBlock).
+  std::vector<torch::Tensor> levels(const torch::Tensor& x);
   struct Block {
     torch::nn::Conv2d expand{nullptr}, dw{nullptr}, project{nullptr};
     int stride = 1, dilation = 1;

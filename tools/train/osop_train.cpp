@@ -145,16 +145,8 @@ void export_weights(Networks& n, const std::string& out, bool stage1m) {
   std::vector<ExportTensor> t;
   export_blocks(n.backbone->layers, t);
   export_blocks(n.stage1->backbone->layers, t, n.stage1->backbone->prefix);
-  std::vector<ConvBlock> s1 = n.stage1->corr;
-  s1.insert(s1.end(), n.stage1->feat.begin(), n.stage1->feat.end());
-  s1.insert(s1.end(), n.stage1->dec.begin(), n.stage1->dec.end());
-  export_blocks(s1, t);
-  if (stage1m) {
-    std::vector<ConvBlock> s1m = n.stage1m->corr;
-    s1m.insert(s1m.end(), n.stage1m->feat.begin(), n.stage1m->feat.end());
-    s1m.insert(s1m.end(), n.stage1m->dec.begin(), n.stage1m->dec.end());
-    export_blocks(s1m, t, nets::kStage1PretrainedPrefix);
-  }
+  export_blocks(n.stage1->blocks(), t);
+  if (stage1m) export_blocks(n.stage1m->blocks(), t, nets::kStage1PretrainedPrefix);
   export_blocks({n.stage2->proj}, t);
   std::vector<ConvBlock> s3{n.stage3->feat};
   s3.insert(s3.end(), n.stage3->head.begin(), n.stage3->head.end());
@@ -189,6 +181,26 @@ torch::Tensor image_tensor(const Image8& img) {  // 1 x 3 x H x W floats in [0, 
   return t;
 }
 
+// A template mask for the parity pairs: a random disc, 1 x 1 x T x T.
+torch::Tensor disc_mask(int T, std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> u(0, 1);
+  torch::Tensor m = torch::zeros({1, 1, T, T});
+  auto a = m.accessor<float, 4>();
+  const double cx = 20 + 24 * u(rng), cy = 20 + 24 * u(rng), r = 10 + 16 * u(rng);
+  for (int y = 0; y < T; ++y)
+    for (int x = 0; x < T; ++x) a[0][0][y][x] = (x - cx) * (x - cx) + (y - cy) * (y - cy) < r * r ? 1.f : 0.f;
+  return m;
+}
+
+// A tensor into a parity file as f32 values (f16 on disk when asked); a leading batch of
+// one is dropped from 4-D shapes.
+void put_tensor(nn::WeightFile& w, const std::string& name, const torch::Tensor& t, bool f16) {
+  const torch::Tensor c = t.contiguous().to(torch::kFloat32);
+  std::vector<int64_t> shape = c.sizes().vec();
+  if (!shape.empty() && shape[0] == 1 && shape.size() == 4) shape.erase(shape.begin());
+  w.put(name, shape, std::vector<float>(c.data_ptr<float>(), c.data_ptr<float>() + c.numel()), f16);
+}
+
 // Stage 1 on the pretrained extractor: descriptors of the templates (rgb 0..255 x mask) and
 // the scene's mask from MobileNetV2's taps, as "in.pdesc<k>" and "out.stage1m_mask" (plus
 // the inputs, unless already there).
@@ -196,15 +208,10 @@ void put_stage1m_parity(Networks& n, const torch::Tensor& trgb, const torch::Ten
   torch::NoGradGuard ng;
   n.stage1m->eval();
   const auto put = [&](const std::string& name, const torch::Tensor& t, bool f16) {
-    if (w.has(name)) return;
-    const torch::Tensor c = t.contiguous().to(torch::kFloat32);
-    std::vector<int64_t> shape = c.sizes().vec();
-    if (!shape.empty() && shape[0] == 1 && shape.size() == 4) shape.erase(shape.begin());
-    w.put(name, shape, std::vector<float>(c.data_ptr<float>(), c.data_ptr<float>() + c.numel()), f16);
+    if (!w.has(name)) put_tensor(w, name, t, f16);
   };
-  const std::vector<int> taps(nets::kMobileNetV2LevelBlock.begin(), nets::kMobileNetV2LevelBlock.end());
   const torch::Tensor masked = trgb * tmask;
-  const auto pdesc = template_descriptors(n.mnv2->forward(pretrained_input(masked / 255.0), taps), tmask);
+  const auto pdesc = template_descriptors(n.mnv2->levels(pretrained_input(masked / 255.0)), tmask);
   std::vector<torch::Tensor> pd;
   for (int k = 0; k < nets::kLevels; ++k) {
     put("in.pdesc" + std::to_string(k), pdesc[size_t(k)], false);
@@ -213,7 +220,7 @@ void put_stage1m_parity(Networks& n, const torch::Tensor& trgb, const torch::Ten
   put("in.scene", scene, true);
   put("in.templates_rgb", masked.slice(0, 0, 4), true);
   put("in.templates_mask", tmask.slice(0, 0, 4), true);
-  put("out.stage1m_mask", torch::sigmoid(n.stage1m->forward(n.mnv2->forward(pretrained_input(scene / 255.0), taps), pd)), false);
+  put("out.stage1m_mask", torch::sigmoid(n.stage1m->forward(n.mnv2->levels(pretrained_input(scene / 255.0)), pd)), false);
 }
 
 // The stored pair of the pretrained-feature stage 1 alone (assets/weights/parity_stage1m.safetensors),
@@ -222,15 +229,9 @@ void write_stage1m_parity(Networks& n, const std::string& path) {
   std::mt19937_64 rng(6);
   const int T = nets::kTemplateSize, S = 128, N = nets::kStage1Templates;
   std::vector<torch::Tensor> timgs, tmasks;
-  std::uniform_real_distribution<double> u(0, 1);
   for (int i = 0; i < N; ++i) {
     timgs.push_back(image_tensor(procedural_texture(T, T, rng)));
-    torch::Tensor m = torch::zeros({1, 1, T, T});
-    auto a = m.accessor<float, 4>();
-    const double cx = 20 + 24 * u(rng), cy = 20 + 24 * u(rng), r = 10 + 16 * u(rng);
-    for (int y = 0; y < T; ++y)
-      for (int x = 0; x < T; ++x) a[0][0][y][x] = (x - cx) * (x - cx) + (y - cy) * (y - cy) < r * r ? 1.f : 0.f;
-    tmasks.push_back(m);
+    tmasks.push_back(disc_mask(T, rng));
   }
   nn::WeightFile w;
   put_stage1m_parity(n, torch::cat(timgs), torch::cat(tmasks), image_tensor(procedural_texture(S, S, rng)), w);
@@ -248,10 +249,7 @@ void merge_stage1m(Networks& n, const std::string& into) {
     if (name.rfind(nets::kStage1PretrainedPrefix, 0) != 0) w.put(name, t.shape, t.values, t.f16);
   w.metadata() = base.metadata();
   std::vector<ExportTensor> t;
-  std::vector<ConvBlock> s1m = n.stage1m->corr;
-  s1m.insert(s1m.end(), n.stage1m->feat.begin(), n.stage1m->feat.end());
-  s1m.insert(s1m.end(), n.stage1m->dec.begin(), n.stage1m->dec.end());
-  export_blocks(s1m, t, nets::kStage1PretrainedPrefix);
+  export_blocks(n.stage1m->blocks(), t, nets::kStage1PretrainedPrefix);
   for (auto& e : t) w.put(e.name, e.shape, std::move(e.values), /*f16=*/false);
   w.save(into);
   std::printf("wrote %zu stage1m tensors into %s\n", t.size(), into.c_str());
@@ -266,15 +264,9 @@ void write_parity(Networks& n, const std::string& path) {
   const int T = nets::kTemplateSize, S = 128, N = nets::kStage1Templates;
   const auto norm = [](const torch::Tensor& x) { return (x / 255.0 - nets::kInputMean) / nets::kInputStd; };
   const auto disc = [&](int count) {  // template masks: random discs
-    torch::Tensor m = torch::zeros({count, 1, T, T});
-    auto a = m.accessor<float, 4>();
-    std::uniform_real_distribution<double> u(0, 1);
-    for (int i = 0; i < count; ++i) {
-      const double cx = 20 + 24 * u(rng), cy = 20 + 24 * u(rng), r = 10 + 16 * u(rng);
-      for (int y = 0; y < T; ++y)
-        for (int x = 0; x < T; ++x) a[i][0][y][x] = (x - cx) * (x - cx) + (y - cy) * (y - cy) < r * r ? 1.f : 0.f;
-    }
-    return m;
+    std::vector<torch::Tensor> m;
+    for (int i = 0; i < count; ++i) m.push_back(disc_mask(T, rng));
+    return torch::cat(m);
   };
   std::vector<torch::Tensor> timgs;
   for (int i = 0; i < N; ++i) timgs.push_back(image_tensor(procedural_texture(T, T, rng)));
@@ -290,12 +282,7 @@ void write_parity(Networks& n, const std::string& path) {
   const torch::Tensor s2 = n.stage2->forward(pl[nets::kStage2Level]);
   const torch::Tensor s3 = n.stage3->forward(pl, tl);
   nn::WeightFile w;
-  const auto put = [&](const std::string& name, const torch::Tensor& t, bool f16) {
-    const torch::Tensor c = t.contiguous().to(torch::kFloat32);
-    std::vector<int64_t> shape = c.sizes().vec();
-    if (!shape.empty() && shape[0] == 1 && shape.size() == 4) shape.erase(shape.begin());
-    w.put(name, shape, std::vector<float>(c.data_ptr<float>(), c.data_ptr<float>() + c.numel()), f16);
-  };
+  const auto put = [&](const std::string& name, const torch::Tensor& t, bool f16) { put_tensor(w, name, t, f16); };
   put("in.scene", scene, true);  // 0..255 integers: exact in f16
   put("in.patch", patch, true);
   put("in.template", templ, true);

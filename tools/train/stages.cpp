@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <random>
 #include <sstream>
 
@@ -158,40 +159,34 @@ torch::Tensor correspondence_loss(Networks& n, const PairSet& p, const torch::Te
   return loss;
 }
 
-// Stage-1 descriptors of every object from the frozen backbone: objects x N x D_k.
-// Stage 1's descriptor vectors of every training object, from stage 1's backbone (which
-// fine-tuning changes: fit() recomputes them every kDescriptorRefresh steps).
-std::vector<torch::Tensor> object_descriptors(Networks& n, const TemplateSet& t) {
+// The stage-1 descriptor grid of every training object (objects x N x D_k per level):
+// `features` of each object's templates (u8 N x 3 x T x T), averaged over their masks.
+std::vector<torch::Tensor> descriptor_grid(const TemplateSet& t,
+                                           const std::function<std::vector<torch::Tensor>(const torch::Tensor&)>& features) {
   torch::NoGradGuard ng;
-  const bool was_training = n.stage1->backbone->is_training();
-  n.stage1->backbone->eval();
-  const auto O = t.rgb.size(0), N = t.rgb.size(1);
   std::vector<std::vector<torch::Tensor>> per_level(nets::kLevels);
-  for (int64_t o = 0; o < O; ++o) {
-    const auto f = n.stage1->backbone->forward(normalize_input(t.rgb[o]));
-    const auto d = template_descriptors(f, t.mask[o]);
+  for (int64_t o = 0; o < t.rgb.size(0); ++o) {
+    const auto d = template_descriptors(features(t.rgb[o]), t.mask[o]);
     for (int k = 0; k < nets::kLevels; ++k) per_level[k].push_back(d[k]);
   }
   std::vector<torch::Tensor> out;
-  for (auto& l : per_level) out.push_back(torch::stack(l));  // O x N x D
-  (void)N;
+  for (auto& l : per_level) out.push_back(torch::stack(l));
+  return out;
+}
+
+// From stage 1's backbone copy (which fine-tuning changes: fit() recomputes them every
+// kDescriptorRefresh steps).
+std::vector<torch::Tensor> object_descriptors(Networks& n, const TemplateSet& t) {
+  const bool was_training = n.stage1->backbone->is_training();
+  n.stage1->backbone->eval();
+  auto out = descriptor_grid(t, [&](const torch::Tensor& rgb) { return n.stage1->backbone->forward(normalize_input(rgb)); });
   n.stage1->backbone->train(was_training);
   return out;
 }
 
-// The same from the frozen pretrained MobileNetV2 (stage1m).
+// From the frozen pretrained MobileNetV2 (stage1m).
 std::vector<torch::Tensor> pretrained_descriptors(Networks& n, const TemplateSet& t) {
-  torch::NoGradGuard ng;
-  const std::vector<int> taps(nets::kMobileNetV2LevelBlock.begin(), nets::kMobileNetV2LevelBlock.end());
-  std::vector<std::vector<torch::Tensor>> per_level(nets::kLevels);
-  for (int64_t o = 0; o < t.rgb.size(0); ++o) {
-    const auto f = n.mnv2->forward(pretrained_input(t.rgb[o].to(torch::kFloat32) / 255.0), taps);
-    const auto d = template_descriptors(f, t.mask[o]);
-    for (int k = 0; k < nets::kLevels; ++k) per_level[k].push_back(d[k]);
-  }
-  std::vector<torch::Tensor> out;
-  for (auto& l : per_level) out.push_back(torch::stack(l));  // O x N x D
-  return out;
+  return descriptor_grid(t, [&](const torch::Tensor& rgb) { return n.mnv2->levels(pretrained_input(rgb.to(torch::kFloat32) / 255.0)); });
 }
 
 struct Stage1Batch {
@@ -223,7 +218,7 @@ Stage1Batch stage1m_forward(Networks& n, const SceneSet& s, const std::vector<to
   std::vector<torch::Tensor> levels;
   {
     torch::NoGradGuard ng;
-    levels = n.mnv2->forward(x, std::vector<int>(nets::kMobileNetV2LevelBlock.begin(), nets::kMobileNetV2LevelBlock.end()));
+    levels = n.mnv2->levels(x);
   }
   std::vector<torch::Tensor> d;
   for (const auto& l : desc) d.push_back(l.index({s.obj.index({ids})}));
