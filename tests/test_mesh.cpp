@@ -133,17 +133,18 @@ const char* kPlyHeader =
     "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
     "element face 1\nproperty list uchar int vertex_indices\nend_header\n";
 
+// load_mesh(p) must throw a MeshError naming the file and containing `needle`.
+void expect_error(const fs::path& p, const std::string& needle) {
+  try {
+    load_mesh(p.string());
+    ADD_FAILURE() << p << ": no error";
+  } catch (const MeshError& e) {
+    EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(p.filename().string()), std::string::npos) << "the message must name the file: " << e.what();
+  }
+}
+
 TEST(Mesh, BadInputsGiveClearErrors) {
-  auto expect_error = [](const fs::path& p, const std::string& needle) {
-    try {
-      load_mesh(p.string());
-      ADD_FAILURE() << p << ": no error";
-    } catch (const MeshError& e) {
-      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
-      EXPECT_NE(std::string(e.what()).find(p.filename().string()), std::string::npos)
-          << "the message must name the file: " << e.what();
-    }
-  };
   expect_error("/nonexistent/model.ply", "does not exist");
   expect_error(temp_file("m.stl", "solid"), "unknown format");
   expect_error(temp_file("good_header_bad_index.ply", std::string(kPlyHeader) + "0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n"),
@@ -171,15 +172,6 @@ TEST(Mesh, BadInputsGiveClearErrors) {
 // Hostile files: refused with a message naming the file and the problem, never a crash,
 // an unbounded allocation or undefined behaviour (issue: hostile input).
 TEST(Mesh, HostileFilesAreRefused) {
-  auto expect_error = [](const fs::path& p, const std::string& needle) {
-    try {
-      load_mesh(p.string());
-      ADD_FAILURE() << p << ": no error";
-    } catch (const MeshError& e) {
-      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
-      EXPECT_NE(std::string(e.what()).find(p.filename().string()), std::string::npos) << e.what();
-    }
-  };
   // A face list claiming 2e9 corners (allocated 16 GB before), a float list count beyond
   // size_t, a vertex index beyond int, a coordinate beyond float.
   expect_error(temp_file("hugelist.ply", std::string(kPlyHeader) + "0 0 0\n1 0 0\n0 1 0\n2000000000 0 1 2\n"), "list of");

@@ -18,6 +18,15 @@ namespace fs = std::filesystem;
 const std::string kWeights = OSOP_ASSETS "/weights/osop.safetensors";
 const std::string kPretrained = OSOP_ASSETS "/pretrained/mobilenet_v2_imagenet.safetensors";
 
+const char* const kDemo = OSOP_ASSETS "/demo/demo_object.obj";
+
+// The demo object's bank at its smallest: 12 views, one in-plane rotation.
+pipeline::ObjectOptions tiny_bank() {
+  pipeline::ObjectOptions oo;
+  oo.onboard.views.views = 12, oo.onboard.views.inplane = 1, oo.onboard.views.size = 64;
+  return oo;
+}
+
 class PipelineTest : public VkTest {};
 
 TEST_F(PipelineTest, RejectsIntrinsicsThatDoNotFitTheImage) {
@@ -60,11 +69,10 @@ TEST(Components, ThresholdAndHysteresis) {
 TEST_F(PipelineTest, CorruptCacheIsRebuilt) {
   if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
-  pipeline::ObjectOptions oo;
-  oo.onboard.views.views = 12, oo.onboard.views.inplane = 1, oo.onboard.views.size = 64;
+  pipeline::ObjectOptions oo = tiny_bank();
   oo.cache_dir = (fs::temp_directory_path() / ("osop_corrupt_cache_" + std::to_string(::getpid()))).string();
   fs::remove_all(oo.cache_dir);
-  const pipeline::ObjectModel fresh = pipeline::load_object(nets, OSOP_ASSETS "/demo/demo_object.obj", oo);
+  const pipeline::ObjectModel fresh = pipeline::load_object(nets, kDemo, oo);
   const size_t n = fresh.bank.count() * nets::kStage2VectorSize;
   const auto want = sched().download<float>(fresh.stage2, n);
   for (const char* name : {"features.safetensors", "cells.safetensors", "templates.osopbank"}) {
@@ -74,7 +82,7 @@ TEST_F(PipelineTest, CorruptCacheIsRebuilt) {
     io.seekp(std::streamoff(fs::file_size(f) - 64));
     io.put('\x5a');
   }
-  const pipeline::ObjectModel again = pipeline::load_object(nets, OSOP_ASSETS "/demo/demo_object.obj", oo);
+  const pipeline::ObjectModel again = pipeline::load_object(nets, kDemo, oo);
   EXPECT_EQ(sched().download<float>(again.stage2, n), want);
   EXPECT_EQ(again.bank.count(), fresh.bank.count());
   fs::remove_all(oo.cache_dir);
@@ -83,9 +91,7 @@ TEST_F(PipelineTest, CorruptCacheIsRebuilt) {
 TEST_F(PipelineTest, RejectsDepthOfAnotherSize) {
   if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
-  pipeline::ObjectOptions oo;
-  oo.onboard.views.views = 12, oo.onboard.views.inplane = 1, oo.onboard.views.size = 64;
-  const pipeline::ObjectModel obj = pipeline::load_object(nets, OSOP_ASSETS "/demo/demo_object.obj", oo);
+  const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, tiny_bank());
   pipeline::Estimator est(nets);
   const Image8 rgb{160, 120, 3, std::vector<uint8_t>(160 * 120 * 3, 90)};
   const std::vector<float> depth(80 * 60, 500.0f);
@@ -102,9 +108,7 @@ TEST_F(PipelineTest, RejectsDepthOfAnotherSize) {
 TEST_F(PipelineTest, LargePhotoRuns) {
   if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
-  pipeline::ObjectOptions oo;
-  oo.onboard.views.views = 12, oo.onboard.views.inplane = 1, oo.onboard.views.size = 64;
-  const pipeline::ObjectModel obj = pipeline::load_object(nets, OSOP_ASSETS "/demo/demo_object.obj", oo);
+  const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, tiny_bank());
   pipeline::Estimator est(nets);
   Image8 rgb{2560, 1920, 3, std::vector<uint8_t>(size_t(2560) * 1920 * 3)};
   for (size_t i = 0; i < rgb.pixels.size(); ++i) rgb.pixels[i] = uint8_t((i * 2654435761u) >> 24);
@@ -119,8 +123,7 @@ TEST_F(PipelineTest, FeatureCacheFollowsTheTemplatesFraming) {
   if (!fs::exists(kWeights) || !fs::exists(kPretrained)) GTEST_SKIP() << "no weights";
   const fs::path dir = fs::temp_directory_path() / ("osop_framing_cache_" + std::to_string(::getpid()));
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
-  pipeline::ObjectOptions oo;
-  oo.onboard.views.views = 12, oo.onboard.views.inplane = 1, oo.onboard.views.size = 64;
+  pipeline::ObjectOptions oo = tiny_bank();
   oo.cache_dir = dir.string();
   const auto vectors = [&](const pipeline::ObjectModel& o) {
     return std::make_pair(sched().download<float>(o.stage2, o.bank.count() * nets::kStage2VectorSize),
@@ -129,12 +132,12 @@ TEST_F(PipelineTest, FeatureCacheFollowsTheTemplatesFraming) {
   const auto fresh = [&](TemplateViewOptions::Framing f) {  // computed without a cache
     pipeline::ObjectOptions no_cache = oo;
     no_cache.cache_dir.clear(), no_cache.onboard.views.framing = f;
-    return vectors(pipeline::load_object(nets, OSOP_ASSETS "/demo/demo_object.obj", no_cache));
+    return vectors(pipeline::load_object(nets, kDemo, no_cache));
   };
   oo.onboard.views.framing = TemplateViewOptions::Framing::BoundingBox;
-  const auto bbox = vectors(pipeline::load_object(nets, OSOP_ASSETS "/demo/demo_object.obj", oo));
+  const auto bbox = vectors(pipeline::load_object(nets, kDemo, oo));
   oo.onboard.views.framing = TemplateViewOptions::Framing::Sphere;  // same cache folder
-  const auto sphere = vectors(pipeline::load_object(nets, OSOP_ASSETS "/demo/demo_object.obj", oo));
+  const auto sphere = vectors(pipeline::load_object(nets, kDemo, oo));
   EXPECT_NE(bbox.first, sphere.first);
   const auto want = fresh(TemplateViewOptions::Framing::Sphere);
   ASSERT_EQ(sphere.first.size(), want.first.size());
