@@ -2,7 +2,9 @@
 // `osop-train parity`) run through the exported weights. Every output must agree within
 // 1e-3 of its range. By default the shipped assets/weights/{osop,parity}.safetensors;
 // OSOP_NETS_WEIGHTS / OSOP_NETS_PARITY point elsewhere (the trainer's own parity ctest).
+#include <cmath>
 #include <cstdlib>
+#include <random>
 #include <filesystem>
 
 #include "nets/arch.hpp"
@@ -211,6 +213,40 @@ TEST_F(NetsTest, MissingOrMisshapenTensorIsNamed) {
 // module, both built from arch.hpp's table, on the same imported weights and inputs. The
 // stored pair is assets/pretrained/parity.safetensors (osop-train parity-mobilenet);
 // OSOP_MNV2_PARITY points at a fresh one (the trainer's ctest).
+// Stage 2's descriptor masked on the device (mask_cells) equals the host reference: cells
+// of every foreground share, the vector at an offset inside a larger buffer.
+class MaskCells : public VkTest {};
+TEST_F(MaskCells, DeviceMatchesHost) {
+  const int T = nets::kTemplateSize, n = nets::kStage2VectorSize, offset = 37;
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> u(-1, 1);
+  std::vector<float> mask(size_t(T) * T), vec(static_cast<size_t>(n));
+  for (int y = 0; y < T; ++y)
+    for (int x = 0; x < T; ++x)  // a disc (cells inside, outside and across its edge) and noise
+      mask[size_t(y) * T + x] = std::hypot(x - 30.0, y - 26.0) < 19 ? 1.0f : (x * 7 + y * 3) % 5 == 0 ? 0.9f : 0.0f;
+  for (auto& v : vec) v = u(rng);
+  std::vector<float> padded(size_t(n + offset + 11), 5.0f);
+  std::copy(vec.begin(), vec.end(), padded.begin() + offset);
+  vk::Buffer mb(ctx(), mask.size() * 4, vk::MemoryUsage::Device, "mask"), vb(ctx(), padded.size() * 4, vk::MemoryUsage::Device, "vec");
+  sched().upload(mb, mask.data(), mask.size() * 4);
+  sched().upload(vb, padded.data(), padded.size() * 4);
+  vk::Recorder r = sched().record();
+  nets::record_mask_stage2_vector(ctx(), r, mb, vb, offset);
+  sched().run(r);
+  const auto got = sched().download<float>(vb, padded.size());
+  std::vector<float> want = vec;
+  nets::mask_stage2_vector(want, mask);
+  int zeroed = 0;
+  for (int i = 0; i < n; ++i) {
+    ASSERT_EQ(got[size_t(offset + i)], want[size_t(i)]) << "element " << i;
+    zeroed += want[size_t(i)] == 0.0f;
+  }
+  EXPECT_GT(zeroed, n / 4) << "the mask must zero some cells";
+  EXPECT_LT(zeroed, 3 * n / 4) << "and keep others";
+  for (int i = 0; i < offset; ++i) EXPECT_EQ(got[size_t(i)], 5.0f) << "before the vector";
+  for (size_t i = size_t(offset + n); i < got.size(); ++i) EXPECT_EQ(got[i], 5.0f) << "after the vector";
+}
+
 class MobileNetV2Parity : public VkTest {};
 
 TEST_F(MobileNetV2Parity, EngineMatchesTrainer) {

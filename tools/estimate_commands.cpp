@@ -61,6 +61,8 @@ pipeline::EstimatorOptions estimator_options(const ModelArgs& m) {
   o.stage2 = m.stage2 == "cells" ? pipeline::EstimatorOptions::Stage2::PretrainedCells : pipeline::EstimatorOptions::Stage2::Trained;
   o.cells_masked = !m.cells_unmasked;
   o.mask_grow_threshold = m.mask_grow;
+  o.stage1_scale = m.stage1_scale;
+  o.rgb_silhouette = m.rgb_verify == "silhouette";
   return o;
 }
 
@@ -242,7 +244,9 @@ int cmd_run_bop(const RunBopArgs& a) {
   so.settings = "weights=" + std::to_string(nets.weights_hash) + "\nviews=" + std::to_string(a.m.views) + "x" + std::to_string(a.m.inplane) +
                 "\nhypotheses=" + std::to_string(a.m.hypotheses) + "\nicp=" + std::to_string(a.m.icp) + "\nstage1=" +
                 (nets.stage1.features() == nets::Stage1Features::Pretrained ? "pretrained" : "scratch") + "\nstage2=" + a.m.stage2 +
-                (a.m.cells_unmasked ? " unmasked" : "") + "\nmask_grow=" + std::to_string(a.m.mask_grow);
+                (a.m.cells_unmasked ? " unmasked" : "") + "\nmask_grow=" + std::to_string(a.m.mask_grow) +
+                "\nstage1_scale=" + std::to_string(a.m.stage1_scale) + (a.from_source ? "\nmodels=source " + a.source_units : "") +
+                "\nrgb_verify=" + a.m.rgb_verify;
   pipeline::Estimator est(nets, estimator_options(a.m));
   std::map<int, std::unique_ptr<pipeline::ObjectModel>> objects;
   const std::string cache = a.cache.empty() ? (fs::path(so.out).parent_path() / "osop-cache").string() : a.cache;
@@ -254,7 +258,8 @@ int cmd_run_bop(const RunBopArgs& a) {
       if (!objects.count(obj_id)) {
         const auto t = Clock::now();
         objects[obj_id] = std::make_unique<pipeline::ObjectModel>(pipeline::load_object(
-            nets, bop::model_path(so.dataset, obj_id), object_options(a.m, "mm", (fs::path(cache) / ("obj_" + bop::id6(obj_id))).string()),
+            nets, a.from_source ? bop::source_model_path(so.dataset, obj_id) : bop::model_path(so.dataset, obj_id),
+            object_options(a.m, a.from_source ? a.source_units : "mm", (fs::path(cache) / ("obj_" + bop::id6(obj_id))).string()),
             progress_line));
         std::printf("object %d ready (%zu templates) in %.1f s\n", obj_id, objects[obj_id]->bank.count(), since(t));
       }

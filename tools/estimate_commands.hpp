@@ -24,6 +24,8 @@ struct ModelArgs {
   std::string pretrained;          // default: OSOP_PRETRAINED, else assets/pretrained
   std::string stage1 = "auto";     // auto (pretrained where the weights have it) | pretrained | scratch
   float mask_grow = 0.25f;         // instance extent by hysteresis (EstimatorOptions::mask_grow_threshold)
+  double stage1_scale = 0.5;       // stage-1 input size relative to the image (EstimatorOptions::stage1_scale)
+  std::string rgb_verify = "inliers";  // RGB hypotheses ranked by: inliers | silhouette (inliers x the silhouette fit)
 };
 
 struct EstimateArgs {
@@ -44,6 +46,10 @@ struct RunBopArgs {
   ModelArgs m;
   bop::SplitRunOptions split;  // dataset, targets, output, objects, depth, image limit
   std::string cache;           // onboarding cache (default: the output's folder / osop-cache)
+  // Onboard the files `osop synth` rendered (models_info.json "source", textures kept)
+  // instead of models/*.ply, in these units.
+  bool from_source = false;
+  std::string source_units = "mm";
 };
 int cmd_run_bop(const RunBopArgs& a);
 

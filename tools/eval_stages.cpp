@@ -14,12 +14,11 @@
 #include <cstdio>
 #include <filesystem>
 #include <functional>
-#include <fstream>
 #include <map>
-#include <nlohmann/json.hpp>
 
 #include "eval/detection.hpp"
 #include "io/bop.hpp"
+#include "io/bop_split.hpp"
 #include "io/image.hpp"
 #include "kernels/gemm.hpp"
 #include "nets/mobilenet_v2.hpp"
@@ -141,6 +140,28 @@ size_t best_row(const std::vector<float>& bank, const std::vector<float>& q) {
   return best;
 }
 
+// A map in one crop's pixels resampled into another crop's (bilinear; 0 outside).
+std::vector<float> recrop(const std::vector<float>& m, const pipeline::Crop& from, const pipeline::Crop& to) {
+  const int n = from.size;
+  std::vector<float> out(size_t(to.size) * to.size, 0.0f);
+  for (int v = 0; v < to.size; ++v)
+    for (int u = 0; u < to.size; ++u) {
+      const Eigen::Vector2d q = to.to_image(u, v);
+      const double fu = (q.x() - from.x0 + 0.5) * from.scale - 0.5, fv = (q.y() - from.y0 + 0.5) * from.scale - 0.5;
+      const int iu = int(std::floor(fu)), iv = int(std::floor(fv));
+      const double au = fu - iu, av = fv - iv;
+      double acc = 0;
+      for (int dv = 0; dv < 2; ++dv)
+        for (int du = 0; du < 2; ++du) {
+          const int x = iu + du, y = iv + dv;
+          if (x < 0 || y < 0 || x >= n || y >= n) continue;
+          acc += (du ? au : 1 - au) * (dv ? av : 1 - av) * m[size_t(y) * n + x];
+        }
+      out[size_t(v) * to.size + u] = float(acc);
+    }
+  return out;
+}
+
 struct Summary {
   double median = 0, under15 = 0, under30 = 0;
 };
@@ -159,7 +180,6 @@ Summary summarise(std::vector<double> e) {
 int cmd_eval_stages(const EvalStagesArgs& a) {
   const fs::path root(a.dataset);
   const auto targets = bop::load_targets(a.targets.empty() ? (root / "test_targets_bop19.json").string() : a.targets);
-  const fs::path models = fs::exists(root / "models") ? root / "models" : root / "models_eval";
   vk::Context ctx;
   vk::Scheduler sched(ctx);
   // Stage 1 as the estimator runs it (on the shipped pretrained extractor unless --stage1 scratch).
@@ -184,24 +204,18 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
   } else {
     std::fprintf(stderr, "eval-stages: %s is absent: no pretrained-cells row\n", pretrained.c_str());
   }
-  nlohmann::json sources;
-  if (a.from_source) {
-    std::ifstream f(models / "models_info.json");
-    if (!f) throw std::runtime_error("eval-stages --from-source: " + (models / "models_info.json").string() + " cannot be read");
-    sources = nlohmann::json::parse(f);
-  }
   const auto model_file = [&](int obj_id) {
-    if (!a.from_source) return (models / ("obj_" + bop::id6(obj_id) + ".ply")).string();
-    const auto it = sources.find(std::to_string(obj_id));
-    if (it == sources.end() || !it->contains("source"))
-      throw std::runtime_error("eval-stages --from-source: models_info.json has no source for object " + std::to_string(obj_id));
-    return (*it)["source"].get<std::string>();
+    return a.from_source ? bop::source_model_path(a.dataset, obj_id) : bop::model_path(a.dataset, obj_id);
   };
   std::map<int, std::unique_ptr<pipeline::ObjectModel>> objs;
   std::map<int, int> raster_ids;
   std::map<int, bop::Scene> scenes;
   double tp = 0, fp = 0, fn = 0;
   std::vector<double> rot_errors, stage1_crop_errors;
+  // Stage 2 on the detected instances, one factor at a time: [0] stage 1's crop without a
+  // mask, [1] stage 1's crop with the GT mask, [2] the GT crop with stage 1's mask.
+  std::vector<double> own_crop_unmasked, own_crop_gt_mask, gt_crop_own_mask;
+  double crop_tp = 0, crop_fp = 0, crop_fn = 0;  // stage 1's mask in its own crop against the GT visible mask
   double within2 = 0, matched = 0, decoded = 0, decoded_right = 0;
   int done = 0;
   for (const auto& t : targets) {
@@ -240,8 +254,11 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
     pipeline::Estimator est(nets, trained);
     pipeline::EstimatorOptions as_run;  // the estimator as it runs (stage 2 = pretrained cells, masked by stage 1)
     as_run.mask_grow_threshold = a.mask_grow;
+    as_run.stage1_scale = a.stage1_scale;
     as_run.cells_masked = !a.cells_unmasked;
     pipeline::Estimator est_default(nets, as_run);
+    as_run.cells_masked = false;
+    pipeline::Estimator est_unmasked(nets, as_run);
     for (size_t k = 0; k < gts.size(); ++k) {
       if (gts[k].obj_id != t.obj_id) continue;
       const uint32_t inst = uint32_t(k + 1);
@@ -281,7 +298,24 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
           const double iou = eval::box_iou({double(e.bbox[0]), double(e.bbox[1]), double(e.bbox[2]), double(e.bbox[3])}, gt_box);
           if (iou > best_iou) best_iou = iou, hit = &e;
         }
-        if (hit && best_iou >= 0.5) stage1_crop_errors.push_back(angle_deg(obj.bank.views[size_t(hit->template_index)].pose.R, R_view));
+        if (hit && best_iou >= 0.5) {
+          stage1_crop_errors.push_back(angle_deg(obj.bank.views[size_t(hit->template_index)].pose.R, R_view));
+          const auto best_error = [&](pipeline::Estimator& e, const Image8& patch, const std::vector<float>& mask) {
+            const std::vector<float> sim = e.match_templates(patch, mask, obj).similarities;
+            return angle_deg(obj.bank.views[size_t(std::max_element(sim.begin(), sim.end()) - sim.begin())].pose.R, R_view);
+          };
+          const Image8 own_patch = pipeline::sample_crop(rgb, hit->crop);
+          const std::vector<float> gt_in_own = pipeline::sample_crop(visible, W, H, hit->crop);
+          for (size_t p = 0; p < gt_in_own.size(); ++p) {
+            const bool gp = gt_in_own[p] > 0.5f, pp = hit->crop_mask[p] > 0.5f;
+            crop_tp += gp && pp, crop_fp += !gp && pp, crop_fn += gp && !pp;
+          }
+          own_crop_unmasked.push_back(best_error(est_unmasked, own_patch, {}));
+          own_crop_gt_mask.push_back(best_error(est_default, own_patch, gt_in_own));
+          const double gside = std::max(16.0, std::max(x1 - x0 + 1, y1 - y0 + 1) / 0.8);
+          const pipeline::Crop gcrop = pipeline::square_crop((x0 + x1) / 2.0, (y0 + y1) / 2.0, gside, T);
+          gt_crop_own_mask.push_back(best_error(est_default, pipeline::sample_crop(rgb, gcrop), recrop(hit->crop_mask, hit->crop, gcrop)));
+        }
       }
       // Stage 2 on the GT crop, masked by the GT visible mask.
       const double side = std::max(16.0, std::max(x1 - x0 + 1, y1 - y0 + 1) / 0.8);
@@ -364,6 +398,16 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
     std::printf("stage 2  the estimator's own (cells on stage 1's crop and mask): %zu of %d instances detected (box IoU >= 0.5), "
                 "their template's error median %.1f deg, %.1f %% < 15, %.1f %% < 30\n",
                 stage1_crop_errors.size(), done, s1.median, s1.under15, s1.under30);
+    const auto row = [](const char* what, const std::vector<double>& e) {
+      const Summary s = summarise(e);
+      std::printf("           %-44s %6.1f / %5.1f / %5.1f\n", what, s.median, s.under15, s.under30);
+    };
+    std::printf("         the same instances, one factor at a time (median deg / %% < 15 / %% < 30):\n");
+    row("stage 1's crop, no mask", own_crop_unmasked);
+    row("stage 1's crop, GT mask", own_crop_gt_mask);
+    row("GT crop (bbox / 0.8), stage 1's mask", gt_crop_own_mask);
+    std::printf("           stage 1's mask in its own crop: precision %.3f recall %.3f IoU %.3f\n", crop_tp / std::max(1.0, crop_tp + crop_fp),
+                crop_tp / std::max(1.0, crop_tp + crop_fn), crop_tp / std::max(1.0, crop_tp + crop_fp + crop_fn));
   }
   std::printf("stage 2  floors on the same crops and bank (median deg / %% < 15 / %% < 30), background left in | GT mask applied:\n");
   for (const Floor& f : floors) {

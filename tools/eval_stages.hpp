@@ -19,6 +19,7 @@ struct EvalStagesArgs {
   std::string pretrained;
   std::string stage1 = "auto";  // auto | pretrained | scratch (the estimator's --stage1)
   float mask_grow = 0.25f;      // the estimator's --mask-grow
+  double stage1_scale = 0.5;    // the estimator's --stage1-scale
   bool cells_unmasked = false;  // the estimator's --cells-unmasked
   int cells_input = 64;  // crops resized to this side for the pretrained cells
   // Onboard from the files `osop synth` rendered (models_info.json "source", e.g. textured

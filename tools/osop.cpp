@@ -162,6 +162,10 @@ int main(int argc, char** argv) {
         ->check(CLI::IsMember({"auto", "pretrained", "scratch"}))->capture_default_str();
     c->add_option("--mask-grow", m.mask_grow, "instance extent: connected stage-1 pixels above this around those above 0.5")
         ->check(CLI::Range(0.0, 1.0))->capture_default_str();
+    c->add_option("--rgb-verify", m.rgb_verify, "RGB hypotheses ranked by PnP inliers x the silhouette's fit to stage 1's mask, or by inliers")
+        ->check(CLI::IsMember({"silhouette", "inliers"}))->capture_default_str();
+    c->add_option("--stage1-scale", m.stage1_scale, "stage-1 input size relative to the image (at most 640 px a side)")
+        ->check(CLI::Range(0.05, 1.0))->capture_default_str();
   };
   CLI::App* estimate = app.add_subcommand("estimate", "estimate the poses of a model's instances in one image");
   osop::cli::EstimateArgs ea;
@@ -191,6 +195,8 @@ int main(int argc, char** argv) {
   osop::cli::add_split_options(run_bop, ra.split);
   run_bop->add_option("--cache", ra.cache, "onboarding cache (default: OUT's folder / osop-cache)");
   run_bop->add_flag("--depth", ra.split.depth, "use depth maps where the split has them (Kabsch instead of PnP)");
+  run_bop->add_flag("--from-source", ra.from_source, "onboard the files osop synth rendered (models_info.json source: textures kept)");
+  run_bop->add_option("--source-units", ra.source_units, "units of those files")->check(CLI::IsMember({"mm", "cm", "m"}))->capture_default_str();
 
   CLI::App* stages = app.add_subcommand("eval-stages", "held-out metrics of each network stage on a BOP split (GT-fed)");
   osop::cli::EvalStagesArgs sa;
@@ -207,6 +213,7 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"auto", "pretrained", "scratch"}))->capture_default_str();
   stages->add_flag("--cells-unmasked", sa.cells_unmasked, "as estimate's --cells-unmasked");
   stages->add_option("--mask-grow", sa.mask_grow, "as estimate's --mask-grow")->check(CLI::Range(0.0, 1.0))->capture_default_str();
+  stages->add_option("--stage1-scale", sa.stage1_scale, "as estimate's --stage1-scale")->check(CLI::Range(0.05, 1.0))->capture_default_str();
   stages->add_option("--framing", sa.framing, "template framing: bbox (as the estimator crops) or sphere")
       ->check(CLI::IsMember({"bbox", "sphere"}))->capture_default_str();
   stages->add_option("--pretrained", sa.pretrained, "TFLite MobileNetV2 for the untrained-cells floor (default: ../shared/data/pretrained)");

@@ -33,6 +33,22 @@ std::string model_path(const std::string& dataset, int obj_id) {
   return (fs::path(models_dir(dataset)) / ("obj_" + id6(obj_id) + ".ply")).string();
 }
 
+std::string source_model_path(const std::string& dataset, int obj_id) {
+  const fs::path info = fs::path(models_dir(dataset)) / "models_info.json";
+  std::ifstream f(info);
+  if (!f) throw std::runtime_error(info.string() + " cannot be read (a model's source file is named there)");
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(f);
+  } catch (const std::exception& e) {
+    throw std::runtime_error(info.string() + " is not valid JSON: " + e.what());
+  }
+  const auto it = j.find(std::to_string(obj_id));
+  if (it == j.end() || !it->is_object() || !it->contains("source") || !(*it)["source"].is_string())
+    throw std::runtime_error(info.string() + " names no source file for object " + std::to_string(obj_id));
+  return (*it)["source"].get<std::string>();
+}
+
 std::vector<float> load_depth_mm(const std::string& path, int w, int h, double scale) {
   if (!(scale > 0) || !std::isfinite(scale))
     throw std::invalid_argument("depth map '" + path + "': the depth scale must be a positive number of mm per unit, not " + std::to_string(scale));

@@ -44,6 +44,9 @@ struct SplitRunOptions {
 std::string models_dir(const std::string& dataset);
 // DATASET/models.../obj_<id>.ply
 std::string model_path(const std::string& dataset, int obj_id);
+// The file `osop synth` rendered object <id> from (models_info.json "source": a textured
+// OBJ, say, where models/*.ply holds geometry only); throws naming what is missing.
+std::string source_model_path(const std::string& dataset, int obj_id);
 
 // A 16-bit depth PNG as millimetres; throws naming the file if it is not w x h.
 std::vector<float> load_depth_mm(const std::string& path, int w, int h, double scale);

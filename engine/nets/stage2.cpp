@@ -2,8 +2,12 @@
 
 #include "kernels/pearson.hpp"
 #include "nn/ops.hpp"
+#include "shaders/nn/mask_cells_params.h"
 #include "vk/buffer.hpp"
+#include "vk/context.hpp"
 #include "vk/error.hpp"
+#include "vk/kernel.hpp"
+#include "vk/recorder.hpp"
 
 namespace osop::nets {
 
@@ -22,6 +26,16 @@ void Stage2::record(vk::Recorder& rec, const Levels& levels, nn::Arena& arena, c
   const vk::Buffer& rows = arena.buffer("stage2.rows", size_t(cells) * kStage2Dim);
   nn::to_rows(ctx_, rec, p, rows, kStage2Dim);
   pearson_normalize(ctx_, rec, matrix(rows, cells, kStage2Dim), matrix(out, cells, kStage2Dim, kStage2Dim, DType::F32, offset));
+}
+
+void record_mask_stage2_vector(vk::Context& ctx, vk::Recorder& rec, const vk::Buffer& mask, const vk::Buffer& vec, uint64_t offset) {
+  const uint32_t T = kTemplateSize, n = uint32_t(kStage2VectorSize);
+  if (mask.size() < uint64_t(T) * T * 4 || vec.size() < (offset + n) * 4)
+    throw vk::Error("record_mask_stage2_vector: need a 64x64 float mask ('" + mask.name() + "') and " + std::to_string(n) +
+                    " floats at element " + std::to_string(offset) + " of '" + vec.name() + "'");
+  const shader::MaskCellsParams p{T, uint32_t(kStage2Cells), uint32_t(kStage2Dim), uint32_t(offset)};
+  vk::Kernel& k = ctx.kernels().get("mask_cells", {{0, 64}});
+  rec.dispatch(k, {mask.span(), vec.span()}, p, {n, 1, 1}, "stage2.mask_cells");
 }
 
 void mask_stage2_vector(std::vector<float>& vec, const std::vector<float>& mask) {

@@ -26,7 +26,11 @@ class Stage2 {
 };
 
 // Zeroes the descriptor cells whose foreground share (mask: 64 x 64 in [0, 1]) is at most
-// one half, as the trainer does with the patch's segmentation.
+// one half, as the trainer does with the patch's segmentation: on the host (the
+// reference) ...
 void mask_stage2_vector(std::vector<float>& vec, const std::vector<float>& mask64);
+// ... and on the device, recorded after Stage2::record (mask: 64 x 64 floats; the vector
+// kStage2VectorSize floats at element `offset` of `vec`, masked in place).
+void record_mask_stage2_vector(vk::Context& ctx, vk::Recorder& rec, const vk::Buffer& mask64, const vk::Buffer& vec, uint64_t offset = 0);
 
 }  // namespace osop::nets

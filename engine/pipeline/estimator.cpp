@@ -55,10 +55,22 @@ Estimator::PatchMatch Estimator::match_templates(const Image8& patch, const std:
   vk::Buffer patch_vec(n_.ctx, dim * 4, vk::MemoryUsage::Device, "patch stage2");
   vk::Buffer sims(n_.ctx, count * 4, vk::MemoryUsage::Device, "stage2 similarities");
   PatchMatch m;
+  const bool trained = o_.stage2 == EstimatorOptions::Stage2::Trained;
+  std::unique_ptr<vk::Buffer> mask_buf;  // trained: the crop's mask, for masking its descriptor on the device
+  if (trained && !mask.empty()) {
+    if (mask.size() != size_t(T) * T) throw std::invalid_argument("match_templates: the mask must be 64 x 64, got " + std::to_string(mask.size()) + " values");
+    mask_buf = std::make_unique<vk::Buffer>(n_.ctx, mask.size() * 4, vk::MemoryUsage::Device, "patch mask");
+    n_.sched.upload(*mask_buf, mask.data(), mask.size() * 4);
+  }
   {
     vk::Recorder rec = n_.sched.record(vk::Profiling::Total);
     m.levels = n_.features(rec, patch, "patch.", n_.backbone);  // stage 3 needs them either way
-    if (o_.stage2 == EstimatorOptions::Stage2::Trained) n_.stage2.record(rec, m.levels, n_.arena, patch_vec);
+    if (trained) {
+      n_.stage2.record(rec, m.levels, n_.arena, patch_vec);
+      if (mask_buf) nets::record_mask_stage2_vector(n_.ctx, rec, *mask_buf, patch_vec);
+      gemm(n_.ctx, rec, matrix(patch_vec, 1, uint32_t(dim)), matrix(obj.stage2, uint32_t(count), uint32_t(dim)),
+           matrix(sims, 1, uint32_t(count)), /*b_transposed=*/true);
+    }
     run_timed(n_.sched, rec, gpu_ms);
   }
   if (o_.stage2 == EstimatorOptions::Stage2::PretrainedCells) {
@@ -77,14 +89,6 @@ Estimator::PatchMatch Estimator::match_templates(const Image8& patch, const std:
     vk::Recorder rec = n_.sched.record(vk::Profiling::Total);
     gemm(n_.ctx, rec, matrix(qbuf, 1, uint32_t(cdim)), matrix(obj.cells, uint32_t(count), uint32_t(cdim)), matrix(sims, 1, uint32_t(count)),
          /*b_transposed=*/true);
-    run_timed(n_.sched, rec, gpu_ms);
-  } else {
-    std::vector<float> v = n_.sched.download<float>(patch_vec, dim);
-    nets::mask_stage2_vector(v, mask);
-    n_.sched.upload(patch_vec, v.data(), v.size() * 4);
-    vk::Recorder rec = n_.sched.record(vk::Profiling::Total);
-    gemm(n_.ctx, rec, matrix(patch_vec, 1, uint32_t(dim)), matrix(obj.stage2, uint32_t(count), uint32_t(dim)),
-         matrix(sims, 1, uint32_t(count)), /*b_transposed=*/true);
     run_timed(n_.sched, rec, gpu_ms);
   }
   m.similarities = n_.sched.download<float>(sims, count);
@@ -120,12 +124,7 @@ class Estimator::Verifier {
  public:
   Verifier(Networks& n, const Mesh& mesh) : n_(n), mesh_(mesh) {}
   double depth_fit(const Pose& p, const Intrinsics& K, int w, int h, const std::vector<float>& depth, double tol) {
-    if (!raster_) raster_ = std::make_unique<Rasterizer>(n_.ctx, n_.sched), id_ = raster_->add_mesh(mesh_);
-    RenderBatch b;
-    b.width = w, b.height = h;
-    b.cameras = {K};
-    b.instances = {{id_, {p}}};
-    const RenderOutput out = raster_->render(b);
+    const RenderOutput out = render(p, K, w, h);
     int on = 0, good = 0;
     for (size_t i = 0; i < out.depth.size(); ++i) {
       if (out.depth[i] <= 0 || depth[i] <= 0) continue;
@@ -134,8 +133,36 @@ class Estimator::Verifier {
     }
     return on ? double(good) / on : 0.0;
   }
+  // RGB: how well the model's silhouette at the pose covers stage 1's mask in the crop's
+  // window (soft IoU at stage-1 resolution): a pose at the wrong place or scale, or
+  // turned so that its outline differs, covers less of it.
+  double silhouette_fit(const Pose& p, const Intrinsics& K, int image_w, const EstimateResult& res, const Crop& crop) {
+    const int w = res.mask_width, h = res.mask_height;
+    const double s = double(w) / image_w;  // stage-1 pixels per image pixel
+    const Intrinsics Ks{K.fx * s, K.fy * s, (K.cx + 0.5) * s - 0.5, (K.cy + 0.5) * s - 0.5};
+    const RenderOutput out = render(p, Ks, w, h);
+    const int x0 = std::max(0, int(std::floor(crop.x0 * s))), y0 = std::max(0, int(std::floor(crop.y0 * s)));
+    const int x1 = std::min(w, int(std::ceil((crop.x0 + crop.size / crop.scale) * s)));
+    const int y1 = std::min(h, int(std::ceil((crop.y0 + crop.size / crop.scale) * s)));
+    double inter = 0, uni = 0;
+    for (int y = y0; y < y1; ++y)
+      for (int x = x0; x < x1; ++x) {
+        const size_t i = size_t(y) * w + x;
+        const double a = out.depth[i] > 0 ? 1.0 : 0.0, b = res.mask[i];
+        inter += std::min(a, b), uni += std::max(a, b);
+      }
+    return uni > 0 ? inter / uni : 0.0;
+  }
 
  private:
+  RenderOutput render(const Pose& p, const Intrinsics& K, int w, int h) {
+    if (!raster_) raster_ = std::make_unique<Rasterizer>(n_.ctx, n_.sched), id_ = raster_->add_mesh(mesh_);
+    RenderBatch b;
+    b.width = w, b.height = h;
+    b.cameras = {K};
+    b.instances = {{id_, {p}}};
+    return raster_->render(b);
+  }
   Networks& n_;
   const Mesh& mesh_;
   std::unique_ptr<Rasterizer> raster_;
@@ -143,9 +170,8 @@ class Estimator::Verifier {
 };
 
 struct Estimator::Instance {
-  Estimate estimate;          // bbox and crop filled in
+  Estimate estimate;          // bbox, crop and crop_mask filled in
   Image8 patch;               // the 64 x 64 crop
-  std::vector<float> mask;    // this component's stage-1 mask in the crop
   double stage1_score = 0;    // the component's mean probability
 };
 
@@ -206,7 +232,7 @@ Estimator::Instance Estimator::crop_instance(const Component& c, const Image8& r
   cm.x0 = e.crop.x0 / sx, cm.y0 = e.crop.y0 / sy, cm.scale = e.crop.scale * sx;
   std::vector<float> only(res.mask.size(), 0.0f);
   for (int i : c.indices) only[size_t(i)] = res.mask[size_t(i)];
-  in.mask = sample_crop(only, w1, h1, cm);
+  e.crop_mask = sample_crop(only, w1, h1, cm);
   in.stage1_score = c.mean;
   return in;
 }
@@ -251,6 +277,7 @@ std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const nets:
     if (!r.ok) return std::nullopt;
     h.pose = r.pose, h.inliers = int(r.inliers.size());
     score = double(h.inliers) / std::max(1, h.matches) * std::sqrt(double(h.inliers));  // share and support
+    if (verify) score *= verifier.silhouette_fit(h.pose, K, W, res, base.crop);
   }
   return Fit{score, std::move(h)};
 }
@@ -300,12 +327,13 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     const Instance in = crop_instance(c, rgb, res);
 
     t = Clock::now();  // stage 2
-    const PatchMatch pm = match_templates(in.patch, in.mask, obj, &res.times.gpu_stage2_ms);
+    const PatchMatch pm = match_templates(in.patch, in.estimate.crop_mask, obj, &res.times.gpu_stage2_ms);
     const std::vector<int> hyps = top_templates(pm.similarities, obj.bank, o_.hypotheses, o_.suppression_deg);
     res.times.stage2 += since(t);
     // With depth, hypotheses are ranked by how well the rendered model fits the depth map
-    // (several hypotheses or ICP); a single one keeps Kabsch's own inlier score.
-    const bool verify = depth && (hyps.size() > 1 || o_.icp);
+    // (several hypotheses or ICP); a single one keeps Kabsch's own inlier score. Without,
+    // by PnP's inliers, times the silhouette's fit to stage 1's mask where asked.
+    const bool verify = depth ? hyps.size() > 1 || o_.icp : hyps.size() > 1 && o_.rgb_silhouette;
 
     std::vector<Fit> fits;  // stages 3-4 per hypothesis
     for (int ti : hyps)
@@ -316,7 +344,8 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     if (depth && o_.icp) refine_icp(fits, in.estimate, K, W, H, *depth, obj, verifier);
     res.times.stage4 += since(t);
     Estimate& best = fits.front().estimate;
-    best.score = in.stage1_score * (verify ? fits.front().score : double(best.inliers) / std::max(1, best.matches));
+    const double share = double(best.inliers) / std::max(1, best.matches);
+    best.score = in.stage1_score * (depth && verify ? fits.front().score : share);
     res.estimates.push_back(std::move(best));
   }
   std::sort(res.estimates.begin(), res.estimates.end(), [](const Estimate& a, const Estimate& b) { return a.score > b.score; });

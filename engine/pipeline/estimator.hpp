@@ -7,7 +7,9 @@
 //            suppressing those within `suppression_deg` of a better one
 //   stage 3  per hypothesis, dense matches patch -> template pixel -> model point
 //   stage 4  PnP + RANSAC (RGB) or Kabsch + RANSAC on the depth map (RGB-D)
-//   verify   (hypotheses > 1) RGB: the most PnP inliers; RGB-D: the best depth fit of
+//   verify   (hypotheses > 1) RGB: PnP's inliers times the fit of the model's silhouette
+//            to stage 1's mask (the paper compares the rendered object with the
+//            predicted correspondences; the mask is evidence PnP did not use); RGB-D: the best depth fit of
 //            the model rendered at the pose; optional point-to-plane ICP with depth from
 //            the best `icp_hypotheses`, verified again after ICP.
 //
@@ -48,6 +50,9 @@ struct EstimatorOptions {
   bool cells_masked = true;    // PretrainedCells: black out the crop outside the stage-1 mask
   int hypotheses = 1;          // templates tried in stages 3-4 (paper: 25 with verification)
   double suppression_deg = 15;
+  // RGB with hypotheses: rank them by PnP's inliers times how well the model's silhouette
+  // at the pose covers stage 1's mask (Verifier::silhouette_fit); off: inliers alone.
+  bool rgb_silhouette = false;
   bool icp = false;            // with depth only
   int icp_hypotheses = 5;      // ICP from the best this many verified hypotheses, then re-verify
   pose::PnpOptions pnp;        // reprojection threshold: at least pnp_template_px template pixels
@@ -79,6 +84,7 @@ struct Estimate {
   int matches = 0, inliers = 0;
   int bbox[4] = {0, 0, 0, 0};  // x, y, w, h in the image (from the stage-1 mask)
   Crop crop;                 // the stage-2/3 crop
+  std::vector<float> crop_mask;  // this instance's stage-1 probabilities in the crop (crop.size^2, row-major)
   std::vector<Eigen::Vector2d> points2d;  // the stage-3 matches (image pixels) ...
   std::vector<Eigen::Vector3d> points3d;  // ... and their model points (mm)
 };

@@ -165,8 +165,9 @@ PairSet render_pairs(ObjectSet& objects, const BackgroundSource& bg, int count, 
   return p;
 }
 
-SceneSet render_scenes(ObjectSet& objects, const BackgroundSource& bg, int count, int S, uint64_t seed,
+SceneSet render_scenes(ObjectSet& objects, const BackgroundSource& bg, int count, const SceneOptions& so, uint64_t seed,
                        const std::vector<int>& targets) {
+  const int S = so.size;
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> u(0, 1);
   SceneSet sc;
@@ -187,16 +188,30 @@ SceneSet render_scenes(ObjectSet& objects, const BackgroundSource& bg, int count
     for (int id : ids) rb.instances.push_back({objects.objects()[id].raster, {}});
     for (int b = 0; b < B; ++b) {
       rb.cameras.push_back({f, f, c, c});
+      // The target's image position and depth (a cutting occluder is placed from them).
+      double target_px = 0, target_py = 0, target_z = 0, target_d_px = 0;
+      const bool cut = so.cut_occluder > 0 && u(rng) < so.cut_occluder;
       for (size_t j = 0; j < ids.size(); ++j) {
-        const bool present = j == 0 ? u(rng) < 0.9 : u(rng) < 0.6;
+        const bool present = j == 0 ? u(rng) < 0.9 : (j == 1 && cut) || u(rng) < 0.6;
         if (!present) {
           rb.instances[j].poses.push_back(hidden_pose());
           continue;
         }
         const Mesh& m = objects.objects()[ids[j]].mesh;
-        const double d_px = j == 0 ? 24 + 56 * u(rng) : 20 + 70 * u(rng);
-        const double z = f * m.diameter / d_px;
-        const double px = S * (0.15 + 0.7 * u(rng)), py = S * (0.15 + 0.7 * u(rng));
+        const double r = u(rng);
+        const double d_px = so.log_uniform ? so.min_px * std::pow(so.max_px / so.min_px, r)
+                            : j == 0       ? so.min_px + (so.max_px - so.min_px) * r
+                                           : (20 + 70 * r) * so.max_px / 80;  // distractors: 20-90 px at the defaults
+        double z = f * m.diameter / d_px;
+        double px = S * (0.15 + 0.7 * u(rng)), py = S * (0.15 + 0.7 * u(rng));
+        if (j == 0) target_px = px, target_py = py, target_z = z, target_d_px = d_px;
+        if (j == 1 && cut && target_z > 0) {
+          // In front of the target, its centre 0.3-0.8 of the target's radius away: it
+          // hides part of the target, as objects in a bin do.
+          const double ang = 2 * M_PI * u(rng), off = (0.3 + 0.5 * u(rng)) * target_d_px / 2;
+          px = target_px + off * std::cos(ang), py = target_py + off * std::sin(ang);
+          z = std::min(z, target_z * (0.55 + 0.3 * u(rng)));
+        }
         const Eigen::Vector3d oc = ((m.bbox_min + m.bbox_max) * 0.5f).cast<double>();
         Pose q;
         q.R = random_rotation(rng);

@@ -76,7 +76,16 @@ struct TemplateSet {  // the stage-1 descriptor grid of every object
 // Targets are drawn from `targets` (object indices; the split between training and held-out
 // objects), occluders and distractors from every object.
 PairSet render_pairs(ObjectSet& objects, const BackgroundSource& bg, int count, uint64_t seed, const std::vector<int>& targets);
-SceneSet render_scenes(ObjectSet& objects, const BackgroundSource& bg, int count, int size, uint64_t seed,
+// Stage-1 scenes: the target among distractors. The defaults are the first runs' data
+// (targets 24-80 px across in 128^2, uniform); the stage1m run of scripts/train.sh asks
+// for the scales the estimator sees and for occluders that cut into the target.
+struct SceneOptions {
+  int size = 128;                       // scene side, px
+  double min_px = 24, max_px = 80;      // target diameter in the image, px
+  bool log_uniform = false;             // diameters log-uniform (else uniform) in [min_px, max_px]
+  double cut_occluder = 0;              // share of scenes where a distractor lies in front of the target, over part of it
+};
+SceneSet render_scenes(ObjectSet& objects, const BackgroundSource& bg, int count, const SceneOptions& so, uint64_t seed,
                        const std::vector<int>& targets);
 TemplateSet render_descriptor_templates(ObjectSet& objects);
 

@@ -32,7 +32,14 @@ struct DataOptions {
   std::string backgrounds = "/usr/share/backgrounds";
   int procedural = 30;
   int pairs = 16000, val_pairs = 1024, scenes = 8000, val_scenes = 512;
-  int scene_size = 128;
+  SceneOptions scene;  // stage-1 scenes (size, target scales, cutting occluders)
+  std::vector<double> scene_diameters;  // --scene-diameters MIN,MAX (empty: SceneOptions' defaults)
+  SceneOptions scene_options() const {
+    SceneOptions s = scene;
+    if (scene_diameters.size() == 2) s.min_px = scene_diameters[0], s.max_px = scene_diameters[1];
+    if (!(s.min_px > 0 && s.max_px >= s.min_px)) throw std::invalid_argument("--scene-diameters: need 0 < MIN <= MAX");
+    return s;
+  }
   uint64_t seed = 1;
 };
 
@@ -41,7 +48,12 @@ void add_data_options(CLI::App* c, DataOptions& d) {
   c->add_option("--backgrounds", d.backgrounds, "folder of background photos ('' = procedural only)");
   c->add_option("--procedural", d.procedural, "procedurally generated objects");
   c->add_option("--pairs", d.pairs, "crop/template pairs (backbone, stages 2-3)");
-  c->add_option("--scenes", d.scenes, "128x128 scenes (stage 1)");
+  c->add_option("--scenes", d.scenes, "stage-1 scenes");
+  c->add_option("--scene-size", d.scene.size, "stage-1 scene side, px")->check(CLI::Range(64, 512));
+  c->add_option("--scene-diameters", d.scene_diameters, "target diameter range in the scene, px: MIN,MAX")->delimiter(',')->expected(2);
+  c->add_flag("--scene-log-scale", d.scene.log_uniform, "target diameters log-uniform in that range (else uniform)");
+  c->add_option("--scene-cut-occluders", d.scene.cut_occluder, "share of scenes with a distractor in front of part of the target")
+      ->check(CLI::Range(0.0, 1.0));
   c->add_option("--val-pairs", d.val_pairs, "held-out pairs");
   c->add_option("--val-scenes", d.val_scenes, "held-out scenes");
   c->add_option("--seed", d.seed, "seed of objects and data");
@@ -98,7 +110,7 @@ Datasets prepare(const std::string& run, const DataOptions& o) {
       s = {v[0], v[1], v[2]};
       if (s.size() == n) return;
     }
-    timed(("render " + std::to_string(n) + " " + name).c_str(), [&] { s = render_scenes(objects, bg, n, o.scene_size, seed, ids); });
+    timed(("render " + std::to_string(n) + " " + name).c_str(), [&] { s = render_scenes(objects, bg, n, o.scene_options(), seed, ids); });
     save_bundle(path, {{"rgb", s.rgb}, {"mask", s.mask}, {"obj", s.obj}});
   };
   pairs(d.pairs, "pairs", o.pairs, o.seed * 100 + 1, train_ids);
