@@ -102,6 +102,29 @@ TEST_F(RasterTest, CubeMatchesAnalyticRayCasting) {
   }
 }
 
+// A 2048 x 2048 view has 4.2 M pixels: 65,536 groups of 64, one past lavapipe's group-count
+// limit (the recorder splits the grid). A cube filling the view must cover every pixel,
+// the last rows too.
+TEST_F(RasterTest, ViewBeyondTheGroupLimitIsWhole) {
+  Rasterizer r(ctx(), sched());
+  const int cube = r.add_mesh(cube_mesh(50));
+  RenderBatch b;
+  const int S = 2048;
+  b.width = b.height = S;
+  b.cameras = {{3000, 3000, (S - 1) / 2.0, (S - 1) / 2.0}};
+  b.instances = {{cube, {pose_from(0, 0, 0, {0, 0, 150})}}};  // its face 100 mm away fills the view
+  const RenderOutput out = r.render(b);
+  int missing = 0, covered = 0;
+  for (size_t i = 0; i < size_t(S) * S; ++i) covered += out.instance[i] == 1u;
+  // Each triangle covers half the view, 2.1 M pixels: lavapipe's loop limit once stopped
+  // one invocation after 65,535 of them.
+  EXPECT_EQ(covered, S * S);
+  for (int y = S - 8; y < S; ++y)
+    for (int x = 0; x < S; ++x) missing += out.instance[out.index(0, x, y)] != 1u || !(out.depth[out.index(0, x, y)] > 0);
+  EXPECT_EQ(missing, 0) << "pixels of the last rows without the cube";
+  EXPECT_NEAR(out.depth[out.index(0, S - 1, S - 1)], 100.0f, 1e-2f);
+}
+
 TEST_F(RasterTest, ObjectCoordinatesReprojectAndMatchDepth) {
   Rasterizer r(ctx(), sched());
   const fs::path model = fs::path(OSOP_SHARED_DATA) / "lmo/models/obj_000008.ply";

@@ -59,10 +59,6 @@ TEST_F(RuntimeTest, DispatchChecksBindingsPushConstantsAndGrid) {
   EXPECT_THROW(rec.dispatch(k, {a.span(), b.span()}, {64}), vk::Error);          // no push constants
   struct Wrong { uint32_t n, extra; } w{1, 0};
   EXPECT_THROW(rec.dispatch(k, {a.span(), b.span()}, w, {64}), vk::Error);       // wrong size
-  const uint32_t too_many = (ctx().caps().max_workgroup_count[0] + 1) * 64;
-  if (ctx().caps().max_workgroup_count[0] < 0x7fffffffu / 64) {
-    EXPECT_THROW(rec.dispatch(k, {a.span(), b.span()}, p, {too_many}), vk::Error);
-  }
   EXPECT_THROW(rec.dispatch(k, {a.span(4, 512), b.span()}, p, {32}), vk::Error);  // misaligned
   vk::Kernel& g = ctx().kernels().get("gemm_nt", {{0, 16}, {1, 1}, {2, 1}, {3, 4}, {4, 2}});
   shader::GemmParams gp{};
@@ -72,6 +68,31 @@ TEST_F(RuntimeTest, DispatchChecksBindingsPushConstantsAndGrid) {
   rec.dispatch(k, {a.span(), b.span()}, p, {64});
   EXPECT_EQ(rec.dispatch_count(), 1u);
   sched().run(rec);
+}
+
+// A grid beyond the device's group-count limit runs as several dispatches (vkCmdDispatchBase):
+// every invocation of the whole grid runs once, the ones past the limit included.
+TEST_F(RuntimeTest, GridBeyondTheGroupLimitIsSplit) {
+  const uint32_t lim = ctx().caps().max_workgroup_count[0];
+  if (lim > (1u << 20)) GTEST_SKIP() << "maxComputeWorkGroupCount[0] is " << lim << ": too large to exceed in a test";
+  vk::Kernel& k = ctx().kernels().get("pearson_norm_f32", {{0, 64}});
+  const uint32_t rows = (lim + 1) * 64 + 5;  // past the limit, and not a whole group
+  std::vector<float> in(size_t(rows) * 2);
+  for (uint32_t r = 0; r < rows; ++r) in[2 * r] = float(r % 3), in[2 * r + 1] = 1.0f;  // rising, constant, falling
+  vk::Buffer a(ctx(), in.size() * 4, vk::MemoryUsage::Device, "in"), b(ctx(), in.size() * 4, vk::MemoryUsage::Device, "out");
+  sched().upload(a, in.data(), in.size() * 4);
+  vk::Recorder rec = sched().record();
+  rec.fill(b.span(), 0x7fc00000u);  // NaN: a row never written stays NaN
+  rec.dispatch(k, {a.span(), b.span()}, shader::PearsonParams{rows, 2, 2, 2, 0, 0}, {rows});
+  sched().run(rec);
+  const std::vector<float> out = sched().download<float>(b, in.size());
+  const float h = float(std::sqrt(0.5));
+  uint32_t wrong = 0, first = rows;
+  for (uint32_t r = 0; r < rows; ++r) {
+    const float want = r % 3 == 0 ? -h : r % 3 == 1 ? 0.0f : h;  // (x - mean) / norm, first column
+    if (!(std::abs(out[2 * r] - want) < 1e-6f && std::abs(out[2 * r + 1] + want) < 1e-6f)) ++wrong, first = std::min(first, r);
+  }
+  EXPECT_EQ(wrong, 0u) << "first wrong row " << first << " of " << rows << " (limit " << lim << " groups of 64)";
 }
 
 TEST_F(RuntimeTest, BarriersFollowHazards) {

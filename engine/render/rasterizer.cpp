@@ -158,6 +158,11 @@ RenderOutput Rasterizer::render(const RenderBatch& b) {
   p.ambient = float(b.light.ambient), p.diffuse = float(b.light.diffuse);
   p.specular = float(b.light.specular), p.shininess = float(b.light.shininess);
   p.cull_backfaces = b.cull_backfaces ? 1 : 0;
+  // Screen tiles of raster_depth: at most 240 x 240 = 57,600 pixels per invocation, under
+  // lavapipe's 65,535 loop iterations (raster_depth.comp).
+  p.tile = 240;
+  p.tiles_x = (W + p.tile - 1) / p.tile;
+  const uint32_t tiles = p.tiles_x * ((H + p.tile - 1) / p.tile);
 
   for (uint32_t v0 = 0; v0 < V; v0 += per_chunk) {
     const uint32_t nv = std::min(per_chunk, V - v0);
@@ -185,7 +190,7 @@ RenderOutput Rasterizer::render(const RenderBatch& b) {
       p.face_count = r.face_count;
       rec.dispatch(depth_k, {vertices_.span().as_texels(kF4), faces_.span().as_texels(kU4),
                              pose_buf.span().as_texels(kF4), keys.span(0, n * 8)},
-                   p, {r.face_count, nv, 1}, "raster_depth");
+                   p, {r.face_count, nv, tiles}, "raster_depth");
     }
     rec.dispatch(resolve_k,
                  {vertices_.span().as_texels(kF4), faces_.span().as_texels(kU4), pose_buf.span().as_texels(kF4),

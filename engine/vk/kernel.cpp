@@ -68,6 +68,9 @@ Kernel::Kernel(Context& ctx, const std::string& variant, const SpecConstants& sp
     VkSpecializationInfo si{static_cast<uint32_t>(entries.size()), entries.data(),
                             data.size() * 4, data.data()};
     VkComputePipelineCreateInfo cci{VK_STRUCTURE_TYPE_COMPUTE_PIPELINE_CREATE_INFO};
+    // vkCmdDispatchBase (Vulkan 1.1): the recorder splits a grid beyond the device's
+    // group-count limit into several dispatches with a base group, unseen by the shader.
+    cci.flags = VK_PIPELINE_CREATE_DISPATCH_BASE_BIT;
     cci.stage.sType = VK_STRUCTURE_TYPE_PIPELINE_SHADER_STAGE_CREATE_INFO;
     cci.stage.stage = VK_SHADER_STAGE_COMPUTE_BIT;
     cci.stage.module = module_;

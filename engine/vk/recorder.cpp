@@ -142,16 +142,13 @@ void Recorder::dispatch_raw(Kernel& k, const BufferSpan* bindings, size_t n_bind
     throw Error("kernel '" + k.name() + "' has a " + std::to_string(r.push_constant_size) +
                 "-byte push-constant block, dispatch passed " + std::to_string(params_size) +
                 " bytes");
+  // Groups per dimension; beyond the device's limit the grid is cut into pieces run by
+  // vkCmdDispatchBase (gl_WorkGroupID and gl_GlobalInvocationID still count from the
+  // grid's origin, so shaders need not know).
   uint32_t groups[3];
   const uint32_t t[3] = {threads.x, threads.y, threads.z};
-  for (int d = 0; d < 3; ++d) {
-    const uint64_t g = (uint64_t(t[d]) + k.local_size()[d] - 1) / k.local_size()[d];
-    if (g > caps.max_workgroup_count[d])
-      throw Error("kernel '" + k.name() + "': " + std::to_string(g) +
-                  " workgroups in dimension " + std::to_string(d) + " exceed the device limit " +
-                  std::to_string(caps.max_workgroup_count[d]) + "; split the dispatch");
-    groups[d] = static_cast<uint32_t>(g);
-  }
+  for (int d = 0; d < 3; ++d)
+    groups[d] = static_cast<uint32_t>((uint64_t(t[d]) + k.local_size()[d] - 1) / k.local_size()[d]);
   if (groups[0] == 0 || groups[1] == 0 || groups[2] == 0) return;  // nothing to do
 
   std::vector<VkDescriptorBufferInfo> infos(n_bindings);
@@ -252,7 +249,16 @@ void Recorder::dispatch_raw(Kernel& k, const BufferSpan* bindings, size_t n_bind
   if (params_size)
     vkCmdPushConstants(s.cmd, k.layout(), VK_SHADER_STAGE_COMPUTE_BIT, 0,
                        static_cast<uint32_t>(params_size), params);
-  vkCmdDispatch(s.cmd, groups[0], groups[1], groups[2]);
+  const uint32_t* lim = caps.max_workgroup_count;
+  if (groups[0] <= lim[0] && groups[1] <= lim[1] && groups[2] <= lim[2]) {
+    vkCmdDispatch(s.cmd, groups[0], groups[1], groups[2]);
+  } else {
+    for (uint32_t z = 0; z < groups[2]; z += lim[2])
+      for (uint32_t y = 0; y < groups[1]; y += lim[1])
+        for (uint32_t x = 0; x < groups[0]; x += lim[0])
+          vkCmdDispatchBase(s.cmd, x, y, z, std::min(lim[0], groups[0] - x), std::min(lim[1], groups[1] - y),
+                            std::min(lim[2], groups[2] - z));
+  }
   ++s.dispatches;
   ++s.commands;
   if (s.per_command) timestamp(label ? label : k.name().c_str());

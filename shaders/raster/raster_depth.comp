@@ -7,7 +7,10 @@
 // the near plane are clipped to it (up to two sub-triangles); triangles behind it vanish.
 // Bindings: 0 vertices, 1 faces, 2 poses (texel buffers, see raster_common.glsl),
 //           3 keys uint64[views * height * width] (cleared to all ones).
-// Grid: x = face_count, y = views.
+// Grid: x = face_count, y = views, z = screen tiles (pc.tile px a side, pc.tiles_x a row):
+// each invocation covers its triangle's pixels inside one tile. lavapipe stops any loop
+// after 65,535 iterations per invocation (gallivm's loop limiter), so one invocation must
+// never visit more pixels than that: a triangle filling a 640 x 480 view has 150,000.
 #extension GL_GOOGLE_include_directive : require
 #extension GL_ARB_gpu_shader_int64 : require
 #extension GL_EXT_shader_atomic_int64 : require
@@ -23,10 +26,12 @@ void raster(vec2 a, vec2 b, vec2 c, vec3 n, float nd0, PosedPose pose, uint view
   const float area = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
   if (abs(area) < 1e-12) return;
   const float s = area > 0.0 ? 1.0 : -1.0;  // either winding
-  const int x0 = max(int(ceil(min(a.x, min(b.x, c.x)))), 0);
-  const int x1 = min(int(floor(max(a.x, max(b.x, c.x)))), int(pc.width) - 1);
-  const int y0 = max(int(ceil(min(a.y, min(b.y, c.y)))), 0);
-  const int y1 = min(int(floor(max(a.y, max(b.y, c.y)))), int(pc.height) - 1);
+  const uint tile = gl_GlobalInvocationID.z;
+  const int tx = int(tile % pc.tiles_x) * int(pc.tile), ty = int(tile / pc.tiles_x) * int(pc.tile);
+  const int x0 = max(int(ceil(min(a.x, min(b.x, c.x)))), tx);
+  const int x1 = min(int(floor(max(a.x, max(b.x, c.x)))), min(int(pc.width), tx + int(pc.tile)) - 1);
+  const int y0 = max(int(ceil(min(a.y, min(b.y, c.y)))), ty);
+  const int y1 = min(int(floor(max(a.y, max(b.y, c.y)))), min(int(pc.height), ty + int(pc.tile)) - 1);
   const uint base = view * pc.width * pc.height;
   for (int y = y0; y <= y1; ++y) {
     for (int x = x0; x <= x1; ++x) {

@@ -19,6 +19,8 @@ OSOP_PARAMS(RasterParams) {
   float specular;
   float shininess;
   uint cull_backfaces;  // raster_depth: 1 = skip triangles facing away from the camera
+  uint tile;            // raster_depth: side of the screen tiles, px (grid z = tile index)
+  uint tiles_x;         // raster_depth: tiles per row
 }
 OSOP_PARAMS_END(RasterParams)
 OSOP_PARAMS_FINISH
