@@ -66,6 +66,25 @@ TEST(Components, ThresholdAndHysteresis) {
 }
 
 // A corrupt onboarding cache is found by its checksum and rebuilt, never used.
+// RGB verification's silhouette score: soft IoU inside a window, clipped to the map.
+TEST(SoftIou, WindowedAndSoft) {
+  const int w = 8, h = 6;
+  std::vector<float> depth(size_t(w) * h, 0.0f), map(size_t(w) * h, 0.0f);
+  for (int y = 1; y < 4; ++y)
+    for (int x = 1; x < 5; ++x) depth[size_t(y) * w + x] = 500.0f;  // 12 pixels rendered
+  EXPECT_DOUBLE_EQ(pipeline::soft_iou(depth, map, w, h, 0, 0, w, h), 0.0);
+  for (int y = 1; y < 4; ++y)
+    for (int x = 1; x < 5; ++x) map[size_t(y) * w + x] = 1.0f;
+  EXPECT_DOUBLE_EQ(pipeline::soft_iou(depth, map, w, h, -5, -5, 100, 100), 1.0);
+  map[size_t(5) * w + 7] = 1.0f;  // mask outside the silhouette ...
+  EXPECT_DOUBLE_EQ(pipeline::soft_iou(depth, map, w, h, 0, 0, w, h), 12.0 / 13.0);
+  EXPECT_DOUBLE_EQ(pipeline::soft_iou(depth, map, w, h, 0, 0, 6, 5), 1.0) << "... but outside the window";
+  for (int x = 1; x < 5; ++x) map[size_t(1) * w + x] = 0.5f;  // a soft row: min 0.5 each
+  EXPECT_DOUBLE_EQ(pipeline::soft_iou(depth, map, w, h, 0, 0, 6, 5), 10.0 / 12.0);
+  EXPECT_DOUBLE_EQ(pipeline::soft_iou(depth, map, w, h, 3, 3, 3, 5), 0.0) << "an empty window";
+  EXPECT_THROW(pipeline::soft_iou(depth, std::vector<float>(5), w, h, 0, 0, w, h), std::invalid_argument);
+}
+
 TEST_F(PipelineTest, CorruptCacheIsRebuilt) {
   if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);

@@ -62,6 +62,7 @@ pipeline::EstimatorOptions estimator_options(const ModelArgs& m) {
   o.cells_masked = !m.cells_unmasked;
   o.mask_grow_threshold = m.mask_grow;
   o.stage1_scale = m.stage1_scale;
+  o.crop_scales = m.crop_scales;
   o.rgb_silhouette = m.rgb_verify == "silhouette";
   return o;
 }
@@ -246,7 +247,11 @@ int cmd_run_bop(const RunBopArgs& a) {
                 (nets.stage1.features() == nets::Stage1Features::Pretrained ? "pretrained" : "scratch") + "\nstage2=" + a.m.stage2 +
                 (a.m.cells_unmasked ? " unmasked" : "") + "\nmask_grow=" + std::to_string(a.m.mask_grow) +
                 "\nstage1_scale=" + std::to_string(a.m.stage1_scale) + (a.from_source ? "\nmodels=source " + a.source_units : "") +
-                "\nrgb_verify=" + a.m.rgb_verify;
+                "\nrgb_verify=" + a.m.rgb_verify + "\ncrop_scales=" + [&] {
+                  std::string c;
+                  for (double x : a.m.crop_scales) c += std::to_string(x) + " ";
+                  return c;
+                }();
   pipeline::Estimator est(nets, estimator_options(a.m));
   std::map<int, std::unique_ptr<pipeline::ObjectModel>> objects;
   const std::string cache = a.cache.empty() ? (fs::path(so.out).parent_path() / "osop-cache").string() : a.cache;

@@ -25,7 +25,8 @@ struct ModelArgs {
   std::string stage1 = "auto";     // auto (pretrained where the weights have it) | pretrained | scratch
   float mask_grow = 0.25f;         // instance extent by hysteresis (EstimatorOptions::mask_grow_threshold)
   double stage1_scale = 0.5;       // stage-1 input size relative to the image (EstimatorOptions::stage1_scale)
-  std::string rgb_verify = "inliers";  // RGB hypotheses ranked by: inliers | silhouette (inliers x the silhouette fit)
+  std::vector<double> crop_scales{1.0};  // stage-2 crop sizes tried (EstimatorOptions::crop_scales)
+  std::string rgb_verify = "silhouette";  // RGB hypotheses ranked by: silhouette (inliers x the silhouette fit) | inliers
 };
 
 struct EstimateArgs {

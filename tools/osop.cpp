@@ -164,6 +164,8 @@ int main(int argc, char** argv) {
         ->check(CLI::Range(0.0, 1.0))->capture_default_str();
     c->add_option("--rgb-verify", m.rgb_verify, "RGB hypotheses ranked by PnP inliers x the silhouette's fit to stage 1's mask, or by inliers")
         ->check(CLI::IsMember({"silhouette", "inliers"}))->capture_default_str();
+    c->add_option("--crop-scales", m.crop_scales, "stage-2 crop sizes tried (x bbox / 0.8), the best-matching kept: e.g. 1,1.3")
+        ->delimiter(',')->check(CLI::Range(0.5, 3.0))->capture_default_str();
     c->add_option("--stage1-scale", m.stage1_scale, "stage-1 input size relative to the image (at most 640 px a side)")
         ->check(CLI::Range(0.05, 1.0))->capture_default_str();
   };

@@ -136,22 +136,14 @@ class Estimator::Verifier {
   // RGB: how well the model's silhouette at the pose covers stage 1's mask in the crop's
   // window (soft IoU at stage-1 resolution): a pose at the wrong place or scale, or
   // turned so that its outline differs, covers less of it.
-  double silhouette_fit(const Pose& p, const Intrinsics& K, int image_w, const EstimateResult& res, const Crop& crop) {
+  double silhouette_fit(const Pose& p, const Intrinsics& K, int image_w, int image_h, const EstimateResult& res, const Crop& crop) {
     const int w = res.mask_width, h = res.mask_height;
-    const double s = double(w) / image_w;  // stage-1 pixels per image pixel
-    const Intrinsics Ks{K.fx * s, K.fy * s, (K.cx + 0.5) * s - 0.5, (K.cy + 0.5) * s - 0.5};
+    const double sx = double(w) / image_w, sy = double(h) / image_h;  // stage-1 pixels per image pixel
+    const Intrinsics Ks{K.fx * sx, K.fy * sy, (K.cx + 0.5) * sx - 0.5, (K.cy + 0.5) * sy - 0.5};
     const RenderOutput out = render(p, Ks, w, h);
-    const int x0 = std::max(0, int(std::floor(crop.x0 * s))), y0 = std::max(0, int(std::floor(crop.y0 * s)));
-    const int x1 = std::min(w, int(std::ceil((crop.x0 + crop.size / crop.scale) * s)));
-    const int y1 = std::min(h, int(std::ceil((crop.y0 + crop.size / crop.scale) * s)));
-    double inter = 0, uni = 0;
-    for (int y = y0; y < y1; ++y)
-      for (int x = x0; x < x1; ++x) {
-        const size_t i = size_t(y) * w + x;
-        const double a = out.depth[i] > 0 ? 1.0 : 0.0, b = res.mask[i];
-        inter += std::min(a, b), uni += std::max(a, b);
-      }
-    return uni > 0 ? inter / uni : 0.0;
+    const double side = crop.size / crop.scale;  // image pixels
+    return soft_iou(out.depth, res.mask, w, h, int(std::floor(crop.x0 * sx)), int(std::floor(crop.y0 * sy)),
+                    int(std::ceil((crop.x0 + side) * sx)), int(std::ceil((crop.y0 + side) * sy)));
   }
 
  private:
@@ -174,6 +166,19 @@ struct Estimator::Instance {
   Image8 patch;               // the 64 x 64 crop
   double stage1_score = 0;    // the component's mean probability
 };
+
+double soft_iou(const std::vector<float>& depth, const std::vector<float>& map, int w, int h, int x0, int y0, int x1, int y1) {
+  if (depth.size() != size_t(w) * h || map.size() != size_t(w) * h)
+    throw std::invalid_argument("soft_iou: the rendered depth and the map must both be " + std::to_string(w) + "x" + std::to_string(h));
+  double inter = 0, uni = 0;
+  for (int y = std::max(0, y0); y < std::min(h, y1); ++y)
+    for (int x = std::max(0, x0); x < std::min(w, x1); ++x) {
+      const size_t i = size_t(y) * w + x;
+      const double a = depth[i] > 0 ? 1.0 : 0.0, b = std::clamp(double(map[i]), 0.0, 1.0);
+      inter += std::min(a, b), uni += std::max(a, b);
+    }
+  return uni > 0 ? inter / uni : 0.0;
+}
 
 Correspondences decode_correspondences(const nets::Matches& m, const TemplateMaps& t, const Crop& crop) {
   Correspondences c;
@@ -216,14 +221,14 @@ void Estimator::run_stage1(const Image8& rgb, const ObjectModel& obj, EstimateRe
 
 // A component's square crop (side = bbox / crop_fill, as the bank frames its templates)
 // and its own mask in the crop.
-Estimator::Instance Estimator::crop_instance(const Component& c, const Image8& rgb, const EstimateResult& res) const {
+Estimator::Instance Estimator::crop_instance(const Component& c, const Image8& rgb, const EstimateResult& res, double enlarge) const {
   const int w1 = res.mask_width, h1 = res.mask_height;
   const double sx = double(rgb.width) / w1, sy = double(rgb.height) / h1;
   Instance in;
   Estimate& e = in.estimate;
   e.bbox[0] = int(std::floor(c.x0 * sx)), e.bbox[1] = int(std::floor(c.y0 * sy));
   e.bbox[2] = int(std::ceil((c.x1 + 1) * sx)) - e.bbox[0], e.bbox[3] = int(std::ceil((c.y1 + 1) * sy)) - e.bbox[1];
-  const double side = std::max(o_.min_crop_side, std::max(e.bbox[2], e.bbox[3]) / o_.crop_fill);
+  const double side = std::max(o_.min_crop_side, std::max(e.bbox[2], e.bbox[3]) / o_.crop_fill) * enlarge;
   e.crop = square_crop(e.bbox[0] + e.bbox[2] / 2.0 - 0.5, e.bbox[1] + e.bbox[3] / 2.0 - 0.5, side, T);
   in.patch = sample_crop(rgb, e.crop);
   // The same crop in stage-1 pixels (x_map = (x + 0.5) / sx - 0.5), restricted to this
@@ -277,7 +282,7 @@ std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const nets:
     if (!r.ok) return std::nullopt;
     h.pose = r.pose, h.inliers = int(r.inliers.size());
     score = double(h.inliers) / std::max(1, h.matches) * std::sqrt(double(h.inliers));  // share and support
-    if (verify) score *= verifier.silhouette_fit(h.pose, K, W, res, base.crop);
+    if (verify) score *= verifier.silhouette_fit(h.pose, K, W, H, res, base.crop);
   }
   return Fit{score, std::move(h)};
 }
@@ -324,10 +329,16 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
   for (const Component& c : components(res.mask, res.mask_width, res.mask_height, o_.mask_threshold, o_.mask_grow_threshold)) {
     if (c.pixels < o_.min_instance_pixels || instances >= o_.max_instances) break;
     ++instances;
-    const Instance in = crop_instance(c, rgb, res);
-
-    t = Clock::now();  // stage 2
-    const PatchMatch pm = match_templates(in.patch, in.estimate.crop_mask, obj, &res.times.gpu_stage2_ms);
+    t = Clock::now();  // stage 2, on the crop (or the enlarged crop) whose best template matches best
+    Instance in;
+    PatchMatch pm;
+    double best_sim = -1e30;
+    for (double s : o_.crop_scales) {
+      Instance cand = crop_instance(c, rgb, res, s);
+      PatchMatch m = match_templates(cand.patch, cand.estimate.crop_mask, obj, &res.times.gpu_stage2_ms);
+      const double top = m.similarities.empty() ? -1e30 : *std::max_element(m.similarities.begin(), m.similarities.end());
+      if (top > best_sim) best_sim = top, in = std::move(cand), pm = std::move(m);
+    }
     const std::vector<int> hyps = top_templates(pm.similarities, obj.bank, o_.hypotheses, o_.suppression_deg);
     res.times.stage2 += since(t);
     // With depth, hypotheses are ranked by how well the rendered model fits the depth map

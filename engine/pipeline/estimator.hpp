@@ -41,6 +41,10 @@ struct EstimatorOptions {
   int min_instance_pixels = 12;  // at stage-1 resolution
   int max_instances = 3;
   double crop_fill = 0.8;      // instance bbox side / crop side (the bank's templates are framed alike)
+  // Stage 2 tries the crop at each of these sizes (x the side above, same centre) and keeps
+  // the one whose best template matches best: a mask that covers only part of the object
+  // frames it too tight, and a larger crop frames it as the templates do.
+  std::vector<double> crop_scales{1.0};
   // Stage 2's descriptor: the pretrained extractor's cells, untrained (nets/pretrained_cells.hpp;
   // needs the Networks' pretrained extractor), or the trained projection of osop's own
   // backbone (nets/stage2.hpp). Cells by default: on held-out renders of training objects
@@ -52,7 +56,7 @@ struct EstimatorOptions {
   double suppression_deg = 15;
   // RGB with hypotheses: rank them by PnP's inliers times how well the model's silhouette
   // at the pose covers stage 1's mask (Verifier::silhouette_fit); off: inliers alone.
-  bool rgb_silhouette = false;
+  bool rgb_silhouette = true;  // chosen on the held-out YCB scenes (docs/results.md)
   bool icp = false;            // with depth only
   int icp_hypotheses = 5;      // ICP from the best this many verified hypotheses, then re-verify
   pose::PnpOptions pnp;        // reprojection threshold: at least pnp_template_px template pixels
@@ -123,7 +127,7 @@ class Estimator {
     Estimate estimate;
   };
   void run_stage1(const Image8& rgb, const ObjectModel& obj, EstimateResult& res);
-  Instance crop_instance(const Component& c, const Image8& rgb, const EstimateResult& res) const;
+  Instance crop_instance(const Component& c, const Image8& rgb, const EstimateResult& res, double enlarge = 1.0) const;
   // Stages 3-4 for template `ti`: the matches, then PnP (RGB) or Kabsch (RGB-D) and the
   // score hypotheses are ranked by; nothing when no pose is found.
   std::optional<Fit> solve(const Estimate& base, const nets::Levels& patch, int ti, const std::vector<float>& sim, bool verify,
@@ -145,6 +149,11 @@ struct Correspondences {
   std::vector<int> output_pixel;       // stage-3 output pixel index (row-major, 32 x 32)
 };
 Correspondences decode_correspondences(const nets::Matches& m, const TemplateMaps& t, const Crop& crop);
+
+// The soft IoU, inside the window [x0, x1) x [y0, y1) (clipped to the map), of a rendered
+// silhouette (depth > 0; w x h) and a probability map (w x h, [0, 1]): sum min / sum max,
+// 0 where both are empty. RGB verification scores a pose by it against stage 1's mask.
+double soft_iou(const std::vector<float>& rendered_depth, const std::vector<float>& map, int w, int h, int x0, int y0, int x1, int y1);
 
 // Checks intrinsics against an image of w x h: positive focal lengths and a principal
 // point inside the image; throws std::invalid_argument saying what is wrong.
