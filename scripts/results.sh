@@ -74,3 +74,19 @@ for s1 in pretrained scratch; do
   $OSOP eval-stages --dataset "$OUT/synth_ycb_heldout" --from-source --source-units m --cache "$OUT/cache_ycb_heldout" "${TPL[@]}" \
     --stage1 $s1 | tee "$OUT/stages_ycb_heldout_$s1.txt"
 done
+
+# Session 6's selection evidence (stage 1 retrained at the estimator's scales, RGB
+# hypotheses ranked with the silhouette): 80 renders of the same three held-out objects,
+# per stage and end to end (RGB). The shipped weights are the new ones; the session-5
+# weights are in git history (assets/weights/osop.safetensors before commit aa3c9ca).
+if [ ! -d "$OUT/synth_ycb_heldout80" ]; then
+  $OSOP synth --models "$OUT/ycb_heldout" --out "$OUT/synth_ycb_heldout80" --scenes 4 --images 20 --objects 3 --units m --seed 11 \
+    --backgrounds /usr/share/backgrounds
+fi
+HO=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout80")
+$OSOP eval-stages --dataset "$OUT/synth_ycb_heldout80" "${HO[@]}" "${TPL[@]}" | tee "$OUT/stages_ycb_heldout80.txt"
+CACHE=("${HO[@]}")
+run ycb_heldout80_rgb_pnp "$OUT/synth_ycb_heldout80"
+run ycb_heldout80_rgb_pnp_hyp5 "$OUT/synth_ycb_heldout80" --hypotheses 5
+run ycb_heldout80_rgb_pnp_hyp5_inliers "$OUT/synth_ycb_heldout80" --hypotheses 5 --rgb-verify inliers
+run ycb_heldout80_rgb_pnp_crops "$OUT/synth_ycb_heldout80" --crop-scales 1,1.3

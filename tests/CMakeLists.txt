@@ -62,6 +62,12 @@ add_test(NAME cli.onboard_missing_model
          COMMAND $<TARGET_FILE:osop_cli> onboard /nonexistent/model.ply --out ${CMAKE_CURRENT_BINARY_DIR}/bank_missing)
 set_tests_properties(cli.onboard_missing_model PROPERTIES
                      PASS_REGULAR_EXPRESSION "model file '/nonexistent/model.ply' does not exist")
+# A model in metres read as millimetres: a warning that names the fix (YCB meshes are in m).
+add_test(NAME cli.onboard_metre_model_hint
+         COMMAND $<TARGET_FILE:osop_cli> onboard ${OSOP_SHARED_DATA}/ycb/062_dice/textured.obj --out ${CMAKE_CURRENT_BINARY_DIR}/dice_mm
+                 --views 12 --inplane 1 --force)
+set_tests_properties(cli.onboard_metre_model_hint PROPERTIES PASS_REGULAR_EXPRESSION "pass --units m or --units cm"
+                     SKIP_REGULAR_EXPRESSION "does not exist")
 add_test(NAME cli.onboard_bad_units
          COMMAND $<TARGET_FILE:osop_cli> onboard x.ply --out /tmp/x --units furlongs)
 set_tests_properties(cli.onboard_bad_units PROPERTIES WILL_FAIL TRUE)
@@ -158,6 +164,13 @@ add_executable(test_accuracy test_accuracy.cpp)
 target_link_libraries(test_accuracy PRIVATE osop_test_support GTest::gtest_main)
 target_compile_definitions(test_accuracy PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_DATA}" OSOP_ASSETS="${PROJECT_SOURCE_DIR}/assets")
 gtest_discover_tests(test_accuracy PROPERTIES ENVIRONMENT "${OSOP_TEST_ENV}" LABELS accuracy DISCOVERY_TIMEOUT 60)
+
+# A 2048 x 2048 synthetic image (4.2 M pixels: past lavapipe's 65,535 workgroups in one
+# dimension, split by the recorder) renders.
+add_test(NAME cli.synth_2048
+         COMMAND $<TARGET_FILE:osop_cli> synth --models ${PROJECT_SOURCE_DIR}/assets/demo --out ${CMAKE_CURRENT_BINARY_DIR}/synth_2048
+                 --images 1 --width 2048 --height 2048)
+set_tests_properties(cli.synth_2048 PROPERTIES PASS_REGULAR_EXPRESSION "wrote 1 images")
 
 # osop estimate with bad inputs: each must exit non-zero naming the input and the problem.
 set(_cli ${CMAKE_CURRENT_BINARY_DIR}/cli_inputs)

@@ -19,6 +19,10 @@ double unit_to_mm(LengthUnit u) {
   return 1.0;
 }
 
+const char* unit_name(LengthUnit u) {
+  return u == LengthUnit::Metre ? "m" : u == LengthUnit::Centimetre ? "cm" : "mm";
+}
+
 LengthUnit parse_length_unit(const std::string& s) {
   if (s == "mm") return LengthUnit::Millimetre;
   if (s == "cm") return LengthUnit::Centimetre;
@@ -160,6 +164,13 @@ Mesh load_mesh(const std::string& path, const MeshOptions& options) {
   if (s != 1.0f)
     for (auto& p : m.positions) p *= s;
   finalize_mesh(m);
+  // Objects a camera sees whole are millimetres to metres across. A model in metres read
+  // as millimetres (YCB, glTF) is a speck no template shows: say what to pass.
+  if (m.diameter < 5.0f || m.diameter > 20000.0f)
+    std::fprintf(stderr, "osop: warning: model '%s' is %g mm across in the given units (%s): %s\n", path.c_str(), m.diameter,
+                 unit_name(options.unit),
+                 m.diameter < 5.0f ? "if its file is in metres or centimetres, pass --units m or --units cm"
+                                   : "if its file is in millimetres, pass --units mm");
   return m;
 }
 

@@ -26,6 +26,7 @@ class MeshError : public std::runtime_error {
 
 enum class LengthUnit { Millimetre, Centimetre, Metre };
 double unit_to_mm(LengthUnit u);
+const char* unit_name(LengthUnit u);  // "mm", "cm", "m"
 LengthUnit parse_length_unit(const std::string& s);  // "mm", "cm", "m"
 
 struct Mesh {
