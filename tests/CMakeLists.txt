@@ -56,7 +56,7 @@ target_compile_definitions(test_raster PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_D
 
 # View sampling, onboarding and the TemplateBank cache.
 osop_test(test_onboarding)
-target_compile_definitions(test_onboarding PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_DATA}")
+target_compile_definitions(test_onboarding PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_DATA}" OSOP_ASSETS="${PROJECT_SOURCE_DIR}/assets")
 
 add_test(NAME cli.onboard_missing_model
          COMMAND $<TARGET_FILE:osop_cli> onboard /nonexistent/model.ply --out ${CMAKE_CURRENT_BINARY_DIR}/bank_missing)

@@ -99,6 +99,21 @@ class OnboardingTest : public VkTest {
   }
 };
 
+// Large templates are rendered in fewer views per call: one call's maps stay under 256 MB
+// (2,048 views of 256^2 once took 7.5 GB beside the bank, 13.5 GB peak for --size 256).
+TEST_F(OnboardingTest, RenderBatchIsBoundedByMemory) {
+  EXPECT_EQ(render_batch_views(64, 2048), size_t(256 << 20) / (64 * 64 * 56));
+  EXPECT_EQ(render_batch_views(256, 2048), size_t(256 << 20) / (256 * 256 * 56));
+  EXPECT_EQ(render_batch_views(32, 7), 7u);
+  EXPECT_EQ(render_batch_views(8192, 2048), 1u);
+  OnboardOptions o;
+  o.views.views = 12, o.views.inplane = 8, o.views.size = 256;  // 96 templates, capped at 73 a call
+  size_t calls = 0;
+  const TemplateBank bank = onboard(ctx(), sched(), OSOP_ASSETS "/demo/demo_object.obj", o, [&](size_t, size_t) { ++calls; });
+  EXPECT_EQ(bank.count(), 96u);
+  EXPECT_EQ(calls, 2u);
+}
+
 TEST_F(OnboardingTest, BankRoundTripAndCacheChecks) {
   fs::create_directories(dir_);
   // A model file of our own so that it can be changed.

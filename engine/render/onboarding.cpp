@@ -43,7 +43,7 @@ TemplateBank onboard(vk::Context& ctx, vk::Scheduler& sched, const std::string& 
 
   Rasterizer raster(ctx, sched);
   const int id = raster.add_mesh(mesh);
-  const size_t batch = size_t(std::max(1, o.batch));
+  const size_t batch = render_batch_views(o.views.size, o.batch);
   for (size_t b0 = 0; b0 < n; b0 += batch) {
     const size_t nb = std::min(batch, n - b0);
     RenderBatch rb;
@@ -66,6 +66,12 @@ TemplateBank onboard(vk::Context& ctx, vk::Scheduler& sched, const std::string& 
     if (progress) progress(b0 + nb, n);
   }
   return bank;
+}
+
+size_t render_batch_views(int size, int requested) {
+  constexpr size_t kBudget = size_t(256) << 20, kBytesPerPixel = 4 + 4 + 16 + 12 + 16 + 4;  // RenderOutput's maps
+  const size_t by_memory = kBudget / (size_t(std::max(1, size)) * size_t(std::max(1, size)) * kBytesPerPixel);
+  return std::max<size_t>(1, std::min(size_t(std::max(1, requested)), by_memory));
 }
 
 bool bank_is_current(const std::string& bank_path, const std::string& model_path, const OnboardOptions& o) {

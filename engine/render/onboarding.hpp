@@ -15,8 +15,13 @@ namespace osop {
 struct OnboardOptions {
   TemplateViewOptions views;
   MeshOptions mesh;
-  int batch = 2048;  // views per render call
+  int batch = 2048;  // views per render call, at most (render_batch_views caps it by memory)
 };
+
+// Views rendered per call for templates of side `size`: at most `requested`, and few
+// enough that one call's RenderOutput (56 bytes a pixel) stays under 256 MB. 2,048 views
+// of 256^2 would need 7.5 GB beside the bank.
+size_t render_batch_views(int size, int requested);
 
 // Template banks larger than this are refused from the options, before allocating.
 inline constexpr int64_t kMaxBankBytes = int64_t(8) << 30;
