@@ -75,10 +75,9 @@ for s1 in pretrained scratch; do
     --stage1 $s1 | tee "$OUT/stages_ycb_heldout_$s1.txt"
 done
 
-# Session 6's selection evidence (stage 1 retrained at the estimator's scales, RGB
-# hypotheses ranked with the silhouette): 80 renders of the same three held-out objects,
-# per stage and end to end (RGB). The shipped weights are the new ones; the session-5
-# weights are in git history (assets/weights/osop.safetensors before commit aa3c9ca).
+# Session 6's comparison (RGB hypotheses ranked with the silhouette, two crop sizes; the
+# retrained stage 1 of assets/weights/REPORT.md is compared by passing its weights with
+# --weights): 80 renders of the same three held-out objects, per stage and end to end (RGB).
 if [ ! -d "$OUT/synth_ycb_heldout80" ]; then
   $OSOP synth --models "$OUT/ycb_heldout" --out "$OUT/synth_ycb_heldout80" --scenes 4 --images 20 --objects 3 --units m --seed 11 \
     --backgrounds /usr/share/backgrounds

@@ -26,11 +26,8 @@ $T export --run "$RUN" --out assets/weights/osop.safetensors
 # Stage 1 on the pretrained MobileNetV2 (assets/pretrained; the paper's F_FE, frozen): its
 # own small run folder (it needs only scenes and the descriptor templates), then merged
 # into the weights file beside the networks above, with its parity pair.
-# Scenes of 160^2 with targets 20-140 px across (log-uniform: the scales the estimator's
-# stage-1 input shows) and, in 40 % of them, a distractor in front of part of the target.
 RUN1M=${RUN1M:-train-run-stage1m}
-DATA1M=(--pairs 256 --val-pairs 256 --scenes 12000 --val-scenes 512 --scene-size 160 --scene-diameters 20,140 --scene-log-scale
-        --scene-cut-occluders 0.4)
+DATA1M=(--pairs 256 --val-pairs 256 --scenes 12000 --val-scenes 512)
 $T data --run "$RUN1M" "${DATA1M[@]}"
-$T fit --run "$RUN1M" "${DATA1M[@]}" --stage stage1m --steps 5000 --batch 12 --eval-every 1000
+$T fit --run "$RUN1M" "${DATA1M[@]}" --stage stage1m --steps 6000 --eval-every 1500
 $T export-stage1m --run "$RUN1M" --into assets/weights/osop.safetensors --parity assets/weights/parity_stage1m.safetensors

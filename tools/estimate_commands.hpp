@@ -26,7 +26,7 @@ struct ModelArgs {
   float mask_grow = 0.25f;         // instance extent by hysteresis (EstimatorOptions::mask_grow_threshold)
   double stage1_scale = 0.5;       // stage-1 input size relative to the image (EstimatorOptions::stage1_scale)
   std::vector<double> crop_scales{1.0};  // stage-2 crop sizes tried (EstimatorOptions::crop_scales)
-  std::string rgb_verify = "silhouette";  // RGB hypotheses ranked by: silhouette (inliers x the silhouette fit) | inliers
+  std::string rgb_verify = "inliers";  // RGB hypotheses ranked by: inliers | silhouette (inliers x the silhouette fit)
 };
 
 struct EstimateArgs {

@@ -330,15 +330,20 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     if (c.pixels < o_.min_instance_pixels || instances >= o_.max_instances) break;
     ++instances;
     t = Clock::now();  // stage 2, on the crop (or the enlarged crop) whose best template matches best
+    const std::vector<double> scales = o_.crop_scales.empty() ? std::vector<double>{1.0} : o_.crop_scales;
     Instance in;
     PatchMatch pm;
     double best_sim = -1e30;
-    for (double s : o_.crop_scales) {
-      Instance cand = crop_instance(c, rgb, res, s);
+    size_t best_k = 0;
+    for (size_t k = 0; k < scales.size(); ++k) {
+      Instance cand = crop_instance(c, rgb, res, scales[k]);
       PatchMatch m = match_templates(cand.patch, cand.estimate.crop_mask, obj, &res.times.gpu_stage2_ms);
       const double top = m.similarities.empty() ? -1e30 : *std::max_element(m.similarities.begin(), m.similarities.end());
-      if (top > best_sim) best_sim = top, in = std::move(cand), pm = std::move(m);
+      if (top > best_sim) best_sim = top, best_k = k, in = std::move(cand), pm = std::move(m);
     }
+    // The patch features live in the arena until the next match: a winner that was not the
+    // last crop tried is matched again, so that stage 3 sees its own features.
+    if (best_k + 1 != scales.size()) pm = match_templates(in.patch, in.estimate.crop_mask, obj, &res.times.gpu_stage2_ms);
     const std::vector<int> hyps = top_templates(pm.similarities, obj.bank, o_.hypotheses, o_.suppression_deg);
     res.times.stage2 += since(t);
     // With depth, hypotheses are ranked by how well the rendered model fits the depth map

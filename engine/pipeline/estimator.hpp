@@ -2,14 +2,14 @@
 //   stage 1  the image at half resolution (at most 640 px a side, sides multiples of 16)
 //            -> mask; instances = connected components above 0.5, each grown through
 //            connected pixels above 0.25 (hysteresis), largest first
-//   stage 2  a square crop per instance (64 x 64, side = bbox / 0.8), its masked cell
+//   stage 2  a square crop per instance (64 x 64, side = bbox / 0.8; optionally larger ones
+//            too, the best-matching kept), its masked cell
 //            descriptors against every template's (one GEMM), top-N templates after
 //            suppressing those within `suppression_deg` of a better one
 //   stage 3  per hypothesis, dense matches patch -> template pixel -> model point
 //   stage 4  PnP + RANSAC (RGB) or Kabsch + RANSAC on the depth map (RGB-D)
-//   verify   (hypotheses > 1) RGB: PnP's inliers times the fit of the model's silhouette
-//            to stage 1's mask (the paper compares the rendered object with the
-//            predicted correspondences; the mask is evidence PnP did not use); RGB-D: the best depth fit of
+//   verify   (hypotheses > 1) RGB: PnP's inliers (rgb_silhouette: times the fit of the
+//            model's silhouette to stage 1's mask); RGB-D: the best depth fit of
 //            the model rendered at the pose; optional point-to-plane ICP with depth from
 //            the best `icp_hypotheses`, verified again after ICP.
 //
@@ -44,7 +44,7 @@ struct EstimatorOptions {
   // Stage 2 tries the crop at each of these sizes (x the side above, same centre) and keeps
   // the one whose best template matches best: a mask that covers only part of the object
   // frames it too tight, and a larger crop frames it as the templates do.
-  std::vector<double> crop_scales{1.0};
+  std::vector<double> crop_scales{1.0};  // {1, 1.3}: no measurable gain on held-out scenes (docs/results.md)
   // Stage 2's descriptor: the pretrained extractor's cells, untrained (nets/pretrained_cells.hpp;
   // needs the Networks' pretrained extractor), or the trained projection of osop's own
   // backbone (nets/stage2.hpp). Cells by default: on held-out renders of training objects
@@ -56,7 +56,7 @@ struct EstimatorOptions {
   double suppression_deg = 15;
   // RGB with hypotheses: rank them by PnP's inliers times how well the model's silhouette
   // at the pose covers stage 1's mask (Verifier::silhouette_fit); off: inliers alone.
-  bool rgb_silhouette = true;  // chosen on the held-out YCB scenes (docs/results.md)
+  bool rgb_silhouette = false;  // no measurable gain on held-out scenes (docs/results.md)
   bool icp = false;            // with depth only
   int icp_hypotheses = 5;      // ICP from the best this many verified hypotheses, then re-verify
   pose::PnpOptions pnp;        // reprojection threshold: at least pnp_template_px template pixels
