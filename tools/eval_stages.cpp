@@ -140,26 +140,12 @@ size_t best_row(const std::vector<float>& bank, const std::vector<float>& q) {
   return best;
 }
 
-// A map in one crop's pixels resampled into another crop's (bilinear; 0 outside).
+// A map in one crop's pixels resampled into another crop's (bilinear; 0 outside): `to`
+// expressed in `from`'s pixels, sampled as sample_crop samples an image.
 std::vector<float> recrop(const std::vector<float>& m, const pipeline::Crop& from, const pipeline::Crop& to) {
-  const int n = from.size;
-  std::vector<float> out(size_t(to.size) * to.size, 0.0f);
-  for (int v = 0; v < to.size; ++v)
-    for (int u = 0; u < to.size; ++u) {
-      const Eigen::Vector2d q = to.to_image(u, v);
-      const double fu = (q.x() - from.x0 + 0.5) * from.scale - 0.5, fv = (q.y() - from.y0 + 0.5) * from.scale - 0.5;
-      const int iu = int(std::floor(fu)), iv = int(std::floor(fv));
-      const double au = fu - iu, av = fv - iv;
-      double acc = 0;
-      for (int dv = 0; dv < 2; ++dv)
-        for (int du = 0; du < 2; ++du) {
-          const int x = iu + du, y = iv + dv;
-          if (x < 0 || y < 0 || x >= n || y >= n) continue;
-          acc += (du ? au : 1 - au) * (dv ? av : 1 - av) * m[size_t(y) * n + x];
-        }
-      out[size_t(v) * to.size + u] = float(acc);
-    }
-  return out;
+  pipeline::Crop rel = to;
+  rel.x0 = (to.x0 - from.x0) * from.scale, rel.y0 = (to.y0 - from.y0) * from.scale, rel.scale = to.scale / from.scale;
+  return pipeline::sample_crop(m, from.size, from.size, rel);
 }
 
 struct Summary {
@@ -288,6 +274,10 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
       const Pose& g = gts[k].pose;
       const Eigen::Vector3d centre = ((obj.mesh.bbox_min + obj.mesh.bbox_max) * 0.5f).cast<double>();
       const Eigen::Matrix3d R_view = centring_rotation(g.apply(centre)) * g.R;  // as a centred template would see it
+      // The GT crop (visible bbox / 0.8, as the estimator frames a crop).
+      const double side = std::max(16.0, std::max(x1 - x0 + 1, y1 - y0 + 1) / 0.8);
+      const pipeline::Crop crop = pipeline::square_crop((x0 + x1) / 2.0, (y0 + y1) / 2.0, side, T);
+      const Image8 patch = pipeline::sample_crop(rgb, crop);
       // Stage 2 as the estimator runs it, on stage 1's own crop of this instance: the
       // estimate whose box overlaps the visible GT box best (IoU >= 0.5).
       {
@@ -312,15 +302,10 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
           }
           own_crop_unmasked.push_back(best_error(est_unmasked, own_patch, {}));
           own_crop_gt_mask.push_back(best_error(est_default, own_patch, gt_in_own));
-          const double gside = std::max(16.0, std::max(x1 - x0 + 1, y1 - y0 + 1) / 0.8);
-          const pipeline::Crop gcrop = pipeline::square_crop((x0 + x1) / 2.0, (y0 + y1) / 2.0, gside, T);
-          gt_crop_own_mask.push_back(best_error(est_default, pipeline::sample_crop(rgb, gcrop), recrop(hit->crop_mask, hit->crop, gcrop)));
+          gt_crop_own_mask.push_back(best_error(est_default, patch, recrop(hit->crop_mask, hit->crop, crop)));
         }
       }
       // Stage 2 on the GT crop, masked by the GT visible mask.
-      const double side = std::max(16.0, std::max(x1 - x0 + 1, y1 - y0 + 1) / 0.8);
-      const pipeline::Crop crop = pipeline::square_crop((x0 + x1) / 2.0, (y0 + y1) / 2.0, side, T);
-      const Image8 patch = pipeline::sample_crop(rgb, crop);
       const std::vector<float> pmask = pipeline::sample_crop(visible, W, H, crop);
       const size_t count = obj.bank.count();
       const pipeline::Estimator::PatchMatch pm = est.match_templates(patch, pmask, obj);

@@ -118,7 +118,7 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
     }
   }
   if (!bank_loaded) {
-    m.bank = onboard(n.ctx, n.sched, model_path, o.onboard, [&](size_t d, size_t t) { if (progress) progress("templates", d, t); });
+    m.bank = onboard(n.ctx, n.sched, m.mesh, model_path, o.onboard, [&](size_t d, size_t t) { if (progress) progress("templates", d, t); });
     if (!bank_path.empty()) {
       fs::create_directories(o.cache_dir);
       m.bank.save(bank_path);

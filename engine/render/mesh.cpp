@@ -7,8 +7,6 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <mutex>
-#include <set>
 
 namespace osop {
 
@@ -168,10 +166,7 @@ Mesh load_mesh(const std::string& path, const MeshOptions& options) {
   finalize_mesh(m);
   // Objects a camera sees whole are millimetres to metres across. A model in metres read
   // as millimetres (YCB, glTF) is a speck no template shows: say what to pass.
-  static std::mutex warned_mutex;
-  static std::set<std::string> warned;  // once per file and process (onboarding reads a model twice)
-  const std::lock_guard<std::mutex> lock(warned_mutex);
-  if ((m.diameter < 5.0f || m.diameter > 20000.0f) && warned.insert(path).second)
+  if (m.diameter < 5.0f || m.diameter > 20000.0f)
     std::fprintf(stderr, "osop: warning: model '%s' is %g mm across in the given units (%s): %s\n", path.c_str(), m.diameter,
                  unit_name(options.unit),
                  m.diameter < 5.0f ? "if its file is in metres or centimetres, pass --units m or --units cm"

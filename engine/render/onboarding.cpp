@@ -14,20 +14,29 @@ std::string gigabytes(double bytes) {
   std::snprintf(b, sizeof b, "%.1f", bytes / 1e9);
   return b;
 }
-}  // namespace
 
-TemplateBank onboard(vk::Context& ctx, vk::Scheduler& sched, const std::string& model_path,
-                     const OnboardOptions& o, const std::function<void(size_t, size_t)>& progress) {
-  // The bank's size from the options alone, before anything is allocated: 10 bytes a
-  // template pixel (RGB, mask, f16 coordinates). The paper's 92K templates of 64^2 need
-  // 3.8 GB; beyond kMaxBankBytes is refused instead of failing with bad_alloc.
+// The bank's size from the options alone, before anything is allocated: 10 bytes a
+// template pixel (RGB, mask, f16 coordinates). The paper's 92K templates of 64^2 need
+// 3.8 GB; beyond kMaxBankBytes is refused instead of failing with bad_alloc.
+void check_bank_fits(const OnboardOptions& o) {
   const double bytes = double(o.views.views) * o.views.inplane * (double(o.views.size) * o.views.size * 10 + 256);
   if (!(o.views.views >= 1 && o.views.inplane >= 1 && o.views.size >= 8) || bytes > double(kMaxBankBytes))
     throw std::invalid_argument("onboarding: " + std::to_string(o.views.views) + " views x " + std::to_string(o.views.inplane) +
                                 " in-plane templates of " + std::to_string(o.views.size) + "^2 pixels need " +
                                 gigabytes(bytes) + " GB; osop's limit is " +
                                 std::to_string(kMaxBankBytes >> 30) + " GiB (fewer --views or --inplane, or a smaller --size)");
-  const Mesh mesh = load_mesh(model_path, o.mesh);
+}
+}  // namespace
+
+TemplateBank onboard(vk::Context& ctx, vk::Scheduler& sched, const std::string& model_path,
+                     const OnboardOptions& o, const std::function<void(size_t, size_t)>& progress) {
+  check_bank_fits(o);  // before reading a possibly large model file
+  return onboard(ctx, sched, load_mesh(model_path, o.mesh), model_path, o, progress);
+}
+
+TemplateBank onboard(vk::Context& ctx, vk::Scheduler& sched, const Mesh& mesh, const std::string& model_path,
+                     const OnboardOptions& o, const std::function<void(size_t, size_t)>& progress) {
+  check_bank_fits(o);
   TemplateBank bank;
   bank.model_path = std::filesystem::absolute(model_path).string();
   bank.model_hash = hash_file(model_path);

@@ -29,6 +29,11 @@ inline constexpr int64_t kMaxBankBytes = int64_t(8) << 30;
 TemplateBank onboard(vk::Context& ctx, vk::Scheduler& sched, const std::string& model_path,
                      const OnboardOptions& options,
                      const std::function<void(size_t, size_t)>& progress = {});
+// The same from a mesh already loaded from `model_path` with options.mesh (the file is
+// still hashed, to key the bank).
+TemplateBank onboard(vk::Context& ctx, vk::Scheduler& sched, const Mesh& mesh, const std::string& model_path,
+                     const OnboardOptions& options,
+                     const std::function<void(size_t, size_t)>& progress = {});
 
 // True when `bank_path` holds a bank of this model file with these parameters.
 bool bank_is_current(const std::string& bank_path, const std::string& model_path, const OnboardOptions& options);
