@@ -2,6 +2,8 @@
 // workgroup or register tile), both layouts, alpha/beta, fp16 storage, and shape errors.
 #include <vector>
 
+#include <Eigen/Core>
+
 #include "kernels/gemm.hpp"
 #include "kernels/matrix.hpp"
 #include "vk/error.hpp"
@@ -64,9 +66,9 @@ TEST_F(GemmTest, Fp16StorageWithinOnePercent) {
     const int M = 45, N = 77, K = 91;
     const MatF A = random_matrix(M, K, 21), B = nt ? random_matrix(N, K, 22) : random_matrix(K, N, 22);
     auto to_half = [&](const MatF& m, uint32_t ld) {
-      std::vector<_Float16> h(size_t(m.rows()) * ld, (_Float16)0.0f);
+      std::vector<Eigen::half> h(size_t(m.rows()) * ld, Eigen::half(0.0f));
       for (int r = 0; r < m.rows(); ++r)
-        for (int c = 0; c < m.cols(); ++c) h[size_t(r) * ld + c] = (_Float16)m(r, c);
+        for (int c = 0; c < m.cols(); ++c) h[size_t(r) * ld + c] = Eigen::half(m(r, c));
       vk::Buffer buf(ctx(), h.size() * 2, vk::MemoryUsage::Device, "f16");
       sched().upload(buf, h.data(), h.size() * 2);
       return buf;

@@ -143,7 +143,7 @@ TEST_F(OnboardingTest, BankRoundTripAndCacheChecks) {
         const size_t i = size_t(y) * 32 + x;
         if (!bank.mask_of(t)[i]) continue;
         ++on;
-        const _Float16* X = bank.xyz_of(t) + i * 3;
+        const Eigen::half* X = bank.xyz_of(t) + i * 3;
         const Eigen::Vector3d p{double(X[0]), double(X[1]), double(X[2])};
         worst = std::max(worst, (bank.views[t].camera.project(bank.views[t].pose.apply(p)) - Eigen::Vector2d(x, y)).norm());
       }

@@ -32,15 +32,27 @@ Scene make_scene(int n, double pixel_noise, double mm_noise, double outliers, ui
   Scene s;
   s.gt.R = Eigen::AngleAxisd(0.7, Eigen::Vector3d(0.2, -1, 0.4).normalized()).toRotationMatrix();
   s.gt.t = {30, -20, 800};
+  // Draws written out last to first, the order these scenes were made in: the order of
+  // function arguments is unspecified, and Vector3d(u(rng), u(rng), u(rng)) gave other
+  // points under clang (first to last) than under GCC (last to first).
+  const auto draw3 = [&](auto& d) {
+    const double z = d(rng), y = d(rng), x = d(rng);
+    return Eigen::Vector3d(x, y, z);
+  };
   for (int i = 0; i < n; ++i) {
-    const Eigen::Vector3d x(u(rng), u(rng), u(rng));
+    const Eigen::Vector3d x = draw3(u);
     const Eigen::Vector3d c = s.gt.apply(x);
     s.obj.push_back(x);
     const bool out = i < int(outliers * n);
-    s.img.push_back(out ? Eigen::Vector2d(im(rng), im(rng) * 0.75)
-                        : Eigen::Vector2d(K.project(c) + pixel_noise * Eigen::Vector2d(g(rng), g(rng))));
-    s.cam.push_back(out ? Eigen::Vector3d(u(rng) * 3, u(rng) * 3, 800 + u(rng) * 3)
-                        : Eigen::Vector3d(c + mm_noise * Eigen::Vector3d(g(rng), g(rng), g(rng))));
+    if (out) {
+      const double py = im(rng) * 0.75, px = im(rng);
+      s.img.emplace_back(px, py);
+      s.cam.push_back(Eigen::Vector3d(0, 0, 800) + 3 * draw3(u));
+    } else {
+      const double ny = g(rng), nx = g(rng);
+      s.img.push_back(K.project(c) + pixel_noise * Eigen::Vector2d(nx, ny));
+      s.cam.push_back(c + mm_noise * draw3(g));
+    }
   }
   return s;
 }

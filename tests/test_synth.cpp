@@ -191,3 +191,33 @@ TEST(Vsd, HandComputedCases) {
 
 }  // namespace
 }  // namespace osop::test
+
+// ---- seeds make the same data under every compiler ------------------------------------
+#include <xxhash.h>
+
+#include "render/backgrounds.hpp"
+#include "render/procedural_mesh.hpp"
+
+namespace osop::test {
+namespace {
+
+// Procedural meshes (with their procedural textures and random part rotations) hashed for
+// four seeds, against the values GCC 12 builds have always made. Several draws in one
+// expression once made other meshes under clang (argument order is unspecified), so this
+// fails in the clang sanitizer build if any draw's order is left to the compiler again.
+TEST(Synth, SeedsMakeTheSameMeshesUnderEveryCompiler) {
+  const BackgroundSource procedural;
+  const std::pair<size_t, uint64_t> expected[] = {
+      {150, 0xbf6d538c8800fca5ull}, {561, 0x7b249bfd4ba47061ull}, {1089, 0x5100e0f553011ee8ull}, {924, 0x4e5898509409a8faull}};
+  for (int seed = 0; seed < 4; ++seed) {
+    std::mt19937_64 rng(seed);
+    const Mesh m = procedural_mesh(rng, procedural);
+    const uint64_t h = XXH3_64bits(m.positions.data(), m.positions.size() * sizeof(m.positions[0])) ^
+                       XXH3_64bits(m.texture.pixels.data(), m.texture.pixels.size());
+    EXPECT_EQ(m.positions.size(), expected[seed].first) << "seed " << seed;
+    EXPECT_EQ(h, expected[seed].second) << "seed " << seed;
+  }
+}
+
+}  // namespace
+}  // namespace osop::test

@@ -277,9 +277,9 @@ class Bench {
     vk::Buffer a, b;
     if (dt == DType::F16) {
       // Round the inputs to fp16 on the host so the reference sees the same operands.
-      std::vector<_Float16> ah(A.size()), bh(B.size());
-      for (size_t i = 0; i < ah.size(); ++i) ah[i] = (_Float16)A.data()[i];
-      for (size_t i = 0; i < bh.size(); ++i) bh[i] = (_Float16)B.data()[i];
+      std::vector<Eigen::half> ah(A.size()), bh(B.size());
+      for (size_t i = 0; i < ah.size(); ++i) ah[i] = Eigen::half(A.data()[i]);
+      for (size_t i = 0; i < bh.size(); ++i) bh[i] = Eigen::half(B.data()[i]);
       a = vk::Buffer(ctx_, ah.size() * 2, vk::MemoryUsage::Device, "A16");
       b = vk::Buffer(ctx_, bh.size() * 2, vk::MemoryUsage::Device, "B16");
       s_.upload(a, ah.data(), ah.size() * 2);

@@ -2,6 +2,7 @@
 
 #include "io/text_file.hpp"
 
+#include <Eigen/Core>
 #include <xxhash.h>
 #include <cstdio>
 
@@ -95,7 +96,7 @@ WeightFile WeightFile::load(const std::string& path) {
       const char* src = data.data() + off[0];
       for (uint64_t i = 0; i < n; ++i) {
         if (t.f16) {
-          _Float16 h;
+          Eigen::half h;
           std::memcpy(&h, src + i * 2, 2);
           t.values[i] = float(h);
         } else {
@@ -117,7 +118,7 @@ void WeightFile::save(const std::string& path) const {
     const uint64_t begin = data.size();
     for (float v : t.values) {
       if (t.f16) {
-        const _Float16 h = (_Float16)v;
+        const Eigen::half h(v);
         const char* p = reinterpret_cast<const char*>(&h);
         data.insert(data.end(), p, p + 2);
       } else {

@@ -13,7 +13,11 @@ namespace fs = std::filesystem;
 Image8 procedural_texture(int w, int h, std::mt19937_64& rng) {
   std::uniform_real_distribution<double> u(0, 1);
   Image8 img{w, h, 3, std::vector<uint8_t>(size_t(w) * h * 3)};
-  const Eigen::Vector3d base(u(rng), u(rng), u(rng)), alt(u(rng), u(rng), u(rng));
+  // Random draws in one expression are written out last to first: argument order is
+  // unspecified (GCC draws the last argument first, clang the first), and this is the
+  // order that made every seed's data so far.
+  const double b2 = u(rng), b1 = u(rng), b0 = u(rng), a2 = u(rng), a1 = u(rng), a0 = u(rng);
+  const Eigen::Vector3d base(b0, b1, b2), alt(a0, a1, a2);
   const double angle = u(rng) * M_PI, period = 8 + u(rng) * 120, noise_amp = 0.3 * u(rng);
   const int pattern = int(u(rng) * 3);  // 0 stripes, 1 checks, 2 smooth
   const int grid = 16;
@@ -52,7 +56,8 @@ std::vector<std::string> list_images(const std::string& dir) {
 
 Eigen::Matrix3d random_rotation(std::mt19937_64& rng) {
   std::normal_distribution<double> n(0, 1);
-  return Eigen::Quaterniond(n(rng), n(rng), n(rng), n(rng)).normalized().toRotationMatrix();
+  const double z = n(rng), y = n(rng), x = n(rng), w = n(rng);  // last to first (see procedural_texture)
+  return Eigen::Quaterniond(w, x, y, z).normalized().toRotationMatrix();
 }
 
 namespace {

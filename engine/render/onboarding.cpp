@@ -70,7 +70,7 @@ TemplateBank onboard(vk::Context& ctx, vk::Scheduler& sched, const Mesh& mesh, c
       for (int c = 0; c < 3; ++c) bank.rgb[t * 3 + c] = out.rgba[i * 4 + c];
       const bool on = out.instance[i] != 0;
       bank.mask[t] = on ? 255 : 0;
-      for (int c = 0; c < 3; ++c) bank.xyz[t * 3 + c] = (_Float16)(on ? out.xyz[i * 4 + c] : 0.0f);
+      for (int c = 0; c < 3; ++c) bank.xyz[t * 3 + c] = Eigen::half(on ? out.xyz[i * 4 + c] : 0.0f);
     }
     if (progress) progress(b0 + nb, n);
   }

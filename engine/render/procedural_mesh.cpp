@@ -82,17 +82,31 @@ Mesh procedural_mesh(std::mt19937_64& rng, const BackgroundSource& textures) {
     Eigen::Affine3f T = Eigen::Affine3f::Identity();
     const float s = p == 0 ? size : size * (0.3f + 0.5f * u(rng));
     if (p > 0) {
-      T.translate(Eigen::Vector3f(2 * u(rng) - 1, 2 * u(rng) - 1, 2 * u(rng) - 1) * size * 0.8f);
+      // Draws written out last to first, the order that made every seed's meshes so far
+      // (argument order is unspecified: GCC takes the last first, clang the first).
+      const float oz = 2 * u(rng) - 1, oy = 2 * u(rng) - 1, ox = 2 * u(rng) - 1;
+      T.translate(Eigen::Vector3f(ox, oy, oz) * size * 0.8f);
       std::mt19937_64 r2(rng());
       T.rotate(Eigen::Matrix3f(random_rotation(r2).cast<float>()));
     }
-    const auto dims = [&] { return Eigen::Vector3f(s * (0.3f + 0.7f * u(rng)), s * (0.3f + 0.7f * u(rng)), s * (0.3f + 0.7f * u(rng))); };
+    const auto dims = [&] {
+      const float dz = s * (0.3f + 0.7f * u(rng)), dy = s * (0.3f + 0.7f * u(rng)), dx = s * (0.3f + 0.7f * u(rng));
+      return Eigen::Vector3f(dx, dy, dz);
+    };
     switch (int(u(rng) * 5)) {
       case 0: add_box(m, dims(), T); break;
-      case 1: add_frustum(m, s * (0.2f + 0.6f * u(rng)), s * (0.2f + 0.6f * u(rng)), 2 * s * (0.4f + 0.6f * u(rng)), T); break;
+      case 1: {
+        const float h = 2 * s * (0.4f + 0.6f * u(rng)), r1 = s * (0.2f + 0.6f * u(rng)), r0 = s * (0.2f + 0.6f * u(rng));
+        add_frustum(m, r0, r1, h, T);
+        break;
+      }
       case 2: add_ellipsoid(m, dims(), T); break;
       case 3: { const float R = s * (0.5f + 0.4f * u(rng)); add_torus(m, R, R * (0.15f + 0.35f * u(rng)), T); break; }
-      default: add_frustum(m, s * (0.3f + 0.5f * u(rng)), 0.f, 2 * s * (0.5f + 0.5f * u(rng)), T); break;
+      default: {
+        const float h = 2 * s * (0.5f + 0.5f * u(rng)), r0 = s * (0.3f + 0.5f * u(rng));
+        add_frustum(m, r0, 0.f, h, T);
+        break;
+      }
     }
   }
   // Centre the model on its bounding box, as BOP models are (roughly).

@@ -102,12 +102,16 @@ SynthStats synthesize(vk::Context& ctx, vk::Scheduler& sched, const SynthOptions
         double zmin = 1e30;
         for (const auto& p : md.data.positions) zmin = std::min(zmin, (w.R * p.cast<double>()).z());
         const double lift = u(rng) < 0.7 ? 0.0 : 100 * u(rng);  // resting, or floating above
-        w.t = Eigen::Vector3d((2 * u(rng) - 1) * table, (2 * u(rng) - 1) * table, -zmin + lift);
+        // Draws written out last to first, the order that made every seed's scenes so far
+        // (argument order is unspecified: GCC takes the last first, clang the first).
+        const double ty = (2 * u(rng) - 1) * table, tx = (2 * u(rng) - 1) * table;
+        w.t = Eigen::Vector3d(tx, ty, -zmin + lift);
         placed.push_back({&md, w});
       }
       const double elev = (20 + 60 * u(rng)) * M_PI / 180, azim = 2 * M_PI * u(rng), dist = 600 + 700 * u(rng);
       const Eigen::Vector3d cam(dist * std::cos(elev) * std::cos(azim), dist * std::cos(elev) * std::sin(azim), dist * std::sin(elev));
-      const Eigen::Vector3d zc = (Eigen::Vector3d(30 * (2 * u(rng) - 1), 30 * (2 * u(rng) - 1), 0) - cam).normalized();
+      const double look_y = 30 * (2 * u(rng) - 1), look_x = 30 * (2 * u(rng) - 1);  // last to first, as above
+      const Eigen::Vector3d zc = (Eigen::Vector3d(look_x, look_y, 0) - cam).normalized();
       const Eigen::Vector3d xc = zc.cross(Eigen::Vector3d(0, 0, 1)).normalized(), yc = zc.cross(xc);
       Eigen::Matrix3d Rcw;
       Rcw.row(0) = xc.transpose(), Rcw.row(1) = yc.transpose(), Rcw.row(2) = zc.transpose();
@@ -117,7 +121,8 @@ SynthStats synthesize(vk::Context& ctx, vk::Scheduler& sched, const SynthOptions
       RenderBatch b;
       b.width = W, b.height = H;
       b.cameras = {K};
-      b.light.direction = Eigen::Vector3d(2 * u(rng) - 1, 2 * u(rng) - 1, -0.3 - u(rng)).normalized();
+      const double lz = -0.3 - u(rng), ly = 2 * u(rng) - 1, lx = 2 * u(rng) - 1;  // last to first, as above
+      b.light.direction = Eigen::Vector3d(lx, ly, lz).normalized();
       b.light.ambient = 0.2 + 0.3 * u(rng), b.light.diffuse = 0.4 + 0.5 * u(rng), b.light.specular = 0.3 * u(rng);
       std::vector<Pose> cam_poses;
       for (const auto& [md, w] : placed) {
@@ -205,6 +210,7 @@ SynthStats synthesize(vk::Context& ctx, vk::Scheduler& sched, const SynthOptions
       if (camera_json.is_null())
         camera_json = {{"fx", K.fx}, {"fy", K.fy}, {"cx", K.cx}, {"cy", K.cy}, {"width", W}, {"height", H}, {"depth_scale", 0.1}};
       ++stats.images;
+      if (o.progress) o.progress(size_t(stats.images), size_t(o.scenes) * size_t(o.images));
     }
     write_json(dir / "scene_gt.json", scene_gt);
     write_json(dir / "scene_camera.json", scene_camera);

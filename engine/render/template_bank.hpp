@@ -12,6 +12,7 @@
 // whose bytes changed is corrupt). Writes go to a temporary file that is renamed into place.
 #pragma once
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <stdexcept>
 #include <string>
@@ -37,13 +38,13 @@ struct TemplateBank {
   Eigen::Vector3f bbox_min{0, 0, 0}, bbox_max{0, 0, 0};
   std::vector<TemplateView> views;  // poses, cameras and view / in-plane indices
   std::vector<uint8_t> rgb, mask;
-  std::vector<_Float16> xyz;
+  std::vector<Eigen::half> xyz;
 
   size_t count() const { return views.size(); }
   size_t pixels() const { return size_t(options.size) * options.size; }
   const uint8_t* rgb_of(size_t i) const { return rgb.data() + i * pixels() * 3; }
   const uint8_t* mask_of(size_t i) const { return mask.data() + i * pixels(); }
-  const _Float16* xyz_of(size_t i) const { return xyz.data() + i * pixels() * 3; }
+  const Eigen::half* xyz_of(size_t i) const { return xyz.data() + i * pixels() * 3; }
   Image8 rgb_image(size_t i) const {  // template i as an RGB image (black background)
     return {options.size, options.size, 3, std::vector<uint8_t>(rgb_of(i), rgb_of(i) + pixels() * 3)};
   }

@@ -31,7 +31,10 @@ Pose hidden_pose() { return {Eigen::Matrix3d::Identity(), Eigen::Vector3d(0, 0, 
 Light random_light(std::mt19937_64& rng) {
   std::uniform_real_distribution<double> u(0, 1);
   Light l;
-  l.direction = Eigen::Vector3d(2 * u(rng) - 1, 2 * u(rng) - 1, -0.3 - u(rng)).normalized();
+  // Draws written out last to first, the order that made every seed's data so far
+  // (argument order is unspecified: GCC takes the last first, clang the first).
+  const double lz = -0.3 - u(rng), ly = 2 * u(rng) - 1, lx = 2 * u(rng) - 1;
+  l.direction = Eigen::Vector3d(lx, ly, lz).normalized();
   l.ambient = 0.2 + 0.3 * u(rng), l.diffuse = 0.4 + 0.5 * u(rng), l.specular = 0.3 * u(rng);
   return l;
 }
@@ -146,7 +149,8 @@ PairSet render_pairs(ObjectSet& objects, const BackgroundSource& bg, int count, 
         crop.instances[1 + j].poses.push_back(q);
       }
       // The template: 0-25 degrees away about a random axis, rendered as the bank does.
-      Eigen::Vector3d axis(u(rng) - 0.5, u(rng) - 0.5, u(rng) - 0.5);
+      const double az = u(rng) - 0.5, ay = u(rng) - 0.5, ax = u(rng) - 0.5;  // last to first (random_light)
+      const Eigen::Vector3d axis(ax, ay, az);
       R2[b] = Eigen::AngleAxisd(25.0 * M_PI / 180 * u(rng), axis.normalized()).toRotationMatrix() * R1[b];
       templ.cameras.push_back(obj.frame.camera);
       templ.instances[0].poses.push_back(obj.frame.pose(R2[b]));
