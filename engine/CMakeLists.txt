@@ -31,6 +31,7 @@ add_library(osop
   io/bop.cpp
   io/bop_split.cpp
   io/text_file.cpp
+  io/progress.cpp
   eval/pose_error.cpp
   eval/bop_eval.cpp
   eval/detection.cpp

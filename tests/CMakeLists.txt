@@ -17,6 +17,7 @@ function(osop_test name)
 endfunction()
 
 osop_test(test_runtime)
+osop_test(test_progress)
 osop_test(test_image)
 osop_test(test_gemm)
 osop_test(test_correlation)
@@ -74,7 +75,7 @@ set_tests_properties(cli.onboard_bad_units PROPERTIES WILL_FAIL TRUE)
 
 # Synthetic BOP scenes.
 osop_test(test_synth)
-target_link_libraries(test_synth PRIVATE nlohmann_json::nlohmann_json)
+target_link_libraries(test_synth PRIVATE nlohmann_json::nlohmann_json PkgConfig::XXHASH)
 
 # BOP evaluation (reproduces the BOP toolkit on LM-O when ../shared/data is present).
 add_executable(test_eval test_eval.cpp)
@@ -218,6 +219,8 @@ set_tests_properties(cli.onboard_too_many_templates PROPERTIES FIXTURES_REQUIRED
 add_test(NAME cli.runbop_clean COMMAND ${CMAKE_COMMAND} -E rm -rf ${_cli}/rb)  # a rerun starts from no CSV
 add_test(NAME cli.runbop_first
          COMMAND $<TARGET_FILE:osop_cli> run-bop --dataset ${_cli} --out ${_cli}/rb/r.csv --views 12 --inplane 1 --max-images 1)
+# ... printing a line per image (to stderr, in a log as on a terminal).
+set_tests_properties(cli.runbop_first PROPERTIES PASS_REGULAR_EXPRESSION "run-bop 1/1: scene 0 image 0, [0-9]+ objects, [0-9]+ estimates")
 set_tests_properties(cli.runbop_clean PROPERTIES FIXTURES_SETUP cli_runbop FIXTURES_REQUIRED cli_inputs)
 set_tests_properties(cli.runbop_first PROPERTIES FIXTURES_SETUP cli_runbop FIXTURES_REQUIRED cli_inputs DEPENDS cli.runbop_clean)
 add_test(NAME cli.runbop_resume_other_settings
@@ -245,4 +248,17 @@ if(TARGET osop_peers)
   target_link_libraries(test_peers PRIVATE osop_test_support osop_peers GTest::gtest_main)
   target_compile_definitions(test_peers PRIVATE OSOP_ASSETS="${PROJECT_SOURCE_DIR}/assets")
   gtest_discover_tests(test_peers PROPERTIES ENVIRONMENT "${OSOP_TEST_ENV}" DISCOVERY_TIMEOUT 60)
+endif()
+
+# libFuzzer harnesses, in the sanitizer build (scripts/sanitize.sh).
+if(OSOP_FUZZ)
+  add_subdirectory(fuzz)
+endif()
+
+# The sanitizer pass (label slow, about N minutes on 2 cores): scripts/sanitize.sh builds
+# osop with clang, ASan and UBSan into build/sanitize and runs this suite and every fuzzer
+# there. Skipped, saying why, without clang and its runtimes. `ctest -LE slow` leaves it out.
+if(NOT OSOP_SANITIZE AND NOT OSOP_FUZZ)
+  add_test(NAME sanitize COMMAND ${PROJECT_SOURCE_DIR}/scripts/sanitize.sh ${CMAKE_BINARY_DIR}/sanitize)
+  set_tests_properties(sanitize PROPERTIES LABELS slow RUN_SERIAL TRUE TIMEOUT 3600 SKIP_RETURN_CODE 77)
 endif()

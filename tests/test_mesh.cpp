@@ -184,6 +184,16 @@ TEST(Mesh, HostileFilesAreRefused) {
   expect_error(temp_file("bigcoord.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty double x\nproperty double y\nproperty double z\n"
                                          "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1e300 0 0\n0 1 0\n3 0 1 2\n"),
                "not finite");
+  // Found by fuzz_ply (each hung or read for minutes before): a negative element count
+  // (read as 2^64 - 8), an element with items but no properties (an endless loop reading
+  // nothing), a header claiming more vertices than the file's bytes can hold.
+  expect_error(temp_file("negcount.ply", "ply\nformat binary_little_endian 1.0\nelement vertex -8\nproperty float x\nend_header\n"),
+               "malformed element line");
+  expect_error(temp_file("noprops.ply", "ply\nformat binary_little_endian 1.0\nelement vertex 100000000000\nend_header\n"),
+               "has 100000000000 items but no properties");
+  expect_error(temp_file("overclaim.ply", "ply\nformat binary_little_endian 1.0\nelement vertex 1000000000\nproperty float x\n"
+                                          "property float y\nproperty float z\nend_header\n0123456789ab"),
+               "need at least 12000000000 bytes but the file has 12");
   // glTF: a node that is its own child (a stack overflow before), a node with two parents,
   // indices out of range (a raw vector::_M_range_check before), a vertex index beyond the
   // primitive's vertices.

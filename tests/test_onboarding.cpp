@@ -190,5 +190,34 @@ TEST_F(OnboardingTest, BankRoundTripAndCacheChecks) {
   EXPECT_THROW(TemplateBank::load((dir_ / "missing.osopbank").string()), BankError);
 }
 
+// Found by fuzz_template_bank: a header claiming 2^32 templates in a small file asked for
+// 580 GB (std::bad_alloc) before its size was compared with the file's.
+TEST(TemplateBankFile, CountsAreCheckedBeforeAllocating) {
+  TemplateBank b;
+  b.model_path = "model.ply";
+  b.options.views = 2, b.options.inplane = 1, b.options.size = 8;
+  b.views.resize(2);
+  b.rgb.assign(2 * 64 * 3, 7);
+  b.mask.assign(2 * 64, 1);
+  b.xyz.assign(2 * 64 * 3, Eigen::half(0.5f));
+  const std::string path = (fs::temp_directory_path() / ("osop_count_" + std::to_string(getpid()) + ".osopbank")).string();
+  b.save(path);
+  EXPECT_EQ(TemplateBank::load(path).count(), 2u);
+  std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
+  f.seekp(36);  // Header::count
+  const uint32_t huge = 0xffffffffu;
+  f.write(reinterpret_cast<const char*>(&huge), 4);
+  f.close();
+  for (const bool header_only : {true, false}) {
+    try {
+      header_only ? TemplateBank::load_header(path) : TemplateBank::load(path);
+      ADD_FAILURE() << "a bank claiming 2^32 templates was read";
+    } catch (const BankError& e) {
+      EXPECT_NE(std::string(e.what()).find("payload size does not match its header"), std::string::npos) << e.what();
+    }
+  }
+  fs::remove(path);
+}
+
 }  // namespace
 }  // namespace osop::test

@@ -14,6 +14,7 @@
 
 #include "eval/pose_error.hpp"
 #include "io/bop.hpp"
+#include "io/progress.hpp"
 #include "io/bop_split.hpp"
 #include "io/image.hpp"
 #include "io/text_file.hpp"
@@ -34,12 +35,10 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
-void progress_line(const char* what, size_t done, size_t total) {
-  if (!isatty(fileno(stderr)) || total == 0) return;
-  const int width = 30, filled = int(width * double(done) / double(total));
-  std::fprintf(stderr, "\r%-20s [%s%s] %zu/%zu", what, std::string(size_t(filled), '#').c_str(),
-               std::string(size_t(width - filled), '.').c_str(), done, total);
-  if (done == total) std::fprintf(stderr, "\n");
+// An object's model and cache, with the progress of each onboarding stage on stderr.
+pipeline::ObjectModel load_with_progress(pipeline::Networks& nets, const std::string& path, const pipeline::ObjectOptions& o) {
+  StagedProgress progress;
+  return pipeline::load_object(nets, path, o, progress.callback());
 }
 
 pipeline::ObjectOptions object_options(const ModelArgs& m, const std::string& units, const std::string& cache) {
@@ -154,7 +153,7 @@ int cmd_estimate(const EstimateArgs& a) {
   const auto nets_ptr = make_networks(ctx, sched, a.m);
   pipeline::Networks& nets = *nets_ptr;
   const std::string cache = a.cache.empty() ? (fs::path(a.model).parent_path() / (fs::path(a.model).stem().string() + ".osop")).string() : a.cache;
-  const pipeline::ObjectModel obj = pipeline::load_object(nets, a.model, object_options(a.m, a.units, cache), progress_line);
+  const pipeline::ObjectModel obj = load_with_progress(nets, a.model, object_options(a.m, a.units, cache));
   pipeline::Estimator est(nets, estimator_options(a.m));
   const pipeline::EstimateResult r = est.estimate(rgb, K, depth.empty() ? nullptr : &depth, obj);
   json out = {{"model", a.model}, {"image", a.rgb}, {"instances", json::array()},
@@ -186,7 +185,7 @@ int cmd_demo(const DemoArgs& a) {
   const auto nets_ptr = make_networks(ctx, sched, a.m);
   pipeline::Networks& nets = *nets_ptr;
   ModelArgs m = a.m;
-  const pipeline::ObjectModel obj = pipeline::load_object(nets, model, object_options(m, "mm", (fs::path(a.out) / "cache").string()), progress_line);
+  const pipeline::ObjectModel obj = load_with_progress(nets, model, object_options(m, "mm", (fs::path(a.out) / "cache").string()));
   std::printf("onboarded the demo object (%zu templates, diameter %.0f mm) in %.1f s\n", obj.bank.count(), obj.mesh.diameter,
               obj.onboard_seconds);
   // A synthetic scene: the object in a random pose ~ 4 diameters away over a procedural
@@ -198,7 +197,10 @@ int cmd_demo(const DemoArgs& a) {
   gt.R = random_rotation(rng);
   std::uniform_real_distribution<double> u(-1, 1);
   const Eigen::Vector3d c = ((obj.mesh.bbox_min + obj.mesh.bbox_max) * 0.5f).cast<double>();
-  gt.t = Eigen::Vector3d(60 * u(rng), 40 * u(rng), 4.0 * obj.mesh.diameter + 100 * u(rng)) - gt.R * c;
+  // Drawn last to first, the order that made the demo's scene so far (argument order is
+  // unspecified: GCC takes the last first, clang the first).
+  const double tz = 4.0 * obj.mesh.diameter + 100 * u(rng), ty = 40 * u(rng), tx = 60 * u(rng);
+  gt.t = Eigen::Vector3d(tx, ty, tz) - gt.R * c;
   Rasterizer raster(ctx, sched);
   const int mid = raster.add_mesh(obj.mesh);
   const ObjectScene scene = render_object_scene(raster, mid, K, gt, W, H, rng);
@@ -262,10 +264,9 @@ int cmd_run_bop(const RunBopArgs& a) {
     for (int obj_id : img.obj_ids) {
       if (!objects.count(obj_id)) {
         const auto t = Clock::now();
-        objects[obj_id] = std::make_unique<pipeline::ObjectModel>(pipeline::load_object(
+        objects[obj_id] = std::make_unique<pipeline::ObjectModel>(load_with_progress(
             nets, a.from_source ? bop::source_model_path(so.dataset, obj_id) : bop::model_path(so.dataset, obj_id),
-            object_options(a.m, a.from_source ? a.source_units : "mm", (fs::path(cache) / ("obj_" + bop::id6(obj_id))).string()),
-            progress_line));
+            object_options(a.m, a.from_source ? a.source_units : "mm", (fs::path(cache) / ("obj_" + bop::id6(obj_id))).string())));
         std::printf("object %d ready (%zu templates) in %.1f s\n", obj_id, objects[obj_id]->bank.count(), since(t));
       }
       const auto r = est.estimate(img.rgb, img.K, img.depth_mm.empty() ? nullptr : &img.depth_mm, *objects[obj_id]);

@@ -20,6 +20,7 @@
 #include "io/bop.hpp"
 #include "io/bop_split.hpp"
 #include "io/image.hpp"
+#include "io/progress.hpp"
 #include "kernels/gemm.hpp"
 #include "nets/mobilenet_v2.hpp"
 #include "nets/pretrained_cells.hpp"
@@ -204,7 +205,10 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
   double crop_tp = 0, crop_fp = 0, crop_fn = 0;  // stage 1's mask in its own crop against the GT visible mask
   double within2 = 0, matched = 0, decoded = 0, decoded_right = 0;
   int done = 0;
+  Progress progress("eval-stages", targets.size());  // targets visited (instances are counted inside)
+  size_t visited = 0;
   for (const auto& t : targets) {
+    progress.update(visited++);
     if (a.max_targets > 0 && done >= a.max_targets) break;
     if (!a.objects.empty() && std::find(a.objects.begin(), a.objects.end(), t.obj_id) == a.objects.end()) continue;
     const fs::path sdir = root / a.split / bop::id6(t.scene_id);
@@ -372,6 +376,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
   std::sort(rot_errors.begin(), rot_errors.end());
   const double median = rot_errors.empty() ? 0 : rot_errors[rot_errors.size() / 2];
   const double under15 = rot_errors.empty() ? 0 : double(std::count_if(rot_errors.begin(), rot_errors.end(), [](double e) { return e < 15; })) / rot_errors.size();
+  progress.finish();
   std::printf("eval-stages on %s (%s), %d instances, %zu templates per object\n", a.dataset.c_str(), a.split.c_str(), done,
               objs.empty() ? size_t(0) : objs.begin()->second->bank.count());
   std::printf("stage 1  precision %.3f  recall %.3f  IoU %.3f   (paper, LM: 0.47 / 0.86 / 0.72)\n", tp / std::max(1.0, tp + fp),

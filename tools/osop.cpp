@@ -32,6 +32,7 @@
 #include <nlohmann/json.hpp>
 #include "vk/capabilities.hpp"
 #include "vk/context.hpp"
+#include "io/progress.hpp"
 #include "vk/scheduler.hpp"
 
 namespace {
@@ -44,26 +45,6 @@ int cmd_devices() {
   return 0;
 }
 
-// A one-line progress bar on a terminal; nothing when stderr is redirected.
-class Progress {
- public:
-  explicit Progress(const char* what) : what_(what), tty_(isatty(fileno(stderr))), t0_(Clock::now()) {}
-  void operator()(size_t done, size_t total) {
-    if (!tty_) return;
-    const int width = 40, filled = int(width * double(done) / double(total));
-    std::fprintf(stderr, "\r%s [%s%s] %zu/%zu  %.0f s", what_, std::string(filled, '#').c_str(),
-                 std::string(width - filled, '.').c_str(), done, total, seconds());
-    if (done == total) std::fprintf(stderr, "\n");
-  }
-  double seconds() const { return std::chrono::duration<double>(Clock::now() - t0_).count(); }
-
- private:
-  using Clock = std::chrono::steady_clock;
-  const char* what_;
-  bool tty_;
-  Clock::time_point t0_;
-};
-
 int cmd_onboard(const std::string& model, const std::string& out_dir, osop::OnboardOptions o, const std::string& units,
                 bool force) {
   o.mesh.unit = osop::parse_length_unit(units);
@@ -75,9 +56,9 @@ int cmd_onboard(const std::string& model, const std::string& out_dir, osop::Onbo
   }
   osop::vk::Context ctx;
   osop::vk::Scheduler sched(ctx);
-  Progress progress("onboarding");
-  const osop::TemplateBank bank =
-      osop::onboard(ctx, sched, model, o, [&](size_t d, size_t t) { progress(d, t); });
+  osop::Progress progress("rendering templates");
+  const osop::TemplateBank bank = osop::onboard(ctx, sched, model, o, progress.callback());
+  progress.finish();
   const double render_s = progress.seconds();
   bank.save(bank_path);
   std::printf("onboarded %s: %zu templates (%d views x %d in-plane) at %dx%d in %.1f s (%.0f templates/s), "
@@ -325,7 +306,10 @@ int main(int argc, char** argv) {
       so.unit_to_mm = osop::unit_to_mm(osop::parse_length_unit(synth_units));
       osop::vk::Context ctx;
       osop::vk::Scheduler sched(ctx);
+      osop::Progress progress("synth");
+      so.progress = progress.callback();
       const osop::SynthStats st = osop::synthesize(ctx, sched, so);
+      progress.finish();
       std::printf("wrote %d images with %d object instances to %s in %.1f s\n", st.images, st.instances,
                   so.out_dir.c_str(), st.seconds);
       return 0;

@@ -9,8 +9,8 @@
 #include <map>
 #include <nlohmann/json.hpp>
 #include <set>
-#include <unistd.h>
 
+#include "io/progress.hpp"
 #include "io/text_file.hpp"
 
 namespace osop::bop {
@@ -112,10 +112,15 @@ void run_split(const SplitRunOptions& o, const std::function<std::vector<Detecti
   size_t n = 0;
   const size_t total = o.max_images > 0 ? std::min(images.size(), size_t(o.max_images)) : images.size();
   const auto t_all = Clock::now();
+  // A line per image and a bar (or a line every few seconds in a log) on stderr.
+  Progress progress(o.name, total);
   for (const auto& [key, objs] : images) {
     if (n >= total) break;
     ++n;
-    if (finished.count(key)) continue;
+    if (finished.count(key)) {
+      progress.update(n);
+      continue;
+    }
     SplitImage img;
     img.scene_id = key.first, img.im_id = key.second, img.obj_ids = objs;
     const fs::path sdir = root / o.split / id6(img.scene_id);
@@ -146,11 +151,13 @@ void run_split(const SplitRunOptions& o, const std::function<std::vector<Detecti
       std::ofstream f(done_list, std::ios::app);
       f << img.scene_id << " " << img.im_id << "\n";
     }
-    if (isatty(fileno(stderr)))
-      std::fprintf(stderr, "\r%s [%zu/%zu] scene %d image %d: %zu estimates, %.2f s   ", o.name.c_str(), n, total, img.scene_id,
-                   img.im_id, mine.size(), seconds);
+    char line[200];
+    std::snprintf(line, sizeof line, "%s %zu/%zu: scene %d image %d, %zu objects, %zu estimates, %.2f s", o.name.c_str(), n, total,
+                  img.scene_id, img.im_id, img.obj_ids.size(), mine.size(), seconds);
+    progress.note(line);
+    progress.update(n);
   }
-  if (isatty(fileno(stderr))) std::fprintf(stderr, "\n");
+  progress.finish();
   std::printf("wrote %zu estimates for %zu images to %s (and %s) in %.1f s\n", done.size(), total, o.out.c_str(), det_path.c_str(),
               since(t_all));
 }

@@ -129,7 +129,9 @@ Mesh read_ply(const std::string& path) {
       }
     } else if (kw == "element") {
       Element e;
-      if (!(ls >> e.name >> e.count)) throw MeshError("PLY '" + path + "': malformed element line '" + line + "'");
+      long long count = -1;  // read signed: an unsigned read takes "-8" as 2^64 - 8
+      if (!(ls >> e.name >> count) || count < 0) throw MeshError("PLY '" + path + "': malformed element line '" + line + "'");
+      e.count = size_t(count);
       elements.push_back(e);
     } else if (kw == "property") {
       if (elements.empty()) throw MeshError("PLY '" + path + "': property before any element");
@@ -152,6 +154,26 @@ Mesh read_ply(const std::string& path) {
     }
   }
   if (!have_format || !in) throw MeshError("PLY '" + path + "': incomplete header");
+  // Every item takes some bytes of the file (binary: its scalars and list counts; ASCII: a
+  // character and a separator per property), so the header's counts are checked against
+  // what the file holds before anything is read or allocated.
+  {
+    const std::streamoff body_start = in.tellg();
+    in.seekg(0, std::ios::end);
+    const double body_bytes = double(in.tellg() - body_start);
+    in.seekg(body_start);
+    double needed = 0;
+    for (const Element& e : elements) {
+      if (e.count > 0 && e.props.empty())
+        throw MeshError("PLY '" + path + "': element '" + e.name + "' has " + std::to_string(e.count) + " items but no properties");
+      double item = 0;
+      for (const Property& p : e.props) item += binary ? double(type_size(p.is_list ? p.count_type : p.type)) : 2.0;
+      needed += item * double(e.count);
+    }
+    if (needed > body_bytes)
+      throw MeshError("PLY '" + path + "': the header's element counts need at least " + std::to_string((long long)needed) +
+                      " bytes but the file has " + std::to_string((long long)body_bytes) + " after the header (truncated or corrupt)");
+  }
 
   Mesh m;
   std::vector<Eigen::Vector2f> corner_uvs;  // per face corner, from face texcoord lists

@@ -14,6 +14,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <random>
 #include <vector>
@@ -37,6 +38,7 @@ struct SynthOptions {
   int width = 640, height = 480;
   uint64_t seed = 0;
   double unit_to_mm = 1.0;      // scale of the model files (1000 for models in metres)
+  std::function<void(size_t, size_t)> progress;  // (images written, images in all), or empty
 };
 
 struct SynthStats {

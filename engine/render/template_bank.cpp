@@ -43,6 +43,18 @@ Header read_header(std::ifstream& in, const std::string& path) {
   if (h.version != TemplateBank::kVersion || h.header_bytes != sizeof h)
     throw BankError("template bank '" + path + "' has version " + std::to_string(h.version) + ", this osop reads " +
                     std::to_string(TemplateBank::kVersion) + ": rebuild it with `osop onboard`");
+  // The counts are checked against the file's real size before anything is allocated
+  // (found by fuzz_template_bank: a 1 KB file claiming 2^32 templates asked for 580 GB).
+  if (h.size < 1 || h.size > 4096 || h.inplane < 1)
+    throw BankError("template bank '" + path + "' is corrupt: template size " + std::to_string(h.size) + ", " +
+                    std::to_string(h.inplane) + " in-plane rotations");
+  const double expected = double(h.count) * (12 * 4 + 4 * 4 + double(h.size) * h.size * (3 + 1 + 3 * 2));
+  if (double(h.payload_bytes) != expected)
+    throw BankError("template bank '" + path + "' is corrupt: payload size does not match its header");
+  const auto file_size = std::filesystem::file_size(path);
+  if (double(file_size) != double(sizeof(Header)) + expected)
+    throw BankError("template bank '" + path + "' is truncated or has trailing bytes (" + std::to_string(file_size) +
+                    " bytes, expected " + std::to_string(sizeof(Header) + h.payload_bytes) + ")");
   return h;
 }
 
@@ -129,13 +141,7 @@ TemplateBank TemplateBank::load(const std::string& path) {
   if (!in) throw BankError("template bank '" + path + "' does not exist or cannot be read");
   const Header h = read_header(in, path);
   TemplateBank b = load_header(path);
-  const size_t n = h.count, px = size_t(h.size) * h.size;
-  if (h.payload_bytes != payload_bytes(n, px))
-    throw BankError("template bank '" + path + "' is corrupt: payload size does not match its header");
-  const auto file_size = std::filesystem::file_size(path);
-  if (file_size != sizeof(Header) + h.payload_bytes)
-    throw BankError("template bank '" + path + "' is truncated or has trailing bytes (" + std::to_string(file_size) +
-                    " bytes, expected " + std::to_string(sizeof(Header) + h.payload_bytes) + ")");
+  const size_t n = h.count, px = size_t(h.size) * h.size;  // sizes checked by read_header
   std::vector<float> poses(n * 12), cams(n * 4);
   b.rgb.resize(n * px * 3);
   b.mask.resize(n * px);

@@ -1,5 +1,7 @@
 #include "vk/context.hpp"
 
+#include <dlfcn.h>
+
 #include <algorithm>
 #include <cctype>
 #include <cstdio>
@@ -20,6 +22,25 @@ constexpr const char* kNoDeviceHelp =
     "no Vulkan device found. Install a Vulkan driver: on Debian `apt-get install "
     "mesa-vulkan-drivers libvulkan1` gives the CPU driver lavapipe; for a GPU install its "
     "vendor's Vulkan driver (check with `vulkaninfo --summary`).";
+
+// In sanitizer builds (scripts/sanitize.sh) the validation layer is kept mapped after the
+// loader closes it: LeakSanitizer runs at exit, and the layer's own leftover allocations
+// (3.9-8.8 KB a process) could otherwise be neither named nor suppressed
+// (tests/sanitize/lsan.supp). Debian 12's loader (1.3.239) predates
+// VK_LOADER_DISABLE_DYNAMIC_LIBRARY_UNLOADING, which does this in newer loaders.
+#if defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define OSOP_ADDRESS_SANITIZER 1
+#endif
+#endif
+#if defined(__SANITIZE_ADDRESS__)
+#define OSOP_ADDRESS_SANITIZER 1
+#endif
+void keep_validation_layer_mapped() {
+#if defined(OSOP_ADDRESS_SANITIZER)
+  dlopen("libVkLayer_khronos_validation.so", RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE);
+#endif
+}
 
 bool env_flag(const char* name) {
   const char* v = std::getenv(name);
@@ -201,6 +222,7 @@ void Context::create_instance() {
     if (!has_layer(kValidationLayer))
       throw Error(std::string("OSOP_VALIDATION is set but ") + kValidationLayer +
                   " is not installed (Debian: apt-get install vulkan-validationlayers)");
+    keep_validation_layer_mapped();
     layers.push_back(kValidationLayer);
     exts.push_back(VK_EXT_DEBUG_UTILS_EXTENSION_NAME);
     if (has_instance_extension(kValidationLayer, VK_EXT_VALIDATION_FEATURES_EXTENSION_NAME)) {

@@ -9,6 +9,7 @@
 #include <random>
 #include <sstream>
 
+#include "io/progress.hpp"
 #include "pose/kdtree.hpp"
 
 namespace osop::train {
@@ -524,6 +525,7 @@ int fit(Networks& n, Datasets& data, const FitOptions& o) {
     return step;
   }
   std::printf("%s: steps %d -> %d, batch %d\n", o.stage.c_str(), step, o.steps, batch);
+  const int first_step = step;
   std::mt19937_64 rng(1000 + uint64_t(step));
   torch::manual_seed(uint64_t(step));
   std::vector<torch::Tensor> desc;
@@ -577,7 +579,10 @@ int fit(Networks& n, Datasets& data, const FitOptions& o) {
     loss_acc += loss.item<double>(), ++loss_n;
     const bool last = step >= o.steps;
     if (step % 25 == 0 || last) {
-      std::printf("%s step %d loss %.4f (%.1f s)\n", o.stage.c_str(), step, loss_acc / loss_n, since(t0));
+      // Rate and time left over the steps of this run (a resumed run starts its clock anew).
+      const double rate = (step - first_step) / std::max(1e-9, since(t0));
+      std::printf("%s step %d/%d loss %.4f (%.1f s, %.2f steps/s, %s left)\n", o.stage.c_str(), step, o.steps, loss_acc / loss_n,
+                  since(t0), rate, osop::Progress::format_duration((o.steps - step) / std::max(1e-9, rate)).c_str());
       log << step << "\t" << loss_acc / loss_n << "\t" << since(t0) << "\n";
       log.flush();
       std::fflush(stdout);
