@@ -8,6 +8,7 @@ add_library(osop
   vk/spirv_reflect.cpp
   vk/shader_registry.cpp
   vk/kernel.cpp
+  vk/pipeline_cache.cpp
   vk/recorder.cpp
   vk/scheduler.cpp
   kernels/matrix.cpp

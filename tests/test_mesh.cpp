@@ -194,6 +194,10 @@ TEST(Mesh, HostileFilesAreRefused) {
   expect_error(temp_file("overclaim.ply", "ply\nformat binary_little_endian 1.0\nelement vertex 1000000000\nproperty float x\n"
                                           "property float y\nproperty float z\nend_header\n0123456789ab"),
                "need at least 12000000000 bytes but the file has 12");
+  // ... and one whose byte count is beyond any integer (its message overflowed a cast).
+  expect_error(temp_file("overclaim_huge.ply", "ply\nformat ascii 1.0\nelement vertex 6666666666666666661\nproperty float x\n"
+                                               "property float y\nend_header\n0 0\n"),
+               "need at least 26666666666666668");
   // glTF: a node that is its own child (a stack overflow before), a node with two parents,
   // indices out of range (a raw vector::_M_range_check before), a vertex index beyond the
   // primitive's vertices.

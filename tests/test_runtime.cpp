@@ -260,3 +260,66 @@ TEST_F(RuntimeTest, DeviceSelection) {
 
 }  // namespace
 }  // namespace osop::test
+
+// ---- the pipeline cache on disk ---------------------------------------------------------
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "vk/context.hpp"
+#include "vk/pipeline_cache.hpp"
+
+namespace osop::test {
+namespace {
+
+// A process that compiles a pipeline leaves a checked cache file; a flipped byte or a
+// truncated file is detected, ignored (the driver never sees it) and replaced at exit.
+TEST(PipelineCache, PersistsAndRecoversFromCorruption) {
+  const auto dir = std::filesystem::temp_directory_path() / ("osop_pc_" + std::to_string(getpid()));
+  std::filesystem::remove_all(dir);
+  setenv("OSOP_CACHE_DIR", dir.c_str(), 1);
+  std::string path;
+  {
+    vk::Context ctx;
+    ctx.kernels().get("fma_peak");
+    path = ctx.kernels().pipeline_cache_file();
+  }
+  ASSERT_FALSE(path.empty());
+  EXPECT_EQ(std::filesystem::path(path).parent_path(), dir);
+  bool corrupt = true;
+  const std::vector<uint8_t> saved = vk::read_pipeline_cache(path, &corrupt);
+  EXPECT_FALSE(corrupt);
+  ASSERT_GE(saved.size(), 32u) << "at least the Vulkan pipeline-cache header";
+  const auto size = std::filesystem::file_size(path);
+  for (const bool truncate : {false, true}) {
+    if (truncate) {
+      std::filesystem::resize_file(path, size - 1);
+    } else {
+      std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
+      f.seekg(std::streamoff(size - 1));
+      const char c = char(f.get() ^ 0x5a);
+      f.seekp(std::streamoff(size - 1));
+      f.put(c);
+    }
+    EXPECT_TRUE(vk::read_pipeline_cache(path, &corrupt).empty());
+    EXPECT_TRUE(corrupt) << (truncate ? "truncated" : "flipped byte");
+    {
+      vk::Context ctx;  // warns, starts from an empty cache
+      ctx.kernels().get("fma_peak");
+    }
+    EXPECT_EQ(vk::read_pipeline_cache(path, &corrupt), saved);
+    EXPECT_FALSE(corrupt) << "rewritten at exit";
+  }
+  setenv("OSOP_PIPELINE_CACHE", "0", 1);
+  {
+    vk::Context ctx;
+    EXPECT_EQ(ctx.kernels().pipeline_cache_file(), "");
+  }
+  unsetenv("OSOP_PIPELINE_CACHE");
+  unsetenv("OSOP_CACHE_DIR");
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace osop::test

@@ -1,6 +1,7 @@
 // PLY reader (ASCII and binary little-endian), for BOP models: positions, normals, vertex
 // colours, per-vertex texture_u/texture_v or per-face texcoord lists, `comment TextureFile`.
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -170,9 +171,11 @@ Mesh read_ply(const std::string& path) {
       for (const Property& p : e.props) item += binary ? double(type_size(p.is_list ? p.count_type : p.type)) : 2.0;
       needed += item * double(e.count);
     }
-    if (needed > body_bytes)
-      throw MeshError("PLY '" + path + "': the header's element counts need at least " + std::to_string((long long)needed) +
-                      " bytes but the file has " + std::to_string((long long)body_bytes) + " after the header (truncated or corrupt)");
+    if (needed > body_bytes) {
+      char msg[160];  // %.0f: `needed` may be far beyond any integer type
+      std::snprintf(msg, sizeof msg, "need at least %.0f bytes but the file has %.0f", needed, body_bytes);
+      throw MeshError("PLY '" + path + "': the header's element counts " + msg + " after the header (truncated or corrupt)");
+    }
   }
 
   Mesh m;

@@ -1,9 +1,11 @@
 #include "vk/kernel.hpp"
 
 #include <algorithm>
+#include <cstdio>
 
 #include "vk/context.hpp"
 #include "vk/error.hpp"
+#include "vk/pipeline_cache.hpp"
 #include "vk/shader_registry.hpp"
 
 namespace osop::vk {
@@ -100,13 +102,39 @@ void Kernel::release() {
 }
 
 KernelCache::KernelCache(Context& ctx) : ctx_(ctx) {
+  VkPhysicalDeviceProperties props{};
+  vkGetPhysicalDeviceProperties(ctx.physical_device(), &props);
+  path_ = pipeline_cache_path(props);
+  bool corrupt = false;
+  const std::vector<uint8_t> initial = path_.empty() ? std::vector<uint8_t>{} : read_pipeline_cache(path_, &corrupt);
+  if (corrupt) std::fprintf(stderr, "osop: the pipeline cache '%s' is corrupt; ignoring it (it is rewritten at exit)\n", path_.c_str());
   VkPipelineCacheCreateInfo ci{VK_STRUCTURE_TYPE_PIPELINE_CACHE_CREATE_INFO};
+  ci.initialDataSize = initial.size();
+  ci.pInitialData = initial.empty() ? nullptr : initial.data();
   OSOP_VK_CHECK(vkCreatePipelineCache(ctx.device(), &ci, nullptr, &cache_));
 }
 
 KernelCache::~KernelCache() {
   kernels_.clear();
-  if (cache_) vkDestroyPipelineCache(ctx_.device(), cache_, nullptr);
+  if (!cache_) return;
+  // Saved only when this process compiled something (a process that found every pipeline
+  // in the cache leaves the file as it was).
+  if (!path_.empty() && created_ > 0) {
+    size_t size = 0;
+    std::vector<uint8_t> data;
+    if (vkGetPipelineCacheData(ctx_.device(), cache_, &size, nullptr) == VK_SUCCESS) {
+      data.resize(size);
+      if (vkGetPipelineCacheData(ctx_.device(), cache_, &size, data.data()) == VK_SUCCESS) {
+        data.resize(size);
+        try {
+          write_pipeline_cache(path_, data);
+        } catch (const std::exception& e) {
+          std::fprintf(stderr, "osop: cannot save the pipeline cache: %s\n", e.what());
+        }
+      }
+    }
+  }
+  vkDestroyPipelineCache(ctx_.device(), cache_, nullptr);
 }
 
 Kernel& KernelCache::get(const std::string& variant, const SpecConstants& spec) {
@@ -115,6 +143,7 @@ Kernel& KernelCache::get(const std::string& variant, const SpecConstants& spec) 
   auto it = kernels_.find({variant, key});
   if (it != kernels_.end()) return *it->second;
   auto k = std::make_unique<Kernel>(ctx_, variant, key);
+  ++created_;
   Kernel& ref = *k;
   kernels_.emplace(std::make_pair(variant, key), std::move(k));
   return ref;

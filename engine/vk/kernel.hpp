@@ -60,17 +60,21 @@ class Kernel {
   VkPipeline pipeline_ = VK_NULL_HANDLE;
 };
 
-// Pipelines are created once per (variant, constants) and live as long as the Context.
+// Pipelines are created once per (variant, constants) and live as long as the Context,
+// through a VkPipelineCache kept on disk between processes (vk/pipeline_cache.hpp).
 class KernelCache {
  public:
   explicit KernelCache(Context& ctx);
   ~KernelCache();
   Kernel& get(const std::string& variant, const SpecConstants& spec = {});
   VkPipelineCache pipeline_cache() const { return cache_; }
+  const std::string& pipeline_cache_file() const { return path_; }  // "" when not persisted
 
  private:
   Context& ctx_;
   VkPipelineCache cache_ = VK_NULL_HANDLE;
+  std::string path_;
+  size_t created_ = 0;
   std::map<std::pair<std::string, SpecConstants>, std::unique_ptr<Kernel>> kernels_;
 };
 

@@ -7,6 +7,7 @@
 #include <random>
 #include <stdexcept>
 
+#include "io/progress.hpp"
 #include "nets/arch.hpp"
 #include "render/procedural_mesh.hpp"
 
@@ -114,7 +115,9 @@ PairSet render_pairs(ObjectSet& objects, const BackgroundSource& bg, int count, 
   p.obj = torch::zeros({count}, torch::kInt64);
   p.R1 = torch::zeros({count, 3, 3}), p.R2 = torch::zeros({count, 3, 3});
   const int batch = 32, n_obj = int(objects.size());
+  Progress progress("rendering pairs", size_t(count));
   for (int s0 = 0; s0 < count; s0 += batch) {
+    progress.update(size_t(s0));
     const int B = std::min(batch, count - s0);
     const int o = targets[size_t(u(rng) * targets.size()) % targets.size()];
     const TrainObject& obj = objects.objects()[o];
@@ -179,7 +182,9 @@ SceneSet render_scenes(ObjectSet& objects, const BackgroundSource& bg, int count
   sc.obj = torch::zeros({count}, torch::kInt64);
   const int batch = 16, n_obj = int(objects.size()), distractors = 3;
   const double f = 1.2 * S, c = (S - 1) / 2.0;
+  Progress progress("rendering scenes", size_t(count));
   for (int s0 = 0; s0 < count; s0 += batch) {
+    progress.update(size_t(s0));
     const int B = std::min(batch, count - s0);
     std::vector<int> ids{targets[size_t(u(rng) * targets.size()) % targets.size()]};
     while (int(ids.size()) < 1 + distractors) {
