@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -166,6 +167,21 @@ TEST(TfliteReader, HandBuiltModelLoadsAndRuns) {
   ASSERT_EQ(m.ops.size(), 1u);
   EXPECT_EQ(m.ops[0].code, tfl::OpCode::Relu);
   EXPECT_EQ(m.tensors[0].shape, (std::vector<int>{1, 4, 4, 3}));
+}
+
+// A model whose bytes start at 4 mod 8 in memory puts its int64 zero points at 4 mod 8:
+// read byte-wise they come out right; a typed load there was undefined behaviour, which
+// the sanitizer pass reports (found by fuzz_tflite).
+TEST(TfliteReader, MisalignedInt64VectorsAreReadByteWise) {
+  TinyModel q;
+  q.scales = {0.5f, 0.25f, 0.125f};
+  const auto bytes = q.bytes();
+  std::vector<uint64_t> storage(bytes.size() / 8 + 2);
+  uint8_t* shifted = reinterpret_cast<uint8_t*>(storage.data()) + 4;
+  std::memcpy(shifted, bytes.data(), bytes.size());
+  const tfl::Model m = tfl::parse(shifted, bytes.size(), "shifted.tflite");
+  EXPECT_EQ(m.tensors[0].quant.scale, (std::vector<float>{0.5f, 0.25f, 0.125f}));
+  EXPECT_EQ(m.tensors[0].quant.zero_point, (std::vector<int64_t>{0, 0, 0}));
 }
 
 TEST(TfliteReader, RefusalsNameTheOperatorOrTensor) {

@@ -65,10 +65,16 @@ class Table {
   std::string what_;
 };
 
+// Copied byte-wise: the verifier checks the alignment of a vector's length, not of its
+// elements, so in a hostile file an int64 vector may start at 4 mod 8, where a typed load
+// is undefined behaviour (found by fuzz_tflite).
 template <class T>
 std::vector<T> to_vector(const fb::Vector<T>* v) {
   std::vector<T> out;
-  if (v) out.assign(v->begin(), v->end());
+  if (!v || v->size() == 0) return out;
+  out.resize(v->size());
+  std::memcpy(out.data(), v->Data(), out.size() * sizeof(T));
+  for (T& x : out) x = fb::EndianScalar(x);
   return out;
 }
 
