@@ -31,9 +31,9 @@ struct Header {
 };
 #pragma pack(pop)
 
-size_t payload_bytes(size_t count, size_t pixels) {
-  return count * (12 * 4 + 4 * 4 + pixels * 3 + pixels + pixels * 3 * 2);
-}
+// Per template a pose (12 floats) and intrinsics (4 floats), per pixel RGB, mask and
+// float16 object coordinates. In double: a hostile header's counts may overflow size_t.
+double payload_bytes(double count, double pixels) { return count * (12 * 4 + 4 * 4 + pixels * (3 + 1 + 3 * 2)); }
 
 Header read_header(std::ifstream& in, const std::string& path) {
   Header h{};
@@ -48,7 +48,7 @@ Header read_header(std::ifstream& in, const std::string& path) {
   if (h.size < 1 || h.size > 4096 || h.inplane < 1)
     throw BankError("template bank '" + path + "' is corrupt: template size " + std::to_string(h.size) + ", " +
                     std::to_string(h.inplane) + " in-plane rotations");
-  const double expected = double(h.count) * (12 * 4 + 4 * 4 + double(h.size) * h.size * (3 + 1 + 3 * 2));
+  const double expected = payload_bytes(h.count, double(h.size) * h.size);
   if (double(h.payload_bytes) != expected)
     throw BankError("template bank '" + path + "' is corrupt: payload size does not match its header");
   const auto file_size = std::filesystem::file_size(path);
@@ -97,7 +97,7 @@ void TemplateBank::save(const std::string& path) const {
   h.distance_factor = options.distance_factor, h.fill = options.fill, h.diameter = diameter;
   h.framing = uint32_t(options.framing), h.crop_fill = options.crop_fill;
   for (int i = 0; i < 3; ++i) h.bbox_min[i] = bbox_min[i], h.bbox_max[i] = bbox_max[i];
-  h.payload_bytes = payload_bytes(n, px);
+  h.payload_bytes = uint64_t(payload_bytes(double(n), double(px)));
   std::snprintf(h.model_path, sizeof h.model_path, "%s", model_path.c_str());
   XXH3_state_t* st = XXH3_createState();
   XXH3_64bits_reset(st);

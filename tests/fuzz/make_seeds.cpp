@@ -15,6 +15,7 @@
 #include "nn/safetensors.hpp"
 #include "render/mesh.hpp"
 #include "render/template_bank.hpp"
+#include "../mesh_samples.hpp"
 #include "../tflite_tiny_model.hpp"
 
 namespace fs = std::filesystem;
@@ -47,57 +48,21 @@ Mesh cube() {
   return m;
 }
 
-const char* kPlyHeader =
-    "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
-    "element face 1\nproperty list uchar int vertex_indices\nend_header\n";
-
 void mesh_files() {
   Mesh m = cube();
   write_ply(seed("ply", "cube.ply").string(), m);
-  text("ply", "triangle_ascii.ply", std::string(kPlyHeader) + "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
+  text("ply", "triangle_ascii.ply", std::string(test::kPlyHeader) + "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
   text("ply", "textured_ascii.ply",
        "ply\nformat ascii 1.0\ncomment TextureFile tex.png\nelement vertex 3\nproperty float x\nproperty float y\n"
        "property float z\nproperty float texture_u\nproperty float texture_v\nelement face 1\n"
        "property list uchar int vertex_indices\nend_header\n0 0 0 0 0\n1 0 0 1 0\n0 1 0 0 1\n3 0 1 2\n");
-  text("ply", "hugelist.ply", std::string(kPlyHeader) + "0 0 0\n1 0 0\n0 1 0\n2000000000 0 1 2\n");
+  text("ply", "hugelist.ply", std::string(test::kPlyHeader) + "0 0 0\n1 0 0\n0 1 0\n2000000000 0 1 2\n");
   write_obj(seed("obj", "cube.obj").string(), m);
   text("obj", "quads.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvn 0 0 1\n"
                            "f 1/1/1 2/2/1 3/3/1 4/4/1\nf -4 -3 -2\n");
-  // glTF: one textured triangle under a node with a transform, as JSON and as GLB; and a
-  // node that is its own child (a stack overflow before).
-  tinygltf::Model g;
-  const float pos[9] = {0, 0, 0, 1, 0, 0, 0, 1, 0};
-  const uint16_t idx[3] = {0, 1, 2};
-  tinygltf::Buffer buf;
-  buf.data.resize(sizeof pos + sizeof idx + 2);
-  std::memcpy(buf.data.data(), pos, sizeof pos);
-  std::memcpy(buf.data.data() + sizeof pos, idx, sizeof idx);
-  g.buffers.push_back(buf);
-  tinygltf::BufferView pv, iv;
-  pv.buffer = 0, pv.byteOffset = 0, pv.byteLength = sizeof pos;
-  iv.buffer = 0, iv.byteOffset = sizeof pos, iv.byteLength = sizeof idx;
-  g.bufferViews = {pv, iv};
-  tinygltf::Accessor pa, ia;
-  pa.bufferView = 0, pa.componentType = TINYGLTF_COMPONENT_TYPE_FLOAT, pa.count = 3, pa.type = TINYGLTF_TYPE_VEC3;
-  pa.minValues = {0, 0, 0}, pa.maxValues = {1, 1, 0};
-  ia.bufferView = 1, ia.componentType = TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT, ia.count = 3, ia.type = TINYGLTF_TYPE_SCALAR;
-  g.accessors = {pa, ia};
-  tinygltf::Primitive prim;
-  prim.attributes["POSITION"] = 0, prim.indices = 1, prim.mode = TINYGLTF_MODE_TRIANGLES, prim.material = 0;
-  tinygltf::Mesh gm;
-  gm.primitives = {prim};
-  g.meshes = {gm};
-  tinygltf::Material mat;
-  mat.pbrMetallicRoughness.baseColorFactor = {1, 0.25, 1, 1};
-  g.materials = {mat};
-  tinygltf::Node node;
-  node.mesh = 0, node.translation = {10, 20, 30};
-  g.nodes = {node};
-  tinygltf::Scene sc;
-  sc.nodes = {0};
-  g.scenes = {sc};
-  g.defaultScene = 0;
-  g.asset.version = "2.0";
+  // glTF: one triangle under a node with a transform, as JSON and as GLB; and a node that
+  // is its own child (a stack overflow before).
+  const tinygltf::Model g = test::triangle_gltf();
   tinygltf::TinyGLTF w;
   tinygltf::Model copy = g;
   w.WriteGltfSceneToFile(&copy, seed("gltf", "triangle.gltf").string(), true, true, true, false);
