@@ -89,3 +89,27 @@ run ycb_heldout80_rgb_pnp "$OUT/synth_ycb_heldout80"
 run ycb_heldout80_rgb_pnp_hyp5 "$OUT/synth_ycb_heldout80" --hypotheses 5
 run ycb_heldout80_rgb_pnp_hyp5_inliers "$OUT/synth_ycb_heldout80" --hypotheses 5 --rgb-verify inliers
 run ycb_heldout80_rgb_pnp_crops "$OUT/synth_ycb_heldout80" --crop-scales 1,1.3
+
+# Session 8's choice (template-masked cells, the template pose; docs/results.md): both
+# held-out sets (80 images above, 160 more with seed 13), then LM-O once per configuration.
+if [ ! -d "$OUT/synth_ycb_heldout160" ]; then
+  $OSOP synth --models "$OUT/ycb_heldout" --out "$OUT/synth_ycb_heldout160" --scenes 8 --images 20 --objects 3 --units m --seed 13 \
+    --backgrounds /usr/share/backgrounds
+fi
+for w in none template; do
+  $OSOP eval-stages --dataset "$OUT/synth_ycb_heldout80" "${HO[@]}" "${TPL[@]}" --cells-weight $w | tee "$OUT/stages_ycb_heldout80_$w.txt"
+done
+for ho in 80 160; do
+  run ycb_heldout${ho}_s7 "$OUT/synth_ycb_heldout$ho" --cells-weight none --rgb-pose matches
+  run ycb_heldout${ho}_weighted "$OUT/synth_ycb_heldout$ho" --cells-weight template --rgb-pose matches
+  run ycb_heldout${ho}_template_pose "$OUT/synth_ycb_heldout$ho" --cells-weight none --rgb-pose template
+  run ycb_heldout${ho}_default "$OUT/synth_ycb_heldout$ho"
+  run ycb_heldout${ho}_guided "$OUT/synth_ycb_heldout$ho" --cells-weight template --rgb-pose guided
+done
+CACHE=(--cache "$OUT/cache")
+for w in none template; do
+  $OSOP eval-stages --dataset "$LMO" "${CACHE[@]}" "${TPL[@]}" --cells-weight $w | tee "$OUT/stages_lmo_$w.txt"
+done
+run lmo_rgb_s7 "$LMO" --cells-weight none --rgb-pose matches
+run lmo_rgb_weighted "$LMO" --cells-weight template --rgb-pose matches
+run lmo_rgb_template_pose "$LMO" --cells-weight none --rgb-pose template

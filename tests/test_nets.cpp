@@ -11,6 +11,7 @@
 #include "nets/backbone.hpp"
 #include "nets/layers.hpp"
 #include "nets/mobilenet_v2.hpp"
+#include "nets/pretrained_cells.hpp"
 #include "nets/stage1.hpp"
 #include "nets/stage2.hpp"
 #include "nets/stage3.hpp"
@@ -245,6 +246,57 @@ TEST_F(MaskCells, DeviceMatchesHost) {
   EXPECT_LT(zeroed, 3 * n / 4) << "and keep others";
   for (int i = 0; i < offset; ++i) EXPECT_EQ(got[size_t(i)], 5.0f) << "before the vector";
   for (size_t i = size_t(offset + n); i < got.size(); ++i) EXPECT_EQ(got[i], 5.0f) << "after the vector";
+}
+
+// Template-masked cells (nets::weight_cells): the dot product of an unweighted query with a
+// weighted template is the coverage-weighted mean of the cells' cosines; a full mask and an
+// empty one leave the template as it was.
+TEST(TemplateMaskedCells, DotProductIsTheCoverWeightedMeanCosine) {
+  const int C = 4, ch = 5, size = 16;  // 4 x 4 cells of 4 x 4 mask pixels
+  std::mt19937 rng(7);
+  std::normal_distribution<float> g;
+  const auto unit_cells = [&] {  // as PretrainedCells::describe stores them: each cell unit / C
+    std::vector<float> d(size_t(C) * C * ch);
+    for (int c = 0; c < C * C; ++c) {
+      double n = 0;
+      for (int k = 0; k < ch; ++k) n += double(d[size_t(c * ch + k)] = g(rng)) * d[size_t(c * ch + k)];
+      for (int k = 0; k < ch; ++k) d[size_t(c * ch + k)] = float(d[size_t(c * ch + k)] / (std::sqrt(n) * C));
+    }
+    return d;
+  };
+  const std::vector<float> q = unit_cells(), t = unit_cells();
+  const auto dot = [](const std::vector<float>& a, const std::vector<float>& b) {
+    double s = 0;
+    for (size_t i = 0; i < a.size(); ++i) s += double(a[i]) * b[i];
+    return s;
+  };
+  // The mask: the left half of the crop, and one pixel of the top-right cell.
+  std::vector<uint8_t> mask(size_t(size) * size, 0);
+  for (int y = 0; y < size; ++y)
+    for (int x = 0; x < size / 2; ++x) mask[size_t(y) * size + x] = 255;
+  mask[size_t(1) * size + 14] = 255;
+  const std::vector<float> w = nets::mask_cell_coverage(mask.data(), size, C);
+  ASSERT_EQ(w.size(), size_t(C * C));
+  EXPECT_FLOAT_EQ(w[0], 1.0f);
+  EXPECT_FLOAT_EQ(w[3], 1.0f / 16) << "one pixel of the top-right cell's 16";
+  EXPECT_FLOAT_EQ(w[7], 0.0f);
+  double num = 0, den = 0;
+  for (int c = 0; c < C * C; ++c) {
+    double cs = 0;
+    for (int k = 0; k < ch; ++k) cs += double(q[size_t(c * ch + k)]) * t[size_t(c * ch + k)] * C * C;  // the cell's cosine
+    num += w[size_t(c)] * cs, den += w[size_t(c)];
+  }
+  std::vector<float> tw = t;
+  nets::weight_cells(tw.data(), w, ch, C);
+  EXPECT_NEAR(dot(q, tw), num / den, 1e-6);
+  EXPECT_GT(std::abs(dot(q, tw) - dot(q, t)), 1e-3) << "the weighting must change the score";
+  for (float full : {1.0f, 0.0f}) {  // uniform cover, and none: the template unchanged
+    std::vector<float> tu = t;
+    nets::weight_cells(tu.data(), std::vector<float>(size_t(C * C), full), ch, C);
+    for (size_t i = 0; i < t.size(); ++i) ASSERT_NEAR(tu[i], t[i], 1e-7) << "cover " << full << ", element " << i;
+  }
+  EXPECT_THROW(nets::weight_cells(tw.data(), std::vector<float>(3, 1.0f), ch, C), std::exception);
+  EXPECT_THROW(nets::mask_cell_coverage(mask.data(), 3, C), std::exception);
 }
 
 class MobileNetV2Parity : public VkTest {};

@@ -8,6 +8,7 @@
 #include "nets/stage2.hpp"
 #include "pipeline/estimator.hpp"
 #include "render/backgrounds.hpp"
+#include "render/onboarding.hpp"
 #include "render/rasterizer.hpp"
 #include "vk_fixture.hpp"
 
@@ -134,6 +135,34 @@ TEST_F(PipelineTest, LargePhotoRuns) {
   const pipeline::EstimateResult r = est.estimate(rgb, {2000, 2000, 1280, 960}, nullptr, obj);
   EXPECT_EQ(r.mask_width, 640);
   EXPECT_EQ(r.mask_height, 480);
+}
+
+// Stage 2's template carried into a crop (pipeline::template_pose): a crop whose camera is
+// the template's gives back the template's own pose, wherever the crop lies in the image
+// and at whatever image scale.
+TEST_F(PipelineTest, TemplatePoseInACropWithTheTemplatesCameraIsTheTemplatesPose) {
+  OnboardOptions oo = tiny_bank().onboard;
+  const TemplateBank bank = onboard(ctx(), sched(), kDemo, oo);
+  for (int ti : {0, 5, 11}) {
+    const TemplateView& v = bank.views[size_t(ti)];
+    const Intrinsics& C = v.camera;
+    for (const auto& [x0, y0, scale] : {std::tuple{0.0, 0.0, 1.0}, std::tuple{100.0, 37.0, 0.5}, std::tuple{12.5, 3.0, 0.25}}) {
+      pipeline::Crop crop;
+      crop.x0 = x0, crop.y0 = y0, crop.scale = scale, crop.size = oo.views.size;
+      // The image camera whose crop camera (Crop::camera) is the template's.
+      const Intrinsics K{C.fx / scale, C.fy / scale, (C.cx + 0.5) / scale - 0.5 + x0, (C.cy + 0.5) / scale - 0.5 + y0};
+      const Intrinsics back = crop.camera(K);
+      ASSERT_NEAR(back.fx, C.fx, 1e-9);
+      ASSERT_NEAR(back.cx, C.cx, 1e-9);
+      ASSERT_NEAR(back.cy, C.cy, 1e-9);
+      const pose::PoseResult r = pipeline::template_pose(bank, ti, crop, K);
+      ASSERT_TRUE(r.ok) << r.reason;
+      const double rot = Eigen::AngleAxisd(r.pose.R.transpose() * v.pose.R).angle() * 180 / M_PI;
+      EXPECT_LT(rot, 0.2) << "template " << ti << ", crop scale " << scale;
+      EXPECT_LT((r.pose.t - v.pose.t).norm(), 0.002 * v.pose.t.norm()) << "template " << ti << ", crop scale " << scale;
+    }
+  }
+  EXPECT_THROW(pipeline::template_pose(bank, int(bank.count()), pipeline::Crop{}, bank.views[0].camera), std::out_of_range);
 }
 
 TEST_F(PipelineTest, FeatureCacheFollowsTheTemplatesFraming) {

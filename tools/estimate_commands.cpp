@@ -41,13 +41,14 @@ pipeline::ObjectModel load_with_progress(pipeline::Networks& nets, const std::st
   return pipeline::load_object(nets, path, o, progress.callback());
 }
 
-pipeline::ObjectOptions object_options(const ModelArgs& m, const std::string& units, const std::string& cache) {
+pipeline::ObjectOptions object_options(const ModelArgs& m, const std::string& units, const std::string& cache, bool with_depth) {
   pipeline::ObjectOptions o;
   o.onboard.views.views = m.views;
   o.onboard.views.inplane = m.inplane;
   o.onboard.views.size = nets::kTemplateSize;
   o.onboard.mesh.unit = parse_length_unit(units);
   o.cache_dir = cache;
+  o.cells_template_masked = m.cells_weight == "template" || (m.cells_weight == "auto" && !with_depth);
   return o;
 }
 
@@ -63,6 +64,8 @@ pipeline::EstimatorOptions estimator_options(const ModelArgs& m) {
   o.stage1_scale = m.stage1_scale;
   o.crop_scales = m.crop_scales;
   o.rgb_silhouette = m.rgb_verify == "silhouette";
+  using RgbPose = pipeline::EstimatorOptions::RgbPose;
+  o.rgb_pose = m.rgb_pose == "template" ? RgbPose::Template : m.rgb_pose == "guided" ? RgbPose::Guided : RgbPose::Matches;
   return o;
 }
 
@@ -153,7 +156,7 @@ int cmd_estimate(const EstimateArgs& a) {
   const auto nets_ptr = make_networks(ctx, sched, a.m);
   pipeline::Networks& nets = *nets_ptr;
   const std::string cache = a.cache.empty() ? (fs::path(a.model).parent_path() / (fs::path(a.model).stem().string() + ".osop")).string() : a.cache;
-  const pipeline::ObjectModel obj = load_with_progress(nets, a.model, object_options(a.m, a.units, cache));
+  const pipeline::ObjectModel obj = load_with_progress(nets, a.model, object_options(a.m, a.units, cache, !a.depth.empty()));
   pipeline::Estimator est(nets, estimator_options(a.m));
   const pipeline::EstimateResult r = est.estimate(rgb, K, depth.empty() ? nullptr : &depth, obj);
   json out = {{"model", a.model}, {"image", a.rgb}, {"instances", json::array()},
@@ -185,7 +188,13 @@ int cmd_demo(const DemoArgs& a) {
   const auto nets_ptr = make_networks(ctx, sched, a.m);
   pipeline::Networks& nets = *nets_ptr;
   ModelArgs m = a.m;
-  const pipeline::ObjectModel obj = load_with_progress(nets, model, object_options(m, "mm", (fs::path(a.out) / "cache").string()));
+  // The object for RGB and, where they differ (--cells-weight auto), for RGB-D (its cache reused).
+  const std::string cache = (fs::path(a.out) / "cache").string();
+  const pipeline::ObjectModel obj = load_with_progress(nets, model, object_options(m, "mm", cache, false));
+  const std::unique_ptr<pipeline::ObjectModel> obj_depth =
+      object_options(m, "mm", cache, true).cells_template_masked == object_options(m, "mm", cache, false).cells_template_masked
+          ? nullptr
+          : std::make_unique<pipeline::ObjectModel>(load_with_progress(nets, model, object_options(m, "mm", cache, true)));
   std::printf("onboarded the demo object (%zu templates, diameter %.0f mm) in %.1f s\n", obj.bank.count(), obj.mesh.diameter,
               obj.onboard_seconds);
   // A synthetic scene: the object in a random pose ~ 4 diameters away over a procedural
@@ -215,8 +224,9 @@ int cmd_demo(const DemoArgs& a) {
   int code = 0;
   for (int with_depth = 0; with_depth < 2; ++with_depth) {
     pipeline::Estimator est(nets, estimator_options(m));
-    const pipeline::EstimateResult r = est.estimate(rgb, K, with_depth ? &depth : nullptr, obj);
-    std::printf("%s: ", with_depth ? "RGB-D (Kabsch)" : "RGB (PnP)");
+    const pipeline::EstimateResult r = est.estimate(rgb, K, with_depth ? &depth : nullptr, with_depth && obj_depth ? *obj_depth : obj);
+    const bool template_pose = est.options().rgb_pose == pipeline::EstimatorOptions::RgbPose::Template;
+    std::printf("%s: ", with_depth ? "RGB-D (Kabsch)" : template_pose ? "RGB (template pose)" : "RGB (PnP)");
     if (r.estimates.empty()) {
       std::printf("no instance found\n");
       print_times(r.times);
@@ -247,9 +257,9 @@ int cmd_run_bop(const RunBopArgs& a) {
   so.settings = "weights=" + std::to_string(nets.weights_hash) + "\nviews=" + std::to_string(a.m.views) + "x" + std::to_string(a.m.inplane) +
                 "\nhypotheses=" + std::to_string(a.m.hypotheses) + "\nicp=" + std::to_string(a.m.icp) + "\nstage1=" +
                 (nets.stage1.features() == nets::Stage1Features::Pretrained ? "pretrained" : "scratch") + "\nstage2=" + a.m.stage2 +
-                (a.m.cells_unmasked ? " unmasked" : "") + "\nmask_grow=" + std::to_string(a.m.mask_grow) +
+                (a.m.cells_unmasked ? " unmasked" : "") + " weight=" + a.m.cells_weight + "\nmask_grow=" + std::to_string(a.m.mask_grow) +
                 "\nstage1_scale=" + std::to_string(a.m.stage1_scale) + (a.from_source ? "\nmodels=source " + a.source_units : "") +
-                "\nrgb_verify=" + a.m.rgb_verify + "\ncrop_scales=" + [&] {
+                "\nrgb_verify=" + a.m.rgb_verify + "\nrgb_pose=" + a.m.rgb_pose + "\ncrop_scales=" + [&] {
                   std::string c;
                   for (double x : a.m.crop_scales) c += std::to_string(x) + " ";
                   return c;
@@ -266,7 +276,7 @@ int cmd_run_bop(const RunBopArgs& a) {
         const auto t = Clock::now();
         objects[obj_id] = std::make_unique<pipeline::ObjectModel>(load_with_progress(
             nets, a.from_source ? bop::source_model_path(so.dataset, obj_id) : bop::model_path(so.dataset, obj_id),
-            object_options(a.m, a.from_source ? a.source_units : "mm", (fs::path(cache) / ("obj_" + bop::id6(obj_id))).string())));
+            object_options(a.m, a.from_source ? a.source_units : "mm", (fs::path(cache) / ("obj_" + bop::id6(obj_id))).string(), so.depth)));
         std::printf("object %d ready (%zu templates) in %.1f s\n", obj_id, objects[obj_id]->bank.count(), since(t));
       }
       const auto r = est.estimate(img.rgb, img.K, img.depth_mm.empty() ? nullptr : &img.depth_mm, *objects[obj_id]);

@@ -21,11 +21,13 @@ struct ModelArgs {
   bool profile = false;  // per-layer stage-1 times
   std::string stage2 = "cells";    // cells (the pretrained extractor, untrained) | trained
   bool cells_unmasked = false;     // cells: keep the crop's background (no stage-1 mask)
+  std::string cells_weight = "auto";  // cells: auto (template for RGB, none with depth) | none | template (ObjectOptions)
   std::string pretrained;          // default: OSOP_PRETRAINED, else assets/pretrained
   std::string stage1 = "auto";     // auto (pretrained where the weights have it) | pretrained | scratch
   float mask_grow = 0.25f;         // instance extent by hysteresis (EstimatorOptions::mask_grow_threshold)
   double stage1_scale = 0.5;       // stage-1 input size relative to the image (EstimatorOptions::stage1_scale)
   std::vector<double> crop_scales{1.0};  // stage-2 crop sizes tried (EstimatorOptions::crop_scales)
+  std::string rgb_pose = "template";  // RGB pose from: matches (stage 3 + PnP) | template (stage 2's template pose in the crop)
   std::string rgb_verify = "inliers";  // RGB hypotheses ranked by: inliers | silhouette (inliers x the silhouette fit)
 };
 

@@ -116,6 +116,7 @@ struct Floor {
   std::function<std::vector<float>(const std::vector<Image8>&)> describe;  // rows of dim floats
   std::map<int, std::vector<float>> bank;  // object -> every template's descriptor
   std::vector<double> errors[2];           // background left in, ground-truth mask applied
+  const nets::PretrainedCells* template_masked = nullptr;  // these cells, each template's weighted by its mask (nets::weight_cells)
 };
 
 std::function<std::vector<float>(const std::vector<Image8>&)> per_image(std::vector<float> (*f)(const Image8&)) {
@@ -188,6 +189,8 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
     cells = std::make_unique<nets::PretrainedCells>(ctx, sched, w, po);
     floors.push_back({"pretrained MobileNetV2 block " + std::to_string(po.block) + ", 8x8 cells (untrained, " + std::to_string(po.input) + "^2)",
                       [&](const std::vector<Image8>& imgs) { return cells->describe(imgs); }, {}, {}});
+    floors.push_back({"  the same, each template's cells weighted by its mask", [&](const std::vector<Image8>& imgs) { return cells->describe(imgs); },
+                      {}, {}, cells.get()});
   } else {
     std::fprintf(stderr, "eval-stages: %s is absent: no pretrained-cells row\n", pretrained.c_str());
   }
@@ -231,6 +234,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
         if (a.from_source) oo.onboard.mesh.unit = parse_length_unit(a.source_units);
         oo.onboard.views.framing = a.framing == "sphere" ? TemplateViewOptions::Framing::Sphere : TemplateViewOptions::Framing::BoundingBox;
         oo.cache_dir = (fs::path(a.cache) / ("obj_" + bop::id6(g.obj_id))).string();
+        oo.cells_template_masked = a.cells_weight != "none";
         objs[g.obj_id] = std::make_unique<pipeline::ObjectModel>(
             pipeline::load_object(nets, model_file(g.obj_id), oo));
         raster_ids[g.obj_id] = raster.add_mesh(objs[g.obj_id]->mesh);
@@ -323,6 +327,12 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
           for (size_t i = 0; i < count; ++i)
             templ.push_back(obj.bank.rgb_image(i));
           f.bank[t.obj_id] = f.describe(templ);
+          if (f.template_masked) {
+            const int C = f.template_masked->options().cells, dim = f.template_masked->dim();
+            for (size_t i = 0; i < count; ++i)
+              nets::weight_cells(f.bank[t.obj_id].data() + i * size_t(dim), nets::mask_cell_coverage(obj.bank.mask_of(i), obj.bank.options.size, C),
+                                 f.template_masked->channels(), C);
+          }
         }
         for (int m = 0; m < 2; ++m) {
           const size_t b = best_row(f.bank[t.obj_id], f.describe({m ? patch_masked : patch}));

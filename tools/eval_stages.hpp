@@ -21,6 +21,7 @@ struct EvalStagesArgs {
   float mask_grow = 0.25f;      // the estimator's --mask-grow
   double stage1_scale = 0.5;    // the estimator's --stage1-scale
   bool cells_unmasked = false;  // the estimator's --cells-unmasked
+  std::string cells_weight = "auto";  // the estimator's --cells-weight (eval-stages is RGB: auto = template)
   int cells_input = 64;  // crops resized to this side for the pretrained cells
   // Onboard from the files `osop synth` rendered (models_info.json "source", e.g. textured
   // OBJs) instead of models/*.ply (geometry only for synth's output), in these units.

@@ -138,6 +138,9 @@ int main(int argc, char** argv) {
     c->add_option("--stage2", m.stage2, "stage-2 descriptor: cells (the pretrained MobileNetV2, untrained) or trained (osop's stage 2)")
         ->check(CLI::IsMember({"cells", "trained"}))->capture_default_str();
     c->add_flag("--cells-unmasked", m.cells_unmasked, "with --stage2 cells: keep the crop's background instead of the stage-1 mask");
+    c->add_option("--cells-weight", m.cells_weight, "with --stage2 cells: template (each template's cells weighted by its own mask), none, "
+                  "or auto (template for RGB, none with depth)")
+        ->check(CLI::IsMember({"auto", "none", "template"}))->capture_default_str();
     c->add_option("--pretrained", m.pretrained, "pretrained extractor (default: $OSOP_PRETRAINED, else assets/pretrained)");
     c->add_option("--stage1", m.stage1, "stage-1 features: auto (pretrained where the weights have that stage 1), pretrained or scratch")
         ->check(CLI::IsMember({"auto", "pretrained", "scratch"}))->capture_default_str();
@@ -145,6 +148,9 @@ int main(int argc, char** argv) {
         ->check(CLI::Range(0.0, 1.0))->capture_default_str();
     c->add_option("--rgb-verify", m.rgb_verify, "RGB hypotheses ranked by PnP inliers x the silhouette's fit to stage 1's mask, or by inliers")
         ->check(CLI::IsMember({"silhouette", "inliers"}))->capture_default_str();
+    c->add_option("--rgb-pose", m.rgb_pose, "RGB pose from stage 3's matches + PnP (matches), stage 2's template carried into the crop "
+                  "(template), or the matches near where that template pose puts them (guided)")
+        ->check(CLI::IsMember({"matches", "template", "guided"}))->capture_default_str();
     c->add_option("--crop-scales", m.crop_scales, "stage-2 crop sizes tried (x bbox / 0.8), the best-matching kept: e.g. 1,1.3")
         ->delimiter(',')->check(CLI::Range(0.5, 3.0))->capture_default_str();
     c->add_option("--stage1-scale", m.stage1_scale, "stage-1 input size relative to the image (at most 640 px a side)")
@@ -195,6 +201,7 @@ int main(int argc, char** argv) {
   stages->add_option("--stage1", sa.stage1, "stage-1 features: auto, pretrained or scratch (as estimate's --stage1)")
       ->check(CLI::IsMember({"auto", "pretrained", "scratch"}))->capture_default_str();
   stages->add_flag("--cells-unmasked", sa.cells_unmasked, "as estimate's --cells-unmasked");
+  stages->add_option("--cells-weight", sa.cells_weight, "as estimate's --cells-weight")->check(CLI::IsMember({"auto", "none", "template"}))->capture_default_str();
   stages->add_option("--mask-grow", sa.mask_grow, "as estimate's --mask-grow")->check(CLI::Range(0.0, 1.0))->capture_default_str();
   stages->add_option("--stage1-scale", sa.stage1_scale, "as estimate's --stage1-scale")->check(CLI::Range(0.05, 1.0))->capture_default_str();
   stages->add_option("--framing", sa.framing, "template framing: bbox (as the estimator crops) or sphere")

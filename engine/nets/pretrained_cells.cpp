@@ -15,7 +15,40 @@ int block_channels(int block) {
   if (block < 0 || block >= int(kMobileNetV2Blocks.size())) throw vk::Error("pretrained cells: block " + std::to_string(block) + " out of range");
   return kMobileNetV2Blocks[size_t(block)].out_c;
 }
+template <typename T>
+std::vector<float> coverage_of(const T* mask, int size, int cells, float one) {
+  if (size < cells || cells < 1) throw vk::Error("mask_cell_coverage: a " + std::to_string(size) + "-pixel mask has fewer pixels than " +
+                                                 std::to_string(cells) + " cells");
+  std::vector<float> w(size_t(cells) * cells, 0.0f);
+  for (int cy = 0; cy < cells; ++cy)
+    for (int cx = 0; cx < cells; ++cx) {
+      // The same block split as the feature pooling in describe() (rows [k*s/C, (k+1)*s/C)).
+      const int y0 = cy * size / cells, y1 = (cy + 1) * size / cells, x0 = cx * size / cells, x1 = (cx + 1) * size / cells;
+      double acc = 0;
+      for (int y = y0; y < y1; ++y)
+        for (int x = x0; x < x1; ++x) acc += double(mask[size_t(y) * size + x]) / one;
+      w[size_t(cy) * cells + cx] = float(acc / std::max(1, (y1 - y0) * (x1 - x0)));
+    }
+  return w;
+}
 }  // namespace
+
+std::vector<float> mask_cell_coverage(const float* mask, int size, int cells) { return coverage_of(mask, size, cells, 1.0f); }
+std::vector<float> mask_cell_coverage(const uint8_t* mask, int size, int cells) { return coverage_of(mask, size, cells, 255.0f); }
+
+void weight_cells(float* d, const std::vector<float>& w, int channels, int cells) {
+  if (w.size() != size_t(cells) * cells) throw vk::Error("weight_cells: " + std::to_string(w.size()) + " weights for " +
+                                                         std::to_string(cells * cells) + " cells");
+  double sum = 0;
+  for (float x : w) sum += x;
+  if (!(sum > 0)) return;
+  // Cells are stored as unit / C (describe()); C^2 w_c / sum makes the dot product with an
+  // unweighted descriptor sum_c w_c cos_c / sum_c w_c (uniform weights: unchanged).
+  for (size_t c = 0; c < w.size(); ++c) {
+    const float s = float(double(cells) * cells * w[c] / sum);
+    for (int ch = 0; ch < channels; ++ch) d[c * size_t(channels) + size_t(ch)] *= s;
+  }
+}
 
 PretrainedCells::PretrainedCells(vk::Context& ctx, vk::Scheduler& sched, const nn::WeightFile& w, PretrainedCellsOptions o)
     : ctx_(ctx), sched_(sched), o_(o), net_(ctx, sched, w), arena_(ctx) {

@@ -22,10 +22,22 @@ struct PretrainedCellsOptions {
   int batch = 32;     // crops per dispatch
 };
 
+// Template-masked matching: a template's cells weighted by how much of each its own mask
+// covers (w_c, the mean of the mask over the cell's block of the crop), scaled so that the
+// dot product with an unweighted query descriptor is the w-weighted mean cosine of the
+// cells, sum_c w_c cos(q_c, t_c) / sum_c w_c. The query's background then meets zero
+// weight wherever the template has none, instead of the template's black, and the score
+// stays one GEMM row. `mask` is size x size in [0, 1] (or 0/255 bytes); a mask that covers
+// nothing leaves the descriptor as it is.
+std::vector<float> mask_cell_coverage(const float* mask, int size, int cells);
+std::vector<float> mask_cell_coverage(const uint8_t* mask, int size, int cells);
+void weight_cells(float* descriptor, const std::vector<float>& coverage, int channels, int cells);
+
 class PretrainedCells {
  public:
   PretrainedCells(vk::Context& ctx, vk::Scheduler& sched, const nn::WeightFile& mobilenet_v2, PretrainedCellsOptions o = {});
   int dim() const { return dim_; }
+  int channels() const { return channels_; }
   const PretrainedCellsOptions& options() const { return o_; }
   const MobileNetV2& network() const { return net_; }  // also stage 1's extractor (pipeline::Networks)
   // One descriptor (dim() floats) per crop, in order; crops of any square size.

@@ -107,6 +107,27 @@ nets::Matches Estimator::match_pixels(const nets::Levels& patch, const ObjectMod
   return nets::decode_stage3(nets::download_chw(n_.sched, o3));
 }
 
+pose::PoseResult template_pose(const TemplateBank& bank, int ti, const Crop& crop, const Intrinsics& K) {
+  if (ti < 0 || size_t(ti) >= bank.count()) throw std::out_of_range("template_pose: template " + std::to_string(ti) + " of " + std::to_string(bank.count()));
+  const int S = bank.options.size;
+  const uint8_t* mask = bank.mask_of(size_t(ti));
+  const Eigen::half* xyz = bank.xyz_of(size_t(ti));
+  std::vector<Eigen::Vector3d> model;
+  std::vector<Eigen::Vector2d> image;
+  for (int v = 0; v < S; v += 2)
+    for (int u = 0; u < S; u += 2) {
+      const size_t p = size_t(v) * S + u;
+      if (mask[p] < 128) continue;
+      model.emplace_back(double(xyz[p * 3]), double(xyz[p * 3 + 1]), double(xyz[p * 3 + 2]));
+      // The template pixel at the same place in the image crop (crops and templates are
+      // framed alike, and both are S pixels wide).
+      image.push_back(crop.to_image(u * double(crop.size) / S, v * double(crop.size) / S));
+    }
+  pose::PnpOptions po;
+  po.reprojection_px = std::max(2.0, 2.0 / crop.scale);  // the correspondences are exact up to the template's own pixels
+  return model.size() >= 6 ? pose::solve_pnp_ransac(model, image, K, po) : pose::PoseResult{false, "template " + std::to_string(ti) + " shows too little of the object"};
+}
+
 void check_intrinsics(const Intrinsics& K, int w, int h) {
   if (!(K.fx > 0) || !(K.fy > 0) || !std::isfinite(K.fx) || !std::isfinite(K.fy))
     throw std::invalid_argument("intrinsics: focal lengths must be positive (fx " + std::to_string(K.fx) + ", fy " + std::to_string(K.fy) + ")");
@@ -246,6 +267,18 @@ std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const nets:
                                                bool verify, const Intrinsics& K, int W, int H, const std::vector<float>* depth,
                                                const ObjectModel& obj, Verifier& verifier, EstimateResult& res) {
   auto t = Clock::now();
+  if (!depth && o_.rgb_pose == EstimatorOptions::RgbPose::Template) {
+    Estimate h = base;
+    h.template_index = ti;
+    h.similarity = sim[size_t(ti)];
+    const pose::PoseResult r = template_pose(obj.bank, ti, base.crop, K);
+    res.times.stage4 += since(t);
+    if (!r.ok) return std::nullopt;
+    h.pose = r.pose;
+    double score = std::max(0.0, h.similarity);
+    if (verify) score *= verifier.silhouette_fit(h.pose, K, W, H, res, base.crop);
+    return Fit{score, std::move(h)};
+  }
   const nets::Matches mt = match_pixels(patch, obj, ti, &res.times.gpu_stage3_ms);
   Estimate h = base;
   h.template_index = ti;
@@ -277,7 +310,28 @@ std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const nets:
   } else {
     pose::PnpOptions po = o_.pnp;
     po.reprojection_px = std::max(o_.pnp.reprojection_px, o_.pnp_template_px / base.crop.scale);
-    const pose::PoseResult r = h.matches >= 6 ? pose::solve_pnp_ransac(h.points3d, h.points2d, K, po) : pose::PoseResult{};
+    pose::PoseResult r;
+    if (o_.rgb_pose == EstimatorOptions::RgbPose::Guided) {
+      const pose::PoseResult guide = template_pose(obj.bank, ti, base.crop, K);
+      if (!guide.ok) return std::nullopt;
+      const double window = o_.guided_window_px / base.crop.scale;  // image pixels
+      const auto reprojection = [&](const Pose& p, size_t i) {
+        const Eigen::Vector3d x = p.apply(h.points3d[i]);
+        return x.z() > 0 ? std::hypot(K.fx * x.x() / x.z() + K.cx - h.points2d[i].x(), K.fy * x.y() / x.z() + K.cy - h.points2d[i].y()) : 1e30;
+      };
+      std::vector<Eigen::Vector3d> m3;
+      std::vector<Eigen::Vector2d> m2;
+      for (size_t i = 0; i < h.points2d.size(); ++i)
+        if (reprojection(guide.pose, i) < window) m3.push_back(h.points3d[i]), m2.push_back(h.points2d[i]);
+      if (m3.size() >= 6) r = pose::solve_pnp_ransac(m3, m2, K, po);
+      if (!r.ok) r = guide;
+      // Inliers counted over all of stage 3's matches, so that both poses are scored alike.
+      r.inliers.clear();
+      for (size_t i = 0; i < h.points2d.size(); ++i)
+        if (reprojection(r.pose, i) < po.reprojection_px) r.inliers.push_back(int(i));
+    } else {
+      r = h.matches >= 6 ? pose::solve_pnp_ransac(h.points3d, h.points2d, K, po) : pose::PoseResult{};
+    }
     res.times.stage4 += since(t);
     if (!r.ok) return std::nullopt;
     h.pose = r.pose, h.inliers = int(r.inliers.size());

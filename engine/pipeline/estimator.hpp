@@ -57,6 +57,15 @@ struct EstimatorOptions {
   // RGB with hypotheses: rank them by PnP's inliers times how well the model's silhouette
   // at the pose covers stage 1's mask (Verifier::silhouette_fit); off: inliers alone.
   bool rgb_silhouette = false;  // no measurable gain on held-out scenes (docs/results.md)
+  // RGB: the pose from stage 3's dense matches and PnP (the paper); or stage 2's template
+  // pose carried into the crop (template_pose: the pose under which the object looks in the
+  // crop as it does in its template; no stage 3); or Guided: stage 3's matches that land
+  // within guided_window_px template pixels of where the template pose puts their model
+  // points, solved by PnP — the template pose where fewer than 6 remain or PnP fails.
+  // Template by default: on 716 held-out YCB render instances AR 0.044 against 0.033 for
+  // Matches; on real LM-O the other way round (0.062 against 0.075, docs/results.md).
+  enum class RgbPose { Matches, Template, Guided } rgb_pose = RgbPose::Template;
+  double guided_window_px = 8;  // template pixels (of 64): about a template step of rotation at the crop's rim
   bool icp = false;            // with depth only
   int icp_hypotheses = 5;      // ICP from the best this many verified hypotheses, then re-verify
   pose::PnpOptions pnp;        // reprojection threshold: at least pnp_template_px template pixels
@@ -149,6 +158,12 @@ struct Correspondences {
   std::vector<int> output_pixel;       // stage-3 output pixel index (row-major, 32 x 32)
 };
 Correspondences decode_correspondences(const nets::Matches& m, const TemplateMaps& t, const Crop& crop);
+
+// Stage 2's template carried into an image crop: the pose under which the object appears
+// in `crop` (of an image with intrinsics K) as it does in template ti — its object
+// coordinates at every other template pixel placed at the same crop pixel, solved by PnP.
+// Exact when the crop's camera is the template's; otherwise the template's look, moved.
+pose::PoseResult template_pose(const TemplateBank& bank, int ti, const Crop& crop, const Intrinsics& K);
 
 // The soft IoU, inside the window [x0, x1) x [y0, y1) (clipped to the map), of a rendered
 // silhouette (depth > 0; w x h) and a probability map (w x h, [0, 1]): sum min / sum max,

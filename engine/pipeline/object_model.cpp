@@ -217,6 +217,12 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
         cells = nn::WeightFile::load(cells_path).get("cells", {int64_t(count), cdim});  // what a cached run reads
       }
     }
+    if (o.cells_template_masked) {
+      const int C = n.cells->options().cells;
+      for (size_t i = 0; i < count; ++i)
+        nets::weight_cells(cells.data() + i * size_t(cdim), nets::mask_cell_coverage(m.bank.mask_of(i), m.bank.options.size, C),
+                           n.cells->channels(), C);
+    }
     m.cells = vk::Buffer(n.ctx, cells.size() * 4, vk::MemoryUsage::Device, "template cells");
     n.sched.upload(m.cells, cells.data(), cells.size() * 4);
   }

@@ -65,6 +65,13 @@ struct ObjectOptions {
   OnboardOptions onboard;  // views, in-plane, size (must be the networks' 64), units
   std::string cache_dir;   // empty: no cache
   bool force = false;      // rebuild even when the cache is current
+  // Stage 2's pretrained cells of each template weighted by its own mask's cover
+  // (nets::weight_cells): the query's background counts only where the template has object.
+  // Applied on load; the cache keeps the unweighted cells. The command line turns it on for
+  // RGB (--cells-weight auto): on held-out YCB renders stage 2's template error on stage 1's
+  // own crops fell from 75.2 to 51.3 deg median; with depth it lost one of the end-to-end
+  // test's eight scenes (docs/results.md), so RGB-D keeps the unweighted cells.
+  bool cells_template_masked = false;
 };
 
 // Loads the object from its cache when current, else onboards it (bank + features) and
