@@ -96,10 +96,16 @@ if [ ! -d "$OUT/synth_ycb_heldout160" ]; then
   $OSOP synth --models "$OUT/ycb_heldout" --out "$OUT/synth_ycb_heldout160" --scenes 8 --images 20 --objects 3 --units m --seed 13 \
     --backgrounds /usr/share/backgrounds
 fi
+if [ ! -d "$OUT/synth_ycb_heldout80fx" ]; then  # a camera's look and more occlusion
+  $OSOP synth --models "$OUT/ycb_heldout" --out "$OUT/synth_ycb_heldout80fx" --scenes 4 --images 20 --objects 5 --units m --seed 17 \
+    --backgrounds /usr/share/backgrounds --camera-effects
+fi
 for w in none template; do
-  $OSOP eval-stages --dataset "$OUT/synth_ycb_heldout80" "${HO[@]}" "${TPL[@]}" --cells-weight $w | tee "$OUT/stages_ycb_heldout80_$w.txt"
+  for ho in 80 80fx; do
+    $OSOP eval-stages --dataset "$OUT/synth_ycb_heldout$ho" "${HO[@]}" "${TPL[@]}" --cells-weight $w | tee "$OUT/stages_ycb_heldout${ho}_$w.txt"
+  done
 done
-for ho in 80 160; do
+for ho in 80 160 80fx; do
   run ycb_heldout${ho}_s7 "$OUT/synth_ycb_heldout$ho" --cells-weight none --rgb-pose matches
   run ycb_heldout${ho}_weighted "$OUT/synth_ycb_heldout$ho" --cells-weight template --rgb-pose matches
   run ycb_heldout${ho}_template_pose "$OUT/synth_ycb_heldout$ho" --cells-weight none --rgb-pose template

@@ -115,6 +115,33 @@ TEST_F(SynthTest, WritesConsistentBopScenes) {
   EXPECT_GT(visible_instances, 6);
 }
 
+// --camera-effects: the same scenes (poses, cameras, masks) with other pixels — a cast,
+// blur and noise, not a different image.
+TEST_F(SynthTest, CameraEffectsKeepTheScenes) {
+  fs::create_directories(dir_ / "models");
+  write_box(dir_ / "models/obj_000003.ply", 40, 30, 20);
+  SynthOptions o;
+  o.models_dir = (dir_ / "models").string();
+  o.images = 2, o.objects = 2, o.width = 160, o.height = 120, o.seed = 5;
+  o.out_dir = (dir_ / "plain").string();
+  synthesize(ctx(), sched(), o);
+  o.out_dir = (dir_ / "fx").string(), o.camera_effects = true;
+  synthesize(ctx(), sched(), o);
+  const auto text = [](const fs::path& p) { return std::string(std::istreambuf_iterator<char>(std::ifstream(p).rdbuf()), {}); };
+  for (const char* f : {"scene_gt.json", "scene_camera.json", "scene_gt_info.json"})
+    EXPECT_EQ(text(dir_ / "plain/test/000000" / f), text(dir_ / "fx/test/000000" / f)) << f;
+  for (const char* im : {"000000.png", "000001.png"}) {
+    const Image8 a = read_image8((dir_ / "plain/test/000000/rgb" / im).string(), 3), b = read_image8((dir_ / "fx/test/000000/rgb" / im).string(), 3);
+    ASSERT_EQ(a.pixels.size(), b.pixels.size());
+    double diff = 0, ma = 0, mb = 0;
+    for (size_t i = 0; i < a.pixels.size(); ++i) diff += std::abs(int(a.pixels[i]) - int(b.pixels[i])), ma += a.pixels[i], mb += b.pixels[i];
+    diff /= double(a.pixels.size());
+    EXPECT_GT(diff, 1.0) << im << ": the effects must change the pixels";
+    EXPECT_LT(diff, 60.0) << im << ": but keep the picture";
+    EXPECT_NEAR(mb / ma, 1.0, 0.3) << im << ": gains stay within 0.75-1.25";
+  }
+}
+
 TEST_F(SynthTest, BadInputsGiveClearErrors) {
   SynthOptions o;
   o.models_dir = (dir_ / "nope").string();

@@ -101,6 +101,7 @@ int main(int argc, char** argv) {
   synth->add_option("--out", so.out_dir, "dataset folder to write")->required();
   synth->add_option("--split", so.split, "split folder name")->capture_default_str();
   synth->add_option("--backgrounds", so.backgrounds_dir, "folder of photos (default: procedural textures)");
+  synth->add_flag("--camera-effects", so.camera_effects, "a camera's look: colour cast, exposure, defocus blur, sensor noise (same scenes)");
   synth->add_option("--scenes", so.scenes, "scenes")->capture_default_str()->check(CLI::Range(1, 100000));
   synth->add_option("--images", so.images, "images per scene")->capture_default_str()->check(CLI::Range(1, 100000));
   synth->add_option("--objects", so.objects, "objects per image")->capture_default_str()->check(CLI::Range(1, 255));

@@ -40,6 +40,37 @@ json bbox_json(int x0, int y0, int x1, int y1) {
 
 }  // namespace
 
+void apply_camera_effects(Image8& img, std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> u(0, 1);
+  const int W = img.width, H = img.height, C = img.channels;
+  double gain[3];
+  for (double& g : gain) g = 0.75 + 0.5 * u(rng);
+  const double sigma_blur = 0.3 + 0.9 * u(rng), sigma_noise = 2 + 4 * u(rng);
+  const int r = int(std::ceil(3 * sigma_blur));
+  std::vector<double> k(size_t(2 * r + 1));
+  double ks = 0;
+  for (int i = -r; i <= r; ++i) ks += k[size_t(i + r)] = std::exp(-0.5 * i * i / (sigma_blur * sigma_blur));
+  for (double& x : k) x /= ks;
+  std::vector<double> a(img.pixels.size()), b(img.pixels.size());
+  for (size_t i = 0; i < a.size(); ++i) a[i] = img.pixels[i] * gain[std::min<size_t>(i % size_t(C), 2)];
+  // Separable blur, edges clamped.
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x)
+      for (int c = 0; c < C; ++c) {
+        double s = 0;
+        for (int i = -r; i <= r; ++i) s += k[size_t(i + r)] * a[(size_t(y) * W + std::clamp(x + i, 0, W - 1)) * C + c];
+        b[(size_t(y) * W + x) * C + c] = s;
+      }
+  std::normal_distribution<double> n(0, sigma_noise);
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x)
+      for (int c = 0; c < C; ++c) {
+        double s = 0;
+        for (int i = -r; i <= r; ++i) s += k[size_t(i + r)] * b[(size_t(std::clamp(y + i, 0, H - 1)) * W + x) * C + c];
+        img.pixels[(size_t(y) * W + x) * C + c] = uint8_t(std::clamp(std::lround(s + n(rng)), 0l, 255l));
+      }
+}
+
 SynthStats synthesize(vk::Context& ctx, vk::Scheduler& sched, const SynthOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   if (o.width < 16 || o.height < 16 || o.images < 1 || o.scenes < 1 || o.objects < 1 || o.objects > 255)
@@ -139,6 +170,10 @@ SynthStats synthesize(vk::Context& ctx, vk::Scheduler& sched, const SynthOptions
         if (!out.instance[i]) continue;
         for (int c = 0; c < 3; ++c) rgb.pixels[i * 3 + c] = out.rgba[i * 4 + c];
         depth[i] = uint16_t(std::clamp(std::lround(out.depth[i] / 0.1), 0l, 65535l));
+      }
+      if (o.camera_effects) {
+        std::mt19937_64 fx(o.seed * 0x9E3779B97F4A7C15ull + uint64_t(sc) * 100003 + uint64_t(im));  // its own draws
+        apply_camera_effects(rgb, fx);
       }
       const std::string name = id6(im);
       write_image8((dir / "rgb" / (name + ".png")).string(), rgb);

@@ -38,6 +38,10 @@ struct SynthOptions {
   int width = 640, height = 480;
   uint64_t seed = 0;
   double unit_to_mm = 1.0;      // scale of the model files (1000 for models in metres)
+  // A camera's look on every image (apply_camera_effects): colour cast, exposure, defocus
+  // blur, sensor noise. Drawn from their own generator, so the scenes (poses, objects,
+  // cameras) of a seed stay the same with or without them.
+  bool camera_effects = false;
   std::function<void(size_t, size_t)> progress;  // (images written, images in all), or empty
 };
 
@@ -46,6 +50,10 @@ struct SynthStats {
   int instances = 0;
   double seconds = 0;
 };
+
+// Per-channel gain (colour cast and exposure, 0.75-1.25), a Gaussian blur of sigma
+// 0.3-1.2 px, and Gaussian sensor noise of sigma 2-6 grey levels, in that order.
+void apply_camera_effects(Image8& rgb, std::mt19937_64& rng);
 
 SynthStats synthesize(vk::Context& ctx, vk::Scheduler& sched, const SynthOptions& options);
 
