@@ -11,6 +11,7 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <array>
 #include <cstdio>
 #include <filesystem>
 #include <functional>
@@ -206,6 +207,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
   // mask, [1] stage 1's crop with the GT mask, [2] the GT crop with stage 1's mask.
   std::vector<double> own_crop_unmasked, own_crop_gt_mask, gt_crop_own_mask;
   double crop_tp = 0, crop_fp = 0, crop_fn = 0;  // stage 1's mask in its own crop against the GT visible mask
+  std::vector<double> crop_side_ratio, crop_offset;  // stage 1's crop against the GT crop: side ratio, centre offset / GT side
   double within2 = 0, matched = 0, decoded = 0, decoded_right = 0;
   int done = 0;
   Progress progress("eval-stages", targets.size());  // targets visited (instances are counted inside)
@@ -308,6 +310,9 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
             const bool gp = gt_in_own[p] > 0.5f, pp = hit->crop_mask[p] > 0.5f;
             crop_tp += gp && pp, crop_fp += !gp && pp, crop_fn += gp && !pp;
           }
+          const double own_side = hit->crop.size / hit->crop.scale, gt_side = crop.size / crop.scale;
+          crop_side_ratio.push_back(own_side / gt_side);
+          crop_offset.push_back(std::hypot(hit->crop.x0 + own_side / 2 - (crop.x0 + gt_side / 2), hit->crop.y0 + own_side / 2 - (crop.y0 + gt_side / 2)) / gt_side);
           own_crop_unmasked.push_back(best_error(est_unmasked, own_patch, {}));
           own_crop_gt_mask.push_back(best_error(est_default, own_patch, gt_in_own));
           gt_crop_own_mask.push_back(best_error(est_default, patch, recrop(hit->crop_mask, hit->crop, crop)));
@@ -406,6 +411,13 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
     row("stage 1's crop, no mask", own_crop_unmasked);
     row("stage 1's crop, GT mask", own_crop_gt_mask);
     row("GT crop (bbox / 0.8), stage 1's mask", gt_crop_own_mask);
+    const auto quartiles = [](std::vector<double> v) {
+      std::sort(v.begin(), v.end());
+      return v.empty() ? std::array<double, 3>{0, 0, 0} : std::array<double, 3>{v[v.size() / 4], v[v.size() / 2], v[v.size() * 3 / 4]};
+    };
+    const auto sr = quartiles(crop_side_ratio), off = quartiles(crop_offset);
+    std::printf("           stage 1's crop against the GT crop: side ratio %.2f / %.2f / %.2f, centre offset %.2f / %.2f / %.2f of the GT side "
+                "(quartiles)\n", sr[0], sr[1], sr[2], off[0], off[1], off[2]);
     std::printf("           stage 1's mask in its own crop: precision %.3f recall %.3f IoU %.3f\n", crop_tp / std::max(1.0, crop_tp + crop_fp),
                 crop_tp / std::max(1.0, crop_tp + crop_fn), crop_tp / std::max(1.0, crop_tp + crop_fp + crop_fn));
   }
