@@ -52,7 +52,8 @@ void Progress::draw(bool final_line) {
     const double f = std::min(1.0, double(done_) / double(total_));
     if (tty_) {
       const int width = 30, filled = int(width * f);
-      line += "[" + std::string(size_t(filled), '#') + std::string(size_t(width - filled), '.') + "] ";
+      line += '[';  // appended piece by piece: GCC 12 warns (-Wrestrict, a false positive) on the operator+ chain
+      line.append(size_t(filled), '#').append(size_t(width - filled), '.') += "] ";
     }
     char buf[160];
     std::snprintf(buf, sizeof buf, "%zu/%zu (%.0f%%)  %.3g/s", done_, total_, 100 * f, rate);
