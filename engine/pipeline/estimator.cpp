@@ -47,6 +47,29 @@ void run_timed(vk::Scheduler& sched, vk::Recorder& rec, double* ms) {
   if (ms) *ms += prof->total_ms;
 }
 
+// Image distance between where `p` projects model point X and the image point x.
+double reprojection_px(const Pose& p, const Eigen::Vector3d& X, const Eigen::Vector2d& x, const Intrinsics& K) {
+  const Eigen::Vector3d c = p.apply(X);
+  return c.z() > 0 ? std::hypot(K.fx * c.x() / c.z() + K.cx - x.x(), K.fy * c.y() / c.z() + K.cy - x.y()) : 1e30;
+}
+
+// RgbPose::Guided: PnP on the matches that land within `window` image pixels of where the
+// template pose `guide` puts their model points; the guide itself where fewer than 6 remain
+// or PnP fails. Inliers are counted over all matches, so that either pose is scored alike.
+pose::PoseResult guided_pnp(const std::vector<Eigen::Vector3d>& model, const std::vector<Eigen::Vector2d>& image, const pose::PoseResult& guide,
+                            double window, const Intrinsics& K, const pose::PnpOptions& po) {
+  std::vector<Eigen::Vector3d> m3;
+  std::vector<Eigen::Vector2d> m2;
+  for (size_t i = 0; i < image.size(); ++i)
+    if (reprojection_px(guide.pose, model[i], image[i], K) < window) m3.push_back(model[i]), m2.push_back(image[i]);
+  pose::PoseResult r = m3.size() >= 6 ? pose::solve_pnp_ransac(m3, m2, K, po) : pose::PoseResult{};
+  if (!r.ok) r = guide;
+  r.inliers.clear();
+  for (size_t i = 0; i < image.size(); ++i)
+    if (reprojection_px(r.pose, model[i], image[i], K) < po.reprojection_px) r.inliers.push_back(int(i));
+  return r;
+}
+
 }  // namespace
 
 Estimator::PatchMatch Estimator::match_templates(const Image8& patch, const std::vector<float>& mask, const ObjectModel& obj,
@@ -314,21 +337,7 @@ std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const nets:
     if (o_.rgb_pose == EstimatorOptions::RgbPose::Guided) {
       const pose::PoseResult guide = template_pose(obj.bank, ti, base.crop, K);
       if (!guide.ok) return std::nullopt;
-      const double window = o_.guided_window_px / base.crop.scale;  // image pixels
-      const auto reprojection = [&](const Pose& p, size_t i) {
-        const Eigen::Vector3d x = p.apply(h.points3d[i]);
-        return x.z() > 0 ? std::hypot(K.fx * x.x() / x.z() + K.cx - h.points2d[i].x(), K.fy * x.y() / x.z() + K.cy - h.points2d[i].y()) : 1e30;
-      };
-      std::vector<Eigen::Vector3d> m3;
-      std::vector<Eigen::Vector2d> m2;
-      for (size_t i = 0; i < h.points2d.size(); ++i)
-        if (reprojection(guide.pose, i) < window) m3.push_back(h.points3d[i]), m2.push_back(h.points2d[i]);
-      if (m3.size() >= 6) r = pose::solve_pnp_ransac(m3, m2, K, po);
-      if (!r.ok) r = guide;
-      // Inliers counted over all of stage 3's matches, so that both poses are scored alike.
-      r.inliers.clear();
-      for (size_t i = 0; i < h.points2d.size(); ++i)
-        if (reprojection(r.pose, i) < po.reprojection_px) r.inliers.push_back(int(i));
+      r = guided_pnp(h.points3d, h.points2d, guide, o_.guided_window_px / base.crop.scale, K, po);
     } else {
       r = h.matches >= 6 ? pose::solve_pnp_ransac(h.points3d, h.points2d, K, po) : pose::PoseResult{};
     }
