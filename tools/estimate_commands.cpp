@@ -29,6 +29,9 @@
 namespace osop::cli {
 
 namespace fs = std::filesystem;
+
+bool cells_template_masked(const std::string& w, bool with_depth) { return w == "template" || (w == "auto" && !with_depth); }
+
 using json = nlohmann::json;
 namespace {
 
@@ -48,7 +51,7 @@ pipeline::ObjectOptions object_options(const ModelArgs& m, const std::string& un
   o.onboard.views.size = nets::kTemplateSize;
   o.onboard.mesh.unit = parse_length_unit(units);
   o.cache_dir = cache;
-  o.cells_template_masked = m.cells_weight == "template" || (m.cells_weight == "auto" && !with_depth);
+  o.cells_template_masked = cells_template_masked(m.cells_weight, with_depth);
   return o;
 }
 
@@ -190,11 +193,11 @@ int cmd_demo(const DemoArgs& a) {
   ModelArgs m = a.m;
   // The object for RGB and, where they differ (--cells-weight auto), for RGB-D (its cache reused).
   const std::string cache = (fs::path(a.out) / "cache").string();
-  const pipeline::ObjectModel obj = load_with_progress(nets, model, object_options(m, "mm", cache, false));
+  const pipeline::ObjectOptions for_rgb = object_options(m, "mm", cache, false), for_depth = object_options(m, "mm", cache, true);
+  const pipeline::ObjectModel obj = load_with_progress(nets, model, for_rgb);
   const std::unique_ptr<pipeline::ObjectModel> obj_depth =
-      object_options(m, "mm", cache, true).cells_template_masked == object_options(m, "mm", cache, false).cells_template_masked
-          ? nullptr
-          : std::make_unique<pipeline::ObjectModel>(load_with_progress(nets, model, object_options(m, "mm", cache, true)));
+      for_depth.cells_template_masked == for_rgb.cells_template_masked ? nullptr
+                                                                       : std::make_unique<pipeline::ObjectModel>(load_with_progress(nets, model, for_depth));
   std::printf("onboarded the demo object (%zu templates, diameter %.0f mm) in %.1f s\n", obj.bank.count(), obj.mesh.diameter,
               obj.onboard_seconds);
   // A synthetic scene: the object in a random pose ~ 4 diameters away over a procedural

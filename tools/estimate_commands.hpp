@@ -57,6 +57,8 @@ struct RunBopArgs {
 int cmd_run_bop(const RunBopArgs& a);
 
 std::string default_weights();
+// --cells-weight: template and none as said; auto weights for RGB only (ObjectOptions::cells_template_masked).
+bool cells_template_masked(const std::string& cells_weight, bool with_depth);
 // The pretrained extractor: OSOP_PRETRAINED, else assets/pretrained/mobilenet_v2_imagenet.safetensors.
 std::string default_pretrained();
 // The networks of these options (the pretrained extractor loaded when stage 2 needs it).

@@ -236,7 +236,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
         if (a.from_source) oo.onboard.mesh.unit = parse_length_unit(a.source_units);
         oo.onboard.views.framing = a.framing == "sphere" ? TemplateViewOptions::Framing::Sphere : TemplateViewOptions::Framing::BoundingBox;
         oo.cache_dir = (fs::path(a.cache) / ("obj_" + bop::id6(g.obj_id))).string();
-        oo.cells_template_masked = a.cells_weight != "none";
+        oo.cells_template_masked = cells_template_masked(a.cells_weight, /*with_depth=*/false);  // eval-stages is RGB
         objs[g.obj_id] = std::make_unique<pipeline::ObjectModel>(
             pipeline::load_object(nets, model_file(g.obj_id), oo));
         raster_ids[g.obj_id] = raster.add_mesh(objs[g.obj_id]->mesh);
@@ -332,12 +332,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
           for (size_t i = 0; i < count; ++i)
             templ.push_back(obj.bank.rgb_image(i));
           f.bank[t.obj_id] = f.describe(templ);
-          if (f.template_masked) {
-            const int C = f.template_masked->options().cells, dim = f.template_masked->dim();
-            for (size_t i = 0; i < count; ++i)
-              nets::weight_cells(f.bank[t.obj_id].data() + i * size_t(dim), nets::mask_cell_coverage(obj.bank.mask_of(i), obj.bank.options.size, C),
-                                 f.template_masked->channels(), C);
-          }
+          if (f.template_masked) pipeline::weight_cells_by_template_masks(f.bank[t.obj_id], obj.bank, *f.template_masked);
         }
         for (int m = 0; m < 2; ++m) {
           const size_t b = best_row(f.bank[t.obj_id], f.describe({m ? patch_masked : patch}));

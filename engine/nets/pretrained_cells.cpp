@@ -15,8 +15,9 @@ int block_channels(int block) {
   if (block < 0 || block >= int(kMobileNetV2Blocks.size())) throw vk::Error("pretrained cells: block " + std::to_string(block) + " out of range");
   return kMobileNetV2Blocks[size_t(block)].out_c;
 }
-template <typename T>
-std::vector<float> coverage_of(const T* mask, int size, int cells, float one) {
+}  // namespace
+
+std::vector<float> mask_cell_coverage(const uint8_t* mask, int size, int cells) {
   if (size < cells || cells < 1) throw vk::Error("mask_cell_coverage: a " + std::to_string(size) + "-pixel mask has fewer pixels than " +
                                                  std::to_string(cells) + " cells");
   std::vector<float> w(size_t(cells) * cells, 0.0f);
@@ -26,15 +27,11 @@ std::vector<float> coverage_of(const T* mask, int size, int cells, float one) {
       const int y0 = cy * size / cells, y1 = (cy + 1) * size / cells, x0 = cx * size / cells, x1 = (cx + 1) * size / cells;
       double acc = 0;
       for (int y = y0; y < y1; ++y)
-        for (int x = x0; x < x1; ++x) acc += double(mask[size_t(y) * size + x]) / one;
+        for (int x = x0; x < x1; ++x) acc += mask[size_t(y) * size + x] / 255.0;
       w[size_t(cy) * cells + cx] = float(acc / std::max(1, (y1 - y0) * (x1 - x0)));
     }
   return w;
 }
-}  // namespace
-
-std::vector<float> mask_cell_coverage(const float* mask, int size, int cells) { return coverage_of(mask, size, cells, 1.0f); }
-std::vector<float> mask_cell_coverage(const uint8_t* mask, int size, int cells) { return coverage_of(mask, size, cells, 255.0f); }
 
 void weight_cells(float* d, const std::vector<float>& w, int channels, int cells) {
   if (w.size() != size_t(cells) * cells) throw vk::Error("weight_cells: " + std::to_string(w.size()) + " weights for " +

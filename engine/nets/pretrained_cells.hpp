@@ -27,9 +27,8 @@ struct PretrainedCellsOptions {
 // dot product with an unweighted query descriptor is the w-weighted mean cosine of the
 // cells, sum_c w_c cos(q_c, t_c) / sum_c w_c. The query's background then meets zero
 // weight wherever the template has none, instead of the template's black, and the score
-// stays one GEMM row. `mask` is size x size in [0, 1] (or 0/255 bytes); a mask that covers
-// nothing leaves the descriptor as it is.
-std::vector<float> mask_cell_coverage(const float* mask, int size, int cells);
+// stays one GEMM row. `mask` is size x size bytes, 255 on the object (a template's); a mask
+// that covers nothing leaves the descriptor as it is.
 std::vector<float> mask_cell_coverage(const uint8_t* mask, int size, int cells);
 void weight_cells(float* descriptor, const std::vector<float>& coverage, int channels, int cells);
 

@@ -50,7 +50,7 @@ void run_timed(vk::Scheduler& sched, vk::Recorder& rec, double* ms) {
 // Image distance between where `p` projects model point X and the image point x.
 double reprojection_px(const Pose& p, const Eigen::Vector3d& X, const Eigen::Vector2d& x, const Intrinsics& K) {
   const Eigen::Vector3d c = p.apply(X);
-  return c.z() > 0 ? std::hypot(K.fx * c.x() / c.z() + K.cx - x.x(), K.fy * c.y() / c.z() + K.cy - x.y()) : 1e30;
+  return c.z() > 0 ? (K.project(c) - x).norm() : 1e30;
 }
 
 // RgbPose::Guided: PnP on the matches that land within `window` image pixels of where the

@@ -98,6 +98,16 @@ const TemplateMaps& ObjectModel::stage3_template(Networks& n, size_t i) const {
   return stage3_.emplace(i, std::move(t)).first->second;
 }
 
+void weight_cells_by_template_masks(std::vector<float>& d, const TemplateBank& bank, const nets::PretrainedCells& cells) {
+  const int C = cells.options().cells;
+  const size_t dim = size_t(cells.dim());
+  if (d.size() != bank.count() * dim)
+    throw std::invalid_argument("weight_cells_by_template_masks: " + std::to_string(d.size()) + " floats for " + std::to_string(bank.count()) +
+                                " templates of " + std::to_string(dim));
+  for (size_t i = 0; i < bank.count(); ++i)
+    nets::weight_cells(d.data() + i * dim, nets::mask_cell_coverage(bank.mask_of(i), bank.options.size, C), cells.channels(), C);
+}
+
 ObjectModel load_object(Networks& n, const std::string& model_path, const ObjectOptions& o,
                         const std::function<void(const char*, size_t, size_t)>& progress) {
   const auto t0 = std::chrono::steady_clock::now();
@@ -217,12 +227,7 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
         cells = nn::WeightFile::load(cells_path).get("cells", {int64_t(count), cdim});  // what a cached run reads
       }
     }
-    if (o.cells_template_masked) {
-      const int C = n.cells->options().cells;
-      for (size_t i = 0; i < count; ++i)
-        nets::weight_cells(cells.data() + i * size_t(cdim), nets::mask_cell_coverage(m.bank.mask_of(i), m.bank.options.size, C),
-                           n.cells->channels(), C);
-    }
+    if (o.cells_template_masked) weight_cells_by_template_masks(cells, m.bank, *n.cells);
     m.cells = vk::Buffer(n.ctx, cells.size() * 4, vk::MemoryUsage::Device, "template cells");
     n.sched.upload(m.cells, cells.data(), cells.size() * 4);
   }

@@ -74,6 +74,10 @@ struct ObjectOptions {
   bool cells_template_masked = false;
 };
 
+// Weights every template's pretrained-cell descriptor (count x cells.dim(), in bank order)
+// by its own mask (nets::weight_cells): ObjectOptions::cells_template_masked.
+void weight_cells_by_template_masks(std::vector<float>& descriptors, const TemplateBank& bank, const nets::PretrainedCells& cells);
+
 // Loads the object from its cache when current, else onboards it (bank + features) and
 // writes the cache. progress(stage, done, total).
 ObjectModel load_object(Networks& nets, const std::string& model_path, const ObjectOptions& o,
