@@ -57,7 +57,10 @@ add_library(osop
   pipeline/estimator.cpp
   pipeline/visualize.cpp
 )
-target_include_directories(osop PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
+# Headers are included as "vk/context.hpp", "pipeline/estimator.hpp": from engine/ here,
+# from PREFIX/include/osop when installed (cmake/install.cmake).
+target_include_directories(osop PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}> $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>
+                                       $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/osop>)
 target_include_directories(osop PRIVATE ${OpenCV_INCLUDE_DIRS} ${FLATBUFFERS_INCLUDE_DIR})
 target_link_libraries(osop PUBLIC Vulkan::Vulkan Eigen3::Eigen
                       PRIVATE osop_shaders Threads::Threads TinyGLTF::TinyGLTF

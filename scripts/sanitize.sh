@@ -35,8 +35,10 @@ export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 export LSAN_OPTIONS=suppressions=$SRC/tests/sanitize/lsan.supp:print_suppressions=0
 
 echo "== sanitize: configuring and building $DIR (clang, ASan + UBSan, libFuzzer harnesses)"
+# No Python module here: an extension built with ASan cannot load into a python without its runtime.
 cmake -S "$SRC" -B "$DIR" -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g" -DOSOP_SANITIZE=ON -DOSOP_FUZZ=ON -DOSOP_BUILD_BENCH=OFF \
+  -DOSOP_BUILD_PYTHON=OFF \
   -DOSOP_FUZZ_SECONDS="$SECONDS_PER_FUZZER" >/dev/null
 cmake --build "$DIR" -j"$(nproc)"
 echo "== sanitize: the test suite and ${SECONDS_PER_FUZZER} s of each fuzzer under ASan + UBSan"

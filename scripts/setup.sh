@@ -10,13 +10,15 @@ cd "$(dirname "$0")/.."
 # One list, named in the README. Build tools; the Vulkan loader, headers and lavapipe
 # (Mesa's CPU Vulkan driver); the shader compiler and validator; the validation layer
 # (the tests run under it); the libraries; the test tools (gtest, and clang with its
-# sanitizer and libFuzzer runtimes and llvm-symbolizer for the sanitizer pass).
+# sanitizer and libFuzzer runtimes and llvm-symbolizer for the sanitizer pass); pybind11,
+# numpy and pytest for the Python module and its tests.
 PACKAGES=(
   build-essential cmake pkg-config
   libvulkan-dev vulkan-tools mesa-vulkan-drivers vulkan-validationlayers
   glslang-tools spirv-tools
   libeigen3-dev libopencv-dev libopencv-contrib-dev libtinygltf-dev libopenimageio-dev nlohmann-json3-dev libxxhash-dev libcli11-dev libnanoflann-dev libflatbuffers-dev
   libgtest-dev libgmock-dev
+  pybind11-dev python3-dev python3-numpy python3-pytest
   clang libclang-rt-14-dev llvm-14
   libonnx-testdata
 )

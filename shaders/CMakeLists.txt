@@ -104,5 +104,5 @@ add_custom_command(
   COMMENT "Embedding ${CMAKE_CURRENT_BINARY_DIR}/spv/*.spv"
   VERBATIM)
 add_library(osop_shaders STATIC ${blob_cpp})
-target_include_directories(osop_shaders PUBLIC ${PROJECT_SOURCE_DIR}/engine)
+target_include_directories(osop_shaders PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/engine>)
 set_target_properties(osop_shaders PROPERTIES POSITION_INDEPENDENT_CODE ON)

@@ -262,3 +262,24 @@ if(NOT OSOP_SANITIZE AND NOT OSOP_FUZZ)
   add_test(NAME sanitize COMMAND ${PROJECT_SOURCE_DIR}/scripts/sanitize.sh ${CMAKE_BINARY_DIR}/sanitize)
   set_tests_properties(sanitize PROPERTIES LABELS slow RUN_SERIAL TRUE TIMEOUT 3600 SKIP_RETURN_CODE 77)
 endif()
+
+# The installable package: cmake --install into a temporary prefix, tools/examples built
+# against it with find_package(osop) and run (tests/install_test.sh).
+if(NOT OSOP_SANITIZE AND NOT OSOP_FUZZ)
+  add_test(NAME install COMMAND ${PROJECT_SOURCE_DIR}/tests/install_test.sh ${CMAKE_BINARY_DIR} ${PROJECT_SOURCE_DIR} ${OSOP_SHARED_DATA})
+  set_tests_properties(install PROPERTIES LABELS package TIMEOUT 600)
+endif()
+
+# The Python module's pytest suite (tests/python), under the validation layer.
+if(OSOP_BUILD_PYTHON)
+  execute_process(COMMAND ${Python_EXECUTABLE} -c "import numpy, pytest" RESULT_VARIABLE _py_test_deps OUTPUT_QUIET ERROR_QUIET)
+  if(_py_test_deps EQUAL 0)
+    add_test(NAME python
+             COMMAND ${CMAKE_COMMAND} -E env PYTHONPATH=${PROJECT_BINARY_DIR}/python OSOP_CLI=$<TARGET_FILE:osop_cli>
+                     OSOP_SHARED_DATA=${OSOP_SHARED_DATA} OSOP_VALIDATION=1
+                     ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
+    set_tests_properties(python PROPERTIES LABELS python TIMEOUT 600)
+  else()
+    message(WARNING "python: ${Python_EXECUTABLE} lacks numpy or pytest (Debian: python3-numpy python3-pytest); the Python tests are not registered")
+  endif()
+endif()

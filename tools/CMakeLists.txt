@@ -1,13 +1,25 @@
 find_package(CLI11 REQUIRED)
+# The settings the command line and the Python module share (model_options.hpp) and the
+# evaluation's JSON (eval_command.hpp): one mapping, so both give the same results.
+add_library(osop_tool_options STATIC model_options.cpp eval_command.cpp)
+target_compile_definitions(osop_tool_options PRIVATE OSOP_ASSETS="${OSOP_ASSETS_DIR}")
+target_include_directories(osop_tool_options PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(osop_tool_options PUBLIC osop nlohmann_json::nlohmann_json)
+
 add_executable(osop_cli osop.cpp estimate_commands.cpp eval_stages.cpp tflite_commands.cpp)
 set_target_properties(osop_cli PROPERTIES OUTPUT_NAME osop)
-target_compile_definitions(osop_cli PRIVATE OSOP_ASSETS="${PROJECT_SOURCE_DIR}/assets" OSOP_SHARED_DATA="${OSOP_SHARED_DATA}")
-target_link_libraries(osop_cli PRIVATE osop CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_compile_definitions(osop_cli PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_DATA}")
+target_link_libraries(osop_cli PRIVATE osop_tool_options CLI11::CLI11 nlohmann_json::nlohmann_json)
+install(TARGETS osop_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
-# The C++ API in a few lines (docs: engine/pipeline/estimator.hpp).
-add_executable(osop-example examples/estimate_example.cpp)
-target_compile_definitions(osop-example PRIVATE OSOP_ASSETS="${PROJECT_SOURCE_DIR}/assets")
-target_link_libraries(osop-example PRIVATE osop)
+# The C++ API in a few lines (docs: engine/pipeline/estimator.hpp); the same folder builds
+# on its own against an installed osop (tests: install).
+add_subdirectory(examples)
+
+# The Python module (docs/python.md), when pybind11 is there (Debian: pybind11-dev).
+if(OSOP_BUILD_PYTHON)
+  add_subdirectory(python)
+endif()
 
 if(OSOP_BUILD_BENCH)
   add_executable(osop-bench osop_bench.cpp)
@@ -20,6 +32,7 @@ if(OSOP_BUILD_BENCH)
   target_include_directories(osop-bench PRIVATE ${OpenCV_INCLUDE_DIRS})
   target_link_libraries(osop-bench PRIVATE osop Eigen3::Eigen OpenMP::OpenMP_CXX opencv_core opencv_dnn opencv_imgproc
                         nlohmann_json::nlohmann_json Threads::Threads)
+  install(TARGETS osop-bench RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 endif()
 
 if(OSOP_BUILD_TRAINER)

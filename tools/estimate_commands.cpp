@@ -30,7 +30,6 @@ namespace osop::cli {
 
 namespace fs = std::filesystem;
 
-bool cells_template_masked(const std::string& w, bool with_depth) { return w == "template" || (w == "auto" && !with_depth); }
 
 using json = nlohmann::json;
 namespace {
@@ -42,34 +41,6 @@ double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::
 pipeline::ObjectModel load_with_progress(pipeline::Networks& nets, const std::string& path, const pipeline::ObjectOptions& o) {
   StagedProgress progress;
   return pipeline::load_object(nets, path, o, progress.callback());
-}
-
-pipeline::ObjectOptions object_options(const ModelArgs& m, const std::string& units, const std::string& cache, bool with_depth) {
-  pipeline::ObjectOptions o;
-  o.onboard.views.views = m.views;
-  o.onboard.views.inplane = m.inplane;
-  o.onboard.views.size = nets::kTemplateSize;
-  o.onboard.mesh.unit = parse_length_unit(units);
-  o.cache_dir = cache;
-  o.cells_template_masked = cells_template_masked(m.cells_weight, with_depth);
-  return o;
-}
-
-pipeline::EstimatorOptions estimator_options(const ModelArgs& m) {
-  pipeline::EstimatorOptions o;
-  o.hypotheses = m.hypotheses;
-  o.icp = m.icp;
-  o.profile = m.profile;
-  if (m.stage2 != "trained" && m.stage2 != "cells") throw std::invalid_argument("--stage2 must be trained or cells, not '" + m.stage2 + "'");
-  o.stage2 = m.stage2 == "cells" ? pipeline::EstimatorOptions::Stage2::PretrainedCells : pipeline::EstimatorOptions::Stage2::Trained;
-  o.cells_masked = !m.cells_unmasked;
-  o.mask_grow_threshold = m.mask_grow;
-  o.stage1_scale = m.stage1_scale;
-  o.crop_scales = m.crop_scales;
-  o.rgb_silhouette = m.rgb_verify == "silhouette";
-  using RgbPose = pipeline::EstimatorOptions::RgbPose;
-  o.rgb_pose = m.rgb_pose == "template" ? RgbPose::Template : m.rgb_pose == "guided" ? RgbPose::Guided : RgbPose::Matches;
-  return o;
 }
 
 Intrinsics parse_K(const std::string& s) {
@@ -121,29 +92,6 @@ void print_times(const pipeline::StageTimes& t) {
 
 }  // namespace
 
-std::string default_weights() {
-  const char* e = std::getenv("OSOP_WEIGHTS");
-  return e && *e ? e : OSOP_ASSETS "/weights/osop.safetensors";
-}
-
-std::string default_pretrained() {
-  const char* e = std::getenv("OSOP_PRETRAINED");
-  return e && *e ? e : OSOP_ASSETS "/pretrained/mobilenet_v2_imagenet.safetensors";
-}
-
-pipeline::Networks::Stage1Choice stage1_choice(const std::string& s) {
-  if (s == "auto") return pipeline::Networks::Stage1Choice::Auto;
-  if (s == "pretrained") return pipeline::Networks::Stage1Choice::Pretrained;
-  if (s == "scratch") return pipeline::Networks::Stage1Choice::Scratch;
-  throw std::invalid_argument("--stage1 must be auto, pretrained or scratch, not '" + s + "'");
-}
-
-std::unique_ptr<pipeline::Networks> make_networks(vk::Context& ctx, vk::Scheduler& sched, const ModelArgs& m) {
-  const bool needs = m.stage2 == "cells" || m.stage1 != "scratch";  // the pretrained extractor
-  const std::string pre = needs ? (m.pretrained.empty() ? default_pretrained() : m.pretrained) : "";
-  return std::make_unique<pipeline::Networks>(ctx, sched, m.weights.empty() ? default_weights() : m.weights, pre, stage1_choice(m.stage1));
-}
-
 int cmd_estimate(const EstimateArgs& a) {
   if (!fs::exists(a.model)) throw std::runtime_error("model file '" + a.model + "' does not exist");
   for (const auto& out : {a.out, a.vis}) check_not_an_input(out, {a.model, a.rgb, a.depth, a.camera});
@@ -158,7 +106,7 @@ int cmd_estimate(const EstimateArgs& a) {
   vk::Scheduler sched(ctx);
   const auto nets_ptr = make_networks(ctx, sched, a.m);
   pipeline::Networks& nets = *nets_ptr;
-  const std::string cache = a.cache.empty() ? (fs::path(a.model).parent_path() / (fs::path(a.model).stem().string() + ".osop")).string() : a.cache;
+  const std::string cache = a.cache.empty() ? default_cache_dir(a.model) : a.cache;
   const pipeline::ObjectModel obj = load_with_progress(nets, a.model, object_options(a.m, a.units, cache, !a.depth.empty()));
   pipeline::Estimator est(nets, estimator_options(a.m));
   const pipeline::EstimateResult r = est.estimate(rgb, K, depth.empty() ? nullptr : &depth, obj);
@@ -183,7 +131,7 @@ int cmd_estimate(const EstimateArgs& a) {
 
 int cmd_demo(const DemoArgs& a) {
   const auto t0 = Clock::now();
-  const std::string model = OSOP_ASSETS "/demo/demo_object.obj";
+  const std::string model = assets_dir() + "/demo/demo_object.obj";
   if (!fs::exists(model)) throw std::runtime_error("the demo object '" + model + "' is missing (assets/demo)");
   fs::create_directories(a.out);
   vk::Context ctx;

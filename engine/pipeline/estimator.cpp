@@ -151,6 +151,21 @@ pose::PoseResult template_pose(const TemplateBank& bank, int ti, const Crop& cro
   return model.size() >= 6 ? pose::solve_pnp_ransac(model, image, K, po) : pose::PoseResult{false, "template " + std::to_string(ti) + " shows too little of the object"};
 }
 
+std::vector<uint8_t> instance_mask(const EstimateResult& r, const Estimate& e, int W, int H) {
+  std::vector<uint8_t> m(size_t(W) * size_t(H), 0);
+  if (r.mask_width <= 0 || r.mask_height <= 0) return m;
+  const double sx = double(W) / r.mask_width, sy = double(H) / r.mask_height;
+  // Image pixel x has its centre in stage-1 pixel floor((x + 0.5) / sx): the first such x is ceil(xm * sx - 0.5).
+  auto first = [](int i, double s, int n) { return std::clamp(int(std::ceil(i * s - 0.5)), 0, n); };
+  for (int i : e.stage1_pixels) {
+    if (i < 0 || size_t(i) >= size_t(r.mask_width) * size_t(r.mask_height)) continue;
+    const int xm = i % r.mask_width, ym = i / r.mask_width;
+    for (int y = first(ym, sy, H); y < first(ym + 1, sy, H); ++y)
+      for (int x = first(xm, sx, W); x < first(xm + 1, sx, W); ++x) m[size_t(y) * W + x] = 1;
+  }
+  return m;
+}
+
 void check_intrinsics(const Intrinsics& K, int w, int h) {
   if (!(K.fx > 0) || !(K.fy > 0) || !std::isfinite(K.fx) || !std::isfinite(K.fy))
     throw std::invalid_argument("intrinsics: focal lengths must be positive (fx " + std::to_string(K.fx) + ", fy " + std::to_string(K.fy) + ")");
@@ -282,6 +297,7 @@ Estimator::Instance Estimator::crop_instance(const Component& c, const Image8& r
   std::vector<float> only(res.mask.size(), 0.0f);
   for (int i : c.indices) only[size_t(i)] = res.mask[size_t(i)];
   e.crop_mask = sample_crop(only, w1, h1, cm);
+  e.stage1_pixels = c.indices;
   in.stage1_score = c.mean;
   return in;
 }

@@ -98,6 +98,7 @@ struct Estimate {
   int bbox[4] = {0, 0, 0, 0};  // x, y, w, h in the image (from the stage-1 mask)
   Crop crop;                 // the stage-2/3 crop
   std::vector<float> crop_mask;  // this instance's stage-1 probabilities in the crop (crop.size^2, row-major)
+  std::vector<int> stage1_pixels;  // its stage-1 component: indices into EstimateResult::mask (instance_mask)
   std::vector<Eigen::Vector2d> points2d;  // the stage-3 matches (image pixels) ...
   std::vector<Eigen::Vector3d> points3d;  // ... and their model points (mm)
 };
@@ -169,6 +170,11 @@ pose::PoseResult template_pose(const TemplateBank& bank, int ti, const Crop& cro
 // silhouette (depth > 0; w x h) and a probability map (w x h, [0, 1]): sum min / sum max,
 // 0 where both are empty. RGB verification scores a pose by it against stage 1's mask.
 double soft_iou(const std::vector<float>& rendered_depth, const std::vector<float>& map, int w, int h, int x0, int y0, int x1, int y1);
+
+// The instance's stage-1 component as an image-size mask (width x height of the image
+// estimated, row-major, 1 on the instance): each stage-1 pixel covers the image pixels
+// whose centres fall in it.
+std::vector<uint8_t> instance_mask(const EstimateResult& r, const Estimate& e, int width, int height);
 
 // Checks intrinsics against an image of w x h: positive focal lengths and a principal
 // point inside the image; throws std::invalid_argument saying what is wrong.

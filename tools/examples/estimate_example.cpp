@@ -1,6 +1,7 @@
 // The smallest use of osop's C++ API: onboard a model, estimate its poses in one image.
-//   osop-example MODEL.ply IMAGE.png fx fy cx cy
-// Build: part of the default build (tools/CMakeLists.txt); link against the `osop` target.
+//   osop-example MODEL.ply IMAGE.png fx fy cx cy [VIEWS INPLANE]
+// Build: part of the default build, or on its own against an installed osop
+// (tools/examples/CMakeLists.txt: find_package(osop), link osop::osop).
 #include <cstdio>
 #include <cstdlib>
 
@@ -10,8 +11,8 @@
 #include "vk/scheduler.hpp"
 
 int main(int argc, char** argv) {
-  if (argc != 7) {
-    std::fprintf(stderr, "usage: %s MODEL IMAGE fx fy cx cy\n", argv[0]);
+  if (argc != 7 && argc != 9) {
+    std::fprintf(stderr, "usage: %s MODEL IMAGE fx fy cx cy [VIEWS INPLANE]\n", argv[0]);
     return 2;
   }
   try {
@@ -20,8 +21,10 @@ int main(int argc, char** argv) {
     // The trained networks and the pretrained extractor (stage 2's cells).
     osop::pipeline::Networks nets(ctx, sched, OSOP_ASSETS "/weights/osop.safetensors",
                                   OSOP_ASSETS "/pretrained/mobilenet_v2_imagenet.safetensors");
-    osop::pipeline::ObjectOptions oo;      // templates: 642 views x 12 in-plane by default here
-    oo.onboard.views.views = 642, oo.onboard.views.inplane = 12, oo.onboard.views.size = 64;
+    osop::pipeline::ObjectOptions oo;      // templates: 642 views x 12 in-plane unless given
+    oo.onboard.views.views = argc == 9 ? std::atoi(argv[7]) : 642;
+    oo.onboard.views.inplane = argc == 9 ? std::atoi(argv[8]) : 12;
+    oo.onboard.views.size = 64;
     oo.cache_dir = std::string(argv[1]) + ".osop";  // onboarding is cached
     const osop::pipeline::ObjectModel object = osop::pipeline::load_object(nets, argv[1], oo);
     osop::pipeline::Estimator estimator(nets);  // EstimatorOptions: hypotheses, ICP, ...

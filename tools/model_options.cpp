@@ -1,0 +1,106 @@
+#include "model_options.hpp"
+
+#include <cstdlib>
+#include <filesystem>
+#include <stdexcept>
+
+namespace osop::cli {
+
+namespace {
+void check_member(const char* name, const std::string& v, std::initializer_list<const char*> choices) {
+  std::string list;
+  for (const char* c : choices) {
+    if (v == c) return;
+    list += list.empty() ? c : std::string(", ") + c;
+  }
+  throw std::invalid_argument(std::string(name) + " must be one of " + list + ", not '" + v + "'");
+}
+}  // namespace
+
+void check_model_args(const ModelArgs& m) {
+  if (m.views < 1 || m.views > 100000) throw std::invalid_argument("views must be in [1, 100000], not " + std::to_string(m.views));
+  if (m.inplane < 1 || m.inplane > 360) throw std::invalid_argument("inplane must be in [1, 360], not " + std::to_string(m.inplane));
+  if (m.hypotheses < 1 || m.hypotheses > 100)
+    throw std::invalid_argument("hypotheses must be in [1, 100], not " + std::to_string(m.hypotheses));
+  check_member("stage2", m.stage2, {"cells", "trained"});
+  check_member("cells_weight", m.cells_weight, {"auto", "none", "template"});
+  check_member("stage1", m.stage1, {"auto", "pretrained", "scratch"});
+  check_member("rgb_pose", m.rgb_pose, {"matches", "template", "guided"});
+  check_member("rgb_verify", m.rgb_verify, {"inliers", "silhouette"});
+  if (!(m.mask_grow >= 0 && m.mask_grow <= 1)) throw std::invalid_argument("mask_grow must be in [0, 1], not " + std::to_string(m.mask_grow));
+  if (!(m.stage1_scale >= 0.05 && m.stage1_scale <= 1))
+    throw std::invalid_argument("stage1_scale must be in [0.05, 1], not " + std::to_string(m.stage1_scale));
+  if (m.crop_scales.empty()) throw std::invalid_argument("crop_scales must name at least one scale");
+  for (double s : m.crop_scales)
+    if (!(s >= 0.5 && s <= 3)) throw std::invalid_argument("crop_scales must lie in [0.5, 3], not " + std::to_string(s));
+}
+
+std::string assets_dir() {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (fs::is_directory(OSOP_ASSETS, ec)) return OSOP_ASSETS;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  const fs::path installed = exe.parent_path().parent_path() / "share" / "osop" / "assets";
+  if (!ec && fs::is_directory(installed, ec)) return installed.string();
+  return OSOP_ASSETS;  // missing: the caller's error names this path
+}
+
+bool cells_template_masked(const std::string& w, bool with_depth) { return w == "template" || (w == "auto" && !with_depth); }
+
+std::string default_weights() {
+  const char* e = std::getenv("OSOP_WEIGHTS");
+  return e && *e ? e : assets_dir() + "/weights/osop.safetensors";
+}
+
+std::string default_pretrained() {
+  const char* e = std::getenv("OSOP_PRETRAINED");
+  return e && *e ? e : assets_dir() + "/pretrained/mobilenet_v2_imagenet.safetensors";
+}
+
+pipeline::Networks::Stage1Choice stage1_choice(const std::string& s) {
+  if (s == "auto") return pipeline::Networks::Stage1Choice::Auto;
+  if (s == "pretrained") return pipeline::Networks::Stage1Choice::Pretrained;
+  if (s == "scratch") return pipeline::Networks::Stage1Choice::Scratch;
+  throw std::invalid_argument("--stage1 must be auto, pretrained or scratch, not '" + s + "'");
+}
+
+std::unique_ptr<pipeline::Networks> make_networks(vk::Context& ctx, vk::Scheduler& sched, const ModelArgs& m) {
+  const bool needs = m.stage2 == "cells" || m.stage1 != "scratch";  // the pretrained extractor
+  const std::string pre = needs ? (m.pretrained.empty() ? default_pretrained() : m.pretrained) : "";
+  return std::make_unique<pipeline::Networks>(ctx, sched, m.weights.empty() ? default_weights() : m.weights, pre, stage1_choice(m.stage1));
+}
+
+pipeline::ObjectOptions object_options(const ModelArgs& m, const std::string& units, const std::string& cache, bool with_depth) {
+  pipeline::ObjectOptions o;
+  o.onboard.views.views = m.views;
+  o.onboard.views.inplane = m.inplane;
+  o.onboard.views.size = nets::kTemplateSize;
+  o.onboard.mesh.unit = parse_length_unit(units);
+  o.cache_dir = cache;
+  o.cells_template_masked = cells_template_masked(m.cells_weight, with_depth);
+  return o;
+}
+
+pipeline::EstimatorOptions estimator_options(const ModelArgs& m) {
+  pipeline::EstimatorOptions o;
+  o.hypotheses = m.hypotheses;
+  o.icp = m.icp;
+  o.profile = m.profile;
+  if (m.stage2 != "trained" && m.stage2 != "cells") throw std::invalid_argument("--stage2 must be trained or cells, not '" + m.stage2 + "'");
+  o.stage2 = m.stage2 == "cells" ? pipeline::EstimatorOptions::Stage2::PretrainedCells : pipeline::EstimatorOptions::Stage2::Trained;
+  o.cells_masked = !m.cells_unmasked;
+  o.mask_grow_threshold = m.mask_grow;
+  o.stage1_scale = m.stage1_scale;
+  o.crop_scales = m.crop_scales;
+  o.rgb_silhouette = m.rgb_verify == "silhouette";
+  using RgbPose = pipeline::EstimatorOptions::RgbPose;
+  o.rgb_pose = m.rgb_pose == "template" ? RgbPose::Template : m.rgb_pose == "guided" ? RgbPose::Guided : RgbPose::Matches;
+  return o;
+}
+
+std::string default_cache_dir(const std::string& model) {
+  namespace fs = std::filesystem;
+  return (fs::path(model).parent_path() / (fs::path(model).stem().string() + ".osop")).string();
+}
+
+}  // namespace osop::cli

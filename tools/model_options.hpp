@@ -1,0 +1,58 @@
+// The estimator's settings as the command line and the Python module name them, and the
+// one mapping from them to the engine's Networks, ObjectOptions and EstimatorOptions.
+// `osop estimate` and `osop.Estimator` both go through it, so the same settings give the
+// same poses.
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "pipeline/estimator.hpp"
+#include "pipeline/networks.hpp"
+#include "vk/fwd.hpp"
+
+namespace osop::cli {
+
+struct ModelArgs {
+  std::string weights;            // default: OSOP_WEIGHTS, else the shipped assets/weights
+  int views = 642, inplane = 12;  // stage-2 templates (the paper's 90K: 2562 x 36)
+  int hypotheses = 1;
+  bool icp = false;
+  bool profile = false;  // per-layer stage-1 times
+  std::string stage2 = "cells";    // cells (the pretrained extractor, untrained) | trained
+  bool cells_unmasked = false;     // cells: keep the crop's background (no stage-1 mask)
+  std::string cells_weight = "auto";  // cells: auto (template for RGB, none with depth) | none | template (ObjectOptions)
+  std::string pretrained;          // default: OSOP_PRETRAINED, else assets/pretrained
+  std::string stage1 = "auto";     // auto (pretrained where the weights have it) | pretrained | scratch
+  float mask_grow = 0.25f;         // instance extent by hysteresis (EstimatorOptions::mask_grow_threshold)
+  double stage1_scale = 0.5;       // stage-1 input size relative to the image (EstimatorOptions::stage1_scale)
+  std::vector<double> crop_scales{1.0};  // stage-2 crop sizes tried (EstimatorOptions::crop_scales)
+  std::string rgb_pose = "template";  // RGB pose from: matches (stage 3 + PnP) | template (stage 2's template pose in the crop) | guided
+  std::string rgb_verify = "inliers";  // RGB hypotheses ranked by: inliers | silhouette (inliers x the silhouette fit)
+};
+
+// Throws std::invalid_argument naming the setting when one has a value outside its choices
+// or range (the command line checks these too; the Python module relies on this).
+void check_model_args(const ModelArgs& m);
+
+// The shipped assets (weights/, pretrained/, demo/): the source tree's assets/ when it is
+// there, else an installed copy's PREFIX/share/osop/assets beside PREFIX/bin/osop.
+std::string assets_dir();
+// The shipped network weights: OSOP_WEIGHTS, else assets/weights/osop.safetensors.
+std::string default_weights();
+// The pretrained extractor: OSOP_PRETRAINED, else assets/pretrained/mobilenet_v2_imagenet.safetensors.
+std::string default_pretrained();
+// --cells-weight: template and none as said; auto weights for RGB only (ObjectOptions::cells_template_masked).
+bool cells_template_masked(const std::string& cells_weight, bool with_depth);
+// --stage1's value as the Networks' choice (auto | pretrained | scratch).
+pipeline::Networks::Stage1Choice stage1_choice(const std::string& s);
+// The networks of these options (the pretrained extractor loaded when stage 1 or 2 needs it).
+std::unique_ptr<pipeline::Networks> make_networks(vk::Context& ctx, vk::Scheduler& sched, const ModelArgs& m);
+// The onboarding options of a model in `units` cached in `cache` ("": none), for RGB or RGB-D.
+pipeline::ObjectOptions object_options(const ModelArgs& m, const std::string& units, const std::string& cache, bool with_depth);
+pipeline::EstimatorOptions estimator_options(const ModelArgs& m);
+// The cache folder `osop estimate` uses by default: MODEL's folder / STEM.osop.
+std::string default_cache_dir(const std::string& model_path);
+
+}  // namespace osop::cli
