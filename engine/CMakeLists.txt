@@ -63,6 +63,7 @@ target_include_directories(osop PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_
                                        $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/osop>)
 target_include_directories(osop PRIVATE ${OpenCV_INCLUDE_DIRS} ${FLATBUFFERS_INCLUDE_DIR})
 target_link_libraries(osop PUBLIC Vulkan::Vulkan Eigen3::Eigen
-                      PRIVATE osop_shaders Threads::Threads TinyGLTF::TinyGLTF
+                      osop_shaders  # public: vk/shader_table.hpp is generated beside it
+                      PRIVATE Threads::Threads TinyGLTF::TinyGLTF
                               PkgConfig::OIIO PkgConfig::XXHASH
                               nlohmann_json::nlohmann_json opencv_core opencv_calib3d)

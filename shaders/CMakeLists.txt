@@ -10,6 +10,7 @@ file(MAKE_DIRECTORY ${OSOP_SPV_DIR})
 set(OSOP_SHADER_TARGET_ENV vulkan1.2)
 set_property(GLOBAL PROPERTY OSOP_SPV_FILES "")
 set_property(GLOBAL PROPERTY OSOP_SPV_NAMES "")
+set_property(GLOBAL PROPERTY OSOP_SPV_TABLE "")
 
 function(osop_shader source)
   cmake_parse_arguments(ARG "" "NAME" "DEFINES" ${ARGN})
@@ -41,6 +42,7 @@ function(osop_shader source)
     VERBATIM)
   set_property(GLOBAL APPEND PROPERTY OSOP_SPV_FILES ${spv})
   set_property(GLOBAL APPEND PROPERTY OSOP_SPV_NAMES ${ARG_NAME})
+  set_property(GLOBAL APPEND PROPERTY OSOP_SPV_TABLE "${ARG_NAME}=${source}=${spv}")
 endfunction()
 
 # --- benchmarks and runtime probes -------------------------------------------------
@@ -103,6 +105,25 @@ add_custom_command(
   DEPENDS ${spv_files} ${PROJECT_SOURCE_DIR}/cmake/EmbedSpirv.cmake
   COMMENT "Embedding ${CMAKE_CURRENT_BINARY_DIR}/spv/*.spv"
   VERBATIM)
-add_library(osop_shaders STATIC ${blob_cpp})
-target_include_directories(osop_shaders PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/engine>)
+
+# --- the typed table C++ looks kernels up by (vk/shader_table.hpp) ------------------
+# Generated from the SPIR-V by a host tool that reads it with osop's own reflection.
+add_executable(osop_shader_table gen_shader_table.cpp ${PROJECT_SOURCE_DIR}/engine/vk/spirv_reflect.cpp
+               ${PROJECT_SOURCE_DIR}/engine/vk/error.cpp)
+target_include_directories(osop_shader_table PRIVATE ${PROJECT_SOURCE_DIR}/engine)
+target_link_libraries(osop_shader_table PRIVATE Vulkan::Headers)
+get_property(spv_table GLOBAL PROPERTY OSOP_SPV_TABLE)
+set(OSOP_GENERATED_INCLUDE ${CMAKE_CURRENT_BINARY_DIR}/generated)
+set(table_hpp ${OSOP_GENERATED_INCLUDE}/vk/shader_table.hpp)
+file(MAKE_DIRECTORY ${OSOP_GENERATED_INCLUDE}/vk)
+add_custom_command(
+  OUTPUT ${table_hpp}
+  COMMAND osop_shader_table ${table_hpp} ${spv_table}
+  DEPENDS osop_shader_table ${spv_files}
+  COMMENT "Shader table ${table_hpp}"
+  VERBATIM)
+
+add_library(osop_shaders STATIC ${blob_cpp} ${table_hpp})
+target_include_directories(osop_shaders PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/engine> $<BUILD_INTERFACE:${OSOP_GENERATED_INCLUDE}>)
+install(FILES ${table_hpp} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/osop/vk)
 set_target_properties(osop_shaders PROPERTIES POSITION_INDEPENDENT_CODE ON)

@@ -17,10 +17,6 @@ const std::string kModel = OSOP_ASSETS "/demo/demo_object.obj";
 const Intrinsics kK{572.4, 573.6, 325.3, 242.0};
 constexpr int W = 640, H = 480;
 
-double rotation_deg(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
-  return std::acos(std::clamp(((a.transpose() * b).trace() - 1) / 2, -1.0, 1.0)) * 180 / M_PI;
-}
-
 class PeersTest : public VkTest {
  protected:
   Mesh mesh = load_mesh(kModel);
@@ -64,7 +60,7 @@ TEST_F(PeersTest, LinemodRecoversATemplatePoseInTheCameraFrame) {
     const auto d = lm.estimate(scene(gt, depth));
     ASSERT_FALSE(d.empty()) << (depth ? "LINE-MOD (RGB-D)" : "LINE (RGB)") << ": no match";
     const Pose& e = d.front().estimate.pose;
-    const double rot = rotation_deg(e.R, gt.R), dt = (e.t - gt.t).norm();
+    const double rot = rotation_angle_deg(e.R, gt.R), dt = (e.t - gt.t).norm();
     std::printf("%s: %zu templates, rotation error %.1f deg, translation error %.1f mm, score %.2f\n",
                 depth ? "LINE-MOD" : "LINE", lm.templates(), rot, dt, d.front().estimate.score);
     EXPECT_LT(rot, 8.0);

@@ -11,6 +11,7 @@
 #include "vk/kernel.hpp"
 #include "vk/recorder.hpp"
 #include "vk/shader_registry.hpp"
+#include "vk/shader_table.hpp"
 #include "vk_fixture.hpp"
 
 namespace osop::test {
@@ -23,7 +24,7 @@ struct CopyParams {
 };
 
 TEST_F(RuntimeTest, ReflectionReadsBindingsPushConstantsAndWorkgroup) {
-  vk::Kernel& g = ctx().kernels().get("gemm_nt", {{0, 16}, {1, 1}, {2, 1}, {3, 4}, {4, 2}});
+  vk::Kernel& g = ctx().kernels().get(vk::shaders::gemm_nt, {{0, 16}, {1, 1}, {2, 1}, {3, 4}, {4, 2}});
   const auto& r = g.reflection();
   ASSERT_EQ(r.bindings.size(), 3u);
   EXPECT_EQ(r.bindings[0].kind, vk::BindingKind::UniformTexelBuffer);
@@ -34,11 +35,46 @@ TEST_F(RuntimeTest, ReflectionReadsBindingsPushConstantsAndWorkgroup) {
   EXPECT_EQ(r.local_size_spec_id[0], 0);
   EXPECT_EQ(g.local_size()[0], 16u);
 
-  vk::Kernel& p = ctx().kernels().get("pearson_norm_f32", {{0, 64}});
+  vk::Kernel& p = ctx().kernels().get(vk::shaders::pearson_norm_f32, {{0, 64}});
   ASSERT_EQ(p.reflection().bindings.size(), 2u);
   EXPECT_FALSE(p.reflection().bindings[0].writable);  // readonly input
   EXPECT_FALSE(p.reflection().bindings[1].readable);  // writeonly output
-  EXPECT_EQ(&p, &ctx().kernels().get("pearson_norm_f32", {{0, 64}})) << "pipelines are cached";
+  EXPECT_EQ(&p, &ctx().kernels().get(vk::shaders::pearson_norm_f32, {{0, 64}})) << "pipelines are cached";
+}
+
+// The generated table's ids are the modules' own (SPIR-V reflection of the embedded code).
+TEST_F(RuntimeTest, ShaderTableIdsAreTheModulesSpecializationConstants) {
+  const vk::Reflection conv = vk::reflect_spirv(vk::shader_spirv(vk::shaders::conv2d.name));
+  std::vector<std::pair<uint32_t, std::string>> got;
+  for (const auto& c : conv.spec_constants) got.emplace_back(c.id, c.name);
+  using C = vk::shaders::Conv2d;
+  const std::vector<std::pair<uint32_t, std::string>> want = {
+      {C::local_size_x, "local_size_x"}, {C::tm, "TM"}, {C::tn, "TN"}, {C::activation, "ACTIVATION"}, {C::channel_lanes, "CHANNEL_LANES"}};
+  EXPECT_EQ(got, want);
+  const vk::Reflection dw = vk::reflect_spirv(vk::shader_spirv(vk::shaders::depthwise_conv.name));
+  ASSERT_NE(dw.spec_constant(vk::shaders::DepthwiseConv::dil), nullptr);
+  EXPECT_EQ(dw.spec_constant(vk::shaders::DepthwiseConv::dil)->name, "DIL");
+  EXPECT_EQ(dw.spec_constant(vk::shaders::DepthwiseConv::dil)->default_value, 1u);
+  using G = vk::shaders::Gemm;
+  const vk::Reflection gemm = vk::reflect_spirv(vk::shader_spirv(vk::shaders::gemm_nn.name));
+  EXPECT_EQ(gemm.local_size_spec_id, (std::array<int, 3>{int(G::local_size_x), int(G::local_size_y), int(G::local_size_z)}));
+  EXPECT_EQ(gemm.spec_constant(G::tm)->name, "TM");
+  EXPECT_EQ(gemm.spec_constant(G::tm)->default_value, 8u);
+}
+
+// A constant id the shader does not declare fails when the pipeline is made, naming what it
+// declares (it used to be ignored silently by the driver).
+TEST_F(RuntimeTest, UndeclaredSpecializationConstantFailsAtPipelineCreation) {
+  try {
+    ctx().kernels().get(vk::shaders::conv2d, {{vk::shaders::Conv2d::local_size_x, 16}, {7, 4}});
+    FAIL() << "an undeclared specialization constant id was accepted";
+  } catch (const vk::Error& e) {
+    EXPECT_NE(std::string(e.what()).find("specialization constant id 7 is not declared by the shader (it declares 0 local_size_x, "
+                                         "3 TM, 4 TN, 5 ACTIVATION, 6 CHANNEL_LANES)"),
+              std::string::npos)
+        << e.what();
+  }
+  EXPECT_THROW(ctx().kernels().get(vk::shaders::copy_vec4, {{0, 64}, {0, 32}}), vk::Error);  // given twice
 }
 
 TEST_F(RuntimeTest, UnknownShaderListsTheEmbeddedOnes) {
@@ -51,7 +87,7 @@ TEST_F(RuntimeTest, UnknownShaderListsTheEmbeddedOnes) {
 }
 
 TEST_F(RuntimeTest, DispatchChecksBindingsPushConstantsAndGrid) {
-  vk::Kernel& k = ctx().kernels().get("pearson_norm_f32", {{0, 64}});
+  vk::Kernel& k = ctx().kernels().get(vk::shaders::pearson_norm_f32, {{0, 64}});
   vk::Buffer a(ctx(), 1024, vk::MemoryUsage::Device, "a"), b(ctx(), 1024, vk::MemoryUsage::Device, "b");
   vk::Recorder rec = sched().record();
   shader::PearsonParams p{1, 4, 4, 4, 0, 0};
@@ -60,7 +96,7 @@ TEST_F(RuntimeTest, DispatchChecksBindingsPushConstantsAndGrid) {
   struct Wrong { uint32_t n, extra; } w{1, 0};
   EXPECT_THROW(rec.dispatch(k, {a.span(), b.span()}, w, {64}), vk::Error);       // wrong size
   EXPECT_THROW(rec.dispatch(k, {a.span(4, 512), b.span()}, p, {32}), vk::Error);  // misaligned
-  vk::Kernel& g = ctx().kernels().get("gemm_nt", {{0, 16}, {1, 1}, {2, 1}, {3, 4}, {4, 2}});
+  vk::Kernel& g = ctx().kernels().get(vk::shaders::gemm_nt, {{0, 16}, {1, 1}, {2, 1}, {3, 4}, {4, 2}});
   shader::GemmParams gp{};
   EXPECT_THROW(rec.dispatch(g, {a.span(), b.span(), a.span()}, gp, {16}), vk::Error)
       << "a texel binding without a format must be rejected";
@@ -75,7 +111,7 @@ TEST_F(RuntimeTest, DispatchChecksBindingsPushConstantsAndGrid) {
 TEST_F(RuntimeTest, GridBeyondTheGroupLimitIsSplit) {
   const uint32_t lim = ctx().caps().max_workgroup_count[0];
   if (lim > (1u << 20)) GTEST_SKIP() << "maxComputeWorkGroupCount[0] is " << lim << ": too large to exceed in a test";
-  vk::Kernel& k = ctx().kernels().get("pearson_norm_f32", {{0, 64}});
+  vk::Kernel& k = ctx().kernels().get(vk::shaders::pearson_norm_f32, {{0, 64}});
   const uint32_t rows = (lim + 1) * 64 + 5;  // past the limit, and not a whole group
   std::vector<float> in(size_t(rows) * 2);
   for (uint32_t r = 0; r < rows; ++r) in[2 * r] = float(r % 3), in[2 * r + 1] = 1.0f;  // rising, constant, falling
@@ -96,7 +132,7 @@ TEST_F(RuntimeTest, GridBeyondTheGroupLimitIsSplit) {
 }
 
 TEST_F(RuntimeTest, BarriersFollowHazards) {
-  vk::Kernel& k = ctx().kernels().get("copy_vec4", {{0, 64}});
+  vk::Kernel& k = ctx().kernels().get(vk::shaders::copy_vec4, {{0, 64}});
   const size_t n = 1000;
   std::vector<float> src(n * 4);
   std::iota(src.begin(), src.end(), 1.0f);
@@ -168,7 +204,7 @@ TEST_F(RuntimeTest, UploadDownloadRoundTripWithOffsets) {
 
 // The benchmark shaders are kernels too: fma_peak against the same recurrence on the host.
 TEST_F(RuntimeTest, FmaPeakComputesItsRecurrence) {
-  vk::Kernel& k = ctx().kernels().get("fma_peak", {{0, 64}});
+  vk::Kernel& k = ctx().kernels().get(vk::shaders::fma_peak, {{0, 64}});
   const uint32_t threads = 200, iters = 77;  // 200 is not a multiple of the workgroup
   vk::Buffer out(ctx(), 256 * 4, vk::MemoryUsage::Device, "out");
   struct P {
@@ -192,7 +228,7 @@ TEST_F(RuntimeTest, FmaPeakComputesItsRecurrence) {
 
 TEST_F(RuntimeTest, TimestampsAndTickets) {
   if (!ctx().caps().timestamps) GTEST_SKIP() << "device has no timestamps";
-  vk::Kernel& k = ctx().kernels().get("fma_peak", {{0, 64}});
+  vk::Kernel& k = ctx().kernels().get(vk::shaders::fma_peak, {{0, 64}});
   vk::Buffer out(ctx(), 64 * 64 * 4, vk::MemoryUsage::Device, "out");
   struct P {
     uint32_t iters;
@@ -282,7 +318,7 @@ TEST(PipelineCache, PersistsAndRecoversFromCorruption) {
   std::string path;
   {
     vk::Context ctx;
-    ctx.kernels().get("fma_peak");
+    ctx.kernels().get(vk::shaders::fma_peak);
     path = ctx.kernels().pipeline_cache_file();
   }
   ASSERT_FALSE(path.empty());
@@ -306,7 +342,7 @@ TEST(PipelineCache, PersistsAndRecoversFromCorruption) {
     EXPECT_TRUE(corrupt) << (truncate ? "truncated" : "flipped byte");
     {
       vk::Context ctx;  // warns, starts from an empty cache
-      ctx.kernels().get("fma_peak");
+      ctx.kernels().get(vk::shaders::fma_peak);
     }
     EXPECT_EQ(vk::read_pipeline_cache(path, &corrupt), saved);
     EXPECT_FALSE(corrupt) << "rewritten at exit";

@@ -14,11 +14,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-double rot_err_deg(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
-  const double c = std::clamp(((a * b.transpose()).trace() - 1) / 2, -1.0, 1.0);
-  return std::acos(c) * 180 / M_PI;
-}
-
 struct Scene {
   Pose gt;
   std::vector<Eigen::Vector3d> obj, cam;
@@ -68,7 +63,7 @@ TEST(Solvers, PnpExactAndRobust) {
   const Scene noisy = make_scene(400, 2.0, 0, 0.5, 2, kK);
   r = pose::solve_pnp_ransac(noisy.obj, noisy.img, kK);
   ASSERT_TRUE(r.ok) << r.reason;
-  EXPECT_LT(rot_err_deg(r.pose.R, noisy.gt.R), 2.0);
+  EXPECT_LT(rotation_angle_deg(r.pose.R, noisy.gt.R), 2.0);
   EXPECT_LT((r.pose.t - noisy.gt.t).norm(), 0.02 * noisy.gt.t.z());
   EXPECT_GT(r.inliers.size(), 150u);
   EXPECT_NEAR(r.score, 0.5, 0.1) << "half the matches are outliers";
@@ -84,7 +79,7 @@ TEST(Solvers, KabschExactAndRobust) {
   const Scene noisy = make_scene(400, 0, 2.0, 0.5, 4, kK);
   r = pose::kabsch_ransac(noisy.obj, noisy.cam);
   ASSERT_TRUE(r.ok) << r.reason;
-  EXPECT_LT(rot_err_deg(r.pose.R, noisy.gt.R), 2.0);
+  EXPECT_LT(rotation_angle_deg(r.pose.R, noisy.gt.R), 2.0);
   EXPECT_LT((r.pose.t - noisy.gt.t).norm(), 0.02 * noisy.gt.t.z());
 }
 
@@ -138,7 +133,7 @@ TEST_F(IcpTest, ConvergesFromFiveDegreesAndTenMillimetres) {
   }
   const pose::PoseResult res = pose::icp_point_to_plane(model_pts, init, pts, nrm);
   ASSERT_TRUE(res.ok) << res.reason;
-  EXPECT_LT(rot_err_deg(res.pose.R, gt.R), 1.0) << "from " << rot_err_deg(init.R, gt.R) << " degrees";
+  EXPECT_LT(rotation_angle_deg(res.pose.R, gt.R), 1.0) << "from " << rotation_angle_deg(init.R, gt.R) << " degrees";
   EXPECT_LT((res.pose.t - gt.t).norm(), 2.0) << "from " << (init.t - gt.t).norm() << " mm";
   EXPECT_GT(res.score, 0.9) << "the visible model points lie on the observed surface";
 }

@@ -10,6 +10,7 @@
 #include "vk/kernel.hpp"
 #include "vk/recorder.hpp"
 #include "vk_fixture.hpp"
+#include "vk/shader_table.hpp"
 
 namespace osop::test {
 namespace {
@@ -68,7 +69,7 @@ TEST_F(SplitTest, PearsonAndCorrelationSplit) {
 }
 
 TEST_F(SplitTest, OversizedBindingIsRejected) {
-  vk::Kernel& k = ctx().kernels().get("pearson_norm_f32", {{0, 64}});
+  vk::Kernel& k = ctx().kernels().get(vk::shaders::pearson_norm_f32, {{0, 64}});
   vk::Buffer a(ctx(), 2 << 20, vk::MemoryUsage::Device, "a"), b(ctx(), 2 << 20, vk::MemoryUsage::Device, "b");
   vk::Recorder rec = sched().record();
   shader::PearsonParams p{1 << 12, 128, 128, 128, 0, 0};

@@ -8,7 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "io/image.hpp"
-#include "render/camera.hpp"
+#include "geometry/camera.hpp"
 #include "render/synth.hpp"
 #include "vk_fixture.hpp"
 

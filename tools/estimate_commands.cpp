@@ -25,6 +25,7 @@
 #include "render/synth.hpp"
 #include "vk/context.hpp"
 #include "vk/scheduler.hpp"
+#include "io/stopwatch.hpp"
 
 namespace osop::cli {
 
@@ -34,8 +35,6 @@ namespace fs = std::filesystem;
 using json = nlohmann::json;
 namespace {
 
-using Clock = std::chrono::steady_clock;
-double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 // An object's model and cache, with the progress of each onboarding stage on stderr.
 pipeline::ObjectModel load_with_progress(pipeline::Networks& nets, const std::string& path, const pipeline::ObjectOptions& o) {
@@ -130,7 +129,7 @@ int cmd_estimate(const EstimateArgs& a) {
 }
 
 int cmd_demo(const DemoArgs& a) {
-  const auto t0 = Clock::now();
+  const Stopwatch t0;
   const std::string model = assets_dir() + "/demo/demo_object.obj";
   if (!fs::exists(model)) throw std::runtime_error("the demo object '" + model + "' is missing (assets/demo)");
   fs::create_directories(a.out);
@@ -186,7 +185,7 @@ int cmd_demo(const DemoArgs& a) {
     }
     const pipeline::Estimate& e = r.estimates.front();
     const double add = eval::add(e.pose, gt, pts);
-    const double rot = std::acos(std::clamp(((e.pose.R.transpose() * gt.R).trace() - 1) / 2, -1.0, 1.0)) * 180 / M_PI;
+    const double rot = rotation_angle_deg(e.pose.R, gt.R);
     std::printf("rotation error %.1f deg, translation error %.1f mm, ADD %.1f mm = %.3f diameters (%s 0.1d)\n", rot,
                 (e.pose.t - gt.t).norm(), add, add / obj.mesh.diameter, add < 0.1 * obj.mesh.diameter ? "within" : "beyond");
     print_times(r.times);
@@ -194,7 +193,7 @@ int cmd_demo(const DemoArgs& a) {
     write_image8(vis, pipeline::overlay(rgb, K, r, obj, gt));
     std::printf("wrote %s\n", vis.c_str());
   }
-  std::printf("demo finished in %.1f s\n", since(t0));
+  std::printf("demo finished in %.1f s\n", t0.seconds());
   return code;
 }
 
@@ -224,11 +223,11 @@ int cmd_run_bop(const RunBopArgs& a) {
     std::vector<bop::Detection> mine;
     for (int obj_id : img.obj_ids) {
       if (!objects.count(obj_id)) {
-        const auto t = Clock::now();
+        const Stopwatch t;
         objects[obj_id] = std::make_unique<pipeline::ObjectModel>(load_with_progress(
             nets, a.from_source ? bop::source_model_path(so.dataset, obj_id) : bop::model_path(so.dataset, obj_id),
             object_options(a.m, a.from_source ? a.source_units : "mm", (fs::path(cache) / ("obj_" + bop::id6(obj_id))).string(), so.depth)));
-        std::printf("object %d ready (%zu templates) in %.1f s\n", obj_id, objects[obj_id]->bank.count(), since(t));
+        std::printf("object %d ready (%zu templates) in %.1f s\n", obj_id, objects[obj_id]->bank.count(), t.seconds());
       }
       const auto r = est.estimate(img.rgb, img.K, img.depth_mm.empty() ? nullptr : &img.depth_mm, *objects[obj_id]);
       const pipeline::StageTimes& t = r.times;

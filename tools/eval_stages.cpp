@@ -45,10 +45,6 @@ Eigen::Matrix3d centring_rotation(const Eigen::Vector3d& p) {
   return Eigen::Quaterniond::FromTwoVectors(p.normalized(), Eigen::Vector3d::UnitZ()).toRotationMatrix();
 }
 
-double angle_deg(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
-  return std::acos(std::clamp(((a.transpose() * b).trace() - 1) / 2, -1.0, 1.0)) * 180 / M_PI;
-}
-
 // ---- the stage-2 floors: descriptors every trained stage 2 must beat -----------------------
 
 std::vector<float> grey(const Image8& img) {
@@ -299,10 +295,10 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
           if (iou > best_iou) best_iou = iou, hit = &e;
         }
         if (hit && best_iou >= 0.5) {
-          stage1_crop_errors.push_back(angle_deg(obj.bank.views[size_t(hit->template_index)].pose.R, R_view));
+          stage1_crop_errors.push_back(rotation_angle_deg(obj.bank.views[size_t(hit->template_index)].pose.R, R_view));
           const auto best_error = [&](pipeline::Estimator& e, const Image8& patch, const std::vector<float>& mask) {
             const std::vector<float> sim = e.match_templates(patch, mask, obj).similarities;
-            return angle_deg(obj.bank.views[size_t(std::max_element(sim.begin(), sim.end()) - sim.begin())].pose.R, R_view);
+            return rotation_angle_deg(obj.bank.views[size_t(std::max_element(sim.begin(), sim.end()) - sim.begin())].pose.R, R_view);
           };
           const Image8 own_patch = pipeline::sample_crop(rgb, hit->crop);
           const std::vector<float> gt_in_own = pipeline::sample_crop(visible, W, H, hit->crop);
@@ -324,7 +320,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
       const pipeline::Estimator::PatchMatch pm = est.match_templates(patch, pmask, obj);
       const std::vector<float>& sim = pm.similarities;
       const size_t best = size_t(std::max_element(sim.begin(), sim.end()) - sim.begin());
-      rot_errors.push_back(angle_deg(obj.bank.views[best].pose.R, R_view));
+      rot_errors.push_back(rotation_angle_deg(obj.bank.views[best].pose.R, R_view));
       const Image8 patch_masked = masked(patch, pmask);
       for (Floor& f : floors) {
         if (!f.bank.count(t.obj_id)) {
@@ -336,14 +332,14 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
         }
         for (int m = 0; m < 2; ++m) {
           const size_t b = best_row(f.bank[t.obj_id], f.describe({m ? patch_masked : patch}));
-          f.errors[m].push_back(angle_deg(obj.bank.views[b].pose.R, R_view));
+          f.errors[m].push_back(rotation_angle_deg(obj.bank.views[b].pose.R, R_view));
         }
       }
       // Stage 3 with the template closest in rotation.
       size_t closest = 0;
       double cbest = 1e9;
       for (size_t i = 0; i < count; ++i) {
-        const double e = angle_deg(obj.bank.views[i].pose.R, R_view);
+        const double e = rotation_angle_deg(obj.bank.views[i].pose.R, R_view);
         if (e < cbest) cbest = e, closest = i;
       }
       const nets::Matches mt = est.match_pixels(pm.levels, obj, int(closest));

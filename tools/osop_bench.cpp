@@ -43,6 +43,7 @@
 #include "vk/kernel.hpp"
 #include "vk/recorder.hpp"
 #include "vk/scheduler.hpp"
+#include "vk/shader_table.hpp"
 
 using namespace osop;
 using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
@@ -175,7 +176,7 @@ class Bench {
 
  private:
   Row run_empty() {
-    vk::Kernel& k = ctx_.kernels().get("empty", {{0, 64}});
+    vk::Kernel& k = ctx_.kernels().get(vk::shaders::empty, {{vk::shaders::Empty::local_size_x, 64}});
     vk::Buffer b(ctx_, 256, vk::MemoryUsage::Device, "empty");
     const int n = 1000;
     // In one command buffer: per dispatch, from timestamps.
@@ -206,7 +207,7 @@ class Bench {
     std::vector<uint32_t> src(bytes / 4);
     for (size_t i = 0; i < src.size(); ++i) src[i] = uint32_t(i * 2654435761u);
     s_.upload(a, src.data(), bytes);
-    vk::Kernel& k = ctx_.kernels().get("copy_vec4", {{0, 256}});
+    vk::Kernel& k = ctx_.kernels().get(vk::shaders::copy_vec4, {{vk::shaders::CopyVec4::local_size_x, 256}});
     const uint32_t n4 = bytes / 16;
     struct P {
       uint32_t n;
@@ -238,7 +239,7 @@ class Bench {
   }
 
   Row run_fma() {
-    vk::Kernel& k = ctx_.kernels().get("fma_peak", {{0, 64}});
+    vk::Kernel& k = ctx_.kernels().get(vk::shaders::fma_peak, {{vk::shaders::FmaPeak::local_size_x, 64}});
     const uint32_t threads = 64 * 512, iters = 2048;
     vk::Buffer out(ctx_, threads * 4, vk::MemoryUsage::Device, "fma out");
     struct P {

@@ -31,7 +31,7 @@ std::vector<double> dist_image(const std::vector<float>& d, int w, int h, const 
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) {
       const double z = d[size_t(y) * w + x];
-      const double X = (x - K.cx) / K.fx * z, Y = (y - K.cy) / K.fy * z;
+      const double X = (x - K.cx) / K.fx * z, Y = (y - K.cy) / K.fy * z;  // the toolkit's order of operations, not Intrinsics::unproject's
       out[size_t(y) * w + x] = std::sqrt(X * X + Y * Y + z * z);
     }
   return out;

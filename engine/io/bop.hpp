@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "render/camera.hpp"
+#include "geometry/camera.hpp"
 
 namespace osop::bop {
 

@@ -12,6 +12,7 @@
 
 #include "io/progress.hpp"
 #include "io/text_file.hpp"
+#include "io/stopwatch.hpp"
 
 namespace osop::bop {
 
@@ -19,8 +20,6 @@ namespace fs = std::filesystem;
 using json = nlohmann::json;
 namespace {
 
-using Clock = std::chrono::steady_clock;
-double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 }  // namespace
 
@@ -111,7 +110,7 @@ void run_split(const SplitRunOptions& o, const std::function<std::vector<Detecti
   std::map<int, Scene> scenes;
   size_t n = 0;
   const size_t total = o.max_images > 0 ? std::min(images.size(), size_t(o.max_images)) : images.size();
-  const auto t_all = Clock::now();
+  const Stopwatch t_all;
   // A line per image and a bar (or a line every few seconds in a log) on stderr.
   Progress progress(o.name, total);
   for (const auto& [key, objs] : images) {
@@ -134,9 +133,9 @@ void run_split(const SplitRunOptions& o, const std::function<std::vector<Detecti
     img.rgb = to_rgb(read_image8(rgb_path.string(), 3));  // a grey photo runs as grey RGB
     const fs::path dpath = sdir / "depth" / (id6(img.im_id) + ".png");
     if (o.depth && fs::exists(dpath)) img.depth_mm = load_depth_mm(dpath.string(), img.rgb.width, img.rgb.height, cam->second.depth_scale);
-    const auto t_img = Clock::now();
+    const Stopwatch t_img;
     std::vector<Detection> mine = estimate(img);
-    const double seconds = since(t_img);
+    const double seconds = t_img.seconds();
     for (auto& d : mine) {
       d.estimate.scene_id = img.scene_id, d.estimate.im_id = img.im_id;
       d.estimate.time = seconds;  // BOP: the same whole-image time on every row
@@ -159,7 +158,7 @@ void run_split(const SplitRunOptions& o, const std::function<std::vector<Detecti
   }
   progress.finish();
   std::printf("wrote %zu estimates for %zu images to %s (and %s) in %.1f s\n", done.size(), total, o.out.c_str(), det_path.c_str(),
-              since(t_all));
+              t_all.seconds());
 }
 
 }  // namespace osop::bop

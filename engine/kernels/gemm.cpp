@@ -7,6 +7,7 @@
 #include "vk/error.hpp"
 #include "vk/kernel.hpp"
 #include "vk/recorder.hpp"
+#include "vk/shader_table.hpp"
 
 namespace osop {
 
@@ -67,9 +68,10 @@ void gemm(vk::Context& ctx, vk::Recorder& rec, const MatrixView& a, const Matrix
   if (!cfg.workgroup) cfg.workgroup = def.workgroup;
   if (!cfg.tm) cfg.tm = def.tm;
   if (!cfg.tn) cfg.tn = def.tn;
-  const std::string variant = b_transposed ? "gemm_nt" : "gemm_nn";
-  vk::Kernel& kernel =
-      ctx.kernels().get(variant, {{0, cfg.workgroup}, {1, 1}, {2, 1}, {3, cfg.tm}, {4, cfg.tn}});
+  using G = vk::shaders::Gemm;
+  vk::Kernel& kernel = ctx.kernels().get(b_transposed ? vk::shaders::gemm_nt : vk::shaders::gemm_nn,
+                                         {{G::local_size_x, cfg.workgroup}, {G::local_size_y, 1}, {G::local_size_z, 1},
+                                          {G::tm, cfg.tm}, {G::tn, cfg.tn}});
 
   const auto& caps = ctx.caps();
   const uint64_t range = caps.bindable_range();
@@ -125,7 +127,7 @@ void gemm(vk::Context& ctx, vk::Recorder& rec, const MatrixView& a, const Matrix
       rec.dispatch(kernel, {ab.span.as_texels(texel), bbind.span.as_texels(texel), 
                     cb.span.as_texels(VK_FORMAT_R32_SFLOAT)},
                    p,
-                   {groups_x * cfg.workgroup, groups_y, 1}, variant.c_str());
+                   {groups_x * cfg.workgroup, groups_y, 1}, kernel.name().c_str());
     }
   }
 }

@@ -7,6 +7,7 @@
 #include "vk/error.hpp"
 #include "vk/kernel.hpp"
 #include "vk/recorder.hpp"
+#include "vk/shader_table.hpp"
 
 namespace osop {
 
@@ -31,7 +32,7 @@ void pearson_normalize(vk::Context& ctx, vk::Recorder& rec, const MatrixView& in
   out_full.cols = out.ld;  // the kernel writes the padding too
 
   vk::Kernel& kernel = ctx.kernels().get(
-      out.dtype == DType::F16 ? "pearson_norm_f16" : "pearson_norm_f32", {{0, 64}});
+      out.dtype == DType::F16 ? vk::shaders::pearson_norm_f16 : vk::shaders::pearson_norm_f32, {{vk::shaders::PearsonNorm::local_size_x, 64}});
   const uint64_t range = ctx.caps().bindable_range();
   const uint64_t align = ctx.caps().min_storage_buffer_offset_alignment;
   const uint32_t rb = std::min({rows_per_binding(in, range, align),

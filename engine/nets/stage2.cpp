@@ -8,6 +8,7 @@
 #include "vk/error.hpp"
 #include "vk/kernel.hpp"
 #include "vk/recorder.hpp"
+#include "vk/shader_table.hpp"
 
 namespace osop::nets {
 
@@ -34,7 +35,7 @@ void record_mask_stage2_vector(vk::Context& ctx, vk::Recorder& rec, const vk::Bu
     throw vk::Error("record_mask_stage2_vector: need a 64x64 float mask ('" + mask.name() + "') and " + std::to_string(n) +
                     " floats at element " + std::to_string(offset) + " of '" + vec.name() + "'");
   const shader::MaskCellsParams p{T, uint32_t(kStage2Cells), uint32_t(kStage2Dim), uint32_t(offset)};
-  vk::Kernel& k = ctx.kernels().get("mask_cells", {{0, 64}});
+  vk::Kernel& k = ctx.kernels().get(vk::shaders::mask_cells, {{vk::shaders::MaskCells::local_size_x, 64}});
   rec.dispatch(k, {mask.span(), vec.span()}, p, {n, 1, 1}, "stage2.mask_cells");
 }
 

@@ -11,8 +11,12 @@
 #include "vk/kernel.hpp"
 #include "vk/recorder.hpp"
 #include "vk/scheduler.hpp"
+#include "vk/shader_table.hpp"
 
 namespace osop::nn {
+
+using Conv2dK = vk::shaders::Conv2d;        // its specialization-constant ids
+using DwK = vk::shaders::DepthwiseConv;
 namespace {
 constexpr VkFormat kF4 = VK_FORMAT_R32G32B32A32_SFLOAT;
 }
@@ -111,7 +115,8 @@ void Conv2d::record(vk::Recorder& rec, const Tensor& x, const Tensor& y, int bat
   const uint32_t wg = caps.is_cpu ? caps.subgroup_size : 64, tm = small ? 16 : 8, tn = caps.is_cpu ? (small ? 4 : 12) : 2;
   // Fewer pixels than lanes (a fully connected layer on a 1x1 map): lanes over channels.
   const uint32_t channel_lanes = pixels < wg ? 1 : 0;
-  vk::Kernel& k = ctx_.kernels().get("conv2d", {{0, wg}, {3, tm}, {4, tn}, {5, uint32_t(s_.activation)}, {6, channel_lanes}});
+  vk::Kernel& k = ctx_.kernels().get(vk::shaders::conv2d, {{Conv2dK::local_size_x, wg}, {Conv2dK::tm, tm}, {Conv2dK::tn, tn},
+                                                           {Conv2dK::activation, uint32_t(s_.activation)}, {Conv2dK::channel_lanes, channel_lanes}});
   const shader::ConvParams p = conv_params(s_, x, y, batch);
   const uint32_t out_ch = uint32_t(y.c4()) * 4;
   const uint32_t gx = channel_lanes ? (pixels + tn - 1) / tn : (pixels + wg * tn - 1) / (wg * tn);
@@ -163,9 +168,9 @@ void DepthwiseConv2d::record(vk::Recorder& rec, const Tensor& x, const Tensor& y
   // TN adjacent outputs per invocation share their window rows' fetches; on a GPU one
   // output per invocation keeps more threads in flight.
   const uint32_t wg = caps.is_cpu ? caps.subgroup_size : 64, tn = caps.is_cpu ? 8 : 1;
-  vk::Kernel& k = ctx_.kernels().get("depthwise_conv", {{0, wg}, {3, uint32_t(s_.kh)}, {4, uint32_t(s_.kw)},
-                                                        {5, uint32_t(s_.activation)}, {6, tn}, {7, uint32_t(s_.stride_x)},
-                                                        {8, uint32_t(s_.dilation_x)}});
+  vk::Kernel& k = ctx_.kernels().get(vk::shaders::depthwise_conv, {{DwK::local_size_x, wg}, {DwK::kh, uint32_t(s_.kh)}, {DwK::kw, uint32_t(s_.kw)},
+                                                                   {DwK::activation, uint32_t(s_.activation)}, {DwK::tn, tn},
+                                                                   {DwK::stride, uint32_t(s_.stride_x)}, {DwK::dil, uint32_t(s_.dilation_x)}});
   const shader::ConvParams p = conv_params(s_, x, y, batch);
   const uint32_t runs = uint32_t(oh) * uint32_t(batch) * ((uint32_t(ow) + tn - 1) / tn);
   rec.dispatch(k, {x.buffer.span().as_texels(kF4), weights_.span().as_texels(kF4), bias_.span().as_texels(kF4),

@@ -9,12 +9,17 @@
 #include <string>
 
 #include "shaders/nn/bcast_params.h"
-#include "shaders/nn/op_params.h"
+#include "shaders/nn/channel_ops_params.h"
+#include "shaders/nn/eltwise_params.h"
+#include "shaders/nn/global_pool_params.h"
+#include "shaders/nn/pool_params.h"
+#include "shaders/nn/rows_params.h"
 #include "shaders/nn/resize_params.h"
 #include "shaders/nn/roi_align_params.h"
 #include "vk/context.hpp"
 #include "vk/error.hpp"
 #include "vk/kernel.hpp"
+#include "vk/shader_table.hpp"
 #include "vk/recorder.hpp"
 
 namespace osop::nn {
@@ -23,17 +28,15 @@ namespace {
 constexpr VkFormat kF4 = VK_FORMAT_R32G32B32A32_SFLOAT;
 constexpr uint32_t kWg = 64;
 
-void run(vk::Context& ctx, vk::Recorder& rec, const char* kernel, std::initializer_list<vk::BufferSpan> b,
-         const shader::OpParams& p, vk::Grid g) {
-  vk::Kernel& k = ctx.kernels().get(kernel, {{0, kWg}});
-  rec.dispatch(k, b, p, g, kernel);
+// One dispatch of a per-texel operator (every one has local_size_x as its spec constant 0).
+template <class Params>
+void run(vk::Context& ctx, vk::Recorder& rec, const vk::Shader& shader, std::initializer_list<vk::BufferSpan> b, const Params& p,
+         vk::Grid g) {
+  vk::Kernel& k = ctx.kernels().get(shader, {{0, kWg}});
+  rec.dispatch(k, b, p, g, shader.name);
 }
 
-shader::OpParams params(const Tensor& x, const Tensor& y) {
-  shader::OpParams p{};
-  p.c4 = uint32_t(x.c4()), p.in_h = x.height, p.in_w = x.width, p.out_h = y.height, p.out_w = y.width;
-  return p;
-}
+uint32_t pixels(const Tensor& t) { return uint32_t(t.height * t.width); }
 
 }  // namespace
 
@@ -41,9 +44,10 @@ void eltwise(vk::Context& ctx, vk::Recorder& rec, Eltwise op, const Tensor& a, c
   if (a.channels != b.channels || a.height != b.height || a.width != b.width || out.channels != a.channels ||
       out.height != a.height || out.width != a.width)
     throw vk::Error("eltwise: operands " + a.shape() + " and " + b.shape() + " and output " + out.shape() + " must match");
-  const char* k = op == Eltwise::Add ? "eltwise_add" : op == Eltwise::Sub ? "eltwise_sub" : "eltwise_mul";
+  namespace sh = vk::shaders;
+  const sh::Eltwise& k = op == Eltwise::Add ? sh::eltwise_add : op == Eltwise::Sub ? sh::eltwise_sub : sh::eltwise_mul;
   run(ctx, rec, k, {a.buffer.span().as_texels(kF4), b.buffer.span().as_texels(kF4), out.buffer.span().as_texels(kF4)},
-      params(a, out), {uint32_t(a.height * a.width), uint32_t(a.c4()), 1});
+      shader::EltwiseParams{uint32_t(a.c4()), pixels(a)}, {pixels(a), uint32_t(a.c4()), 1});
 }
 
 std::vector<int64_t> broadcast_dims(const std::vector<int64_t>& a, const std::vector<int64_t>& b) {
@@ -85,22 +89,21 @@ void eltwise_broadcast(vk::Context& ctx, vk::Recorder& rec, Eltwise op, const Te
   p.n = uint32_t(numel(od)), p.d1 = d4[1], p.d2 = d4[2], p.d3 = d4[3];
   p.a0 = sa[0], p.a1 = sa[1], p.a2 = sa[2], p.a3 = sa[3], p.b0 = sb[0], p.b1 = sb[1], p.b2 = sb[2], p.b3 = sb[3];
   p.modulo = modulo;
-  const char* name = op == Eltwise::Add ? "eltwise_bcast_add" : op == Eltwise::Sub ? "eltwise_bcast_sub" : "eltwise_bcast_mul";
-  vk::Kernel& k = ctx.kernels().get(name, {{0, kWg}});
-  rec.dispatch(k, {a.buffer.span().as_texels(kF4), b.buffer.span().as_texels(kF4), out.buffer.span().as_texels(kF4)}, p,
-               {p.n, 1, 1}, name);
+  namespace sh = vk::shaders;
+  const sh::EltwiseBcast& k = op == Eltwise::Add ? sh::eltwise_bcast_add : op == Eltwise::Sub ? sh::eltwise_bcast_sub : sh::eltwise_bcast_mul;
+  run(ctx, rec, k, {a.buffer.span().as_texels(kF4), b.buffer.span().as_texels(kF4), out.buffer.span().as_texels(kF4)}, p, {p.n, 1, 1});
 }
 
 void unary(vk::Context& ctx, vk::Recorder& rec, Unary op, const Tensor& x, const Tensor& y) {
   if (x.channels != y.channels || x.height != y.height || x.width != y.width)
     throw vk::Error("activation: input " + x.shape() + " and output " + y.shape() + " must match");
-  run(ctx, rec, op == Unary::ReLU ? "relu" : "sigmoid",
-      {x.buffer.span().as_texels(kF4), x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, params(x, y),
-      {uint32_t(x.height * x.width), uint32_t(x.c4()), 1});
+  run(ctx, rec, op == Unary::ReLU ? vk::shaders::relu : vk::shaders::sigmoid,
+      {x.buffer.span().as_texels(kF4), x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)},
+      shader::EltwiseParams{uint32_t(x.c4()), pixels(x)}, {pixels(x), uint32_t(x.c4()), 1});
 }
 
 namespace {
-shader::OpParams pool_params(const PoolShape& s, const Tensor& x, const Tensor& y) {
+shader::PoolParams pool_params(const PoolShape& s, const Tensor& x, const Tensor& y) {
   const int span_y = (s.kh - 1) * s.dilation_y + 1, span_x = (s.kw - 1) * s.dilation_x + 1;
   if (s.kh <= 0 || s.kw <= 0 || s.stride_y <= 0 || s.stride_x <= 0 || s.dilation_y <= 0 || s.dilation_x <= 0 || s.pad_y < 0 ||
       s.pad_x < 0 || s.bottom() < 0 || s.right() < 0 || s.pad_y >= span_y || s.pad_x >= span_x || s.bottom() >= span_y ||
@@ -109,7 +112,8 @@ shader::OpParams pool_params(const PoolShape& s, const Tensor& x, const Tensor& 
   if (y.channels != x.channels || y.height != s.out_h(x.height) || y.width != s.out_w(x.width) || y.height <= 0 || y.width <= 0)
     throw vk::Error("pool2d: input " + x.shape() + " gives " + std::to_string(x.channels) + "x" +
                     std::to_string(s.out_h(x.height)) + "x" + std::to_string(s.out_w(x.width)) + ", output is " + y.shape());
-  shader::OpParams p = params(x, y);
+  shader::PoolParams p{};
+  p.c4 = uint32_t(x.c4()), p.in_h = x.height, p.in_w = x.width, p.out_h = y.height, p.out_w = y.width;
   p.kh = s.kh, p.kw = s.kw, p.stride_y = s.stride_y, p.stride_x = s.stride_x, p.pad_y = s.pad_y, p.pad_x = s.pad_x;
   p.pad_y_end = s.bottom(), p.pad_x_end = s.right(), p.dil_y = s.dilation_y, p.dil_x = s.dilation_x;
   p.flags = s.count_include_pad ? 1u : 0u;
@@ -118,7 +122,7 @@ shader::OpParams pool_params(const PoolShape& s, const Tensor& x, const Tensor& 
 }  // namespace
 
 void pool2d(vk::Context& ctx, vk::Recorder& rec, const PoolShape& s, const Tensor& x, const Tensor& y) {
-  run(ctx, rec, s.max ? "max_pool2d" : "avg_pool2d", {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)},
+  run(ctx, rec, s.max ? vk::shaders::max_pool2d : vk::shaders::avg_pool2d, {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)},
       pool_params(s, x, y), {uint32_t(y.height * y.width), uint32_t(y.c4()), 1});
 }
 
@@ -127,9 +131,9 @@ void max_pool2d_indices(vk::Context& ctx, vk::Recorder& rec, const PoolShape& s,
   if (!s.max) throw vk::Error("max_pool2d_indices: an average pool has no indices");
   if (indices.channels != y.channels || indices.height != y.height || indices.width != y.width)
     throw vk::Error("max_pool2d_indices: indices " + indices.shape() + " must have the output's shape " + y.shape());
-  shader::OpParams p = pool_params(s, x, y);
+  shader::PoolParams p = pool_params(s, x, y);
   p.flags |= column_major ? 2u : 0u;
-  run(ctx, rec, "max_pool2d_indices",
+  run(ctx, rec, vk::shaders::max_pool2d_indices,
       {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4), indices.buffer.span().as_texels(kF4)}, p,
       {uint32_t(y.height * y.width), uint32_t(y.c4()), 1});
 }
@@ -137,8 +141,8 @@ void max_pool2d_indices(vk::Context& ctx, vk::Recorder& rec, const PoolShape& s,
 void global_avg_pool(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const Tensor& y) {
   if (y.channels != x.channels || y.height != 1 || y.width != 1)
     throw vk::Error("global_avg_pool: input " + x.shape() + " needs a " + std::to_string(x.channels) + "x1x1 output, got " + y.shape());
-  run(ctx, rec, "global_avg_pool", {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, params(x, y),
-      {uint32_t(x.c4()), 1, 1});
+  run(ctx, rec, vk::shaders::global_avg_pool, {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)},
+      shader::GlobalPoolParams{uint32_t(x.c4()), pixels(x)}, {uint32_t(x.c4()), 1, 1});
 }
 
 void resize(vk::Context& ctx, vk::Recorder& rec, const ResizeSpec& s, const Tensor& x, const Tensor& y) {
@@ -150,10 +154,9 @@ void resize(vk::Context& ctx, vk::Recorder& rec, const ResizeSpec& s, const Tens
   p.scale_x = s.scale_x > 0 ? s.scale_x : float(y.width) / float(x.width);
   p.cubic_a = s.cubic_a, p.exclude_outside = s.exclude_outside ? 1u : 0u;
   p.roi_y0 = s.roi_y0, p.roi_x0 = s.roi_x0, p.roi_y1 = s.roi_y1, p.roi_x1 = s.roi_x1, p.extrapolation = s.extrapolation;
-  const char* name = s.cubic ? "resize_cubic" : s.linear ? "resize_linear" : "resize_nearest";
-  vk::Kernel& k = ctx.kernels().get(name, {{0, kWg}});
-  rec.dispatch(k, {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p,
-               {uint32_t(y.height * y.width), uint32_t(y.c4()), 1}, name);
+  namespace sh = vk::shaders;
+  run(ctx, rec, s.cubic ? sh::resize_cubic : s.linear ? sh::resize_linear : sh::resize_nearest,
+      {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p, {pixels(y), uint32_t(y.c4()), 1});
 }
 
 void resize(vk::Context& ctx, vk::Recorder& rec, ResizeMode mode, const Tensor& x, const Tensor& y) {
@@ -176,17 +179,16 @@ void roi_align(vk::Context& ctx, vk::Recorder& rec, const RoiAlignSpec& s, const
   p.grid_h = uint32_t(s.sampling > 0 ? s.sampling : std::max(1, int(std::ceil(p.h / float(y.height)))));
   p.grid_w = uint32_t(s.sampling > 0 ? s.sampling : std::max(1, int(std::ceil(p.w / float(y.width)))));
   p.max_mode = s.max ? 1u : 0u;
-  vk::Kernel& k = ctx.kernels().get("roi_align", {{0, kWg}});
-  rec.dispatch(k, {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p,
-               {uint32_t(y.height * y.width), uint32_t(y.c4()), 1}, "roi_align");
+  run(ctx, rec, vk::shaders::roi_align, {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p,
+      {pixels(y), uint32_t(y.c4()), 1});
 }
 
 void softmax_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const Tensor& y) {
   if (y.channels != x.channels || y.height != x.height || y.width != x.width)
     throw vk::Error("softmax: input " + x.shape() + " and output " + y.shape() + " must match");
-  shader::OpParams p = params(x, y);
-  p.stride_y = uint32_t(x.channels);
-  run(ctx, rec, "softmax_channels", {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p,
+  shader::ChannelOpsParams p{};
+  p.c4 = uint32_t(y.c4()), p.pixels = pixels(x), p.channels = uint32_t(x.channels);
+  run(ctx, rec, vk::shaders::softmax_channels, {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p,
       {uint32_t(x.height * x.width), 1, 1});
 }
 
@@ -194,10 +196,10 @@ void argmax_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const
   if (y.channels != 1 || y.height != x.height || y.width != x.width)
     throw vk::Error("argmax: input " + x.shape() + " needs a 1x" + std::to_string(x.height) + "x" + std::to_string(x.width) +
                     " output, got " + y.shape());
-  shader::OpParams p = params(x, y);
-  p.stride_y = uint32_t(x.channels);
+  shader::ChannelOpsParams p{};
+  p.c4 = uint32_t(y.c4()), p.pixels = pixels(x), p.channels = uint32_t(x.channels);
   p.flags = last_of_ties ? 1u : 0u;
-  run(ctx, rec, "argmax_channels", {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p,
+  run(ctx, rec, vk::shaders::argmax_channels, {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p,
       {uint32_t(x.height * x.width), 1, 1});
 }
 
@@ -205,10 +207,9 @@ void concat_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& a, const
   if (a.height != b.height || a.width != b.width || y.height != a.height || y.width != a.width ||
       y.channels != a.channels + b.channels)
     throw vk::Error("concat: " + a.shape() + " and " + b.shape() + " do not concatenate into " + y.shape());
-  shader::OpParams p = params(y, y);
-  p.kw = uint32_t(a.channels);
-  p.kh = uint32_t(b.channels);
-  run(ctx, rec, "concat_channels",
+  shader::ChannelOpsParams p{};
+  p.c4 = uint32_t(y.c4()), p.pixels = pixels(y), p.channels = uint32_t(a.channels), p.channels_b = uint32_t(b.channels);
+  run(ctx, rec, vk::shaders::concat_channels,
       {a.buffer.span().as_texels(kF4), b.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p,
       {uint32_t(y.height * y.width), 1, 1});
 }
@@ -218,11 +219,8 @@ void to_rows(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const vk::Buf
   if (ld < uint32_t(x.channels))
     throw vk::Error("to_rows: row stride " + std::to_string(ld) + " must be >= " + std::to_string(x.channels) + " channels");
   if (rows.size() < bytes) throw vk::Error("to_rows: the output buffer is smaller than " + x.shape() + " rows of " + std::to_string(ld));
-  shader::OpParams p = params(x, x);
-  p.kh = uint32_t(x.channels);
-  p.kw = ld;
-  run(ctx, rec, "to_rows", {x.buffer.span().as_texels(kF4), rows.span(0, bytes)}, p,
-      {uint32_t(x.height * x.width), (ld + 3) / 4, 1});
+  const shader::RowsParams p{uint32_t(x.c4()), pixels(x), uint32_t(x.channels), ld};
+  run(ctx, rec, vk::shaders::to_rows, {x.buffer.span().as_texels(kF4), rows.span(0, bytes)}, p, {pixels(x), (ld + 3) / 4, 1});
 }
 
 void from_rows(vk::Context& ctx, vk::Recorder& rec, const vk::Buffer& rows, uint32_t ld, const Tensor& y) {
@@ -230,11 +228,9 @@ void from_rows(vk::Context& ctx, vk::Recorder& rec, const vk::Buffer& rows, uint
   if (ld < uint32_t(y.channels))
     throw vk::Error("from_rows: row stride " + std::to_string(ld) + " must be >= " + std::to_string(y.channels) + " channels");
   if (rows.size() < bytes) throw vk::Error("from_rows: the input buffer is smaller than " + y.shape() + " rows of " + std::to_string(ld));
-  shader::OpParams p = params(y, y);
-  p.kh = uint32_t(y.channels);
-  p.kw = ld;
-  run(ctx, rec, "from_rows", {rows.span(0, bytes).as_texels(VK_FORMAT_R32_SFLOAT), y.buffer.span().as_texels(kF4)}, p,
-      {uint32_t(y.height * y.width), uint32_t(y.c4()), 1});
+  const shader::RowsParams p{uint32_t(y.c4()), pixels(y), uint32_t(y.channels), ld};
+  run(ctx, rec, vk::shaders::from_rows, {rows.span(0, bytes).as_texels(VK_FORMAT_R32_SFLOAT), y.buffer.span().as_texels(kF4)}, p,
+      {pixels(y), uint32_t(y.c4()), 1});
 }
 
 }  // namespace osop::nn

@@ -12,18 +12,12 @@
 #include "render/rasterizer.hpp"
 #include "vk/recorder.hpp"
 #include "vk/scheduler.hpp"
+#include "io/stopwatch.hpp"
 
 namespace osop::pipeline {
 namespace {
 
-using Clock = std::chrono::steady_clock;
-double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 constexpr int T = nets::kTemplateSize;
-
-double rotation_deg(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
-  const double c = std::clamp(((a.transpose() * b).trace() - 1) / 2, -1.0, 1.0);
-  return std::acos(c) * 180 / M_PI;
-}
 
 // Top `n` templates by similarity, none within `deg` of a better one.
 std::vector<int> top_templates(const std::vector<float>& sim, const TemplateBank& bank, int n, double deg) {
@@ -34,7 +28,7 @@ std::vector<int> top_templates(const std::vector<float>& sim, const TemplateBank
   std::vector<int> out;
   for (size_t i = 0; i < keep && int(out.size()) < n; ++i) {
     bool near = false;
-    for (int j : out) near = near || rotation_deg(bank.views[size_t(order[i])].pose.R, bank.views[size_t(j)].pose.R) < deg;
+    for (int j : out) near = near || rotation_angle_deg(bank.views[size_t(order[i])].pose.R, bank.views[size_t(j)].pose.R) < deg;
     if (!near) out.push_back(order[i]);
   }
   return out;
@@ -305,13 +299,13 @@ Estimator::Instance Estimator::crop_instance(const Component& c, const Image8& r
 std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const nets::Levels& patch, int ti, const std::vector<float>& sim,
                                                bool verify, const Intrinsics& K, int W, int H, const std::vector<float>* depth,
                                                const ObjectModel& obj, Verifier& verifier, EstimateResult& res) {
-  auto t = Clock::now();
+  Stopwatch t;
   if (!depth && o_.rgb_pose == EstimatorOptions::RgbPose::Template) {
     Estimate h = base;
     h.template_index = ti;
     h.similarity = sim[size_t(ti)];
     const pose::PoseResult r = template_pose(obj.bank, ti, base.crop, K);
-    res.times.stage4 += since(t);
+    res.times.stage4 += t.seconds();
     if (!r.ok) return std::nullopt;
     h.pose = r.pose;
     double score = std::max(0.0, h.similarity);
@@ -325,8 +319,8 @@ std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const nets:
   Correspondences c = decode_correspondences(mt, obj.stage3_template(n_, size_t(ti)), base.crop);
   h.points2d = std::move(c.image), h.points3d = std::move(c.model);
   h.matches = int(h.points2d.size());
-  res.times.stage3 += since(t);
-  t = Clock::now();
+  res.times.stage3 += t.seconds();
+  t.restart();
   const double d = obj.mesh.diameter;
   double score = 0;
   if (depth) {  // Kabsch on back-projected depth
@@ -337,12 +331,12 @@ std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const nets:
       const float z = (*depth)[size_t(y) * W + x];
       if (z <= 0) continue;
       src.push_back(h.points3d[i]);
-      dst.emplace_back((h.points2d[i].x() - K.cx) * z / K.fx, (h.points2d[i].y() - K.cy) * z / K.fy, z);
+      dst.push_back(K.unproject(h.points2d[i].x(), h.points2d[i].y(), z));
     }
     pose::KabschOptions ko;
     ko.inlier_mm = o_.kabsch_inlier_d * d;
     const pose::PoseResult r = src.size() >= 3 ? pose::kabsch_ransac(src, dst, ko) : pose::PoseResult{};
-    res.times.stage4 += since(t);
+    res.times.stage4 += t.seconds();
     if (!r.ok) return std::nullopt;
     h.pose = r.pose, h.inliers = int(r.inliers.size());
     score = verify ? verifier.depth_fit(h.pose, K, W, H, *depth, o_.depth_fit_d * d) : r.score;
@@ -357,7 +351,7 @@ std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const nets:
     } else {
       r = h.matches >= 6 ? pose::solve_pnp_ransac(h.points3d, h.points2d, K, po) : pose::PoseResult{};
     }
-    res.times.stage4 += since(t);
+    res.times.stage4 += t.seconds();
     if (!r.ok) return std::nullopt;
     h.pose = r.pose, h.inliers = int(r.inliers.size());
     score = double(h.inliers) / std::max(1, h.matches) * std::sqrt(double(h.inliers));  // share and support
@@ -391,7 +385,7 @@ void Estimator::refine_icp(std::vector<Fit>& fits, const Estimate& base, const I
 }
 
 EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const std::vector<float>* depth, const ObjectModel& obj) {
-  const auto t_start = Clock::now();
+  const Stopwatch t_start;
   const int W = rgb.width, H = rgb.height;
   if (W < 32 || H < 32 || rgb.channels < 3) throw std::invalid_argument("estimate: need an RGB image of at least 32x32");
   check_intrinsics(K, W, H);
@@ -399,16 +393,16 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     throw std::invalid_argument("estimate: the depth map has " + std::to_string(depth->size()) + " pixels, the image " +
                                 std::to_string(W) + "x" + std::to_string(H));
   EstimateResult res;
-  auto t = Clock::now();
+  Stopwatch t;
   run_stage1(rgb, obj, res);
-  res.times.stage1 = since(t);
+  res.times.stage1 = t.seconds();
 
   Verifier verifier(n_, obj.mesh);
   int instances = 0;
   for (const Component& c : components(res.mask, res.mask_width, res.mask_height, o_.mask_threshold, o_.mask_grow_threshold)) {
     if (c.pixels < o_.min_instance_pixels || instances >= o_.max_instances) break;
     ++instances;
-    t = Clock::now();  // stage 2, on the crop (or the enlarged crop) whose best template matches best
+    t.restart();  // stage 2, on the crop (or the enlarged crop) whose best template matches best
     const std::vector<double> scales = o_.crop_scales.empty() ? std::vector<double>{1.0} : o_.crop_scales;
     Instance in;
     PatchMatch pm;
@@ -424,7 +418,7 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     // last crop tried is matched again, so that stage 3 sees its own features.
     if (best_k + 1 != scales.size()) pm = match_templates(in.patch, in.estimate.crop_mask, obj, &res.times.gpu_stage2_ms);
     const std::vector<int> hyps = top_templates(pm.similarities, obj.bank, o_.hypotheses, o_.suppression_deg);
-    res.times.stage2 += since(t);
+    res.times.stage2 += t.seconds();
     // With depth, hypotheses are ranked by how well the rendered model fits the depth map
     // (several hypotheses or ICP); a single one keeps Kabsch's own inlier score. Without,
     // by PnP's inliers, times the silhouette's fit to stage 1's mask where asked.
@@ -435,16 +429,16 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
       if (auto f = solve(in.estimate, pm.levels, ti, pm.similarities, verify, K, W, H, depth, obj, verifier, res)) fits.push_back(std::move(*f));
     if (fits.empty()) continue;
     std::stable_sort(fits.begin(), fits.end(), [](const Fit& a, const Fit& b) { return a.score > b.score; });
-    t = Clock::now();
+    t.restart();
     if (depth && o_.icp) refine_icp(fits, in.estimate, K, W, H, *depth, obj, verifier);
-    res.times.stage4 += since(t);
+    res.times.stage4 += t.seconds();
     Estimate& best = fits.front().estimate;
     const double share = double(best.inliers) / std::max(1, best.matches);
     best.score = in.stage1_score * (depth && verify ? fits.front().score : share);
     res.estimates.push_back(std::move(best));
   }
   std::sort(res.estimates.begin(), res.estimates.end(), [](const Estimate& a, const Estimate& b) { return a.score > b.score; });
-  res.times.total = since(t_start);
+  res.times.total = t_start.seconds();
   return res;
 }
 

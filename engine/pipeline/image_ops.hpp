@@ -5,7 +5,7 @@
 #include <vector>
 
 #include "io/image.hpp"
-#include "render/camera.hpp"
+#include "geometry/camera.hpp"
 
 namespace osop::pipeline {
 

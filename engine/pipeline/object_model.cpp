@@ -8,6 +8,7 @@
 #include "vk/error.hpp"
 #include "vk/recorder.hpp"
 #include "vk/scheduler.hpp"
+#include "io/stopwatch.hpp"
 
 namespace osop::pipeline {
 
@@ -110,7 +111,7 @@ void weight_cells_by_template_masks(std::vector<float>& d, const TemplateBank& b
 
 ObjectModel load_object(Networks& n, const std::string& model_path, const ObjectOptions& o,
                         const std::function<void(const char*, size_t, size_t)>& progress) {
-  const auto t0 = std::chrono::steady_clock::now();
+  const Stopwatch t0;
   if (o.onboard.views.size != T)
     throw std::invalid_argument("templates must be " + std::to_string(T) + " pixels (the networks' input), not " +
                                 std::to_string(o.onboard.views.size));
@@ -231,7 +232,7 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
     m.cells = vk::Buffer(n.ctx, cells.size() * 4, vk::MemoryUsage::Device, "template cells");
     n.sched.upload(m.cells, cells.data(), cells.size() * 4);
   }
-  m.onboard_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  m.onboard_seconds = t0.seconds();
   return m;
 }
 

@@ -15,7 +15,7 @@
 
 #include <memory>
 
-#include "render/camera.hpp"
+#include "geometry/camera.hpp"
 #include "render/mesh.hpp"
 #include "pipeline/networks.hpp"
 #include "render/onboarding.hpp"

@@ -224,7 +224,7 @@ void depth_to_cloud(const std::vector<float>& depth, int w, int h, const Intrins
                     std::vector<Eigen::Vector3d>* nrm) {
   auto at = [&](int x, int y) {
     const double z = depth[size_t(y) * w + x];
-    return Eigen::Vector3d((x - K.cx) * z / K.fx, (y - K.cy) * z / K.fy, z);
+    return K.unproject(x, y, z);
   };
   pts->clear();
   nrm->clear();

@@ -14,7 +14,7 @@
 #include <string>
 #include <vector>
 
-#include "render/camera.hpp"
+#include "geometry/camera.hpp"
 
 namespace osop::pose {
 

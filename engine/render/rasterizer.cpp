@@ -10,6 +10,7 @@
 #include "vk/kernel.hpp"
 #include "vk/recorder.hpp"
 #include "vk/scheduler.hpp"
+#include "vk/shader_table.hpp"
 
 namespace osop {
 namespace {
@@ -139,8 +140,8 @@ RenderOutput Rasterizer::render(const RenderBatch& b) {
       {std::max<uint64_t>(1, range / (pixels * 16)), caps.max_workgroup_count[1], V}));
   if (pixels * 16 > range) throw vk::Error("render: one " + std::to_string(W) + "x" + std::to_string(H) + " view exceeds a binding");
 
-  vk::Kernel& depth_k = ctx_.kernels().get("raster_depth", {{0, kWorkgroup}});
-  vk::Kernel& resolve_k = ctx_.kernels().get("raster_resolve", {{0, kWorkgroup}});
+  vk::Kernel& depth_k = ctx_.kernels().get(vk::shaders::raster_depth, {{vk::shaders::RasterDepth::local_size_x, kWorkgroup}});
+  vk::Kernel& resolve_k = ctx_.kernels().get(vk::shaders::raster_resolve, {{vk::shaders::RasterResolve::local_size_x, kWorkgroup}});
   vk::Buffer keys(ctx_, pixels * per_chunk * 8, vk::MemoryUsage::Device, "raster keys");
   vk::Buffer rgb(ctx_, pixels * per_chunk * 4, vk::MemoryUsage::Device, "raster rgb");
   vk::Buffer depth(ctx_, pixels * per_chunk * 4, vk::MemoryUsage::Device, "raster depth");

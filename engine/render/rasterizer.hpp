@@ -14,7 +14,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "render/camera.hpp"
+#include "geometry/camera.hpp"
 #include "render/mesh.hpp"
 #include "vk/buffer.hpp"
 #include "vk/fwd.hpp"

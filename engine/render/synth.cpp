@@ -17,6 +17,7 @@
 #include "io/text_file.hpp"
 #include "render/backgrounds.hpp"
 #include "render/rasterizer.hpp"
+#include "io/stopwatch.hpp"
 
 namespace osop {
 namespace {
@@ -72,7 +73,7 @@ void apply_camera_effects(Image8& img, std::mt19937_64& rng) {
 }
 
 SynthStats synthesize(vk::Context& ctx, vk::Scheduler& sched, const SynthOptions& o) {
-  const auto t0 = std::chrono::steady_clock::now();
+  const Stopwatch t0;
   if (o.width < 16 || o.height < 16 || o.images < 1 || o.scenes < 1 || o.objects < 1 || o.objects > 255)
     throw std::invalid_argument("synth: need width, height >= 16, scenes, images >= 1 and 1..255 objects per image");
   if (!fs::is_directory(o.models_dir)) throw std::runtime_error("synth: model folder '" + o.models_dir + "' does not exist");
@@ -253,7 +254,7 @@ SynthStats synthesize(vk::Context& ctx, vk::Scheduler& sched, const SynthOptions
   }
   write_json(root / "camera.json", camera_json);
   write_json(root / "test_targets_bop19.json", targets);
-  stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  stats.seconds = t0.seconds();
   return stats;
 }
 

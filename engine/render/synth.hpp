@@ -20,7 +20,7 @@
 #include <vector>
 
 #include "io/image.hpp"
-#include "render/camera.hpp"
+#include "geometry/camera.hpp"
 #include "vk/fwd.hpp"
 
 namespace osop {

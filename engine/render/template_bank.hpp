@@ -19,7 +19,7 @@
 #include <vector>
 
 #include "io/image.hpp"
-#include "render/camera.hpp"
+#include "geometry/camera.hpp"
 #include "render/view_sampling.hpp"
 
 namespace osop {

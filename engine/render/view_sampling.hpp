@@ -8,7 +8,7 @@
 #include <Eigen/Core>
 #include <vector>
 
-#include "render/camera.hpp"
+#include "geometry/camera.hpp"
 #include "render/mesh.hpp"
 
 namespace osop {

@@ -10,10 +10,30 @@
 
 namespace osop::vk {
 
+void check_spec_constants(const std::string& variant, const Reflection& refl, const SpecConstants& spec) {
+  auto declared = [&] {
+    std::string s;
+    for (const auto& c : refl.spec_constants) s += (s.empty() ? "" : ", ") + std::to_string(c.id) + " " + c.name;
+    return s.empty() ? std::string("none") : s;
+  };
+  for (size_t i = 0; i < spec.size(); ++i) {
+    const auto [id, value] = spec[i];
+    const SpecConstant* c = refl.spec_constant(id);
+    if (!c)
+      throw Error("kernel '" + variant + "': specialization constant id " + std::to_string(id) +
+                  " is not declared by the shader (it declares " + declared() + ")");
+    for (size_t j = 0; j < i; ++j)
+      if (spec[j].first == id) throw Error("kernel '" + variant + "': specialization constant " + c->name + " is given twice");
+    if (c->type == SpecConstant::Type::Bool && value > 1)
+      throw Error("kernel '" + variant + "': specialization constant " + c->name + " is a bool, given " + std::to_string(value));
+  }
+}
+
 Kernel::Kernel(Context& ctx, const std::string& variant, const SpecConstants& spec)
     : ctx_(ctx), name_(variant) {
   const auto words = shader_spirv(variant);
   refl_ = reflect_spirv(words);
+  check_spec_constants(variant, refl_, spec);
   local_size_ = refl_.local_size;
   for (const auto& [id, value] : spec)
     for (int d = 0; d < 3; ++d)
@@ -137,7 +157,8 @@ KernelCache::~KernelCache() {
   vkDestroyPipelineCache(ctx_.device(), cache_, nullptr);
 }
 
-Kernel& KernelCache::get(const std::string& variant, const SpecConstants& spec) {
+Kernel& KernelCache::get(const Shader& shader, const SpecConstants& spec) {
+  const std::string variant = shader.name;
   SpecConstants key = spec;
   std::sort(key.begin(), key.end());
   auto it = kernels_.find({variant, key});

@@ -14,6 +14,7 @@
 #include <utility>
 #include <vector>
 
+#include "vk/shader_registry.hpp"
 #include "vk/spirv_reflect.hpp"
 
 namespace osop::vk {
@@ -32,6 +33,10 @@ inline VkDescriptorType descriptor_type(BindingKind k) {
 
 // (specialization constant id, 32-bit value) pairs.
 using SpecConstants = std::vector<std::pair<uint32_t, uint32_t>>;
+
+// Every id in `spec` must be one the module declares (SPIR-V reflection), once, and a bool
+// constant gets 0 or 1; throws osop::vk::Error naming the variant and what it declares.
+void check_spec_constants(const std::string& variant, const Reflection& refl, const SpecConstants& spec);
 
 class Kernel {
  public:
@@ -66,7 +71,9 @@ class KernelCache {
  public:
   explicit KernelCache(Context& ctx);
   ~KernelCache();
-  Kernel& get(const std::string& variant, const SpecConstants& spec = {});
+  // A variant of the generated table (vk/shader_table.hpp) with constants by its ids, e.g.
+  //   get(shaders::gemm_nt, {{shaders::Gemm::local_size_x, 64}, {shaders::Gemm::tm, 8}})
+  Kernel& get(const Shader& shader, const SpecConstants& spec = {});
   VkPipelineCache pipeline_cache() const { return cache_; }
   const std::string& pipeline_cache_file() const { return path_; }  // "" when not persisted
 

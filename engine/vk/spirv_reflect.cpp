@@ -24,6 +24,9 @@ enum : uint32_t {
   OpTypeRuntimeArray = 29,
   OpTypeStruct = 30,
   OpTypePointer = 32,
+  OpTypeBool = 20,
+  OpSpecConstantTrue = 48,
+  OpSpecConstantFalse = 49,
   OpConstant = 43,
   OpConstantComposite = 44,
   OpSpecConstant = 50,
@@ -67,6 +70,8 @@ Reflection reflect_spirv(std::span<const uint32_t> w) {
   std::unordered_map<uint32_t, bool> nonwritable, nonreadable;  // id (var or struct)
   std::vector<std::pair<uint32_t, uint32_t>> variables;          // (id, pointer type)
   std::array<uint32_t, 3> mode_local{1, 1, 1};
+  std::vector<std::pair<uint32_t, uint32_t>> spec_scalars;  // (result id, result type) of scalar spec constants
+  std::unordered_map<uint32_t, bool> spec_bools;           // bool spec constant id -> default
 
   for (size_t i = 5; i < w.size();) {
     const uint32_t op = w[i] & 0xffffu, n = w[i] >> 16;
@@ -79,6 +84,7 @@ Reflection reflect_spirv(std::span<const uint32_t> w) {
       case OpExecutionMode:
         if (a[1] == kModeLocalSize) mode_local = {a[2], a[3], a[4]};
         break;
+      case OpTypeBool:
       case OpTypeInt:
       case OpTypeFloat:
       case OpTypeVector:
@@ -91,9 +97,16 @@ Reflection reflect_spirv(std::span<const uint32_t> w) {
       case OpTypeSampledImage:
         types[a[0]] = {op, std::vector<uint32_t>(a + 1, a + n - 1)};
         break;
-      case OpConstant:
       case OpSpecConstant:
+        spec_scalars.emplace_back(a[1], a[0]);
+        [[fallthrough]];
+      case OpConstant:
         constants[a[1]] = a[2];
+        break;
+      case OpSpecConstantTrue:
+      case OpSpecConstantFalse:
+        spec_scalars.emplace_back(a[1], a[0]);
+        spec_bools[a[1]] = op == OpSpecConstantTrue;
         break;
       case OpConstantComposite:
       case OpSpecConstantComposite:
@@ -141,6 +154,29 @@ Reflection reflect_spirv(std::span<const uint32_t> w) {
       if (spec_ids.count(c)) r.local_size_spec_id[d] = static_cast<int>(spec_ids[c]);
     }
   }
+
+  // Specialization constants: every scalar one with a SpecId, named by OpName (glslang
+  // names constant_id ones) or by the workgroup dimension it sets.
+  for (const auto& [cid, tid] : spec_scalars) {
+    const auto sid = spec_ids.find(cid);
+    if (sid == spec_ids.end()) continue;
+    SpecConstant c;
+    c.id = sid->second;
+    const Type& t = types.at(tid);
+    c.type = t.op == OpTypeBool    ? SpecConstant::Type::Bool
+             : t.op == OpTypeFloat ? SpecConstant::Type::Float
+             : (t.op == OpTypeInt && t.args.size() > 1 && t.args[1]) ? SpecConstant::Type::Int
+                                                                     : SpecConstant::Type::Uint;
+    c.default_value = c.type == SpecConstant::Type::Bool ? uint32_t(spec_bools[cid]) : constants[cid];
+    for (int d = 0; d < 3; ++d)
+      if (r.local_size_spec_id[d] == int(c.id)) c.name = std::string("local_size_") + char('x' + d);
+    if (c.name.empty()) c.name = names.count(cid) ? names[cid] : "constant_" + std::to_string(c.id);
+    r.spec_constants.push_back(c);
+  }
+  std::sort(r.spec_constants.begin(), r.spec_constants.end(), [](const auto& x, const auto& y) { return x.id < y.id; });
+  for (size_t i = 1; i < r.spec_constants.size(); ++i)
+    if (r.spec_constants[i].id == r.spec_constants[i - 1].id)
+      throw Error("SPIR-V reflection: specialization constant id " + std::to_string(r.spec_constants[i].id) + " is declared twice");
 
   // Byte size of a type laid out with explicit offsets (std430 / push-constant rules).
   std::function<uint32_t(uint32_t)> size_of = [&](uint32_t tid) -> uint32_t {
@@ -222,6 +258,12 @@ Reflection reflect_spirv(std::span<const uint32_t> w) {
     if (r.bindings[i].binding != i)
       throw Error("SPIR-V reflection: bindings must be numbered 0..n-1 without gaps");
   return r;
+}
+
+const SpecConstant* Reflection::spec_constant(uint32_t id) const {
+  for (const auto& c : spec_constants)
+    if (c.id == id) return &c;
+  return nullptr;
 }
 
 }  // namespace osop::vk

@@ -25,11 +25,22 @@ struct ReflectedBinding {
   std::string name;  // the block's instance name, for error messages
 };
 
+// A specialization constant the module declares (layout(constant_id = N) const T NAME, or
+// local_size_{x,y,z}_id, named local_size_x ... here).
+struct SpecConstant {
+  uint32_t id = 0;
+  std::string name;
+  enum class Type { Bool, Int, Uint, Float } type = Type::Uint;
+  uint32_t default_value = 0;  // the 32-bit pattern the module gives it
+};
+
 struct Reflection {
   std::vector<ReflectedBinding> bindings;  // sorted by binding
   uint32_t push_constant_size = 0;         // bytes; 0 when the shader has no block
   std::array<uint32_t, 3> local_size{1, 1, 1};
   std::array<int, 3> local_size_spec_id{-1, -1, -1};  // SpecId that sets each, or -1
+  std::vector<SpecConstant> spec_constants;           // sorted by id
+  const SpecConstant* spec_constant(uint32_t id) const;  // null when not declared
 };
 
 // Throws osop::vk::Error on a module that is not SPIR-V or uses what this does not handle.

@@ -2,8 +2,7 @@
 // Operators along the channel axis of C4HW4 tensors, one invocation per pixel:
 //   OP=0 softmax: y = exp(x - max_c x) / sum_c exp(x - max_c x)   (y: same shape)
 //   OP=1 argmax:  y.x = index of the largest channel (first on ties; last with pc.flags & 1), as a float; y is 1 x h x w
-//   OP=2 concat:  y = [a; b] along channels (a has c channels, b has kh channels; push
-//                 constants reuse the pool fields: kh = channels of b, kw = channels of a)
+//   OP=2 concat:  y = [a; b] along channels (a has pc.channels, b pc.channels_b)
 // Padding channels (beyond the real count) are ignored on input and written as 0.
 // Bindings: OP 0/1: 0 x, 1 y; OP 2: 0 a, 1 b, 2 y. Grid: x = h*w.
 #extension GL_GOOGLE_include_directive : require
@@ -15,16 +14,15 @@ layout(binding = 2, rgba32f) uniform writeonly imageBuffer Y;
 #else
 layout(binding = 1, rgba32f) uniform writeonly imageBuffer Y;
 #endif
-#include "op_params.h"
+#include "channel_ops_params.h"
 
-// pc.stride_y carries the real channel count of X for OP 0/1.
 float channel(int c, uint p, uint n) { return texelFetch(X, (c / 4) * int(n) + int(p))[c % 4]; }
 
 void main() {
-  const uint p = gl_GlobalInvocationID.x, n = pc.in_h * pc.in_w;
+  const uint p = gl_GlobalInvocationID.x, n = pc.pixels;
   if (p >= n) return;
 #if OP == 0
-  const int C = int(pc.stride_y);
+  const int C = int(pc.channels);
   float m = -3.402823466e38;
   for (int c = 0; c < C; ++c) m = max(m, channel(c, p, n));
   float s = 0.0;
@@ -36,7 +34,7 @@ void main() {
     imageStore(Y, q * int(n) + int(p), v);
   }
 #elif OP == 1
-  const int C = int(pc.stride_y);
+  const int C = int(pc.channels);
   float m = channel(0, p, n);
   int best = 0;
   for (int c = 1; c < C; ++c) {
@@ -45,7 +43,7 @@ void main() {
   }
   imageStore(Y, int(p), vec4(float(best), 0.0, 0.0, 0.0));
 #else
-  const int ca = int(pc.kw), cb = int(pc.kh);
+  const int ca = int(pc.channels), cb = int(pc.channels_b);
   for (int q = 0; q < int(pc.c4); ++q) {  // output quads
     vec4 v = vec4(0.0);
     for (int k = 0; k < 4; ++k) {

@@ -7,9 +7,9 @@ layout(local_size_x_id = 0) in;
 layout(binding = 0) uniform samplerBuffer A;
 layout(binding = 1) uniform samplerBuffer B;
 layout(binding = 2, rgba32f) uniform writeonly imageBuffer Y;
-#include "op_params.h"
+#include "eltwise_params.h"
 void main() {
-  const uint p = gl_GlobalInvocationID.x, c = gl_GlobalInvocationID.y, n = pc.out_h * pc.out_w;
+  const uint p = gl_GlobalInvocationID.x, c = gl_GlobalInvocationID.y, n = pc.pixels;
   if (p >= n || c >= pc.c4) return;
   const int i = int(c * n + p);
   const vec4 a = texelFetch(A, i), b = texelFetch(B, i);

@@ -6,15 +6,14 @@
 layout(local_size_x_id = 0) in;
 layout(binding = 0) uniform samplerBuffer R;
 layout(binding = 1, rgba32f) uniform writeonly imageBuffer Y;
-#include "op_params.h"
-// op_params reuse: c4, in_h, in_w; kh = channels, kw = ld.
+#include "rows_params.h"
 void main() {
-  const uint p = gl_GlobalInvocationID.x, q = gl_GlobalInvocationID.y, n = pc.in_h * pc.in_w;
+  const uint p = gl_GlobalInvocationID.x, q = gl_GlobalInvocationID.y, n = pc.pixels;
   if (p >= n || q >= pc.c4) return;
   vec4 v = vec4(0.0);
   for (uint k = 0; k < 4u; ++k) {
     const uint c = q * 4u + k;
-    if (c < pc.kh) v[k] = texelFetch(R, int(p * pc.kw + c)).x;
+    if (c < pc.channels) v[k] = texelFetch(R, int(p * pc.ld + c)).x;
   }
   imageStore(Y, int(q * n + p), v);
 }

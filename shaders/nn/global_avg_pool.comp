@@ -5,11 +5,11 @@
 layout(local_size_x_id = 0) in;
 layout(binding = 0) uniform samplerBuffer X;
 layout(binding = 1, rgba32f) uniform writeonly imageBuffer Y;
-#include "op_params.h"
+#include "global_pool_params.h"
 void main() {
   const uint c = gl_GlobalInvocationID.x;
   if (c >= pc.c4) return;
-  const int n = int(pc.in_h * pc.in_w);
+  const int n = int(pc.pixels);
   vec4 acc = vec4(0.0);
   for (int i = 0; i < n; ++i) acc += texelFetch(X, int(c) * n + i);
   imageStore(Y, int(c), acc / float(n));

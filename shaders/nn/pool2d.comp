@@ -14,7 +14,7 @@ layout(binding = 1, rgba32f) uniform writeonly imageBuffer Y;
 #if INDICES
 layout(binding = 2, rgba32f) uniform writeonly imageBuffer I;
 #endif
-#include "op_params.h"
+#include "pool_params.h"
 void main() {
   const uint p = gl_GlobalInvocationID.x, c = gl_GlobalInvocationID.y;
   if (p >= pc.out_h * pc.out_w || c >= pc.c4) return;

@@ -6,14 +6,13 @@
 layout(local_size_x_id = 0) in;
 layout(binding = 0) uniform samplerBuffer X;
 layout(binding = 1) writeonly buffer Rows { float rows[]; };
-#include "op_params.h"
-// op_params reuse: c4, in_h, in_w; kh = channels, kw = ld.
+#include "rows_params.h"
 void main() {
-  const uint p = gl_GlobalInvocationID.x, q = gl_GlobalInvocationID.y, n = pc.in_h * pc.in_w;
-  if (p >= n || q >= (pc.kw + 3u) / 4u) return;
+  const uint p = gl_GlobalInvocationID.x, q = gl_GlobalInvocationID.y, n = pc.pixels;
+  if (p >= n || q >= (pc.ld + 3u) / 4u) return;
   const vec4 v = q < pc.c4 ? texelFetch(X, int(q * n + p)) : vec4(0.0);
   for (uint k = 0; k < 4u; ++k) {
     const uint c = q * 4u + k;
-    if (c < pc.kw) rows[p * pc.kw + c] = c < pc.kh ? v[k] : 0.0;
+    if (c < pc.ld) rows[p * pc.ld + c] = c < pc.channels ? v[k] : 0.0;
   }
 }

@@ -148,7 +148,7 @@ PairSet render_pairs(ObjectSet& objects, const BackgroundSource& bg, int count, 
         const Eigen::Vector3d oc = ((om.bbox_min + om.bbox_max) * 0.5f).cast<double>();
         Pose q;
         q.R = random_rotation(rng);
-        q.t = Eigen::Vector3d((px - K.cx) * z / K.fx, (py - K.cy) * z / K.fy, z) - q.R * oc;
+        q.t = K.unproject(px, py, z) - q.R * oc;
         crop.instances[1 + j].poses.push_back(q);
       }
       // The template: 0-25 degrees away about a random axis, rendered as the bank does.

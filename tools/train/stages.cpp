@@ -11,6 +11,7 @@
 
 #include "io/progress.hpp"
 #include "pose/kdtree.hpp"
+#include "io/stopwatch.hpp"
 
 namespace osop::train {
 
@@ -18,8 +19,6 @@ namespace fs = std::filesystem;
 namespace F = torch::nn::functional;
 namespace {
 
-using Clock = std::chrono::steady_clock;
-double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 int default_batch(const std::string& stage) {
   if (stage == "backbone") return 32;
@@ -533,11 +532,11 @@ int fit(Networks& n, Datasets& data, const FitOptions& o) {
   if (o.stage == "stage1m") desc = pretrained_descriptors(n, data.templates);  // constant: the extractor is frozen
   const auto groups = by_object(data.pairs, data.diameters.size(0));
   std::ofstream log(o.run_dir + "/log_" + o.stage + ".tsv", std::ios::app);
-  const auto t0 = Clock::now();
-  auto last_ckpt = t0;
+  const Stopwatch t0;
+  Stopwatch last_ckpt;
   double loss_acc = 0;
   int loss_n = 0;
-  while (step < o.steps && since(t0) < o.minutes * 60) {
+  while (step < o.steps && t0.seconds() < o.minutes * 60) {
     // Step decay: x0.1 for the last 30 % of the steps.
     for (size_t g = 0; g < opt.param_groups().size(); ++g)
       static_cast<torch::optim::AdamOptions&>(opt.param_groups()[g].options())
@@ -580,17 +579,17 @@ int fit(Networks& n, Datasets& data, const FitOptions& o) {
     const bool last = step >= o.steps;
     if (step % 25 == 0 || last) {
       // Rate and time left over the steps of this run (a resumed run starts its clock anew).
-      const double rate = (step - first_step) / std::max(1e-9, since(t0));
+      const double rate = (step - first_step) / std::max(1e-9, t0.seconds());
       std::printf("%s step %d/%d loss %.4f (%.1f s, %.2f steps/s, %s left)\n", o.stage.c_str(), step, o.steps, loss_acc / loss_n,
-                  since(t0), rate, osop::Progress::format_duration((o.steps - step) / std::max(1e-9, rate)).c_str());
-      log << step << "\t" << loss_acc / loss_n << "\t" << since(t0) << "\n";
+                  t0.seconds(), rate, osop::Progress::format_duration((o.steps - step) / std::max(1e-9, rate)).c_str());
+      log << step << "\t" << loss_acc / loss_n << "\t" << t0.seconds() << "\n";
       log.flush();
       std::fflush(stdout);
       loss_acc = 0, loss_n = 0;
     }
-    if (since(last_ckpt) > o.checkpoint_minutes * 60 || last || since(t0) >= o.minutes * 60) {
+    if (last_ckpt.seconds() > o.checkpoint_minutes * 60 || last || t0.seconds() >= o.minutes * 60) {
       save_checkpoint(m, opt, step, o.phase, ckpt);
-      last_ckpt = Clock::now();
+      last_ckpt.restart();
     }
     if (step % o.eval_every == 0 || last) {
       const std::string e = evaluate(n, data, o.stage);
