@@ -86,6 +86,36 @@ TEST(SoftIou, WindowedAndSoft) {
   EXPECT_THROW(pipeline::soft_iou(depth, std::vector<float>(5), w, h, 0, 0, w, h), std::invalid_argument);
 }
 
+// Without ObjectOptions::trained_stage2 onboarding skips the trained vectors; the trained
+// stage 2 then refuses the object, and asking for them later computes them from the same
+// cache (equal to a fresh onboarding's), the stage-1 descriptor kept.
+TEST_F(PipelineTest, TrainedStage2VectorsOnlyWhenAskedFor) {
+  if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
+  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
+  pipeline::ObjectOptions oo = tiny_bank();
+  oo.cache_dir = (fs::temp_directory_path() / ("osop_stage2_cache_" + std::to_string(::getpid()))).string();
+  fs::remove_all(oo.cache_dir);
+  oo.trained_stage2 = false;
+  const pipeline::ObjectModel slim = pipeline::load_object(nets, kDemo, oo);
+  EXPECT_EQ(slim.stage2.size(), 0u);
+  EXPECT_GT(slim.cells.size(), 0u);
+  pipeline::EstimatorOptions eo;
+  eo.stage2 = pipeline::EstimatorOptions::Stage2::Trained;
+  pipeline::Estimator trained(nets, eo);
+  const Image8 patch{64, 64, 3, std::vector<uint8_t>(64 * 64 * 3, 128)};
+  EXPECT_THROW(trained.match_templates(patch, {}, slim), std::invalid_argument);
+  oo.trained_stage2 = true;
+  const pipeline::ObjectModel full = pipeline::load_object(nets, kDemo, oo);
+  const size_t n = full.bank.count() * nets::kStage2VectorSize;
+  pipeline::ObjectOptions fresh_o = tiny_bank();  // no cache
+  const pipeline::ObjectModel fresh = pipeline::load_object(nets, kDemo, fresh_o);
+  const auto got = sched().download<float>(full.stage2, n), want = sched().download<float>(fresh.stage2, n);
+  ASSERT_EQ(got.size(), want.size());
+  for (size_t i = 0; i < n; ++i) ASSERT_NEAR(got[i], want[i], 2e-3f * (1 + std::abs(want[i]))) << i;  // f16 in the cache
+  EXPECT_EQ(full.descriptor.vectors[0], slim.descriptor.vectors[0]);
+  fs::remove_all(oo.cache_dir);
+}
+
 TEST_F(PipelineTest, CorruptCacheIsRebuilt) {
   if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);

@@ -78,6 +78,7 @@ pipeline::ObjectOptions object_options(const ModelArgs& m, const std::string& un
   o.onboard.mesh.unit = parse_length_unit(units);
   o.cache_dir = cache;
   o.cells_template_masked = cells_template_masked(m.cells_weight, with_depth);
+  o.trained_stage2 = m.stage2 == "trained";  // the pretrained cells need no trained vectors
   return o;
 }
 

@@ -73,6 +73,8 @@ Estimator::PatchMatch Estimator::match_templates(const Image8& patch, const std:
   vk::Buffer sims(n_.ctx, count * 4, vk::MemoryUsage::Device, "stage2 similarities");
   PatchMatch m;
   const bool trained = o_.stage2 == EstimatorOptions::Stage2::Trained;
+  if (trained && obj.stage2.size() == 0)
+    throw std::invalid_argument("the trained stage 2 needs the object onboarded with its vectors (ObjectOptions::trained_stage2)");
   std::unique_ptr<vk::Buffer> mask_buf;  // trained: the crop's mask, for masking its descriptor on the device
   if (trained && !mask.empty()) {
     if (mask.size() != size_t(T) * T) throw std::invalid_argument("match_templates: the mask must be 64 x 64, got " + std::to_string(mask.size()) + " values");

@@ -136,9 +136,10 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
     }
   }
   const size_t count = m.bank.count(), dim = nets::kStage2VectorSize;
-  m.stage2 = vk::Buffer(n.ctx, count * dim * 4, vk::MemoryUsage::Device, "stage2 templates");
+  if (o.trained_stage2) m.stage2 = vk::Buffer(n.ctx, count * dim * 4, vk::MemoryUsage::Device, "stage2 templates");
   // The cache holds two parts with their own keys: the stage-2 vectors (shared backbone +
-  // stage 2) and the stage-1 descriptor (stage 1's backbone); each is rebuilt on its own.
+  // stage 2; absent when onboarded without them) and the stage-1 descriptor (stage 1's
+  // backbone); each is rebuilt on its own.
   // The templates' identity: the model file, and how the bank frames them (a rebuilt bank
   // of another framing has the same count but other images).
   const std::string key_model = std::to_string(m.bank.model_hash) + ":bank" + std::to_string(TemplateBank::kVersion) + ":framing" +
@@ -146,7 +147,7 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
                     key_w = std::to_string(n.features_hash),
                     key_d = std::to_string(n.descriptor_hash);
   const auto desc_dim = [&](int k) { return nets::stage1_level_dim(n.stage1.features(), k); };
-  bool stage2_cached = false, desc_cached = false;
+  bool stage2_cached = !o.trained_stage2, desc_cached = false;  // not wanted: nothing to compute
   std::vector<float> stage2_host;
   if (!feat_path.empty() && !o.force && fs::exists(feat_path)) {
     nn::WeightFile f;
@@ -157,8 +158,8 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
     }
     auto& md = f.metadata();
     if (md["model_hash"] == key_model && md["count"] == std::to_string(count)) {
-      if (md["features_hash"] == key_w) {
-        stage2_host = f.get("stage2", {int64_t(count), int64_t(dim)});
+      if (md["features_hash"] == key_w && f.has("stage2")) {
+        if (o.trained_stage2) stage2_host = f.get("stage2", {int64_t(count), int64_t(dim)});
         stage2_cached = true;
       }
       if (md["descriptor_hash"] == key_d) {
@@ -172,10 +173,11 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
     if (progress) progress("stage-1 descriptor", 0, 1);
     m.descriptor = compute_descriptor(n, m.mesh);
   }
-  if (!stage2_cached) stage2_host = compute_stage2(n, m.bank, m.stage2, progress);
-  if (!feat_path.empty() && !(stage2_cached && desc_cached)) {
+  const bool computed_stage2 = !stage2_cached;
+  if (computed_stage2) stage2_host = compute_stage2(n, m.bank, m.stage2, progress);
+  if (!feat_path.empty() && (computed_stage2 || !desc_cached)) {
     nn::WeightFile f;
-    f.put("stage2", {int64_t(count), int64_t(dim)}, std::move(stage2_host), /*f16=*/true);
+    if (!stage2_host.empty()) f.put("stage2", {int64_t(count), int64_t(dim)}, std::move(stage2_host), /*f16=*/true);
     for (int k = 0; k < nets::kLevels; ++k)
       f.put("desc" + std::to_string(k), {nets::kStage1Templates, desc_dim(k)}, m.descriptor.vectors[size_t(k)]);
     f.metadata()["model_hash"] = key_model;
@@ -185,11 +187,12 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
     f.save(feat_path);
     // f16 storage: use what was stored, so a cached run and this one agree exactly.
     const nn::WeightFile stored = nn::WeightFile::load(feat_path);
-    stage2_host = stored.get("stage2", {int64_t(count), int64_t(dim)});
+    if (stored.has("stage2")) stage2_host = stored.get("stage2", {int64_t(count), int64_t(dim)});
   }
   // stage2_host now holds the stored (f16) vectors, unless they were just computed and not
   // saved — then compute_stage2 already left them in m.stage2.
-  if (stage2_cached || !feat_path.empty()) n.sched.upload(m.stage2, stage2_host.data(), stage2_host.size() * 4);
+  if (o.trained_stage2 && (stage2_cached || !feat_path.empty()))
+    n.sched.upload(m.stage2, stage2_host.data(), stage2_host.size() * 4);
   m.stage1 = std::make_unique<nets::Stage1::Object>(n.ctx, n.sched, n.stage1, m.descriptor);
   if (n.cells) {
     // The untrained pretrained-cell descriptors of every template (nets/pretrained_cells.hpp).

@@ -48,7 +48,7 @@ struct ObjectModel {
   TemplateBank bank;
   nets::Stage1Descriptor descriptor;
   std::unique_ptr<nets::Stage1::Object> stage1;
-  vk::Buffer stage2;  // count x 1024 f32
+  vk::Buffer stage2;  // count x 1024 f32 (empty unless ObjectOptions::trained_stage2)
   vk::Buffer cells;   // count x cells->dim() f32, when the networks have the pretrained extractor
   double onboard_seconds = 0;
   // Template `i` for stage 3 (see TemplateMaps): rendered on first use and kept (the last
@@ -72,6 +72,11 @@ struct ObjectOptions {
   // own crops fell from 75.2 to 51.3 deg median; with depth it lost one of the end-to-end
   // test's eight scenes (docs/results.md), so RGB-D keeps the unweighted cells.
   bool cells_template_masked = false;
+  // The trained stage 2's vectors of every template (ObjectModel::stage2), which only
+  // EstimatorOptions::Stage2::Trained reads: off, onboarding skips the trained backbone over
+  // the bank (a fifth of its time with pretrained cells) and stage2 stays empty. The command
+  // line asks for them with --stage2 trained only.
+  bool trained_stage2 = true;
 };
 
 // Weights every template's pretrained-cell descriptor (count x cells.dim(), in bank order)
