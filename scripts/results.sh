@@ -119,3 +119,16 @@ done
 run lmo_rgb_s7 "$LMO" --cells-weight none --rgb-pose matches
 run lmo_rgb_weighted "$LMO" --cells-weight template --rgb-pose matches
 run lmo_rgb_template_pose "$LMO" --cells-weight none --rgb-pose template
+
+# Session 9: 23,112 templates per object (642 views x 36 in-plane, the paper's in-plane
+# step of 10 deg) against session 8's 1,944, on the three held-out sets, then LM-O once per
+# configuration (docs/results.md).
+TPL=(--views 642 --inplane 36)
+CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_642x36")
+for ho in 80 160 80fx; do
+  run ycb_heldout${ho}_642x36_default "$OUT/synth_ycb_heldout$ho"
+  run ycb_heldout${ho}_642x36_matches "$OUT/synth_ycb_heldout$ho" --rgb-pose matches
+done
+CACHE=(--cache "$OUT/cache_642x36")
+run lmo_rgb_642x36_default "$LMO"
+run lmo_rgb_642x36_matches "$LMO" --rgb-pose matches

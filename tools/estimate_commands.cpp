@@ -228,6 +228,7 @@ int cmd_run_bop(const RunBopArgs& a) {
             nets, a.from_source ? bop::source_model_path(so.dataset, obj_id) : bop::model_path(so.dataset, obj_id),
             object_options(a.m, a.from_source ? a.source_units : "mm", (fs::path(cache) / ("obj_" + bop::id6(obj_id))).string(), so.depth)));
         std::printf("object %d ready (%zu templates) in %.1f s\n", obj_id, objects[obj_id]->bank.count(), t.seconds());
+        std::fflush(stdout);  // seen now in a log, not when the buffer fills
       }
       const auto r = est.estimate(img.rgb, img.K, img.depth_mm.empty() ? nullptr : &img.depth_mm, *objects[obj_id]);
       const pipeline::StageTimes& t = r.times;

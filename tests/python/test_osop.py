@@ -173,3 +173,29 @@ def test_the_documented_example_runs(lmo, work):
                          text=True, env=dict(os.environ))
     assert run.returncode == 0, run.stderr
     assert "wrote" in run.stdout and out.stat().st_size > 1000
+
+
+def test_threads_take_turns_and_agree(networks, lmo, work):
+    # Estimates release the GIL; calls from several threads queue on the networks and give
+    # what one thread gets.
+    import threading
+    rgb_path, K = lmo_frame(lmo)
+    obj = osop.Object(networks, str(lmo / "models" / "obj_000008.ply"), views=VIEWS, inplane=INPLANE, cache=str(work / "driller.osop"))
+    rgb = osop.read_image(str(rgb_path))
+    est = osop.Estimator(networks)
+    want = [(i.t.copy(), i.score) for i in est.estimate(obj, rgb, K).instances]
+    got = [None] * 3
+
+    def run(k):
+        got[k] = [(i.t.copy(), i.score) for i in est.estimate(obj, rgb, K).instances]
+
+    threads = [threading.Thread(target=run, args=(k,)) for k in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for g in got:
+        assert len(g) == len(want)
+        for (t, s), (t0, s0) in zip(g, want):
+            np.testing.assert_array_equal(t, t0)
+            assert s == s0

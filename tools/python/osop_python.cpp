@@ -18,6 +18,7 @@
 
 #include <map>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <stdexcept>
 
@@ -104,6 +105,9 @@ struct Networks {
   std::shared_ptr<Device> device;
   cli::ModelArgs args;  // weights, pretrained, stage1, stage2
   std::unique_ptr<pipeline::Networks> nets;
+  // One user of the networks (their activation arena and the device's scheduler) at a time:
+  // calls from several Python threads queue here, taken after the GIL is released.
+  std::mutex busy;
 };
 
 using Progress = std::function<void(const std::string&, size_t, size_t)>;
@@ -130,6 +134,7 @@ struct Object {
         progress(stage, done, total);
       };
     py::gil_scoped_release nogil;
+    std::lock_guard<std::mutex> lock(nets->busy);
     pipeline::ObjectOptions oo = o;
     oo.force = force && models.size() == 1;  // rebuild once, not for the second variant
     m = std::make_shared<pipeline::ObjectModel>(pipeline::load_object(*nets->nets, path, oo, cb));
@@ -197,6 +202,7 @@ struct Estimator {
     res->model = obj.get(depth_a.has_value());
     {
       py::gil_scoped_release nogil;
+      std::lock_guard<std::mutex> lock(nets->busy);
       res->r = est->estimate(rgb, res->K, depth_a ? &depth : nullptr, *res->model);
     }
     for (const auto& e : res->r.estimates) res->instances.push_back(instance_of(res->r, e, rgb.width, rgb.height));
