@@ -1,7 +1,6 @@
 #include "estimate_commands.hpp"
 
 #include <Eigen/Geometry>
-#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>

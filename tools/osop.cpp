@@ -99,6 +99,12 @@ int cmd_synth(SynthArgs a) {
 
 CLI::Validator units_check() { return CLI::IsMember({"mm", "cm", "m"}); }
 
+// run-bop and eval-stages: onboard what `osop synth` rendered from instead of its PLYs.
+void add_source_options(CLI::App* c, bool& from_source, std::string& source_units) {
+  c->add_flag("--from-source", from_source, "onboard the files osop synth rendered (models_info.json source: textures kept)");
+  c->add_option("--source-units", source_units, "units of those files")->check(units_check())->capture_default_str();
+}
+
 Command add_devices(CLI::App& app) {
   return {app.add_subcommand("devices", "list Vulkan devices and their limits; * marks the one osop uses"), cmd_devices};
 }
@@ -219,8 +225,7 @@ Command add_run_bop(CLI::App& app) {
   osop::cli::add_split_options(c, a->split);
   c->add_option("--cache", a->cache, "onboarding cache (default: OUT's folder / osop-cache)");
   c->add_flag("--depth", a->split.depth, "use depth maps where the split has them (Kabsch instead of PnP)");
-  c->add_flag("--from-source", a->from_source, "onboard the files osop synth rendered (models_info.json source: textures kept)");
-  c->add_option("--source-units", a->source_units, "units of those files")->check(units_check())->capture_default_str();
+  add_source_options(c, a->from_source, a->source_units);
   return {c, [a] { return osop::cli::cmd_run_bop(*a); }};
 }
 
@@ -246,8 +251,7 @@ Command add_eval_stages(CLI::App& app) {
       ->check(CLI::IsMember({"bbox", "sphere"}))->capture_default_str();
   c->add_option("--pretrained", a->pretrained, "TFLite MobileNetV2 for the untrained-cells floor (default: ../shared/data/pretrained)");
   c->add_option("--cells-input", a->cells_input, "crop side fed to the pretrained network")->capture_default_str();
-  c->add_flag("--from-source", a->from_source, "onboard the files osop synth rendered (models_info.json source: textures kept)");
-  c->add_option("--source-units", a->source_units, "units of those files")->check(units_check())->capture_default_str();
+  add_source_options(c, a->from_source, a->source_units);
   return {c, [a] { return osop::cli::cmd_eval_stages(*a); }};
 }
 

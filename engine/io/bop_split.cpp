@@ -2,7 +2,6 @@
 
 #include <cmath>
 
-#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -18,10 +17,6 @@ namespace osop::bop {
 
 namespace fs = std::filesystem;
 using json = nlohmann::json;
-namespace {
-
-
-}  // namespace
 
 std::string models_dir(const std::string& dataset) {
   const fs::path root(dataset);

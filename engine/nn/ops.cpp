@@ -28,11 +28,11 @@ namespace {
 constexpr VkFormat kF4 = VK_FORMAT_R32G32B32A32_SFLOAT;
 constexpr uint32_t kWg = 64;
 
-// One dispatch of a per-texel operator (every one has local_size_x as its spec constant 0).
-template <class Params>
-void run(vk::Context& ctx, vk::Recorder& rec, const vk::Shader& shader, std::initializer_list<vk::BufferSpan> b, const Params& p,
+// One dispatch of a per-texel operator with kWg invocations a workgroup.
+template <class Shader, class Params>
+void run(vk::Context& ctx, vk::Recorder& rec, const Shader& shader, std::initializer_list<vk::BufferSpan> b, const Params& p,
          vk::Grid g) {
-  vk::Kernel& k = ctx.kernels().get(shader, {{0, kWg}});
+  vk::Kernel& k = ctx.kernels().get(shader, {{Shader::local_size_x, kWg}});
   rec.dispatch(k, b, p, g, shader.name);
 }
 
@@ -123,7 +123,7 @@ shader::PoolParams pool_params(const PoolShape& s, const Tensor& x, const Tensor
 
 void pool2d(vk::Context& ctx, vk::Recorder& rec, const PoolShape& s, const Tensor& x, const Tensor& y) {
   run(ctx, rec, s.max ? vk::shaders::max_pool2d : vk::shaders::avg_pool2d, {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)},
-      pool_params(s, x, y), {uint32_t(y.height * y.width), uint32_t(y.c4()), 1});
+      pool_params(s, x, y), {pixels(y), uint32_t(y.c4()), 1});
 }
 
 void max_pool2d_indices(vk::Context& ctx, vk::Recorder& rec, const PoolShape& s, const Tensor& x, const Tensor& y,
@@ -135,7 +135,7 @@ void max_pool2d_indices(vk::Context& ctx, vk::Recorder& rec, const PoolShape& s,
   p.flags |= column_major ? 2u : 0u;
   run(ctx, rec, vk::shaders::max_pool2d_indices,
       {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4), indices.buffer.span().as_texels(kF4)}, p,
-      {uint32_t(y.height * y.width), uint32_t(y.c4()), 1});
+      {pixels(y), uint32_t(y.c4()), 1});
 }
 
 void global_avg_pool(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const Tensor& y) {
@@ -189,7 +189,7 @@ void softmax_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, cons
   shader::ChannelOpsParams p{};
   p.c4 = uint32_t(y.c4()), p.pixels = pixels(x), p.channels = uint32_t(x.channels);
   run(ctx, rec, vk::shaders::softmax_channels, {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p,
-      {uint32_t(x.height * x.width), 1, 1});
+      {pixels(x), 1, 1});
 }
 
 void argmax_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const Tensor& y, bool last_of_ties) {
@@ -200,7 +200,7 @@ void argmax_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const
   p.c4 = uint32_t(y.c4()), p.pixels = pixels(x), p.channels = uint32_t(x.channels);
   p.flags = last_of_ties ? 1u : 0u;
   run(ctx, rec, vk::shaders::argmax_channels, {x.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p,
-      {uint32_t(x.height * x.width), 1, 1});
+      {pixels(x), 1, 1});
 }
 
 void concat_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& a, const Tensor& b, const Tensor& y) {
@@ -211,7 +211,7 @@ void concat_channels(vk::Context& ctx, vk::Recorder& rec, const Tensor& a, const
   p.c4 = uint32_t(y.c4()), p.pixels = pixels(y), p.channels = uint32_t(a.channels), p.channels_b = uint32_t(b.channels);
   run(ctx, rec, vk::shaders::concat_channels,
       {a.buffer.span().as_texels(kF4), b.buffer.span().as_texels(kF4), y.buffer.span().as_texels(kF4)}, p,
-      {uint32_t(y.height * y.width), 1, 1});
+      {pixels(y), 1, 1});
 }
 
 void to_rows(vk::Context& ctx, vk::Recorder& rec, const Tensor& x, const vk::Buffer& rows, uint32_t ld) {

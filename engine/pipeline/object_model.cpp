@@ -1,6 +1,5 @@
 #include "pipeline/object_model.hpp"
 
-#include <chrono>
 #include <cstdio>
 #include <filesystem>
 
@@ -186,8 +185,7 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
     f.metadata()["count"] = std::to_string(count);
     f.save(feat_path);
     // f16 storage: use what was stored, so a cached run and this one agree exactly.
-    const nn::WeightFile stored = nn::WeightFile::load(feat_path);
-    if (stored.has("stage2")) stage2_host = stored.get("stage2", {int64_t(count), int64_t(dim)});
+    if (o.trained_stage2) stage2_host = nn::WeightFile::load(feat_path).get("stage2", {int64_t(count), int64_t(dim)});
   }
   // stage2_host now holds the stored (f16) vectors, unless they were just computed and not
   // saved — then compute_stage2 already left them in m.stage2.

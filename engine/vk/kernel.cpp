@@ -9,7 +9,10 @@
 #include "vk/shader_registry.hpp"
 
 namespace osop::vk {
+namespace {
 
+// Every id in `spec` must be one the module declares (SPIR-V reflection), once, and a bool
+// constant gets 0 or 1; throws osop::vk::Error naming the variant and what it declares.
 void check_spec_constants(const std::string& variant, const Reflection& refl, const SpecConstants& spec) {
   auto declared = [&] {
     std::string s;
@@ -28,6 +31,8 @@ void check_spec_constants(const std::string& variant, const Reflection& refl, co
       throw Error("kernel '" + variant + "': specialization constant " + c->name + " is a bool, given " + std::to_string(value));
   }
 }
+
+}  // namespace
 
 Kernel::Kernel(Context& ctx, const std::string& variant, const SpecConstants& spec)
     : ctx_(ctx), name_(variant) {

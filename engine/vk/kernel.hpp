@@ -34,10 +34,6 @@ inline VkDescriptorType descriptor_type(BindingKind k) {
 // (specialization constant id, 32-bit value) pairs.
 using SpecConstants = std::vector<std::pair<uint32_t, uint32_t>>;
 
-// Every id in `spec` must be one the module declares (SPIR-V reflection), once, and a bool
-// constant gets 0 or 1; throws osop::vk::Error naming the variant and what it declares.
-void check_spec_constants(const std::string& variant, const Reflection& refl, const SpecConstants& spec);
-
 class Kernel {
  public:
   Kernel(Context& ctx, const std::string& variant, const SpecConstants& spec);

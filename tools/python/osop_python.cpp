@@ -135,6 +135,7 @@ struct Object {
       };
     py::gil_scoped_release nogil;
     std::lock_guard<std::mutex> lock(nets->busy);
+    if (m) return m;  // another thread loaded it while this one waited
     pipeline::ObjectOptions oo = o;
     oo.force = force && models.size() == 1;  // rebuild once, not for the second variant
     m = std::make_shared<pipeline::ObjectModel>(pipeline::load_object(*nets->nets, path, oo, cb));

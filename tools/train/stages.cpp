@@ -1,6 +1,5 @@
 #include "train/stages.hpp"
 
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
