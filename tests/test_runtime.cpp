@@ -140,7 +140,8 @@ TEST_F(RuntimeTest, BarriersFollowHazards) {
       c(ctx(), n * 16, vk::MemoryUsage::Device, "c"), d(ctx(), n * 16, vk::MemoryUsage::Device, "d");
   sched().upload(a, src.data(), src.size() * 4);
   CopyParams p{uint32_t(n)};
-  auto T = [](vk::BufferSpan s) { return s.as_texels(VK_FORMAT_R32G32B32A32_SFLOAT); };
+  // Binding 0 reads RGBA32UI texels; binding 1 is a storage buffer (the format is ignored there).
+  auto T = [](vk::BufferSpan s) { return s.as_texels(VK_FORMAT_R32G32B32A32_UINT); };
   vk::Recorder rec = sched().record();
   rec.dispatch(k, {T(a.span()), T(b.span())}, p, {uint32_t(n)});  // a -> b
   EXPECT_EQ(rec.barrier_count(), 0u);

@@ -1,10 +1,11 @@
 // osop-bench: shader microbenchmarks. Every case first checks its output against a CPU
 // reference, then times the shader with timestamp queries over several repetitions and
 // prints the rate beside the reference (Eigen on the host CPU, in the same process) and
-// beside the device's measured FMA roof.
+// beside the roof that bounds it: the measured FMA roof for compute, vkCmdCopyBuffer's
+// bandwidth for memory traffic (the /bound column).
 //
 //   osop-bench [--case NAME[,NAME...]] [--reps N] [--json] [--gemm WG,TM,TN]
-//   cases: empty, copy, fma, gemm, gemm_nt, gemm_f16, corr, corr_f16, conv, conv1x1, conv_s2, resize,
+//   cases: empty, copy, fma, gemm, gemm_nt, gemm_f16, corr, corr_f16, conv, conv1x1, conv_s2, resize, eltwise,
 //          dw, dw_s2, mnv2_224, mnv2_body, mnv2_s16_64, mnv2_s16_128 (the pretrained MobileNetV2),
 //          conv_stem, conv_expand, conv_project, conv_head (its convolution shapes)
 #include <Eigen/Core>
@@ -49,6 +50,7 @@ using namespace osop;
 using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 using Clock = std::chrono::steady_clock;
 constexpr VkFormat kRGBA32F = VK_FORMAT_R32G32B32A32_SFLOAT;
+constexpr VkFormat kRGBA32UI = VK_FORMAT_R32G32B32A32_UINT;
 
 namespace {
 
@@ -64,7 +66,7 @@ struct Row {
 };
 
 struct Options {
-  std::vector<std::string> cases = {"empty", "copy", "fma", "gemm", "gemm_nt", "corr", "conv", "dw", "mnv2_224", "mnv2_s16_64"};
+  std::vector<std::string> cases = {"empty", "copy", "fma", "gemm", "gemm_nt", "corr", "conv", "dw", "eltwise", "mnv2_224", "mnv2_s16_64"};
   int reps = 5;
   bool json = false;
   GemmConfig gemm;
@@ -143,6 +145,13 @@ class Bench {
     return roof_;
   }
 
+  // vkCmdCopyBuffer's bandwidth (read + write), the roof of memory-bound cases; measured
+  // with the shader copy, once.
+  double copy_roof_gbs() {
+    if (cmd_copy_gbs_ == 0) run_copy();
+    return cmd_copy_gbs_;
+  }
+
   Row run(const std::string& name) {
     if (name == "empty") return run_empty();
     if (name == "copy") return run_copy();
@@ -156,6 +165,7 @@ class Bench {
     if (name == "conv1x1") return run_conv(256, 64, 60, 80, 1, 1);
     if (name == "conv_s2") return run_conv(64, 128, 128, 128, 3, 2);
     if (name == "resize") return run_resize(64, 60, 80, 240, 320);
+    if (name == "eltwise") return run_eltwise(256, 256, 256);
     if (name == "conv_stem") return run_conv(3, 32, 224, 224, 3, 2);
     if (name == "conv_expand") return run_conv(16, 96, 112, 112, 1, 1);
     if (name == "conv_head") return run_conv(320, 1280, 7, 7, 1, 1);
@@ -214,7 +224,7 @@ class Bench {
     } p{n4};
     {
       vk::Recorder r = s_.record();
-      r.dispatch(k, {a.span().as_texels(kRGBA32F), b.span().as_texels(kRGBA32F)}, p, {n4, 1, 1});
+      r.dispatch(k, {a.span().as_texels(kRGBA32UI), b.span()}, p, {n4, 1, 1});
       s_.run(r);
     }
     std::vector<uint32_t> got(bytes / 4);
@@ -223,7 +233,7 @@ class Bench {
     row.checked = true;
     row.max_rel_err = got == src ? 0 : 1;
     const double t = time_device(s_, o_.reps, [&](vk::Recorder& r) {
-      r.dispatch(k, {a.span().as_texels(kRGBA32F), b.span().as_texels(kRGBA32F)}, p, {n4, 1, 1});
+      r.dispatch(k, {a.span().as_texels(kRGBA32UI), b.span()}, p, {n4, 1, 1});
     });
     const double t_cmd = time_device(s_, o_.reps, [&](vk::Recorder& r) { r.copy(a.span(), b.span()); });
     std::vector<uint32_t> host_dst(bytes / 4);
@@ -453,6 +463,43 @@ class Bench {
     row.value = bytes / time_device(s_, o_.reps, record) * 1e-9;
     row.reference = bytes / t_ref * 1e-9;
     row.ref_name = "OpenCV cv::resize";
+    return row;
+  }
+
+  // Element-wise add of two C4HW4 tensors (two reads and a write per element) in GB/s,
+  // beside Eigen's add of the same arrays on the host.
+  Row run_eltwise(int c, int h, int w) {
+    const size_t n = size_t(c) * h * w;
+    std::mt19937 rng(19);
+    std::uniform_real_distribution<float> u(-1, 1);
+    std::vector<float> a(n), b(n);
+    for (auto& e : a) e = u(rng);
+    for (auto& e : b) e = u(rng);
+    nn::Tensor at = nn::make_tensor(ctx_, c, h, w, "a"), bt = nn::make_tensor(ctx_, c, h, w, "b"),
+               yt = nn::make_tensor(ctx_, c, h, w, "y");
+    s_.upload(at.buffer, a.data(), n * 4);  // C4HW4 or not, an element-wise op does not care
+    s_.upload(bt.buffer, b.data(), n * 4);
+    auto record = [&](vk::Recorder& r) { nn::eltwise(ctx_, r, nn::Eltwise::Add, at, bt, yt); };
+    {
+      vk::Recorder r = s_.record();
+      record(r);
+      s_.run(r);
+    }
+    const auto got = s_.download<float>(yt.buffer, n);
+    std::vector<float> ref(n);
+    const double t_ref = time_host(o_.reps, [&] {
+      Eigen::Map<Eigen::ArrayXf>(ref.data(), Eigen::Index(n)) =
+          Eigen::Map<const Eigen::ArrayXf>(a.data(), Eigen::Index(n)) + Eigen::Map<const Eigen::ArrayXf>(b.data(), Eigen::Index(n));
+    });
+    Row row;
+    row.name = "element-wise add " + std::to_string(c) + "ch at " + std::to_string(h) + "x" + std::to_string(w);
+    row.unit = "GB/s";
+    row.max_rel_err = got == ref ? 0 : 1;  // one rounding, the same on both sides
+    row.checked = true;
+    const double bytes = 3.0 * 4.0 * double(n);
+    row.value = bytes / time_device(s_, o_.reps, record) * 1e-9;
+    row.reference = bytes / t_ref * 1e-9;
+    row.ref_name = "Eigen array add";
     return row;
   }
 
@@ -687,10 +734,10 @@ std::vector<std::string> split(const std::string& s, char sep) {
 
 constexpr const char* kUsage =
     "usage: osop-bench [--case NAME[,NAME...]] [--reps N] [--json] [--gemm WG,TM,TN]\n"
-    "cases: empty copy fma gemm gemm_nt gemm_f16 corr corr_f16 conv conv1x1 conv_s2 resize\n"
+    "cases: empty copy fma gemm gemm_nt gemm_f16 corr corr_f16 conv conv1x1 conv_s2 resize eltwise\n"
     "       dw dw_s2 mnv2_224 mnv2_body mnv2_s16_64 mnv2_s16_128 (the pretrained MobileNetV2)\n"
     "       conv_stem conv_expand conv_project conv_head (MobileNetV2's convolution shapes)\n"
-    "       (default: empty,copy,fma,gemm,gemm_nt,corr,conv,dw,mnv2_224,mnv2_s16_64)\n"
+    "       (default: empty,copy,fma,gemm,gemm_nt,corr,conv,dw,eltwise,mnv2_224,mnv2_s16_64)\n"
     "Each case verifies its output against a CPU reference, then times the shader with\n"
     "timestamp queries (best of N repetitions) beside Eigen on the host in the same run.\n";
 
@@ -732,7 +779,12 @@ int main(int argc, char** argv) {
     vk::Context ctx;
     vk::Scheduler sched(ctx);
     Bench bench(ctx, sched, o);
-    const double roof = bench.fma_roof_gflops();
+    const double roof = bench.fma_roof_gflops(), copy_roof = bench.copy_roof_gbs();
+    // The roof that bounds a case: the FMA roof for compute (GFLOP/s), the driver's copy
+    // bandwidth for memory traffic (GB/s).
+    auto bound = [&](const Row& r) {
+      return r.unit == "GFLOP/s" ? r.value / roof : r.unit == "GB/s" ? r.value / copy_roof : 0.0;
+    };
     std::vector<Row> rows;
     for (const auto& c : o.cases) {
       rows.push_back(bench.run(c));
@@ -748,25 +800,27 @@ int main(int argc, char** argv) {
       j["device"] = ctx.caps().device_name;
       j["eigen_threads"] = Eigen::nbThreads();
       j["fma_roof_gflops"] = roof;
+      j["copy_roof_gbs"] = copy_roof;
       for (const auto& r : rows)
         j["cases"].push_back({{"name", r.name}, {"unit", r.unit}, {"value", r.value},
                               {"reference", r.reference}, {"reference_name", r.ref_name},
                               {"ratio_to_reference", r.reference > 0 ? r.value / r.reference : 0},
-                              {"ratio_to_roof", r.unit == "GFLOP/s" ? r.value / roof : 0},
+                              {"ratio_to_bound", bound(r)},
                               {"max_rel_error", r.max_rel_err}, {"note", r.note}});
       j["verified"] = ok;
       std::printf("%s\n", j.dump(2).c_str());
     } else {
-      std::printf("device: %s | Eigen threads: %d | FMA roof %.1f GFLOP/s\n",
-                  ctx.caps().device_name.c_str(), Eigen::nbThreads(), roof);
-      std::printf("%-52s %10s %-8s %10s %-26s %7s %7s %9s\n", "case", "osop", "unit", "ref", "reference", "ratio", "/roof", "max err");
+      std::printf("device: %s | Eigen threads: %d | FMA roof %.1f GFLOP/s | vkCmdCopyBuffer %.1f GB/s\n",
+                  ctx.caps().device_name.c_str(), Eigen::nbThreads(), roof, copy_roof);
+      std::printf("(/bound: of the FMA roof for GFLOP/s rows, of vkCmdCopyBuffer's bandwidth for GB/s rows)\n");
+      std::printf("%-52s %10s %-8s %10s %-26s %7s %7s %9s\n", "case", "osop", "unit", "ref", "reference", "ratio", "/bound", "max err");
       for (const auto& r : rows) {
         std::printf("%-52s %10.2f %-8s ", r.name.c_str(), r.value, r.unit.c_str());
         if (r.reference > 0)
           std::printf("%10.2f %-26s %7.2f ", r.reference, r.ref_name.c_str(), r.value / r.reference);
         else
           std::printf("%10s %-26s %7s ", "-", "-", "-");
-        if (r.unit == "GFLOP/s") std::printf("%7.2f ", r.value / roof); else std::printf("%7s ", "-");
+        if (bound(r) > 0) std::printf("%7.2f ", bound(r)); else std::printf("%7s ", "-");
         std::printf("%9.2e%s\n", r.max_rel_err, r.note.empty() ? "" : ("  " + r.note).c_str());
       }
       if (!ok) std::printf("VERIFICATION FAILED: a case exceeded its error bound\n");

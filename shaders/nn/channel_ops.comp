@@ -6,13 +6,14 @@
 // Padding channels (beyond the real count) are ignored on input and written as 0.
 // Bindings: OP 0/1: 0 x, 1 y; OP 2: 0 a, 1 b, 2 y. Grid: x = h*w.
 #extension GL_GOOGLE_include_directive : require
+#include "texel_store.glsl"
 layout(local_size_x_id = 0) in;
 layout(binding = 0) uniform samplerBuffer X;
 #if OP == 2
 layout(binding = 1) uniform samplerBuffer X2;
-layout(binding = 2, rgba32f) uniform writeonly imageBuffer Y;
+OSOP_TEXEL_OUTPUT(2, Y);
 #else
-layout(binding = 1, rgba32f) uniform writeonly imageBuffer Y;
+OSOP_TEXEL_OUTPUT(1, Y);
 #endif
 #include "channel_ops_params.h"
 
@@ -31,7 +32,7 @@ void main() {
     vec4 v = vec4(0.0);
     for (int k = 0; k < 4; ++k)
       if (q * 4 + k < C) v[k] = exp(channel(q * 4 + k, p, n) - m) / s;
-    imageStore(Y, q * int(n) + int(p), v);
+    Y[q * int(n) + int(p)] = pack_texel(v);
   }
 #elif OP == 1
   const int C = int(pc.channels);
@@ -41,7 +42,7 @@ void main() {
     const float v = channel(c, p, n);
     if (v > m || ((pc.flags & 1u) != 0u && v == m)) m = v, best = c;
   }
-  imageStore(Y, int(p), vec4(float(best), 0.0, 0.0, 0.0));
+  Y[int(p)] = pack_texel(vec4(float(best), 0.0, 0.0, 0.0));
 #else
   const int ca = int(pc.channels), cb = int(pc.channels_b);
   for (int q = 0; q < int(pc.c4); ++q) {  // output quads
@@ -53,7 +54,7 @@ void main() {
       else if (c < ca + cb)
         v[k] = texelFetch(X2, ((c - ca) / 4) * int(n) + int(p))[(c - ca) % 4];
     }
-    imageStore(Y, q * int(n) + int(p), v);
+    Y[q * int(n) + int(p)] = pack_texel(v);
   }
 #endif
 }

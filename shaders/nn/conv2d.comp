@@ -7,9 +7,10 @@
 // output pixels (the lanes of a subgroup differ in the pixel):
 //   acc[i][j] += dot(W[co0 + i][ky][kx][ci4], X[ci4][y_j*s + ky*d - p][x_j*s + kx*d - p])
 // Bindings: 0 input RGBA32F texels [in_c4][in_h][in_w], 1 weights RGBA32F texels
-// [out_c4*4][kh][kw][in_c4], 2 bias RGBA32F texels [out_c4], 3 output rgba32f image
+// [out_c4*4][kh][kw][in_c4], 2 bias RGBA32F texels [out_c4], 3 output texels (texel_store.glsl)
 // [out_c4][out_h][out_w]; with batch > 1 the images are stacked along the height. Grid: x = ceil(pixels / (TN * WG)) * WG, y = ceil(out_c4*4 / TM).
 #extension GL_GOOGLE_include_directive : require
+#include "texel_store.glsl"
 layout(local_size_x_id = 0) in;
 layout(constant_id = 3) const uint TM = 16;  // output channels per invocation (multiple of 4)
 layout(constant_id = 4) const uint TN = 4;   // output pixels per invocation
@@ -23,7 +24,7 @@ layout(constant_id = 6) const uint CHANNEL_LANES = 0;
 layout(binding = 0) uniform samplerBuffer X;
 layout(binding = 1) uniform samplerBuffer Wt;
 layout(binding = 2) uniform samplerBuffer B;
-layout(binding = 3, rgba32f) uniform writeonly imageBuffer Y;
+OSOP_TEXEL_OUTPUT(3, Y);
 #include "conv_params.h"
 #include "pixel_index.glsl"
 
@@ -80,7 +81,7 @@ void main() {
       if (ACTIVATION == 1u) v = max(v, vec4(0.0));
       if (ACTIVATION == 2u) v = 1.0 / (1.0 + exp(-v));
       if (ACTIVATION == 3u) v = clamp(v, vec4(0.0), vec4(6.0));
-      imageStore(Y, int(c4 * pixels + p), v);
+      Y[c4 * pixels + p] = pack_texel(v);
     }
   }
 }

@@ -12,9 +12,10 @@
 // Padding is given for the top/left; the bottom/right need no number (masked fetches), so
 // TF SAME (extra row/column at the bottom/right), symmetric and VALID padding all run here.
 // Bindings: 0 input RGBA32F texels [c4][batch*in_h][in_w], 1 weights RGBA32F texels
-// [c4][kh][kw], 2 bias RGBA32F texels [c4], 3 output rgba32f image [c4][batch*out_h][out_w].
+// [c4][kh][kw], 2 bias RGBA32F texels [c4], 3 output texels (texel_store.glsl) [c4][batch*out_h][out_w].
 // Grid: x = ceil(batch * out_h * ceil(out_w / TN) / WG) * WG, y = c4.
 #extension GL_GOOGLE_include_directive : require
+#include "texel_store.glsl"
 layout(local_size_x_id = 0) in;
 layout(constant_id = 3) const uint KH = 3;  // window, specialised so the taps unroll
 layout(constant_id = 4) const uint KW = 3;
@@ -26,7 +27,7 @@ const uint SPAN = (TN - 1u) * STRIDE + (KW - 1u) * DIL + 1u;  // input texels of
 layout(binding = 0) uniform samplerBuffer X;
 layout(binding = 1) uniform samplerBuffer Wt;
 layout(binding = 2) uniform samplerBuffer B;
-layout(binding = 3, rgba32f) uniform writeonly imageBuffer Y;
+OSOP_TEXEL_OUTPUT(3, Y);
 #include "conv_params.h"
 #include "pixel_index.glsl"
 
@@ -68,6 +69,6 @@ void main() {
     if (ACTIVATION == 1u) v = max(v, vec4(0.0));
     if (ACTIVATION == 2u) v = 1.0 / (1.0 + exp(-v));
     if (ACTIVATION == 3u) v = clamp(v, vec4(0.0), vec4(6.0));
-    imageStore(Y, out_row + ox, v);
+    Y[out_row + ox] = pack_texel(v);
   }
 }

@@ -3,12 +3,13 @@
 // tensors (1 x 1 x n: element i in texel i's x) of up to 4 dims; with modulo > 0 the
 // result wraps into [0, modulo), which makes exact integer arithmetic of small unsigned
 // types (uint8: modulo 256) from f32 values below 2^24.
-// Bindings: 0 a, 1 b (RGBA32F texel buffers), 2 out (rgba32f image). Grid: x = n.
+// Bindings: 0 a, 1 b (RGBA32F texel buffers), 2 out (texels, texel_store.glsl). Grid: x = n.
 #extension GL_GOOGLE_include_directive : require
+#include "texel_store.glsl"
 layout(local_size_x_id = 0) in;
 layout(binding = 0) uniform samplerBuffer A;
 layout(binding = 1) uniform samplerBuffer B;
-layout(binding = 2, rgba32f) uniform writeonly imageBuffer Y;
+OSOP_TEXEL_OUTPUT(2, Y);
 #include "bcast_params.h"
 void main() {
   const uint i = gl_GlobalInvocationID.x;
@@ -24,5 +25,5 @@ void main() {
   float r = a * b;
 #endif
   if (pc.modulo > 0.0) r -= pc.modulo * floor(r / pc.modulo);
-  imageStore(Y, int(i), vec4(r, 0.0, 0.0, 0.0));
+  Y[int(i)] = pack_texel(vec4(r, 0.0, 0.0, 0.0));
 }

@@ -6,13 +6,14 @@
 // image (ceil-mode windows that overhang the padding do not count the overhang).
 // INDICES=1 (max only) also writes the argmax's index in the channel plane (row-major,
 // or column-major with flags & 2), first of ties.
-// Bindings: 0 x (RGBA32F texels), 1 y (rgba32f image), 2 indices (INDICES). Grid: x = out_h*out_w, y = c4.
+// Bindings: 0 x (RGBA32F texels), 1 y (texels, texel_store.glsl), 2 indices (INDICES). Grid: x = out_h*out_w, y = c4.
 #extension GL_GOOGLE_include_directive : require
+#include "texel_store.glsl"
 layout(local_size_x_id = 0) in;
 layout(binding = 0) uniform samplerBuffer X;
-layout(binding = 1, rgba32f) uniform writeonly imageBuffer Y;
+OSOP_TEXEL_OUTPUT(1, Y);
 #if INDICES
-layout(binding = 2, rgba32f) uniform writeonly imageBuffer I;
+OSOP_TEXEL_OUTPUT(2, I);
 #endif
 #include "pool_params.h"
 void main() {
@@ -46,8 +47,8 @@ void main() {
 #if !MAX
   acc /= float(max((pc.flags & 1u) != 0u ? padded : count, 1));
 #endif
-  imageStore(Y, int(c * pc.out_h * pc.out_w + p), acc);
+  Y[int(c * pc.out_h * pc.out_w + p)] = pack_texel(acc);
 #if INDICES
-  imageStore(I, int(c * pc.out_h * pc.out_w + p), idx);
+  I[int(c * pc.out_h * pc.out_w + p)] = pack_texel(idx);
 #endif
 }

@@ -8,11 +8,12 @@
 //             with exclude_outside the outside taps dropped and the weights renormalised.
 // tf_crop_and_resize maps into the region roi of the image; outside the image the output
 // is the extrapolation value.
-// Bindings: 0 x (RGBA32F texels), 1 y (rgba32f image). Grid: x = out_h*out_w, y = c4.
+// Bindings: 0 x (RGBA32F texels), 1 y (texels, texel_store.glsl). Grid: x = out_h*out_w, y = c4.
 #extension GL_GOOGLE_include_directive : require
+#include "texel_store.glsl"
 layout(local_size_x_id = 0) in;
 layout(binding = 0) uniform samplerBuffer X;
-layout(binding = 1, rgba32f) uniform writeonly imageBuffer Y;
+OSOP_TEXEL_OUTPUT(1, Y);
 #include "resize_params.h"
 
 // ONNX's "length_resized" is in * scale, unrounded (align_corners with scales 0.6 on 4
@@ -63,7 +64,7 @@ void main() {
   const float sy = source(oy, pc.in_h, pc.out_h, pc.scale_y, pc.roi_y0, pc.roi_y1),
               sx = source(ox, pc.in_w, pc.out_w, pc.scale_x, pc.roi_x0, pc.roi_x1);
   if (pc.coord == 5u && (sy < 0.0 || sx < 0.0 || sy > float(pc.in_h - 1u) || sx > float(pc.in_w - 1u))) {
-    imageStore(Y, int(c * pc.out_h * pc.out_w + p), vec4(pc.extrapolation));
+    Y[int(c * pc.out_h * pc.out_w + p)] = pack_texel(vec4(pc.extrapolation));
     return;
   }
 #if CUBIC
@@ -86,5 +87,5 @@ void main() {
 #else
   const vec4 v = at(int(c), nearest_index(sy), nearest_index(sx));
 #endif
-  imageStore(Y, int(c * pc.out_h * pc.out_w + p), v);
+  Y[int(c * pc.out_h * pc.out_w + p)] = pack_texel(v);
 }

@@ -2,11 +2,12 @@
 // ROI align (crop and resize of an image region, as ONNX RoiAlign / Detectron): output bin
 // (py, px) averages (or takes the max of) grid_h x grid_w bilinear samples spread evenly
 // over its share of the region; samples more than one pixel outside the input count as 0.
-// Bindings: 0 x (RGBA32F texels), 1 y (rgba32f image). Grid: x = out_h*out_w, y = c4.
+// Bindings: 0 x (RGBA32F texels), 1 y (texels, texel_store.glsl). Grid: x = out_h*out_w, y = c4.
 #extension GL_GOOGLE_include_directive : require
+#include "texel_store.glsl"
 layout(local_size_x_id = 0) in;
 layout(binding = 0) uniform samplerBuffer X;
-layout(binding = 1, rgba32f) uniform writeonly imageBuffer Y;
+OSOP_TEXEL_OUTPUT(1, Y);
 #include "roi_align_params.h"
 
 vec4 bilinear(int c, float y, float x) {
@@ -38,5 +39,5 @@ void main() {
       acc = pc.max_mode != 0u ? max(acc, v) : acc + v;
     }
   }
-  imageStore(Y, int(c * pc.out_h * pc.out_w + p), pc.max_mode != 0u ? acc : acc / float(pc.grid_h * pc.grid_w));
+  Y[int(c * pc.out_h * pc.out_w + p)] = pack_texel(pc.max_mode != 0u ? acc : acc / float(pc.grid_h * pc.grid_w));
 }
