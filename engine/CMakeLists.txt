@@ -14,6 +14,7 @@ add_library(osop
   kernels/matrix.cpp
   kernels/pearson.cpp
   kernels/gemm.cpp
+  kernels/gemm_tuning.cpp
   kernels/correlation.cpp
   kernels/stage1_correlation.cpp
   kernels/attention.cpp

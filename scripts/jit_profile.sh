@@ -8,8 +8,8 @@
 # the process itself: with address randomisation off the JIT code lands at the same
 # addresses in every run, so
 #   1. `perf record` samples the command (setarch -R);
-#   2. gdb runs it again, stops at the first vkDestroyPipeline (the kernels are still
-#      alive then) and dumps every anonymous executable mapping;
+#   2. gdb runs it again and, at every vkDestroyPipeline (the pipeline is still alive
+#      then), dumps the anonymous executable mappings it has not dumped yet;
 #   3. the dumps are disassembled and the samples that fall in them are summed per
 #      256-byte block: OUTDIR/hot.txt lists the hottest blocks with their instructions.
 # Needs perf, gdb, objdump and python3 (Debian: linux-perf gdb binutils).
@@ -28,15 +28,21 @@ cat >"$out/dump.py" <<EOF
 import gdb, os
 gdb.execute("set pagination off")
 gdb.execute("set breakpoint pending on")
-gdb.execute("break vkDestroyPipeline")
+seen = set()
+class Dump(gdb.Breakpoint):
+    # At every vkDestroyPipeline the pipeline being destroyed is still mapped: dump the
+    # executable anonymous mappings (JIT code) not dumped yet, and go on.
+    def stop(self):
+        pid = gdb.selected_inferior().pid
+        for line in open(f"/proc/{pid}/maps"):
+            f = line.split()
+            if 'x' in f[1] and len(f) < 6 and f[0] not in seen:
+                seen.add(f[0])
+                a, b = f[0].split('-')
+                gdb.execute(f"dump binary memory $out/jit_{a}.bin 0x{a} 0x{b}")
+        return False
+Dump("vkDestroyPipeline")
 gdb.execute("run")
-pid = gdb.selected_inferior().pid
-for line in open(f"/proc/{pid}/maps"):
-    f = line.split()
-    if 'x' in f[1] and len(f) < 6:  # executable and anonymous: JIT code
-        a, b = f[0].split('-')
-        gdb.execute(f"dump binary memory $out/jit_{a}.bin 0x{a} 0x{b}")
-gdb.execute("kill")
 EOF
 gdb -q -batch -x "$out/dump.py" --args "$@" >"$out/gdb.log" 2>&1 || true
 

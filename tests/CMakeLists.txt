@@ -8,7 +8,9 @@ include(GoogleTest)
 add_library(osop_test_support STATIC vk_fixture.cpp)
 target_link_libraries(osop_test_support PUBLIC osop GTest::gtest Eigen3::Eigen)
 
-set(OSOP_TEST_ENV "OSOP_VALIDATION=1")
+# OSOP_TUNE=0: tests use the built-in GEMM tiles (tuning changes speed only; GemmTuning tests
+# tune in a folder of their own).
+set(OSOP_TEST_ENV "OSOP_VALIDATION=1;OSOP_TUNE=0")
 
 function(osop_test name)
   add_executable(${name} ${name}.cpp)
@@ -48,7 +50,7 @@ target_link_libraries(test_mesh PRIVATE osop GTest::gtest_main TinyGLTF::TinyGLT
 find_package(nlohmann_json 3 REQUIRED)
 target_link_libraries(test_mesh PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(test_mesh PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_DATA}")
-gtest_discover_tests(test_mesh DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(test_mesh PROPERTIES ENVIRONMENT "OSOP_TUNE=0" DISCOVERY_TIMEOUT 60)
 
 # The compute rasterizer (exact cases; LM-O bbox_obj when ../shared/data is present).
 osop_test(test_raster)
@@ -81,7 +83,7 @@ target_link_libraries(test_synth PRIVATE nlohmann_json::nlohmann_json PkgConfig:
 add_executable(test_eval test_eval.cpp)
 target_link_libraries(test_eval PRIVATE osop GTest::gtest_main)
 target_compile_definitions(test_eval PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_DATA}")
-gtest_discover_tests(test_eval DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(test_eval PROPERTIES ENVIRONMENT "OSOP_TUNE=0" DISCOVERY_TIMEOUT 60)
 
 add_test(NAME cli.eval_lmo
          COMMAND $<TARGET_FILE:osop_cli> eval --dataset ${OSOP_SHARED_DATA}/lmo
@@ -121,7 +123,7 @@ endif()
 # Weight files.
 add_executable(test_weights test_weights.cpp)
 target_link_libraries(test_weights PRIVATE osop GTest::gtest_main)
-gtest_discover_tests(test_weights DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(test_weights PROPERTIES ENVIRONMENT "OSOP_TUNE=0" DISCOVERY_TIMEOUT 60)
 
 # The engine's networks against the trainer's stored input/output pair (assets/weights).
 osop_test(test_nets)
@@ -283,3 +285,10 @@ if(OSOP_BUILD_PYTHON)
     message(WARNING "python: ${Python_EXECUTABLE} lacks numpy or pytest (Debian: python3-numpy python3-pytest); the Python tests are not registered")
   endif()
 endif()
+
+# Every test registered with add_test above runs with the built-in GEMM tiles too (the
+# discovered gtest suites get OSOP_TUNE=0 through their ENVIRONMENT).
+get_property(_direct_tests DIRECTORY PROPERTY TESTS)
+foreach(t IN LISTS _direct_tests)
+  set_property(TEST ${t} APPEND PROPERTY ENVIRONMENT "OSOP_TUNE=0")
+endforeach()

@@ -1,10 +1,17 @@
 // GEMM against a double-precision Eigen reference on odd shapes (none a multiple of the
 // workgroup or register tile), both layouts, alpha/beta, fp16 storage, and shape errors.
+#include <unistd.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
 #include <vector>
 
 #include <Eigen/Core>
 
 #include "kernels/gemm.hpp"
+#include "kernels/gemm_tuning.hpp"
+#include "vk/pipeline_cache.hpp"
 #include "kernels/matrix.hpp"
 #include "vk/error.hpp"
 #include "vk/recorder.hpp"
@@ -85,6 +92,51 @@ TEST_F(GemmTest, Fp16StorageWithinOnePercent) {
     EXPECT_LE(e.max_rel, 1e-2) << (nt ? "NT" : "NN");
     EXPECT_GT(e.max_abs, 0.0) << "fp16 rounding should be visible: was fp32 used?";
   }
+}
+
+// The per-device tile tune: every candidate must give the default tile's output bit for bit
+// (a candidate that does not is rejected, gflops 0), the choice is saved in the cache folder
+// and read back, and a damaged or foreign tile file is ignored, not trusted.
+TEST_F(GemmTest, TuningKeepsTheResultsAndChecksItsFile) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / ("osop_tiles_" + std::to_string(getpid()));
+  fs::remove_all(dir);
+  setenv("OSOP_CACHE_DIR", dir.c_str(), 1);
+  setenv("OSOP_TUNE", "1", 1);
+  EXPECT_FALSE(read_gemm_tiles(ctx()).tuned) << "no tile file yet";
+
+  const TuneReport r = tune_gemm_tiles(ctx(), sched());
+  for (const auto* timed : {&r.nt, &r.nn}) {
+    ASSERT_GE(timed->size(), 2u) << "more than one candidate per layout";
+    for (const TileTiming& t : *timed) EXPECT_GT(t.gflops, 0.0) << describe(t.cfg) << " changed the result";
+  }
+  const GemmTiles back = read_gemm_tiles(ctx());
+  ASSERT_TRUE(back.tuned);
+  EXPECT_EQ(describe(back.nt), describe(r.tiles.nt));
+  EXPECT_EQ(describe(back.nn), describe(r.tiles.nn));
+  EXPECT_EQ(describe(current_gemm_tiles(ctx()).nt), describe(r.tiles.nt)) << "gemm() uses what was tuned";
+  EXPECT_TRUE(fs::exists(back.path));
+
+  {  // one flipped byte in the payload
+    std::fstream f(back.path, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekg(40);
+    char c = 0;
+    f.read(&c, 1);
+    c ^= 0x20;
+    f.seekp(40);
+    f.write(&c, 1);
+  }
+  EXPECT_FALSE(read_gemm_tiles(ctx()).tuned) << "a corrupt tile file must be ignored";
+
+  // A valid file naming a tile this build does not offer (tm 7) is not trusted either.
+  const std::string foreign =
+      R"({"version": 1, "gemm_nt": {"workgroup": 16, "tm": 7, "tn": 8}, "gemm_nn": {"workgroup": 16, "tm": 8, "tn": 2}})";
+  vk::write_pipeline_cache(back.path, std::vector<uint8_t>(foreign.begin(), foreign.end()), "tile file");
+  EXPECT_FALSE(read_gemm_tiles(ctx()).tuned);
+
+  setenv("OSOP_TUNE", "0", 1);
+  unsetenv("OSOP_CACHE_DIR");
+  fs::remove_all(dir);
 }
 
 TEST_F(GemmTest, ShapeMismatchNamesBothShapes) {

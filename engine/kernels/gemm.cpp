@@ -1,4 +1,5 @@
 #include "kernels/gemm.hpp"
+#include "kernels/gemm_tuning.hpp"
 
 #include <algorithm>
 
@@ -64,7 +65,9 @@ void gemm(vk::Context& ctx, vk::Recorder& rec, const MatrixView& a, const Matrix
                                                : VK_FORMAT_R32G32B32A32_SFLOAT;
   if (M == 0 || N == 0) return;
 
-  const GemmConfig def = default_gemm_config(ctx, b_transposed);
+  // Unset fields: the device's tuned tiles when a tile file exists, else the defaults.
+  const GemmTiles tiles = current_gemm_tiles(ctx);
+  const GemmConfig def = b_transposed ? tiles.nt : tiles.nn;
   if (!cfg.workgroup) cfg.workgroup = def.workgroup;
   if (!cfg.tm) cfg.tm = def.tm;
   if (!cfg.tn) cfg.tn = def.tn;

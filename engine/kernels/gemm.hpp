@@ -14,12 +14,13 @@
 namespace osop {
 
 struct GemmConfig {
-  uint32_t workgroup = 0;  // invocations along x (0: tuned default for the device)
+  uint32_t workgroup = 0;  // invocations along x (0: the device's tuned tile, kernels/gemm_tuning.hpp)
   uint32_t tm = 0;         // rows per invocation
   uint32_t tn = 0;         // column slots per invocation
 };
 
-// The default configuration for a device and layout (what gemm() uses when cfg is zero).
+// The built-in configuration for a device and layout (what gemm() uses when cfg is zero
+// and the device has no tuned tiles).
 GemmConfig default_gemm_config(const vk::Context& ctx, bool b_transposed);
 
 void gemm(vk::Context& ctx, vk::Recorder& rec, const MatrixView& a, const MatrixView& b,

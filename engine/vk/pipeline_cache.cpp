@@ -29,15 +29,20 @@ std::string cache_dir() {
 
 }  // namespace
 
-std::string pipeline_cache_path(const VkPhysicalDeviceProperties& props) {
-  if (const char* v = std::getenv("OSOP_PIPELINE_CACHE"); v && std::strcmp(v, "0") == 0) return "";
+std::string device_cache_path(const VkPhysicalDeviceProperties& props, const std::string& prefix) {
   const std::string dir = cache_dir();
   if (dir.empty()) return "";
   char name[160];
-  int n = std::snprintf(name, sizeof name, "pipelines-%04x-%04x-%08x-", props.vendorID, props.deviceID, props.driverVersion);
+  int n = std::snprintf(name, sizeof name, "%s-%04x-%04x-%08x-", prefix.c_str(), props.vendorID, props.deviceID,
+                        props.driverVersion);
   for (uint8_t b : props.pipelineCacheUUID) n += std::snprintf(name + n, sizeof name - size_t(n), "%02x", b);
   std::snprintf(name + n, sizeof name - size_t(n), ".bin");
   return (std::filesystem::path(dir) / name).string();
+}
+
+std::string pipeline_cache_path(const VkPhysicalDeviceProperties& props) {
+  if (const char* v = std::getenv("OSOP_PIPELINE_CACHE"); v && std::strcmp(v, "0") == 0) return "";
+  return device_cache_path(props, "pipelines");
 }
 
 std::vector<uint8_t> read_pipeline_cache(const std::string& path, bool* corrupt) {
@@ -61,7 +66,7 @@ std::vector<uint8_t> read_pipeline_cache(const std::string& path, bool* corrupt)
   return data;
 }
 
-void write_pipeline_cache(const std::string& path, const std::vector<uint8_t>& data) {
+void write_pipeline_cache(const std::string& path, const std::vector<uint8_t>& data, const char* what) {
   std::filesystem::create_directories(std::filesystem::path(path).parent_path());
   FileHeader h{};
   std::memcpy(h.magic, kMagic, 8);
@@ -70,7 +75,7 @@ void write_pipeline_cache(const std::string& path, const std::vector<uint8_t>& d
   write_file_atomic(path, [&](std::ostream& out) {
     out.write(reinterpret_cast<const char*>(&h), sizeof h);
     out.write(reinterpret_cast<const char*>(data.data()), std::streamsize(data.size()));
-  }, "pipeline cache");
+  }, what);
 }
 
 }  // namespace osop::vk

@@ -18,14 +18,22 @@
 
 namespace osop::vk {
 
-// The file for this device ("" when persistence is off or no cache folder is known).
+// osop's cache file for this device and driver, named <prefix>-<vendor>-<device>-<driver
+// version>-<pipelineCacheUUID>.bin in the cache folder ("" when no folder is known). The
+// pipeline cache and the tuned kernel tiles (kernels/gemm_tuning.hpp) use it.
+std::string device_cache_path(const VkPhysicalDeviceProperties& props, const std::string& prefix);
+
+// The pipeline cache file for this device ("" when persistence is off or no cache folder
+// is known).
 std::string pipeline_cache_path(const VkPhysicalDeviceProperties& props);
 
 // The payload of a valid cache file; empty when it is absent. A corrupt file (bad magic,
 // size or checksum) gives empty and sets *corrupt.
 std::vector<uint8_t> read_pipeline_cache(const std::string& path, bool* corrupt = nullptr);
 
-// Writes `data` (vkGetPipelineCacheData's bytes) with osop's header; throws on failure.
-void write_pipeline_cache(const std::string& path, const std::vector<uint8_t>& data);
+// Writes `data` (vkGetPipelineCacheData's bytes, or any payload) with osop's header,
+// atomically; throws on failure naming `what`.
+void write_pipeline_cache(const std::string& path, const std::vector<uint8_t>& data,
+                          const char* what = "pipeline cache");
 
 }  // namespace osop::vk
