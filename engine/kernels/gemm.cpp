@@ -72,9 +72,14 @@ void gemm(vk::Context& ctx, vk::Recorder& rec, const MatrixView& a, const Matrix
   if (!cfg.tm) cfg.tm = def.tm;
   if (!cfg.tn) cfg.tn = def.tn;
   using G = vk::shaders::Gemm;
-  vk::Kernel& kernel = ctx.kernels().get(b_transposed ? vk::shaders::gemm_nt : vk::shaders::gemm_nn,
-                                         {{G::local_size_x, cfg.workgroup}, {G::local_size_y, 1}, {G::local_size_z, 1},
-                                          {G::tm, cfg.tm}, {G::tn, cfg.tn}});
+  // PAIRS (NN): adjacent columns stored as one 64-bit value (gemm.comp), when every pair of
+  // a dispatch is inside C and 8-byte aligned: even N, ldc and c_offset.
+  auto kernel_for = [&](const shader::GemmParams& p) -> vk::Kernel& {
+    const bool pairs = !b_transposed && p.N % 2 == 0 && p.ldc % 2 == 0 && p.c_offset % 2 == 0;
+    return ctx.kernels().get(b_transposed ? vk::shaders::gemm_nt : vk::shaders::gemm_nn,
+                             {{G::local_size_x, cfg.workgroup}, {G::local_size_y, 1}, {G::local_size_z, 1},
+                              {G::tm, cfg.tm}, {G::tn, cfg.tn}, {G::pairs, pairs ? 1u : 0u}});
+  };
 
   const auto& caps = ctx.caps();
   const uint64_t range = caps.bindable_range();
@@ -127,9 +132,8 @@ void gemm(vk::Context& ctx, vk::Recorder& rec, const MatrixView& a, const Matrix
       }
       const uint32_t groups_x = (n_cols + cols_per_group - 1) / cols_per_group;
       const uint32_t groups_y = (p.M + cfg.tm - 1) / cfg.tm;
-      rec.dispatch(kernel, {ab.span.as_texels(texel), bbind.span.as_texels(texel), 
-                    cb.span.as_texels(VK_FORMAT_R32_SFLOAT)},
-                   p,
+      vk::Kernel& kernel = kernel_for(p);
+      rec.dispatch(kernel, {ab.span.as_texels(texel), bbind.span.as_texels(texel), cb.span}, p,
                    {groups_x * cfg.workgroup, groups_y, 1}, kernel.name().c_str());
     }
   }

@@ -254,6 +254,20 @@ Reflection reflect_spirv(std::span<const uint32_t> w) {
   }
   std::sort(r.bindings.begin(), r.bindings.end(),
             [](const auto& x, const auto& y) { return x.binding < y.binding; });
+  // Several variables on one binding (a buffer seen as float[] and as uint64_t[]) are one
+  // descriptor: merged when their kinds agree.
+  std::vector<ReflectedBinding> merged;
+  for (const ReflectedBinding& b : r.bindings) {
+    if (!merged.empty() && merged.back().binding == b.binding) {
+      if (merged.back().kind != b.kind)
+        throw Error("SPIR-V reflection: binding " + std::to_string(b.binding) + " is declared as two kinds of descriptor");
+      merged.back().readable = merged.back().readable || b.readable;
+      merged.back().writable = merged.back().writable || b.writable;
+      continue;
+    }
+    merged.push_back(b);
+  }
+  r.bindings = std::move(merged);
   for (size_t i = 0; i < r.bindings.size(); ++i)
     if (r.bindings[i].binding != i)
       throw Error("SPIR-V reflection: bindings must be numbered 0..n-1 without gaps");

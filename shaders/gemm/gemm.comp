@@ -3,13 +3,20 @@
 //   B_TRANSPOSED=1 (NT): B is N x K, C[m,n] = sum_k A[m,k] B[n,k]  (correlation layout)
 //   B_TRANSPOSED=0 (NN): B is K x N, C[m,n] = sum_k A[m,k] B[k,n]
 // Bindings: 0 = A, 1 = B as texel buffers of 4-element texels (RGBA32F, or RGBA16F for
-// fp16 storage: the fetch converts), 2 = C as an R32F storage texel buffer.
+// fp16 storage: the fetch converts), 2 = C as a storage buffer (seen as float[] and, for
+// pairs of adjacent columns, as uint64_t[]).
 //
-// Why texel buffers: on lavapipe an SSBO access runs a per-lane loop with a branch per
-// element, while a texel fetch or image store is a branch-free gather/scatter; a 1024^3
-// GEMM went from 6 to 40+ GFLOP/s with this change, and storing C as an image took the
-// stage-1 correlation from 30 to 37 GFLOP/s (docs/lavapipe.md). GPUs read texel buffers
-// at full speed through the texture path.
+// Why texel buffers: on lavapipe an SSBO load runs a per-lane loop with a branch per
+// element, while a texel fetch is a branch-free gather; a 1024^3 GEMM went from 6 to 40+
+// GFLOP/s with this change (docs/lavapipe.md). GPUs read texel buffers at full speed
+// through the texture path.
+//
+// Stores: llvmpipe writes a buffer one lane and one 32-bit value at a time (a loop over the
+// lanes, docs/lavapipe.md). NN owns four adjacent columns per slot, so with PAIRS=1 it
+// writes them as two 64-bit values: half the store iterations (PAIRS needs an even N, ldc
+// and c_offset; the host picks the variant). NT keeps one column per slot: giving each lane
+// two adjacent columns there (tried) made LLVM drop the 32x8 register tile (52 -> 9.5
+// GFLOP/s at 1024^3).
 //
 // Register blocking: each invocation owns TM rows x TN column slots of C. Rows come from
 // the workgroup id; the lanes of a subgroup differ in their columns. Column slot j is
@@ -19,22 +26,39 @@
 // a fetch is a gather.
 // Grid: x = ceil(N / (TN * WG * (NN ? 4 : 1))) * WG invocations, y = ceil(M / TM).
 #extension GL_GOOGLE_include_directive : require
+#extension GL_ARB_gpu_shader_int64 : require
 
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 layout(constant_id = 3) const uint TM = 8;  // rows per invocation
 layout(constant_id = 4) const uint TN = 1;  // column slots per invocation
+layout(constant_id = 5) const uint PAIRS = 0;  // NN: 1 stores adjacent column pairs as 64 bits
 
 layout(binding = 0) uniform samplerBuffer A;
 layout(binding = 1) uniform samplerBuffer B;
-layout(binding = 2, r32f) uniform imageBuffer C;
+layout(binding = 2) buffer C32 { float c[]; };
+layout(binding = 2) buffer C64 { uint64_t c2[]; };
 
 #include "gemm_params.h"
 
+float scaled(uint i, float v) { return pc.beta == 0.0 ? pc.alpha * v : pc.alpha * v + pc.beta * c[i]; }
+
 void store(uint m, uint n, float v) {
   if (m >= pc.M || n >= pc.N) return;
-  const int i = int(pc.c_offset + m * pc.ldc + n);
-  const float r = pc.beta == 0.0 ? pc.alpha * v : pc.alpha * v + pc.beta * imageLoad(C, i).x;
-  imageStore(C, i, vec4(r));
+  const uint i = pc.c_offset + m * pc.ldc + n;
+  c[i] = scaled(i, v);
+}
+
+// Columns n and n + 1 (n even): with PAIRS both are inside C whenever n is and the pair is
+// 8-byte aligned, so one 64-bit store writes them.
+void store_pair(uint m, uint n, float v0, float v1) {
+  if (PAIRS == 0u) {
+    store(m, n, v0);
+    store(m, n + 1u, v1);
+    return;
+  }
+  if (m >= pc.M || n >= pc.N) return;
+  const uint i = pc.c_offset + m * pc.ldc + n;
+  c2[i / 2u] = packUint2x32(uvec2(floatBitsToUint(scaled(i, v0)), floatBitsToUint(scaled(i + 1u, v1))));
 }
 
 void main() {
@@ -94,10 +118,8 @@ void main() {
   for (uint i = 0; i < TM; ++i)
     for (uint j = 0; j < TN; ++j) {
       const uint n = (q0 + j * WG) * 4;
-      store(m0 + i, n + 0, acc[i][j].x);
-      store(m0 + i, n + 1, acc[i][j].y);
-      store(m0 + i, n + 2, acc[i][j].z);
-      store(m0 + i, n + 3, acc[i][j].w);
+      store_pair(m0 + i, n, acc[i][j].x, acc[i][j].y);
+      store_pair(m0 + i, n + 2u, acc[i][j].z, acc[i][j].w);
     }
 #endif
 }
