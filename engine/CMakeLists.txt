@@ -9,12 +9,12 @@ add_library(osop
   vk/shader_registry.cpp
   vk/kernel.cpp
   vk/pipeline_cache.cpp
+  vk/tile_store.cpp
   vk/recorder.cpp
   vk/scheduler.cpp
   kernels/matrix.cpp
   kernels/pearson.cpp
   kernels/gemm.cpp
-  kernels/gemm_tuning.cpp
   kernels/correlation.cpp
   kernels/stage1_correlation.cpp
   kernels/attention.cpp
@@ -53,6 +53,7 @@ add_library(osop
   nets/mobilenet_v2.cpp
   nets/pretrained_cells.cpp
   pipeline/networks.cpp
+  pipeline/tile_tuning.cpp
   pipeline/image_ops.cpp
   pipeline/object_model.cpp
   pipeline/estimator.cpp

@@ -10,7 +10,8 @@
 #include <Eigen/Core>
 
 #include "kernels/gemm.hpp"
-#include "kernels/gemm_tuning.hpp"
+#include "pipeline/tile_tuning.hpp"
+#include "vk/tile_store.hpp"
 #include "vk/pipeline_cache.hpp"
 #include "kernels/matrix.hpp"
 #include "vk/error.hpp"
@@ -94,27 +95,28 @@ TEST_F(GemmTest, Fp16StorageWithinOnePercent) {
   }
 }
 
-// The per-device tile tune: every candidate must give the default tile's output bit for bit
-// (a candidate that does not is rejected, gflops 0), the choice is saved in the cache folder
-// and read back, and a damaged or foreign tile file is ignored, not trusted.
+// The per-device tile tune: every candidate must give the built-in tile's output bit for
+// bit (a candidate that does not is rejected, gflops 0), the choice is saved in the cache
+// folder, read back and handed to the kernels, and a damaged or foreign tile file is
+// ignored, not trusted.
 TEST_F(GemmTest, TuningKeepsTheResultsAndChecksItsFile) {
   namespace fs = std::filesystem;
   const fs::path dir = fs::temp_directory_path() / ("osop_tiles_" + std::to_string(getpid()));
   fs::remove_all(dir);
   setenv("OSOP_CACHE_DIR", dir.c_str(), 1);
   setenv("OSOP_TUNE", "1", 1);
-  EXPECT_FALSE(read_gemm_tiles(ctx()).tuned) << "no tile file yet";
+  EXPECT_FALSE(read_tiles(ctx()).tuned) << "no tile file yet";
 
-  const TuneReport r = tune_gemm_tiles(ctx(), sched());
-  for (const auto* timed : {&r.nt, &r.nn}) {
-    ASSERT_GE(timed->size(), 2u) << "more than one candidate per layout";
-    for (const TileTiming& t : *timed) EXPECT_GT(t.gflops, 0.0) << describe(t.cfg) << " changed the result";
+  const KernelTiles r = tune_tiles(ctx(), sched());
+  ASSERT_EQ(r.timings.size(), kTunedKernels.size());
+  for (size_t k = 0; k < r.timings.size(); ++k) {
+    ASSERT_GE(r.timings[k].size(), 2u) << kTunedKernels[k] << ": more than one candidate";
+    for (const TileTiming& t : r.timings[k]) EXPECT_GT(t.gflops, 0.0) << kTunedKernels[k] << " " << describe(t.tile) << " changed the result";
   }
-  const GemmTiles back = read_gemm_tiles(ctx());
+  const KernelTiles back = read_tiles(ctx());
   ASSERT_TRUE(back.tuned);
-  EXPECT_EQ(describe(back.nt), describe(r.tiles.nt));
-  EXPECT_EQ(describe(back.nn), describe(r.tiles.nn));
-  EXPECT_EQ(describe(current_gemm_tiles(ctx()).nt), describe(r.tiles.nt)) << "gemm() uses what was tuned";
+  EXPECT_EQ(back.summary(), r.summary());
+  EXPECT_EQ(describe(*vk::tuned_tile(ctx(), "gemm_nt")), describe(r.tiles[0])) << "the kernels see what was tuned";
   EXPECT_TRUE(fs::exists(back.path));
 
   {  // one flipped byte in the payload
@@ -126,17 +128,31 @@ TEST_F(GemmTest, TuningKeepsTheResultsAndChecksItsFile) {
     f.seekp(40);
     f.write(&c, 1);
   }
-  EXPECT_FALSE(read_gemm_tiles(ctx()).tuned) << "a corrupt tile file must be ignored";
+  EXPECT_FALSE(read_tiles(ctx()).tuned) << "a corrupt tile file must be ignored";
 
   // A valid file naming a tile this build does not offer (tm 7) is not trusted either.
   const std::string foreign =
-      R"({"version": 1, "gemm_nt": {"workgroup": 16, "tm": 7, "tn": 8}, "gemm_nn": {"workgroup": 16, "tm": 8, "tn": 2}})";
+      R"({"version": 2, "tiles": {"gemm_nt": [16, 7, 8], "gemm_nn": [16, 8, 2], "conv2d": [16, 8, 12]}})";
   vk::write_pipeline_cache(back.path, std::vector<uint8_t>(foreign.begin(), foreign.end()), "tile file");
-  EXPECT_FALSE(read_gemm_tiles(ctx()).tuned);
+  EXPECT_FALSE(read_tiles(ctx()).tuned);
 
   setenv("OSOP_TUNE", "0", 1);
   unsetenv("OSOP_CACHE_DIR");
   fs::remove_all(dir);
+}
+
+// The GPU tiles (workgroups of 64-256) are compiled and run here too, under the validation
+// layer, and must reproduce the built-in tile's output bit for bit: a GPU gets tiles that
+// were checked even though only lavapipe runs in this project's CI.
+TEST_F(GemmTest, GpuTileCandidatesGiveTheSameResults) {
+  for (const std::string& k : kTunedKernels) {
+    std::vector<vk::Tile> c = tile_candidates(ctx(), k, /*gpu=*/true);
+    const vk::Tile here = tile_candidates(ctx(), k, false).front();
+    if (c.front() != here) c.insert(c.begin(), here);  // this device's built-in tile is the reference
+    const std::vector<TileTiming> t = time_tiles(ctx(), sched(), k, c, /*reps=*/1);
+    ASSERT_GE(t.size(), 4u);
+    for (const TileTiming& x : t) EXPECT_GT(x.gflops, 0.0) << k << " " << describe(x.tile) << " differs from " << describe(here);
+  }
 }
 
 TEST_F(GemmTest, ShapeMismatchNamesBothShapes) {

@@ -20,7 +20,7 @@
 #include <string>
 #include <unistd.h>
 
-#include "kernels/gemm_tuning.hpp"
+#include "pipeline/tile_tuning.hpp"
 #include "estimate_commands.hpp"
 #include "split_options.hpp"
 #include "eval_stages.hpp"
@@ -50,10 +50,10 @@ int cmd_devices() {
   osop::vk::Context ctx;
   for (const auto& d : devices)
     std::printf("%s[%u] %s\n", d.index == ctx.device_index() ? "* " : "  ", d.index, d.caps.summary().c_str());
-  // The tiles osop's GEMM uses on the selected device (tuned on its first pipeline run).
-  const osop::GemmTiles t = osop::read_gemm_tiles(ctx);
-  std::printf("GEMM tiles (WGxTMxTN) on [%u]: NT %s, NN %s (%s)\n", ctx.device_index(), osop::describe(t.nt).c_str(),
-              osop::describe(t.nn).c_str(), t.tuned ? ("tuned: " + t.path).c_str() : "built-in defaults, not tuned yet");
+  // The kernel tiles osop uses on the selected device (tuned on its first pipeline run).
+  const osop::KernelTiles t = osop::read_tiles(ctx);
+  std::printf("kernel tiles (WGxTMxTN) on [%u]: %s (%s)\n", ctx.device_index(), t.summary().c_str(),
+              t.tuned ? ("tuned: " + t.path).c_str() : "built-in, not tuned yet");
   return 0;
 }
 

@@ -38,7 +38,7 @@
 #include "nn/ops.hpp"
 #include <opencv2/imgproc.hpp>
 #include "kernels/gemm.hpp"
-#include "kernels/gemm_tuning.hpp"
+#include "pipeline/tile_tuning.hpp"
 #include "kernels/matrix.hpp"
 #include "kernels/pearson.hpp"
 #include "vk/context.hpp"
@@ -742,8 +742,9 @@ constexpr const char* kUsage =
     "       (default: empty,copy,fma,gemm,gemm_nt,corr,conv,dw,eltwise,mnv2_224,mnv2_s16_64)\n"
     "Each case verifies its output against a CPU reference, then times the shader with\n"
     "timestamp queries (best of N repetitions) beside Eigen on the host in the same run.\n"
-    "GEMM cases use the device's tuned tiles (tuned on first use, kernels/gemm_tuning.hpp);\n"
-    "--tune tunes them again and prints every candidate; --gemm overrides the tile.\n";
+    "GEMM and conv cases use the device's tuned tiles (tuned on first use,\n"
+    "pipeline/tile_tuning.hpp); --tune tunes them again and prints every candidate;\n"
+    "--gemm overrides the GEMM tile.\n";
 
 }  // namespace
 
@@ -786,9 +787,7 @@ int main(int argc, char** argv) {
     vk::Scheduler sched(ctx);
     // The tiles the GEMM cases run with: tuned now (--tune, or on this device's first use)
     // or read from the tile file.
-    TuneReport tuning;
-    if (o.tune) tuning = tune_gemm_tiles(ctx, sched);
-    const GemmTiles tiles = o.tune ? tuning.tiles : ensure_gemm_tiles(ctx, sched);
+    const KernelTiles tiles = o.tune ? tune_tiles(ctx, sched) : ensure_tiles(ctx, sched);
     Bench bench(ctx, sched, o);
     const double roof = bench.fma_roof_gflops(), copy_roof = bench.copy_roof_gbs();
     // The roof that bounds a case: the FMA roof for compute (GFLOP/s), the driver's copy
@@ -812,10 +811,13 @@ int main(int argc, char** argv) {
       j["eigen_threads"] = Eigen::nbThreads();
       j["fma_roof_gflops"] = roof;
       j["copy_roof_gbs"] = copy_roof;
-      j["gemm_tiles"] = {{"nt", describe(tiles.nt)}, {"nn", describe(tiles.nn)}, {"tuned", tiles.tuned}};
-      for (const auto* timed : {&tuning.nt, &tuning.nn})
-        for (const TileTiming& t : *timed)
-          j["tile_timings"].push_back({{"layout", timed == &tuning.nt ? "nt" : "nn"}, {"tile", describe(t.cfg)}, {"gflops", t.gflops}});
+      j["tiles_tuned"] = tiles.tuned;
+      for (size_t k = 0; k < tiles.kernels.size(); ++k) {
+        j["tiles"][tiles.kernels[k]] = describe(tiles.tiles[k]);
+        if (k < tiles.timings.size())
+          for (const TileTiming& t : tiles.timings[k])
+            j["tile_timings"].push_back({{"kernel", tiles.kernels[k]}, {"tile", describe(t.tile)}, {"gflops", t.gflops}});
+      }
       for (const auto& r : rows)
         j["cases"].push_back({{"name", r.name}, {"unit", r.unit}, {"value", r.value},
                               {"reference", r.reference}, {"reference_name", r.ref_name},
@@ -828,12 +830,12 @@ int main(int argc, char** argv) {
       std::printf("device: %s | Eigen threads: %d | FMA roof %.1f GFLOP/s | vkCmdCopyBuffer %.1f GB/s\n",
                   ctx.caps().device_name.c_str(), Eigen::nbThreads(), roof, copy_roof);
       std::printf("(/bound: of the FMA roof for GFLOP/s rows, of vkCmdCopyBuffer's bandwidth for GB/s rows)\n");
-      std::printf("GEMM tiles (WGxTMxTN): NT %s, NN %s (%s)\n", describe(tiles.nt).c_str(), describe(tiles.nn).c_str(),
-                  tiles.tuned ? ("tuned: " + tiles.path).c_str() : "built-in defaults");
-      for (const auto* timed : {&tuning.nt, &tuning.nn})
-        for (const TileTiming& t : *timed)
-          std::printf("  tune %s 512^3 %-10s %s\n", timed == &tuning.nt ? "NT" : "NN", describe(t.cfg).c_str(),
-                      t.gflops > 0 ? (std::to_string(t.gflops) + " GFLOP/s").c_str() : "rejected: output differs from the default tile's");
+      std::printf("kernel tiles (WGxTMxTN): %s (%s)\n", tiles.summary().c_str(),
+                  tiles.tuned ? ("tuned: " + tiles.path).c_str() : "built-in");
+      for (size_t k = 0; k < tiles.timings.size(); ++k)
+        for (const TileTiming& t : tiles.timings[k])
+          std::printf("  tune %-8s %-10s %s\n", tiles.kernels[k].c_str(), describe(t.tile).c_str(),
+                      t.gflops > 0 ? (std::to_string(t.gflops) + " GFLOP/s").c_str() : "rejected: output differs from the built-in tile's");
       std::printf("%-52s %10s %-8s %10s %-26s %7s %7s %9s\n", "case", "osop", "unit", "ref", "reference", "ratio", "/bound", "max err");
       for (const auto& r : rows) {
         std::printf("%-52s %10.2f %-8s ", r.name.c_str(), r.value, r.unit.c_str());

@@ -1,5 +1,4 @@
 #include "kernels/gemm.hpp"
-#include "kernels/gemm_tuning.hpp"
 
 #include <algorithm>
 
@@ -9,6 +8,7 @@
 #include "vk/kernel.hpp"
 #include "vk/recorder.hpp"
 #include "vk/shader_table.hpp"
+#include "vk/tile_store.hpp"
 
 namespace osop {
 
@@ -65,9 +65,9 @@ void gemm(vk::Context& ctx, vk::Recorder& rec, const MatrixView& a, const Matrix
                                                : VK_FORMAT_R32G32B32A32_SFLOAT;
   if (M == 0 || N == 0) return;
 
-  // Unset fields: the device's tuned tiles when a tile file exists, else the defaults.
-  const GemmTiles tiles = current_gemm_tiles(ctx);
-  const GemmConfig def = b_transposed ? tiles.nt : tiles.nn;
+  // Unset fields: the device's tuned tile (vk/tile_store.hpp), else the built-in default.
+  GemmConfig def = default_gemm_config(ctx, b_transposed);
+  if (const auto t = vk::tuned_tile(ctx, b_transposed ? "gemm_nt" : "gemm_nn")) def = {(*t)[0], (*t)[1], (*t)[2]};
   if (!cfg.workgroup) cfg.workgroup = def.workgroup;
   if (!cfg.tm) cfg.tm = def.tm;
   if (!cfg.tn) cfg.tn = def.tn;

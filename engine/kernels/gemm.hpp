@@ -14,7 +14,7 @@
 namespace osop {
 
 struct GemmConfig {
-  uint32_t workgroup = 0;  // invocations along x (0: the device's tuned tile, kernels/gemm_tuning.hpp)
+  uint32_t workgroup = 0;  // invocations along x (0: the device's tuned tile, vk/tile_store.hpp)
   uint32_t tm = 0;         // rows per invocation
   uint32_t tn = 0;         // column slots per invocation
 };

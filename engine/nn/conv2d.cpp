@@ -12,6 +12,7 @@
 #include "vk/recorder.hpp"
 #include "vk/scheduler.hpp"
 #include "vk/shader_table.hpp"
+#include "vk/tile_store.hpp"
 
 namespace osop::nn {
 
@@ -95,7 +96,12 @@ shader::ConvParams conv_params(const ConvShape& s, const Tensor& x, const Tensor
 }
 }  // namespace
 
-void Conv2d::record(vk::Recorder& rec, const Tensor& x, const Tensor& y, int batch) const {
+ConvTile default_conv_tile(const vk::Context& ctx) {
+  const auto& caps = ctx.caps();
+  return caps.is_cpu ? ConvTile{caps.subgroup_size, 8, 12} : ConvTile{64, 8, 2};
+}
+
+void Conv2d::record(vk::Recorder& rec, const Tensor& x, const Tensor& y, int batch, ConvTile tile) const {
   const int ih = image_height("conv2d", x, batch);
   const int oh = s_.out_h(ih), ow = s_.out_w(x.width);
   if (x.channels != s_.in_c)
@@ -110,9 +116,14 @@ void Conv2d::record(vk::Recorder& rec, const Tensor& x, const Tensor& y, int bat
   // Small maps (MobileNetV2's 14x14 and 7x7 layers, a 1x1 classifier) leave most of a
   // 16 x 12-pixel workgroup idle: there a taller channel tile over fewer pixels wins
   // (320 -> 1280 at 7x7: 12 -> 27 GFLOP/s with 16 x 4).
+  // Large maps take the device's tuned tile (vk/tile_store.hpp) unless `tile` is given.
   const uint32_t pixels = uint32_t(oh) * ow * uint32_t(batch);  // all images
   const bool small = caps.is_cpu && pixels <= 1024;
-  const uint32_t wg = caps.is_cpu ? caps.subgroup_size : 64, tm = small ? 16 : 8, tn = caps.is_cpu ? (small ? 4 : 12) : 2;
+  if (!tile.workgroup) {
+    tile = default_conv_tile(ctx_);
+    if (const auto t = vk::tuned_tile(ctx_, "conv2d")) tile = {(*t)[0], (*t)[1], (*t)[2]};
+  }
+  const uint32_t wg = small ? caps.subgroup_size : tile.workgroup, tm = small ? 16 : tile.tm, tn = small ? 4 : tile.tn;
   // Fewer pixels than lanes (a fully connected layer on a 1x1 map): lanes over channels.
   const uint32_t channel_lanes = pixels < wg ? 1 : 0;
   vk::Kernel& k = ctx_.kernels().get(vk::shaders::conv2d, {{Conv2dK::local_size_x, wg}, {Conv2dK::tm, tm}, {Conv2dK::tn, tn},

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <algorithm>
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -56,6 +57,16 @@ void fold_batch_norm(std::vector<float>& weights, std::vector<float>& bias, cons
                      const std::vector<float>& beta, const std::vector<float>& mean, const std::vector<float>& var,
                      float eps = 1e-5f);
 
+// A conv2d register tile: invocations per workgroup x output channels (a multiple of 4) x
+// output pixels per invocation. Zero: the device's tuned tile, else the built-in one.
+struct ConvTile {
+  uint32_t workgroup = 0, tm = 0, tn = 0;
+};
+
+// The built-in tile for maps larger than 1,024 output pixels (smaller maps always use a
+// tall channel tile, see Conv2d::record).
+ConvTile default_conv_tile(const vk::Context& ctx);
+
 class Conv2d {
  public:
   // weights: out_c x in_c / groups x kh x kw (ONNX / PyTorch order); bias: out_c (or empty).
@@ -64,7 +75,8 @@ class Conv2d {
   const ConvShape& shape() const { return s_; }
   // Records y = conv(x); y must be out_c x out_h x out_w. batch > 1: x holds that many
   // images stacked along the height (x.height = batch x in_h), y likewise.
-  void record(vk::Recorder& rec, const Tensor& x, const Tensor& y, int batch = 1) const;
+  // `tile` overrides the tile of large maps (the tuner times candidates this way).
+  void record(vk::Recorder& rec, const Tensor& x, const Tensor& y, int batch = 1, ConvTile tile = {}) const;
   // The label of its dispatches in per-command profiles (default "conv2d"): the layer name.
   void set_label(std::string label) { label_ = std::move(label); }
   double flops(int out_h, int out_w) const { return 2.0 * s_.out_c * s_.in_c / s_.groups * s_.kh * s_.kw * out_h * out_w; }

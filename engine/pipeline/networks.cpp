@@ -2,7 +2,7 @@
 
 #include <xxhash.h>
 
-#include "kernels/gemm_tuning.hpp"
+#include "pipeline/tile_tuning.hpp"
 
 namespace osop::pipeline {
 
@@ -70,9 +70,9 @@ Networks::Networks(vk::Context& c, vk::Scheduler& s, const std::string& path, co
       stage2(c, s, weights),
       stage3(c, s, weights),
       arena(c) {
-  // A short tune of the GEMM tiles the first time this device runs osop (then read from
-  // the tile file; it changes speed only, kernels/gemm_tuning.hpp).
-  ensure_gemm_tiles(c, s);
+  // A short tune of the kernel tiles the first time this device runs osop (then read from
+  // the tile file; it changes speed only, pipeline/tile_tuning.hpp).
+  ensure_tiles(c, s);
   features_hash = hash_tensors(weights, {"backbone.", "stage2."});
   // The pretrained extractor hashed once; the keys that depend on it mix in what else
   // they depend on.

@@ -20,7 +20,7 @@ namespace osop::vk {
 
 // osop's cache file for this device and driver, named <prefix>-<vendor>-<device>-<driver
 // version>-<pipelineCacheUUID>.bin in the cache folder ("" when no folder is known). The
-// pipeline cache and the tuned kernel tiles (kernels/gemm_tuning.hpp) use it.
+// pipeline cache and the tuned kernel tiles (pipeline/tile_tuning.hpp) use it.
 std::string device_cache_path(const VkPhysicalDeviceProperties& props, const std::string& prefix);
 
 // The pipeline cache file for this device ("" when persistence is off or no cache folder
