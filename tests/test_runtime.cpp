@@ -26,12 +26,17 @@ struct CopyParams {
 TEST_F(RuntimeTest, ReflectionReadsBindingsPushConstantsAndWorkgroup) {
   vk::Kernel& g = ctx().kernels().get(vk::shaders::gemm_nt, {{0, 16}, {1, 1}, {2, 1}, {3, 4}, {4, 2}});
   const auto& r = g.reflection();
-  ASSERT_EQ(r.bindings.size(), 3u) << "C's two views (float[] and uint64_t[]) are one binding";
+  ASSERT_EQ(r.bindings.size(), 3u);
   EXPECT_EQ(r.bindings[0].kind, vk::BindingKind::UniformTexelBuffer);
   EXPECT_EQ(r.bindings[1].kind, vk::BindingKind::UniformTexelBuffer);
-  EXPECT_EQ(r.bindings[2].kind, vk::BindingKind::StorageBuffer);
+  EXPECT_EQ(r.bindings[2].kind, vk::BindingKind::StorageTexelBuffer);
   EXPECT_TRUE(r.bindings[2].writable);
-  EXPECT_TRUE(r.bindings[2].readable);  // beta != 0 reads C
+  // NN sees C as float[] and as uint64_t[]: two variables, one binding.
+  vk::Kernel& nn = ctx().kernels().get(vk::shaders::gemm_nn, {{0, 16}, {1, 1}, {2, 1}, {3, 8}, {4, 2}, {5, 1}});
+  ASSERT_EQ(nn.reflection().bindings.size(), 3u);
+  EXPECT_EQ(nn.reflection().bindings[2].kind, vk::BindingKind::StorageBuffer);
+  EXPECT_TRUE(nn.reflection().bindings[2].writable);
+  EXPECT_TRUE(nn.reflection().bindings[2].readable);  // beta != 0 reads C
   EXPECT_EQ(r.push_constant_size, sizeof(shader::GemmParams));
   EXPECT_EQ(r.local_size_spec_id[0], 0);
   EXPECT_EQ(g.local_size()[0], 16u);

@@ -133,7 +133,7 @@ void gemm(vk::Context& ctx, vk::Recorder& rec, const MatrixView& a, const Matrix
       const uint32_t groups_x = (n_cols + cols_per_group - 1) / cols_per_group;
       const uint32_t groups_y = (p.M + cfg.tm - 1) / cfg.tm;
       vk::Kernel& kernel = kernel_for(p);
-      rec.dispatch(kernel, {ab.span.as_texels(texel), bbind.span.as_texels(texel), cb.span}, p,
+      rec.dispatch(kernel, {ab.span.as_texels(texel), bbind.span.as_texels(texel), cb.span.as_texels(VK_FORMAT_R32_SFLOAT)}, p,
                    {groups_x * cfg.workgroup, groups_y, 1}, kernel.name().c_str());
     }
   }

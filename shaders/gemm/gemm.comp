@@ -3,8 +3,8 @@
 //   B_TRANSPOSED=1 (NT): B is N x K, C[m,n] = sum_k A[m,k] B[n,k]  (correlation layout)
 //   B_TRANSPOSED=0 (NN): B is K x N, C[m,n] = sum_k A[m,k] B[k,n]
 // Bindings: 0 = A, 1 = B as texel buffers of 4-element texels (RGBA32F, or RGBA16F for
-// fp16 storage: the fetch converts), 2 = C as a storage buffer (seen as float[] and, for
-// pairs of adjacent columns, as uint64_t[]).
+// fp16 storage: the fetch converts), 2 = C: NT an R32F storage texel buffer, NN a storage
+// buffer (seen as float[] and, for pairs of adjacent columns, as uint64_t[]).
 //
 // Why texel buffers: on lavapipe an SSBO load runs a per-lane loop with a branch per
 // element, while a texel fetch is a branch-free gather; a 1024^3 GEMM went from 6 to 40+
@@ -35,11 +35,25 @@ layout(constant_id = 5) const uint PAIRS = 0;  // NN: 1 stores adjacent column p
 
 layout(binding = 0) uniform samplerBuffer A;
 layout(binding = 1) uniform samplerBuffer B;
+#if B_TRANSPOSED
+// NT stores one float at a time; an R32F image measured 1-2 % faster than a float SSBO for
+// the correlation (K = 256), so NT keeps it.
+layout(binding = 2, r32f) uniform imageBuffer C;
+#else
 layout(binding = 2) buffer C32 { float c[]; };
 layout(binding = 2) buffer C64 { uint64_t c2[]; };
+#endif
 
 #include "gemm_params.h"
 
+#if B_TRANSPOSED
+void store(uint m, uint n, float v) {
+  if (m >= pc.M || n >= pc.N) return;
+  const int i = int(pc.c_offset + m * pc.ldc + n);
+  const float r = pc.beta == 0.0 ? pc.alpha * v : pc.alpha * v + pc.beta * imageLoad(C, i).x;
+  imageStore(C, i, vec4(r));
+}
+#else
 float scaled(uint i, float v) { return pc.beta == 0.0 ? pc.alpha * v : pc.alpha * v + pc.beta * c[i]; }
 
 void store(uint m, uint n, float v) {
@@ -60,6 +74,7 @@ void store_pair(uint m, uint n, float v0, float v1) {
   const uint i = pc.c_offset + m * pc.ldc + n;
   c2[i / 2u] = packUint2x32(uvec2(floatBitsToUint(scaled(i, v0)), floatBitsToUint(scaled(i + 1u, v1))));
 }
+#endif
 
 void main() {
   const uint WG = gl_WorkGroupSize.x;
