@@ -110,10 +110,12 @@ std::vector<vk::Tile> tile_candidates(const vk::Context& ctx, const std::string&
   if (!gpu) {
     // lavapipe: one workgroup = one SIMD vector; the tile is what LLVM keeps in registers
     // (docs/lavapipe.md: GEMM 32x8, conv 8x12 measured best; past ~128-256 accumulators
-    // LLVM falls off a cliff).
-    if (kernel == "gemm_nt") c = {{w, 32, 8}, {w, 32, 6}, {w, 32, 4}, {w, 16, 8}};
-    if (kernel == "gemm_nn") c = {{w, 8, 2}, {w, 16, 2}, {w, 16, 4}, {w, 32, 2}};
-    if (kernel == "conv2d") c = {{w, 8, 12}, {w, 8, 8}, {w, 12, 8}, {w, 16, 4}, {w, 4, 16}};
+    // LLVM falls off a cliff). Three each: compiling a candidate costs ~1 s here on a cold
+    // shader cache (the whole first-use tune: 14 s with 13 candidates), and 32x4, 16x2,
+    // 12x8 and 4x16 never won on this machine.
+    if (kernel == "gemm_nt") c = {{w, 32, 8}, {w, 32, 6}, {w, 16, 8}};
+    if (kernel == "gemm_nn") c = {{w, 8, 2}, {w, 16, 4}, {w, 32, 2}};
+    if (kernel == "conv2d") c = {{w, 8, 12}, {w, 8, 8}, {w, 16, 4}};
   } else {
     for (uint32_t wg : {64u, 128u, 256u}) {
       if (kernel == "gemm_nt") c.insert(c.end(), {{wg, 4, 4}, {wg, 8, 4}, {wg, 4, 2}});
