@@ -92,15 +92,7 @@ double time_host(int reps, const std::function<void()>& f) {
 // Records `reps` copies of the work with timestamps, runs them, returns the best single
 // repetition in seconds (GPU time from the timestamp queries).
 double time_device(vk::Scheduler& s, int reps, const std::function<void(vk::Recorder&)>& record) {
-  double best = 1e30;
-  for (int i = 0; i < reps; ++i) {
-    vk::Recorder rec = s.record(vk::Profiling::Total);
-    record(rec);
-    auto prof = rec.profile();
-    s.run(rec);
-    best = std::min(best, prof->total_ms * 1e-3);
-  }
-  return best;
+  return vk::best_device_seconds(s, reps, record);
 }
 
 RowMat random_matrix(int rows, int cols, uint32_t seed) {

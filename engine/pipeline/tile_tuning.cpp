@@ -9,6 +9,7 @@
 #include <functional>
 #include <mutex>
 #include <random>
+#include <stdexcept>
 
 #include "io/stopwatch.hpp"
 #include "kernels/gemm.hpp"
@@ -40,7 +41,13 @@ std::string tile_path(const vk::Context& ctx) {
   return vk::device_cache_path(props, "tiles");
 }
 
+void check_kernel(const std::string& kernel) {
+  if (std::find(kTunedKernels.begin(), kTunedKernels.end(), kernel) == kTunedKernels.end())
+    throw std::invalid_argument("tile tuning: no kernel '" + kernel + "' (gemm_nt, gemm_nn, conv2d)");
+}
+
 vk::Tile builtin(const vk::Context& ctx, const std::string& kernel) {
+  check_kernel(kernel);
   if (kernel == "conv2d") {
     const nn::ConvTile t = nn::default_conv_tile(ctx);
     return {t.workgroup, t.tm, t.tn};
@@ -70,19 +77,7 @@ std::vector<float> random_values(size_t n, uint32_t seed) {
   return v;
 }
 
-double best_seconds(vk::Scheduler& sched, int reps, const std::function<void(vk::Recorder&)>& record) {
-  double best = 1e30;
-  for (int i = 0; i < reps; ++i) {
-    vk::Recorder r = sched.record(vk::Profiling::Total);
-    record(r);
-    auto prof = r.profile();
-    sched.run(r);
-    best = std::min(best, prof->total_ms * 1e-3);
-  }
-  return best;
-}
-
-// One problem per kernel: `run(tile)` records it with that tile; `output()` reads the result.
+// One timed problem per kernel: `record(rec, tile)` records it with that tile, `output()` reads its result.
 struct Problem {
   std::function<void(vk::Recorder&, const vk::Tile&)> record;
   std::function<std::vector<float>()> output;
@@ -174,7 +169,7 @@ std::vector<TileTiming> time_tiles(vk::Context& ctx, vk::Scheduler& sched, const
     const std::vector<float> got = p.output();
     if (reference.empty()) reference = got;
     if (got.size() == reference.size() && std::memcmp(got.data(), reference.data(), got.size() * 4) == 0)
-      t.gflops = p.flops / best_seconds(sched, reps, [&](vk::Recorder& r) { p.record(r, tile); }) * 1e-9;
+      t.gflops = p.flops / vk::best_device_seconds(sched, reps, [&](vk::Recorder& r) { p.record(r, tile); }) * 1e-9;
     out.push_back(t);
   }
   return out;

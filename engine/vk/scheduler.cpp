@@ -1,5 +1,6 @@
 #include "vk/scheduler.hpp"
 
+#include <algorithm>
 #include <cstring>
 #include <limits>
 
@@ -212,6 +213,18 @@ void Scheduler::download(const Buffer& src, void* dst, size_t bytes, size_t offs
   rec.copy(src.span(offset, bytes), staging.span());
   run(rec);
   std::memcpy(dst, staging.mapped(), bytes);
+}
+
+double best_device_seconds(Scheduler& s, int reps, const std::function<void(Recorder&)>& record) {
+  double best = 1e30;
+  for (int i = 0; i < reps; ++i) {
+    Recorder rec = s.record(Profiling::Total);
+    record(rec);
+    auto prof = rec.profile();
+    s.run(rec);
+    best = std::min(best, prof->total_ms * 1e-3);
+  }
+  return best;
 }
 
 }  // namespace osop::vk

@@ -11,6 +11,7 @@
 
 #include <cstdint>
 #include <deque>
+#include <functional>
 #include <memory>
 #include <span>
 #include <vector>
@@ -70,5 +71,9 @@ class Scheduler {
   std::deque<InFlight> in_flight_;
   std::vector<VkCommandBuffer> free_cmds_;
 };
+
+// The shortest of `reps` device times (timestamp queries, Profiling::Total) of the work
+// `record` records, in seconds: how osop-bench and the tile tuner time a kernel.
+double best_device_seconds(Scheduler& s, int reps, const std::function<void(Recorder&)>& record);
 
 }  // namespace osop::vk
