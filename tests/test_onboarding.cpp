@@ -3,10 +3,13 @@
 #include <Eigen/Geometry>
 #include <unistd.h>
 
+#include <algorithm>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 
 #include "render/onboarding.hpp"
+#include "render/rasterizer.hpp"
 #include "render/view_sampling.hpp"
 #include "vk_fixture.hpp"
 
@@ -192,6 +195,54 @@ TEST_F(OnboardingTest, BankRoundTripAndCacheChecks) {
 
 // Found by fuzz_template_bank: a header claiming 2^32 templates in a small file asked for
 // 580 GB (std::bad_alloc) before its size was compared with the file's.
+// A slim bank (poses and cameras only, what the estimator's cache keeps) renders its
+// templates again to the very pixels onboarding stored: same float poses, same rasterizer.
+TEST_F(OnboardingTest, SlimBankRendersItsTemplatesAgainExactly) {
+  fs::create_directories(dir_);
+  const std::string model = OSOP_ASSETS "/demo/demo_object.obj";
+  OnboardOptions o;
+  o.views.views = 12, o.views.inplane = 3, o.views.size = 64;
+  const TemplateBank bank = onboard(ctx(), sched(), model, o);
+  ASSERT_TRUE(bank.has_maps());
+  TemplateBank slim = bank;
+  slim.drop_maps();
+  const std::string path = (dir_ / "slim.osopbank").string();
+  slim.save(path);
+  const TemplateBank back = TemplateBank::load(path);
+  EXPECT_FALSE(back.has_maps());
+  ASSERT_EQ(back.count(), bank.count());
+  EXPECT_LT(fs::file_size(path), 1024 + bank.count() * 64) << "64 bytes a template beside the header";
+  for (size_t i = 0; i < bank.count(); ++i) {
+    ASSERT_EQ(back.views[i].pose.R, bank.views[i].pose.R) << "poses are stored as onboarding rendered them";
+    ASSERT_EQ(back.views[i].pose.t, bank.views[i].pose.t);
+  }
+  Rasterizer raster(ctx(), sched());
+  const int id = raster.add_mesh(load_mesh(model, o.mesh));
+  const size_t px = bank.pixels();
+  for (size_t i : {size_t(0), size_t(7), bank.count() - 1}) {
+    std::vector<uint8_t> rgb(px * 3), mask(px);
+    std::vector<Eigen::half> xyz(px * 3);
+    render_bank_templates(raster, id, back, i, 1, rgb.data(), mask.data(), xyz.data());
+    EXPECT_TRUE(std::equal(rgb.begin(), rgb.end(), bank.rgb_of(i))) << "template " << i;
+    EXPECT_TRUE(std::equal(mask.begin(), mask.end(), bank.mask_of(i))) << "template " << i;
+    EXPECT_EQ(std::memcmp(xyz.data(), bank.xyz_of(i), px * 3 * 2), 0) << "template " << i;
+  }
+  // A slim bank whose header claims maps it does not have is refused, not read past its
+  // end (the maps flag follows the payload hash: byte 116 of the packed header).
+  {
+    std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
+    const uint32_t one = 1;
+    f.seekp(116);
+    f.write(reinterpret_cast<const char*>(&one), 4);
+  }
+  try {
+    TemplateBank::load(path);
+    ADD_FAILURE() << "a slim bank claiming maps was read";
+  } catch (const BankError& e) {
+    EXPECT_NE(std::string(e.what()).find("payload size does not match"), std::string::npos) << e.what();
+  }
+}
+
 TEST(TemplateBankFile, CountsAreCheckedBeforeAllocating) {
   TemplateBank b;
   b.model_path = "model.ply";

@@ -324,11 +324,16 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
       const Image8 patch_masked = masked(patch, pmask);
       for (Floor& f : floors) {
         if (!f.bank.count(t.obj_id)) {
+          // Every template's maps, rendered again (the object keeps a slim bank).
+          TemplateBank full = obj.bank;
+          render_bank_maps(ctx, sched, obj.mesh, full);
           std::vector<Image8> templ;
           for (size_t i = 0; i < count; ++i)
-            templ.push_back(obj.bank.rgb_image(i));
+            templ.push_back(full.rgb_image(i));
           f.bank[t.obj_id] = f.describe(templ);
-          if (f.template_masked) pipeline::weight_cells_by_template_masks(f.bank[t.obj_id], obj.bank, *f.template_masked);
+          if (f.template_masked)
+            pipeline::weight_cells_by_template_masks(f.bank[t.obj_id], pipeline::template_cell_coverage(full, *f.template_masked),
+                                                     *f.template_masked);
         }
         for (int m = 0; m < 2; ++m) {
           const size_t b = best_row(f.bank[t.obj_id], f.describe({m ? patch_masked : patch}));

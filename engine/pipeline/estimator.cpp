@@ -125,25 +125,34 @@ nets::Matches Estimator::match_pixels(const nets::Levels& patch, const ObjectMod
   return nets::decode_stage3(nets::download_chw(n_.sched, o3));
 }
 
-pose::PoseResult template_pose(const TemplateBank& bank, int ti, const Crop& crop, const Intrinsics& K) {
-  if (ti < 0 || size_t(ti) >= bank.count()) throw std::out_of_range("template_pose: template " + std::to_string(ti) + " of " + std::to_string(bank.count()));
-  const int S = bank.options.size;
-  const uint8_t* mask = bank.mask_of(size_t(ti));
-  const Eigen::half* xyz = bank.xyz_of(size_t(ti));
+pose::PoseResult template_pose(const BankTemplate& t, const Crop& crop, const Intrinsics& K) {
+  const int S = t.rgb.width;
+  if (S <= 0 || t.mask.size() != size_t(S) * S || t.xyz.size() != size_t(S) * S * 3)
+    throw std::invalid_argument("template_pose: the template's maps do not match its size");
   std::vector<Eigen::Vector3d> model;
   std::vector<Eigen::Vector2d> image;
   for (int v = 0; v < S; v += 2)
     for (int u = 0; u < S; u += 2) {
       const size_t p = size_t(v) * S + u;
-      if (mask[p] < 128) continue;
-      model.emplace_back(double(xyz[p * 3]), double(xyz[p * 3 + 1]), double(xyz[p * 3 + 2]));
+      if (t.mask[p] < 128) continue;
+      model.emplace_back(double(t.xyz[p * 3]), double(t.xyz[p * 3 + 1]), double(t.xyz[p * 3 + 2]));
       // The template pixel at the same place in the image crop (crops and templates are
       // framed alike, and both are S pixels wide).
       image.push_back(crop.to_image(u * double(crop.size) / S, v * double(crop.size) / S));
     }
   pose::PnpOptions po;
   po.reprojection_px = std::max(2.0, 2.0 / crop.scale);  // the correspondences are exact up to the template's own pixels
-  return model.size() >= 6 ? pose::solve_pnp_ransac(model, image, K, po) : pose::PoseResult{false, "template " + std::to_string(ti) + " shows too little of the object"};
+  return model.size() >= 6 ? pose::solve_pnp_ransac(model, image, K, po) : pose::PoseResult{false, "the template shows too little of the object"};
+}
+
+pose::PoseResult template_pose(const TemplateBank& bank, int ti, const Crop& crop, const Intrinsics& K) {
+  if (ti < 0 || size_t(ti) >= bank.count()) throw std::out_of_range("template_pose: template " + std::to_string(ti) + " of " + std::to_string(bank.count()));
+  if (!bank.has_maps()) throw std::invalid_argument("template_pose: a slim bank has no maps (ObjectModel::bank_template renders them)");
+  const int S = bank.options.size;
+  const size_t px = bank.pixels(), i = size_t(ti);
+  BankTemplate t{Image8{S, S, 3, std::vector<uint8_t>(bank.rgb_of(i), bank.rgb_of(i) + px * 3)},
+                 std::vector<uint8_t>(bank.mask_of(i), bank.mask_of(i) + px), std::vector<Eigen::half>(bank.xyz_of(i), bank.xyz_of(i) + px * 3)};
+  return template_pose(t, crop, K);
 }
 
 std::vector<uint8_t> instance_mask(const EstimateResult& r, const Estimate& e, int W, int H) {
@@ -305,7 +314,7 @@ std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const nets:
     Estimate h = base;
     h.template_index = ti;
     h.similarity = sim[size_t(ti)];
-    const pose::PoseResult r = template_pose(obj.bank, ti, base.crop, K);
+    const pose::PoseResult r = template_pose(obj.bank_template(n_, size_t(ti)), base.crop, K);
     res.times.stage4 += t.seconds();
     if (!r.ok) return std::nullopt;
     h.pose = r.pose;
@@ -346,7 +355,7 @@ std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const nets:
     po.reprojection_px = std::max(o_.pnp.reprojection_px, o_.pnp_template_px / base.crop.scale);
     pose::PoseResult r;
     if (o_.rgb_pose == EstimatorOptions::RgbPose::Guided) {
-      const pose::PoseResult guide = template_pose(obj.bank, ti, base.crop, K);
+      const pose::PoseResult guide = template_pose(obj.bank_template(n_, size_t(ti)), base.crop, K);
       if (!guide.ok) return std::nullopt;
       r = guided_pnp(h.points3d, h.points2d, guide, o_.guided_window_px / base.crop.scale, K, po);
     } else {
@@ -436,6 +445,7 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     Estimate& best = fits.front().estimate;
     const double share = double(best.inliers) / std::max(1, best.matches);
     best.score = in.stage1_score * (depth && verify ? fits.front().score : share);
+    if (best.template_index >= 0) best.template_rgb = obj.bank_template(n_, size_t(best.template_index)).rgb;  // for overlays
     res.estimates.push_back(std::move(best));
   }
   std::sort(res.estimates.begin(), res.estimates.end(), [](const Estimate& a, const Estimate& b) { return a.score > b.score; });

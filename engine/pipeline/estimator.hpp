@@ -94,6 +94,7 @@ struct Estimate {
   double score = 0;          // stage-1 instance score x fit (inlier share or depth fit)
   int template_index = -1;   // the matched template (stage 2, or the verified hypothesis)
   double similarity = 0;     // its stage-2 similarity
+  Image8 template_rgb;       // that template's RGB (the bank keeps none; overlays show it)
   int matches = 0, inliers = 0;
   int bbox[4] = {0, 0, 0, 0};  // x, y, w, h in the image (from the stage-1 mask)
   Crop crop;                 // the stage-2/3 crop
@@ -164,6 +165,8 @@ Correspondences decode_correspondences(const nets::Matches& m, const TemplateMap
 // in `crop` (of an image with intrinsics K) as it does in template ti — its object
 // coordinates at every other template pixel placed at the same crop pixel, solved by PnP.
 // Exact when the crop's camera is the template's; otherwise the template's look, moved.
+pose::PoseResult template_pose(const BankTemplate& t, const Crop& crop, const Intrinsics& K);
+// The same for template ti of a bank that keeps its maps (onboard's; not a slim one).
 pose::PoseResult template_pose(const TemplateBank& bank, int ti, const Crop& crop, const Intrinsics& K);
 
 // The soft IoU, inside the window [x0, x1) x [y0, y1) (clipped to the map), of a rendered

@@ -75,7 +75,7 @@ const TemplateMaps& ObjectModel::stage3_template(Networks& n, size_t i) const {
   if (i >= bank.count()) throw std::out_of_range("stage3_template: template " + std::to_string(i) + " of " + std::to_string(bank.count()));
   if (auto it = stage3_.find(i); it != stage3_.end()) return it->second;
   if (stage3_.size() >= kStage3Cached) stage3_.clear();  // bounded: ~65 KB a template
-  if (!raster_) raster_ = std::make_unique<Rasterizer>(n.ctx, n.sched), raster_mesh_ = raster_->add_mesh(mesh);
+  ensure_raster(n);
   TemplateViewOptions vo = bank.options;
   vo.framing = TemplateViewOptions::Framing::Sphere;
   const TemplateFrame frame = template_frame(mesh, vo);
@@ -98,14 +98,72 @@ const TemplateMaps& ObjectModel::stage3_template(Networks& n, size_t i) const {
   return stage3_.emplace(i, std::move(t)).first->second;
 }
 
-void weight_cells_by_template_masks(std::vector<float>& d, const TemplateBank& bank, const nets::PretrainedCells& cells) {
+void ObjectModel::ensure_raster(Networks& n) const {
+  if (!raster_) raster_ = std::make_unique<Rasterizer>(n.ctx, n.sched), raster_mesh_ = raster_->add_mesh(mesh);
+}
+
+const BankTemplate& ObjectModel::bank_template(Networks& n, size_t i) const {
+  if (i >= bank.count()) throw std::out_of_range("bank_template: template " + std::to_string(i) + " of " + std::to_string(bank.count()));
+  if (auto it = bank_templates_.find(i); it != bank_templates_.end()) return it->second;
+  if (bank_templates_.size() >= kStage3Cached) bank_templates_.clear();  // bounded: ~40 KB a template
+  const int S = bank.options.size;
+  const size_t px = bank.pixels();
+  BankTemplate t{Image8{S, S, 3, std::vector<uint8_t>(px * 3)}, std::vector<uint8_t>(px), std::vector<Eigen::half>(px * 3)};
+  if (bank.has_maps()) {
+    std::copy_n(bank.rgb_of(i), px * 3, t.rgb.pixels.begin());
+    std::copy_n(bank.mask_of(i), px, t.mask.begin());
+    std::copy_n(bank.xyz_of(i), px * 3, t.xyz.begin());
+  } else {
+    ensure_raster(n);
+    render_bank_templates(*raster_, raster_mesh_, bank, i, 1, t.rgb.pixels.data(), t.mask.data(), t.xyz.data());
+  }
+  return bank_templates_.emplace(i, std::move(t)).first->second;
+}
+
+std::vector<Image8> ObjectModel::bank_rgb(Networks& n, size_t first, size_t count) const {
+  if (first + count > bank.count()) throw std::out_of_range("bank_rgb: templates beyond " + std::to_string(bank.count()));
+  const int S = bank.options.size;
+  const size_t px = bank.pixels();
+  std::vector<Image8> out;
+  if (bank.has_maps()) {
+    for (size_t i = first; i < first + count; ++i) out.push_back(bank.rgb_image(i));
+    return out;
+  }
+  ensure_raster(n);
+  const size_t batch = render_batch_views(S, 2048);
+  std::vector<uint8_t> rgb, mask;
+  std::vector<Eigen::half> xyz;
+  for (size_t b0 = first; b0 < first + count; b0 += batch) {
+    const size_t nb = std::min(batch, first + count - b0);
+    rgb.resize(nb * px * 3), mask.resize(nb * px), xyz.resize(nb * px * 3);
+    render_bank_templates(*raster_, raster_mesh_, bank, b0, nb, rgb.data(), mask.data(), xyz.data());
+    for (size_t i = 0; i < nb; ++i)
+      out.push_back({S, S, 3, std::vector<uint8_t>(rgb.begin() + long(i * px * 3), rgb.begin() + long((i + 1) * px * 3))});
+  }
+  return out;
+}
+
+std::vector<float> template_cell_coverage(const TemplateBank& bank, const nets::PretrainedCells& cells) {
+  if (!bank.has_maps()) throw std::invalid_argument("template_cell_coverage: the bank has no masks (a slim bank)");
   const int C = cells.options().cells;
-  const size_t dim = size_t(cells.dim());
-  if (d.size() != bank.count() * dim)
-    throw std::invalid_argument("weight_cells_by_template_masks: " + std::to_string(d.size()) + " floats for " + std::to_string(bank.count()) +
-                                " templates of " + std::to_string(dim));
-  for (size_t i = 0; i < bank.count(); ++i)
-    nets::weight_cells(d.data() + i * dim, nets::mask_cell_coverage(bank.mask_of(i), bank.options.size, C), cells.channels(), C);
+  std::vector<float> cov;
+  cov.reserve(bank.count() * size_t(C) * C);
+  for (size_t i = 0; i < bank.count(); ++i) {
+    const std::vector<float> c = nets::mask_cell_coverage(bank.mask_of(i), bank.options.size, C);
+    cov.insert(cov.end(), c.begin(), c.end());
+  }
+  return cov;
+}
+
+void weight_cells_by_template_masks(std::vector<float>& d, const std::vector<float>& coverage, const nets::PretrainedCells& cells) {
+  const int C = cells.options().cells;
+  const size_t dim = size_t(cells.dim()), cc = size_t(C) * C;
+  if (d.size() % dim || coverage.size() != d.size() / dim * cc)
+    throw std::invalid_argument("weight_cells_by_template_masks: " + std::to_string(d.size()) + " floats of descriptors and " +
+                                std::to_string(coverage.size()) + " of coverage do not describe the same templates");
+  for (size_t i = 0; i < d.size() / dim; ++i)
+    nets::weight_cells(d.data() + i * dim, std::vector<float>(coverage.begin() + long(i * cc), coverage.begin() + long((i + 1) * cc)),
+                       cells.channels(), C);
 }
 
 ObjectModel load_object(Networks& n, const std::string& model_path, const ObjectOptions& o,
@@ -127,13 +185,16 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
       std::fprintf(stderr, "osop: %s; rebuilding it\n", e.what());
     }
   }
+  const auto template_progress = [&](size_t d, size_t t) { if (progress) progress("templates", d, t); };
   if (!bank_loaded) {
-    m.bank = onboard(n.ctx, n.sched, m.mesh, model_path, o.onboard, [&](size_t d, size_t t) { if (progress) progress("templates", d, t); });
-    if (!bank_path.empty()) {
-      fs::create_directories(o.cache_dir);
-      m.bank.save(bank_path);
-    }
+    m.bank = onboard(n.ctx, n.sched, m.mesh, model_path, o.onboard, template_progress);
+    if (!o.cache_dir.empty()) fs::create_directories(o.cache_dir);  // the features are saved before the bank
   }
+  // What is computed from the templates' pixels needs the maps; a slim bank from the cache
+  // gets them rendered again (only when a feature cache is missing or stale).
+  const auto ensure_maps = [&] {
+    if (!m.bank.has_maps()) render_bank_maps(n.ctx, n.sched, m.mesh, m.bank, o.onboard.batch, template_progress);
+  };
   const size_t count = m.bank.count(), dim = nets::kStage2VectorSize;
   if (o.trained_stage2) m.stage2 = vk::Buffer(n.ctx, count * dim * 4, vk::MemoryUsage::Device, "stage2 templates");
   // The cache holds two parts with their own keys: the stage-2 vectors (shared backbone +
@@ -173,7 +234,10 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
     m.descriptor = compute_descriptor(n, m.mesh);
   }
   const bool computed_stage2 = !stage2_cached;
-  if (computed_stage2) stage2_host = compute_stage2(n, m.bank, m.stage2, progress);
+  if (computed_stage2) {
+    ensure_maps();
+    stage2_host = compute_stage2(n, m.bank, m.stage2, progress);
+  }
   if (!feat_path.empty() && (computed_stage2 || !desc_cached)) {
     nn::WeightFile f;
     if (!stage2_host.empty()) f.put("stage2", {int64_t(count), int64_t(dim)}, std::move(stage2_host), /*f16=*/true);
@@ -197,19 +261,24 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
     const int64_t cdim = n.cells->dim();
     const std::string cells_path = o.cache_dir.empty() ? "" : (fs::path(o.cache_dir) / "cells.safetensors").string();
     const std::string key_c = std::to_string(n.cells_hash);
+    const int64_t cc = int64_t(n.cells->options().cells) * n.cells->options().cells;
     std::vector<float> cells;
     if (!cells_path.empty() && !o.force && fs::exists(cells_path)) {
       try {
         nn::WeightFile f = nn::WeightFile::load(cells_path);
         auto& md = f.metadata();
-        if (md["model_hash"] == key_model && md["count"] == std::to_string(count) && md["cells_hash"] == key_c)
+        if (md["model_hash"] == key_model && md["count"] == std::to_string(count) && md["cells_hash"] == key_c && f.has("coverage")) {
           cells = f.get("cells", {int64_t(count), cdim});
+          m.cell_coverage = f.get("coverage", {int64_t(count), cc});
+        }
       } catch (const nn::WeightError& e) {  // a corrupt cache is rebuilt, not used
         std::fprintf(stderr, "osop: %s (the cell-descriptor cache); rebuilding it\n", e.what());
         cells.clear();
       }
     }
     if (cells.empty()) {
+      ensure_maps();
+      m.cell_coverage = template_cell_coverage(m.bank, *n.cells);
       const size_t chunk = 256;
       for (size_t b0 = 0; b0 < count; b0 += chunk) {
         std::vector<Image8> imgs;
@@ -221,6 +290,7 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
       if (!cells_path.empty()) {
         nn::WeightFile f;
         f.put("cells", {int64_t(count), cdim}, cells, /*f16=*/true);
+        f.put("coverage", {int64_t(count), cc}, m.cell_coverage);  // f32: the bank keeps no masks
         f.metadata()["model_hash"] = key_model;
         f.metadata()["cells_hash"] = key_c;
         f.metadata()["count"] = std::to_string(count);
@@ -229,10 +299,19 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
         cells = nn::WeightFile::load(cells_path).get("cells", {int64_t(count), cdim});  // what a cached run reads
       }
     }
-    if (o.cells_template_masked) weight_cells_by_template_masks(cells, m.bank, *n.cells);
+    if (o.cells_template_masked) weight_cells_by_template_masks(cells, m.cell_coverage, *n.cells);
     m.cells = vk::Buffer(n.ctx, cells.size() * 4, vk::MemoryUsage::Device, "template cells");
     n.sched.upload(m.cells, cells.data(), cells.size() * 4);
   }
+  // The cache keeps a slim bank (poses and cameras), and so does the object in memory:
+  // a fresh onboarding and a cached one render their templates on demand alike.
+  if (!bank_loaded && !bank_path.empty()) {
+    fs::create_directories(o.cache_dir);
+    TemplateBank slim = m.bank;
+    slim.drop_maps();
+    slim.save(bank_path);
+  }
+  m.bank.drop_maps();
   m.onboard_seconds = t0.seconds();
   return m;
 }

@@ -1,9 +1,10 @@
-// An onboarded object as the estimator uses it: the mesh, the TemplateBank (rgb, mask and
-// object coordinates of every template), the stage-1 descriptor grid and the stage-2
+// An onboarded object as the estimator uses it: the mesh, the TemplateBank (the pose and
+// camera of every template; slim: no maps), the stage-1 descriptor grid and the stage-2
 // vectors of every template (normalised 8 x 8 x 16 cells, 1024 floats each), kept on the
-// device for the template-matching GEMM.
+// device for the template-matching GEMM. The maps (rgb, mask, object coordinates) of the
+// few templates a hypothesis needs are rendered again on demand (bank_template).
 //
-// Cache: DIR/templates.osopbank (render/template_bank.hpp), DIR/features.safetensors
+// Cache: DIR/templates.osopbank (a slim bank, render/template_bank.hpp), DIR/features.safetensors
 // (the descriptor and the stage-2 vectors, f16; metadata ties them to the model file's hash
 // and to the backbone and stage-2 weights, so features of other weights are recomputed)
 // and DIR/cells.safetensors (the pretrained-cell descriptors, keyed the same way).
@@ -39,6 +40,13 @@ struct TemplateMaps {
   Intrinsics camera;
 };
 
+// A bank template's maps at the bank's size and framing, as onboarding rendered them.
+struct BankTemplate {
+  Image8 rgb;                      // size x size RGB, black background
+  std::vector<uint8_t> mask;       // 255 on the object
+  std::vector<Eigen::half> xyz;    // size x size x 3 model coordinates, mm (0 off the object)
+};
+
 struct ObjectModel {
   ObjectModel();
   ~ObjectModel();
@@ -50,7 +58,15 @@ struct ObjectModel {
   std::unique_ptr<nets::Stage1::Object> stage1;
   vk::Buffer stage2;  // count x 1024 f32 (empty unless ObjectOptions::trained_stage2)
   vk::Buffer cells;   // count x cells->dim() f32, when the networks have the pretrained extractor
+  // Per template the share of each stage-2 cell its mask covers (count x cells^2), for
+  // ObjectOptions::cells_template_masked; kept in the cell cache, as the bank keeps no masks.
+  std::vector<float> cell_coverage;
   double onboard_seconds = 0;
+  // Template `i`'s maps: rendered on first use and kept (the last few hundred); the
+  // reference is valid until the next call.
+  const BankTemplate& bank_template(Networks& nets, size_t i) const;
+  // The RGB of templates [first, first + n), rendered in batches (eval-stages' floors).
+  std::vector<Image8> bank_rgb(Networks& nets, size_t first, size_t n) const;
   // Template `i` for stage 3 (see TemplateMaps): rendered on first use and kept (the last
   // few hundred); the reference is valid until the next call.
   const TemplateMaps& stage3_template(Networks& nets, size_t i) const;
@@ -59,6 +75,8 @@ struct ObjectModel {
   mutable std::unique_ptr<Rasterizer> raster_;
   mutable int raster_mesh_ = -1;
   mutable std::map<size_t, TemplateMaps> stage3_;
+  mutable std::map<size_t, BankTemplate> bank_templates_;
+  void ensure_raster(Networks& nets) const;
 };
 
 struct ObjectOptions {
@@ -79,9 +97,14 @@ struct ObjectOptions {
   bool trained_stage2 = true;
 };
 
+// Every template's cell coverage (count x cells^2, nets::mask_cell_coverage) from the maps
+// of a bank that has them.
+std::vector<float> template_cell_coverage(const TemplateBank& bank, const nets::PretrainedCells& cells);
+
 // Weights every template's pretrained-cell descriptor (count x cells.dim(), in bank order)
-// by its own mask (nets::weight_cells): ObjectOptions::cells_template_masked.
-void weight_cells_by_template_masks(std::vector<float>& descriptors, const TemplateBank& bank, const nets::PretrainedCells& cells);
+// by its own mask's coverage (nets::weight_cells): ObjectOptions::cells_template_masked.
+void weight_cells_by_template_masks(std::vector<float>& descriptors, const std::vector<float>& coverage,
+                                    const nets::PretrainedCells& cells);
 
 // Loads the object from its cache when current, else onboards it (bank + features) and
 // writes the cache. progress(stage, done, total).

@@ -79,9 +79,9 @@ Image8 overlay(const Image8& rgb, const Intrinsics& K, const EstimateResult& r, 
         if (x + dx >= 0 && x + dx < P && y + dy >= 0 && y + dy < std::min(P, H))
           for (int k = 0; k < 3; ++k) out.pixels[(size_t(y + dy) * (W + P) + W + x + dx) * 3 + k] = c[k];
   }
-  if (e.template_index >= 0 && 2 * P <= H) {
-    const int T = obj.bank.options.size;
-    const uint8_t* t = obj.bank.rgb_of(size_t(e.template_index));
+  if (!e.template_rgb.pixels.empty() && 2 * P <= H) {
+    const int T = e.template_rgb.width;
+    const uint8_t* t = e.template_rgb.pixels.data();
     for (int y = 0; y < P; ++y)
       for (int x = 0; x < P; ++x)
         for (int c = 0; c < 3; ++c)

@@ -45,36 +45,53 @@ TemplateBank onboard(vk::Context& ctx, vk::Scheduler& sched, const Mesh& mesh, c
   bank.bbox_min = mesh.bbox_min;
   bank.bbox_max = mesh.bbox_max;
   bank.views = template_views(mesh, o.views);
+  // The poses and cameras as the bank file stores them (float), so templates rendered
+  // again from a loaded bank have the pixels rendered here.
+  for (TemplateView& v : bank.views) {
+    v.pose.R = v.pose.R.cast<float>().cast<double>();
+    v.pose.t = v.pose.t.cast<float>().cast<double>();
+    v.camera = {double(float(v.camera.fx)), double(float(v.camera.fy)), double(float(v.camera.cx)), double(float(v.camera.cy))};
+  }
+  render_bank_maps(ctx, sched, mesh, bank, o.batch, progress);
+  return bank;
+}
+
+void render_bank_maps(vk::Context& ctx, vk::Scheduler& sched, const Mesh& mesh, TemplateBank& bank, int batch_views,
+                      const std::function<void(size_t, size_t)>& progress) {
   const size_t n = bank.count(), px = bank.pixels();
   bank.rgb.resize(n * px * 3);
   bank.mask.resize(n * px);
   bank.xyz.resize(n * px * 3);
-
   Rasterizer raster(ctx, sched);
   const int id = raster.add_mesh(mesh);
-  const size_t batch = render_batch_views(o.views.size, o.batch);
+  const size_t batch = render_batch_views(bank.options.size, batch_views);
   for (size_t b0 = 0; b0 < n; b0 += batch) {
     const size_t nb = std::min(batch, n - b0);
-    RenderBatch rb;
-    rb.width = rb.height = o.views.size;
-    rb.near_mm = std::max(1.0, 0.01 * mesh.diameter);
-    RenderInstance inst{id, {}};
-    for (size_t i = 0; i < nb; ++i) {
-      rb.cameras.push_back(bank.views[b0 + i].camera);
-      inst.poses.push_back(bank.views[b0 + i].pose);
-    }
-    rb.instances = {inst};
-    const RenderOutput out = raster.render(rb);
-    for (size_t i = 0; i < nb * px; ++i) {
-      const size_t t = b0 * px + i;
-      for (int c = 0; c < 3; ++c) bank.rgb[t * 3 + c] = out.rgba[i * 4 + c];
-      const bool on = out.instance[i] != 0;
-      bank.mask[t] = on ? 255 : 0;
-      for (int c = 0; c < 3; ++c) bank.xyz[t * 3 + c] = Eigen::half(on ? out.xyz[i * 4 + c] : 0.0f);
-    }
+    render_bank_templates(raster, id, bank, b0, nb, bank.rgb.data() + b0 * px * 3, bank.mask.data() + b0 * px,
+                          bank.xyz.data() + b0 * px * 3);
     if (progress) progress(b0 + nb, n);
   }
-  return bank;
+}
+
+void render_bank_templates(Rasterizer& raster, int mesh_id, const TemplateBank& bank, size_t first, size_t n,
+                           uint8_t* rgb, uint8_t* mask, Eigen::half* xyz) {
+  const size_t px = bank.pixels();
+  RenderBatch rb;
+  rb.width = rb.height = bank.options.size;
+  rb.near_mm = std::max(1.0, 0.01 * bank.diameter);
+  RenderInstance inst{mesh_id, {}};
+  for (size_t i = 0; i < n; ++i) {
+    rb.cameras.push_back(bank.views[first + i].camera);
+    inst.poses.push_back(bank.views[first + i].pose);
+  }
+  rb.instances = {inst};
+  const RenderOutput out = raster.render(rb);
+  for (size_t i = 0; i < n * px; ++i) {
+    for (int c = 0; c < 3; ++c) rgb[i * 3 + c] = out.rgba[i * 4 + c];
+    const bool on = out.instance[i] != 0;
+    mask[i] = on ? 255 : 0;
+    for (int c = 0; c < 3; ++c) xyz[i * 3 + c] = Eigen::half(on ? out.xyz[i * 4 + c] : 0.0f);
+  }
 }
 
 size_t render_batch_views(int size, int requested) {

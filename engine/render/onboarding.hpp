@@ -35,6 +35,21 @@ TemplateBank onboard(vk::Context& ctx, vk::Scheduler& sched, const Mesh& mesh, c
                      const OnboardOptions& options,
                      const std::function<void(size_t, size_t)>& progress = {});
 
+class Rasterizer;
+
+// Renders every template's maps into `bank` (its views and options; a slim bank gets its
+// maps back), in batches of at most `batch_views`; progress(done, total) after each.
+void render_bank_maps(vk::Context& ctx, vk::Scheduler& sched, const Mesh& mesh, TemplateBank& bank, int batch_views = 2048,
+                      const std::function<void(size_t, size_t)>& progress = {});
+
+// Renders templates [first, first + n) of `bank` (its poses, cameras and size) with the
+// mesh `mesh_id` of `raster` into rgb (n x size^2 x 3), mask (n x size^2, 255 on the
+// object) and xyz (n x size^2 x 3, f16; 0 off the object): the maps onboarding stores, and
+// the same pixels again for a slim bank's templates (template_bank.hpp). At most
+// render_batch_views views per call.
+void render_bank_templates(Rasterizer& raster, int mesh_id, const TemplateBank& bank, size_t first, size_t n,
+                           uint8_t* rgb, uint8_t* mask, Eigen::half* xyz);
+
 // True when `bank_path` holds a bank of this model file with these parameters.
 bool bank_is_current(const std::string& bank_path, const std::string& model_path, const OnboardOptions& options);
 

@@ -27,13 +27,16 @@ struct Header {
   float bbox_min[3], bbox_max[3];
   uint64_t payload_bytes;
   uint64_t payload_hash;
+  uint32_t maps;  // 1: the rgb, mask and xyz maps follow the cameras; 0: a slim bank
   char model_path[512];
 };
 #pragma pack(pop)
 
-// Per template a pose (12 floats) and intrinsics (4 floats), per pixel RGB, mask and
-// float16 object coordinates. In double: a hostile header's counts may overflow size_t.
-double payload_bytes(double count, double pixels) { return count * (12 * 4 + 4 * 4 + pixels * (3 + 1 + 3 * 2)); }
+// Per template a pose (12 floats) and intrinsics (4 floats), and with maps per pixel RGB,
+// mask and float16 object coordinates. In double: a hostile header's counts may overflow size_t.
+double payload_bytes(double count, double pixels, bool maps) {
+  return count * (12 * 4 + 4 * 4 + (maps ? pixels * (3 + 1 + 3 * 2) : 0.0));
+}
 
 Header read_header(std::ifstream& in, const std::string& path) {
   Header h{};
@@ -48,7 +51,8 @@ Header read_header(std::ifstream& in, const std::string& path) {
   if (h.size < 1 || h.size > 4096 || h.inplane < 1)
     throw BankError("template bank '" + path + "' is corrupt: template size " + std::to_string(h.size) + ", " +
                     std::to_string(h.inplane) + " in-plane rotations");
-  const double expected = payload_bytes(h.count, double(h.size) * h.size);
+  if (h.maps > 1) throw BankError("template bank '" + path + "' is corrupt: maps flag " + std::to_string(h.maps));
+  const double expected = payload_bytes(h.count, double(h.size) * h.size, h.maps == 1);
   if (double(h.payload_bytes) != expected)
     throw BankError("template bank '" + path + "' is corrupt: payload size does not match its header");
   const auto file_size = std::filesystem::file_size(path);
@@ -77,7 +81,8 @@ uint64_t hash_file(const std::string& path) {
 
 void TemplateBank::save(const std::string& path) const {
   const size_t n = count(), px = pixels();
-  if (rgb.size() != n * px * 3 || mask.size() != n * px || xyz.size() != n * px * 3)
+  const bool maps = has_maps();
+  if (maps && (rgb.size() != n * px * 3 || mask.size() != n * px || xyz.size() != n * px * 3))
     throw BankError("template bank: map sizes do not match " + std::to_string(n) + " templates");
   std::vector<float> poses(n * 12), cams(n * 4);
   for (size_t i = 0; i < n; ++i) {
@@ -97,13 +102,14 @@ void TemplateBank::save(const std::string& path) const {
   h.distance_factor = options.distance_factor, h.fill = options.fill, h.diameter = diameter;
   h.framing = uint32_t(options.framing), h.crop_fill = options.crop_fill;
   for (int i = 0; i < 3; ++i) h.bbox_min[i] = bbox_min[i], h.bbox_max[i] = bbox_max[i];
-  h.payload_bytes = uint64_t(payload_bytes(double(n), double(px)));
+  h.maps = maps ? 1 : 0;
+  h.payload_bytes = uint64_t(payload_bytes(double(n), double(px), maps));
   std::snprintf(h.model_path, sizeof h.model_path, "%s", model_path.c_str());
   XXH3_state_t* st = XXH3_createState();
   XXH3_64bits_reset(st);
   const std::pair<const void*, size_t> parts[] = {{poses.data(), poses.size() * 4}, {cams.data(), cams.size() * 4},
                                                   {rgb.data(), rgb.size()}, {mask.data(), mask.size()},
-                                                  {xyz.data(), xyz.size() * 2}};
+                                                  {xyz.data(), xyz.size() * 2}};  // empty in a slim bank
   for (const auto& [p, sz] : parts) XXH3_64bits_update(st, p, sz);
   h.payload_hash = XXH3_64bits_digest(st);
   XXH3_freeState(st);
@@ -143,9 +149,11 @@ TemplateBank TemplateBank::load(const std::string& path) {
   TemplateBank b = load_header(path);
   const size_t n = h.count, px = size_t(h.size) * h.size;  // sizes checked by read_header
   std::vector<float> poses(n * 12), cams(n * 4);
-  b.rgb.resize(n * px * 3);
-  b.mask.resize(n * px);
-  b.xyz.resize(n * px * 3);
+  if (h.maps) {
+    b.rgb.resize(n * px * 3);
+    b.mask.resize(n * px);
+    b.xyz.resize(n * px * 3);
+  }
   const std::pair<void*, size_t> parts[] = {{poses.data(), poses.size() * 4}, {cams.data(), cams.size() * 4},
                                             {b.rgb.data(), b.rgb.size()}, {b.mask.data(), b.mask.size()},
                                             {b.xyz.data(), b.xyz.size() * 2}};

@@ -1,12 +1,18 @@
-// The TemplateBank: every template of one object — pose, crop intrinsics, and its rgb,
-// mask and object-coordinate (xyz) maps — as produced by onboarding and cached on disk.
+// The TemplateBank: every template of one object — pose, crop intrinsics, and (unless the
+// bank is slim) its rgb, mask and object-coordinate (xyz) maps — as produced by onboarding
+// and cached on disk.
 //
-// File format (version 1, little-endian): a fixed header, then the payload
+// File format (version 3, little-endian): a fixed header, then the payload
 //   poses      count x 12 float   (R row-major, t in mm)
 //   cameras    count x 4 float    (fx fy cx cy of the size x size crop)
+// and, when the header says the maps are stored,
 //   rgb        count x size^2 x 3 uint8
 //   mask       count x size^2     uint8 (255 on the object)
 //   xyz        count x size^2 x 3 float16 (model frame, mm; 0 off the object)
+// A slim bank (no maps: 64 bytes a template instead of 41 KB at 64^2) is what the
+// estimator's cache keeps: the maps of the few templates a hypothesis needs are rendered
+// again on demand from the stored pose and camera (render_bank_templates), which gives the
+// same pixels, since onboarding renders from the same float-rounded poses.
 // The header records the model file's hash and the onboarding parameters (a bank built
 // from another model or other parameters is stale) and the payload's XXH3 hash (a bank
 // whose bytes changed is corrupt). Writes go to a temporary file that is renamed into place.
@@ -30,7 +36,7 @@ class BankError : public std::runtime_error {
 };
 
 struct TemplateBank {
-  static constexpr uint32_t kVersion = 2;  // 2: the framing of the templates
+  static constexpr uint32_t kVersion = 3;  // 2: the framing of the templates; 3: slim banks
   std::string model_path;
   uint64_t model_hash = 0;
   TemplateViewOptions options;
@@ -41,6 +47,8 @@ struct TemplateBank {
   std::vector<Eigen::half> xyz;
 
   size_t count() const { return views.size(); }
+  bool has_maps() const { return !mask.empty(); }
+  void drop_maps() { rgb = {}, mask = {}, xyz = {}; }  // what a slim bank keeps
   size_t pixels() const { return size_t(options.size) * options.size; }
   const uint8_t* rgb_of(size_t i) const { return rgb.data() + i * pixels() * 3; }
   const uint8_t* mask_of(size_t i) const { return mask.data() + i * pixels(); }

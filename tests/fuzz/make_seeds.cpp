@@ -119,6 +119,8 @@ void bank_files() {
   b.mask.assign(2 * 64, 1);
   b.xyz.assign(2 * 64 * 3, Eigen::half(1.5f));
   b.save(seed("template_bank", "two.osopbank").string());
+  b.drop_maps();  // the slim bank the estimator's cache keeps
+  b.save(seed("template_bank", "two_slim.osopbank").string());
 }
 
 void bop_files() {
