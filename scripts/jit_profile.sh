@@ -12,6 +12,7 @@
 #      then), dumps the anonymous executable mappings it has not dumped yet;
 #   3. the dumps are disassembled and the samples that fall in them are summed per
 #      256-byte block: OUTDIR/hot.txt lists the hottest blocks with their instructions.
+# BLOCKS=N lists the N hottest blocks (default 8).
 # Needs perf, gdb, objdump and python3 (Debian: linux-perf gdb binutils).
 set -euo pipefail
 [ $# -ge 2 ] || { echo "usage: $0 OUTDIR COMMAND [ARGS...]" >&2; exit 2; }
@@ -52,7 +53,7 @@ for f in "$out"/jit_*.bin; do
   objdump -D -b binary -m i386:x86-64 --adjust-vma=0x$a --no-show-raw-insn "$f" >"${f%.bin}.s"
 done
 
-perf script -i "$out/perf.data" -F ip 2>/dev/null | OUT="$out" python3 -c '
+perf script -i "$out/perf.data" -F ip 2>/dev/null | OUT="$out" BLOCKS="${BLOCKS:-8}" python3 -c '
 import collections, glob, os, re, sys
 out = os.environ["OUT"]
 regions = []
@@ -64,7 +65,7 @@ jit = [ip for ip in ips if any(a <= ip < b for a, b, _ in regions)]
 blocks = collections.Counter(ip >> 8 for ip in jit)
 with open(out + "/hot.txt", "w") as o:
     o.write(f"{len(ips)} samples, {len(jit)} in JIT code ({100.0 * len(jit) / max(1, len(ips)):.1f} %)\n")
-    for blk, n in blocks.most_common(8):
+    for blk, n in blocks.most_common(int(os.environ.get("BLOCKS", "8"))):
         lo, hi = blk << 8, (blk + 1) << 8
         o.write(f"\n== {lo:#x}-{hi:#x}: {n} samples, {100.0 * n / max(1, len(jit)):.1f} % of JIT\n")
         for a, b, s in regions:
