@@ -2,7 +2,7 @@
 # What lavapipe turned a shader into, and where its time goes.
 #
 #   scripts/jit_profile.sh OUTDIR COMMAND [ARGS...]
-#   e.g. scripts/jit_profile.sh /tmp/jit ./build/tools/osop-bench --case gemm_nt --reps 5
+#   e.g. scripts/jit_profile.sh /tmp/jit ./build/tools/osop-bench --case gemm_nt --no-roofs --reps 20
 #
 # Mesa's release builds ignore GALLIVM_DEBUG/LP_DEBUG, so the machine code is read from
 # the process itself: with address randomisation off the JIT code lands at the same

@@ -72,6 +72,7 @@ struct Options {
   bool json = false;
   GemmConfig gemm;
   bool tune = false;
+  bool roofs = true;  // --no-roofs: only the cases asked for run (for profiling one kernel)
 };
 
 double seconds_since(Clock::time_point t0) {
@@ -538,10 +539,11 @@ class Bench {
     row.value = bytes / t * 1e-9;
     row.reference = bytes / t_ref * 1e-9;
     row.ref_name = "OpenCV DNN (CPU)";
-    if (copy_gbs_ == 0) run_copy();
+    if (copy_gbs_ == 0 && o_.roofs) run_copy();
     std::ostringstream os;
     os.precision(3);
-    os << "copy shader " << copy_gbs_ << " GB/s, vkCmdCopyBuffer " << cmd_copy_gbs_ << " GB/s; " << dw.flops(oh, ow) / t * 1e-9 << " GFLOP/s";
+    if (copy_gbs_ > 0) os << "copy shader " << copy_gbs_ << " GB/s, vkCmdCopyBuffer " << cmd_copy_gbs_ << " GB/s; ";
+    os << dw.flops(oh, ow) / t * 1e-9 << " GFLOP/s";
     row.note = os.str();
     return row;
   }
@@ -727,7 +729,7 @@ std::vector<std::string> split(const std::string& s, char sep) {
 }
 
 constexpr const char* kUsage =
-    "usage: osop-bench [--case NAME[,NAME...]] [--reps N] [--json] [--gemm WG,TM,TN] [--tune]\n"
+    "usage: osop-bench [--case NAME[,NAME...]] [--reps N] [--json] [--gemm WG,TM,TN] [--tune] [--no-roofs]\n"
     "cases: empty copy fma gemm gemm_nt gemm_f16 corr corr_f16 conv conv1x1 conv_s2 resize eltwise\n"
     "       dw dw_s2 mnv2_224 mnv2_body mnv2_s16_64 mnv2_s16_128 (the pretrained MobileNetV2)\n"
     "       conv_stem conv_expand conv_project conv_head (MobileNetV2's convolution shapes)\n"
@@ -736,7 +738,8 @@ constexpr const char* kUsage =
     "timestamp queries (best of N repetitions) beside Eigen on the host in the same run.\n"
     "GEMM and conv cases use the device's tuned tiles (tuned on first use,\n"
     "pipeline/tile_tuning.hpp); --tune tunes them again and prints every candidate;\n"
-    "--gemm overrides the GEMM tile.\n";
+    "--gemm overrides the GEMM tile. --no-roofs skips the FMA and copy roofs (no /bound\n"
+    "column): only the named cases run, as scripts/jit_profile.sh wants for one kernel.\n";
 
 }  // namespace
 
@@ -760,6 +763,8 @@ int main(int argc, char** argv) {
         o.json = true;
       } else if (a == "--tune") {
         o.tune = true;
+      } else if (a == "--no-roofs") {
+        o.roofs = false;
       } else if (a == "--gemm") {
         const auto v = split(next(), ',');
         if (v.size() != 3) throw std::runtime_error("--gemm takes WG,TM,TN");
@@ -781,10 +786,11 @@ int main(int argc, char** argv) {
     // or read from the tile file.
     const KernelTiles tiles = o.tune ? tune_tiles(ctx, sched) : ensure_tiles(ctx, sched);
     Bench bench(ctx, sched, o);
-    const double roof = bench.fma_roof_gflops(), copy_roof = bench.copy_roof_gbs();
+    const double roof = o.roofs ? bench.fma_roof_gflops() : 0, copy_roof = o.roofs ? bench.copy_roof_gbs() : 0;
     // The roof that bounds a case: the FMA roof for compute (GFLOP/s), the driver's copy
     // bandwidth for memory traffic (GB/s).
     auto bound = [&](const Row& r) {
+      if (!o.roofs) return 0.0;
       return r.unit == "GFLOP/s" ? r.value / roof : r.unit == "GB/s" ? r.value / copy_roof : 0.0;
     };
     std::vector<Row> rows;
@@ -819,8 +825,12 @@ int main(int argc, char** argv) {
       j["verified"] = ok;
       std::printf("%s\n", j.dump(2).c_str());
     } else {
-      std::printf("device: %s | Eigen threads: %d | FMA roof %.1f GFLOP/s | vkCmdCopyBuffer %.1f GB/s\n",
-                  ctx.caps().device_name.c_str(), Eigen::nbThreads(), roof, copy_roof);
+      if (o.roofs)
+        std::printf("device: %s | Eigen threads: %d | FMA roof %.1f GFLOP/s | vkCmdCopyBuffer %.1f GB/s\n",
+                    ctx.caps().device_name.c_str(), Eigen::nbThreads(), roof, copy_roof);
+      else
+        std::printf("device: %s | Eigen threads: %d | roofs not measured (--no-roofs)\n", ctx.caps().device_name.c_str(),
+                    Eigen::nbThreads());
       std::printf("(/bound: of the FMA roof for GFLOP/s rows, of vkCmdCopyBuffer's bandwidth for GB/s rows)\n");
       std::printf("kernel tiles (WGxTMxTN): %s (%s)\n", tiles.summary().c_str(),
                   tiles.tuned ? ("tuned: " + tiles.path).c_str() : "built-in");
