@@ -6,8 +6,10 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <unistd.h>
 
 #include "eval/bop_eval.hpp"
+#include "io/bop.hpp"
 #include "eval/pose_error.hpp"
 
 namespace osop::test {
@@ -59,6 +61,21 @@ TEST(PoseError, HandComputedCases) {
   Pose zero;
   const double e = eval::mspd(zero, gt, pts, identity, K);
   EXPECT_FALSE(e < 1e9);
+}
+
+// Ids that are not ints (a float, or beyond int's range) are refused with BopError, not
+// converted (found by fuzz_bop_json: 5.6e113 as an obj_id was undefined behaviour).
+TEST(BopTargets, NonIntegerIdsAreRefused) {
+  const fs::path p = fs::temp_directory_path() / ("osop_targets_" + std::to_string(::getpid()) + ".json");
+  for (const char* bad : {"5.55556e+113", "1.5", "4294967296", "-3000000000", "\"7\""}) {
+    std::ofstream(p) << "[{\"scene_id\": 2, \"im_id\": 3, \"obj_id\": " << bad << ", \"inst_count\": 1}]";
+    EXPECT_ANY_THROW(bop::load_targets(p.string())) << bad;
+  }
+  std::ofstream(p) << "[{\"scene_id\": 2, \"im_id\": 3, \"obj_id\": 8, \"inst_count\": 1}]";
+  const auto t = bop::load_targets(p.string());
+  ASSERT_EQ(t.size(), 1u);
+  EXPECT_EQ(t[0].obj_id, 8);
+  fs::remove(p);
 }
 
 TEST(BopResults, CsvRoundTripAndErrors) {

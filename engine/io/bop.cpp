@@ -9,12 +9,28 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+
+#include <limits>
 #include <sstream>
 
 namespace osop::bop {
 namespace {
 
 using json = nlohmann::json;
+
+// A JSON integer as an int: a float, or an integer beyond int's range, is refused (the
+// library's own conversion is undefined behaviour for them; found by fuzz_bop_json with
+// 5.6e113 as an id).
+int as_int(const json& v) {
+  if (v.is_number_unsigned()) {
+    const uint64_t x = v.get<uint64_t>();
+    if (x <= uint64_t(std::numeric_limits<int>::max())) return int(x);
+  } else if (v.is_number_integer()) {
+    const int64_t x = v.get<int64_t>();
+    if (x >= std::numeric_limits<int>::min() && x <= std::numeric_limits<int>::max()) return int(x);
+  }
+  throw BopError("expected an integer in int range, got " + v.dump().substr(0, 40));
+}
 
 json load_json(const std::string& path) {
   std::ifstream in(path);
@@ -81,8 +97,8 @@ DatasetCamera load_camera(const std::string& path) {
   DatasetCamera c;
   try {
     c.K = {j.at("fx").get<double>(), j.at("fy").get<double>(), j.at("cx").get<double>(), j.at("cy").get<double>()};
-    c.width = j.at("width").get<int>();
-    c.height = j.at("height").get<int>();
+    c.width = as_int(j.at("width"));
+    c.height = as_int(j.at("height"));
     c.depth_scale = j.value("depth_scale", 1.0);
   } catch (const json::exception& e) {
     throw BopError("'" + path + "': " + e.what());
@@ -100,7 +116,7 @@ Scene load_scene(const std::string& dir, int scene_id) {
   for (const auto& [key, list] : gt.items()) {
     const int im = std::stoi(key);
     for (const auto& g : list)
-      s.gt[im].push_back({g.at("obj_id").get<int>(),
+      s.gt[im].push_back({as_int(g.at("obj_id")),
                           pose_from(g.at("cam_R_m2c"), g.at("cam_t_m2c"), gt_path + " image " + key)});
   }
   for (const auto& [key, c] : cam.items()) {
@@ -119,11 +135,11 @@ Scene load_scene(const std::string& dir, int scene_id) {
       for (const auto& g : list) {
         GtInfo gi;
         gi.visib_fract = g.value("visib_fract", 0.0);
-        gi.px_count_all = g.value("px_count_all", 0);
-        gi.px_count_visib = g.value("px_count_visib", 0);
+        gi.px_count_all = g.contains("px_count_all") ? as_int(g["px_count_all"]) : 0;
+        gi.px_count_visib = g.contains("px_count_visib") ? as_int(g["px_count_visib"]) : 0;
         for (int i = 0; i < 4; ++i) {
-          if (g.contains("bbox_obj")) gi.bbox_obj[i] = g["bbox_obj"][i];
-          if (g.contains("bbox_visib")) gi.bbox_visib[i] = g["bbox_visib"][i];
+          if (g.contains("bbox_obj")) gi.bbox_obj[i] = as_int(g["bbox_obj"][i]);
+          if (g.contains("bbox_visib")) gi.bbox_visib[i] = as_int(g["bbox_visib"][i]);
         }
         s.gt_info[std::stoi(key)].push_back(gi);
       }
@@ -135,8 +151,8 @@ std::vector<Target> load_targets(const std::string& path) {
   const json j = load_json(path);
   std::vector<Target> out;
   for (const auto& t : j)
-    out.push_back({t.at("scene_id").get<int>(), t.at("im_id").get<int>(), t.at("obj_id").get<int>(),
-                   t.at("inst_count").get<int>()});
+    out.push_back({as_int(t.at("scene_id")), as_int(t.at("im_id")), as_int(t.at("obj_id")),
+                   as_int(t.at("inst_count"))});
   return out;
 }
 
