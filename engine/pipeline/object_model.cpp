@@ -109,38 +109,9 @@ const BankTemplate& ObjectModel::bank_template(Networks& n, size_t i) const {
   const int S = bank.options.size;
   const size_t px = bank.pixels();
   BankTemplate t{Image8{S, S, 3, std::vector<uint8_t>(px * 3)}, std::vector<uint8_t>(px), std::vector<Eigen::half>(px * 3)};
-  if (bank.has_maps()) {
-    std::copy_n(bank.rgb_of(i), px * 3, t.rgb.pixels.begin());
-    std::copy_n(bank.mask_of(i), px, t.mask.begin());
-    std::copy_n(bank.xyz_of(i), px * 3, t.xyz.begin());
-  } else {
-    ensure_raster(n);
-    render_bank_templates(*raster_, raster_mesh_, bank, i, 1, t.rgb.pixels.data(), t.mask.data(), t.xyz.data());
-  }
+  ensure_raster(n);  // load_object keeps a slim bank: the maps are rendered again
+  render_bank_templates(*raster_, raster_mesh_, bank, i, 1, t.rgb.pixels.data(), t.mask.data(), t.xyz.data());
   return bank_templates_.emplace(i, std::move(t)).first->second;
-}
-
-std::vector<Image8> ObjectModel::bank_rgb(Networks& n, size_t first, size_t count) const {
-  if (first + count > bank.count()) throw std::out_of_range("bank_rgb: templates beyond " + std::to_string(bank.count()));
-  const int S = bank.options.size;
-  const size_t px = bank.pixels();
-  std::vector<Image8> out;
-  if (bank.has_maps()) {
-    for (size_t i = first; i < first + count; ++i) out.push_back(bank.rgb_image(i));
-    return out;
-  }
-  ensure_raster(n);
-  const size_t batch = render_batch_views(S, 2048);
-  std::vector<uint8_t> rgb, mask;
-  std::vector<Eigen::half> xyz;
-  for (size_t b0 = first; b0 < first + count; b0 += batch) {
-    const size_t nb = std::min(batch, first + count - b0);
-    rgb.resize(nb * px * 3), mask.resize(nb * px), xyz.resize(nb * px * 3);
-    render_bank_templates(*raster_, raster_mesh_, bank, b0, nb, rgb.data(), mask.data(), xyz.data());
-    for (size_t i = 0; i < nb; ++i)
-      out.push_back({S, S, 3, std::vector<uint8_t>(rgb.begin() + long(i * px * 3), rgb.begin() + long((i + 1) * px * 3))});
-  }
-  return out;
 }
 
 std::vector<float> template_cell_coverage(const TemplateBank& bank, const nets::PretrainedCells& cells) {

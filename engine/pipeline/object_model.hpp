@@ -65,8 +65,6 @@ struct ObjectModel {
   // Template `i`'s maps: rendered on first use and kept (the last few hundred); the
   // reference is valid until the next call.
   const BankTemplate& bank_template(Networks& nets, size_t i) const;
-  // The RGB of templates [first, first + n), rendered in batches (eval-stages' floors).
-  std::vector<Image8> bank_rgb(Networks& nets, size_t first, size_t n) const;
   // Template `i` for stage 3 (see TemplateMaps): rendered on first use and kept (the last
   // few hundred); the reference is valid until the next call.
   const TemplateMaps& stage3_template(Networks& nets, size_t i) const;
