@@ -299,6 +299,42 @@ TEST(TemplateMaskedCells, DotProductIsTheCoverWeightedMeanCosine) {
   EXPECT_THROW(nets::mask_cell_coverage(mask.data(), 3, C), std::exception);
 }
 
+// The cache's int8 cells (nets::quantize_cells): every component within half a step of
+// its cell's scale (max |v| / 127), the largest exact, a zero cell zero, and the dot
+// products between descriptors (stage 2's scores) within a few 1e-3 of the float ones.
+TEST(QuantizedCells, WithinHalfAStepPerComponent) {
+  const int cells = 6, ch = 32;
+  std::mt19937 rng(3);
+  std::normal_distribution<float> g;
+  std::vector<float> a(size_t(cells) * ch), b(a.size());
+  for (float& v : a) v = g(rng) * 0.05f;
+  for (float& v : b) v = g(rng) * 0.05f;
+  for (int k = 0; k < ch; ++k) a[size_t(2 * ch + k)] = 0.0f;  // an empty cell
+  const nets::QuantizedCells qa = nets::quantize_cells(a, ch);
+  ASSERT_EQ(qa.scale.size(), size_t(cells));
+  const std::vector<float> da = nets::dequantize_cells(qa, ch);
+  for (int c = 0; c < cells; ++c) {
+    float m = 0;
+    for (int k = 0; k < ch; ++k) m = std::max(m, std::abs(a[size_t(c * ch + k)]));
+    for (int k = 0; k < ch; ++k) {
+      const size_t i = size_t(c * ch + k);
+      ASSERT_EQ(qa.q[i], std::nearbyint(qa.q[i]));
+      ASSERT_LE(std::abs(qa.q[i]), 127.0f);
+      ASSERT_LE(std::abs(da[i] - a[i]), 0.5f * qa.scale[size_t(c)] * 1.0001f) << "cell " << c << ", component " << k;
+      if (std::abs(a[i]) == m) {
+        EXPECT_NEAR(da[i], a[i], 1e-6f * m + 1e-12f) << "the largest component is exact";
+      }
+    }
+  }
+  for (int k = 0; k < ch; ++k) EXPECT_EQ(da[size_t(2 * ch + k)], 0.0f);
+  const std::vector<float> db = nets::dequantize_cells(nets::quantize_cells(b, ch), ch);
+  double exact = 0, quant = 0, na = 0, nb = 0;
+  for (size_t i = 0; i < a.size(); ++i) exact += double(a[i]) * b[i], quant += double(da[i]) * db[i], na += double(a[i]) * a[i], nb += double(b[i]) * b[i];
+  EXPECT_NEAR(quant / std::sqrt(na * nb), exact / std::sqrt(na * nb), 3e-3);
+  EXPECT_THROW(nets::quantize_cells(std::vector<float>(33), ch), std::exception);
+  EXPECT_THROW(nets::dequantize_cells({std::vector<float>(64), std::vector<float>(3)}, ch), std::exception);
+}
+
 class MobileNetV2Parity : public VkTest {};
 
 TEST_F(MobileNetV2Parity, EngineMatchesTrainer) {

@@ -10,6 +10,7 @@
 #include "render/backgrounds.hpp"
 #include "render/onboarding.hpp"
 #include "render/rasterizer.hpp"
+#include "render/synth.hpp"
 #include "vk_fixture.hpp"
 
 namespace osop::test {
@@ -165,6 +166,38 @@ TEST_F(PipelineTest, LargePhotoRuns) {
   const pipeline::EstimateResult r = est.estimate(rgb, {2000, 2000, 1280, 960}, nullptr, obj);
   EXPECT_EQ(r.mask_width, 640);
   EXPECT_EQ(r.mask_height, 480);
+}
+
+// RGB with the template pose (the default) has no stage-3 inliers to score by: its
+// estimates must still carry a score (stage 1's confidence times the template's
+// similarity), or the evaluator's choice among an object's instances is arbitrary (it
+// was: every template-pose estimate scored 0).
+TEST_F(PipelineTest, TemplatePoseEstimatesAreScoredBySimilarity) {
+  if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
+  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
+  const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, tiny_bank());
+  const Intrinsics K{572.4, 573.6, 319.5, 239.5};
+  Pose gt;
+  gt.R = Eigen::AngleAxisd(0.6, Eigen::Vector3d(1, 1, 0).normalized()).toRotationMatrix();
+  const Eigen::Vector3d c = ((obj.mesh.bbox_min + obj.mesh.bbox_max) * 0.5f).cast<double>();
+  gt.t = Eigen::Vector3d(0, 0, 6.0 * obj.mesh.diameter) - gt.R * c;
+  Rasterizer raster(ctx(), sched());
+  std::mt19937_64 rng(5);
+  const ObjectScene scene = render_object_scene(raster, raster.add_mesh(obj.mesh), K, gt, 640, 480, rng);
+  pipeline::EstimatorOptions eo;
+  ASSERT_EQ(eo.rgb_pose, pipeline::EstimatorOptions::RgbPose::Template);
+  eo.max_instances = 3;
+  pipeline::Estimator est(nets, eo);
+  const pipeline::EstimateResult r = est.estimate(scene.rgb, K, nullptr, obj);
+  ASSERT_FALSE(r.estimates.empty()) << "no instance found";
+  for (size_t i = 0; i < r.estimates.size(); ++i) {
+    const pipeline::Estimate& e = r.estimates[i];
+    EXPECT_GT(e.score, 0.0) << "estimate " << i;
+    EXPECT_LE(e.score, std::max(0.0, e.similarity) + 1e-9) << "estimate " << i << ": stage 1's confidence is at most 1";
+    if (i > 0) {
+      EXPECT_GE(r.estimates[i - 1].score, e.score) << "estimates best first";
+    }
+  }
 }
 
 // Stage 2's template carried into a crop (pipeline::template_pose): a crop whose camera is

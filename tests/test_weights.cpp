@@ -2,6 +2,7 @@
 // trips in F32 and F16, and every kind of bad file.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
@@ -49,8 +50,24 @@ TEST(Weights, RoundTripF32AndF16) {
   nn::WeightFile r = nn::WeightFile::load(p.string());
   EXPECT_EQ(r.get("conv.weight", {2, 1, 1, 3}), std::vector<float>({0.1f, -0.2f, 0.3f, 4, 5, 6}));
   EXPECT_EQ(r.get("conv.bias", {2}), std::vector<float>({0.5f, -1.5f}));  // exact in fp16
-  EXPECT_TRUE(r.tensors().at("conv.bias").f16);
+  EXPECT_EQ(r.tensors().at("conv.bias").dtype, nn::Dtype::F16);
   EXPECT_EQ(r.metadata().at("command"), "osop-train --steps 10");
+  fs::remove(p);
+}
+
+// I8 (the template cells' quantized store): integers round-trip exactly; anything else is
+// refused when put, not wrapped when saved.
+TEST(Weights, RoundTripI8AndRefuseNonIntegers) {
+  const fs::path p = temp("i8.safetensors");
+  nn::WeightFile w;
+  w.put("q", {5}, {-128, -1, 0, 1, 127}, nn::Dtype::I8);
+  w.save(p.string());
+  const nn::WeightFile r = nn::WeightFile::load(p.string());
+  EXPECT_EQ(r.get("q", {5}), std::vector<float>({-128, -1, 0, 1, 127}));
+  EXPECT_EQ(r.tensors().at("q").dtype, nn::Dtype::I8);
+  EXPECT_EQ(fs::file_size(p) % 8, 5u) << "one byte per value after the 8-byte-aligned header";
+  for (const float bad : {128.0f, -129.0f, 0.5f, std::nanf("")})
+    EXPECT_THROW(w.put("q", {1}, {bad}, nn::Dtype::I8), nn::WeightError) << bad;
   fs::remove(p);
 }
 

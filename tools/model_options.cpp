@@ -30,6 +30,9 @@ void check_model_args(const ModelArgs& m) {
   if (!(m.mask_grow >= 0 && m.mask_grow <= 1)) throw std::invalid_argument("mask_grow must be in [0, 1], not " + std::to_string(m.mask_grow));
   if (!(m.stage1_scale >= 0.05 && m.stage1_scale <= 1))
     throw std::invalid_argument("stage1_scale must be in [0.05, 1], not " + std::to_string(m.stage1_scale));
+  if (m.cells_input < 64 || m.cells_input > 512 || m.cells_input % 8)
+    throw std::invalid_argument("cells_input must be a multiple of 8 in [64, 512] (8 x 8 cells of a stride-8 map), not " +
+                                std::to_string(m.cells_input));
   if (m.crop_scales.empty()) throw std::invalid_argument("crop_scales must name at least one scale");
   for (double s : m.crop_scales)
     if (!(s >= 0.5 && s <= 3)) throw std::invalid_argument("crop_scales must lie in [0.5, 3], not " + std::to_string(s));
@@ -67,7 +70,9 @@ pipeline::Networks::Stage1Choice stage1_choice(const std::string& s) {
 std::unique_ptr<pipeline::Networks> make_networks(vk::Context& ctx, vk::Scheduler& sched, const ModelArgs& m) {
   const bool needs = m.stage2 == "cells" || m.stage1 != "scratch";  // the pretrained extractor
   const std::string pre = needs ? (m.pretrained.empty() ? default_pretrained() : m.pretrained) : "";
-  return std::make_unique<pipeline::Networks>(ctx, sched, m.weights.empty() ? default_weights() : m.weights, pre, stage1_choice(m.stage1));
+  nets::PretrainedCellsOptions co;
+  co.input = m.cells_input;
+  return std::make_unique<pipeline::Networks>(ctx, sched, m.weights.empty() ? default_weights() : m.weights, pre, stage1_choice(m.stage1), co);
 }
 
 pipeline::ObjectOptions object_options(const ModelArgs& m, const std::string& units, const std::string& cache, bool with_depth) {

@@ -29,6 +29,7 @@ struct ModelArgs {
   double stage1_scale = 0.5;       // stage-1 input size relative to the image (EstimatorOptions::stage1_scale)
   std::vector<double> crop_scales{1.0};  // stage-2 crop sizes tried (EstimatorOptions::crop_scales)
   std::string rgb_pose = "template";  // RGB pose from: matches (stage 3 + PnP) | template (stage 2's template pose in the crop) | guided
+  int cells_input = 128;  // cells: crop side fed to the pretrained network (nets::PretrainedCellsOptions::input)
   std::string rgb_verify = "inliers";  // RGB hypotheses ranked by: inliers | silhouette (inliers x the silhouette fit)
 };
 

@@ -180,6 +180,8 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
   c->add_option("--cells-weight", m.cells_weight, "with --stage2 cells: template (each template's cells weighted by its own mask), none, "
                 "or auto (template for RGB, none with depth)")
       ->check(CLI::IsMember({"auto", "none", "template"}))->capture_default_str();
+  c->add_option("--cells-input", m.cells_input, "with --stage2 cells: crop side fed to the pretrained network (a multiple of 8)")
+      ->check(CLI::Range(64, 512))->capture_default_str();
   c->add_option("--pretrained", m.pretrained, "pretrained extractor (default: $OSOP_PRETRAINED, else assets/pretrained)");
   c->add_option("--stage1", m.stage1, "stage-1 features: auto (pretrained where the weights have that stage 1), pretrained or scratch")
       ->check(CLI::IsMember({"auto", "pretrained", "scratch"}))->capture_default_str();

@@ -1,5 +1,7 @@
 #include "nets/pretrained_cells.hpp"
 
+#include <algorithm>
+
 #include <cmath>
 
 #include "nets/arch.hpp"
@@ -45,6 +47,32 @@ void weight_cells(float* d, const std::vector<float>& w, int channels, int cells
     const float s = float(double(cells) * cells * w[c] / sum);
     for (int ch = 0; ch < channels; ++ch) d[c * size_t(channels) + size_t(ch)] *= s;
   }
+}
+
+QuantizedCells quantize_cells(const std::vector<float>& d, int channels) {
+  if (channels < 1 || d.size() % size_t(channels)) throw vk::Error("quantize_cells: " + std::to_string(d.size()) +
+                                                                   " values are not whole cells of " + std::to_string(channels));
+  QuantizedCells out;
+  out.q.resize(d.size());
+  out.scale.resize(d.size() / size_t(channels));
+  for (size_t c = 0; c < out.scale.size(); ++c) {
+    const float* v = d.data() + c * size_t(channels);
+    float m = 0;
+    for (int k = 0; k < channels; ++k) m = std::max(m, std::abs(v[k]));
+    const float s = m > 0 ? m / 127.0f : 1.0f;
+    out.scale[c] = s;
+    for (int k = 0; k < channels; ++k) out.q[c * size_t(channels) + size_t(k)] = std::clamp(std::nearbyint(v[k] / s), -127.0f, 127.0f);
+  }
+  return out;
+}
+
+std::vector<float> dequantize_cells(const QuantizedCells& q, int channels) {
+  if (channels < 1 || q.q.size() != q.scale.size() * size_t(channels))
+    throw vk::Error("dequantize_cells: " + std::to_string(q.q.size()) + " values for " + std::to_string(q.scale.size()) + " cells of " +
+                    std::to_string(channels));
+  std::vector<float> d(q.q.size());
+  for (size_t i = 0; i < d.size(); ++i) d[i] = q.q[i] * q.scale[i / size_t(channels)];
+  return d;
 }
 
 PretrainedCells::PretrainedCells(vk::Context& ctx, vk::Scheduler& sched, const nn::WeightFile& w, PretrainedCellsOptions o)

@@ -32,6 +32,17 @@ struct PretrainedCellsOptions {
 std::vector<float> mask_cell_coverage(const uint8_t* mask, int size, int cells);
 void weight_cells(float* descriptor, const std::vector<float>& coverage, int channels, int cells);
 
+// The cache's store of descriptors (pipeline::load_object): every component as an int8
+// with one scale per cell (max |v| of the cell / 127): 2,048 + 256 bytes a template
+// against 4,096 as float16. A component is off by at most half a step, 1/254 of its
+// cell's largest component; docs/results.md measured what it does to retrieval.
+struct QuantizedCells {
+  std::vector<float> q;      // integers in [-127, 127], in the descriptors' layout
+  std::vector<float> scale;  // one per cell: value = q * scale
+};
+QuantizedCells quantize_cells(const std::vector<float>& descriptors, int channels);
+std::vector<float> dequantize_cells(const QuantizedCells& q, int channels);
+
 class PretrainedCells {
  public:
   PretrainedCells(vk::Context& ctx, vk::Scheduler& sched, const nn::WeightFile& mobilenet_v2, PretrainedCellsOptions o = {});

@@ -6,6 +6,7 @@
 #include <xxhash.h>
 #include <cstdio>
 
+#include <cmath>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -19,6 +20,8 @@ std::string shape_str(const std::vector<int64_t>& s) {
   for (size_t i = 0; i < s.size(); ++i) o += (i ? ", " : "") + std::to_string(s[i]);
   return o + "]";
 }
+
+uint64_t element_size(Dtype d) { return d == Dtype::F32 ? 4 : d == Dtype::F16 ? 2 : 1; }
 
 int64_t count(const std::vector<int64_t>& s) {
   int64_t n = 1;
@@ -83,22 +86,24 @@ WeightFile WeightFile::load(const std::string& path) {
     try {
       WeightTensor t;
       const std::string dtype = v.at("dtype");
-      if (dtype != "F32" && dtype != "F16")
-        throw WeightError("weight file '" + path + "': tensor '" + name + "' has dtype " + dtype + " (osop reads F32 and F16)");
-      t.f16 = dtype == "F16";
+      if (dtype != "F32" && dtype != "F16" && dtype != "I8")
+        throw WeightError("weight file '" + path + "': tensor '" + name + "' has dtype " + dtype + " (osop reads F32, F16 and I8)");
+      t.dtype = dtype == "F16" ? Dtype::F16 : dtype == "I8" ? Dtype::I8 : Dtype::F32;
       t.shape = v.at("shape").get<std::vector<int64_t>>();
       const auto off = v.at("data_offsets").get<std::vector<uint64_t>>();
-      const uint64_t esize = t.f16 ? 2 : 4, n = uint64_t(count(t.shape));
+      const uint64_t esize = element_size(t.dtype), n = uint64_t(count(t.shape));
       if (off.size() != 2 || off[0] > off[1] || off[1] > data_size || off[1] - off[0] != n * esize)
         throw WeightError("weight file '" + path + "': tensor '" + name + "' has offsets outside the data or not matching " +
                           shape_str(t.shape) + " " + dtype + " (truncated file?)");
       t.values.resize(n);
       const char* src = data.data() + off[0];
       for (uint64_t i = 0; i < n; ++i) {
-        if (t.f16) {
+        if (t.dtype == Dtype::F16) {
           Eigen::half h;
           std::memcpy(&h, src + i * 2, 2);
           t.values[i] = float(h);
+        } else if (t.dtype == Dtype::I8) {
+          t.values[i] = float(int8_t(src[i]));
         } else {
           std::memcpy(&t.values[i], src + i * 4, 4);
         }
@@ -117,16 +122,18 @@ void WeightFile::save(const std::string& path) const {
   for (const auto& [name, t] : tensors_) {
     const uint64_t begin = data.size();
     for (float v : t.values) {
-      if (t.f16) {
+      if (t.dtype == Dtype::F16) {
         const Eigen::half h(v);
         const char* p = reinterpret_cast<const char*>(&h);
         data.insert(data.end(), p, p + 2);
+      } else if (t.dtype == Dtype::I8) {
+        data.push_back(char(int8_t(v)));  // put() checked the range
       } else {
         const char* p = reinterpret_cast<const char*>(&v);
         data.insert(data.end(), p, p + 4);
       }
     }
-    j[name] = {{"dtype", t.f16 ? "F16" : "F32"}, {"shape", t.shape}, {"data_offsets", {begin, uint64_t(data.size())}}};
+    j[name] = {{"dtype", t.dtype == Dtype::F16 ? "F16" : t.dtype == Dtype::I8 ? "I8" : "F32"}, {"shape", t.shape}, {"data_offsets", {begin, uint64_t(data.size())}}};
   }
   if (!metadata_.empty()) j["__metadata__"] = metadata_;
   j["__metadata__"][kChecksumKey] = checksum(j.dump(), data.data(), data.size());
@@ -155,10 +162,14 @@ const std::vector<float>& WeightFile::get(const std::string& name, const std::ve
   return it->second.values;
 }
 
-void WeightFile::put(const std::string& name, std::vector<int64_t> shape, std::vector<float> values, bool f16) {
+void WeightFile::put(const std::string& name, std::vector<int64_t> shape, std::vector<float> values, Dtype dtype) {
   if (int64_t(values.size()) != count(shape))
     throw WeightError("tensor '" + name + "': " + std::to_string(values.size()) + " values for shape " + shape_str(shape));
-  tensors_[name] = {std::move(shape), std::move(values), f16};
+  if (dtype == Dtype::I8)
+    for (float v : values)
+      if (!(v >= -128 && v <= 127) || v != std::nearbyint(v))
+        throw WeightError("tensor '" + name + "': " + std::to_string(v) + " is not an int8 value");
+  tensors_[name] = {std::move(shape), std::move(values), dtype};
 }
 
 }  // namespace osop::nn

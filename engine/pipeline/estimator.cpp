@@ -443,8 +443,12 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     if (depth && o_.icp) refine_icp(fits, in.estimate, K, W, H, *depth, obj, verifier);
     res.times.stage4 += t.seconds();
     Estimate& best = fits.front().estimate;
+    // The instance's score: stage 1's confidence times the fit its pose was chosen by. A
+    // template pose has no matches to count inliers of: its fit is the stage-2 similarity
+    // (times the silhouette's, where verified), so instances of one object still rank.
     const double share = double(best.inliers) / std::max(1, best.matches);
-    best.score = in.stage1_score * (depth && verify ? fits.front().score : share);
+    const bool template_fit = !depth && o_.rgb_pose == EstimatorOptions::RgbPose::Template;
+    best.score = in.stage1_score * ((depth && verify) || template_fit ? fits.front().score : share);
     if (best.template_index >= 0) best.template_rgb = obj.bank_template(n_, size_t(best.template_index)).rgb;  // for overlays
     res.estimates.push_back(std::move(best));
   }

@@ -91,7 +91,7 @@ struct StageTimes {
 
 struct Estimate {
   Pose pose;
-  double score = 0;          // stage-1 instance score x fit (inlier share or depth fit)
+  double score = 0;          // stage-1 instance score x fit (inlier share, depth fit, or the template pose's similarity)
   int template_index = -1;   // the matched template (stage 2, or the verified hypothesis)
   double similarity = 0;     // its stage-2 similarity
   Image8 template_rgb;       // that template's RGB (the bank keeps none; overlays show it)

@@ -55,7 +55,8 @@ uint64_t mix(uint64_t a, uint64_t b) {
 }
 }  // namespace
 
-Networks::Networks(vk::Context& c, vk::Scheduler& s, const std::string& path, const std::string& pretrained_path, Stage1Choice choice)
+Networks::Networks(vk::Context& c, vk::Scheduler& s, const std::string& path, const std::string& pretrained_path, Stage1Choice choice,
+                   nets::PretrainedCellsOptions cells_options)
     : ctx(c),
       sched(s),
       weights_path(path),
@@ -79,7 +80,7 @@ Networks::Networks(vk::Context& c, vk::Scheduler& s, const std::string& path, co
   const uint64_t pretrained_hash = hash_tensors(pretrained, {""});
   weights_hash = hash_tensors(weights, {""}, pretrained_hash);
   if (!pretrained_path.empty()) {
-    cells = std::make_unique<nets::PretrainedCells>(c, s, pretrained);
+    cells = std::make_unique<nets::PretrainedCells>(c, s, pretrained, cells_options);
     const auto& po = cells->options();
     cells_hash = mix(pretrained_hash, (uint64_t(po.block) << 40) ^ (uint64_t(po.input) << 20) ^ uint64_t(po.cells));
   }

@@ -20,8 +20,9 @@ struct Networks {
   enum class Stage1Choice { Auto, Scratch, Pretrained };
   // pretrained_path: the pretrained extractor (assets/pretrained, osop import-tflite): the
   // untrained-cells stage 2 and stage 1's features; empty: none.
+  // cells: the pretrained cells' settings (stage 2; the object caches are keyed by them).
   Networks(vk::Context& ctx, vk::Scheduler& sched, const std::string& weights_path, const std::string& pretrained_path = "",
-           Stage1Choice stage1 = Stage1Choice::Auto);
+           Stage1Choice stage1 = Stage1Choice::Auto, nets::PretrainedCellsOptions cells = {});
   vk::Context& ctx;
   vk::Scheduler& sched;
   std::string weights_path;

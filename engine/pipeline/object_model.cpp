@@ -238,8 +238,10 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
       try {
         nn::WeightFile f = nn::WeightFile::load(cells_path);
         auto& md = f.metadata();
-        if (md["model_hash"] == key_model && md["count"] == std::to_string(count) && md["cells_hash"] == key_c && f.has("coverage")) {
-          cells = f.get("cells", {int64_t(count), cdim});
+        if (md["model_hash"] == key_model && md["count"] == std::to_string(count) && md["cells_hash"] == key_c && f.has("coverage") &&
+            f.has("cells_scale")) {  // a float16 store (before int8) is rebuilt
+          cells = nets::dequantize_cells({f.get("cells", {int64_t(count), cdim}), f.get("cells_scale", {int64_t(count), cc})},
+                                         n.cells->channels());
           m.cell_coverage = f.get("coverage", {int64_t(count), cc});
         }
       } catch (const nn::WeightError& e) {  // a corrupt cache is rebuilt, not used
@@ -258,16 +260,22 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
         cells.insert(cells.end(), v.begin(), v.end());
         if (progress) progress("template cells", std::min(count, b0 + chunk), count);
       }
+      // As the cache stores them (int8 cells, float16 coverage), cached or not, so that
+      // every run of an object matches against the same values.
+      nets::QuantizedCells q = nets::quantize_cells(cells, n.cells->channels());
+      cells = nets::dequantize_cells(q, n.cells->channels());
+      for (float& w : m.cell_coverage) w = float(Eigen::half(w));
       if (!cells_path.empty()) {
         nn::WeightFile f;
-        f.put("cells", {int64_t(count), cdim}, cells, /*f16=*/true);
-        f.put("coverage", {int64_t(count), cc}, m.cell_coverage);  // f32: the bank keeps no masks
+        f.put("cells", {int64_t(count), cdim}, std::move(q.q), nn::Dtype::I8);
+        f.put("cells_scale", {int64_t(count), cc}, std::move(q.scale));
+        // f16: coverage of a binary 64^2 mask is k/64, exact (the bank keeps no masks).
+        f.put("coverage", {int64_t(count), cc}, m.cell_coverage, /*f16=*/true);
         f.metadata()["model_hash"] = key_model;
         f.metadata()["cells_hash"] = key_c;
         f.metadata()["count"] = std::to_string(count);
         fs::create_directories(o.cache_dir);
         f.save(cells_path);
-        cells = nn::WeightFile::load(cells_path).get("cells", {int64_t(count), cdim});  // what a cached run reads
       }
     }
     if (o.cells_template_masked) weight_cells_by_template_masks(cells, m.cell_coverage, *n.cells);

@@ -258,7 +258,7 @@ void merge_stage1m(Networks& n, const std::string& into) {
   const nn::WeightFile base = nn::WeightFile::load(into);
   nn::WeightFile w;
   for (const auto& [name, t] : base.tensors())
-    if (name.rfind(nets::kStage1PretrainedPrefix, 0) != 0) w.put(name, t.shape, t.values, t.f16);
+    if (name.rfind(nets::kStage1PretrainedPrefix, 0) != 0) w.put(name, t.shape, t.values, t.dtype);
   w.metadata() = base.metadata();
   std::vector<ExportTensor> t;
   export_blocks(n.stage1m->blocks(), t, nets::kStage1PretrainedPrefix);
