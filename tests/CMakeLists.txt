@@ -216,8 +216,17 @@ set_tests_properties(cli.estimate_depth_scale_zero cli.estimate_rgb_as_depth cli
 # A bank that cannot fit is refused from the options (std::bad_alloc before).
 add_test(NAME cli.onboard_too_many_templates
          COMMAND ${_fail} "1000000 views x 36 in-plane templates of 64.2 pixels need 1483.8 GB"
-                 $<TARGET_FILE:osop_cli> onboard ${_model} --views 1000000 --out ${_cli}/huge)
+                 $<TARGET_FILE:osop_cli> onboard ${_model} --views 1000000 --out ${_cli}/huge --full-bank)
 set_tests_properties(cli.onboard_too_many_templates PROPERTIES FIXTURES_REQUIRED cli_inputs)
+# osop onboard builds the estimator's cache (slim bank, stage-1 descriptor, int8 cells).
+add_test(NAME cli.onboard_estimator_cache
+         COMMAND $<TARGET_FILE:osop_cli> onboard ${PROJECT_SOURCE_DIR}/assets/demo/demo_object.obj --out ${CMAKE_CURRENT_BINARY_DIR}/demo_cache
+                 --views 12 --inplane 1 --force)
+set_tests_properties(cli.onboard_estimator_cache PROPERTIES
+                     PASS_REGULAR_EXPRESSION "onboarded .*demo_object.obj: 12 templates \\(12 views x 1 in-plane\\) into .*demo_cache in [0-9.]+ s .*cache [0-9.]+ MB")
+add_test(NAME cli.onboard_size_without_full_bank
+         COMMAND ${_fail} "--size and --distance apply to --full-bank only" $<TARGET_FILE:osop_cli> onboard ${PROJECT_SOURCE_DIR}/assets/demo/demo_object.obj --out ${CMAKE_CURRENT_BINARY_DIR}/demo_cache
+                 --size 128)
 add_test(NAME cli.runbop_clean COMMAND ${CMAKE_COMMAND} -E rm -rf ${_cli}/rb)  # a rerun starts from no CSV
 add_test(NAME cli.runbop_first
          COMMAND $<TARGET_FILE:osop_cli> run-bop --dataset ${_cli} --out ${_cli}/rb/r.csv --views 12 --inplane 1 --max-images 1)

@@ -7,5 +7,5 @@ out=$("$@" 2>&1)
 code=$?
 echo "$out"
 if [ "$code" -eq 0 ]; then echo "expect_fail: the command succeeded (exit 0)"; exit 1; fi
-echo "$out" | grep -Eq "$pattern" || { echo "expect_fail: output lacks /$pattern/"; exit 1; }
+echo "$out" | grep -Eq -e "$pattern" || { echo "expect_fail: output lacks /$pattern/"; exit 1; }
 exit 0

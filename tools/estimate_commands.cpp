@@ -41,6 +41,15 @@ pipeline::ObjectModel load_with_progress(pipeline::Networks& nets, const std::st
   return pipeline::load_object(nets, path, o, progress.callback());
 }
 
+// Bytes of the files under `dir` (the cache a command wrote).
+uintmax_t folder_bytes(const std::string& dir) {
+  uintmax_t n = 0;
+  std::error_code ec;
+  for (const auto& e : fs::recursive_directory_iterator(dir, ec))
+    if (e.is_regular_file(ec)) n += e.file_size(ec);
+  return n;
+}
+
 Intrinsics parse_K(const std::string& s) {
   std::vector<double> v;
   std::stringstream ss(s);
@@ -89,6 +98,22 @@ void print_times(const pipeline::StageTimes& t) {
 }
 
 }  // namespace
+
+int cmd_onboard_object(const OnboardObjectArgs& a) {
+  check_model_args(a.m);
+  if (!fs::exists(a.model)) throw std::runtime_error("model file '" + a.model + "' does not exist");
+  vk::Context ctx;
+  vk::Scheduler sched(ctx);
+  const auto nets = make_networks(ctx, sched, a.m);
+  pipeline::ObjectOptions o = object_options(a.m, a.units, a.cache, /*with_depth=*/false);
+  o.force = a.force;
+  const Stopwatch t;
+  const pipeline::ObjectModel obj = load_with_progress(*nets, a.model, o);
+  std::printf("onboarded %s: %zu templates (%d views x %d in-plane) into %s in %.1f s (%.0f templates/s), cache %.1f MB\n",
+              a.model.c_str(), obj.bank.count(), a.m.views, a.m.inplane, a.cache.c_str(), t.seconds(), obj.bank.count() / t.seconds(),
+              folder_bytes(a.cache) / 1e6);
+  return 0;
+}
 
 int cmd_estimate(const EstimateArgs& a) {
   if (!fs::exists(a.model)) throw std::runtime_error("model file '" + a.model + "' does not exist");

@@ -21,6 +21,15 @@ struct EstimateArgs {
 };
 int cmd_estimate(const EstimateArgs& a);
 
+// onboard: the estimator's cache of one object (what estimate --cache and run-bop read:
+// a slim bank of poses and cameras, the stage-1 descriptor, the template cells).
+struct OnboardObjectArgs {
+  ModelArgs m;  // views, inplane and the networks' settings
+  std::string model, units = "mm", cache;
+  bool force = false;
+};
+int cmd_onboard_object(const OnboardObjectArgs& a);
+
 struct DemoArgs {
   ModelArgs m;
   std::string out = "osop-demo";

@@ -1,6 +1,6 @@
 // osop: the command-line tool.
 //   osop devices                         list Vulkan devices and their limits
-//   osop onboard MODEL --out DIR [...]   render all templates of a model into a TemplateBank
+//   osop onboard MODEL --out DIR [...]   the estimator's cache of a model (--full-bank: every template's maps)
 //   osop synth --models DIR --out DIR    synthetic scenes in BOP format
 //   osop eval --dataset DIR --results F  BOP19 scores of a results CSV (as the BOP toolkit)
 //   osop estimate --model M --rgb I (--camera J | --K fx,fy,cx,cy)   poses in one image
@@ -59,11 +59,23 @@ int cmd_devices() {
 
 struct OnboardArgs {
   std::string model, out_dir, units = "mm";
-  bool force = false;
+  bool force = false, full_bank = false;
   osop::OnboardOptions o;
+  osop::cli::ModelArgs m;  // the networks whose features the estimator's cache holds
 };
 
+// Without --full-bank: the estimator's cache in DIR (estimate --cache DIR reads it). With:
+// every template's maps in DIR/templates.osopbank, for inspection and other tools.
 int cmd_onboard(OnboardArgs a) {
+  if (!a.full_bank) {
+    const osop::OnboardOptions defaults;
+    if (a.o.views.size != defaults.views.size || a.o.views.distance_factor != defaults.views.distance_factor)
+      throw std::invalid_argument("--size and --distance apply to --full-bank only (the estimator's templates are " +
+                                  std::to_string(defaults.views.size) + " px, framed as its crops)");
+    osop::cli::OnboardObjectArgs oa{a.m, a.model, a.units, a.out_dir, a.force};
+    oa.m.views = a.o.views.views, oa.m.inplane = a.o.views.inplane;
+    return osop::cli::cmd_onboard_object(oa);
+  }
   a.o.mesh.unit = osop::parse_length_unit(a.units);
   const std::string bank_path = (std::filesystem::path(a.out_dir) / "templates.osopbank").string();
   if (!std::filesystem::exists(a.model)) throw std::runtime_error("model file '" + a.model + "' does not exist");
@@ -116,7 +128,8 @@ Command add_devices(CLI::App& app) {
 
 Command add_onboard(CLI::App& app) {
   auto a = std::make_shared<OnboardArgs>();
-  CLI::App* c = app.add_subcommand("onboard", "render every template of a model into DIR/templates.osopbank");
+  CLI::App* c = app.add_subcommand("onboard", "onboard a model into DIR: the estimator's cache (estimate --cache DIR), or with "
+                                   "--full-bank every template's maps in DIR/templates.osopbank");
   c->add_option("model", a->model, "textured model: .ply, .obj, .gltf or .glb")->required();
   c->add_option("--out", a->out_dir, "output folder")->required();
   c->add_option("--views", a->o.views.views, "viewpoints on the sphere (an icosphere count such as 2562, else a Fibonacci sphere)")
@@ -127,6 +140,12 @@ Command add_onboard(CLI::App& app) {
   c->add_option("--units", a->units, "units of the model file: mm, cm or m (YCB and glTF models are in m)")
       ->capture_default_str()->check(units_check());
   c->add_flag("--force", a->force, "rebuild even when the bank is up to date");
+  c->add_flag("--full-bank", a->full_bank, "write every template's rgb, mask and object coordinates (DIR/templates.osopbank) instead");
+  c->add_option("--weights", a->m.weights, "network weights (default: $OSOP_WEIGHTS, else assets/weights/osop.safetensors)");
+  c->add_option("--pretrained", a->m.pretrained, "pretrained extractor (default: $OSOP_PRETRAINED, else assets/pretrained)");
+  c->add_option("--stage2", a->m.stage2, "as estimate's --stage2 (trained: also the trained stage 2's vectors)")
+      ->check(CLI::IsMember({"cells", "trained"}))->capture_default_str();
+  c->add_option("--cells-input", a->m.cells_input, "as estimate's --cells-input")->check(CLI::Range(64, 512))->capture_default_str();
   return {c, [a] { return cmd_onboard(*a); }};
 }
 

@@ -5,7 +5,7 @@
 // bandwidth for memory traffic (the /bound column).
 //
 //   osop-bench [--case NAME[,NAME...]] [--reps N] [--json] [--gemm WG,TM,TN]
-//   cases: empty, copy, fma, gemm, gemm_nt, gemm_f16, corr, corr_f16, conv, conv1x1, conv_s2, resize, eltwise,
+//   cases: empty, copy, fma, gemm, gemm_nt, gemm_f16, stage2, corr, corr_f16, conv, conv1x1, conv_s2, resize, eltwise,
 //          dw, dw_s2, mnv2_224, mnv2_body, mnv2_s16_64, mnv2_s16_128 (the pretrained MobileNetV2),
 //          conv_stem, conv_expand, conv_project, conv_head (its convolution shapes)
 #include <Eigen/Core>
@@ -67,7 +67,7 @@ struct Row {
 };
 
 struct Options {
-  std::vector<std::string> cases = {"empty", "copy", "fma", "gemm", "gemm_nt", "corr", "conv", "dw", "eltwise", "mnv2_224", "mnv2_s16_64"};
+  std::vector<std::string> cases = {"empty", "copy", "fma", "gemm", "gemm_nt", "stage2", "corr", "conv", "dw", "eltwise", "mnv2_224", "mnv2_s16_64"};
   int reps = 5;
   bool json = false;
   GemmConfig gemm;
@@ -154,6 +154,8 @@ class Bench {
     if (name == "gemm") return run_gemm(1024, 1024, 1024, false, DType::F32);
     if (name == "gemm_nt") return run_gemm(1024, 1024, 1024, true, DType::F32);
     if (name == "gemm_f16") return run_gemm(1024, 1024, 1024, true, DType::F16);
+    // Stage 2 at the paper's scale: one crop's cells (8 x 8 x 32) against 92,232 templates.
+    if (name == "stage2") return run_gemm(1, 92232, 2048, true, DType::F32);
     if (name == "corr") return run_corr(DType::F32);
     if (name == "corr_f16") return run_corr(DType::F16);
     if (name == "conv") return run_conv(64, 64, 128, 128, 3, 1);
@@ -318,6 +320,13 @@ class Bench {
     row.value = flop / t * 1e-9;
     row.reference = flop / t_ref * 1e-9;
     row.ref_name = "Eigen sgemm";
+    if (M == 1) {  // a matrix-vector product is bound by reading B: rated in GB/s against the copy roof
+      const double bytes = double(N) * K * dtype_size(dt);
+      row.unit = "GB/s";
+      row.value = bytes / t * 1e-9;
+      row.reference = bytes / t_ref * 1e-9;
+      row.ref_name = "Eigen gemv";
+    }
     return row;
   }
 
@@ -730,7 +739,7 @@ std::vector<std::string> split(const std::string& s, char sep) {
 
 constexpr const char* kUsage =
     "usage: osop-bench [--case NAME[,NAME...]] [--reps N] [--json] [--gemm WG,TM,TN] [--tune] [--no-roofs]\n"
-    "cases: empty copy fma gemm gemm_nt gemm_f16 corr corr_f16 conv conv1x1 conv_s2 resize eltwise\n"
+    "cases: empty copy fma gemm gemm_nt gemm_f16 stage2 corr corr_f16 conv conv1x1 conv_s2 resize eltwise\n"
     "       dw dw_s2 mnv2_224 mnv2_body mnv2_s16_64 mnv2_s16_128 (the pretrained MobileNetV2)\n"
     "       conv_stem conv_expand conv_project conv_head (MobileNetV2's convolution shapes)\n"
     "       (default: empty,copy,fma,gemm,gemm_nt,corr,conv,dw,eltwise,mnv2_224,mnv2_s16_64)\n"

@@ -69,7 +69,14 @@ void gemm(vk::Context& ctx, vk::Recorder& rec, const MatrixView& a, const Matrix
   GemmConfig def = default_gemm_config(ctx, b_transposed);
   if (const auto t = vk::tuned_tile(ctx, b_transposed ? "gemm_nt" : "gemm_nn")) def = {(*t)[0], (*t)[1], (*t)[2]};
   if (!cfg.workgroup) cfg.workgroup = def.workgroup;
-  if (!cfg.tm) cfg.tm = def.tm;
+  // Fewer rows than a tile (stage 2: one crop's cells against the whole bank): rows per
+  // invocation cut to the next power of two >= M, or every invocation computes the clamped
+  // last row TM times over (M = 1 with the tuned TM = 32: 32x the work). Each output's
+  // k-order is the same, so the results are too.
+  if (!cfg.tm) {
+    cfg.tm = def.tm;
+    while (cfg.tm > 1 && cfg.tm / 2 >= M) cfg.tm /= 2;
+  }
   if (!cfg.tn) cfg.tn = def.tn;
   using G = vk::shaders::Gemm;
   // PAIRS (NN): adjacent columns stored as one 64-bit value (gemm.comp), when every pair of
