@@ -132,3 +132,12 @@ done
 CACHE=(--cache "$OUT/cache_642x36")
 run lmo_rgb_642x36_default "$LMO"
 run lmo_rgb_642x36_matches "$LMO" --rgb-pose matches
+
+# Session 11: template-pose estimates scored (stage 1 x similarity; the session-9 block above
+# now gives the scored rows), int8 cells; the 64^2 cell input measured against the default
+# on the held-out sets, and where LM-O's errors lie.
+CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_642x36_in64")
+for ho in 80 160 80fx; do
+  run ycb_heldout${ho}_642x36_in64 "$OUT/synth_ycb_heldout$ho" --cells-input 64
+done
+python3 scripts/pose_errors.py "$LMO" "$OUT/lmo_rgb_642x36_default.csv" | tee "$OUT/lmo_rgb_642x36_default.errors.txt"
