@@ -122,6 +122,17 @@ void add_source_options(CLI::App* c, bool& from_source, std::string& source_unit
   c->add_option("--source-units", source_units, "units of those files")->check(units_check())->capture_default_str();
 }
 
+// The networks' options (which weights, extractor and stage-2 descriptor): onboard and
+// the estimator's commands, whose caches must agree on them.
+void add_network_options(CLI::App* c, osop::cli::ModelArgs& m) {
+  c->add_option("--weights", m.weights, "network weights (default: $OSOP_WEIGHTS, else assets/weights/osop.safetensors)");
+  c->add_option("--pretrained", m.pretrained, "pretrained extractor (default: $OSOP_PRETRAINED, else assets/pretrained)");
+  c->add_option("--stage2", m.stage2, "stage-2 descriptor: cells (the pretrained MobileNetV2, untrained) or trained (osop's stage 2)")
+      ->check(CLI::IsMember({"cells", "trained"}))->capture_default_str();
+  c->add_option("--cells-input", m.cells_input, "with --stage2 cells: crop side fed to the pretrained network (a multiple of 8)")
+      ->check(CLI::Range(64, 512))->capture_default_str();
+}
+
 Command add_devices(CLI::App& app) {
   return {app.add_subcommand("devices", "list Vulkan devices and their limits; * marks the one osop uses"), cmd_devices};
 }
@@ -141,11 +152,7 @@ Command add_onboard(CLI::App& app) {
       ->capture_default_str()->check(units_check());
   c->add_flag("--force", a->force, "rebuild even when the bank is up to date");
   c->add_flag("--full-bank", a->full_bank, "write every template's rgb, mask and object coordinates (DIR/templates.osopbank) instead");
-  c->add_option("--weights", a->m.weights, "network weights (default: $OSOP_WEIGHTS, else assets/weights/osop.safetensors)");
-  c->add_option("--pretrained", a->m.pretrained, "pretrained extractor (default: $OSOP_PRETRAINED, else assets/pretrained)");
-  c->add_option("--stage2", a->m.stage2, "as estimate's --stage2 (trained: also the trained stage 2's vectors)")
-      ->check(CLI::IsMember({"cells", "trained"}))->capture_default_str();
-  c->add_option("--cells-input", a->m.cells_input, "as estimate's --cells-input")->check(CLI::Range(64, 512))->capture_default_str();
+  add_network_options(c, a->m);
   return {c, [a] { return cmd_onboard(*a); }};
 }
 
@@ -186,22 +193,17 @@ Command add_eval(CLI::App& app) {
 
 // The estimator's commands share the network / template options.
 void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
-  c->add_option("--weights", m.weights, "network weights (default: $OSOP_WEIGHTS, else assets/weights/osop.safetensors)");
+  add_network_options(c, m);
   c->add_option("--views", m.views, "stage-2 template viewpoints (2562 for the paper's 92K templates)")->capture_default_str()
       ->check(CLI::Range(1, 100000));
   c->add_option("--inplane", m.inplane, "in-plane rotations per viewpoint")->capture_default_str()->check(CLI::Range(1, 360));
   c->add_option("--hypotheses", m.hypotheses, "templates verified in stages 3-4 (paper: 25)")->capture_default_str()->check(CLI::Range(1, 100));
   c->add_flag("--icp", m.icp, "refine with point-to-plane ICP (needs depth)");
   c->add_flag("--profile", m.profile, "print per-layer GPU times of stage 1");
-  c->add_option("--stage2", m.stage2, "stage-2 descriptor: cells (the pretrained MobileNetV2, untrained) or trained (osop's stage 2)")
-      ->check(CLI::IsMember({"cells", "trained"}))->capture_default_str();
   c->add_flag("--cells-unmasked", m.cells_unmasked, "with --stage2 cells: keep the crop's background instead of the stage-1 mask");
   c->add_option("--cells-weight", m.cells_weight, "with --stage2 cells: template (each template's cells weighted by its own mask), none, "
                 "or auto (template for RGB, none with depth)")
       ->check(CLI::IsMember({"auto", "none", "template"}))->capture_default_str();
-  c->add_option("--cells-input", m.cells_input, "with --stage2 cells: crop side fed to the pretrained network (a multiple of 8)")
-      ->check(CLI::Range(64, 512))->capture_default_str();
-  c->add_option("--pretrained", m.pretrained, "pretrained extractor (default: $OSOP_PRETRAINED, else assets/pretrained)");
   c->add_option("--stage1", m.stage1, "stage-1 features: auto (pretrained where the weights have that stage 1), pretrained or scratch")
       ->check(CLI::IsMember({"auto", "pretrained", "scratch"}))->capture_default_str();
   c->add_option("--mask-grow", m.mask_grow, "instance extent: connected stage-1 pixels above this around those above 0.5")

@@ -742,7 +742,7 @@ constexpr const char* kUsage =
     "cases: empty copy fma gemm gemm_nt gemm_f16 stage2 corr corr_f16 conv conv1x1 conv_s2 resize eltwise\n"
     "       dw dw_s2 mnv2_224 mnv2_body mnv2_s16_64 mnv2_s16_128 (the pretrained MobileNetV2)\n"
     "       conv_stem conv_expand conv_project conv_head (MobileNetV2's convolution shapes)\n"
-    "       (default: empty,copy,fma,gemm,gemm_nt,corr,conv,dw,eltwise,mnv2_224,mnv2_s16_64)\n"
+    "       (default: empty,copy,fma,gemm,gemm_nt,stage2,corr,conv,dw,eltwise,mnv2_224,mnv2_s16_64)\n"
     "Each case verifies its output against a CPU reference, then times the shader with\n"
     "timestamp queries (best of N repetitions) beside Eigen on the host in the same run.\n"
     "GEMM and conv cases use the device's tuned tiles (tuned on first use,\n"

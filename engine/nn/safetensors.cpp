@@ -22,6 +22,13 @@ std::string shape_str(const std::vector<int64_t>& s) {
 }
 
 uint64_t element_size(Dtype d) { return d == Dtype::F32 ? 4 : d == Dtype::F16 ? 2 : 1; }
+const char* dtype_name(Dtype d) { return d == Dtype::F32 ? "F32" : d == Dtype::F16 ? "F16" : "I8"; }
+// The header's dtype string as osop stores it; false for a dtype osop does not read.
+bool parse_dtype(const std::string& s, Dtype* d) {
+  for (const Dtype c : {Dtype::F32, Dtype::F16, Dtype::I8})
+    if (s == dtype_name(c)) return *d = c, true;
+  return false;
+}
 
 int64_t count(const std::vector<int64_t>& s) {
   int64_t n = 1;
@@ -86,9 +93,8 @@ WeightFile WeightFile::load(const std::string& path) {
     try {
       WeightTensor t;
       const std::string dtype = v.at("dtype");
-      if (dtype != "F32" && dtype != "F16" && dtype != "I8")
+      if (!parse_dtype(dtype, &t.dtype))
         throw WeightError("weight file '" + path + "': tensor '" + name + "' has dtype " + dtype + " (osop reads F32, F16 and I8)");
-      t.dtype = dtype == "F16" ? Dtype::F16 : dtype == "I8" ? Dtype::I8 : Dtype::F32;
       t.shape = v.at("shape").get<std::vector<int64_t>>();
       const auto off = v.at("data_offsets").get<std::vector<uint64_t>>();
       const uint64_t esize = element_size(t.dtype), n = uint64_t(count(t.shape));
@@ -133,7 +139,7 @@ void WeightFile::save(const std::string& path) const {
         data.insert(data.end(), p, p + 4);
       }
     }
-    j[name] = {{"dtype", t.dtype == Dtype::F16 ? "F16" : t.dtype == Dtype::I8 ? "I8" : "F32"}, {"shape", t.shape}, {"data_offsets", {begin, uint64_t(data.size())}}};
+    j[name] = {{"dtype", dtype_name(t.dtype)}, {"shape", t.shape}, {"data_offsets", {begin, uint64_t(data.size())}}};
   }
   if (!metadata_.empty()) j["__metadata__"] = metadata_;
   j["__metadata__"][kChecksumKey] = checksum(j.dump(), data.data(), data.size());
