@@ -141,6 +141,17 @@ TEST_F(GemmTest, TuningKeepsTheResultsAndChecksItsFile) {
   fs::remove_all(dir);
 }
 
+// A tune keeps the built-in tile unless a candidate is clearly faster (5 %): noise between
+// runs must not swap tiles, since each swap recompiles the driver's shader variants.
+TEST(TileChoice, KeepsTheBuiltInTileUnlessACandidateWinsClearly) {
+  const vk::Tile a{16, 32, 8}, b{16, 32, 6}, c{16, 16, 8};
+  EXPECT_EQ(describe(choose_tile({{a, 40.0}, {b, 41.5}, {c, 39.0}}).tile), describe(a)) << "3.75 % is noise";
+  EXPECT_EQ(describe(choose_tile({{a, 40.0}, {b, 41.5}, {c, 43.0}}).tile), describe(c)) << "7.5 % wins";
+  EXPECT_EQ(describe(choose_tile({{a, 40.0}, {b, 41.5}}, 1.0).tile), describe(b)) << "no margin: the fastest";
+  EXPECT_EQ(describe(choose_tile({{a, 0.0}, {b, 1.0}}).tile), describe(b)) << "a rejected default loses";
+  EXPECT_THROW(choose_tile({}), std::invalid_argument);
+}
+
 // The GPU tiles (workgroups of 64-256) are compiled and run here too, under the validation
 // layer, and must reproduce the built-in tile's output bit for bit: a GPU gets tiles that
 // were checked even though only lavapipe runs in this project's CI.

@@ -175,6 +175,14 @@ std::vector<TileTiming> time_tiles(vk::Context& ctx, vk::Scheduler& sched, const
   return out;
 }
 
+const TileTiming& choose_tile(const std::vector<TileTiming>& timed, double min_gain) {
+  if (timed.empty()) throw std::invalid_argument("choose_tile: no timings");
+  const TileTiming* best = &timed.front();
+  for (const TileTiming& c : timed)
+    if (c.gflops > best->gflops) best = &c;
+  return best->gflops >= min_gain * timed.front().gflops ? *best : timed.front();
+}
+
 KernelTiles read_tiles(const vk::Context& ctx) {
   KernelTiles t = builtin_tiles(ctx);
   t.path = tile_path(ctx);
@@ -207,13 +215,9 @@ KernelTiles tune_tiles(vk::Context& ctx, vk::Scheduler& sched) {
   for (size_t i = 0; i < t.kernels.size(); ++i) {
     const std::string& k = t.kernels[i];
     std::vector<TileTiming> timed = time_tiles(ctx, sched, k, tile_candidates(ctx, k, !ctx.caps().is_cpu));
-    const TileTiming* best = &timed.front();
-    for (const TileTiming& c : timed) {
-      if (c.gflops > best->gflops) best = &c;
-      timings[k].push_back({{"tile", describe(c.tile)}, {"gflops", c.gflops}});
-    }
-    t.tiles[i] = best->tile;
-    tiles[k] = best->tile;
+    for (const TileTiming& c : timed) timings[k].push_back({{"tile", describe(c.tile)}, {"gflops", c.gflops}});
+    t.tiles[i] = choose_tile(timed).tile;
+    tiles[k] = t.tiles[i];
     t.timings.push_back(std::move(timed));
   }
   t.tuned = true;

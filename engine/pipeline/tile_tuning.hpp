@@ -48,6 +48,13 @@ std::vector<vk::Tile> tile_candidates(const vk::Context& ctx, const std::string&
 std::vector<TileTiming> time_tiles(vk::Context& ctx, vk::Scheduler& sched, const std::string& kernel,
                                    const std::vector<vk::Tile>& candidates, int reps = 5);
 
+// The tile a tuning keeps: the built-in one (timed.front()) unless a candidate is at least
+// `min_gain` times as fast. Timings on a loaded machine differ by a few per cent between
+// runs, and every change of tile makes the driver compile new shader variants, so a tile
+// must win clearly to replace the default (docs/lavapipe.md).
+constexpr double kMinTileGain = 1.05;
+const TileTiming& choose_tile(const std::vector<TileTiming>& timed, double min_gain = kMinTileGain);
+
 // The tile file's tiles when it is valid (tuned = true), else the built-in ones.
 KernelTiles read_tiles(const vk::Context& ctx);
 

@@ -14,7 +14,11 @@ Buffer::Buffer(Context& ctx, VkDeviceSize size, MemoryUsage usage, std::string n
     throw Error("Buffer '" + name_ + "' of " + std::to_string(size) +
                 " bytes exceeds the device's maxBufferSize");
   VkBufferCreateInfo ci{VK_STRUCTURE_TYPE_BUFFER_CREATE_INFO};
-  ci.size = size;
+  // lavapipe keys a shader's compiled variant on whether each bound buffer's size is a
+  // power of two (its static texture state); a power-of-two size grows by 16 bytes so that
+  // every buffer reads the same, and a kernel compiles once and is found in the driver's
+  // disk cache by the next process (docs/lavapipe.md).
+  ci.size = (size & (size - 1)) == 0 && size + 16 <= ctx.caps().max_buffer_size ? size + 16 : size;
   ci.usage = VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT |
              VK_BUFFER_USAGE_UNIFORM_TEXEL_BUFFER_BIT | VK_BUFFER_USAGE_STORAGE_TEXEL_BUFFER_BIT |
              VK_BUFFER_USAGE_TRANSFER_SRC_BIT | VK_BUFFER_USAGE_TRANSFER_DST_BIT;
