@@ -234,6 +234,22 @@ add_test(NAME cli.runbop_first
 set_tests_properties(cli.runbop_first PROPERTIES PASS_REGULAR_EXPRESSION "run-bop 1/1: scene 0 image 0, [0-9]+ objects, [0-9]+ estimates")
 set_tests_properties(cli.runbop_clean PROPERTIES FIXTURES_SETUP cli_runbop FIXTURES_REQUIRED cli_inputs)
 set_tests_properties(cli.runbop_first PROPERTIES FIXTURES_SETUP cli_runbop FIXTURES_REQUIRED cli_inputs DEPENDS cli.runbop_clean)
+# --max-instances 1 keeps one stage-1 component per object, and the detections file carries
+# each estimate's stage-1 score, rank and similarity (for studying a score offline).
+# (A full-size image with three instances of the demo object: the 160 x 120 one has none found.)
+add_test(NAME cli.runbop_three_instances
+         COMMAND $<TARGET_FILE:osop_cli> synth --models ${PROJECT_SOURCE_DIR}/assets/demo --out ${_cli}/three --images 1 --seed 2)
+add_test(NAME cli.runbop_one_instance
+         COMMAND $<TARGET_FILE:osop_cli> run-bop --dataset ${_cli}/three --out ${_cli}/rb/one.csv --views 42 --inplane 4 --max-instances 1)
+set_tests_properties(cli.runbop_three_instances PROPERTIES FIXTURES_SETUP cli_runbop_one PASS_REGULAR_EXPRESSION "with 3 object instances")
+add_test(NAME cli.runbop_detection_figures
+         COMMAND python3 -c "import json,collections,sys; d=json.load(open(sys.argv[1])); assert d, 'no detections'; \
+c=collections.Counter((x['image_id'],x['category_id']) for x in d); assert max(c.values())==1, c; \
+assert all(x['stage1_rank']==0 and 0<x['stage1_score']<=1 and -1<=x['similarity']<=1 and x['stage1_pixels']>0 for x in d), d; print('ok', len(d))"
+                 ${_cli}/rb/one.csv.detections.json)
+set_tests_properties(cli.runbop_one_instance PROPERTIES FIXTURES_REQUIRED "cli_runbop" FIXTURES_SETUP cli_runbop_one
+                     DEPENDS cli.runbop_three_instances)
+set_tests_properties(cli.runbop_detection_figures PROPERTIES FIXTURES_REQUIRED "cli_runbop_one" PASS_REGULAR_EXPRESSION "^ok [0-9]+")
 add_test(NAME cli.runbop_resume_other_settings
          COMMAND ${_fail} "was made with other settings"
                  $<TARGET_FILE:osop_cli> run-bop --dataset ${_cli} --out ${_cli}/rb/r.csv --views 12 --inplane 1 --hypotheses 2)

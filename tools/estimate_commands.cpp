@@ -232,7 +232,9 @@ int cmd_run_bop(const RunBopArgs& a) {
                 "\nhypotheses=" + std::to_string(a.m.hypotheses) + "\nicp=" + std::to_string(a.m.icp) + "\nstage1=" +
                 (nets.stage1.features() == nets::Stage1Features::Pretrained ? "pretrained" : "scratch") + "\nstage2=" + a.m.stage2 +
                 (a.m.cells_unmasked ? " unmasked" : "") + " weight=" + a.m.cells_weight + " input=" + std::to_string(a.m.cells_input) + "\nmask_grow=" + std::to_string(a.m.mask_grow) +
-                "\nstage1_scale=" + std::to_string(a.m.stage1_scale) + (a.from_source ? "\nmodels=source " + a.source_units : "") +
+                "\nstage1_scale=" + std::to_string(a.m.stage1_scale) +
+                (a.m.max_instances != 3 ? "\nmax_instances=" + std::to_string(a.m.max_instances) : "") +
+                (a.m.mask_threshold != 0.5f ? "\nmask_threshold=" + std::to_string(a.m.mask_threshold) : "") + (a.from_source ? "\nmodels=source " + a.source_units : "") +
                 "\nrgb_verify=" + a.m.rgb_verify + "\nrgb_pose=" + a.m.rgb_pose + "\ncrop_scales=" + [&] {
                   std::string c;
                   for (double x : a.m.crop_scales) c += std::to_string(x) + " ";
@@ -263,6 +265,8 @@ int cmd_run_bop(const RunBopArgs& a) {
         bop::Detection d;
         d.estimate.obj_id = obj_id, d.estimate.score = e.score, d.estimate.pose = e.pose;
         std::copy(e.bbox, e.bbox + 4, d.bbox);
+        d.extra = {{"stage1_score", e.stage1_score}, {"stage1_rank", e.stage1_rank}, {"stage1_pixels", double(e.stage1_pixels.size())},
+                   {"similarity", e.similarity}, {"inliers", e.inliers}, {"matches", e.matches}};
         mine.push_back(d);
       }
     }

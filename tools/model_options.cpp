@@ -33,6 +33,9 @@ void check_model_args(const ModelArgs& m) {
   if (m.cells_input < 64 || m.cells_input > 512 || m.cells_input % 8)
     throw std::invalid_argument("cells_input must be a multiple of 8 in [64, 512] (8 x 8 cells of a stride-8 map), not " +
                                 std::to_string(m.cells_input));
+  if (!(m.mask_threshold > 0 && m.mask_threshold < 1))
+    throw std::invalid_argument("mask_threshold must be in (0, 1), not " + std::to_string(m.mask_threshold));
+  if (m.max_instances < 1) throw std::invalid_argument("max_instances must be at least 1, not " + std::to_string(m.max_instances));
   if (m.crop_scales.empty()) throw std::invalid_argument("crop_scales must name at least one scale");
   for (double s : m.crop_scales)
     if (!(s >= 0.5 && s <= 3)) throw std::invalid_argument("crop_scales must lie in [0.5, 3], not " + std::to_string(s));
@@ -96,6 +99,8 @@ pipeline::EstimatorOptions estimator_options(const ModelArgs& m) {
   o.stage2 = m.stage2 == "cells" ? pipeline::EstimatorOptions::Stage2::PretrainedCells : pipeline::EstimatorOptions::Stage2::Trained;
   o.cells_masked = !m.cells_unmasked;
   o.mask_grow_threshold = m.mask_grow;
+  o.mask_threshold = m.mask_threshold;
+  o.max_instances = m.max_instances;
   o.stage1_scale = m.stage1_scale;
   o.crop_scales = m.crop_scales;
   o.rgb_silhouette = m.rgb_verify == "silhouette";

@@ -25,6 +25,8 @@ struct ModelArgs {
   std::string cells_weight = "auto";  // cells: auto (template for RGB, none with depth) | none | template (ObjectOptions)
   std::string pretrained;          // default: OSOP_PRETRAINED, else assets/pretrained
   std::string stage1 = "auto";     // auto (pretrained where the weights have it) | pretrained | scratch
+  int max_instances = 3;           // stage-1 components tried per object, largest first (EstimatorOptions::max_instances)
+  float mask_threshold = 0.5f;     // instance seeds: stage-1 pixels above this (EstimatorOptions::mask_threshold)
   float mask_grow = 0.25f;         // instance extent by hysteresis (EstimatorOptions::mask_grow_threshold)
   double stage1_scale = 0.5;       // stage-1 input size relative to the image (EstimatorOptions::stage1_scale)
   std::vector<double> crop_scales{1.0};  // stage-2 crop sizes tried (EstimatorOptions::crop_scales)

@@ -206,7 +206,9 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
       ->check(CLI::IsMember({"auto", "none", "template"}))->capture_default_str();
   c->add_option("--stage1", m.stage1, "stage-1 features: auto (pretrained where the weights have that stage 1), pretrained or scratch")
       ->check(CLI::IsMember({"auto", "pretrained", "scratch"}))->capture_default_str();
-  c->add_option("--mask-grow", m.mask_grow, "instance extent: connected stage-1 pixels above this around those above 0.5")
+  c->add_option("--mask-threshold", m.mask_threshold, "instance seeds: stage-1 pixels above this")
+      ->check(CLI::Range(0.01, 0.99))->capture_default_str();
+  c->add_option("--mask-grow", m.mask_grow, "instance extent: connected stage-1 pixels above this around those above --mask-threshold")
       ->check(CLI::Range(0.0, 1.0))->capture_default_str();
   c->add_option("--rgb-verify", m.rgb_verify, "RGB hypotheses ranked by PnP inliers x the silhouette's fit to stage 1's mask, or by inliers")
       ->check(CLI::IsMember({"silhouette", "inliers"}))->capture_default_str();
@@ -217,6 +219,8 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
       ->delimiter(',')->check(CLI::Range(0.5, 3.0))->capture_default_str();
   c->add_option("--stage1-scale", m.stage1_scale, "stage-1 input size relative to the image (at most 640 px a side)")
       ->check(CLI::Range(0.05, 1.0))->capture_default_str();
+  c->add_option("--max-instances", m.max_instances, "stage-1 components tried per object and image, largest first")
+      ->check(CLI::Range(1, 100))->capture_default_str();
 }
 
 Command add_estimate(CLI::App& app) {

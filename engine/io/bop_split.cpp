@@ -135,9 +135,12 @@ void run_split(const SplitRunOptions& o, const std::function<std::vector<Detecti
       d.estimate.scene_id = img.scene_id, d.estimate.im_id = img.im_id;
       d.estimate.time = seconds;  // BOP: the same whole-image time on every row
       done.push_back(d.estimate);
-      if (d.bbox[2] >= 0)
-        detections.push_back({{"scene_id", img.scene_id}, {"image_id", img.im_id}, {"category_id", d.estimate.obj_id},
-                              {"score", d.estimate.score}, {"bbox", {d.bbox[0], d.bbox[1], d.bbox[2], d.bbox[3]}}});
+      if (d.bbox[2] >= 0) {
+        nlohmann::json j = {{"scene_id", img.scene_id}, {"image_id", img.im_id}, {"category_id", d.estimate.obj_id},
+                            {"score", d.estimate.score}, {"bbox", {d.bbox[0], d.bbox[1], d.bbox[2], d.bbox[3]}}};
+        for (const auto& [k, v] : d.extra) j[k] = v;
+        detections.push_back(std::move(j));
+      }
     }
     write_results(o.out, done);
     write_text_atomic(det_path, detections.dump() + "\n");

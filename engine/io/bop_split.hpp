@@ -25,6 +25,9 @@ struct SplitImage {
 struct Detection {
   Estimate estimate;  // its time is filled in by run_split
   int bbox[4] = {-1, -1, -1, -1};  // x, y, w, h; w < 0: none
+  // More of the estimate's figures for the detections file (stage 1's score, the
+  // similarity, ...), so that a score can be studied without running again.
+  std::vector<std::pair<std::string, double>> extra;
 };
 
 struct SplitRunOptions {

@@ -303,6 +303,7 @@ Estimator::Instance Estimator::crop_instance(const Component& c, const Image8& r
   e.crop_mask = sample_crop(only, w1, h1, cm);
   e.stage1_pixels = c.indices;
   in.stage1_score = c.mean;
+  e.stage1_score = c.mean;
   return in;
 }
 
@@ -420,6 +421,7 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     size_t best_k = 0;
     for (size_t k = 0; k < scales.size(); ++k) {
       Instance cand = crop_instance(c, rgb, res, scales[k]);
+      cand.estimate.stage1_rank = instances - 1;
       PatchMatch m = match_templates(cand.patch, cand.estimate.crop_mask, obj, &res.times.gpu_stage2_ms);
       const double top = m.similarities.empty() ? -1e30 : *std::max_element(m.similarities.begin(), m.similarities.end());
       if (top > best_sim) best_sim = top, best_k = k, in = std::move(cand), pm = std::move(m);

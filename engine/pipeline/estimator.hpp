@@ -94,6 +94,8 @@ struct Estimate {
   double score = 0;          // stage-1 instance score x fit (inlier share, depth fit, or the template pose's similarity)
   int template_index = -1;   // the matched template (stage 2, or the verified hypothesis)
   double similarity = 0;     // its stage-2 similarity
+  double stage1_score = 0;   // its stage-1 component's mean probability
+  int stage1_rank = 0;       // that component's place among the image's, largest first
   Image8 template_rgb;       // that template's RGB (the bank keeps none; overlays show it)
   int matches = 0, inliers = 0;
   int bbox[4] = {0, 0, 0, 0};  // x, y, w, h in the image (from the stage-1 mask)
