@@ -168,6 +168,26 @@ TEST_F(PipelineTest, LargePhotoRuns) {
   EXPECT_EQ(r.mask_height, 480);
 }
 
+// Stage 1's input by default: the whole image for RGB, half of it with depth (each
+// measured best for its modality, docs/results.md); an explicit scale applies to both.
+TEST_F(PipelineTest, Stage1ScaleIsTheWholeImageForRgbAndHalfWithDepth) {
+  if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
+  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
+  const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, tiny_bank());
+  Image8 rgb{320, 240, 3, std::vector<uint8_t>(size_t(320) * 240 * 3)};
+  for (size_t i = 0; i < rgb.pixels.size(); ++i) rgb.pixels[i] = uint8_t((i * 2654435761u) >> 24);
+  const std::vector<float> depth(size_t(320) * 240, 500.0f);
+  const Intrinsics K{300, 300, 160, 120};
+  pipeline::Estimator est(nets);
+  EXPECT_EQ(est.estimate(rgb, K, nullptr, obj).mask_width, 320);
+  EXPECT_EQ(est.estimate(rgb, K, &depth, obj).mask_width, 160);
+  pipeline::EstimatorOptions o;
+  o.stage1_scale = 0.25;
+  pipeline::Estimator quarter(nets, o);
+  EXPECT_EQ(quarter.estimate(rgb, K, nullptr, obj).mask_width, 80);
+  EXPECT_EQ(quarter.estimate(rgb, K, &depth, obj).mask_width, 80);
+}
+
 // RGB with the template pose (the default) has no stage-3 inliers to score by: its
 // estimates must still carry a score (stage 1's confidence times the template's
 // similarity), or the evaluator's choice among an object's instances is arbitrary (it

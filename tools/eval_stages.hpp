@@ -19,7 +19,7 @@ struct EvalStagesArgs {
   std::string pretrained;
   std::string stage1 = "auto";  // auto | pretrained | scratch (the estimator's --stage1)
   float mask_grow = 0.25f;      // the estimator's --mask-grow
-  double stage1_scale = 0.5;    // the estimator's --stage1-scale
+  double stage1_scale = 0;      // the estimator's --stage1-scale (0: auto)
   bool cells_unmasked = false;  // the estimator's --cells-unmasked
   std::string cells_weight = "auto";  // the estimator's --cells-weight (eval-stages is RGB: auto = template)
   int cells_input = 64;  // crops resized to this side for the pretrained cells

@@ -28,8 +28,8 @@ void check_model_args(const ModelArgs& m) {
   check_member("rgb_pose", m.rgb_pose, {"matches", "template", "guided"});
   check_member("rgb_verify", m.rgb_verify, {"inliers", "silhouette"});
   if (!(m.mask_grow >= 0 && m.mask_grow <= 1)) throw std::invalid_argument("mask_grow must be in [0, 1], not " + std::to_string(m.mask_grow));
-  if (!(m.stage1_scale >= 0.05 && m.stage1_scale <= 1))
-    throw std::invalid_argument("stage1_scale must be in [0.05, 1], not " + std::to_string(m.stage1_scale));
+  if (!(m.stage1_scale == 0 || (m.stage1_scale >= 0.05 && m.stage1_scale <= 1)))
+    throw std::invalid_argument("stage1_scale must be 0 (auto) or in [0.05, 1], not " + std::to_string(m.stage1_scale));
   if (m.cells_input < 64 || m.cells_input > 512 || m.cells_input % 8)
     throw std::invalid_argument("cells_input must be a multiple of 8 in [64, 512] (8 x 8 cells of a stride-8 map), not " +
                                 std::to_string(m.cells_input));

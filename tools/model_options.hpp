@@ -28,7 +28,7 @@ struct ModelArgs {
   int max_instances = 3;           // stage-1 components tried per object, largest first (EstimatorOptions::max_instances)
   float mask_threshold = 0.5f;     // instance seeds: stage-1 pixels above this (EstimatorOptions::mask_threshold)
   float mask_grow = 0.25f;         // instance extent by hysteresis (EstimatorOptions::mask_grow_threshold)
-  double stage1_scale = 0.5;       // stage-1 input size relative to the image (EstimatorOptions::stage1_scale)
+  double stage1_scale = 0;         // stage-1 input size relative to the image, 0: auto (EstimatorOptions::stage1_scale)
   std::vector<double> crop_scales{1.0};  // stage-2 crop sizes tried (EstimatorOptions::crop_scales)
   std::string rgb_pose = "template";  // RGB pose from: matches (stage 3 + PnP) | template (stage 2's template pose in the crop) | guided
   int cells_input = 128;  // cells: crop side fed to the pretrained network (nets::PretrainedCellsOptions::input)

@@ -217,8 +217,9 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
       ->check(CLI::IsMember({"matches", "template", "guided"}))->capture_default_str();
   c->add_option("--crop-scales", m.crop_scales, "stage-2 crop sizes tried (x bbox / 0.8), the best-matching kept: e.g. 1,1.3")
       ->delimiter(',')->check(CLI::Range(0.5, 3.0))->capture_default_str();
-  c->add_option("--stage1-scale", m.stage1_scale, "stage-1 input size relative to the image (at most 640 px a side)")
-      ->check(CLI::Range(0.05, 1.0))->capture_default_str();
+  c->add_option("--stage1-scale", m.stage1_scale, "stage-1 input size relative to the image, at most 640 px a side "
+                "(0: auto, 1 for RGB and 0.5 with depth)")
+      ->check(CLI::Range(0.0, 1.0))->capture_default_str();
   c->add_option("--max-instances", m.max_instances, "stage-1 components tried per object and image, largest first")
       ->check(CLI::Range(1, 100))->capture_default_str();
 }
@@ -278,7 +279,7 @@ Command add_eval_stages(CLI::App& app) {
   c->add_flag("--cells-unmasked", a->cells_unmasked, "as estimate's --cells-unmasked");
   c->add_option("--cells-weight", a->cells_weight, "as estimate's --cells-weight")->check(CLI::IsMember({"auto", "none", "template"}))->capture_default_str();
   c->add_option("--mask-grow", a->mask_grow, "as estimate's --mask-grow")->check(CLI::Range(0.0, 1.0))->capture_default_str();
-  c->add_option("--stage1-scale", a->stage1_scale, "as estimate's --stage1-scale")->check(CLI::Range(0.05, 1.0))->capture_default_str();
+  c->add_option("--stage1-scale", a->stage1_scale, "as estimate's --stage1-scale")->check(CLI::Range(0.0, 1.0))->capture_default_str();
   c->add_option("--framing", a->framing, "template framing: bbox (as the estimator crops) or sphere")
       ->check(CLI::IsMember({"bbox", "sphere"}))->capture_default_str();
   c->add_option("--pretrained", a->pretrained, "TFLite MobileNetV2 for the untrained-cells floor (default: ../shared/data/pretrained)");

@@ -259,10 +259,10 @@ Correspondences decode_correspondences(const nets::Matches& m, const TemplateMap
   return c;
 }
 
-// Stage 1 at reduced resolution (sides multiples of 16) -> res.mask.
-void Estimator::run_stage1(const Image8& rgb, const ObjectModel& obj, EstimateResult& res) {
+// Stage 1 at stage1_scale_for(depth) of the image (sides multiples of 16) -> res.mask.
+void Estimator::run_stage1(const Image8& rgb, bool depth, const ObjectModel& obj, EstimateResult& res) {
   const int m = nets::kInputMultiple;
-  const double scale = std::min(o_.stage1_scale, o_.stage1_max_side / std::max(rgb.width, rgb.height));
+  const double scale = std::min(o_.stage1_scale_for(depth), o_.stage1_max_side / std::max(rgb.width, rgb.height));
   const int w1 = std::max(m, int(std::lround(rgb.width * scale / m)) * m);
   const int h1 = std::max(m, int(std::lround(rgb.height * scale / m)) * m);
   const Image8 small = resize_area(rgb, w1, h1);
@@ -405,7 +405,7 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
                                 std::to_string(W) + "x" + std::to_string(H));
   EstimateResult res;
   Stopwatch t;
-  run_stage1(rgb, obj, res);
+  run_stage1(rgb, depth != nullptr, obj, res);
   res.times.stage1 = t.seconds();
 
   Verifier verifier(n_, obj.mesh);

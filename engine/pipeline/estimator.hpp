@@ -1,5 +1,6 @@
 // The OSOP estimator: every instance of an onboarded object in one image.
-//   stage 1  the image at half resolution (at most 640 px a side, sides multiples of 16)
+//   stage 1  the whole image for RGB, half of it with depth (at most 640 px a side, sides
+//            multiples of 16)
 //            -> mask; instances = connected components above 0.5, each grown through
 //            connected pixels above 0.25 (hysteresis), largest first
 //   stage 2  a square crop per instance (64 x 64, side = bbox / 0.8; optionally larger ones
@@ -30,9 +31,14 @@
 namespace osop::pipeline {
 
 struct EstimatorOptions {
-  double stage1_scale = 0.5;   // stage-1 input size relative to the image ...
-  double stage1_max_side = 640;  // ... at most this many pixels a side (a 12 MP photo is segmented at 640 x 480;
-                                 // the crops of stages 2-3 still come from the full image)
+  // Stage-1 input size relative to the image, at most stage1_max_side pixels a side (a
+  // 12 MP photo is segmented at 640 x 480; the crops of stages 2-3 still come from the
+  // full image). 0: auto — the whole image for RGB (chosen on held-out renders; LM-O real
+  // RGB AR 0.114 -> 0.165, docs/results.md), half with depth (what the RGB-D figures and
+  // the end-to-end test were measured at).
+  double stage1_scale = 0;
+  double stage1_max_side = 640;
+  double stage1_scale_for(bool depth) const { return stage1_scale > 0 ? stage1_scale : depth ? 0.5 : 1.0; }
   float mask_threshold = 0.5f;
   // An instance's extent: the connected pixels above this around its pixels above
   // mask_threshold (hysteresis). A mask confident on only part of an object would
@@ -139,7 +145,7 @@ class Estimator {
     double score;
     Estimate estimate;
   };
-  void run_stage1(const Image8& rgb, const ObjectModel& obj, EstimateResult& res);
+  void run_stage1(const Image8& rgb, bool depth, const ObjectModel& obj, EstimateResult& res);
   Instance crop_instance(const Component& c, const Image8& rgb, const EstimateResult& res, double enlarge = 1.0) const;
   // Stages 3-4 for template `ti`: the matches, then PnP (RGB) or Kabsch (RGB-D) and the
   // score hypotheses are ranked by; nothing when no pose is found.

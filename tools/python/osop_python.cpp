@@ -339,7 +339,7 @@ PYBIND11_MODULE(osop, m) {
            }),
            py::arg("networks"), py::arg("hypotheses") = 1, py::arg("icp") = false, py::arg("rgb_pose") = "template",
            py::arg("rgb_verify") = "inliers", py::arg("crop_scales") = std::vector<double>{1.0}, py::arg("mask_grow") = 0.25f,
-           py::arg("stage1_scale") = 0.5, py::arg("cells_unmasked") = false)
+           py::arg("stage1_scale") = 0.0, py::arg("cells_unmasked") = false)
       .def("estimate", &Estimator::estimate, py::arg("object"), py::arg("rgb"), py::arg("K"), py::arg("depth") = py::none(),
            py::arg("depth_scale") = 1.0,
            "rgb: uint8 H x W x 3; K: 3 x 3; depth: H x W float32 mm or uint16 (x depth_scale mm), 0 = missing");

@@ -1,0 +1,39 @@
+#!/usr/bin/env python3
+"""Rescore a `osop run-bop` result offline, from the figures its detections file keeps.
+
+  scripts/rescore.py RESULTS.csv OUT FORMULA [K]
+
+FORMULA is a Python expression of s1 (the stage-1 component's mean probability), sim (the
+best template's stage-2 similarity, negatives as 0), px (the component's stage-1 pixels)
+and rank (its place among the image's components, largest first); `math` is at hand.
+K keeps only the estimates of components ranked below K (a run with --max-instances 8
+then stands for any smaller --max-instances). Writes OUT.csv and OUT.csv.detections.json
+for `osop eval`. "s1*sim" with K = 3 reproduces the estimator's default score."""
+import csv, json, math, sys
+
+src, out, formula = sys.argv[1:4]
+K = int(sys.argv[4]) if len(sys.argv) > 4 else 1 << 30
+rows = list(csv.reader(open(src)))
+head, body = rows[0], rows[1:]
+dets = json.load(open(src + ".detections.json"))
+if len(dets) != len(body):
+    sys.exit("rescore: %s has %d rows but its detections file %d entries" % (src, len(body), len(dets)))
+if dets and "stage1_score" not in dets[0]:
+    sys.exit("rescore: %s.detections.json has no stage-1 figures (made before they were written)" % src)
+code = compile(formula, "formula", "eval")
+out_rows, out_dets = [], []
+for r, d in zip(body, dets):
+    if (int(r[0]), int(r[1]), int(r[2])) != (d["scene_id"], d["image_id"], d["category_id"]):
+        sys.exit("rescore: row %s does not match detection %s" % (r[:3], d))
+    if d["stage1_rank"] >= K:
+        continue
+    s = float(eval(code, {"math": math, "s1": d["stage1_score"], "sim": max(0.0, d["similarity"]),
+                          "px": d["stage1_pixels"], "rank": d["stage1_rank"]}))
+    out_rows.append(r[:3] + ["%.6f" % s] + r[4:])
+    out_dets.append(dict(d, score=s))
+with open(out + ".csv", "w", newline="") as f:
+    w = csv.writer(f)
+    w.writerow(head)
+    w.writerows(out_rows)
+with open(out + ".csv.detections.json", "w") as f:
+    json.dump(out_dets, f)
