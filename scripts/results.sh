@@ -2,6 +2,9 @@
 # Reproduces docs/results.md: osop on the LM-O dev subset (real RGB, one real RGB-D frame)
 # and on synthetic RGB-D scenes of the LM-O models, scored by osop eval (= BOP toolkit).
 #   scripts/results.sh [OUT]      (default OUT=results-run; resumable, every step caches)
+# Since session 13 stage 1 sees the whole image for RGB by default: the RGB rows of the
+# sessions before it were made at --stage1-scale 0.5 (OSOP_STAGE1_SCALE=0.5 adds that to
+# every run below).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-results-run}
@@ -22,7 +25,8 @@ fi
 run() {  # name dataset extra-args...   (TARGETS=file: only those targets)
   local name=$1 data=$2; shift 2
   local T=(); [ -n "${TARGETS:-}" ] && T=(--targets "$TARGETS")
-  $OSOP run-bop --dataset "$data" --out "$OUT/$name.csv" "${CACHE[@]}" "${TPL[@]}" "${T[@]}" "$@"
+  local S=(); [ -n "${OSOP_STAGE1_SCALE:-}" ] && S=(--stage1-scale "$OSOP_STAGE1_SCALE")
+  $OSOP run-bop --dataset "$data" --out "$OUT/$name.csv" "${CACHE[@]}" "${TPL[@]}" "${T[@]}" "${S[@]}" "$@"
   $OSOP eval --dataset "$data" --results "$OUT/$name.csv" --detections "$OUT/$name.csv.detections.json" "${T[@]}" > "$OUT/$name.eval.txt"
   $OSOP eval --dataset "$data" --results "$OUT/$name.csv" --json "${T[@]}" > "$OUT/$name.eval.json"
   echo "== $name"; cat "$OUT/$name.eval.txt"
@@ -141,3 +145,25 @@ for ho in 80 160 80fx; do
   run ycb_heldout${ho}_642x36_in64 "$OUT/synth_ycb_heldout$ho" --cells-input 64
 done
 python3 scripts/pose_errors.py "$LMO" "$OUT/lmo_rgb_642x36_default.csv" | tee "$OUT/lmo_rgb_642x36_default.errors.txt"
+
+# Session 13: which instance wins (scores studied offline from one --max-instances 8 run,
+# scripts/rescore.py), and stage 1's input size; held-out first, then LM-O once
+# (docs/results.md). The whole-image stage 1 for RGB is the default since this session, so
+# the 0.5 rows name their scale.
+CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_642x36")
+for ho in 80 160 80fx; do
+  run ycb_heldout${ho}_642x36_s05_mi8 "$OUT/synth_ycb_heldout$ho" --stage1-scale 0.5 --max-instances 8
+  for v in "s1*sim 3 default" "sim 3 sim" "math.sqrt(s1)*sim 3 sqrt" "s1*sim 8 mi8" "sim 8 mi8_sim"; do
+    read -r f k tag <<< "$v"
+    python3 scripts/rescore.py "$OUT/ycb_heldout${ho}_642x36_s05_mi8.csv" "$OUT/ycb_heldout${ho}_642x36_s05_$tag" "$f" "$k"
+    $OSOP eval --dataset "$OUT/synth_ycb_heldout$ho" --results "$OUT/ycb_heldout${ho}_642x36_s05_$tag.csv" \
+      --detections "$OUT/ycb_heldout${ho}_642x36_s05_$tag.csv.detections.json" | tee "$OUT/ycb_heldout${ho}_642x36_s05_$tag.eval.txt"
+  done
+  run ycb_heldout${ho}_642x36_s075 "$OUT/synth_ycb_heldout$ho" --stage1-scale 0.75
+  run ycb_heldout${ho}_642x36_s1 "$OUT/synth_ycb_heldout$ho"
+done
+CACHE=(--cache "$OUT/cache_642x36")
+run lmo_rgb_642x36_s05_mi8 "$LMO" --stage1-scale 0.5 --max-instances 8
+python3 scripts/rescore.py "$OUT/lmo_rgb_642x36_s05_mi8.csv" "$OUT/lmo_rgb_642x36_s05" "s1*sim" 3
+$OSOP eval --dataset "$LMO" --results "$OUT/lmo_rgb_642x36_s05.csv" --detections "$OUT/lmo_rgb_642x36_s05.csv.detections.json" | tee "$OUT/lmo_rgb_642x36_s05.eval.txt"
+run lmo_rgb_642x36_s1 "$LMO"
