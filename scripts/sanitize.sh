@@ -33,6 +33,15 @@ SYMBOLIZER=$(dirname "$(readlink -f "$(command -v clang++)")")/llvm-symbolizer
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:strict_string_checks=1:detect_stack_use_after_return=1
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 export LSAN_OPTIONS=suppressions=$SRC/tests/sanitize/lsan.supp:print_suppressions=0
+# lavapipe allocates a table once per process (under pthread_once, 128 bytes) and the Vulkan
+# loader unloads the driver at vkDestroyInstance, so at exit LeakSanitizer finds the table
+# unreachable from an unmapped "<unknown module>" that no suppression can name (Mesa
+# 22.3.6-1+deb12u2; every process that made a device failed). Preloading the driver keeps
+# it mapped for the whole process, and the table reachable from its globals (the tests'
+# processes only: not the compiler's, whose LLVM differs from the driver's).
+LVP=$(sed -n 's/.*"library_path": *"\([^"]*\)".*/\1/p' /usr/share/vulkan/icd.d/lvp_icd.*.json 2>/dev/null | head -1 || true)
+PRELOAD=${LD_PRELOAD:-}
+if [[ -n $LVP && -f $LVP ]]; then PRELOAD=$LVP${PRELOAD:+:$PRELOAD}; fi
 
 echo "== sanitize: configuring and building $DIR (clang, ASan + UBSan, libFuzzer harnesses)"
 # No Python module here: an extension built with ASan cannot load into a python without its runtime.
@@ -42,4 +51,4 @@ cmake -S "$SRC" -B "$DIR" -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ 
   -DOSOP_FUZZ_SECONDS="$SECONDS_PER_FUZZER" >/dev/null
 cmake --build "$DIR" -j"$(nproc)"
 echo "== sanitize: the test suite and ${SECONDS_PER_FUZZER} s of each fuzzer under ASan + UBSan"
-ctest --test-dir "$DIR" --output-on-failure -j"$(nproc)"
+LD_PRELOAD=$PRELOAD ctest --test-dir "$DIR" --output-on-failure -j"$(nproc)"
