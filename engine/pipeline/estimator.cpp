@@ -225,9 +225,8 @@ class Estimator::Verifier {
 };
 
 struct Estimator::Instance {
-  Estimate estimate;          // bbox, crop and crop_mask filled in
+  Estimate estimate;          // bbox, crop, crop_mask and stage1_score filled in
   Image8 patch;               // the 64 x 64 crop
-  double stage1_score = 0;    // the component's mean probability
 };
 
 double soft_iou(const std::vector<float>& depth, const std::vector<float>& map, int w, int h, int x0, int y0, int x1, int y1) {
@@ -302,7 +301,6 @@ Estimator::Instance Estimator::crop_instance(const Component& c, const Image8& r
   for (int i : c.indices) only[size_t(i)] = res.mask[size_t(i)];
   e.crop_mask = sample_crop(only, w1, h1, cm);
   e.stage1_pixels = c.indices;
-  in.stage1_score = c.mean;
   e.stage1_score = c.mean;
   return in;
 }
@@ -421,13 +419,13 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     size_t best_k = 0;
     for (size_t k = 0; k < scales.size(); ++k) {
       Instance cand = crop_instance(c, rgb, res, scales[k]);
-      cand.estimate.stage1_rank = instances - 1;
       PatchMatch m = match_templates(cand.patch, cand.estimate.crop_mask, obj, &res.times.gpu_stage2_ms);
       const double top = m.similarities.empty() ? -1e30 : *std::max_element(m.similarities.begin(), m.similarities.end());
       if (top > best_sim) best_sim = top, best_k = k, in = std::move(cand), pm = std::move(m);
     }
     // The patch features live in the arena until the next match: a winner that was not the
     // last crop tried is matched again, so that stage 3 sees its own features.
+    in.estimate.stage1_rank = instances - 1;
     if (best_k + 1 != scales.size()) pm = match_templates(in.patch, in.estimate.crop_mask, obj, &res.times.gpu_stage2_ms);
     const std::vector<int> hyps = top_templates(pm.similarities, obj.bank, o_.hypotheses, o_.suppression_deg);
     res.times.stage2 += t.seconds();
@@ -450,7 +448,7 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     // (times the silhouette's, where verified), so instances of one object still rank.
     const double share = double(best.inliers) / std::max(1, best.matches);
     const bool template_fit = !depth && o_.rgb_pose == EstimatorOptions::RgbPose::Template;
-    best.score = in.stage1_score * ((depth && verify) || template_fit ? fits.front().score : share);
+    best.score = best.stage1_score * ((depth && verify) || template_fit ? fits.front().score : share);
     if (best.template_index >= 0) best.template_rgb = obj.bank_template(n_, size_t(best.template_index)).rgb;  // for overlays
     res.estimates.push_back(std::move(best));
   }
