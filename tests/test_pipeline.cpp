@@ -67,6 +67,25 @@ TEST(Components, ThresholdAndHysteresis) {
   EXPECT_NEAR(grown[0].mean, (9 * 0.9 + 9 * 0.3 + 6 * 0.8) / 24, 1e-6);
 }
 
+// The second stage-1 pass's map is brought to the first's size by this: pixel centres
+// aligned (a 2x upsample puts each source value at 0.25 / 0.75 between its neighbours),
+// edges clamped, a constant map stays constant.
+TEST(ResizeBilinear, CentresAlignedAndEdgesClamped) {
+  const std::vector<float> m{0, 1, 2, 3};  // 4 x 1
+  const auto up = pipeline::resize_bilinear(m, 4, 1, 8, 2);
+  ASSERT_EQ(up.size(), 16u);
+  const float want[8] = {0, 0.25f, 0.75f, 1.25f, 1.75f, 2.25f, 2.75f, 3};
+  for (int x = 0; x < 8; ++x) {
+    EXPECT_NEAR(up[size_t(x)], want[x], 1e-6) << x;
+    EXPECT_NEAR(up[size_t(8 + x)], want[x], 1e-6) << x;
+  }
+  const auto down = pipeline::resize_bilinear(up, 8, 2, 4, 1);
+  for (int x = 0; x < 4; ++x) EXPECT_NEAR(down[size_t(x)], 0.5f * (want[2 * x] + want[2 * x + 1]), 1e-6) << x;
+  const auto flat = pipeline::resize_bilinear(std::vector<float>(15, 0.7f), 5, 3, 13, 7);
+  for (float v : flat) EXPECT_NEAR(v, 0.7f, 1e-6);
+  EXPECT_THROW(pipeline::resize_bilinear(m, 3, 1, 8, 2), std::invalid_argument);
+}
+
 // A corrupt onboarding cache is found by its checksum and rebuilt, never used.
 // RGB verification's silhouette score: soft IoU inside a window, clipped to the map.
 TEST(SoftIou, WindowedAndSoft) {
@@ -186,6 +205,40 @@ TEST_F(PipelineTest, Stage1ScaleIsTheWholeImageForRgbAndHalfWithDepth) {
   pipeline::Estimator quarter(nets, o);
   EXPECT_EQ(quarter.estimate(rgb, K, nullptr, obj).mask_width, 80);
   EXPECT_EQ(quarter.estimate(rgb, K, &depth, obj).mask_width, 80);
+}
+
+// A second stage-1 pass fuses into the first's map at the first's size: max is never
+// below either pass (each checked against its own run), mean lies between them.
+TEST_F(PipelineTest, SecondStage1PassFusesIntoTheFirstsMap) {
+  if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
+  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
+  const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, tiny_bank());
+  const Intrinsics K{572.4, 573.6, 319.5, 239.5};
+  Pose gt;
+  gt.R = Eigen::AngleAxisd(0.6, Eigen::Vector3d(1, 1, 0).normalized()).toRotationMatrix();
+  const Eigen::Vector3d c = ((obj.mesh.bbox_min + obj.mesh.bbox_max) * 0.5f).cast<double>();
+  gt.t = Eigen::Vector3d(0, 0, 4.0 * obj.mesh.diameter) - gt.R * c;
+  Rasterizer raster(ctx(), sched());
+  std::mt19937_64 rng(5);
+  const Image8 rgb = render_object_scene(raster, raster.add_mesh(obj.mesh), K, gt, 640, 480, rng).rgb;
+  const auto run = [&](double first, double second, pipeline::EstimatorOptions::Stage1Fuse f) {
+    pipeline::EstimatorOptions o;
+    o.stage1_scale = first, o.stage1_second_scale = second, o.stage1_fuse = f;
+    return pipeline::Estimator(nets, o).estimate(rgb, K, nullptr, obj);
+  };
+  using F = pipeline::EstimatorOptions::Stage1Fuse;
+  const auto whole = run(1.0, 0, F::Max), half = run(0.5, 0, F::Max);
+  const auto fmax = run(1.0, 0.5, F::Max), fmean = run(1.0, 0.5, F::Mean);
+  ASSERT_EQ(fmax.mask_width, whole.mask_width);
+  ASSERT_EQ(fmax.mask.size(), whole.mask.size());
+  const auto up = pipeline::resize_bilinear(half.mask, half.mask_width, half.mask_height, whole.mask_width, whole.mask_height);
+  double differs = 0;
+  for (size_t i = 0; i < whole.mask.size(); ++i) {
+    ASSERT_NEAR(fmax.mask[i], std::max(whole.mask[i], up[i]), 1e-5) << i;
+    ASSERT_NEAR(fmean.mask[i], 0.5f * (whole.mask[i] + up[i]), 1e-5) << i;
+    differs = std::max(differs, double(std::abs(whole.mask[i] - up[i])));
+  }
+  EXPECT_GT(differs, 0.05) << "the two passes' maps should differ somewhere";
 }
 
 // RGB with the template pose (the default) has no stage-3 inliers to score by: its

@@ -30,6 +30,9 @@ void check_model_args(const ModelArgs& m) {
   if (!(m.mask_grow >= 0 && m.mask_grow <= 1)) throw std::invalid_argument("mask_grow must be in [0, 1], not " + std::to_string(m.mask_grow));
   if (!(m.stage1_scale == 0 || (m.stage1_scale >= 0.05 && m.stage1_scale <= 1)))
     throw std::invalid_argument("stage1_scale must be 0 (auto) or in [0.05, 1], not " + std::to_string(m.stage1_scale));
+  if (!(m.stage1_second_scale == 0 || (m.stage1_second_scale >= 0.05 && m.stage1_second_scale <= 1)))
+    throw std::invalid_argument("stage1_second_scale must be 0 (none) or in [0.05, 1], not " + std::to_string(m.stage1_second_scale));
+  check_member("stage1_fuse", m.stage1_fuse, {"max", "mean"});
   if (m.cells_input < 64 || m.cells_input > 512 || m.cells_input % 8)
     throw std::invalid_argument("cells_input must be a multiple of 8 in [64, 512] (8 x 8 cells of a stride-8 map), not " +
                                 std::to_string(m.cells_input));
@@ -102,6 +105,8 @@ pipeline::EstimatorOptions estimator_options(const ModelArgs& m) {
   o.mask_threshold = m.mask_threshold;
   o.max_instances = m.max_instances;
   o.stage1_scale = m.stage1_scale;
+  o.stage1_second_scale = m.stage1_second_scale;
+  o.stage1_fuse = m.stage1_fuse == "mean" ? pipeline::EstimatorOptions::Stage1Fuse::Mean : pipeline::EstimatorOptions::Stage1Fuse::Max;
   o.crop_scales = m.crop_scales;
   o.rgb_silhouette = m.rgb_verify == "silhouette";
   using RgbPose = pipeline::EstimatorOptions::RgbPose;

@@ -220,6 +220,11 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
   c->add_option("--stage1-scale", m.stage1_scale, "stage-1 input size relative to the image, at most 640 px a side "
                 "(0: auto, 1 for RGB and 0.5 with depth)")
       ->check(CLI::Range(0.0, 1.0))->capture_default_str();
+  c->add_option("--stage1-second-scale", m.stage1_second_scale, "a second stage-1 pass at this input size, its map fused with the "
+                "first's (0: none)")
+      ->check(CLI::Range(0.0, 1.0))->capture_default_str();
+  c->add_option("--stage1-fuse", m.stage1_fuse, "how the two stage-1 passes' maps are fused: max or mean")
+      ->check(CLI::IsMember({"max", "mean"}))->capture_default_str();
   c->add_option("--max-instances", m.max_instances, "stage-1 components tried per object and image, largest first")
       ->check(CLI::Range(1, 100))->capture_default_str();
 }

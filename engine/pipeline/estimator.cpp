@@ -258,27 +258,36 @@ Correspondences decode_correspondences(const nets::Matches& m, const TemplateMap
   return c;
 }
 
-// Stage 1 at stage1_scale_for(depth) of the image (sides multiples of 16) -> res.mask.
+// Stage 1 at stage1_scale_for(depth) of the image (sides multiples of 16) -> res.mask; with
+// a second scale, its map resampled to that size and fused in.
 void Estimator::run_stage1(const Image8& rgb, bool depth, const ObjectModel& obj, EstimateResult& res) {
-  const int m = nets::kInputMultiple;
-  const double scale = std::min(o_.stage1_scale_for(depth), o_.stage1_max_side / std::max(rgb.width, rgb.height));
-  const int w1 = std::max(m, int(std::lround(rgb.width * scale / m)) * m);
-  const int h1 = std::max(m, int(std::lround(rgb.height * scale / m)) * m);
-  const Image8 small = resize_area(rgb, w1, h1);
-  vk::Recorder rec = n_.sched.record(o_.profile ? vk::Profiling::PerCommand : vk::Profiling::Total);
-  const auto levels = n_.stage1_levels(rec, small, "image.");
-  const nn::Tensor& mask = n_.stage1.record(rec, levels, *obj.stage1, n_.arena);
-  const auto prof = rec.profile();  // kept for the per-layer times below
-  run_timed(n_.sched, rec, &res.times.gpu_stage1_ms);
-  res.mask = nets::download_chw(n_.sched, mask);
-  res.mask_width = w1, res.mask_height = h1;
-  if (o_.profile) {  // summed per label (a layer name, or the kernel's)
-    for (const auto& e : prof->entries) {
-      auto it = std::find_if(res.stage1_layers_ms.begin(), res.stage1_layers_ms.end(), [&](const auto& x) { return x.first == e.label; });
-      if (it == res.stage1_layers_ms.end()) res.stage1_layers_ms.push_back({e.label, e.ms});
-      else it->second += e.ms;
+  const auto pass = [&](double s, int* w, int* h) {
+    const int m = nets::kInputMultiple;
+    const double scale = std::min(s, o_.stage1_max_side / std::max(rgb.width, rgb.height));
+    *w = std::max(m, int(std::lround(rgb.width * scale / m)) * m);
+    *h = std::max(m, int(std::lround(rgb.height * scale / m)) * m);
+    const Image8 small = resize_area(rgb, *w, *h);
+    vk::Recorder rec = n_.sched.record(o_.profile ? vk::Profiling::PerCommand : vk::Profiling::Total);
+    const auto levels = n_.stage1_levels(rec, small, "image.");
+    const nn::Tensor& mask = n_.stage1.record(rec, levels, *obj.stage1, n_.arena);
+    const auto prof = rec.profile();  // kept for the per-layer times below
+    run_timed(n_.sched, rec, &res.times.gpu_stage1_ms);
+    if (o_.profile) {  // summed per label (a layer name, or the kernel's)
+      for (const auto& e : prof->entries) {
+        auto it = std::find_if(res.stage1_layers_ms.begin(), res.stage1_layers_ms.end(), [&](const auto& x) { return x.first == e.label; });
+        if (it == res.stage1_layers_ms.end()) res.stage1_layers_ms.push_back({e.label, e.ms});
+        else it->second += e.ms;
+      }
     }
-  }
+    return nets::download_chw(n_.sched, mask);
+  };
+  res.mask = pass(o_.stage1_scale_for(depth), &res.mask_width, &res.mask_height);
+  if (o_.stage1_second_scale <= 0) return;
+  int w2 = 0, h2 = 0;
+  const std::vector<float> second = pass(o_.stage1_second_scale, &w2, &h2);
+  const std::vector<float> up = resize_bilinear(second, w2, h2, res.mask_width, res.mask_height);
+  for (size_t i = 0; i < res.mask.size(); ++i)
+    res.mask[i] = o_.stage1_fuse == EstimatorOptions::Stage1Fuse::Max ? std::max(res.mask[i], up[i]) : 0.5f * (res.mask[i] + up[i]);
 }
 
 // A component's square crop (side = bbox / crop_fill, as the bank frames its templates)

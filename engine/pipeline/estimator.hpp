@@ -39,6 +39,11 @@ struct EstimatorOptions {
   double stage1_scale = 0;
   double stage1_max_side = 640;
   double stage1_scale_for(bool depth) const { return stage1_scale > 0 ? stage1_scale : depth ? 0.5 : 1.0; }
+  // A second stage-1 pass at this scale (0: none), its map resampled to the first's size and
+  // fused with it: at the whole image stage 1 finds small objects but splits large ones into
+  // fragments, at half it keeps large ones whole; the fused map has both.
+  double stage1_second_scale = 0;
+  enum class Stage1Fuse { Max, Mean } stage1_fuse = Stage1Fuse::Max;
   float mask_threshold = 0.5f;
   // An instance's extent: the connected pixels above this around its pixels above
   // mask_threshold (hysteresis). A mask confident on only part of an object would

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <string>
 
 namespace osop::pipeline {
 
@@ -69,6 +70,26 @@ std::vector<float> sample_crop(const std::vector<float>& map, int w, int h, cons
         }
       out[size_t(v) * c.size + u] = float(acc);
     }
+  return out;
+}
+
+std::vector<float> resize_bilinear(const std::vector<float>& map, int w, int h, int W, int H) {
+  if (w <= 0 || h <= 0 || W <= 0 || H <= 0 || map.size() != size_t(w) * h)
+    throw std::invalid_argument("resize_bilinear: the map must have w x h = " + std::to_string(w) + " x " + std::to_string(h) + " values and both sizes be positive");
+  std::vector<float> out(size_t(W) * H);
+  const double sx = double(w) / W, sy = double(h) / H;
+  for (int Y = 0; Y < H; ++Y) {
+    const double y = std::clamp((Y + 0.5) * sy - 0.5, 0.0, double(h - 1));
+    const int y0 = std::min(int(y), h - 1), y1 = std::min(y0 + 1, h - 1);
+    const double fy = y - y0;
+    for (int X = 0; X < W; ++X) {
+      const double x = std::clamp((X + 0.5) * sx - 0.5, 0.0, double(w - 1));
+      const int x0 = std::min(int(x), w - 1), x1 = std::min(x0 + 1, w - 1);
+      const double fx = x - x0;
+      const auto at = [&](int xx, int yy) { return double(map[size_t(yy) * w + xx]); };
+      out[size_t(Y) * W + X] = float((1 - fy) * ((1 - fx) * at(x0, y0) + fx * at(x1, y0)) + fy * ((1 - fx) * at(x0, y1) + fx * at(x1, y1)));
+    }
+  }
   return out;
 }
 

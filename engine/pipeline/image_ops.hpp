@@ -28,6 +28,9 @@ Image8 sample_crop(const Image8& img, const Crop& c);
 // Samples a float map (w x h) into the crop, bilinear; 0 outside.
 std::vector<float> sample_crop(const std::vector<float>& map, int w, int h, const Crop& c);
 
+// Bilinear resize of a float map (w x h) to W x H, pixel centres aligned, edges clamped.
+std::vector<float> resize_bilinear(const std::vector<float>& map, int w, int h, int W, int H);
+
 // Connected components (8-neighbourhood) of map > threshold, largest first; with `grow`
 // (< threshold), each grows through the connected pixels above `grow` (hysteresis: the
 // extent of an object whose confident part is only a piece of it).
