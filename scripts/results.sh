@@ -4,7 +4,9 @@
 #   scripts/results.sh [OUT]      (default OUT=results-run; resumable, every step caches)
 # Since session 13 stage 1 sees the whole image for RGB by default: the RGB rows of the
 # sessions before it were made at --stage1-scale 0.5 (OSOP_STAGE1_SCALE=0.5 adds that to
-# every run below).
+# every run below). Since session 14 RGB adds a second stage-1 pass at half the image, fused
+# by the maximum; the rows before it had none (OSOP_STAGE1_SECOND=0 adds
+# --stage1-second-scale 0 to every run below).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-results-run}
@@ -26,6 +28,7 @@ run() {  # name dataset extra-args...   (TARGETS=file: only those targets)
   local name=$1 data=$2; shift 2
   local T=(); [ -n "${TARGETS:-}" ] && T=(--targets "$TARGETS")
   local S=(); [ -n "${OSOP_STAGE1_SCALE:-}" ] && S=(--stage1-scale "$OSOP_STAGE1_SCALE")
+  [ -n "${OSOP_STAGE1_SECOND:-}" ] && S+=(--stage1-second-scale "$OSOP_STAGE1_SECOND")
   $OSOP run-bop --dataset "$data" --out "$OUT/$name.csv" "${CACHE[@]}" "${TPL[@]}" "${T[@]}" "${S[@]}" "$@"
   $OSOP eval --dataset "$data" --results "$OUT/$name.csv" --detections "$OUT/$name.csv.detections.json" "${T[@]}" > "$OUT/$name.eval.txt"
   $OSOP eval --dataset "$data" --results "$OUT/$name.csv" --json "${T[@]}" > "$OUT/$name.eval.json"
@@ -152,18 +155,31 @@ python3 scripts/pose_errors.py "$LMO" "$OUT/lmo_rgb_642x36_default.csv" | tee "$
 # the 0.5 rows name their scale.
 CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_642x36")
 for ho in 80 160 80fx; do
-  run ycb_heldout${ho}_642x36_s05_mi8 "$OUT/synth_ycb_heldout$ho" --stage1-scale 0.5 --max-instances 8
+  run ycb_heldout${ho}_642x36_s05_mi8 "$OUT/synth_ycb_heldout$ho" --stage1-scale 0.5 --stage1-second-scale 0 --max-instances 8
   for v in "s1*sim 3 default" "sim 3 sim" "math.sqrt(s1)*sim 3 sqrt" "s1*sim 8 mi8" "sim 8 mi8_sim"; do
     read -r f k tag <<< "$v"
     python3 scripts/rescore.py "$OUT/ycb_heldout${ho}_642x36_s05_mi8.csv" "$OUT/ycb_heldout${ho}_642x36_s05_$tag" "$f" "$k"
     $OSOP eval --dataset "$OUT/synth_ycb_heldout$ho" --results "$OUT/ycb_heldout${ho}_642x36_s05_$tag.csv" \
       --detections "$OUT/ycb_heldout${ho}_642x36_s05_$tag.csv.detections.json" | tee "$OUT/ycb_heldout${ho}_642x36_s05_$tag.eval.txt"
   done
-  run ycb_heldout${ho}_642x36_s075 "$OUT/synth_ycb_heldout$ho" --stage1-scale 0.75
-  run ycb_heldout${ho}_642x36_s1 "$OUT/synth_ycb_heldout$ho"
+  run ycb_heldout${ho}_642x36_s075 "$OUT/synth_ycb_heldout$ho" --stage1-scale 0.75 --stage1-second-scale 0
+  run ycb_heldout${ho}_642x36_s1 "$OUT/synth_ycb_heldout$ho" --stage1-second-scale 0
 done
 CACHE=(--cache "$OUT/cache_642x36")
-run lmo_rgb_642x36_s05_mi8 "$LMO" --stage1-scale 0.5 --max-instances 8
+run lmo_rgb_642x36_s05_mi8 "$LMO" --stage1-scale 0.5 --stage1-second-scale 0 --max-instances 8
 python3 scripts/rescore.py "$OUT/lmo_rgb_642x36_s05_mi8.csv" "$OUT/lmo_rgb_642x36_s05" "s1*sim" 3
 $OSOP eval --dataset "$LMO" --results "$OUT/lmo_rgb_642x36_s05.csv" --detections "$OUT/lmo_rgb_642x36_s05.csv.detections.json" | tee "$OUT/lmo_rgb_642x36_s05.eval.txt"
-run lmo_rgb_642x36_s1 "$LMO"
+run lmo_rgb_642x36_s1 "$LMO" --stage1-second-scale 0
+
+# Session 14: stage 1 at two scales for RGB (the whole image and half of it, the maps fused
+# by max, mean, or max with instances seeded by the whole-image pass only); held-out first,
+# then LM-O once for max (the held-out choice, the default since) and for grow.
+CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_642x36")
+for ho in 80 160 80fx; do
+  for f in max mean grow; do
+    run ycb_heldout${ho}_642x36_two_$f "$OUT/synth_ycb_heldout$ho" --stage1-second-scale 0.5 --stage1-fuse $f
+  done
+done
+CACHE=(--cache "$OUT/cache_642x36")
+run lmo_rgb_642x36_two_max "$LMO"
+run lmo_rgb_642x36_two_grow "$LMO" --stage1-fuse grow

@@ -65,6 +65,19 @@ TEST(Components, ThresholdAndHysteresis) {
   EXPECT_EQ(grown[0].x0, 1);
   EXPECT_EQ(grown[0].x1, 8);
   EXPECT_NEAR(grown[0].mean, (9 * 0.9 + 9 * 0.3 + 6 * 0.8) / 24, 1e-6);
+  // Seeds (Stage1Fuse::Grow): only the second piece is confident in the seed map, and the
+  // component still grows over the whole connected extent of `map`; a seed map confident
+  // nowhere gives no component, and one of another size is refused.
+  std::vector<float> seeds(m.size(), 0.0f);
+  seeds[size_t(2) * w + 8] = 0.9f;
+  const auto seeded = pipeline::components(m, w, h, 0.5f, 0.25f, &seeds);
+  ASSERT_EQ(seeded.size(), 1u);
+  EXPECT_EQ(seeded[0].pixels, 24);
+  EXPECT_EQ(seeded[0].x0, 1);
+  const std::vector<float> none(m.size(), 0.0f);
+  EXPECT_TRUE(pipeline::components(m, w, h, 0.5f, 0.25f, &none).empty());
+  const std::vector<float> wrong(3, 1.0f);
+  EXPECT_THROW(pipeline::components(m, w, h, 0.5f, 0.25f, &wrong), std::invalid_argument);
 }
 
 // The second stage-1 pass's map is brought to the first's size by this: pixel centres
@@ -187,8 +200,9 @@ TEST_F(PipelineTest, LargePhotoRuns) {
   EXPECT_EQ(r.mask_height, 480);
 }
 
-// Stage 1's input by default: the whole image for RGB, half of it with depth (each
-// measured best for its modality, docs/results.md); an explicit scale applies to both.
+// Stage 1's input by default: the whole image (and a second pass at half) for RGB, half of
+// it with depth (each measured best for its modality, docs/results.md); an explicit scale
+// applies to both.
 TEST_F(PipelineTest, Stage1ScaleIsTheWholeImageForRgbAndHalfWithDepth) {
   if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
@@ -201,6 +215,8 @@ TEST_F(PipelineTest, Stage1ScaleIsTheWholeImageForRgbAndHalfWithDepth) {
   EXPECT_EQ(est.estimate(rgb, K, nullptr, obj).mask_width, 320);
   EXPECT_EQ(est.estimate(rgb, K, &depth, obj).mask_width, 160);
   pipeline::EstimatorOptions o;
+  EXPECT_EQ(o.stage1_second_scale_for(false), 0.5);  // RGB: a second pass at half, fused in
+  EXPECT_EQ(o.stage1_second_scale_for(true), 0.0);   // RGB-D: the half-size pass alone
   o.stage1_scale = 0.25;
   pipeline::Estimator quarter(nets, o);
   EXPECT_EQ(quarter.estimate(rgb, K, nullptr, obj).mask_width, 80);
@@ -208,7 +224,8 @@ TEST_F(PipelineTest, Stage1ScaleIsTheWholeImageForRgbAndHalfWithDepth) {
 }
 
 // A second stage-1 pass fuses into the first's map at the first's size: max is never
-// below either pass (each checked against its own run), mean lies between them.
+// below either pass (each checked against its own run), mean lies between them, grow is
+// max with the first pass's map kept for seeding instances.
 TEST_F(PipelineTest, SecondStage1PassFusesIntoTheFirstsMap) {
   if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
@@ -228,7 +245,10 @@ TEST_F(PipelineTest, SecondStage1PassFusesIntoTheFirstsMap) {
   };
   using F = pipeline::EstimatorOptions::Stage1Fuse;
   const auto whole = run(1.0, 0, F::Max), half = run(0.5, 0, F::Max);
-  const auto fmax = run(1.0, 0.5, F::Max), fmean = run(1.0, 0.5, F::Mean);
+  const auto fmax = run(1.0, 0.5, F::Max), fmean = run(1.0, 0.5, F::Mean), fgrow = run(1.0, 0.5, F::Grow);
+  EXPECT_TRUE(fmax.seed_mask.empty());
+  ASSERT_EQ(fgrow.seed_mask.size(), whole.mask.size());  // Grow: instances start where the first pass alone is confident
+  ASSERT_EQ(fgrow.mask.size(), fmax.mask.size());
   ASSERT_EQ(fmax.mask_width, whole.mask_width);
   ASSERT_EQ(fmax.mask.size(), whole.mask.size());
   const auto up = pipeline::resize_bilinear(half.mask, half.mask_width, half.mask_height, whole.mask_width, whole.mask_height);
@@ -236,6 +256,8 @@ TEST_F(PipelineTest, SecondStage1PassFusesIntoTheFirstsMap) {
   for (size_t i = 0; i < whole.mask.size(); ++i) {
     ASSERT_NEAR(fmax.mask[i], std::max(whole.mask[i], up[i]), 1e-5) << i;
     ASSERT_NEAR(fmean.mask[i], 0.5f * (whole.mask[i] + up[i]), 1e-5) << i;
+    ASSERT_NEAR(fgrow.mask[i], fmax.mask[i], 1e-5) << i;
+    ASSERT_NEAR(fgrow.seed_mask[i], whole.mask[i], 1e-5) << i;
     differs = std::max(differs, double(std::abs(whole.mask[i] - up[i])));
   }
   EXPECT_GT(differs, 0.05) << "the two passes' maps should differ somewhere";

@@ -233,7 +233,7 @@ int cmd_run_bop(const RunBopArgs& a) {
                 (nets.stage1.features() == nets::Stage1Features::Pretrained ? "pretrained" : "scratch") + "\nstage2=" + a.m.stage2 +
                 (a.m.cells_unmasked ? " unmasked" : "") + " weight=" + a.m.cells_weight + " input=" + std::to_string(a.m.cells_input) + "\nmask_grow=" + std::to_string(a.m.mask_grow) +
                 "\nstage1_scale=" + std::to_string(a.m.stage1_scale) +
-                (a.m.stage1_second_scale != ModelArgs{}.stage1_second_scale ? "\nstage1_second=" + std::to_string(a.m.stage1_second_scale) + " " + a.m.stage1_fuse : "") +
+                "\nstage1_second=" + std::to_string(a.m.stage1_second_scale) + " " + a.m.stage1_fuse +
                 (a.m.max_instances != ModelArgs{}.max_instances ? "\nmax_instances=" + std::to_string(a.m.max_instances) : "") +
                 (a.m.mask_threshold != ModelArgs{}.mask_threshold ? "\nmask_threshold=" + std::to_string(a.m.mask_threshold) : "") + (a.from_source ? "\nmodels=source " + a.source_units : "") +
                 "\nrgb_verify=" + a.m.rgb_verify + "\nrgb_pose=" + a.m.rgb_pose + "\ncrop_scales=" + [&] {

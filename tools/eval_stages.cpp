@@ -247,6 +247,8 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
     pipeline::EstimatorOptions as_run;  // the estimator as it runs (stage 2 = pretrained cells, masked by stage 1)
     as_run.mask_grow_threshold = a.mask_grow;
     as_run.stage1_scale = a.stage1_scale;
+    as_run.stage1_second_scale = a.stage1_second_scale;
+    as_run.stage1_fuse = stage1_fuse(a.stage1_fuse);
     as_run.cells_masked = !a.cells_unmasked;
     pipeline::Estimator est_default(nets, as_run);
     as_run.cells_masked = false;

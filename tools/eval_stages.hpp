@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "estimate_commands.hpp"
+#include "pipeline/estimator.hpp"
 
 namespace osop::cli {
 
@@ -20,6 +21,8 @@ struct EvalStagesArgs {
   std::string stage1 = "auto";  // auto | pretrained | scratch (the estimator's --stage1)
   float mask_grow = 0.25f;      // the estimator's --mask-grow
   double stage1_scale = 0;      // the estimator's --stage1-scale (0: auto)
+  double stage1_second_scale = pipeline::EstimatorOptions{}.stage1_second_scale;  // the estimator's --stage1-second-scale
+  std::string stage1_fuse = "max";  // the estimator's --stage1-fuse
   bool cells_unmasked = false;  // the estimator's --cells-unmasked
   std::string cells_weight = "auto";  // the estimator's --cells-weight (eval-stages is RGB: auto = template)
   int cells_input = 64;  // crops resized to this side for the pretrained cells

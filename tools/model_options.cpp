@@ -30,9 +30,9 @@ void check_model_args(const ModelArgs& m) {
   if (!(m.mask_grow >= 0 && m.mask_grow <= 1)) throw std::invalid_argument("mask_grow must be in [0, 1], not " + std::to_string(m.mask_grow));
   if (!(m.stage1_scale == 0 || (m.stage1_scale >= 0.05 && m.stage1_scale <= 1)))
     throw std::invalid_argument("stage1_scale must be 0 (auto) or in [0.05, 1], not " + std::to_string(m.stage1_scale));
-  if (!(m.stage1_second_scale == 0 || (m.stage1_second_scale >= 0.05 && m.stage1_second_scale <= 1)))
-    throw std::invalid_argument("stage1_second_scale must be 0 (none) or in [0.05, 1], not " + std::to_string(m.stage1_second_scale));
-  check_member("stage1_fuse", m.stage1_fuse, {"max", "mean"});
+  if (!(m.stage1_second_scale == -1 || m.stage1_second_scale == 0 || (m.stage1_second_scale >= 0.05 && m.stage1_second_scale <= 1)))
+    throw std::invalid_argument("stage1_second_scale must be -1 (auto), 0 (none) or in [0.05, 1], not " + std::to_string(m.stage1_second_scale));
+  check_member("stage1_fuse", m.stage1_fuse, {"max", "mean", "grow"});
   if (m.cells_input < 64 || m.cells_input > 512 || m.cells_input % 8)
     throw std::invalid_argument("cells_input must be a multiple of 8 in [64, 512] (8 x 8 cells of a stride-8 map), not " +
                                 std::to_string(m.cells_input));
@@ -93,6 +93,12 @@ pipeline::ObjectOptions object_options(const ModelArgs& m, const std::string& un
   return o;
 }
 
+pipeline::EstimatorOptions::Stage1Fuse stage1_fuse(const std::string& s) {
+  using F = pipeline::EstimatorOptions::Stage1Fuse;
+  check_member("stage1_fuse", s, {"max", "mean", "grow"});
+  return s == "mean" ? F::Mean : s == "grow" ? F::Grow : F::Max;
+}
+
 pipeline::EstimatorOptions estimator_options(const ModelArgs& m) {
   pipeline::EstimatorOptions o;
   o.hypotheses = m.hypotheses;
@@ -106,7 +112,7 @@ pipeline::EstimatorOptions estimator_options(const ModelArgs& m) {
   o.max_instances = m.max_instances;
   o.stage1_scale = m.stage1_scale;
   o.stage1_second_scale = m.stage1_second_scale;
-  o.stage1_fuse = m.stage1_fuse == "mean" ? pipeline::EstimatorOptions::Stage1Fuse::Mean : pipeline::EstimatorOptions::Stage1Fuse::Max;
+  o.stage1_fuse = stage1_fuse(m.stage1_fuse);
   o.crop_scales = m.crop_scales;
   o.rgb_silhouette = m.rgb_verify == "silhouette";
   using RgbPose = pipeline::EstimatorOptions::RgbPose;

@@ -29,8 +29,8 @@ struct ModelArgs {
   float mask_threshold = 0.5f;     // instance seeds: stage-1 pixels above this (EstimatorOptions::mask_threshold)
   float mask_grow = 0.25f;         // instance extent by hysteresis (EstimatorOptions::mask_grow_threshold)
   double stage1_scale = 0;         // stage-1 input size relative to the image, 0: auto (EstimatorOptions::stage1_scale)
-  double stage1_second_scale = 0;  // a second stage-1 pass fused in, 0: none (EstimatorOptions::stage1_second_scale)
-  std::string stage1_fuse = "max";  // max | mean of the two passes' maps
+  double stage1_second_scale = pipeline::EstimatorOptions{}.stage1_second_scale;  // a second stage-1 pass fused in, -1: auto, 0: none (EstimatorOptions::stage1_second_scale)
+  std::string stage1_fuse = "max";  // max | mean | grow (EstimatorOptions::Stage1Fuse)
   std::vector<double> crop_scales{1.0};  // stage-2 crop sizes tried (EstimatorOptions::crop_scales)
   std::string rgb_pose = "template";  // RGB pose from: matches (stage 3 + PnP) | template (stage 2's template pose in the crop) | guided
   int cells_input = 128;  // cells: crop side fed to the pretrained network (nets::PretrainedCellsOptions::input)
@@ -57,6 +57,8 @@ std::unique_ptr<pipeline::Networks> make_networks(vk::Context& ctx, vk::Schedule
 // The onboarding options of a model in `units` cached in `cache` ("": none), for RGB or RGB-D.
 pipeline::ObjectOptions object_options(const ModelArgs& m, const std::string& units, const std::string& cache, bool with_depth);
 pipeline::EstimatorOptions estimator_options(const ModelArgs& m);
+// --stage1-fuse's value (max | mean | grow) as the estimator's choice.
+pipeline::EstimatorOptions::Stage1Fuse stage1_fuse(const std::string& s);
 // The cache folder `osop estimate` uses by default: MODEL's folder / STEM.osop.
 std::string default_cache_dir(const std::string& model_path);
 

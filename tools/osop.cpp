@@ -221,10 +221,11 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
                 "(0: auto, 1 for RGB and 0.5 with depth)")
       ->check(CLI::Range(0.0, 1.0))->capture_default_str();
   c->add_option("--stage1-second-scale", m.stage1_second_scale, "a second stage-1 pass at this input size, its map fused with the "
-                "first's (0: none)")
-      ->check(CLI::Range(0.0, 1.0))->capture_default_str();
-  c->add_option("--stage1-fuse", m.stage1_fuse, "how the two stage-1 passes' maps are fused: max or mean")
-      ->check(CLI::IsMember({"max", "mean"}))->capture_default_str();
+                "first's (-1: auto, 0.5 for RGB and none with depth; 0: none)")
+      ->check(CLI::Range(-1.0, 1.0))->capture_default_str();
+  c->add_option("--stage1-fuse", m.stage1_fuse, "how the two stage-1 passes' maps are fused: max, mean, or grow (max, instances "
+                "started by the first pass only)")
+      ->check(CLI::IsMember({"max", "mean", "grow"}))->capture_default_str();
   c->add_option("--max-instances", m.max_instances, "stage-1 components tried per object and image, largest first")
       ->check(CLI::Range(1, 100))->capture_default_str();
 }
@@ -285,6 +286,8 @@ Command add_eval_stages(CLI::App& app) {
   c->add_option("--cells-weight", a->cells_weight, "as estimate's --cells-weight")->check(CLI::IsMember({"auto", "none", "template"}))->capture_default_str();
   c->add_option("--mask-grow", a->mask_grow, "as estimate's --mask-grow")->check(CLI::Range(0.0, 1.0))->capture_default_str();
   c->add_option("--stage1-scale", a->stage1_scale, "as estimate's --stage1-scale")->check(CLI::Range(0.0, 1.0))->capture_default_str();
+  c->add_option("--stage1-second-scale", a->stage1_second_scale, "as estimate's --stage1-second-scale")->check(CLI::Range(-1.0, 1.0))->capture_default_str();
+  c->add_option("--stage1-fuse", a->stage1_fuse, "as estimate's --stage1-fuse")->check(CLI::IsMember({"max", "mean", "grow"}))->capture_default_str();
   c->add_option("--framing", a->framing, "template framing: bbox (as the estimator crops) or sphere")
       ->check(CLI::IsMember({"bbox", "sphere"}))->capture_default_str();
   c->add_option("--pretrained", a->pretrained, "TFLite MobileNetV2 for the untrained-cells floor (default: ../shared/data/pretrained)");

@@ -282,12 +282,14 @@ void Estimator::run_stage1(const Image8& rgb, bool depth, const ObjectModel& obj
     return nets::download_chw(n_.sched, mask);
   };
   res.mask = pass(o_.stage1_scale_for(depth), &res.mask_width, &res.mask_height);
-  if (o_.stage1_second_scale <= 0) return;
+  const double second_scale = o_.stage1_second_scale_for(depth);
+  if (second_scale <= 0) return;
   int w2 = 0, h2 = 0;
-  const std::vector<float> second = pass(o_.stage1_second_scale, &w2, &h2);
+  const std::vector<float> second = pass(second_scale, &w2, &h2);
   const std::vector<float> up = resize_bilinear(second, w2, h2, res.mask_width, res.mask_height);
+  if (o_.stage1_fuse == EstimatorOptions::Stage1Fuse::Grow) res.seed_mask = res.mask;
   for (size_t i = 0; i < res.mask.size(); ++i)
-    res.mask[i] = o_.stage1_fuse == EstimatorOptions::Stage1Fuse::Max ? std::max(res.mask[i], up[i]) : 0.5f * (res.mask[i] + up[i]);
+    res.mask[i] = o_.stage1_fuse == EstimatorOptions::Stage1Fuse::Mean ? 0.5f * (res.mask[i] + up[i]) : std::max(res.mask[i], up[i]);
 }
 
 // A component's square crop (side = bbox / crop_fill, as the bank frames its templates)
@@ -417,7 +419,8 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
 
   Verifier verifier(n_, obj.mesh);
   int instances = 0;
-  for (const Component& c : components(res.mask, res.mask_width, res.mask_height, o_.mask_threshold, o_.mask_grow_threshold)) {
+  for (const Component& c : components(res.mask, res.mask_width, res.mask_height, o_.mask_threshold, o_.mask_grow_threshold,
+                                               res.seed_mask.empty() ? nullptr : &res.seed_mask)) {
     if (c.pixels < o_.min_instance_pixels || instances >= o_.max_instances) break;
     ++instances;
     t.restart();  // stage 2, on the crop (or the enlarged crop) whose best template matches best

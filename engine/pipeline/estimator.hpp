@@ -42,8 +42,13 @@ struct EstimatorOptions {
   // A second stage-1 pass at this scale (0: none), its map resampled to the first's size and
   // fused with it: at the whole image stage 1 finds small objects but splits large ones into
   // fragments, at half it keeps large ones whole; the fused map has both.
-  double stage1_second_scale = 0;
-  enum class Stage1Fuse { Max, Mean } stage1_fuse = Stage1Fuse::Max;
+  // Max: the pixelwise maximum; Mean: the average; Grow: the maximum, but instances start
+  // only where the first pass is confident (the second grows them, never adds one).
+  // -1: auto — half the image for RGB (chosen on held-out renders, docs/results.md), none
+  // with depth (its first pass is already at half); 0: none.
+  double stage1_second_scale = -1;
+  double stage1_second_scale_for(bool depth) const { return stage1_second_scale >= 0 ? stage1_second_scale : depth ? 0.0 : 0.5; }
+  enum class Stage1Fuse { Max, Mean, Grow } stage1_fuse = Stage1Fuse::Max;
   float mask_threshold = 0.5f;
   // An instance's extent: the connected pixels above this around its pixels above
   // mask_threshold (hysteresis). A mask confident on only part of an object would
@@ -122,6 +127,7 @@ struct EstimateResult {
   std::vector<float> mask;          // stage-1 probabilities at mask_width x mask_height
   int mask_width = 0, mask_height = 0;
   StageTimes times;
+  std::vector<float> seed_mask;  // Stage1Fuse::Grow: the first pass's map, where instances start (else empty)
   std::vector<std::pair<std::string, double>> stage1_layers_ms;  // with options.profile
 };
 

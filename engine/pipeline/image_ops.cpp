@@ -93,13 +93,15 @@ std::vector<float> resize_bilinear(const std::vector<float>& map, int w, int h, 
   return out;
 }
 
-std::vector<Component> components(const std::vector<float>& map, int w, int h, float threshold, float grow) {
+std::vector<Component> components(const std::vector<float>& map, int w, int h, float threshold, float grow, const std::vector<float>* seeds) {
+  if (map.size() != size_t(w) * h || (seeds && seeds->size() != map.size()))
+    throw std::invalid_argument("components: the map (and seeds) must have w x h = " + std::to_string(w) + " x " + std::to_string(h) + " values");
   grow = std::min(grow < 0 ? threshold : grow, threshold);
   std::vector<int> label(map.size(), -1);
   std::vector<Component> out;
   std::vector<int> stack;
   for (int start = 0; start < w * h; ++start) {
-    if (label[size_t(start)] >= 0 || !(map[size_t(start)] > threshold)) continue;
+    if (label[size_t(start)] >= 0 || !(map[size_t(start)] > threshold) || (seeds && !((*seeds)[size_t(start)] > threshold))) continue;
     Component comp;
     comp.x0 = comp.x1 = start % w, comp.y0 = comp.y1 = start / w;
     stack.push_back(start);

@@ -40,6 +40,9 @@ struct Component {
   int x0 = 0, y0 = 0, x1 = 0, y1 = 0;  // inclusive bounding box
   std::vector<int> indices;    // pixel indices y * w + x
 };
-std::vector<Component> components(const std::vector<float>& map, int w, int h, float threshold, float grow = -1);
+// With `seeds` (w x h), a component starts only at a pixel where seeds > threshold too, and
+// grows through `map` as above.
+std::vector<Component> components(const std::vector<float>& map, int w, int h, float threshold, float grow = -1,
+                                  const std::vector<float>* seeds = nullptr);
 
 }  // namespace osop::pipeline
