@@ -183,3 +183,4 @@ done
 CACHE=(--cache "$OUT/cache_642x36")
 run lmo_rgb_642x36_two_max "$LMO"
 run lmo_rgb_642x36_two_grow "$LMO" --stage1-fuse grow
+run lmo_rgb_642x36_two_max_pnp_h25 "$LMO" --rgb-pose matches --hypotheses 25
