@@ -184,3 +184,24 @@ CACHE=(--cache "$OUT/cache_642x36")
 run lmo_rgb_642x36_two_max "$LMO"
 run lmo_rgb_642x36_two_grow "$LMO" --stage1-fuse grow
 run lmo_rgb_642x36_two_max_pnp_h25 "$LMO" --rgb-pose matches --hypotheses 25
+
+# Session 14: a cluttered held-out set (the 3 held-out objects among 9 seen YCB objects, 8
+# objects per image; targets the held-out objects only), to ask whether clutter explains
+# why LM-O ranks one stage-1 pass above two while the renders rank them the other way.
+if [ ! -d "$OUT/synth_clutter80" ]; then
+  for o in 028_skillet_lid 044_flat_screwdriver 062_dice; do  # sorted first: object ids 1-3, as in ycb_heldout
+    mkdir -p "$OUT/ycb_clutter/0_$o" && cp ../shared/data/ycb/$o/* "$OUT/ycb_clutter/0_$o/"
+  done
+  for o in 011_banana 013_apple 017_orange 037_scissors 050_medium_clamp 056_tennis_ball 061_foam_brick \
+           070-b_colored_wood_blocks 077_rubiks_cube; do
+    mkdir -p "$OUT/ycb_clutter/1_$o" && cp ../shared/data/ycb/$o/* "$OUT/ycb_clutter/1_$o/"
+  done
+  $OSOP synth --models "$OUT/ycb_clutter" --out "$OUT/synth_clutter80" --scenes 4 --images 20 --objects 8 --units m --seed 19 \
+    --backgrounds /usr/share/backgrounds
+  python3 -c "import json, sys; t = json.load(open(sys.argv[1])); json.dump([x for x in t if x['obj_id'] <= 3], open(sys.argv[2], 'w'))" \
+    "$OUT/synth_clutter80/test_targets_bop19.json" "$OUT/synth_clutter80/targets_heldout.json"
+fi
+CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_642x36")
+TARGETS="$OUT/synth_clutter80/targets_heldout.json" run ycb_clutter80_642x36_one "$OUT/synth_clutter80" --stage1-second-scale 0
+TARGETS="$OUT/synth_clutter80/targets_heldout.json" run ycb_clutter80_642x36_two_max "$OUT/synth_clutter80"
+TARGETS="$OUT/synth_clutter80/targets_heldout.json" run ycb_clutter80_642x36_two_grow "$OUT/synth_clutter80" --stage1-fuse grow
