@@ -218,6 +218,7 @@ TEST_F(PipelineTest, Stage1ScaleIsTheWholeImageForRgbAndHalfWithDepth) {
   EXPECT_EQ(o.stage1_second_scale_for(false), 0.5);  // RGB: a second pass at half, fused in
   EXPECT_EQ(o.stage1_second_scale_for(true), 0.0);   // RGB-D: the half-size pass alone
   o.stage1_scale = 0.25;
+  EXPECT_EQ(o.stage1_second_scale_for(false), 0.0);  // a first pass at half or less: no second at half
   pipeline::Estimator quarter(nets, o);
   EXPECT_EQ(quarter.estimate(rgb, K, nullptr, obj).mask_width, 80);
   EXPECT_EQ(quarter.estimate(rgb, K, &depth, obj).mask_width, 80);

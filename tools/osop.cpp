@@ -221,7 +221,7 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
                 "(0: auto, 1 for RGB and 0.5 with depth)")
       ->check(CLI::Range(0.0, 1.0))->capture_default_str();
   c->add_option("--stage1-second-scale", m.stage1_second_scale, "a second stage-1 pass at this input size, its map fused with the "
-                "first's (-1: auto, 0.5 for RGB and none with depth; 0: none)")
+                "first's (-1: auto, 0.5 for RGB when the first pass is larger, none with depth; 0: none)")
       ->check(CLI::Range(-1.0, 1.0))->capture_default_str();
   c->add_option("--stage1-fuse", m.stage1_fuse, "how the two stage-1 passes' maps are fused: max, mean, or grow (max, instances "
                 "started by the first pass only)")

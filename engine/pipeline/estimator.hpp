@@ -45,9 +45,11 @@ struct EstimatorOptions {
   // Max: the pixelwise maximum; Mean: the average; Grow: the maximum, but instances start
   // only where the first pass is confident (the second grows them, never adds one).
   // -1: auto — half the image for RGB (chosen on held-out renders, docs/results.md), none
-  // with depth (its first pass is already at half); 0: none.
+  // with depth or where the first pass is at half or less already; 0: none.
   double stage1_second_scale = -1;
-  double stage1_second_scale_for(bool depth) const { return stage1_second_scale >= 0 ? stage1_second_scale : depth ? 0.0 : 0.5; }
+  double stage1_second_scale_for(bool depth) const {
+    return stage1_second_scale >= 0 ? stage1_second_scale : depth || stage1_scale_for(depth) <= 0.5 ? 0.0 : 0.5;
+  }
   enum class Stage1Fuse { Max, Mean, Grow } stage1_fuse = Stage1Fuse::Max;
   float mask_threshold = 0.5f;
   // An instance's extent: the connected pixels above this around its pixels above
