@@ -29,7 +29,21 @@ pipeline::ObjectOptions tiny_bank() {
   return oo;
 }
 
-class PipelineTest : public VkTest {};
+class PipelineTest : public VkTest {
+ protected:
+  static constexpr Intrinsics kK{572.4, 573.6, 319.5, 239.5};
+  // The object tilted 0.6 rad about (1, 1, 0), its box centre on the optical axis at
+  // `distance_d` diameters, rendered on a 640 x 480 background (seed 5).
+  ObjectScene tilted_scene(const pipeline::ObjectModel& obj, double distance_d) {
+    Pose gt;
+    gt.R = Eigen::AngleAxisd(0.6, Eigen::Vector3d(1, 1, 0).normalized()).toRotationMatrix();
+    const Eigen::Vector3d c = ((obj.mesh.bbox_min + obj.mesh.bbox_max) * 0.5f).cast<double>();
+    gt.t = Eigen::Vector3d(0, 0, distance_d * obj.mesh.diameter) - gt.R * c;
+    Rasterizer raster(ctx(), sched());
+    std::mt19937_64 rng(5);
+    return render_object_scene(raster, raster.add_mesh(obj.mesh), kK, gt, 640, 480, rng);
+  }
+};
 
 TEST_F(PipelineTest, RejectsIntrinsicsThatDoNotFitTheImage) {
   EXPECT_THROW(pipeline::check_intrinsics({500, 500, 320, 240}, 160, 120), std::invalid_argument);
@@ -231,14 +245,8 @@ TEST_F(PipelineTest, SecondStage1PassFusesIntoTheFirstsMap) {
   if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
   const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, tiny_bank());
-  const Intrinsics K{572.4, 573.6, 319.5, 239.5};
-  Pose gt;
-  gt.R = Eigen::AngleAxisd(0.6, Eigen::Vector3d(1, 1, 0).normalized()).toRotationMatrix();
-  const Eigen::Vector3d c = ((obj.mesh.bbox_min + obj.mesh.bbox_max) * 0.5f).cast<double>();
-  gt.t = Eigen::Vector3d(0, 0, 4.0 * obj.mesh.diameter) - gt.R * c;
-  Rasterizer raster(ctx(), sched());
-  std::mt19937_64 rng(5);
-  const Image8 rgb = render_object_scene(raster, raster.add_mesh(obj.mesh), K, gt, 640, 480, rng).rgb;
+  const Intrinsics K = kK;
+  const Image8 rgb = tilted_scene(obj, 4.0).rgb;
   const auto run = [&](double first, double second, pipeline::EstimatorOptions::Stage1Fuse f) {
     pipeline::EstimatorOptions o;
     o.stage1_scale = first, o.stage1_second_scale = second, o.stage1_fuse = f;
@@ -272,14 +280,8 @@ TEST_F(PipelineTest, TemplatePoseEstimatesAreScoredBySimilarity) {
   if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
   const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, tiny_bank());
-  const Intrinsics K{572.4, 573.6, 319.5, 239.5};
-  Pose gt;
-  gt.R = Eigen::AngleAxisd(0.6, Eigen::Vector3d(1, 1, 0).normalized()).toRotationMatrix();
-  const Eigen::Vector3d c = ((obj.mesh.bbox_min + obj.mesh.bbox_max) * 0.5f).cast<double>();
-  gt.t = Eigen::Vector3d(0, 0, 6.0 * obj.mesh.diameter) - gt.R * c;
-  Rasterizer raster(ctx(), sched());
-  std::mt19937_64 rng(5);
-  const ObjectScene scene = render_object_scene(raster, raster.add_mesh(obj.mesh), K, gt, 640, 480, rng);
+  const Intrinsics K = kK;
+  const ObjectScene scene = tilted_scene(obj, 6.0);
   pipeline::EstimatorOptions eo;
   ASSERT_EQ(eo.rgb_pose, pipeline::EstimatorOptions::RgbPose::Template);
   eo.max_instances = 3;
