@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "io/image.hpp"
@@ -90,6 +91,54 @@ TEST(Image, DepthMustBeOneSixteenBitChannel) {
   const auto d = read_image16(d16.string(), &w, &h);
   ASSERT_EQ(d.size(), 64u);
   EXPECT_EQ(d[5], 1234);
+}
+
+// A JPEG with `segment` (marker, then payload) spliced in after its SOI marker.
+fs::path jpeg_with_segment(const std::string& name, uint8_t marker, const std::string& payload, const std::string& stray = "") {
+  const fs::path plain = fs::temp_directory_path() / "osop_plain.jpg";
+  Image8 img{8, 6, 3, std::vector<uint8_t>(8 * 6 * 3)};
+  for (size_t i = 0; i < img.pixels.size(); ++i) img.pixels[i] = uint8_t(i * 5);
+  write_image8(plain.string(), img);
+  std::ifstream in(plain, std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const size_t n = payload.size() + 2;
+  const std::string seg = stray + std::string{char(0xFF), char(marker), char(n >> 8), char(n & 0xFF)} + payload;
+  bytes.insert(2, seg);
+  const fs::path p = fs::temp_directory_path() / name;
+  std::ofstream(p, std::ios::binary).write(bytes.data(), std::streamsize(bytes.size()));
+  return p;
+}
+
+// OpenImageIO 2.4 strcmp's APP1 and APP13 identifiers, reading past a segment with no zero
+// byte (fuzz_image found it): osop refuses such files by name, whatever their extension,
+// and still reads the well-formed ones.
+TEST(Image, JpegSegmentWithoutTerminatedIdentifierIsRefused) {
+  const std::string exif("Exif\0\0II*\0\x08\0\0\0\0\0", 16);
+  const Image8 ok = read_image8(jpeg_with_segment("osop_exif.jpg", 0xE1, exif).string(), 3);
+  EXPECT_EQ(ok.width, 8);
+  EXPECT_EQ(ok.height, 6);
+  const std::string unterminated = "E" + std::string(40, '{') + "xif";
+  const std::vector<std::tuple<fs::path, std::string>> bad{
+      {jpeg_with_segment("osop_app1.jpg", 0xE1, unterminated), "APP1"},
+      {jpeg_with_segment("osop_app1_as.png", 0xE1, unterminated), "APP1"},
+      {jpeg_with_segment("osop_app13.jpg", 0xED, "Photoshop 3.0"), "APP13"},
+      {jpeg_with_segment("osop_app1_stray.jpg", 0xE1, "Exif", std::string("\x12\x34\xFF", 3)), "APP1"},
+  };
+  for (const auto& [p, needle] : bad) {
+    for (int depth = 0; depth < 2; ++depth) {
+      try {
+        int w = 0, h = 0;
+        if (depth) read_image16(p.string(), &w, &h);
+        else read_image8(p.string(), 3);
+        ADD_FAILURE() << p << " was read";
+      } catch (const std::runtime_error& e) {
+        const std::string m = e.what();
+        EXPECT_NE(m.find(p.filename().string()), std::string::npos) << m;
+        EXPECT_NE(m.find("malformed JPEG"), std::string::npos) << m;
+        EXPECT_NE(m.find(needle + " segment"), std::string::npos) << m;
+      }
+    }
+  }
 }
 
 TEST(Image, GreyPhotoBecomesGreyRgb) {

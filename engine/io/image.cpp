@@ -9,6 +9,8 @@
 
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
+#include <memory>
 #include <stdexcept>
 
 namespace osop {
@@ -21,11 +23,56 @@ void check_size(const std::string& path, const OIIO::ImageSpec& spec) {
     throw std::runtime_error("image '" + path + "' is " + std::to_string(spec.width) + "x" + std::to_string(spec.height) +
                              ": more than osop's limit of " + std::to_string(kMaxImagePixels / 1000000) + " megapixels (8192 x 8192)");
 }
+// OpenImageIO 2.4's JPEG reader compares each saved APP1 and APP13 segment with its known
+// identifiers ("Exif", XMP's URI, "Photoshop 3.0") by strcmp, so a segment with no zero
+// byte makes it read past libjpeg's buffer (found by fuzz_image). Every identifier those
+// segments carry by convention ends in a zero byte, so such a file is malformed: refused
+// here, before OpenImageIO sees it. The markers are walked as libjpeg's next_marker walks
+// them (bytes before a 0xFF skipped, fill bytes skipped) up to the start of scan. Applies
+// to any file that starts as a JPEG, whatever its extension (OpenImageIO tries every format).
+void check_jpeg_segments(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  const auto get = [&]() -> int { return f.get(); };  // EOF is -1
+  if (get() != 0xFF || get() != 0xD8) return;
+  for (;;) {
+    int c = get();
+    while (c != -1 && c != 0xFF) c = get();  // libjpeg skips (and warns of) stray bytes
+    while (c == 0xFF) c = get();             // fill bytes
+    if (c <= 0) {
+      if (c == -1) return;
+      continue;  // 0xFF00 is not a marker
+    }
+    if (c == 0xD9 || c == 0xDA || (c >= 0xD0 && c <= 0xD8) || c == 0x01) return;  // EOI, SOS, or no length
+    const int hi = get(), lo = get();
+    if (lo < 0) return;
+    const int length = hi * 256 + lo - 2;
+    if (length < 0) return;  // libjpeg refuses it itself
+    const std::streamoff at = f.tellg();
+    if (c == 0xE1 || c == 0xED) {
+      std::vector<char> data(static_cast<size_t>(length));
+      f.read(data.data(), length);
+      const auto end = data.begin() + f.gcount();
+      if (std::find(data.begin(), end, '\0') == end)
+        throw std::runtime_error("image '" + path + "' is a malformed JPEG: its APP" + std::to_string(c - 0xE0) +
+                                 " segment at byte " + std::to_string(at - 4) + " has no zero-terminated identifier");
+      if (f.gcount() < length) return;
+    } else if (!f.seekg(length, std::ios::cur)) {
+      return;
+    }
+  }
+}
+
+// Opens an image for reading, or throws naming the file and what is wrong with it.
+std::unique_ptr<OIIO::ImageInput> open_image(const std::string& path) {
+  check_jpeg_segments(path);
+  auto in = OIIO::ImageInput::open(path);
+  if (!in) throw std::runtime_error("cannot read image '" + path + "': " + OIIO::geterror());
+  return in;
+}
 }  // namespace
 
 Image8 read_image8(const std::string& path, int max_channels) {
-  auto in = OIIO::ImageInput::open(path);
-  if (!in) throw std::runtime_error("cannot read image '" + path + "': " + OIIO::geterror());
+  auto in = open_image(path);
   const OIIO::ImageSpec& spec = in->spec();
   check_size(path, spec);
   Image8 img;
@@ -68,8 +115,7 @@ void write_image16(const std::string& path, int width, int height, const std::ve
 }
 
 std::vector<uint16_t> read_image16(const std::string& path, int* width, int* height) {
-  auto in = OIIO::ImageInput::open(path);
-  if (!in) throw std::runtime_error("cannot read image '" + path + "': " + OIIO::geterror());
+  auto in = open_image(path);
   const OIIO::ImageSpec& spec = in->spec();
   check_size(path, spec);
   // A depth map is one channel of 16-bit (or wider) integers: an 8-bit or colour image

@@ -76,7 +76,7 @@ std::vector<float> dequantize_cells(const QuantizedCells& q, int channels) {
 }
 
 PretrainedCells::PretrainedCells(vk::Context& ctx, vk::Scheduler& sched, const nn::WeightFile& w, PretrainedCellsOptions o)
-    : ctx_(ctx), sched_(sched), o_(o), net_(ctx, sched, w), arena_(ctx) {
+    : sched_(sched), o_(o), net_(ctx, sched, w), arena_(ctx) {
   if (o_.block >= net_.blocks()) throw vk::Error("pretrained cells: block " + std::to_string(o_.block) + " is not in the weights");
   if (o_.input < 16 || o_.cells < 1 || o_.batch < 1) throw vk::Error("pretrained cells: input >= 16, cells >= 1, batch >= 1");
   channels_ = block_channels(o_.block);

@@ -54,7 +54,6 @@ class PretrainedCells {
   std::vector<float> describe(const std::vector<Image8>& crops);
 
  private:
-  vk::Context& ctx_;
   vk::Scheduler& sched_;
   PretrainedCellsOptions o_;
   MobileNetV2 net_;

@@ -146,15 +146,15 @@ std::vector<TileTiming> time_tiles(vk::Context& ctx, vk::Scheduler& sched, const
     p.flops = conv->flops(s, s);
   } else {
     const bool nt = kernel == "gemm_nt";
-    const uint32_t n = kGemmSize;
-    const size_t elems = size_t(n) * n;
+    constexpr uint32_t n = kGemmSize;  // constants: the lambdas below use them without capturing
+    constexpr size_t elems = size_t(n) * n;
     for (const char* name : {"tune A", "tune B", "tune C"}) keep.emplace_back(ctx, elems * 4, vk::MemoryUsage::Device, name);
     sched.upload(keep[0], random_values(elems, 1).data(), elems * 4);
     sched.upload(keep[1], random_values(elems, 2).data(), elems * 4);
-    p.record = [&, nt, n](vk::Recorder& r, const vk::Tile& t) {
+    p.record = [&, nt](vk::Recorder& r, const vk::Tile& t) {
       gemm(ctx, r, matrix(keep[0], n, n), matrix(keep[1], n, n), matrix(keep[2], n, n), nt, 1.0f, 0.0f, {t[0], t[1], t[2]});
     };
-    p.output = [&, elems] { return sched.download<float>(keep[2], elems); };
+    p.output = [&] { return sched.download<float>(keep[2], elems); };
     p.flops = 2.0 * n * n * double(n);
   }
   std::vector<float> reference;
