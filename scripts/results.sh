@@ -58,6 +58,9 @@ run synth_rgbd_kabsch_hyp25_icp "$OUT/synth_lmo" --depth --hypotheses 25 --icp  
 # Held-out stage metrics (GT-fed), real LM-O and synthetic; then textured renders of six
 # YCB training objects (the evidence stage 2's default was chosen on, docs/networks.md).
 $OSOP eval-stages --dataset "$LMO" "${CACHE[@]}" "${TPL[@]}" | tee "$OUT/stages_lmo.txt"
+# Session 15: the same with stage 1's whole-image pass alone (session 13's default), to see
+# per stage what the second pass does on real photos (docs/results.md, session 15).
+$OSOP eval-stages --dataset "$LMO" "${CACHE[@]}" "${TPL[@]}" --stage1-second-scale 0 | tee "$OUT/stages_lmo_one_pass.txt"
 $OSOP eval-stages --dataset "$OUT/synth_lmo" "${CACHE[@]}" "${TPL[@]}" | tee "$OUT/stages_synth.txt"
 if [ ! -d "$OUT/synth_ycb" ]; then
   mkdir -p "$OUT/ycb6"
