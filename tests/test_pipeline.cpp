@@ -240,7 +240,8 @@ TEST_F(PipelineTest, Stage1ScaleIsTheWholeImageForRgbAndHalfWithDepth) {
 
 // A second stage-1 pass fuses into the first's map at the first's size: max is never
 // below either pass (each checked against its own run), mean lies between them, grow is
-// max with the first pass's map kept for seeding instances.
+// max with the first pass's map kept for seeding instances, frame is max with each
+// instance boxed by the first pass's pixels of its component.
 TEST_F(PipelineTest, SecondStage1PassFusesIntoTheFirstsMap) {
   if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
@@ -255,8 +256,10 @@ TEST_F(PipelineTest, SecondStage1PassFusesIntoTheFirstsMap) {
   using F = pipeline::EstimatorOptions::Stage1Fuse;
   const auto whole = run(1.0, 0, F::Max), half = run(0.5, 0, F::Max);
   const auto fmax = run(1.0, 0.5, F::Max), fmean = run(1.0, 0.5, F::Mean), fgrow = run(1.0, 0.5, F::Grow);
-  EXPECT_TRUE(fmax.seed_mask.empty());
-  ASSERT_EQ(fgrow.seed_mask.size(), whole.mask.size());  // Grow: instances start where the first pass alone is confident
+  const auto fframe = run(1.0, 0.5, F::Frame);
+  EXPECT_TRUE(fmax.first_pass_mask.empty());
+  ASSERT_EQ(fgrow.first_pass_mask.size(), whole.mask.size());  // Grow: instances start where the first pass alone is confident
+  ASSERT_EQ(fframe.first_pass_mask.size(), whole.mask.size());
   ASSERT_EQ(fgrow.mask.size(), fmax.mask.size());
   ASSERT_EQ(fmax.mask_width, whole.mask_width);
   ASSERT_EQ(fmax.mask.size(), whole.mask.size());
@@ -266,10 +269,35 @@ TEST_F(PipelineTest, SecondStage1PassFusesIntoTheFirstsMap) {
     ASSERT_NEAR(fmax.mask[i], std::max(whole.mask[i], up[i]), 1e-5) << i;
     ASSERT_NEAR(fmean.mask[i], 0.5f * (whole.mask[i] + up[i]), 1e-5) << i;
     ASSERT_NEAR(fgrow.mask[i], fmax.mask[i], 1e-5) << i;
-    ASSERT_NEAR(fgrow.seed_mask[i], whole.mask[i], 1e-5) << i;
+    ASSERT_NEAR(fgrow.first_pass_mask[i], whole.mask[i], 1e-5) << i;
+    ASSERT_NEAR(fframe.mask[i], fmax.mask[i], 1e-5) << i;
+    ASSERT_NEAR(fframe.first_pass_mask[i], whole.mask[i], 1e-5) << i;
     differs = std::max(differs, double(std::abs(whole.mask[i] - up[i])));
   }
   EXPECT_GT(differs, 0.05) << "the two passes' maps should differ somewhere";
+  // Frame: an instance's box is that of the first pass's pixels (above the grow threshold)
+  // of its component, unless they are too few.
+  const pipeline::EstimatorOptions d;
+  const float thr = std::min(d.mask_grow_threshold, d.mask_threshold);
+  const double sx = double(rgb.width) / fframe.mask_width, sy = double(rgb.height) / fframe.mask_height;
+  ASSERT_FALSE(fframe.estimates.empty());
+  int checked = 0, narrower = 0;
+  for (const auto& e : fframe.estimates) {
+    int x0 = fframe.mask_width, y0 = fframe.mask_height, x1 = -1, y1 = -1, n = 0;
+    for (int i : e.stage1_pixels)
+      if (whole.mask[size_t(i)] > thr) {
+        const int x = i % fframe.mask_width, y = i / fframe.mask_width;
+        x0 = std::min(x0, x), y0 = std::min(y0, y), x1 = std::max(x1, x), y1 = std::max(y1, y), ++n;
+      }
+    if (n < d.min_instance_pixels) continue;
+    EXPECT_EQ(e.bbox[0], int(std::floor(x0 * sx)));
+    EXPECT_EQ(e.bbox[1], int(std::floor(y0 * sy)));
+    EXPECT_EQ(e.bbox[2], int(std::ceil((x1 + 1) * sx)) - e.bbox[0]);
+    EXPECT_EQ(e.bbox[3], int(std::ceil((y1 + 1) * sy)) - e.bbox[1]);
+    ++checked, narrower += size_t(n) < e.stage1_pixels.size();
+  }
+  EXPECT_GT(checked, 0);
+  EXPECT_GT(narrower, 0) << "the fused components should reach beyond the first pass somewhere";
 }
 
 // RGB with the template pose (the default) has no stage-3 inliers to score by: its

@@ -95,8 +95,8 @@ pipeline::ObjectOptions object_options(const ModelArgs& m, const std::string& un
 
 pipeline::EstimatorOptions::Stage1Fuse stage1_fuse(const std::string& s) {
   using F = pipeline::EstimatorOptions::Stage1Fuse;
-  check_member("stage1_fuse", s, {"max", "mean", "grow"});
-  return s == "mean" ? F::Mean : s == "grow" ? F::Grow : F::Max;
+  check_member("stage1_fuse", s, {"max", "mean", "grow", "frame"});
+  return s == "mean" ? F::Mean : s == "grow" ? F::Grow : s == "frame" ? F::Frame : F::Max;
 }
 
 pipeline::EstimatorOptions estimator_options(const ModelArgs& m) {

@@ -223,9 +223,9 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
   c->add_option("--stage1-second-scale", m.stage1_second_scale, "a second stage-1 pass at this input size, its map fused with the "
                 "first's (-1: auto, 0.5 for RGB when the first pass is larger, none with depth; 0: none)")
       ->check(CLI::Range(-1.0, 1.0))->capture_default_str();
-  c->add_option("--stage1-fuse", m.stage1_fuse, "how the two stage-1 passes' maps are fused: max, mean, or grow (max, instances "
-                "started by the first pass only)")
-      ->check(CLI::IsMember({"max", "mean", "grow"}))->capture_default_str();
+  c->add_option("--stage1-fuse", m.stage1_fuse, "how the two stage-1 passes' maps are fused: max, mean, grow (max, instances "
+                "started by the first pass only) or frame (max, instances framed by the first pass)")
+      ->check(CLI::IsMember({"max", "mean", "grow", "frame"}))->capture_default_str();
   c->add_option("--max-instances", m.max_instances, "stage-1 components tried per object and image, largest first")
       ->check(CLI::Range(1, 100))->capture_default_str();
 }
@@ -287,7 +287,7 @@ Command add_eval_stages(CLI::App& app) {
   c->add_option("--mask-grow", a->mask_grow, "as estimate's --mask-grow")->check(CLI::Range(0.0, 1.0))->capture_default_str();
   c->add_option("--stage1-scale", a->stage1_scale, "as estimate's --stage1-scale")->check(CLI::Range(0.0, 1.0))->capture_default_str();
   c->add_option("--stage1-second-scale", a->stage1_second_scale, "as estimate's --stage1-second-scale")->check(CLI::Range(-1.0, 1.0))->capture_default_str();
-  c->add_option("--stage1-fuse", a->stage1_fuse, "as estimate's --stage1-fuse")->check(CLI::IsMember({"max", "mean", "grow"}))->capture_default_str();
+  c->add_option("--stage1-fuse", a->stage1_fuse, "as estimate's --stage1-fuse")->check(CLI::IsMember({"max", "mean", "grow", "frame"}))->capture_default_str();
   c->add_option("--framing", a->framing, "template framing: bbox (as the estimator crops) or sphere")
       ->check(CLI::IsMember({"bbox", "sphere"}))->capture_default_str();
   c->add_option("--pretrained", a->pretrained, "TFLite MobileNetV2 for the untrained-cells floor (default: ../shared/data/pretrained)");

@@ -287,9 +287,29 @@ void Estimator::run_stage1(const Image8& rgb, bool depth, const ObjectModel& obj
   int w2 = 0, h2 = 0;
   const std::vector<float> second = pass(second_scale, &w2, &h2);
   const std::vector<float> up = resize_bilinear(second, w2, h2, res.mask_width, res.mask_height);
-  if (o_.stage1_fuse == EstimatorOptions::Stage1Fuse::Grow) res.seed_mask = res.mask;
+  using F = EstimatorOptions::Stage1Fuse;
+  if (o_.stage1_fuse == F::Grow || o_.stage1_fuse == F::Frame) res.first_pass_mask = res.mask;
   for (size_t i = 0; i < res.mask.size(); ++i)
     res.mask[i] = o_.stage1_fuse == EstimatorOptions::Stage1Fuse::Mean ? 0.5f * (res.mask[i] + up[i]) : std::max(res.mask[i], up[i]);
+}
+
+// The pixels of component c where the first pass's map is above the grow threshold (the
+// threshold itself where growing is off), with their box and mean.
+Component Estimator::first_pass_part(const Component& c, const EstimateResult& res) const {
+  const float thr = o_.mask_grow_threshold >= 0 ? std::min(o_.mask_grow_threshold, o_.mask_threshold) : o_.mask_threshold;
+  Component p;
+  p.x0 = res.mask_width, p.y0 = res.mask_height, p.x1 = p.y1 = -1;
+  double sum = 0;
+  for (int i : c.indices) {
+    const float v = res.first_pass_mask[size_t(i)];
+    if (v <= thr) continue;
+    const int x = i % res.mask_width, y = i / res.mask_width;
+    p.x0 = std::min(p.x0, x), p.y0 = std::min(p.y0, y), p.x1 = std::max(p.x1, x), p.y1 = std::max(p.y1, y);
+    p.indices.push_back(i), sum += v;
+  }
+  p.pixels = int(p.indices.size());
+  p.mean = p.pixels ? sum / p.pixels : 0;
+  return p;
 }
 
 // A component's square crop (side = bbox / crop_fill, as the bank frames its templates)
@@ -297,10 +317,17 @@ void Estimator::run_stage1(const Image8& rgb, bool depth, const ObjectModel& obj
 Estimator::Instance Estimator::crop_instance(const Component& c, const Image8& rgb, const EstimateResult& res, double enlarge) const {
   const int w1 = res.mask_width, h1 = res.mask_height;
   const double sx = double(rgb.width) / w1, sy = double(rgb.height) / h1;
+  // Stage1Fuse::Frame: the box and mask from the first pass's pixels of the component.
+  const Component part = o_.stage1_fuse == EstimatorOptions::Stage1Fuse::Frame && !res.first_pass_mask.empty()
+                             ? first_pass_part(c, res)
+                             : Component{};
+  const bool framed_by_first = part.pixels >= std::max(1, o_.min_instance_pixels);
+  const Component& f = framed_by_first ? part : c;
+  const std::vector<float>& map = framed_by_first ? res.first_pass_mask : res.mask;
   Instance in;
   Estimate& e = in.estimate;
-  e.bbox[0] = int(std::floor(c.x0 * sx)), e.bbox[1] = int(std::floor(c.y0 * sy));
-  e.bbox[2] = int(std::ceil((c.x1 + 1) * sx)) - e.bbox[0], e.bbox[3] = int(std::ceil((c.y1 + 1) * sy)) - e.bbox[1];
+  e.bbox[0] = int(std::floor(f.x0 * sx)), e.bbox[1] = int(std::floor(f.y0 * sy));
+  e.bbox[2] = int(std::ceil((f.x1 + 1) * sx)) - e.bbox[0], e.bbox[3] = int(std::ceil((f.y1 + 1) * sy)) - e.bbox[1];
   const double side = std::max(o_.min_crop_side, std::max(e.bbox[2], e.bbox[3]) / o_.crop_fill) * enlarge;
   e.crop = square_crop(e.bbox[0] + e.bbox[2] / 2.0 - 0.5, e.bbox[1] + e.bbox[3] / 2.0 - 0.5, side, T);
   in.patch = sample_crop(rgb, e.crop);
@@ -309,7 +336,7 @@ Estimator::Instance Estimator::crop_instance(const Component& c, const Image8& r
   Crop cm = e.crop;
   cm.x0 = e.crop.x0 / sx, cm.y0 = e.crop.y0 / sy, cm.scale = e.crop.scale * sx;
   std::vector<float> only(res.mask.size(), 0.0f);
-  for (int i : c.indices) only[size_t(i)] = res.mask[size_t(i)];
+  for (int i : f.indices) only[size_t(i)] = map[size_t(i)];
   e.crop_mask = sample_crop(only, w1, h1, cm);
   e.stage1_pixels = c.indices;
   e.stage1_score = c.mean;
@@ -419,8 +446,9 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
 
   Verifier verifier(n_, obj.mesh);
   int instances = 0;
+  const bool seeded = o_.stage1_fuse == EstimatorOptions::Stage1Fuse::Grow && !res.first_pass_mask.empty();
   for (const Component& c : components(res.mask, res.mask_width, res.mask_height, o_.mask_threshold, o_.mask_grow_threshold,
-                                               res.seed_mask.empty() ? nullptr : &res.seed_mask)) {
+                                               seeded ? &res.first_pass_mask : nullptr)) {
     if (c.pixels < o_.min_instance_pixels || instances >= o_.max_instances) break;
     ++instances;
     t.restart();  // stage 2, on the crop (or the enlarged crop) whose best template matches best

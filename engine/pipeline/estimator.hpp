@@ -43,14 +43,18 @@ struct EstimatorOptions {
   // fused with it: at the whole image stage 1 finds small objects but splits large ones into
   // fragments, at half it keeps large ones whole; the fused map has both.
   // Max: the pixelwise maximum; Mean: the average; Grow: the maximum, but instances start
-  // only where the first pass is confident (the second grows them, never adds one).
+  // only where the first pass is confident (the second grows them, never adds one); Frame:
+  // the maximum finds the instances, each framed and masked by the first pass's pixels in
+  // it (those above the grow threshold; the fused ones where fewer than min_instance_pixels):
+  // on real photos the resampled half-size map widens small objects' crops into the clutter
+  // beside them (docs/results.md, session 15).
   // -1: auto — half the image for RGB (chosen on held-out renders, docs/results.md), none
   // with depth or where the first pass is at half or less already; 0: none.
   double stage1_second_scale = -1;
   double stage1_second_scale_for(bool depth) const {
     return stage1_second_scale >= 0 ? stage1_second_scale : depth || stage1_scale_for(depth) <= 0.5 ? 0.0 : 0.5;
   }
-  enum class Stage1Fuse { Max, Mean, Grow } stage1_fuse = Stage1Fuse::Max;
+  enum class Stage1Fuse { Max, Mean, Grow, Frame } stage1_fuse = Stage1Fuse::Max;
   float mask_threshold = 0.5f;
   // An instance's extent: the connected pixels above this around its pixels above
   // mask_threshold (hysteresis). A mask confident on only part of an object would
@@ -129,7 +133,9 @@ struct EstimateResult {
   std::vector<float> mask;          // stage-1 probabilities at mask_width x mask_height
   int mask_width = 0, mask_height = 0;
   StageTimes times;
-  std::vector<float> seed_mask;  // Stage1Fuse::Grow: the first pass's map, where instances start (else empty)
+  // The first pass's map where the fusion uses it (Grow: instances start there; Frame: it
+  // frames them), else empty.
+  std::vector<float> first_pass_mask;
   std::vector<std::pair<std::string, double>> stage1_layers_ms;  // with options.profile
 };
 
@@ -160,6 +166,7 @@ class Estimator {
   };
   void run_stage1(const Image8& rgb, bool depth, const ObjectModel& obj, EstimateResult& res);
   Instance crop_instance(const Component& c, const Image8& rgb, const EstimateResult& res, double enlarge = 1.0) const;
+  Component first_pass_part(const Component& c, const EstimateResult& res) const;
   // Stages 3-4 for template `ti`: the matches, then PnP (RGB) or Kabsch (RGB-D) and the
   // score hypotheses are ranked by; nothing when no pose is found.
   std::optional<Fit> solve(const Estimate& base, const nets::Levels& patch, int ti, const std::vector<float>& sim, bool verify,
