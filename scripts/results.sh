@@ -208,3 +208,11 @@ CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_642x36")
 TARGETS="$OUT/synth_clutter80/targets_heldout.json" run ycb_clutter80_642x36_one "$OUT/synth_clutter80" --stage1-second-scale 0
 TARGETS="$OUT/synth_clutter80/targets_heldout.json" run ycb_clutter80_642x36_two_max "$OUT/synth_clutter80"
 TARGETS="$OUT/synth_clutter80/targets_heldout.json" run ycb_clutter80_642x36_two_grow "$OUT/synth_clutter80" --stage1-fuse grow
+
+# Session 15: --stage1-fuse frame (max finds the instances, the whole-image pass frames and
+# masks each), the candidate the per-stage LM-O figures point to; held-out 80 first (behind
+# max by 0.040 there, so not adopted and the other two sets not run), then LM-O once.
+CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_642x36")
+run ycb_heldout80_642x36_two_frame "$OUT/synth_ycb_heldout80" --stage1-fuse frame
+CACHE=(--cache "$OUT/cache_642x36")
+run lmo_rgb_642x36_two_frame "$LMO" --stage1-fuse frame
