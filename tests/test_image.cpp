@@ -12,6 +12,7 @@
 
 #include "io/image.hpp"
 #include "io/text_file.hpp"
+#include "jpeg_samples.hpp"
 
 #include <sys/stat.h>
 #include <unistd.h>
@@ -93,19 +94,14 @@ TEST(Image, DepthMustBeOneSixteenBitChannel) {
   EXPECT_EQ(d[5], 1234);
 }
 
-// A JPEG with `segment` (marker, then payload) spliced in after its SOI marker.
+// A small JPEG with a segment (marker, then payload) spliced in after its SOI marker.
 fs::path jpeg_with_segment(const std::string& name, uint8_t marker, const std::string& payload, const std::string& stray = "") {
   const fs::path plain = fs::temp_directory_path() / "osop_plain.jpg";
   Image8 img{8, 6, 3, std::vector<uint8_t>(8 * 6 * 3)};
   for (size_t i = 0; i < img.pixels.size(); ++i) img.pixels[i] = uint8_t(i * 5);
   write_image8(plain.string(), img);
-  std::ifstream in(plain, std::ios::binary);
-  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  const size_t n = payload.size() + 2;
-  const std::string seg = stray + std::string{char(0xFF), char(marker), char(n >> 8), char(n & 0xFF)} + payload;
-  bytes.insert(2, seg);
   const fs::path p = fs::temp_directory_path() / name;
-  std::ofstream(p, std::ios::binary).write(bytes.data(), std::streamsize(bytes.size()));
+  write_jpeg_with_segment(plain, p, marker, payload, stray);
   return p;
 }
 
@@ -113,8 +109,7 @@ fs::path jpeg_with_segment(const std::string& name, uint8_t marker, const std::s
 // byte (fuzz_image found it): osop refuses such files by name, whatever their extension,
 // and still reads the well-formed ones.
 TEST(Image, JpegSegmentWithoutTerminatedIdentifierIsRefused) {
-  const std::string exif("Exif\0\0II*\0\x08\0\0\0\0\0", 16);
-  const Image8 ok = read_image8(jpeg_with_segment("osop_exif.jpg", 0xE1, exif).string(), 3);
+  const Image8 ok = read_image8(jpeg_with_segment("osop_exif.jpg", 0xE1, kExifPayload).string(), 3);
   EXPECT_EQ(ok.width, 8);
   EXPECT_EQ(ok.height, 6);
   const std::string unterminated = "E" + std::string(40, '{') + "xif";

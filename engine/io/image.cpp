@@ -31,19 +31,18 @@ void check_size(const std::string& path, const OIIO::ImageSpec& spec) {
 // them (bytes before a 0xFF skipped, fill bytes skipped) up to the start of scan. Applies
 // to any file that starts as a JPEG, whatever its extension (OpenImageIO tries every format).
 void check_jpeg_segments(const std::string& path) {
-  std::ifstream f(path, std::ios::binary);
-  const auto get = [&]() -> int { return f.get(); };  // EOF is -1
-  if (get() != 0xFF || get() != 0xD8) return;
+  std::ifstream f(path, std::ios::binary);  // f.get(): a byte, or -1 at the end
+  if (f.get() != 0xFF || f.get() != 0xD8) return;
   for (;;) {
-    int c = get();
-    while (c != -1 && c != 0xFF) c = get();  // libjpeg skips (and warns of) stray bytes
-    while (c == 0xFF) c = get();             // fill bytes
+    int c = f.get();
+    while (c != -1 && c != 0xFF) c = f.get();  // libjpeg skips (and warns of) stray bytes
+    while (c == 0xFF) c = f.get();             // fill bytes
     if (c <= 0) {
       if (c == -1) return;
       continue;  // 0xFF00 is not a marker
     }
     if (c == 0xD9 || c == 0xDA || (c >= 0xD0 && c <= 0xD8) || c == 0x01) return;  // EOI, SOS, or no length
-    const int hi = get(), lo = get();
+    const int hi = f.get(), lo = f.get();
     if (lo < 0) return;
     const int length = hi * 256 + lo - 2;
     if (length < 0) return;  // libjpeg refuses it itself

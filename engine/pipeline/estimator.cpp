@@ -290,7 +290,7 @@ void Estimator::run_stage1(const Image8& rgb, bool depth, const ObjectModel& obj
   using F = EstimatorOptions::Stage1Fuse;
   if (o_.stage1_fuse == F::Grow || o_.stage1_fuse == F::Frame) res.first_pass_mask = res.mask;
   for (size_t i = 0; i < res.mask.size(); ++i)
-    res.mask[i] = o_.stage1_fuse == EstimatorOptions::Stage1Fuse::Mean ? 0.5f * (res.mask[i] + up[i]) : std::max(res.mask[i], up[i]);
+    res.mask[i] = o_.stage1_fuse == F::Mean ? 0.5f * (res.mask[i] + up[i]) : std::max(res.mask[i], up[i]);
 }
 
 // The pixels of component c where the first pass's map is above the grow threshold (the

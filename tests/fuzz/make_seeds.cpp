@@ -15,6 +15,7 @@
 #include "nn/safetensors.hpp"
 #include "render/mesh.hpp"
 #include "render/template_bank.hpp"
+#include "../jpeg_samples.hpp"
 #include "../mesh_samples.hpp"
 #include "../tflite_tiny_model.hpp"
 
@@ -78,13 +79,8 @@ void image_files() {
   for (size_t i = 0; i < rgb.pixels.size(); ++i) rgb.pixels[i] = uint8_t(i * 7);
   write_image8(seed("image", "rgb.png").string(), rgb);
   write_image8(seed("image", "rgb.jpg").string(), rgb);
-  {  // the same JPEG with an Exif segment (APP1) after SOI: the metadata path
-    std::ifstream in(seed("image", "rgb.jpg"), std::ios::binary);
-    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    const std::string exif("\xFF\xE1\0\x12" "Exif\0\0II*\0\x08\0\0\0\0\0", 20);
-    bytes.insert(2, exif);
-    std::ofstream(seed("image", "rgb_exif.jpg"), std::ios::binary).write(bytes.data(), std::streamsize(bytes.size()));
-  }
+  // The same JPEG with an Exif segment (APP1) after SOI: the metadata path.
+  test::write_jpeg_with_segment(seed("image", "rgb.jpg"), seed("image", "rgb_exif.jpg"), 0xE1, test::kExifPayload);
   Image8 grey{5, 5, 1, std::vector<uint8_t>(25, 90)};
   write_image8(seed("image", "grey.png").string(), grey);
   std::vector<uint16_t> depth(7 * 4);
