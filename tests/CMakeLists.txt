@@ -128,6 +128,11 @@ gtest_discover_tests(test_weights PROPERTIES ENVIRONMENT "OSOP_TUNE=0" DISCOVERY
 # The engine's networks against the trainer's stored input/output pair (assets/weights).
 osop_test(test_nets)
 target_compile_definitions(test_nets PRIVATE OSOP_ASSETS="${PROJECT_SOURCE_DIR}/assets")
+# Stage 2's trained cell head on the host (no device): formula, identity start, shipped pair.
+add_executable(test_cell_head test_cell_head.cpp)
+target_link_libraries(test_cell_head PRIVATE osop GTest::gtest_main)
+target_compile_definitions(test_cell_head PRIVATE OSOP_ASSETS="${PROJECT_SOURCE_DIR}/assets")
+gtest_discover_tests(test_cell_head DISCOVERY_TIMEOUT 60)
 # With the trainer built: freshly initialised networks (random batch-norm statistics, so
 # the folding is exercised) exported by libtorch, then the same parity check on them.
 if(OSOP_BUILD_TRAINER)

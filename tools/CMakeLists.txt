@@ -37,7 +37,7 @@ endif()
 
 if(OSOP_BUILD_TRAINER)
   find_package(Torch REQUIRED)
-  add_executable(osop-train train/osop_train.cpp train/models.cpp train/data.cpp train/stages.cpp)
+  add_executable(osop-train train/osop_train.cpp train/models.cpp train/data.cpp train/stages.cpp train/cells_stage.cpp)
   target_include_directories(osop-train PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(osop-train PRIVATE OSOP_SHARED_DATA="${OSOP_SHARED_DATA}")
   target_compile_options(osop-train PRIVATE -Wno-unused-variable -Wno-sign-compare)

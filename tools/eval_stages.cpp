@@ -114,6 +114,9 @@ struct Floor {
   std::map<int, std::vector<float>> bank;  // object -> every template's descriptor
   std::vector<double> errors[2];           // background left in, ground-truth mask applied
   const nets::PretrainedCells* template_masked = nullptr;  // these cells, each template's weighted by its mask (nets::weight_cells)
+  // The templates' descriptors where they differ from the query's (the cell head weights the
+  // query's cells only); empty: `describe`.
+  std::function<std::vector<float>(const std::vector<Image8>&)> describe_bank = {};
 };
 
 std::function<std::vector<float>(const std::vector<Image8>&)> per_image(std::vector<float> (*f)(const Image8&)) {
@@ -191,6 +194,25 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
   } else {
     std::fprintf(stderr, "eval-stages: %s is absent: no pretrained-cells row\n", pretrained.c_str());
   }
+  // The trained cell head (osop-train stage2m) on the estimator's own cells, when the weights
+  // have one: the row that says what training added to the untrained cells above.
+  if (nets.cells && nets.cell_head) {
+    nets::PretrainedCells& c = *nets.cells;
+    const nets::CellHead& h = *nets.cell_head;
+    const int C = c.options().cells;
+    floors.push_back({"  trained cell head on the cells (" + std::to_string(c.options().input) + "^2), template-weighted",
+                      [&c, &h, C](const std::vector<Image8>& imgs) {
+                        std::vector<float> d = c.describe(imgs);
+                        for (size_t i = 0; i < imgs.size(); ++i) h.project_query(d.data() + i * size_t(c.dim()), C);
+                        return d;
+                      },
+                      {}, {}, nets.cells.get(),
+                      [&c, &h, C](const std::vector<Image8>& imgs) {
+                        std::vector<float> d = c.describe(imgs);
+                        h.project(d.data(), imgs.size(), C);
+                        return d;
+                      }});
+  }
   const auto model_file = [&](int obj_id) {
     return a.from_source ? bop::source_model_path(a.dataset, obj_id) : bop::model_path(a.dataset, obj_id);
   };
@@ -202,6 +224,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
   // Stage 2 on the detected instances, one factor at a time: [0] stage 1's crop without a
   // mask, [1] stage 1's crop with the GT mask, [2] the GT crop with stage 1's mask.
   std::vector<double> own_crop_unmasked, own_crop_gt_mask, gt_crop_own_mask;
+  std::vector<double> gt_crop_as_run[2];  // the estimator's stage 2 on every GT crop: background in, GT mask
   double crop_tp = 0, crop_fp = 0, crop_fn = 0;  // stage 1's mask in its own crop against the GT visible mask
   std::vector<double> crop_side_ratio, crop_offset;  // stage 1's crop against the GT crop: side ratio, centre offset / GT side
   double within2 = 0, matched = 0, decoded = 0, decoded_right = 0;
@@ -233,6 +256,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
         oo.onboard.views.framing = a.framing == "sphere" ? TemplateViewOptions::Framing::Sphere : TemplateViewOptions::Framing::BoundingBox;
         oo.cache_dir = (fs::path(a.cache) / ("obj_" + bop::id6(g.obj_id))).string();
         oo.cells_template_masked = cells_template_masked(a.cells_weight, /*with_depth=*/false);  // eval-stages is RGB
+        oo.cells_head = a.cells_head == "trained";
         objs[g.obj_id] = std::make_unique<pipeline::ObjectModel>(
             pipeline::load_object(nets, model_file(g.obj_id), oo));
         raster_ids[g.obj_id] = raster.add_mesh(objs[g.obj_id]->mesh);
@@ -324,6 +348,10 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
       const size_t best = size_t(std::max_element(sim.begin(), sim.end()) - sim.begin());
       rot_errors.push_back(rotation_angle_deg(obj.bank.views[best].pose.R, R_view));
       const Image8 patch_masked = masked(patch, pmask);
+      for (int m = 0; m < 2; ++m) {  // the acceptance row: stage 2 exactly as the estimator runs it, on the GT crop
+        const std::vector<float> s = (m ? est_default : est_unmasked).match_templates(patch, m ? pmask : std::vector<float>{}, obj).similarities;
+        gt_crop_as_run[m].push_back(rotation_angle_deg(obj.bank.views[size_t(std::max_element(s.begin(), s.end()) - s.begin())].pose.R, R_view));
+      }
       for (Floor& f : floors) {
         if (!f.bank.count(t.obj_id)) {
           // Every template's maps, rendered again (the object keeps a slim bank).
@@ -332,7 +360,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
           std::vector<Image8> templ;
           for (size_t i = 0; i < count; ++i)
             templ.push_back(full.rgb_image(i));
-          f.bank[t.obj_id] = f.describe(templ);
+          f.bank[t.obj_id] = f.describe_bank ? f.describe_bank(templ) : f.describe(templ);
           if (f.template_masked)
             pipeline::weight_cells_by_template_masks(f.bank[t.obj_id], pipeline::template_cell_coverage(full, *f.template_masked),
                                                      *f.template_masked);
@@ -418,6 +446,13 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
                 "(quartiles)\n", sr[0], sr[1], sr[2], off[0], off[1], off[2]);
     std::printf("           stage 1's mask in its own crop: precision %.3f recall %.3f IoU %.3f\n", crop_tp / std::max(1.0, crop_tp + crop_fp),
                 crop_tp / std::max(1.0, crop_tp + crop_fn), crop_tp / std::max(1.0, crop_tp + crop_fp + crop_fn));
+  }
+  {
+    const Summary in = summarise(gt_crop_as_run[0]), gm = summarise(gt_crop_as_run[1]);
+    std::printf("stage 2  the estimator's stage 2 on every GT crop (as run: cells %s), background left in | GT mask applied:\n"
+                "         %-58s %6.1f / %5.1f / %5.1f | %6.1f / %5.1f / %5.1f\n",
+                objs.empty() || !objs.begin()->second->cells_headed ? "untrained" : "through the trained head", "", in.median, in.under15,
+                in.under30, gm.median, gm.under15, gm.under30);
   }
   std::printf("stage 2  floors on the same crops and bank (median deg / %% < 15 / %% < 30), background left in | GT mask applied:\n");
   for (const Floor& f : floors) {

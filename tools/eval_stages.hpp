@@ -24,6 +24,7 @@ struct EvalStagesArgs {
   double stage1_second_scale = pipeline::EstimatorOptions{}.stage1_second_scale;  // the estimator's --stage1-second-scale
   std::string stage1_fuse = "max";  // the estimator's --stage1-fuse
   bool cells_unmasked = false;  // the estimator's --cells-unmasked
+  std::string cells_head = "none";     // the estimator's --cells-head
   std::string cells_weight = "auto";  // the estimator's --cells-weight (eval-stages is RGB: auto = template)
   int cells_input = 64;  // crops resized to this side for the pretrained cells
   // Onboard from the files `osop synth` rendered (models_info.json "source", e.g. textured

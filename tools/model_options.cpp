@@ -24,6 +24,7 @@ void check_model_args(const ModelArgs& m) {
     throw std::invalid_argument("hypotheses must be in [1, 100], not " + std::to_string(m.hypotheses));
   check_member("stage2", m.stage2, {"cells", "trained"});
   check_member("cells_weight", m.cells_weight, {"auto", "none", "template"});
+  check_member("cells_head", m.cells_head, {"none", "trained"});
   check_member("stage1", m.stage1, {"auto", "pretrained", "scratch"});
   check_member("rgb_pose", m.rgb_pose, {"matches", "template", "guided"});
   check_member("rgb_verify", m.rgb_verify, {"inliers", "silhouette"});
@@ -89,6 +90,7 @@ pipeline::ObjectOptions object_options(const ModelArgs& m, const std::string& un
   o.onboard.mesh.unit = parse_length_unit(units);
   o.cache_dir = cache;
   o.cells_template_masked = cells_template_masked(m.cells_weight, with_depth);
+  o.cells_head = m.cells_head == "trained";
   o.trained_stage2 = m.stage2 == "trained";  // the pretrained cells need no trained vectors
   return o;
 }

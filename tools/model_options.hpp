@@ -23,6 +23,7 @@ struct ModelArgs {
   std::string stage2 = "cells";    // cells (the pretrained extractor, untrained) | trained
   bool cells_unmasked = false;     // cells: keep the crop's background (no stage-1 mask)
   std::string cells_weight = "auto";  // cells: auto (template for RGB, none with depth) | none | template (ObjectOptions)
+  std::string cells_head = "none";    // cells: none (untrained) | trained (the weights' cell head: ObjectOptions::cells_head)
   std::string pretrained;          // default: OSOP_PRETRAINED, else assets/pretrained
   std::string stage1 = "auto";     // auto (pretrained where the weights have it) | pretrained | scratch
   int max_instances = 3;           // stage-1 components tried per object, largest first (EstimatorOptions::max_instances)

@@ -204,6 +204,8 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
   c->add_option("--cells-weight", m.cells_weight, "with --stage2 cells: template (each template's cells weighted by its own mask), none, "
                 "or auto (template for RGB, none with depth)")
       ->check(CLI::IsMember({"auto", "none", "template"}))->capture_default_str();
+  c->add_option("--cells-head", m.cells_head, "with --stage2 cells: trained (the weights' head on the cells, osop-train stage2m) or none")
+      ->check(CLI::IsMember({"none", "trained"}))->capture_default_str();
   c->add_option("--stage1", m.stage1, "stage-1 features: auto (pretrained where the weights have that stage 1), pretrained or scratch")
       ->check(CLI::IsMember({"auto", "pretrained", "scratch"}))->capture_default_str();
   c->add_option("--mask-threshold", m.mask_threshold, "instance seeds: stage-1 pixels above this")
@@ -284,6 +286,7 @@ Command add_eval_stages(CLI::App& app) {
       ->check(CLI::IsMember({"auto", "pretrained", "scratch"}))->capture_default_str();
   c->add_flag("--cells-unmasked", a->cells_unmasked, "as estimate's --cells-unmasked");
   c->add_option("--cells-weight", a->cells_weight, "as estimate's --cells-weight")->check(CLI::IsMember({"auto", "none", "template"}))->capture_default_str();
+  c->add_option("--cells-head", a->cells_head, "as estimate's --cells-head")->check(CLI::IsMember({"none", "trained"}))->capture_default_str();
   c->add_option("--mask-grow", a->mask_grow, "as estimate's --mask-grow")->check(CLI::Range(0.0, 1.0))->capture_default_str();
   c->add_option("--stage1-scale", a->stage1_scale, "as estimate's --stage1-scale")->check(CLI::Range(0.0, 1.0))->capture_default_str();
   c->add_option("--stage1-second-scale", a->stage1_second_scale, "as estimate's --stage1-second-scale")->check(CLI::Range(-1.0, 1.0))->capture_default_str();

@@ -96,6 +96,9 @@ inline constexpr std::array<ConvSpec, 6> kStage1Decoder{{
 // image and of the descriptor templates instead of a backbone copy; only the attended-
 // feature convs' input widths differ. Weights "<kStage1PretrainedPrefix><entry name>.*".
 inline constexpr const char* kStage1PretrainedPrefix = "pretrained.";
+// Stage 2's trained head on the pretrained cells (nets/cell_head.hpp, osop-train stage2m):
+// "<kCellHeadPrefix>{fc1,fc2,w1,w2}.{weight,bias}", 1x1 convs over one cell's channels.
+inline constexpr const char* kCellHeadPrefix = "pretrained.cells.";
 enum class Stage1Features { Scratch, Pretrained };
 constexpr int stage1_level_dim(Stage1Features f, int k);
 constexpr ConvSpec stage1_feat_spec(Stage1Features f, int k) {

@@ -100,7 +100,8 @@ Estimator::PatchMatch Estimator::match_templates(const Image8& patch, const std:
       for (size_t i = 0; i < mask.size(); ++i)
         if (mask[i] < 0.5f)
           for (int c = 0; c < p.channels; ++c) p.pixels[i * p.channels + c] = 0;
-    const std::vector<float> q = n_.cells->describe({p});
+    std::vector<float> q = n_.cells->describe({p});
+    if (obj.cells_headed) n_.cell_head->project_query(q.data(), n_.cells->options().cells);
     const size_t cdim = q.size();
     vk::Buffer qbuf(n_.ctx, cdim * 4, vk::MemoryUsage::Device, "patch cells");
     n_.sched.upload(qbuf, q.data(), cdim * 4);

@@ -6,6 +6,7 @@
 #include <memory>
 
 #include "nets/backbone.hpp"
+#include "nets/cell_head.hpp"
 #include "nets/pretrained_cells.hpp"
 #include "nets/stage1.hpp"
 #include "nets/stage2.hpp"
@@ -45,6 +46,9 @@ struct Networks {
   // its network also gives stage 1's levels when stage 1 runs on pretrained features.
   std::unique_ptr<nets::PretrainedCells> cells;
   uint64_t cells_hash = 0;  // XXH3 of its weights: the bank's cell descriptors depend on nothing else
+  // Stage 2's trained head on those cells (nets/cell_head.hpp), when the weights file has
+  // one (osop-train stage2m) and the cells are there; ObjectOptions::cells_head applies it.
+  std::unique_ptr<nets::CellHead> cell_head;
   // Uploads an RGB image (sides multiples of 16) into arena slot prefix + "input" and
   // records `net` (backbone or stage1_backbone) on it.
   nets::Levels features(vk::Recorder& rec, const Image8& rgb, const std::string& prefix, const nets::Backbone& net);

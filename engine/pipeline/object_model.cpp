@@ -278,6 +278,12 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
         f.save(cells_path);
       }
     }
+    if (o.cells_head) {
+      if (!n.cell_head)
+        throw std::invalid_argument("the cell head was asked for, but the weights file '" + n.weights_path + "' has none (osop-train stage2m)");
+      n.cell_head->project(cells.data(), count, n.cells->options().cells);
+      m.cells_headed = true;
+    }
     if (o.cells_template_masked) weight_cells_by_template_masks(cells, m.cell_coverage, *n.cells);
     m.cells = vk::Buffer(n.ctx, cells.size() * 4, vk::MemoryUsage::Device, "template cells");
     n.sched.upload(m.cells, cells.data(), cells.size() * 4);

@@ -61,6 +61,9 @@ struct ObjectModel {
   // Per template the share of each stage-2 cell its mask covers (count x cells^2), for
   // ObjectOptions::cells_template_masked; kept in the cell cache, as the bank keeps no masks.
   std::vector<float> cell_coverage;
+  // Whether `cells` went through the trained cell head (ObjectOptions::cells_head): the
+  // estimator then puts the query's cells through it too.
+  bool cells_headed = false;
   double onboard_seconds = 0;
   // Template `i`'s maps: rendered on first use and kept (the last few hundred); the
   // reference is valid until the next call.
@@ -88,6 +91,9 @@ struct ObjectOptions {
   // own crops fell from 75.2 to 51.3 deg median; with depth it lost one of the end-to-end
   // test's eight scenes (docs/results.md), so RGB-D keeps the unweighted cells.
   bool cells_template_masked = false;
+  // Stage 2's cells through the trained cell head (Networks::cell_head; the query's too, by
+  // the estimator): applied on load, the cache keeps the untrained cells.
+  bool cells_head = false;
   // The trained stage 2's vectors of every template (ObjectModel::stage2), which only
   // EstimatorOptions::Stage2::Trained reads: off, onboarding skips the trained backbone over
   // the bank (a fifth of its time with pretrained cells) and stage2 stays empty. The command

@@ -14,6 +14,7 @@
 namespace osop::train {
 
 namespace fs = std::filesystem;
+namespace F = torch::nn::functional;
 namespace {
 
 constexpr int T = nets::kTemplateSize;
@@ -104,7 +105,30 @@ ObjectSet::ObjectSet(vk::Context& ctx, vk::Scheduler& sched, const ObjectSetOpti
   }
 }
 
-PairSet render_pairs(ObjectSet& objects, const BackgroundSource& bg, int count, uint64_t seed, const std::vector<int>& targets) {
+PairOptions box_pair_options() {
+  PairOptions o;
+  o.framing = PairOptions::Framing::Box;
+  o.max_offset_deg = 12;
+  o.side_jitter = 0.15, o.side_bias = 0.05, o.centre_jitter = 0.08;
+  return o;
+}
+
+namespace {
+// The bank's crop camera for a view of `obj` (render/view_sampling's bounding_box_crop of
+// the projected vertices), its box scaled by `side_scale`.
+Intrinsics box_camera(const TrainObject& obj, const Pose& pose, double side_scale) {
+  std::vector<Eigen::Vector2d> pts;
+  pts.reserve(obj.mesh.positions.size());
+  for (const auto& x : obj.mesh.positions) pts.push_back(obj.frame.camera.project(pose.apply(x.cast<double>())));
+  return bounding_box_crop(obj.frame.camera, pts, 0.8 / side_scale, T);
+}
+}  // namespace
+
+PairSet render_pairs(ObjectSet& objects, const BackgroundSource& bg, int count, uint64_t seed, const std::vector<int>& targets,
+                     const PairOptions& po) {
+  const bool box = po.framing == PairOptions::Framing::Box;
+  if (box && !(std::exp(po.side_bias - po.side_jitter) > 0.8))
+    throw std::invalid_argument("pair framing: the narrowest crop must still hold the box (exp(bias - jitter) > 0.8)");
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> u(0, 1);
   PairSet p;
@@ -132,9 +156,15 @@ PairSet render_pairs(ObjectSet& objects, const BackgroundSource& bg, int count, 
     for (int b = 0; b < B; ++b) {
       R1[b] = random_rotation(rng);
       Intrinsics K = obj.frame.camera;
-      const double s = 0.75 + 0.55 * u(rng);
-      K.fx *= s, K.fy *= s;
-      K.cx += (2 * u(rng) - 1) * 0.12 * T, K.cy += (2 * u(rng) - 1) * 0.12 * T;
+      if (box) {
+        const double side = std::exp(po.side_bias + po.side_jitter * (2 * u(rng) - 1));
+        K = box_camera(obj, obj.frame.pose(R1[b]), side);
+        K.cx += (2 * u(rng) - 1) * po.centre_jitter * T, K.cy += (2 * u(rng) - 1) * po.centre_jitter * T;
+      } else {
+        const double s = 0.75 + 0.55 * u(rng);
+        K.fx *= s, K.fy *= s;
+        K.cx += (2 * u(rng) - 1) * 0.12 * T, K.cy += (2 * u(rng) - 1) * 0.12 * T;
+      }
       crop.cameras.push_back(K);
       crop.instances[0].poses.push_back(obj.frame.pose(R1[b]));
       for (int j = 0; j < 2; ++j) {  // occluders in front, beside the object's centre
@@ -154,8 +184,8 @@ PairSet render_pairs(ObjectSet& objects, const BackgroundSource& bg, int count, 
       // The template: 0-25 degrees away about a random axis, rendered as the bank does.
       const double az = u(rng) - 0.5, ay = u(rng) - 0.5, ax = u(rng) - 0.5;  // last to first (random_light)
       const Eigen::Vector3d axis(ax, ay, az);
-      R2[b] = Eigen::AngleAxisd(25.0 * M_PI / 180 * u(rng), axis.normalized()).toRotationMatrix() * R1[b];
-      templ.cameras.push_back(obj.frame.camera);
+      R2[b] = Eigen::AngleAxisd(po.max_offset_deg * M_PI / 180 * u(rng), axis.normalized()).toRotationMatrix() * R1[b];
+      templ.cameras.push_back(box ? box_camera(obj, obj.frame.pose(R2[b]), 1.0) : obj.frame.camera);
       templ.instances[0].poses.push_back(obj.frame.pose(R2[b]));
     }
     const RenderOutput a = objects.raster().render(crop), t = objects.raster().render(templ);
@@ -277,6 +307,29 @@ std::vector<torch::Tensor> load_bundle(const std::string& path, const std::vecto
     throw std::runtime_error("data bundle '" + path + "' holds " + std::to_string(values.size()) + " tensors, expected " +
                              std::to_string(names.size()) + "; delete it to re-render");
   return values;
+}
+
+// Brightness, contrast, per-channel gain, sensor noise and (blur) a random Gaussian
+// defocus in a third of the images; u8 B x 3 x H x W -> floats in [0, 1].
+torch::Tensor photometric(const torch::Tensor& rgb_u8, std::mt19937_64& rng, bool blur) {
+  const auto B = rgb_u8.size(0);
+  torch::Tensor x = rgb_u8.to(torch::kFloat32) / 255.0;
+  if (blur && std::uniform_real_distribution<double>(0, 1)(rng) < 0.33) {
+    const double sigma = std::uniform_real_distribution<double>(0.4, 1.2)(rng);
+    const torch::Tensor r = torch::arange(-2, 3).to(torch::kFloat32);
+    torch::Tensor g = torch::exp(-(r * r) / (2 * sigma * sigma));
+    g = g / g.sum();
+    const torch::Tensor k = (g.reshape({5, 1}) * g.reshape({1, 5})).reshape({1, 1, 5, 5}).repeat({3, 1, 1, 1});
+    x = F::conv2d(F::pad(x, F::PadFuncOptions({2, 2, 2, 2}).mode(torch::kReplicate)), k, F::Conv2dFuncOptions().groups(3));
+  }
+  const torch::Tensor bright = torch::empty({B, 1, 1, 1}).uniform_(0.7, 1.3);
+  const torch::Tensor gain = torch::empty({B, 3, 1, 1}).uniform_(0.85, 1.15);
+  const torch::Tensor contrast = torch::empty({B, 1, 1, 1}).uniform_(0.7, 1.3);
+  const torch::Tensor mean = x.mean({1, 2, 3}, true);
+  x = (x - mean) * contrast + mean;
+  x = x * bright * gain;
+  x = x + torch::randn_like(x) * torch::empty({B, 1, 1, 1}).uniform_(0.0, 0.04);
+  return x.clamp(0, 1);
 }
 
 }  // namespace osop::train

@@ -73,9 +73,26 @@ struct TemplateSet {  // the stage-1 descriptor grid of every object
   torch::Tensor mask;  // u8 objects x N x 1 x 64 x 64
 };
 
+// How a pair is framed. Sphere (the first runs' pairs: backbone, stages 2-3): both views in
+// the object's fixed template camera, the crop's scale and centre jittered, the template
+// 0-25 degrees away. Box (stage2m, the cells head): the template framed exactly as the
+// bank frames it (its projected box / 0.8 about the box's centre, render/view_sampling),
+// the crop framed the way the estimator frames stage 1's mask, its side and centre
+// jittered by what stage 1 gets wrong on real photos (eval-stages on real LM-O: crop side
+// / GT side 0.94 / 1.06 / 1.18, centre offset 0.03-0.09 of the side), the template 0-12
+// degrees away so that every crop has a template within a retrieval's tolerance.
+struct PairOptions {
+  enum class Framing { Sphere, Box } framing = Framing::Sphere;
+  double max_offset_deg = 25;     // template rotation away from the crop's, uniform in [0, this]
+  double side_jitter = 0.0;       // Box: crop side x exp(U(-j, +j)) ...
+  double side_bias = 0.0;         // ... x exp(bias): stage 1's boxes run wide on real photos
+  double centre_jitter = 0.0;     // Box: centre moved by U(-c, c) of the side on each axis
+};
+PairOptions box_pair_options();  // the stage2m data: Box framing with the jitters above
 // Targets are drawn from `targets` (object indices; the split between training and held-out
 // objects), occluders and distractors from every object.
-PairSet render_pairs(ObjectSet& objects, const BackgroundSource& bg, int count, uint64_t seed, const std::vector<int>& targets);
+PairSet render_pairs(ObjectSet& objects, const BackgroundSource& bg, int count, uint64_t seed, const std::vector<int>& targets,
+                     const PairOptions& po = {});
 // Stage-1 scenes: the target among distractors. The defaults are the first runs' data
 // (targets 24-80 px across in 128^2, uniform); the stage1m run of scripts/train.sh asks
 // for the scales the estimator sees and for occluders that cut into the target.
@@ -88,6 +105,11 @@ struct SceneOptions {
 SceneSet render_scenes(ObjectSet& objects, const BackgroundSource& bg, int count, const SceneOptions& so, uint64_t seed,
                        const std::vector<int>& targets);
 TemplateSet render_descriptor_templates(ObjectSet& objects);
+
+// Brightness, contrast, per-channel gain, sensor noise and (blur) a random Gaussian
+// defocus in a third of the images, for inputs meant to look like photos (never templates):
+// u8 B x 3 x H x W -> floats in [0, 1].
+torch::Tensor photometric(const torch::Tensor& rgb_u8, std::mt19937_64& rng, bool blur);
 
 // torch::save / load of a named tensor bundle (atomic write).
 void save_bundle(const std::string& path, const std::vector<std::pair<std::string, torch::Tensor>>& tensors);

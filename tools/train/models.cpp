@@ -161,6 +161,44 @@ void export_blocks(const std::vector<ConvBlock>& blocks, std::vector<ExportTenso
   }
 }
 
+CellHeadImpl::CellHeadImpl(int channels, int hidden, int weight_hidden) {
+  const auto conv = [&](const char* name, int in, int out) {
+    return register_module(name, torch::nn::Conv2d(torch::nn::Conv2dOptions(in, out, 1).bias(true)));
+  };
+  fc1 = conv("fc1", channels, hidden), fc2 = conv("fc2", hidden, channels);
+  w1 = conv("w1", channels, weight_hidden), w2 = conv("w2", weight_hidden, 1);
+  torch::NoGradGuard ng;
+  fc2->weight.zero_(), fc2->bias.zero_();  // identity at first: the untrained cells
+  w2->weight.zero_(), w2->bias.zero_();    // uniform weights at first
+}
+
+torch::Tensor CellHeadImpl::project(const torch::Tensor& cells) {
+  return F::normalize(cells + fc2(torch::relu(fc1(cells))), F::NormalizeFuncOptions().dim(1).eps(1e-12));
+}
+
+torch::Tensor CellHeadImpl::weight(const torch::Tensor& cells) {
+  const torch::Tensor w = torch::sigmoid(w2(torch::relu(w1(cells))));
+  return w / w.mean({2, 3}, true).clamp_min(1e-6);
+}
+
+torch::Tensor pretrained_cells(MobileNetV2Impl& net, const torch::Tensor& rgb) {
+  const int S = 128, C = nets::kStage2Cells;
+  torch::Tensor x = rgb.dtype() == torch::kUInt8 ? rgb.to(torch::kFloat32) / 255.0 : rgb;
+  x = F::interpolate(x, F::InterpolateFuncOptions().size(std::vector<int64_t>{S, S}).mode(torch::kBilinear).align_corners(false));
+  const torch::Tensor f = net.forward(pretrained_input(x), {5})[0];  // B x 32 x 16 x 16
+  const torch::Tensor cells = F::adaptive_avg_pool2d(f, F::AdaptiveAvgPool2dFuncOptions(C));
+  return F::normalize(cells, F::NormalizeFuncOptions().dim(1).eps(1e-12));
+}
+
+torch::Tensor cell_coverage(const torch::Tensor& mask) {
+  return F::adaptive_avg_pool2d(mask.to(torch::kFloat32), F::AdaptiveAvgPool2dFuncOptions(nets::kStage2Cells));
+}
+
+torch::Tensor cell_similarity(const torch::Tensor& q, const torch::Tensor& wq, const torch::Tensor& t, const torch::Tensor& cov) {
+  const torch::Tensor num = torch::einsum("bchw,nchw->bn", {q * wq, t * cov});
+  return num / cov.sum({1, 2, 3}).clamp_min(1e-6).unsqueeze(0);
+}
+
 namespace {
 
 // TF SAME padding as the engine computes it (nn::tf_same_padding).

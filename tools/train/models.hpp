@@ -78,6 +78,30 @@ TORCH_MODULE(Stage2);
 // f, t: B x D' x h x w normalised, mask B x 1 x h x w. Returns B values in [-1, 1].
 torch::Tensor stage2_similarity(const torch::Tensor& f, const torch::Tensor& t, const torch::Tensor& mask);
 
+// Stage 2 on the pretrained extractor ("stage2m"): the untrained cells of
+// nets/pretrained_cells (MobileNetV2 block 5 of the 64^2 crop resized to 128^2, average-pooled
+// to 8 x 8 cells, each L2-normalised) and, trained on top, a head that works on each cell
+// alone: a residual MLP (C -> hidden -> C, the last layer zero at first, so training starts
+// from the untrained cells) whose output is normalised again, and a per-cell weight of the
+// query's cells (softmax-free: sigmoid, then divided by its mean over the cells). Both are
+// functions of one normalised cell, so the engine applies them to the bank's cached cells
+// (nets/cell_head.hpp) and stage 2 stays one GEMM row per template.
+struct CellHeadImpl : torch::nn::Module {
+  explicit CellHeadImpl(int channels = 32, int hidden = 64, int weight_hidden = 16);
+  torch::Tensor project(const torch::Tensor& cells);  // B x C x h x w normalised -> the same, projected
+  torch::Tensor weight(const torch::Tensor& cells);   // B x C x h x w -> B x 1 x h x w, mean 1 per sample
+  torch::nn::Conv2d fc1{nullptr}, fc2{nullptr}, w1{nullptr}, w2{nullptr};
+};
+TORCH_MODULE(CellHead);
+struct MobileNetV2Impl;
+// Cells of 64^2 crops (u8 B x 3 x 64 x 64, or floats in [0, 1]) as the engine computes them.
+torch::Tensor pretrained_cells(MobileNetV2Impl& net, const torch::Tensor& rgb01);
+// Per-cell coverage of masks (B x 1 x 64 x 64 in {0, 1}) in the same 8 x 8 split.
+torch::Tensor cell_coverage(const torch::Tensor& mask);
+// Template-masked similarity of every query with every template (B x N): sum_c w_qc cov_nc
+// <q_c, t_c> / sum_c cov_nc, w_q the query weights (ones: the untrained rule).
+torch::Tensor cell_similarity(const torch::Tensor& q, const torch::Tensor& wq, const torch::Tensor& t, const torch::Tensor& cov);
+
 struct Stage3Impl : torch::nn::Module {
   Stage3Impl();
   // Patch and template backbone levels -> B x (1 + 2 bins) x 32 x 32 (mask logit, u, v).

@@ -22,6 +22,7 @@
 #include "vk/scheduler.hpp"
 
 namespace fs = std::filesystem;
+namespace F = torch::nn::functional;
 using namespace osop;
 using namespace osop::train;
 
@@ -32,6 +33,7 @@ struct DataOptions {
   std::string backgrounds = "/usr/share/backgrounds";
   int procedural = 30;
   int pairs = 16000, val_pairs = 1024, scenes = 8000, val_scenes = 512;
+  int cell_pairs = 0, val_cell_pairs = 0;  // box-framed pairs (stage2m); none unless asked
   SceneOptions scene;  // stage-1 scenes (size, target scales, cutting occluders)
   std::vector<double> scene_diameters;  // --scene-diameters MIN,MAX (empty: SceneOptions' defaults)
   SceneOptions scene_options() const {
@@ -55,6 +57,8 @@ void add_data_options(CLI::App* c, DataOptions& d) {
   c->add_option("--scene-cut-occluders", d.scene.cut_occluder, "share of scenes with a distractor in front of part of the target")
       ->check(CLI::Range(0.0, 1.0));
   c->add_option("--val-pairs", d.val_pairs, "held-out pairs");
+  c->add_option("--cell-pairs", d.cell_pairs, "box-framed crop/template pairs (stage2m)");
+  c->add_option("--val-cell-pairs", d.val_cell_pairs, "held-out box-framed pairs");
   c->add_option("--val-scenes", d.val_scenes, "held-out scenes");
   c->add_option("--seed", d.seed, "seed of objects and data");
 }
@@ -82,6 +86,7 @@ Datasets prepare(const std::string& run, const DataOptions& o) {
   }
   std::printf("%zu objects (%zu held out), %zu background photos\n", objects.size(), val_ids.size(), bg.photos());
   Datasets d;
+  d.run_dir = run;
   std::vector<float> diam;
   for (const auto& t : objects.objects()) diam.push_back(float(t.mesh.diameter));
   d.diameters = torch::tensor(diam);
@@ -91,7 +96,8 @@ Datasets prepare(const std::string& run, const DataOptions& o) {
     std::printf("%s: %.1f s\n", what, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
     std::fflush(stdout);
   };
-  const auto pairs = [&](PairSet& p, const std::string& name, int n, uint64_t seed, const std::vector<int>& ids) {
+  const auto pairs = [&](PairSet& p, const std::string& name, int n, uint64_t seed, const std::vector<int>& ids,
+                         const PairOptions& po = {}) {
     const std::string path = run + "/" + name + ".pt";
     const std::vector<std::string> names{"rgb1", "xyz1", "mask1", "rgb2", "xyz2", "mask2", "obj", "R1", "R2"};
     if (fs::exists(path)) {
@@ -99,7 +105,7 @@ Datasets prepare(const std::string& run, const DataOptions& o) {
       p = {v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8]};
       if (p.size() == n) return;
     }
-    timed(("render " + std::to_string(n) + " " + name).c_str(), [&] { p = render_pairs(objects, bg, n, seed, ids); });
+    timed(("render " + std::to_string(n) + " " + name).c_str(), [&] { p = render_pairs(objects, bg, n, seed, ids, po); });
     save_bundle(path, {{"rgb1", p.rgb1}, {"xyz1", p.xyz1}, {"mask1", p.mask1}, {"rgb2", p.rgb2}, {"xyz2", p.xyz2},
                        {"mask2", p.mask2}, {"obj", p.obj}, {"R1", p.R1}, {"R2", p.R2}});
   };
@@ -115,6 +121,8 @@ Datasets prepare(const std::string& run, const DataOptions& o) {
   };
   pairs(d.pairs, "pairs", o.pairs, o.seed * 100 + 1, train_ids);
   pairs(d.val_pairs, "val_pairs", o.val_pairs, o.seed * 100 + 2, val_ids);
+  if (o.cell_pairs > 0) pairs(d.cell_pairs, "cell_pairs", o.cell_pairs, o.seed * 100 + 5, train_ids, box_pair_options());
+  if (o.val_cell_pairs > 0) pairs(d.val_cell_pairs, "val_cell_pairs", o.val_cell_pairs, o.seed * 100 + 6, val_ids, box_pair_options());
   scenes(d.scenes, "scenes", o.scenes, o.seed * 100 + 3, train_ids);
   scenes(d.val_scenes, "val_scenes", o.val_scenes, o.seed * 100 + 4, val_ids);
   const std::string tpath = run + "/templates.pt";
@@ -150,6 +158,24 @@ void write_preview(const std::string& run, const Datasets& d) {
     put(d.scenes.mask[i], 3 * T + S, y0, true);
   }
   write_image8(run + "/preview.png", img);
+  if (d.cell_pairs.size() == 0) return;
+  // The box-framed pairs: 16 rows of four (crop | template | crop mask), every 97th pair.
+  Image8 cp{4 * 3 * T, 16 * T, 3, {}};
+  cp.pixels.assign(size_t(cp.width) * cp.height * 3, 40);
+  for (int k = 0; k < 64; ++k) {
+    const int64_t i = (int64_t(k) * 97) % d.cell_pairs.size();
+    const int x0 = (k % 4) * 3 * T, y0 = (k / 4) * T;
+    const auto put_cp = [&](const torch::Tensor& chw, int x1, bool mask) {
+      const auto a = chw.accessor<uint8_t, 3>();
+      for (int y = 0; y < T; ++y)
+        for (int x = 0; x < T; ++x)
+          for (int c = 0; c < 3; ++c) cp.pixels[(size_t(y0 + y) * cp.width + x1 + x) * 3 + c] = mask ? uint8_t(a[0][y][x] * 255) : a[c][y][x];
+    };
+    put_cp(d.cell_pairs.rgb1[i], x0, false);
+    put_cp(d.cell_pairs.rgb2[i], x0 + T, false);
+    put_cp(d.cell_pairs.mask1[i], x0 + 2 * T, true);
+  }
+  write_image8(run + "/preview_cell_pairs.png", cp);
 }
 
 // stage1m: also stage 1 on the pretrained extractor (names kStage1PretrainedPrefix + ...).
@@ -267,6 +293,42 @@ void merge_stage1m(Networks& n, const std::string& into) {
   std::printf("wrote %zu stage1m tensors into %s\n", t.size(), into.c_str());
 }
 
+// Adds (or replaces) a run's cell head (stage2m) in an existing weights file, and writes its
+// parity pair: random unit cells in the engine's descriptor layout (cell major, channels
+// inner, each cell unit / C), projected as templates are and as a query is.
+void merge_cell_head(Networks& n, const std::string& into, const std::string& parity) {
+  torch::NoGradGuard ng;
+  n.cell_head->eval();
+  const nn::WeightFile base = nn::WeightFile::load(into);
+  nn::WeightFile w;
+  for (const auto& [name, t] : base.tensors())
+    if (name.rfind(nets::kCellHeadPrefix, 0) != 0) w.put(name, t.shape, t.values, t.dtype);
+  w.metadata() = base.metadata();
+  int count = 0;
+  for (const auto& item : n.cell_head->named_parameters()) {  // "fc1.weight", ...
+    const torch::Tensor v = item.value().detach().contiguous();
+    w.put(std::string(nets::kCellHeadPrefix) + item.key(), v.sizes().vec(), std::vector<float>(v.data_ptr<float>(), v.data_ptr<float>() + v.numel()));
+    ++count;
+  }
+  w.save(into);
+  std::printf("wrote %d cell-head tensors into %s\n", count, into.c_str());
+  const int64_t B = 4, C = nets::kStage2Cells, ch = n.cell_head->fc1->options.in_channels();
+  torch::manual_seed(11);
+  const torch::Tensor cells = F::normalize(torch::randn({B, ch, C, C}) + 0.5, F::NormalizeFuncOptions().dim(1));
+  const torch::Tensor proj = n.cell_head->project(cells), query = proj * n.cell_head->weight(cells);
+  const auto engine_layout = [&](const torch::Tensor& t) {  // B x ch x C x C -> B x (C C ch), / C
+    const torch::Tensor e = (t.permute({0, 2, 3, 1}).contiguous() / double(C)).reshape({B, -1});
+    return std::vector<float>(e.data_ptr<float>(), e.data_ptr<float>() + e.numel());
+  };
+  nn::WeightFile pw;
+  pw.put("in.descriptors", {B, C * C * ch}, engine_layout(cells));
+  pw.put("out.projected", {B, C * C * ch}, engine_layout(proj));
+  pw.put("out.query", {B, C * C * ch}, engine_layout(query));
+  pw.metadata()["format"] = "osop-parity";
+  pw.save(parity);
+  std::printf("wrote the cell-head parity pair to %s\n", parity.c_str());
+}
+
 // A stored input/output pair of every network (assets/weights/parity.safetensors): the
 // engine's test runs the same inputs through the exported weights and must agree.
 void write_parity(Networks& n, const std::string& path) {
@@ -363,7 +425,7 @@ int main(int argc, char** argv) {
 
   auto* c_fit = app.add_subcommand("fit", "train one stage (resumes from its checkpoint)");
   c_fit->add_option("--run", run, "run folder")->required();
-  c_fit->add_option("--stage", fo.stage, "backbone, stage1, stage1m (stage 1 on the pretrained extractor), stage2 or stage3")->required();
+  c_fit->add_option("--stage", fo.stage, "backbone, stage1, stage1m (stage 1 on the pretrained extractor), stage2, stage2m (stage 2 on it) or stage3")->required();
   c_fit->add_option("--steps", fo.steps, "total steps of the stage")->required();
   c_fit->add_option("--minutes", fo.minutes, "stop (with a checkpoint) after this long");
   c_fit->add_option("--batch", fo.batch, "batch size (0 = the stage's default)");
@@ -396,6 +458,12 @@ int main(int argc, char** argv) {
   c_s1m->add_option("--into", s1m_into, "weights file to add the tensors to")->capture_default_str();
   c_s1m->add_option("--parity", s1m_parity, "where to write the stage1m parity pair")->capture_default_str();
 
+  auto* c_s2m = app.add_subcommand("export-stage2m", "add a run's cell head (stage 2 on the pretrained cells) to a weights file, and write its parity pair");
+  std::string s2m_into = "assets/weights/osop.safetensors", s2m_parity = "assets/weights/parity_cells.safetensors";
+  c_s2m->add_option("--run", run, "run folder (its ckpt_stage2m.pt)")->required();
+  c_s2m->add_option("--into", s2m_into, "weights file to add the tensors to")->capture_default_str();
+  c_s2m->add_option("--parity", s2m_parity, "where to write the cell-head parity pair")->capture_default_str();
+
   auto* c_mparity = app.add_subcommand("parity-mobilenet", "a stored input/output pair of the pretrained MobileNetV2 for the engine's parity test");
   std::string mnv2_weights = "assets/pretrained/mobilenet_v2_imagenet.safetensors", mnv2_out = "assets/pretrained/parity.safetensors";
   c_mparity->add_option("--weights", mnv2_weights, "MobileNetV2 weights (osop import-tflite)")->capture_default_str();
@@ -411,7 +479,7 @@ int main(int argc, char** argv) {
   torch::set_num_threads(threads);
   try {
     Networks n{Backbone(), Stage1(), Stage2(), Stage3()};
-    if (!pretrained.empty() && fs::exists(pretrained)) n.mnv2 = MobileNetV2(nn::WeightFile::load(pretrained));
+    if (!pretrained.empty() && fs::exists(pretrained)) n.mnv2 = MobileNetV2(nn::WeightFile::load(pretrained)), n.pretrained_path = pretrained;
     if (c_demo->parsed()) {
       std::mt19937_64 rng(demo_seed);
       Mesh m;
@@ -431,6 +499,13 @@ int main(int argc, char** argv) {
       load_checkpoints(n, run);
       merge_stage1m(n, s1m_into);
       write_stage1m_parity(n, s1m_parity);
+      return 0;
+    }
+    if (c_s2m->parsed()) {
+      if (!n.mnv2) throw std::runtime_error("export-stage2m: the pretrained extractor '" + pretrained + "' is absent");
+      if (!fs::exists(run + "/ckpt_stage2m.pt")) throw std::runtime_error("export-stage2m: " + run + " has no ckpt_stage2m.pt");
+      load_checkpoints(n, run);
+      merge_cell_head(n, s2m_into, s2m_parity);
       return 0;
     }
     if (c_mparity->parsed()) {
@@ -469,7 +544,7 @@ int main(int argc, char** argv) {
     }
     load_checkpoints(n, run);
     if (c_eval->parsed()) {
-      for (const char* st : {"backbone", "stage1", "stage1m", "stage2", "stage3"})
+      for (const char* st : {"backbone", "stage1", "stage1m", "stage2", "stage2m", "stage3"})
         if (fs::exists(run + "/ckpt_" + st + ".pt")) std::printf("%s: %s\n", st, evaluate(n, d, st).c_str());
       return 0;
     }

@@ -1,5 +1,7 @@
 #include "train/stages.hpp"
 
+#include "train/cells_stage.hpp"
+
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -23,6 +25,7 @@ int default_batch(const std::string& stage) {
   if (stage == "backbone") return 32;
   if (stage == "stage1" || stage == "stage1m") return 16;
   if (stage == "stage2") return 64;
+  if (stage == "stage2m") return 4;  // render blocks of 32 crops, each against its object's templates
   return 16;
 }
 
@@ -38,40 +41,20 @@ torch::nn::Module& module_of(Networks& n, const std::string& stage) {
     return *n.stage1m;
   }
   if (stage == "stage2") return *n.stage2;
+  if (stage == "stage2m") {
+    if (!n.mnv2) throw std::runtime_error("stage 'stage2m' needs the pretrained extractor (--pretrained)");
+    return *n.cell_head;
+  }
   if (stage == "stage3") return *n.stage3;
-  throw std::runtime_error("unknown stage '" + stage + "' (backbone, stage1, stage1m, stage2, stage3)");
+  throw std::runtime_error("unknown stage '" + stage + "' (backbone, stage1, stage1m, stage2, stage2m, stage3)");
 }
 
 std::string checkpoint_path(const std::string& run, const std::string& stage) { return run + "/ckpt_" + stage + ".pt"; }
 
 // Photometric augmentation of real-looking inputs (not of templates): brightness,
 // contrast, per-channel gain, sensor noise; returns the normalised network input.
-torch::Tensor photometric(const torch::Tensor& rgb_u8, std::mt19937_64& rng, bool blur);
 torch::Tensor augment(const torch::Tensor& rgb_u8, std::mt19937_64& rng) {
   return (photometric(rgb_u8, rng, false) - nets::kInputMean) / nets::kInputStd;
-}
-
-// Brightness, contrast, per-channel gain, sensor noise and (blur) a random Gaussian
-// defocus in a third of the images; u8 B x 3 x H x W -> floats in [0, 1].
-torch::Tensor photometric(const torch::Tensor& rgb_u8, std::mt19937_64& rng, bool blur) {
-  const auto B = rgb_u8.size(0);
-  torch::Tensor x = rgb_u8.to(torch::kFloat32) / 255.0;
-  if (blur && std::uniform_real_distribution<double>(0, 1)(rng) < 0.33) {
-    const double sigma = std::uniform_real_distribution<double>(0.4, 1.2)(rng);
-    const torch::Tensor r = torch::arange(-2, 3).to(torch::kFloat32);
-    torch::Tensor g = torch::exp(-(r * r) / (2 * sigma * sigma));
-    g = g / g.sum();
-    const torch::Tensor k = (g.reshape({5, 1}) * g.reshape({1, 5})).reshape({1, 1, 5, 5}).repeat({3, 1, 1, 1});
-    x = F::conv2d(F::pad(x, F::PadFuncOptions({2, 2, 2, 2}).mode(torch::kReplicate)), k, F::Conv2dFuncOptions().groups(3));
-  }
-  const torch::Tensor bright = torch::empty({B, 1, 1, 1}).uniform_(0.7, 1.3);
-  const torch::Tensor gain = torch::empty({B, 3, 1, 1}).uniform_(0.85, 1.15);
-  const torch::Tensor contrast = torch::empty({B, 1, 1, 1}).uniform_(0.7, 1.3);
-  const torch::Tensor mean = x.mean({1, 2, 3}, true);
-  x = (x - mean) * contrast + mean;
-  x = x * bright * gain;
-  x = x + torch::randn_like(x) * torch::empty({B, 1, 1, 1}).uniform_(0.0, 0.04);
-  return x.clamp(0, 1);
 }
 
 torch::Tensor dice_loss(const torch::Tensor& logits, const torch::Tensor& target) {
@@ -425,13 +408,13 @@ torch::Tensor random_ids(int64_t n, int batch, std::mt19937_64& rng) {
 }  // namespace
 
 void load_checkpoints(Networks& n, const std::string& run) {
-  for (const char* st : {"backbone", "stage1", "stage1m", "stage2", "stage3"})
+  for (const char* st : {"backbone", "stage1", "stage1m", "stage2", "stage2m", "stage3"})
     if (fs::exists(checkpoint_path(run, st))) load_checkpoint(module_of(n, st), nullptr, checkpoint_path(run, st), &n);
 }
 
 std::string evaluate(Networks& n, Datasets& data, const std::string& stage) {
   torch::NoGradGuard ng;
-  n.backbone->eval(), n.stage1->eval(), n.stage1m->eval(), n.stage2->eval(), n.stage3->eval();
+  n.backbone->eval(), n.stage1->eval(), n.stage1m->eval(), n.stage2->eval(), n.stage3->eval(), n.cell_head->eval();
   std::mt19937_64 rng(7);
   std::ostringstream out;
   const int B = 32;
@@ -485,6 +468,12 @@ std::string evaluate(Networks& n, Datasets& data, const std::string& stage) {
     }
     out << "val_triplet_loss=" << loss / std::max(1, batches) << " triplet_accuracy=" << acc / std::max(1, batches)
         << " block_top1_within30=" << top1 / std::max<int64_t>(1, blocks);
+  } else if (stage == "stage2m") {
+    if (!n.mnv2) throw std::runtime_error("stage2m: needs the pretrained extractor (--pretrained)");
+    if (data.val_cell_pairs.size() == 0) throw std::runtime_error("stage2m: no held-out box-framed pairs (data --val-cell-pairs)");
+    EngineCells cells(n.pretrained_path);
+    const CellBank bank = cell_bank(cells, data.val_cell_pairs, data.diameters.size(0), data.run_dir + "/val_cell_bank.pt");
+    out << evaluate_cells(cells, *n.cell_head, data.val_cell_pairs, bank);
   } else if (stage == "stage3") {
     double within2 = 0, valid = 0, loss = 0;
     int batches = 0;
@@ -516,7 +505,7 @@ int fit(Networks& n, Datasets& data, const FitOptions& o) {
   const std::string ckpt = checkpoint_path(o.run_dir, o.stage);
   int step = fs::exists(ckpt) ? load_checkpoint(m, &opt, ckpt, &n, o.phase) : 0;
   if (o.stage == "stage1" && !fs::exists(ckpt)) copy_shared_backbone(n);  // the copy starts as the shared backbone
-  if (o.stage != "backbone" && o.stage != "stage1m" && !fs::exists(checkpoint_path(o.run_dir, "backbone")))
+  if (o.stage != "backbone" && o.stage != "stage1m" && o.stage != "stage2m" && !fs::exists(checkpoint_path(o.run_dir, "backbone")))
     throw std::runtime_error("stage '" + o.stage + "' trains on the frozen backbone: train the backbone first");
   if (step >= o.steps) {
     std::printf("%s: already at step %d of %d\n", o.stage.c_str(), step, o.steps);
@@ -530,6 +519,14 @@ int fit(Networks& n, Datasets& data, const FitOptions& o) {
   if (o.stage == "stage1") desc = object_descriptors(n, data.templates);
   if (o.stage == "stage1m") desc = pretrained_descriptors(n, data.templates);  // constant: the extractor is frozen
   const auto groups = by_object(data.pairs, data.diameters.size(0));
+  CellBank cbank;
+  QueryCells qcells;
+  if (o.stage == "stage2m") {
+    if (data.cell_pairs.size() < 32) throw std::runtime_error("stage2m: no box-framed pairs (data --cell-pairs)");
+    EngineCells cells(n.pretrained_path);
+    cbank = cell_bank(cells, data.cell_pairs, data.diameters.size(0), o.run_dir + "/cell_bank.pt");
+    qcells = query_cells(cells, data.cell_pairs, 5, o.run_dir + "/crop_cells.pt");
+  }
   std::ofstream log(o.run_dir + "/log_" + o.stage + ".tsv", std::ios::app);
   const Stopwatch t0;
   Stopwatch last_ckpt;
@@ -565,6 +562,12 @@ int fit(Networks& n, Datasets& data, const FitOptions& o) {
       loss = triplets(n, data.pairs, random_ids(data.pairs.size(), batch, rng), groups, rng, true).loss;
       if (o.ranking_weight > 0)
         loss = loss + o.ranking_weight * ranking_loss(n, data.pairs, int64_t(rng() % uint64_t(data.pairs.size() / 32)), rng, true);
+    } else if (o.stage == "stage2m") {
+      // Half the crops masked (stage 1's mask as the estimator applies it), half with the background in.
+      loss = torch::zeros({});
+      for (int k = 0; k < batch; ++k)
+        loss = loss + cells_loss(*n.cell_head, data.cell_pairs, qcells, cbank, int64_t(rng() % uint64_t(data.cell_pairs.size() / 32)), rng,
+                                 0.5) / batch;
     } else if (o.stage == "stage3") {
       loss = stage3_loss(stage3_forward(n, data.pairs, random_ids(data.pairs.size(), batch, rng), data.diameters, rng, true));
     } else {

@@ -10,6 +10,10 @@
 //             descriptor templates alike): needs no backbone stage;
 //   stage2    the paper's triplet loss, 1 - s+ / (s- + m), m = the anchor-puller angle,
 //             plus (weight --ranking-weight) a ranking term among 32 templates of one object;
+//   stage2m   stage 2 on the pretrained cells: a per-cell head (models.hpp CellHead) trained
+//             so that a crop framed as stage 1 frames it, background in or masked, ranks
+//             the bank's templates of its object within 15 degrees first (multi-positive
+//             InfoNCE against every template of the object; data: box-framed pairs);
 //   stage3    Dice on the patch mask + cross-entropy of the u and v bins of the template
 //             pixel showing the closest 3D point (rejected beyond 3 % of the diameter).
 #pragma once
@@ -24,9 +28,11 @@ namespace osop::train {
 
 struct Datasets {
   PairSet pairs, val_pairs;
+  PairSet cell_pairs, val_cell_pairs;  // box-framed (data.hpp PairOptions): stage2m
   SceneSet scenes, val_scenes;
   TemplateSet templates;
   torch::Tensor diameters;  // f32 per object, mm
+  std::string run_dir;      // where derived caches (stage2m's template cells) are kept
 };
 
 struct FitOptions {
@@ -53,6 +59,8 @@ struct Networks {
   // --pretrained when the file exists).
   Stage1 stage1m = Stage1(nets::Stage1Features::Pretrained);
   MobileNetV2 mnv2{nullptr};
+  std::string pretrained_path;  // its weights file (stage2m computes cells with the engine)
+  CellHead cell_head;  // stage 2 on the pretrained cells ("stage2m")
 };
 
 // Trains one stage until `steps` (resuming from its checkpoint); returns the steps done.
