@@ -139,11 +139,15 @@ if(OSOP_BUILD_TRAINER)
   set(_parity_dir ${CMAKE_CURRENT_BINARY_DIR}/parity)
   add_test(NAME trainer.parity_export
            COMMAND $<TARGET_FILE:osop-train> --pretrained ${PROJECT_SOURCE_DIR}/assets/pretrained/mobilenet_v2_imagenet.safetensors
-                   parity --random --weights ${_parity_dir}/w.safetensors --out ${_parity_dir}/p.safetensors)
+                   parity --random --weights ${_parity_dir}/w.safetensors --out ${_parity_dir}/p.safetensors
+                   --cells-parity ${_parity_dir}/cells.safetensors)
   set_tests_properties(trainer.parity_export PROPERTIES FIXTURES_SETUP trainer_parity)
   add_test(NAME trainer.parity_engine COMMAND test_nets --gtest_filter=NetsTest.EngineMatchesTrainer)
   set_tests_properties(trainer.parity_engine PROPERTIES FIXTURES_REQUIRED trainer_parity
                        ENVIRONMENT "OSOP_NETS_WEIGHTS=${_parity_dir}/w.safetensors;OSOP_NETS_PARITY=${_parity_dir}/p.safetensors")
+  add_test(NAME trainer.parity_cell_head COMMAND test_cell_head --gtest_filter=CellHead.HeadMatchesTheTrainer)
+  set_tests_properties(trainer.parity_cell_head PROPERTIES FIXTURES_REQUIRED trainer_parity
+                       ENVIRONMENT "OSOP_NETS_WEIGHTS=${_parity_dir}/w.safetensors;OSOP_CELLS_PARITY=${_parity_dir}/cells.safetensors")
   add_test(NAME trainer.parity_stage1m COMMAND test_nets --gtest_filter=NetsTest.PretrainedStage1MatchesTrainer)
   set_tests_properties(trainer.parity_stage1m PROPERTIES FIXTURES_REQUIRED trainer_parity
                        ENVIRONMENT "OSOP_NETS_WEIGHTS=${_parity_dir}/w.safetensors;OSOP_NETS_PARITY_S1M=${_parity_dir}/p.safetensors")

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <random>
 
@@ -116,9 +117,16 @@ TEST(CellHead, MissingTensorIsNamed) {
   EXPECT_FALSE(nets::CellHead::present(nn::WeightFile{}));
 }
 
-// The shipped head against the trainer (osop-train export-stage2m wrote both files).
-TEST(CellHead, ShippedHeadMatchesTheTrainer) {
-  const std::string wp = OSOP_ASSETS "/weights/osop.safetensors", pp = OSOP_ASSETS "/weights/parity_cells.safetensors";
+// A head against the trainer (osop-train export-stage2m, or parity --random --cells-parity,
+// wrote both files): the shipped weights, or OSOP_NETS_WEIGHTS / OSOP_CELLS_PARITY (the
+// trainer's random-init ctest trainer.parity_cell_head).
+TEST(CellHead, HeadMatchesTheTrainer) {
+  const auto path_from = [](const char* env, const char* fallback) {
+    const char* e = std::getenv(env);
+    return std::string(e && *e ? e : fallback);
+  };
+  const std::string wp = path_from("OSOP_NETS_WEIGHTS", OSOP_ASSETS "/weights/osop.safetensors");
+  const std::string pp = path_from("OSOP_CELLS_PARITY", OSOP_ASSETS "/weights/parity_cells.safetensors");
   const nn::WeightFile w = nn::WeightFile::load(wp);
   if (!nets::CellHead::present(w)) GTEST_SKIP() << wp << " holds no cell head";
   ASSERT_TRUE(std::filesystem::exists(pp)) << "the weights have a cell head but its parity pair " << pp << " is missing";

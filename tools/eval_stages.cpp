@@ -196,6 +196,11 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
   }
   // The trained cell head (osop-train stage2m) on the estimator's own cells, when the weights
   // have one: the row that says what training added to the untrained cells above.
+  if (nets.cells) {  // the estimator's own cells (128^2, template-weighted), untrained: the row the head is measured against
+    nets::PretrainedCells& c = *nets.cells;
+    floors.push_back({"  the estimator's cells (" + std::to_string(c.options().input) + "^2, untrained), template-weighted",
+                      [&c](const std::vector<Image8>& imgs) { return c.describe(imgs); }, {}, {}, nets.cells.get()});
+  }
   if (nets.cells && nets.cell_head) {
     nets::PretrainedCells& c = *nets.cells;
     const nets::CellHead& h = *nets.cell_head;

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <map>
 #include <sstream>
 
 #include "io/progress.hpp"
@@ -149,6 +150,7 @@ std::string evaluate_cells(EngineCells& net, CellHeadImpl& head, const PairSet& 
   torch::NoGradGuard ng;
   std::mt19937_64 rng(7);
   std::vector<double> err[2][2];  // [masked][trained], degrees
+  std::map<int64_t, std::vector<double>> per_object[2][2];
   for (int64_t blk = 0; blk * kBlock < p.size(); ++blk) {
     const torch::Tensor ids = torch::arange(blk * kBlock, std::min(p.size(), (blk + 1) * kBlock));
     const int64_t obj = p.obj[ids[0].item<int64_t>()].item<int64_t>();
@@ -162,7 +164,10 @@ std::string evaluate_cells(EngineCells& net, CellHeadImpl& head, const PairSet& 
         const torch::Tensor sim = trained ? cell_similarity(head.project(q), head.weight(q), tp, cov)
                                           : cell_similarity(q, torch::ones({q.size(0), 1, q.size(2), q.size(3)}), t, cov);
         const torch::Tensor best = ang.gather(1, sim.argmax(1, true)).reshape({-1});
-        for (int64_t i = 0; i < best.size(0); ++i) err[masked][trained].push_back(best[i].item<double>());
+        for (int64_t i = 0; i < best.size(0); ++i) {
+          err[masked][trained].push_back(best[i].item<double>());
+          per_object[masked][trained][obj].push_back(best[i].item<double>());
+        }
       }
     }
   }
@@ -182,6 +187,18 @@ std::string evaluate_cells(EngineCells& net, CellHeadImpl& head, const PairSet& 
                     tname[t], u15, mname[m], tname[t], u30);
       out << buf;
     }
+  // Per object (median, background in / masked; untrained -> head): where the head helps.
+  out << "per_object(bg,masked untrained->head)=";
+  for (const auto& [obj, e] : per_object[0][0]) {
+    const auto med = [](std::vector<double> v) {
+      std::sort(v.begin(), v.end());
+      return v.empty() ? 0.0 : v[v.size() / 2];
+    };
+    char buf[120];
+    std::snprintf(buf, sizeof buf, "%lld:%.0f->%.0f,%.0f->%.0f ", (long long)obj, med(e), med(per_object[0][1][obj]), med(per_object[1][0][obj]),
+                  med(per_object[1][1][obj]));
+    out << buf;
+  }
   return out.str();
 }
 

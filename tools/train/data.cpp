@@ -9,6 +9,7 @@
 
 #include "io/progress.hpp"
 #include "nets/arch.hpp"
+#include "pipeline/image_ops.hpp"
 #include "render/procedural_mesh.hpp"
 
 namespace osop::train {
@@ -110,17 +111,45 @@ PairOptions box_pair_options() {
   o.framing = PairOptions::Framing::Box;
   o.max_offset_deg = 12;
   o.side_jitter = 0.15, o.side_bias = 0.05, o.centre_jitter = 0.08;
+  o.min_px = 20, o.max_px = 250;
   return o;
 }
 
 namespace {
 // The bank's crop camera for a view of `obj` (render/view_sampling's bounding_box_crop of
 // the projected vertices), its box scaled by `side_scale`.
-Intrinsics box_camera(const TrainObject& obj, const Pose& pose, double side_scale) {
+Intrinsics box_camera(const TrainObject& obj, const Pose& pose, double side_scale, int size = T) {
   std::vector<Eigen::Vector2d> pts;
   pts.reserve(obj.mesh.positions.size());
   for (const auto& x : obj.mesh.positions) pts.push_back(obj.frame.camera.project(pose.apply(x.cast<double>())));
-  return bounding_box_crop(obj.frame.camera, pts, 0.8 / side_scale, T);
+  return bounding_box_crop(obj.frame.camera, pts, 0.8 / side_scale, size);
+}
+
+// View v of an S x S render over `bg`, resampled to the T x T crop the way the estimator
+// samples its crops from an image (pipeline::sample_crop: nearest sub-samples, area-averaged
+// when shrinking; the mask bilinear, > 0.5): sample s of rgb and mask.
+void store_resampled(const RenderOutput& out, int v, uint32_t inst, const Image8& bg, torch::Tensor& rgb, torch::Tensor& mask, int64_t s) {
+  const int S = out.width;
+  Image8 img{S, S, 3, std::vector<uint8_t>(size_t(S) * S * 3)};
+  std::vector<float> m(size_t(S) * S);
+  for (int y = 0; y < S; ++y)
+    for (int x = 0; x < S; ++x) {
+      const size_t i = out.index(v, x, y), p = size_t(y) * S + x;
+      const bool obj = out.instance[i] != 0;
+      for (int c = 0; c < 3; ++c) img.pixels[p * 3 + c] = obj ? out.rgba[i * 4 + c] : bg.pixels[p * 3 + c];
+      m[p] = out.instance[i] == inst ? 1.0f : 0.0f;
+    }
+  pipeline::Crop c;
+  c.scale = double(T) / S, c.size = T;
+  const Image8 crop = pipeline::sample_crop(img, c);
+  const std::vector<float> cm = pipeline::sample_crop(m, S, S, c);
+  auto r = rgb.accessor<uint8_t, 4>();
+  auto mk = mask.accessor<uint8_t, 4>();
+  for (int y = 0; y < T; ++y)
+    for (int x = 0; x < T; ++x) {
+      for (int k = 0; k < 3; ++k) r[s][k][y][x] = crop.pixels[(size_t(y) * T + x) * 3 + k];
+      mk[s][0][y][x] = cm[size_t(y) * T + x] > 0.5f ? 1 : 0;
+    }
 }
 }  // namespace
 
@@ -139,6 +168,7 @@ PairSet render_pairs(ObjectSet& objects, const BackgroundSource& bg, int count, 
   p.obj = torch::zeros({count}, torch::kInt64);
   p.R1 = torch::zeros({count, 3, 3}), p.R2 = torch::zeros({count, 3, 3});
   const int batch = 32, n_obj = int(objects.size());
+  std::mt19937_64 scale_rng(seed ^ 0x5ca1e);  // the crops' pixel sizes (Box), apart from the other draws
   Progress progress("rendering pairs", size_t(count));
   for (int s0 = 0; s0 < count; s0 += batch) {
     progress.update(size_t(s0));
@@ -149,6 +179,14 @@ PairSet render_pairs(ObjectSet& objects, const BackgroundSource& bg, int count, 
     for (int& k : occ) do k = int(u(rng) * n_obj) % n_obj; while (k == o);
     RenderBatch crop, templ;
     crop.width = crop.height = templ.width = templ.height = T;
+    // Box: the crop rendered at the pixel size an image would show the object at (its box
+    // side log-uniform in [min_px, max_px]), then resampled to T as the estimator samples.
+    int S = T;
+    if (box && po.max_px > 0) {
+      const double d = po.min_px * std::exp(std::log(po.max_px / po.min_px) * std::uniform_real_distribution<double>(0, 1)(scale_rng));
+      S = std::clamp(int(std::lround(d / 0.8)), 16, 512);
+      crop.width = crop.height = S;
+    }
     crop.light = random_light(rng);
     crop.instances = {{obj.raster, {}}, {objects.objects()[occ[0]].raster, {}}, {objects.objects()[occ[1]].raster, {}}};
     templ.instances = {{obj.raster, {}}};
@@ -158,8 +196,8 @@ PairSet render_pairs(ObjectSet& objects, const BackgroundSource& bg, int count, 
       Intrinsics K = obj.frame.camera;
       if (box) {
         const double side = std::exp(po.side_bias + po.side_jitter * (2 * u(rng) - 1));
-        K = box_camera(obj, obj.frame.pose(R1[b]), side);
-        K.cx += (2 * u(rng) - 1) * po.centre_jitter * T, K.cy += (2 * u(rng) - 1) * po.centre_jitter * T;
+        K = box_camera(obj, obj.frame.pose(R1[b]), side, S);
+        K.cx += (2 * u(rng) - 1) * po.centre_jitter * S, K.cy += (2 * u(rng) - 1) * po.centre_jitter * S;
       } else {
         const double s = 0.75 + 0.55 * u(rng);
         K.fx *= s, K.fy *= s;
@@ -172,7 +210,7 @@ PairSet render_pairs(ObjectSet& objects, const BackgroundSource& bg, int count, 
           crop.instances[1 + j].poses.push_back(hidden_pose());
           continue;
         }
-        const double z = obj.frame.distance * (0.75 + 0.17 * u(rng)), ang = 2 * M_PI * u(rng), rad = (0.35 + 0.3 * u(rng)) * T;
+        const double z = obj.frame.distance * (0.75 + 0.17 * u(rng)), ang = 2 * M_PI * u(rng), rad = (0.35 + 0.3 * u(rng)) * S;
         const double px = K.cx + rad * std::cos(ang), py = K.cy + rad * std::sin(ang);
         const auto& om = objects.objects()[occ[j]].mesh;
         const Eigen::Vector3d oc = ((om.bbox_min + om.bbox_max) * 0.5f).cast<double>();
@@ -191,8 +229,9 @@ PairSet render_pairs(ObjectSet& objects, const BackgroundSource& bg, int count, 
     const RenderOutput a = objects.raster().render(crop), t = objects.raster().render(templ);
     for (int b = 0; b < B; ++b) {
       const int64_t s = s0 + b;
-      const Image8 back = bg.draw(T, T, rng, 0.3);
-      store_view(a, b, 1, &back, p.rgb1, p.mask1, &p.xyz1, s);
+      const Image8 back = bg.draw(S, S, rng, 0.3);
+      if (S == T) store_view(a, b, 1, &back, p.rgb1, p.mask1, &p.xyz1, s);
+      else store_resampled(a, b, 1, back, p.rgb1, p.mask1, s);  // (no crop coordinates: stage2m needs none)
       store_view(t, b, 1, nullptr, p.rgb2, p.mask2, &p.xyz2, s);
       p.obj[s] = o;
       put_rotation(p.R1, s, R1[b]);

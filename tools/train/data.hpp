@@ -80,13 +80,18 @@ struct TemplateSet {  // the stage-1 descriptor grid of every object
 // the crop framed the way the estimator frames stage 1's mask, its side and centre
 // jittered by what stage 1 gets wrong on real photos (eval-stages on real LM-O: crop side
 // / GT side 0.94 / 1.06 / 1.18, centre offset 0.03-0.09 of the side), the template 0-12
-// degrees away so that every crop has a template within a retrieval's tolerance.
+// degrees away so that every crop has a template within a retrieval's tolerance, the crop
+// at the object sizes the estimator sees (min_px / max_px).
 struct PairOptions {
   enum class Framing { Sphere, Box } framing = Framing::Sphere;
   double max_offset_deg = 25;     // template rotation away from the crop's, uniform in [0, this]
   double side_jitter = 0.0;       // Box: crop side x exp(U(-j, +j)) ...
   double side_bias = 0.0;         // ... x exp(bias): stage 1's boxes run wide on real photos
   double centre_jitter = 0.0;     // Box: centre moved by U(-c, c) of the side on each axis
+  // Box: the object's box side in the image, px, log-uniform in [min_px, max_px] (one per
+  // render batch): the crop is rendered at that size and resampled to 64 as the estimator
+  // resamples (small objects blocky, large ones area-averaged). max_px 0: rendered at 64.
+  double min_px = 0, max_px = 0;
 };
 PairOptions box_pair_options();  // the stage2m data: Box framing with the jitters above
 // Targets are drawn from `targets` (object indices; the split between training and held-out

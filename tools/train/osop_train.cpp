@@ -451,6 +451,8 @@ int main(int argc, char** argv) {
   c_parity->add_flag("--random", random_init, "freshly initialised networks (random batch-norm statistics) instead");
   c_parity->add_option("--weights", out, "where to write the weights");
   c_parity->add_option("--out", parity_out, "where to write the pair");
+  std::string cells_parity;
+  c_parity->add_option("--cells-parity", cells_parity, "also put the cell head (stage2m) into the weights and write its pair here");
 
   auto* c_s1m = app.add_subcommand("export-stage1m", "add a run's pretrained-feature stage 1 to a weights file, and write its parity pair");
   std::string s1m_into = "assets/weights/osop.safetensors", s1m_parity = "assets/weights/parity_stage1m.safetensors";
@@ -522,6 +524,8 @@ int main(int argc, char** argv) {
         for (torch::nn::Module* m : std::initializer_list<torch::nn::Module*>{n.backbone.get(), n.stage1.get(), n.stage1m.get(),
                                                                               n.stage2.get(), n.stage3.get()})
           randomize_batch_norms(*m);
+        torch::NoGradGuard ng;  // a head whose every layer acts (a trained one's last layers start at zero)
+        for (auto& p : n.cell_head->parameters()) p.normal_(0.0, 0.3);
       } else {
         load_checkpoints(n, run);
       }
@@ -529,6 +533,7 @@ int main(int argc, char** argv) {
         if (!fs::path(f).parent_path().empty()) fs::create_directories(fs::path(f).parent_path());
       export_weights(n, out, /*stage1m=*/bool(n.mnv2));
       write_parity(n, parity_out);
+      if (!cells_parity.empty()) merge_cell_head(n, out, cells_parity);
       return 0;
     }
     if (c_export->parsed()) {
