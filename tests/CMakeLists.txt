@@ -215,10 +215,15 @@ add_test(NAME cli.estimate_rgb_as_depth
 add_test(NAME cli.estimate_icp_without_depth
          COMMAND ${_fail} "icp refines with the depth map"
                  $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_img} --icp --K 150,150,80,60)
+# A cell head asked for with weights that hold none: refused before any onboarding.
+add_test(NAME cli.estimate_cells_head_absent
+         COMMAND ${_fail} "the cell head was asked for, but the weights file .* has none"
+                 $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_img} --cells-head trained --K 150,150,80,60)
 add_test(NAME cli.estimate_vis_over_input
          COMMAND ${_fail} "is the input .* refusing to overwrite it"
                  $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_img} --vis ${_img} --K 150,150,80,60)
 set_tests_properties(cli.estimate_depth_scale_zero cli.estimate_rgb_as_depth cli.estimate_icp_without_depth cli.estimate_vis_over_input
+                     cli.estimate_cells_head_absent
                      PROPERTIES FIXTURES_REQUIRED cli_inputs)
 # run-bop: a resumed run with other settings, an object without targets and --max-images 0
 # were accepted before (mixed CSV rows, an empty CSV, every image).

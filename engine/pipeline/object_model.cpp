@@ -143,6 +143,9 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
   if (o.onboard.views.size != T)
     throw std::invalid_argument("templates must be " + std::to_string(T) + " pixels (the networks' input), not " +
                                 std::to_string(o.onboard.views.size));
+  if (o.cells_head && !(n.cells && n.cell_head))  // before any onboarding work
+    throw std::invalid_argument("the cell head was asked for, but the weights file '" + n.weights_path +
+                                "' has none (osop-train stage2m), or the pretrained extractor is absent");
   ObjectModel m;
   m.mesh = load_mesh(model_path, o.onboard.mesh);
   const std::string bank_path = o.cache_dir.empty() ? "" : (fs::path(o.cache_dir) / "templates.osopbank").string();
@@ -278,9 +281,7 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
         f.save(cells_path);
       }
     }
-    if (o.cells_head) {
-      if (!n.cell_head)
-        throw std::invalid_argument("the cell head was asked for, but the weights file '" + n.weights_path + "' has none (osop-train stage2m)");
+    if (o.cells_head) {  // (checked above: the head is there)
       n.cell_head->project(cells.data(), count, n.cells->options().cells);
       m.cells_headed = true;
     }
