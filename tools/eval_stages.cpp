@@ -194,14 +194,17 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
   } else {
     std::fprintf(stderr, "eval-stages: %s is absent: no pretrained-cells row\n", pretrained.c_str());
   }
-  // The trained cell head (osop-train stage2m) on the estimator's own cells, when the weights
-  // have one: the row that says what training added to the untrained cells above.
-  if (nets.cells) {  // the estimator's own cells (128^2, template-weighted), untrained: the row the head is measured against
+  // The estimator's own cells (128^2, template-weighted) with and without the trained cell
+  // head (osop-train stage2m): the as-run row below already measures the variant the objects
+  // are loaded with (--cells-head), so only the other one is a floor row here (each floor
+  // describes every template of every object again).
+  const bool headed = a.cells_head == "trained";
+  if (nets.cells && headed) {  // the untrained cells the head is measured against
     nets::PretrainedCells& c = *nets.cells;
     floors.push_back({"  the estimator's cells (" + std::to_string(c.options().input) + "^2, untrained), template-weighted",
                       [&c](const std::vector<Image8>& imgs) { return c.describe(imgs); }, {}, {}, nets.cells.get()});
   }
-  if (nets.cells && nets.cell_head) {
+  if (nets.cells && nets.cell_head && !headed) {  // what training would add
     nets::PretrainedCells& c = *nets.cells;
     const nets::CellHead& h = *nets.cell_head;
     const int C = c.options().cells;
