@@ -52,6 +52,7 @@ add_library(osop
   nets/tflite_net.cpp
   nets/mobilenet_v2.cpp
   nets/pretrained_cells.cpp
+  nets/pretrained_matches.cpp
   nets/cell_head.cpp
   pipeline/networks.cpp
   pipeline/tile_tuning.cpp

@@ -133,6 +133,9 @@ add_executable(test_cell_head test_cell_head.cpp)
 target_link_libraries(test_cell_head PRIVATE osop GTest::gtest_main)
 target_compile_definitions(test_cell_head PRIVATE OSOP_ASSETS="${PROJECT_SOURCE_DIR}/assets")
 gtest_discover_tests(test_cell_head DISCOVERY_TIMEOUT 60)
+# The untrained stage 3: grid matching and alignment on the host, cosines on the device.
+osop_test(test_pretrained_matches)
+target_compile_definitions(test_pretrained_matches PRIVATE OSOP_ASSETS="${PROJECT_SOURCE_DIR}/assets")
 # With the trainer built: freshly initialised networks (random batch-norm statistics, so
 # the folding is exercised) exported by libtorch, then the same parity check on them.
 if(OSOP_BUILD_TRAINER)

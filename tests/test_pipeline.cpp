@@ -310,18 +310,22 @@ TEST_F(PipelineTest, TemplatePoseEstimatesAreScoredBySimilarity) {
   const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, tiny_bank());
   const Intrinsics K = kK;
   const ObjectScene scene = tilted_scene(obj, 6.0);
-  pipeline::EstimatorOptions eo;
-  ASSERT_EQ(eo.rgb_pose, pipeline::EstimatorOptions::RgbPose::Template);
-  eo.max_instances = 3;
-  pipeline::Estimator est(nets, eo);
-  const pipeline::EstimateResult r = est.estimate(scene.rgb, K, nullptr, obj);
-  ASSERT_FALSE(r.estimates.empty()) << "no instance found";
-  for (size_t i = 0; i < r.estimates.size(); ++i) {
-    const pipeline::Estimate& e = r.estimates[i];
-    EXPECT_GT(e.score, 0.0) << "estimate " << i;
-    EXPECT_LE(e.score, std::max(0.0, e.similarity) + 1e-9) << "estimate " << i << ": stage 1's confidence is at most 1";
-    if (i > 0) {
-      EXPECT_GE(r.estimates[i - 1].score, e.score) << "estimates best first";
+  using RgbPose = pipeline::EstimatorOptions::RgbPose;
+  ASSERT_EQ(pipeline::EstimatorOptions{}.rgb_pose, RgbPose::Aligned);
+  for (const RgbPose rp : {RgbPose::Aligned, RgbPose::Template}) {  // both template poses are scored alike
+    pipeline::EstimatorOptions eo;
+    eo.rgb_pose = rp;
+    eo.max_instances = 3;
+    pipeline::Estimator est(nets, eo);
+    const pipeline::EstimateResult r = est.estimate(scene.rgb, K, nullptr, obj);
+    ASSERT_FALSE(r.estimates.empty()) << "no instance found";
+    for (size_t i = 0; i < r.estimates.size(); ++i) {
+      const pipeline::Estimate& e = r.estimates[i];
+      EXPECT_GT(e.score, 0.0) << "estimate " << i;
+      EXPECT_LE(e.score, std::max(0.0, e.similarity) + 1e-9) << "estimate " << i << ": stage 1's confidence is at most 1";
+      if (i > 0) {
+        EXPECT_GE(r.estimates[i - 1].score, e.score) << "estimates best first";
+      }
     }
   }
 }
@@ -349,6 +353,15 @@ TEST_F(PipelineTest, TemplatePoseInACropWithTheTemplatesCameraIsTheTemplatesPose
       const double rot = Eigen::AngleAxisd(r.pose.R.transpose() * v.pose.R).angle() * 180 / M_PI;
       EXPECT_LT(rot, 0.2) << "template " << ti << ", crop scale " << scale;
       EXPECT_LT((r.pose.t - v.pose.t).norm(), 0.002 * v.pose.t.norm()) << "template " << ti << ", crop scale " << scale;
+      // Through an alignment: the identity changes nothing; crop cells meeting template
+      // cells 1.25x as far from the centre mean the object looks 1/1.25 the size: as far
+      // again by a quarter, turned alike.
+      const nets::GridAlignment same{1.0, 0.0, 0.0, 1.0}, smaller{1.25, 0.0, 0.0, 1.0};
+      const pose::PoseResult a = pipeline::template_pose(bank, ti, crop, K, &same), b = pipeline::template_pose(bank, ti, crop, K, &smaller);
+      ASSERT_TRUE(a.ok && b.ok);
+      EXPECT_LT((a.pose.t - r.pose.t).norm(), 1e-6 * v.pose.t.norm());
+      EXPECT_NEAR(b.pose.t.z() / v.pose.t.z(), 1.25, 0.03) << "template " << ti << ", crop scale " << scale;
+      EXPECT_LT(Eigen::AngleAxisd(b.pose.R.transpose() * v.pose.R).angle() * 180 / M_PI, 2.0) << "template " << ti;
     }
   }
   EXPECT_THROW(pipeline::template_pose(bank, int(bank.count()), pipeline::Crop{}, bank.views[0].camera), std::out_of_range);

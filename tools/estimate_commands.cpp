@@ -199,8 +199,12 @@ int cmd_demo(const DemoArgs& a) {
   for (int with_depth = 0; with_depth < 2; ++with_depth) {
     pipeline::Estimator est(nets, estimator_options(m));
     const pipeline::EstimateResult r = est.estimate(rgb, K, with_depth ? &depth : nullptr, with_depth && obj_depth ? *obj_depth : obj);
-    const bool template_pose = est.options().rgb_pose == pipeline::EstimatorOptions::RgbPose::Template;
-    std::printf("%s: ", with_depth ? "RGB-D (Kabsch)" : template_pose ? "RGB (template pose)" : "RGB (PnP)");
+    using RgbPose = pipeline::EstimatorOptions::RgbPose;
+    const RgbPose rp = est.options().rgb_pose;
+    std::printf("%s: ", with_depth                 ? "RGB-D (Kabsch)"
+                        : rp == RgbPose::Template ? "RGB (template pose)"
+                        : rp == RgbPose::Aligned  ? "RGB (aligned template pose)"
+                                                  : "RGB (PnP)");
     if (r.estimates.empty()) {
       std::printf("no instance found\n");
       print_times(r.times);
@@ -236,7 +240,7 @@ int cmd_run_bop(const RunBopArgs& a) {
                 "\nstage1_second=" + std::to_string(a.m.stage1_second_scale) + " " + a.m.stage1_fuse +
                 (a.m.max_instances != ModelArgs{}.max_instances ? "\nmax_instances=" + std::to_string(a.m.max_instances) : "") +
                 (a.m.mask_threshold != ModelArgs{}.mask_threshold ? "\nmask_threshold=" + std::to_string(a.m.mask_threshold) : "") + (a.from_source ? "\nmodels=source " + a.source_units : "") +
-                "\nrgb_verify=" + a.m.rgb_verify + "\nrgb_pose=" + a.m.rgb_pose + "\ncrop_scales=" + [&] {
+                "\nrgb_verify=" + a.m.rgb_verify + "\nrgb_pose=" + a.m.rgb_pose + "\nstage3=" + a.m.stage3 + "\ncrop_scales=" + [&] {
                   std::string c;
                   for (double x : a.m.crop_scales) c += std::to_string(x) + " ";
                   return c;

@@ -173,6 +173,11 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
   // Stage 1 as the estimator runs it (on the shipped pretrained extractor unless --stage1 scratch).
   pipeline::Networks nets(ctx, sched, a.weights.empty() ? default_weights() : a.weights, a.stage1 == "scratch" ? "" : default_pretrained(),
                           stage1_choice(a.stage1));
+  if (nets.cells) {  // the untrained stage 3 as asked for
+    nets::PretrainedMatchOptions mo;
+    mo.blocks = a.stage3_blocks, mo.radius = a.stage3_radius, mo.align = !a.stage3_no_align, mo.local_radius = a.stage3_local_radius;
+    nets.matcher = std::make_unique<nets::PretrainedMatcher>(ctx, sched, nets.cells->network(), mo);
+  }
   std::printf("stage 1 on %s features\n", nets.stage1.features() == nets::Stage1Features::Pretrained ? "pretrained MobileNetV2" : "osop's backbone");
   Rasterizer raster(ctx, sched);
   // The floors of stage 2: raw pixels, HOG and untrained pretrained cells, each framed
@@ -235,7 +240,12 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
   std::vector<double> gt_crop_as_run[2];  // the estimator's stage 2 on every GT crop: background in, GT mask
   double crop_tp = 0, crop_fp = 0, crop_fn = 0;  // stage 1's mask in its own crop against the GT visible mask
   std::vector<double> crop_side_ratio, crop_offset;  // stage 1's crop against the GT crop: side ratio, centre offset / GT side
-  double within2 = 0, matched = 0, decoded = 0, decoded_right = 0;
+  struct Stage3Score {
+    double within2 = 0, matched = 0, decoded = 0, decoded_right = 0;
+  } stage3_scores[2];  // the trained head, the untrained pretrained matcher
+  // The closest template's pose in the crop, relative depth error: GT crop + GT mask as
+  // placed, aligned; stage 1's crop + mask as placed, aligned.
+  std::vector<double> template_depth_error[4];
   int done = 0;
   Progress progress("eval-stages", targets.size());  // targets visited (instances are counted inside)
   size_t visited = 0;
@@ -276,6 +286,9 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
     pipeline::EstimatorOptions trained;  // the stage-2 row: osop's trained stage 2 (cells are a floor row)
     trained.stage2 = pipeline::EstimatorOptions::Stage2::Trained;
     pipeline::Estimator est(nets, trained);
+    pipeline::EstimatorOptions untrained3;  // stage 3 from the pretrained features (nets/pretrained_matches.hpp)
+    untrained3.stage3 = pipeline::EstimatorOptions::Stage3::Pretrained;
+    pipeline::Estimator est_matcher(nets, untrained3);
     pipeline::EstimatorOptions as_run;  // the estimator as it runs (stage 2 = pretrained cells, masked by stage 1)
     as_run.mask_grow_threshold = a.mask_grow;
     as_run.stage1_scale = a.stage1_scale;
@@ -320,6 +333,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
       const Image8 patch = pipeline::sample_crop(rgb, crop);
       // Stage 2 as the estimator runs it, on stage 1's own crop of this instance: the
       // estimate whose box overlaps the visible GT box best (IoU >= 0.5).
+      const pipeline::Estimate* detected = nullptr;  // stage 1's estimate of this instance, if any
       {
         const eval::Box gt_box{double(x0), double(y0), double(x1 - x0 + 1), double(y1 - y0 + 1)};
         double best_iou = 0;
@@ -329,6 +343,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
           if (iou > best_iou) best_iou = iou, hit = &e;
         }
         if (hit && best_iou >= 0.5) {
+          detected = hit;
           stage1_crop_errors.push_back(rotation_angle_deg(obj.bank.views[size_t(hit->template_index)].pose.R, R_view));
           const auto best_error = [&](pipeline::Estimator& e, const Image8& patch, const std::vector<float>& mask) {
             const std::vector<float> sim = e.match_templates(patch, mask, obj).similarities;
@@ -385,40 +400,72 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
         const double e = rotation_angle_deg(obj.bank.views[i].pose.R, R_view);
         if (e < cbest) cbest = e, closest = i;
       }
-      const nets::Matches mt = est.match_pixels(pm.levels, obj, int(closest));
-      std::vector<Eigen::Vector3d> tpts;
-      std::vector<int> tpix;
-      const pipeline::TemplateMaps& tmaps = obj.stage3_template(nets, closest);
-      for (int p = 0; p < T * T; ++p)
-        if (tmaps.mask[size_t(p)]) {
-          const float* X = tmaps.xyz.data() + size_t(p) * 3;
-          tpts.emplace_back(double(X[0]), double(X[1]), double(X[2]));
-          tpix.push_back(p);
-        }
-      if (tpts.empty()) continue;
-      const pose::KdTree tree(tpts);
-      const int O = nets::kStage3OutSize;
-      std::vector<int> gt_uv(size_t(O) * O, -1);  // the GT template pixel of each output pixel (v * T + u), -1: none
-      for (int p = 0; p < O * O; ++p) {
-        // The GT 3D point at this output pixel (patch pixel 2j + 0.5: sample the image there).
-        const Eigen::Vector2d q = crop.to_image(2.0 * (p % O) + 0.5, 2.0 * (p / O) + 0.5);
-        const int x = int(std::lround(q.x())), y = int(std::lround(q.y()));
-        if (x < 0 || y < 0 || x >= W || y >= H || gt_render.instance[size_t(y) * W + x] != inst) continue;
-        const size_t i = size_t(y) * W + x;
-        const Eigen::Vector3d X(gt_render.xyz[i * 4], gt_render.xyz[i * 4 + 1], gt_render.xyz[i * 4 + 2]);
-        double d2 = 0;
-        const size_t nn = tree.nearest(X, &d2);
-        if (std::sqrt(d2) > 0.03 * obj.mesh.diameter) continue;  // not visible in the template
-        const int tu = tpix[nn] % T, tv = tpix[nn] / T;
-        gt_uv[size_t(p)] = tpix[nn];
-        ++matched;
-        if (std::hypot(mt.u[size_t(p)] - tu, mt.v[size_t(p)] - tv) <= 2.0) ++within2;
+      // The template pose of that template (stage 4 of the template-pose RGB path), placed
+      // as it is and through the untrained matcher's alignment: its relative depth error,
+      // on the GT crop with the GT mask and on stage 1's own crop with its own mask.
+      if (nets.matcher) {
+        const pipeline::BankTemplate& bt = obj.bank_template(nets, closest);
+        const auto depth_error = [&](const Image8& p, const std::vector<float>& m, const pipeline::Crop& c, int slot) {
+          nets::GridAlignment al;
+          nets.matcher->match(p, bt.rgb, bt.mask, m, &al);
+          for (int k = 0; k < 2; ++k) {
+            const pose::PoseResult tp = pipeline::template_pose(bt, c, K, k ? &al : nullptr);
+            if (tp.ok) template_depth_error[slot + k].push_back(std::abs(tp.pose.t.z() - g.t.z()) / g.t.z());
+          }
+        };
+        depth_error(patch, pmask, crop, 0);
+        if (detected) depth_error(pipeline::sample_crop(rgb, detected->crop), detected->crop_mask, detected->crop, 2);
       }
-      // The correspondences the estimator keeps (the same decode): how many are right.
-      for (int p : pipeline::decode_correspondences(mt, tmaps, crop).output_pixel) {
-        ++decoded;
-        const int g = gt_uv[size_t(p)];
-        if (g >= 0 && std::hypot(mt.u[size_t(p)] - g % T, mt.v[size_t(p)] - g / T) <= 2.0) ++decoded_right;
+      // Each matcher against its own rendering of that template (the trained one's sphere-
+      // framed, the untrained one's the bank's): the GT template pixel of each output pixel is
+      // the template pixel showing the same model point (within 0.03 d).
+      for (int k3 = 0; k3 < 2; ++k3) {
+        Stage3Score& sc3 = stage3_scores[k3];
+        if (k3 == 1 && !nets.matcher) continue;
+        const pipeline::Estimator::PixelMatch pmt = (k3 ? est_matcher : est).match_pixels(patch, k3 ? pmask : std::vector<float>{}, pm.levels, obj, int(closest));
+        const nets::Matches& mt = pmt.matches;
+        const pipeline::TemplateMaps& tmaps = *pmt.templ;
+        std::vector<Eigen::Vector3d> tpts;
+        std::vector<int> tpix;
+        for (int p = 0; p < T * T; ++p)
+          if (tmaps.mask[size_t(p)]) {
+            const float* X = tmaps.xyz.data() + size_t(p) * 3;
+            tpts.emplace_back(double(X[0]), double(X[1]), double(X[2]));
+            tpix.push_back(p);
+          }
+        if (tpts.empty()) continue;
+        const pose::KdTree tree(tpts);
+        const int O = nets::kStage3OutSize;
+        std::vector<int> gt_uv(size_t(O) * O, -1);  // the GT template pixel of each output pixel (v * T + u), -1: none
+        for (int p = 0; p < O * O; ++p) {
+          // The GT 3D point at this output pixel (patch pixel 2j + 0.5: sample the image there).
+          const Eigen::Vector2d q = crop.to_image(2.0 * (p % O) + 0.5, 2.0 * (p / O) + 0.5);
+          const int x = int(std::lround(q.x())), y = int(std::lround(q.y()));
+          if (x < 0 || y < 0 || x >= W || y >= H || gt_render.instance[size_t(y) * W + x] != inst) continue;
+          const size_t i = size_t(y) * W + x;
+          const Eigen::Vector3d X(gt_render.xyz[i * 4], gt_render.xyz[i * 4 + 1], gt_render.xyz[i * 4 + 2]);
+          double d2 = 0;
+          const size_t nn = tree.nearest(X, &d2);
+          if (std::sqrt(d2) > 0.03 * obj.mesh.diameter) continue;  // not visible in the template
+          const int tu = tpix[nn] % T, tv = tpix[nn] / T;
+          gt_uv[size_t(p)] = tpix[nn];
+          ++sc3.matched;
+          if (std::hypot(mt.u[size_t(p)] - tu, mt.v[size_t(p)] - tv) <= 2.0) ++sc3.within2;
+        }
+        // The correspondences the estimator keeps (the same decode): how many are right. The
+        // untrained matcher's are restricted to the GT mask here (the estimator: stage 1's).
+        nets::Matches kept = mt;
+        if (k3 == 1)
+          for (int p = 0; p < O * O; ++p) {
+            const Eigen::Vector2d q = crop.to_image(2.0 * (p % O) + 0.5, 2.0 * (p / O) + 0.5);
+            const int x = int(std::lround(q.x())), y = int(std::lround(q.y()));
+            if (x < 0 || y < 0 || x >= W || y >= H || gt_render.instance[size_t(y) * W + x] != inst) kept.mask[size_t(p)] = 0;
+          }
+        for (int p : pipeline::decode_correspondences(kept, tmaps, crop).output_pixel) {
+          ++sc3.decoded;
+          const int g = gt_uv[size_t(p)];
+          if (g >= 0 && std::hypot(mt.u[size_t(p)] - g % T, mt.v[size_t(p)] - g / T) <= 2.0) ++sc3.decoded_right;
+        }
       }
     }
   }
@@ -468,8 +515,34 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
     std::printf("         %-58s %6.1f / %5.1f / %5.1f | %6.1f / %5.1f / %5.1f\n", f.name.c_str(), in.median, in.under15, in.under30,
                 gm.median, gm.under15, gm.under30);
   }
-  std::printf("stage 3  %.1f %% of %d visible pixels matched within 2 template pixels; of the %d correspondences the estimator keeps, %.1f %% are\n",
-              100 * within2 / std::max(1.0, matched), int(matched), int(decoded), 100 * decoded_right / std::max(1.0, decoded));
+  if (nets.matcher) {
+    const auto q = [](std::vector<double> v) {
+      std::sort(v.begin(), v.end());
+      return v.empty() ? std::array<double, 3>{0, 0, 0} : std::array<double, 3>{v[v.size() / 4], v[v.size() / 2], v[v.size() * 3 / 4]};
+    };
+    std::printf("stage 4  the closest template's pose in the crop, relative depth error (quartiles), placed as framed | through the "
+                "untrained matcher's alignment:\n");
+    const char* what[2] = {"GT crop, GT mask", "stage 1's crop and mask (detected)"};
+    for (int k = 0; k < 2; ++k) {
+      const auto a0 = q(template_depth_error[2 * k]), a1 = q(template_depth_error[2 * k + 1]);
+      std::printf("         %-36s %5.3f / %5.3f / %5.3f | %5.3f / %5.3f / %5.3f  (%zu)\n", what[k], a0[0], a0[1], a0[2], a1[0], a1[1], a1[2],
+                  template_depth_error[2 * k].size());
+    }
+  }
+  for (int k3 = 0; k3 < 2; ++k3) {
+    const Stage3Score& sc3 = stage3_scores[k3];
+    if (k3 == 1 && !nets.matcher) continue;
+    std::string blocks;
+    for (int b : a.stage3_blocks) blocks += (blocks.empty() ? "" : ",") + std::to_string(b);
+    std::printf("stage 3  %s: %.1f %% of %d visible pixels matched within 2 template pixels; of the %d correspondences the estimator "
+                "keeps, %.1f %% are\n",
+                k3 ? ("untrained, pretrained blocks " + blocks +
+                       (a.stage3_no_align ? " radius " + std::to_string(a.stage3_radius) : " aligned, radius " + std::to_string(a.stage3_local_radius)) +
+                       " (on the GT mask)").c_str()
+                   : "trained head",
+                100 * sc3.within2 / std::max(1.0, sc3.matched), int(sc3.matched), int(sc3.decoded),
+                100 * sc3.decoded_right / std::max(1.0, sc3.decoded));
+  }
   return 0;
 }
 

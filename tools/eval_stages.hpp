@@ -26,6 +26,10 @@ struct EvalStagesArgs {
   bool cells_unmasked = false;  // the estimator's --cells-unmasked
   std::string cells_head = "none";     // the estimator's --cells-head
   std::string cells_weight = "auto";  // the estimator's --cells-weight (eval-stages is RGB: auto = template)
+  std::vector<int> stage3_blocks = nets::PretrainedMatchOptions{}.blocks;  // the untrained stage 3's taps
+  int stage3_radius = nets::PretrainedMatchOptions{}.radius;
+  bool stage3_no_align = false;  // the untrained stage 3 without its alignment (PretrainedMatchOptions::align)
+  int stage3_local_radius = nets::PretrainedMatchOptions{}.local_radius;
   int cells_input = 64;  // crops resized to this side for the pretrained cells
   // Onboard from the files `osop synth` rendered (models_info.json "source", e.g. textured
   // OBJs) instead of models/*.ply (geometry only for synth's output), in these units.

@@ -26,7 +26,8 @@ void check_model_args(const ModelArgs& m) {
   check_member("cells_weight", m.cells_weight, {"auto", "none", "template"});
   check_member("cells_head", m.cells_head, {"none", "trained"});
   check_member("stage1", m.stage1, {"auto", "pretrained", "scratch"});
-  check_member("rgb_pose", m.rgb_pose, {"matches", "template", "guided"});
+  check_member("rgb_pose", m.rgb_pose, {"matches", "template", "guided", "aligned"});
+  check_member("stage3", m.stage3, {"trained", "pretrained"});
   check_member("rgb_verify", m.rgb_verify, {"inliers", "silhouette"});
   if (!(m.mask_grow >= 0 && m.mask_grow <= 1)) throw std::invalid_argument("mask_grow must be in [0, 1], not " + std::to_string(m.mask_grow));
   if (!(m.stage1_scale == 0 || (m.stage1_scale >= 0.05 && m.stage1_scale <= 1)))
@@ -75,7 +76,9 @@ pipeline::Networks::Stage1Choice stage1_choice(const std::string& s) {
 }
 
 std::unique_ptr<pipeline::Networks> make_networks(vk::Context& ctx, vk::Scheduler& sched, const ModelArgs& m) {
-  const bool needs = m.stage2 == "cells" || m.stage1 != "scratch";  // the pretrained extractor
+  // The pretrained extractor: stage 2's cells, stage 1's features, the untrained stage 3
+  // and the aligned template pose (RGB) read it.
+  const bool needs = m.stage2 == "cells" || m.stage1 != "scratch" || m.stage3 == "pretrained" || m.rgb_pose == "aligned";
   const std::string pre = needs ? (m.pretrained.empty() ? default_pretrained() : m.pretrained) : "";
   nets::PretrainedCellsOptions co;
   co.input = m.cells_input;
@@ -118,7 +121,11 @@ pipeline::EstimatorOptions estimator_options(const ModelArgs& m) {
   o.crop_scales = m.crop_scales;
   o.rgb_silhouette = m.rgb_verify == "silhouette";
   using RgbPose = pipeline::EstimatorOptions::RgbPose;
-  o.rgb_pose = m.rgb_pose == "template" ? RgbPose::Template : m.rgb_pose == "guided" ? RgbPose::Guided : RgbPose::Matches;
+  o.rgb_pose = m.rgb_pose == "template" ? RgbPose::Template
+               : m.rgb_pose == "guided"  ? RgbPose::Guided
+               : m.rgb_pose == "aligned" ? RgbPose::Aligned
+                                         : RgbPose::Matches;
+  o.stage3 = m.stage3 == "pretrained" ? pipeline::EstimatorOptions::Stage3::Pretrained : pipeline::EstimatorOptions::Stage3::Trained;
   return o;
 }
 

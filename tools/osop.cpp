@@ -215,8 +215,12 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
   c->add_option("--rgb-verify", m.rgb_verify, "RGB hypotheses ranked by PnP inliers x the silhouette's fit to stage 1's mask, or by inliers")
       ->check(CLI::IsMember({"silhouette", "inliers"}))->capture_default_str();
   c->add_option("--rgb-pose", m.rgb_pose, "RGB pose from stage 3's matches + PnP (matches), stage 2's template carried into the crop "
-                "(template), or the matches near where that template pose puts them (guided)")
-      ->check(CLI::IsMember({"matches", "template", "guided"}))->capture_default_str();
+                "(template), that template placed by the untrained matcher's alignment (aligned), or the matches near where the template pose "
+                "puts them (guided)")
+      ->check(CLI::IsMember({"matches", "template", "guided", "aligned"}))->capture_default_str();
+  c->add_option("--stage3", m.stage3, "stage 3's matcher (with --rgb-pose matches or guided, and with depth): trained (the head on "
+                "osop's backbone) or pretrained (the pretrained extractor's features compared in a local window, untrained)")
+      ->check(CLI::IsMember({"trained", "pretrained"}))->capture_default_str();
   c->add_option("--crop-scales", m.crop_scales, "stage-2 crop sizes tried (x bbox / 0.8), the best-matching kept: e.g. 1,1.3")
       ->delimiter(',')->check(CLI::Range(0.5, 3.0))->capture_default_str();
   c->add_option("--stage1-scale", m.stage1_scale, "stage-1 input size relative to the image, at most 640 px a side "
@@ -295,6 +299,13 @@ Command add_eval_stages(CLI::App& app) {
       ->check(CLI::IsMember({"bbox", "sphere"}))->capture_default_str();
   c->add_option("--pretrained", a->pretrained, "TFLite MobileNetV2 for the untrained-cells floor (default: ../shared/data/pretrained)");
   c->add_option("--cells-input", a->cells_input, "crop side fed to the pretrained network")->capture_default_str();
+  c->add_option("--stage3-blocks", a->stage3_blocks, "the untrained stage 3's MobileNetV2 blocks (nets::PretrainedMatchOptions)")
+      ->delimiter(',')->check(CLI::Range(0, 16))->capture_default_str();
+  c->add_option("--stage3-radius", a->stage3_radius, "the untrained stage 3's search radius, in 2-px steps of the 64-px template")
+      ->check(CLI::Range(1, 31))->capture_default_str();
+  c->add_flag("--stage3-no-align", a->stage3_no_align, "the untrained stage 3 without its alignment: each pixel searches --stage3-radius");
+  c->add_option("--stage3-local-radius", a->stage3_local_radius, "the untrained stage 3's search radius around its alignment")
+      ->check(CLI::Range(0, 31))->capture_default_str();
   add_source_options(c, a->from_source, a->source_units);
   return {c, [a] { return osop::cli::cmd_eval_stages(*a); }};
 }

@@ -114,22 +114,43 @@ Estimator::PatchMatch Estimator::match_templates(const Image8& patch, const std:
   return m;
 }
 
-nets::Matches Estimator::match_pixels(const nets::Levels& patch, const ObjectModel& obj, int template_index, double* gpu_ms) {
+Estimator::PixelMatch Estimator::match_pixels(const Image8& patch, const std::vector<float>& mask, const nets::Levels& levels,
+                                             const ObjectModel& obj, int template_index, double* gpu_ms) {
   const size_t ti = size_t(template_index);
   if (ti >= obj.bank.count()) throw std::out_of_range("match_pixels: template " + std::to_string(template_index) + " of " +
                                                       std::to_string(obj.bank.count()));
+  if (o_.stage3 == EstimatorOptions::Stage3::Pretrained) {
+    if (!n_.matcher) throw std::invalid_argument("stage 3 from pretrained features needs the pretrained extractor (Networks' pretrained_path)");
+    const BankTemplate& bt = obj.bank_template(n_, ti);
+    const int S = bt.rgb.width;
+    bank_maps_ = TemplateMaps{bt.rgb, bt.mask, std::vector<float>(bt.xyz.size()), Intrinsics{}};
+    for (size_t i = 0; i < bt.xyz.size(); ++i) bank_maps_.xyz[i] = float(bt.xyz[i]);
+    if (S != T) throw std::invalid_argument("match_pixels: the bank's templates are " + std::to_string(S) + " px, stage 3 decodes 64");
+    return {n_.matcher->match(patch, bt.rgb, bt.mask, mask), &bank_maps_};
+  }
   const TemplateMaps& tm = obj.stage3_template(n_, ti);
   vk::Recorder rec = n_.sched.record(vk::Profiling::Total);
   const auto tl = n_.features(rec, tm.rgb, "templ.", n_.backbone);
-  const nn::Tensor& o3 = n_.stage3.record(rec, patch, tl, n_.arena);
+  const nn::Tensor& o3 = n_.stage3.record(rec, levels, tl, n_.arena);
   run_timed(n_.sched, rec, gpu_ms);
-  return nets::decode_stage3(nets::download_chw(n_.sched, o3));
+  return {nets::decode_stage3(nets::download_chw(n_.sched, o3)), &tm};
 }
 
-pose::PoseResult template_pose(const BankTemplate& t, const Crop& crop, const Intrinsics& K) {
+pose::PoseResult template_pose(const BankTemplate& t, const Crop& crop, const Intrinsics& K, const nets::GridAlignment* al) {
   const int S = t.rgb.width;
   if (S <= 0 || t.mask.size() != size_t(S) * S || t.xyz.size() != size_t(S) * S * 3)
     throw std::invalid_argument("template_pose: the template's maps do not match its size");
+  if (al && (S != 2 * nets::kStage3OutSize || !(al->scale > 0)))
+    throw std::invalid_argument("template_pose: an alignment needs a " + std::to_string(2 * nets::kStage3OutSize) + "-px template and a positive scale");
+  // Where template pixel u lies in the crop (in S-pixel crop units): the same place, or
+  // through the alignment's inverse (grid cell g is pixel 2g + 0.5; cell p of the crop
+  // shows cell c + s (p - c) + d of the template).
+  const double gc = 0.5 * (nets::kStage3OutSize - 1);
+  const auto place = [&](int u, double d) {
+    if (!al) return double(u);
+    const double g = (u - 0.5) / 2;
+    return 2 * (gc + (g - gc - d) / al->scale) + 0.5;
+  };
   std::vector<Eigen::Vector3d> model;
   std::vector<Eigen::Vector2d> image;
   for (int v = 0; v < S; v += 2)
@@ -139,21 +160,21 @@ pose::PoseResult template_pose(const BankTemplate& t, const Crop& crop, const In
       model.emplace_back(double(t.xyz[p * 3]), double(t.xyz[p * 3 + 1]), double(t.xyz[p * 3 + 2]));
       // The template pixel at the same place in the image crop (crops and templates are
       // framed alike, and both are S pixels wide).
-      image.push_back(crop.to_image(u * double(crop.size) / S, v * double(crop.size) / S));
+      image.push_back(crop.to_image(place(u, al ? al->dx : 0) * double(crop.size) / S, place(v, al ? al->dy : 0) * double(crop.size) / S));
     }
   pose::PnpOptions po;
-  po.reprojection_px = std::max(2.0, 2.0 / crop.scale);  // the correspondences are exact up to the template's own pixels
+  po.reprojection_px = std::max(2.0, 2.0 / crop.scale / (al ? al->scale : 1.0));  // the correspondences are exact up to the template's own pixels
   return model.size() >= 6 ? pose::solve_pnp_ransac(model, image, K, po) : pose::PoseResult{false, "the template shows too little of the object"};
 }
 
-pose::PoseResult template_pose(const TemplateBank& bank, int ti, const Crop& crop, const Intrinsics& K) {
+pose::PoseResult template_pose(const TemplateBank& bank, int ti, const Crop& crop, const Intrinsics& K, const nets::GridAlignment* al) {
   if (ti < 0 || size_t(ti) >= bank.count()) throw std::out_of_range("template_pose: template " + std::to_string(ti) + " of " + std::to_string(bank.count()));
   if (!bank.has_maps()) throw std::invalid_argument("template_pose: a slim bank has no maps (ObjectModel::bank_template renders them)");
   const int S = bank.options.size;
   const size_t px = bank.pixels(), i = size_t(ti);
   BankTemplate t{Image8{S, S, 3, std::vector<uint8_t>(bank.rgb_of(i), bank.rgb_of(i) + px * 3)},
                  std::vector<uint8_t>(bank.mask_of(i), bank.mask_of(i) + px), std::vector<Eigen::half>(bank.xyz_of(i), bank.xyz_of(i) + px * 3)};
-  return template_pose(t, crop, K);
+  return template_pose(t, crop, K, al);
 }
 
 std::vector<uint8_t> instance_mask(const EstimateResult& r, const Estimate& e, int W, int H) {
@@ -344,15 +365,24 @@ Estimator::Instance Estimator::crop_instance(const Component& c, const Image8& r
   return in;
 }
 
-std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const nets::Levels& patch, int ti, const std::vector<float>& sim,
+std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const Image8& patch, const nets::Levels& levels, int ti, const std::vector<float>& sim,
                                                bool verify, const Intrinsics& K, int W, int H, const std::vector<float>* depth,
                                                const ObjectModel& obj, Verifier& verifier, EstimateResult& res) {
   Stopwatch t;
-  if (!depth && o_.rgb_pose == EstimatorOptions::RgbPose::Template) {
+  if (!depth && (o_.rgb_pose == EstimatorOptions::RgbPose::Template || o_.rgb_pose == EstimatorOptions::RgbPose::Aligned)) {
     Estimate h = base;
     h.template_index = ti;
     h.similarity = sim[size_t(ti)];
-    const pose::PoseResult r = template_pose(obj.bank_template(n_, size_t(ti)), base.crop, K);
+    const BankTemplate& bt = obj.bank_template(n_, size_t(ti));
+    std::optional<nets::GridAlignment> al;
+    if (o_.rgb_pose == EstimatorOptions::RgbPose::Aligned) {
+      if (!n_.matcher)
+        throw std::invalid_argument("the aligned template pose (the RGB default) needs the pretrained extractor (Networks' pretrained_path); "
+                                    "without it ask for the template pose (EstimatorOptions::RgbPose::Template, --rgb-pose template)");
+      al.emplace();
+      n_.matcher->match(patch, bt.rgb, bt.mask, base.crop_mask, &*al);
+    }
+    const pose::PoseResult r = template_pose(bt, base.crop, K, al ? &*al : nullptr);
     res.times.stage4 += t.seconds();
     if (!r.ok) return std::nullopt;
     h.pose = r.pose;
@@ -360,11 +390,11 @@ std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const nets:
     if (verify) score *= verifier.silhouette_fit(h.pose, K, W, H, res, base.crop);
     return Fit{score, std::move(h)};
   }
-  const nets::Matches mt = match_pixels(patch, obj, ti, &res.times.gpu_stage3_ms);
+  const PixelMatch pmt = match_pixels(patch, base.crop_mask, levels, obj, ti, &res.times.gpu_stage3_ms);
   Estimate h = base;
   h.template_index = ti;
   h.similarity = sim[size_t(ti)];
-  Correspondences c = decode_correspondences(mt, obj.stage3_template(n_, size_t(ti)), base.crop);
+  Correspondences c = decode_correspondences(pmt.matches, *pmt.templ, base.crop);
   h.points2d = std::move(c.image), h.points3d = std::move(c.model);
   h.matches = int(h.points2d.size());
   res.times.stage3 += t.seconds();
@@ -477,7 +507,7 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
 
     std::vector<Fit> fits;  // stages 3-4 per hypothesis
     for (int ti : hyps)
-      if (auto f = solve(in.estimate, pm.levels, ti, pm.similarities, verify, K, W, H, depth, obj, verifier, res)) fits.push_back(std::move(*f));
+      if (auto f = solve(in.estimate, in.patch, pm.levels, ti, pm.similarities, verify, K, W, H, depth, obj, verifier, res)) fits.push_back(std::move(*f));
     if (fits.empty()) continue;
     std::stable_sort(fits.begin(), fits.end(), [](const Fit& a, const Fit& b) { return a.score > b.score; });
     t.restart();
@@ -488,7 +518,7 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     // template pose has no matches to count inliers of: its fit is the stage-2 similarity
     // (times the silhouette's, where verified), so instances of one object still rank.
     const double share = double(best.inliers) / std::max(1, best.matches);
-    const bool template_fit = !depth && o_.rgb_pose == EstimatorOptions::RgbPose::Template;
+    const bool template_fit = !depth && (o_.rgb_pose == EstimatorOptions::RgbPose::Template || o_.rgb_pose == EstimatorOptions::RgbPose::Aligned);
     best.score = best.stage1_score * ((depth && verify) || template_fit ? fits.front().score : share);
     if (best.template_index >= 0) best.template_rgb = obj.bank_template(n_, size_t(best.template_index)).rgb;  // for overlays
     res.estimates.push_back(std::move(best));

@@ -23,6 +23,7 @@
 #include <optional>
 #include <vector>
 
+#include "nets/pretrained_matches.hpp"
 #include "nets/stage3.hpp"
 #include "pipeline/image_ops.hpp"
 #include "pipeline/object_model.hpp"
@@ -84,10 +85,23 @@ struct EstimatorOptions {
   // crop as it does in its template; no stage 3); or Guided: stage 3's matches that land
   // within guided_window_px template pixels of where the template pose puts their model
   // points, solved by PnP — the template pose where fewer than 6 remain or PnP fails.
-  // Template by default: on 716 held-out YCB render instances AR 0.044 against 0.033 for
-  // Matches; on real LM-O the other way round (0.062 against 0.075, docs/results.md).
-  enum class RgbPose { Matches, Template, Guided } rgb_pose = RgbPose::Template;
+  // Template was the default from session 8 (716 held-out YCB render instances: AR 0.044
+  // against 0.033 for Matches; on real LM-O the other way round, 0.062 against 0.075).
+  // Aligned: the template pose with the template placed in the crop through the untrained
+  // matcher's alignment (nets::GridAlignment: the scale and shift under which the crop's
+  // object pixels meet the most similar template pixels), so that a crop framed too wide
+  // or too tight by stage 1, or around an occluded object's visible part, no longer puts
+  // the object too far or too near. Needs the pretrained extractor. The default since
+  // session 17: pooled held-out AR 0.1029 -> 0.1119, every set up; LM-O real RGB 0.127 ->
+  // 0.119 (docs/results.md).
+  enum class RgbPose { Matches, Template, Guided, Aligned } rgb_pose = RgbPose::Aligned;
   double guided_window_px = 8;  // template pixels (of 64): about a template step of rotation at the crop's rim
+  // Stage 3's matcher: the head trained on osop's renders over its own backbone
+  // (nets/stage3.hpp; templates framed by the bounding sphere, as it was trained), or
+  // Pretrained: the pretrained extractor's features compared in a local window
+  // (nets/pretrained_matches.hpp; the bank's templates, framed as the crops are), the
+  // query restricted to stage 1's mask in the crop. Needs the Networks' pretrained extractor.
+  enum class Stage3 { Trained, Pretrained } stage3 = Stage3::Trained;
   bool icp = false;            // with depth only
   int icp_hypotheses = 5;      // ICP from the best this many verified hypotheses, then re-verify
   pose::PnpOptions pnp;        // reprojection threshold: at least pnp_template_px template pixels
@@ -154,8 +168,17 @@ class Estimator {
     std::vector<float> similarities;  // one per template
   };
   PatchMatch match_templates(const Image8& patch, const std::vector<float>& mask, const ObjectModel& obj, double* gpu_ms = nullptr);
-  // Stage 3: dense matches of the patch (levels from match_templates) to template `index`.
-  nets::Matches match_pixels(const nets::Levels& patch, const ObjectModel& obj, int index, double* gpu_ms = nullptr);
+  // Stage 3: dense matches of the patch (the 64 x 64 crop, and its levels from
+  // match_templates) to template `index`, by options().stage3's matcher, with the template
+  // maps they index (valid until the next call). mask (64 x 64, [0, 1]; empty: none): the
+  // patch's object, which the untrained matcher aligns and matches (the trained head
+  // predicts its own).
+  struct PixelMatch {
+    nets::Matches matches;
+    const TemplateMaps* templ = nullptr;
+  };
+  PixelMatch match_pixels(const Image8& patch, const std::vector<float>& mask, const nets::Levels& levels, const ObjectModel& obj, int index,
+                          double* gpu_ms = nullptr);
 
  private:
   struct Instance;  // one stage-1 component: its crop, patch and mask
@@ -169,7 +192,7 @@ class Estimator {
   Component first_pass_part(const Component& c, const EstimateResult& res) const;
   // Stages 3-4 for template `ti`: the matches, then PnP (RGB) or Kabsch (RGB-D) and the
   // score hypotheses are ranked by; nothing when no pose is found.
-  std::optional<Fit> solve(const Estimate& base, const nets::Levels& patch, int ti, const std::vector<float>& sim, bool verify,
+  std::optional<Fit> solve(const Estimate& base, const Image8& patch, const nets::Levels& levels, int ti, const std::vector<float>& sim, bool verify,
                            const Intrinsics& K, int width, int height, const std::vector<float>* depth, const ObjectModel& obj,
                            Verifier& verifier, EstimateResult& res);
   // RGB-D: point-to-plane ICP from the best few fits, each verified again; best first.
@@ -177,6 +200,7 @@ class Estimator {
                   const std::vector<float>& depth, const ObjectModel& obj, Verifier& verifier) const;
   Networks& n_;
   EstimatorOptions o_;
+  TemplateMaps bank_maps_;  // Stage3::Pretrained: the last bank template matched, as TemplateMaps
 };
 
 // Stage 3's matches as 2D-3D correspondences: every output pixel the head calls object
@@ -193,9 +217,12 @@ Correspondences decode_correspondences(const nets::Matches& m, const TemplateMap
 // in `crop` (of an image with intrinsics K) as it does in template ti — its object
 // coordinates at every other template pixel placed at the same crop pixel, solved by PnP.
 // Exact when the crop's camera is the template's; otherwise the template's look, moved.
-pose::PoseResult template_pose(const BankTemplate& t, const Crop& crop, const Intrinsics& K);
+// al (optional): the template placed in the crop through this alignment of its 32 x 32
+// grid to the crop's (PretrainedMatcher::match) instead of at the same place; needs a
+// 64-px template.
+pose::PoseResult template_pose(const BankTemplate& t, const Crop& crop, const Intrinsics& K, const nets::GridAlignment* al = nullptr);
 // The same for template ti of a bank that keeps its maps (onboard's; not a slim one).
-pose::PoseResult template_pose(const TemplateBank& bank, int ti, const Crop& crop, const Intrinsics& K);
+pose::PoseResult template_pose(const TemplateBank& bank, int ti, const Crop& crop, const Intrinsics& K, const nets::GridAlignment* al = nullptr);
 
 // The soft IoU, inside the window [x0, x1) x [y0, y1) (clipped to the map), of a rendered
 // silhouette (depth > 0; w x h) and a probability map (w x h, [0, 1]): sum min / sum max,

@@ -83,6 +83,7 @@ Networks::Networks(vk::Context& c, vk::Scheduler& s, const std::string& path, co
     cells = std::make_unique<nets::PretrainedCells>(c, s, pretrained, cells_options);
     const auto& po = cells->options();
     cells_hash = mix(pretrained_hash, (uint64_t(po.block) << 40) ^ (uint64_t(po.input) << 20) ^ uint64_t(po.cells));
+    matcher = std::make_unique<nets::PretrainedMatcher>(c, s, cells->network());
     if (nets::CellHead::present(weights)) cell_head = std::make_unique<nets::CellHead>(weights, cells->channels());
   }
   descriptor_hash = stage1.features() == nets::Stage1Features::Pretrained

@@ -8,6 +8,7 @@
 #include "nets/backbone.hpp"
 #include "nets/cell_head.hpp"
 #include "nets/pretrained_cells.hpp"
+#include "nets/pretrained_matches.hpp"
 #include "nets/stage1.hpp"
 #include "nets/stage2.hpp"
 #include "nets/stage3.hpp"
@@ -49,6 +50,9 @@ struct Networks {
   // Stage 2's trained head on those cells (nets/cell_head.hpp), when the weights file has
   // one (osop-train stage2m) and the cells are there; ObjectOptions::cells_head applies it.
   std::unique_ptr<nets::CellHead> cell_head;
+  // Stage 3 from the same extractor, untrained (nets/pretrained_matches.hpp), when given;
+  // EstimatorOptions::stage3 picks it. Replace it to compare other settings (eval-stages).
+  std::unique_ptr<nets::PretrainedMatcher> matcher;
   // Uploads an RGB image (sides multiples of 16) into arena slot prefix + "input" and
   // records `net` (backbone or stage1_backbone) on it.
   nets::Levels features(vk::Recorder& rec, const Image8& rgb, const std::string& prefix, const nets::Backbone& net);
