@@ -100,6 +100,14 @@ TEST(PretrainedMatches, AlignmentRecoversScaleAndShift) {
   EXPECT_NEAR(al.dx, dx, 0.5);
   EXPECT_NEAR(al.dy, dy, 0.5);
   EXPECT_GT(al.score, 0.9);
+  // Centred scores (each cell's cosines less their mean on the template) find the same.
+  nets::PretrainedMatchOptions oc;
+  oc.align_centred = true;
+  const nets::GridAlignment ac = nets::align_grids(cos, q_on, t_on, kGrid, oc);
+  EXPECT_NEAR(ac.scale, s, 0.03);
+  EXPECT_NEAR(ac.dx, dx, 0.5);
+  EXPECT_NEAR(ac.dy, dy, 0.5);
+  EXPECT_LT(ac.score, al.score);  // less the mean
   // Searching 1 cell around the aligned position finds each object cell where it went.
   std::vector<float> centre(size_t(kGrid) * kGrid * 2);
   const double c = 0.5 * (kGrid - 1);

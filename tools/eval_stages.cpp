@@ -176,6 +176,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
   if (nets.cells) {  // the untrained stage 3 as asked for
     nets::PretrainedMatchOptions mo;
     mo.blocks = a.stage3_blocks, mo.radius = a.stage3_radius, mo.align = !a.stage3_no_align, mo.local_radius = a.stage3_local_radius;
+    mo.align_centred = a.stage3_align_centred;
     nets.matcher = std::make_unique<nets::PretrainedMatcher>(ctx, sched, nets.cells->network(), mo);
   }
   std::printf("stage 1 on %s features\n", nets.stage1.features() == nets::Stage1Features::Pretrained ? "pretrained MobileNetV2" : "osop's backbone");
@@ -537,7 +538,9 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
     std::printf("stage 3  %s: %.1f %% of %d visible pixels matched within 2 template pixels; of the %d correspondences the estimator "
                 "keeps, %.1f %% are\n",
                 k3 ? ("untrained, pretrained blocks " + blocks +
-                       (a.stage3_no_align ? " radius " + std::to_string(a.stage3_radius) : " aligned, radius " + std::to_string(a.stage3_local_radius)) +
+                       (a.stage3_no_align ? " radius " + std::to_string(a.stage3_radius)
+                                           : std::string(a.stage3_align_centred ? " aligned (centred)" : " aligned") + ", radius " +
+                                                 std::to_string(a.stage3_local_radius)) +
                        " (on the GT mask)").c_str()
                    : "trained head",
                 100 * sc3.within2 / std::max(1.0, sc3.matched), int(sc3.matched), int(sc3.decoded),

@@ -28,6 +28,7 @@ struct EvalStagesArgs {
   std::string cells_weight = "auto";  // the estimator's --cells-weight (eval-stages is RGB: auto = template)
   std::vector<int> stage3_blocks = nets::PretrainedMatchOptions{}.blocks;  // the untrained stage 3's taps
   int stage3_radius = nets::PretrainedMatchOptions{}.radius;
+  bool stage3_align_centred = false;  // PretrainedMatchOptions::align_centred
   bool stage3_no_align = false;  // the untrained stage 3 without its alignment (PretrainedMatchOptions::align)
   int stage3_local_radius = nets::PretrainedMatchOptions{}.local_radius;
   int cells_input = 64;  // crops resized to this side for the pretrained cells

@@ -20,15 +20,16 @@ void check_member(const char* name, const std::string& v, std::initializer_list<
 void check_model_args(const ModelArgs& m) {
   if (m.views < 1 || m.views > 100000) throw std::invalid_argument("views must be in [1, 100000], not " + std::to_string(m.views));
   if (m.inplane < 1 || m.inplane > 360) throw std::invalid_argument("inplane must be in [1, 360], not " + std::to_string(m.inplane));
-  if (m.hypotheses < 1 || m.hypotheses > 100)
-    throw std::invalid_argument("hypotheses must be in [1, 100], not " + std::to_string(m.hypotheses));
+  if (m.hypotheses < 0 || m.hypotheses > 100)
+    throw std::invalid_argument("hypotheses must be 0 (auto) or in [1, 100], not " + std::to_string(m.hypotheses));
   check_member("stage2", m.stage2, {"cells", "trained"});
   check_member("cells_weight", m.cells_weight, {"auto", "none", "template"});
   check_member("cells_head", m.cells_head, {"none", "trained"});
   check_member("stage1", m.stage1, {"auto", "pretrained", "scratch"});
   check_member("rgb_pose", m.rgb_pose, {"matches", "template", "guided", "aligned"});
   check_member("stage3", m.stage3, {"trained", "pretrained"});
-  check_member("rgb_verify", m.rgb_verify, {"inliers", "silhouette"});
+  check_member("align", m.align, {"plain", "centred"});
+  check_member("rgb_verify", m.rgb_verify, {"inliers", "silhouette", "alignment"});
   if (!(m.mask_grow >= 0 && m.mask_grow <= 1)) throw std::invalid_argument("mask_grow must be in [0, 1], not " + std::to_string(m.mask_grow));
   if (!(m.stage1_scale == 0 || (m.stage1_scale >= 0.05 && m.stage1_scale <= 1)))
     throw std::invalid_argument("stage1_scale must be 0 (auto) or in [0.05, 1], not " + std::to_string(m.stage1_scale));
@@ -82,7 +83,13 @@ std::unique_ptr<pipeline::Networks> make_networks(vk::Context& ctx, vk::Schedule
   const std::string pre = needs ? (m.pretrained.empty() ? default_pretrained() : m.pretrained) : "";
   nets::PretrainedCellsOptions co;
   co.input = m.cells_input;
-  return std::make_unique<pipeline::Networks>(ctx, sched, m.weights.empty() ? default_weights() : m.weights, pre, stage1_choice(m.stage1), co);
+  auto n = std::make_unique<pipeline::Networks>(ctx, sched, m.weights.empty() ? default_weights() : m.weights, pre, stage1_choice(m.stage1), co);
+  if (n->cells && m.align != "plain") {
+    nets::PretrainedMatchOptions mo;
+    mo.align_centred = m.align == "centred";
+    n->matcher = std::make_unique<nets::PretrainedMatcher>(ctx, sched, n->cells->network(), mo);
+  }
+  return n;
 }
 
 pipeline::ObjectOptions object_options(const ModelArgs& m, const std::string& units, const std::string& cache, bool with_depth) {
@@ -120,6 +127,7 @@ pipeline::EstimatorOptions estimator_options(const ModelArgs& m) {
   o.stage1_fuse = stage1_fuse(m.stage1_fuse);
   o.crop_scales = m.crop_scales;
   o.rgb_silhouette = m.rgb_verify == "silhouette";
+  o.rgb_alignment_verify = m.rgb_verify == "alignment";
   using RgbPose = pipeline::EstimatorOptions::RgbPose;
   o.rgb_pose = m.rgb_pose == "template" ? RgbPose::Template
                : m.rgb_pose == "guided"  ? RgbPose::Guided

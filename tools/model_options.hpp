@@ -17,7 +17,7 @@ namespace osop::cli {
 struct ModelArgs {
   std::string weights;            // default: OSOP_WEIGHTS, else the shipped assets/weights
   int views = 642, inplane = 12;  // stage-2 templates (the paper's 90K: 2562 x 36)
-  int hypotheses = 1;
+  int hypotheses = 0;  // 0: auto (EstimatorOptions::hypotheses_for: 5 for RGB with the aligned pose, else 1)
   bool icp = false;
   bool profile = false;  // per-layer stage-1 times
   std::string stage2 = "cells";    // cells (the pretrained extractor, untrained) | trained
@@ -33,10 +33,11 @@ struct ModelArgs {
   double stage1_second_scale = pipeline::EstimatorOptions{}.stage1_second_scale;  // a second stage-1 pass fused in, -1: auto, 0: none (EstimatorOptions::stage1_second_scale)
   std::string stage1_fuse = "max";  // max | mean | grow (EstimatorOptions::Stage1Fuse)
   std::vector<double> crop_scales{1.0};  // stage-2 crop sizes tried (EstimatorOptions::crop_scales)
+  std::string align = "plain";  // the untrained matcher's alignment scores: plain cosines | centred (PretrainedMatchOptions::align_centred)
   std::string stage3 = "trained";  // stage 3's matcher: trained (nets/stage3.hpp) | pretrained (nets/pretrained_matches.hpp)
   std::string rgb_pose = "aligned";  // RGB pose from: aligned (stage 2's template placed by the untrained matcher's alignment) | template (at the same pixels) | matches (stage 3 + PnP) | guided
   int cells_input = 128;  // cells: crop side fed to the pretrained network (nets::PretrainedCellsOptions::input)
-  std::string rgb_verify = "inliers";  // RGB hypotheses ranked by: inliers | silhouette (inliers x the silhouette fit)
+  std::string rgb_verify = "alignment";  // RGB hypotheses ranked by: inliers | silhouette (x the silhouette fit) | alignment (x the alignment's mean cosine)
 };
 
 // Throws std::invalid_argument naming the setting when one has a value outside its choices

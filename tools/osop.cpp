@@ -197,7 +197,8 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
   c->add_option("--views", m.views, "stage-2 template viewpoints (2562 for the paper's 92K templates)")->capture_default_str()
       ->check(CLI::Range(1, 100000));
   c->add_option("--inplane", m.inplane, "in-plane rotations per viewpoint")->capture_default_str()->check(CLI::Range(1, 360));
-  c->add_option("--hypotheses", m.hypotheses, "templates verified in stages 3-4 (paper: 25)")->capture_default_str()->check(CLI::Range(1, 100));
+  c->add_option("--hypotheses", m.hypotheses, "templates verified in stages 3-4 (paper: 25; 0: auto, 5 for RGB with the aligned pose, else 1)")
+      ->capture_default_str()->check(CLI::Range(0, 100));
   c->add_flag("--icp", m.icp, "refine with point-to-plane ICP (needs depth)");
   c->add_flag("--profile", m.profile, "print per-layer GPU times of stage 1");
   c->add_flag("--cells-unmasked", m.cells_unmasked, "with --stage2 cells: keep the crop's background instead of the stage-1 mask");
@@ -212,12 +213,17 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
       ->check(CLI::Range(0.01, 0.99))->capture_default_str();
   c->add_option("--mask-grow", m.mask_grow, "instance extent: connected stage-1 pixels above this around those above --mask-threshold")
       ->check(CLI::Range(0.0, 1.0))->capture_default_str();
-  c->add_option("--rgb-verify", m.rgb_verify, "RGB hypotheses ranked by PnP inliers x the silhouette's fit to stage 1's mask, or by inliers")
-      ->check(CLI::IsMember({"silhouette", "inliers"}))->capture_default_str();
+  c->add_option("--rgb-verify", m.rgb_verify, "RGB hypotheses ranked by their fit (PnP inliers; a template pose: its similarity) "
+                "alone (inliers), x the silhouette's fit to stage 1's mask (silhouette), or, with the aligned template pose, x the "
+                "alignment's mean cosine (alignment)")
+      ->check(CLI::IsMember({"silhouette", "inliers", "alignment"}))->capture_default_str();
   c->add_option("--rgb-pose", m.rgb_pose, "RGB pose from stage 3's matches + PnP (matches), stage 2's template carried into the crop "
                 "(template), that template placed by the untrained matcher's alignment (aligned), or the matches near where the template pose "
                 "puts them (guided)")
       ->check(CLI::IsMember({"matches", "template", "guided", "aligned"}))->capture_default_str();
+  c->add_option("--align", m.align, "the untrained matcher's alignment (the aligned pose, --stage3 pretrained) scores plain cosines or "
+                "centred ones (each crop cell's less its mean over the template's object)")
+      ->check(CLI::IsMember({"plain", "centred"}))->capture_default_str();
   c->add_option("--stage3", m.stage3, "stage 3's matcher (with --rgb-pose matches or guided, and with depth): trained (the head on "
                 "osop's backbone) or pretrained (the pretrained extractor's features compared in a local window, untrained)")
       ->check(CLI::IsMember({"trained", "pretrained"}))->capture_default_str();
@@ -303,6 +309,7 @@ Command add_eval_stages(CLI::App& app) {
       ->delimiter(',')->check(CLI::Range(0, 16))->capture_default_str();
   c->add_option("--stage3-radius", a->stage3_radius, "the untrained stage 3's search radius, in 2-px steps of the 64-px template")
       ->check(CLI::Range(1, 31))->capture_default_str();
+  c->add_flag("--stage3-align-centred", a->stage3_align_centred, "the untrained stage 3's alignment on cosines less each cell's mean");
   c->add_flag("--stage3-no-align", a->stage3_no_align, "the untrained stage 3 without its alignment: each pixel searches --stage3-radius");
   c->add_option("--stage3-local-radius", a->stage3_local_radius, "the untrained stage 3's search radius around its alignment")
       ->check(CLI::Range(0, 31))->capture_default_str();

@@ -93,11 +93,23 @@ GridAlignment align_grids(const std::vector<float>& cos, const std::vector<uint8
     if (q_on[i]) qs.push_back(int(i));
   GridAlignment best;
   if (qs.empty() || std::none_of(t_on.begin(), t_on.end(), [](uint8_t v) { return v != 0; })) return best;
-  // Query cell a's cosine to template cell (u, v): 0 off the object or the grid.
+  std::vector<float> mean(qs.size(), 0.0f);  // align_centred: each query cell's mean cosine on the template's object
+  if (o.align_centred) {
+    size_t on = 0;
+    for (size_t j = 0; j < n; ++j) on += t_on[j] != 0;
+    for (size_t a = 0; a < qs.size(); ++a) {
+      double acc = 0;
+      for (size_t j = 0; j < n; ++j)
+        if (t_on[j]) acc += cos[size_t(qs[a]) * n + j];
+      mean[a] = float(acc / double(on));
+    }
+  }
+  // Query cell a's cosine to template cell (u, v) (less its mean where centred): 0 off the
+  // object or the grid.
   const auto at = [&](size_t a, int u, int v) {
     if (u < 0 || v < 0 || u >= grid || v >= grid) return 0.0f;
     const size_t j = size_t(v) * grid + u;
-    return t_on[j] ? cos[size_t(qs[a]) * n + j] : 0.0f;
+    return t_on[j] ? cos[size_t(qs[a]) * n + j] - mean[a] : 0.0f;
   };
   const double c = 0.5 * (grid - 1);
   best.score = -1e30;

@@ -35,7 +35,13 @@ struct PretrainedMatchOptions {
   double align_scale = 0.3;  // log scale searched within +-this (0.74x to 1.35x)
   int align_scales = 13;     // steps over that range
   int align_shift = 8;       // grid steps of shift searched either way (+-16 of 64 px)
-  int local_radius = 2;
+  // Each crop cell's cosines less their mean over the template's object cells, so that
+  // landing anywhere on the template scores 0 and only a specific match scores above it: a
+  // plain cosine is positive almost everywhere on the object, so the alignment would also
+  // fit the mask into the template's silhouette (on real photos, whose features are less
+  // like the renders', mostly that), shrinking the crop.
+  bool align_centred = false;
+  int local_radius = 1;  // chosen on held-out renders over 0 and 2 (docs/results.md, session 17)
 };
 
 // The matching on two G x G grids of unit feature vectors, given as the cosine of every

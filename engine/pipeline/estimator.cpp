@@ -387,7 +387,8 @@ std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const Image
     if (!r.ok) return std::nullopt;
     h.pose = r.pose;
     double score = std::max(0.0, h.similarity);
-    if (verify) score *= verifier.silhouette_fit(h.pose, K, W, H, res, base.crop);
+    if (verify && al && o_.rgb_alignment_verify) score *= std::max(0.0, al->score);
+    if (verify && o_.rgb_silhouette) score *= verifier.silhouette_fit(h.pose, K, W, H, res, base.crop);
     return Fit{score, std::move(h)};
   }
   const PixelMatch pmt = match_pixels(patch, base.crop_mask, levels, obj, ti, &res.times.gpu_stage3_ms);
@@ -433,7 +434,7 @@ std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const Image
     if (!r.ok) return std::nullopt;
     h.pose = r.pose, h.inliers = int(r.inliers.size());
     score = double(h.inliers) / std::max(1, h.matches) * std::sqrt(double(h.inliers));  // share and support
-    if (verify) score *= verifier.silhouette_fit(h.pose, K, W, H, res, base.crop);
+    if (verify && o_.rgb_silhouette) score *= verifier.silhouette_fit(h.pose, K, W, H, res, base.crop);
   }
   return Fit{score, std::move(h)};
 }
@@ -498,12 +499,12 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     // last crop tried is matched again, so that stage 3 sees its own features.
     in.estimate.stage1_rank = instances - 1;
     if (best_k + 1 != scales.size()) pm = match_templates(in.patch, in.estimate.crop_mask, obj, &res.times.gpu_stage2_ms);
-    const std::vector<int> hyps = top_templates(pm.similarities, obj.bank, o_.hypotheses, o_.suppression_deg);
+    const std::vector<int> hyps = top_templates(pm.similarities, obj.bank, o_.hypotheses_for(depth != nullptr), o_.suppression_deg);
     res.times.stage2 += t.seconds();
     // With depth, hypotheses are ranked by how well the rendered model fits the depth map
     // (several hypotheses or ICP); a single one keeps Kabsch's own inlier score. Without,
     // by PnP's inliers, times the silhouette's fit to stage 1's mask where asked.
-    const bool verify = depth ? hyps.size() > 1 || o_.icp : hyps.size() > 1 && o_.rgb_silhouette;
+    const bool verify = depth ? hyps.size() > 1 || o_.icp : hyps.size() > 1 && (o_.rgb_silhouette || o_.rgb_alignment_verify);
 
     std::vector<Fit> fits;  // stages 3-4 per hypothesis
     for (int ti : hyps)

@@ -7,8 +7,11 @@
 //            too, the best-matching kept), its masked cell
 //            descriptors against every template's (one GEMM), top-N templates after
 //            suppressing those within `suppression_deg` of a better one
-//   stage 3  per hypothesis, dense matches patch -> template pixel -> model point
-//   stage 4  PnP + RANSAC (RGB) or Kabsch + RANSAC on the depth map (RGB-D)
+//   stage 3  per hypothesis, dense matches patch -> template pixel -> model point (the
+//            trained head, or the pretrained features untrained: nets/pretrained_matches.hpp)
+//   stage 4  PnP + RANSAC (RGB) or Kabsch + RANSAC on the depth map (RGB-D); RGB by
+//            default the template's own pose carried into the crop through the untrained
+//            matcher's alignment of crop to template (RgbPose::Aligned)
 //   verify   (hypotheses > 1) RGB: PnP's inliers (rgb_silhouette: times the fit of the
 //            model's silhouette to stage 1's mask); RGB-D: the best depth fit of
 //            the model rendered at the pose; optional point-to-plane ICP with depth from
@@ -75,11 +78,19 @@ struct EstimatorOptions {
   // stage 2's 108.9 deg, and the end-to-end RGB-D case needs them (docs/results.md).
   enum class Stage2 { PretrainedCells, Trained } stage2 = Stage2::PretrainedCells;
   bool cells_masked = true;    // PretrainedCells: black out the crop outside the stage-1 mask
-  int hypotheses = 1;          // templates tried in stages 3-4 (paper: 25 with verification)
+  // Templates tried in stages 3-4 (paper: 25 with verification). 0: auto — 5 for RGB with
+  // the aligned template pose (ranked by similarity x the alignment's mean cosine: pooled
+  // held-out AR 0.1119 -> 0.1175, docs/results.md, session 17), else 1.
+  int hypotheses = 0;
+  int hypotheses_for(bool depth) const { return hypotheses > 0 ? hypotheses : !depth && rgb_pose == RgbPose::Aligned ? 5 : 1; }
   double suppression_deg = 15;
   // RGB with hypotheses: rank them by PnP's inliers times how well the model's silhouette
   // at the pose covers stage 1's mask (Verifier::silhouette_fit); off: inliers alone.
   bool rgb_silhouette = false;  // no measurable gain on held-out scenes (docs/results.md)
+  // RGB, aligned template pose with hypotheses: rank them by their similarity times the
+  // alignment's mean cosine (how well the template explains the crop's object cells, cell
+  // by cell) instead of the similarity alone.
+  bool rgb_alignment_verify = true;
   // RGB: the pose from stage 3's dense matches and PnP (the paper); or stage 2's template
   // pose carried into the crop (template_pose: the pose under which the object looks in the
   // crop as it does in its template; no stage 3); or Guided: stage 3's matches that land

@@ -120,7 +120,9 @@ def test_bad_settings_raise_value_error(networks):
     with pytest.raises(ValueError, match="rgb_pose must be one of"):
         osop.Estimator(networks, rgb_pose="magic")
     with pytest.raises(ValueError, match="hypotheses"):
-        osop.Estimator(networks, hypotheses=0)
+        osop.Estimator(networks, hypotheses=-1)  # 0 is auto
+    with pytest.raises(ValueError, match="hypotheses"):
+        osop.Estimator(networks, hypotheses=101)
 
 
 def test_icp_without_depth_is_refused(networks, small_object):

@@ -339,8 +339,8 @@ PYBIND11_MODULE(osop, m) {
              e.est = std::make_unique<pipeline::Estimator>(*e.nets->nets, cli::estimator_options(e.args));
              return e;
            }),
-           py::arg("networks"), py::arg("hypotheses") = 1, py::arg("icp") = false, py::arg("rgb_pose") = "aligned",
-           py::arg("rgb_verify") = "inliers", py::arg("crop_scales") = std::vector<double>{1.0}, py::arg("mask_grow") = 0.25f,
+           py::arg("networks"), py::arg("hypotheses") = 0, py::arg("icp") = false, py::arg("rgb_pose") = "aligned",
+           py::arg("rgb_verify") = "alignment", py::arg("crop_scales") = std::vector<double>{1.0}, py::arg("mask_grow") = 0.25f,
            py::arg("stage1_scale") = 0.0, py::arg("cells_unmasked") = false,
            py::arg("stage1_second_scale") = cli::ModelArgs{}.stage1_second_scale, py::arg("stage1_fuse") = cli::ModelArgs{}.stage1_fuse)
       .def("estimate", &Estimator::estimate, py::arg("object"), py::arg("rgb"), py::arg("K"), py::arg("depth") = py::none(),
