@@ -4,12 +4,15 @@
 // The crop and the template are framed alike (the bank's framing: the object's box / 0.8 of
 // the side), so a crop pixel's match lies near the same place in the template; framing
 // errors of stage 1 (side within ~20 %, centre within ~0.1 of the side: docs/results.md,
-// session 15) and the template's rotation step bound how far. Per output pixel (the
-// 32 x 32 grid of the trained stage 3, stride 2 of the 64-pixel patch) the template pixel
-// on the object whose features are closest within `radius` grid steps wins; the features
-// are the taps' outputs resampled to 32 x 32, each level L2-normalised, so the score is the
-// levels' mean cosine. Output as nets::Matches, so the estimator and eval-stages decode it
-// as they decode the trained head's.
+// session 15) and the template's rotation step bound how far. The features are the taps'
+// outputs resampled to the 32 x 32 grid of the trained stage 3 (stride 2 of the 64-pixel
+// patch), each level L2-normalised, so a score is the levels' mean cosine. First the
+// alignment: the scale and shift of the template grid under which the crop's object cells
+// meet the most similar template cells (align_grids); then per cell the template cell on
+// the object whose features are closest within `local_radius` of its aligned position
+// (without the alignment: within `radius` of the same position). Output as nets::Matches,
+// so the estimator and eval-stages decode it as they decode the trained head's; the
+// alignment itself places the template pose (pipeline::template_pose, RgbPose::Aligned).
 #pragma once
 
 #include <vector>
