@@ -249,6 +249,19 @@ double MobileNetV2::flops(int h, int w, int last_block) const {
   return f;
 }
 
+std::vector<float> MobileNetV2::batch_input_chw(const std::vector<Image8>& images, size_t first, int count, int side) {
+  const int S = side, B = count;
+  std::vector<float> x(size_t(3) * S * S * B);
+  for (int n = 0; n < B; ++n) {
+    const Image8& c = images[first + size_t(n)];
+    const Image8 r = c.width == S && c.height == S ? c : resize_bilinear_pil(c, S, S);
+    const std::vector<float> chw = input_chw(r);
+    for (int ch = 0; ch < 3; ++ch)
+      std::copy_n(chw.begin() + long(size_t(ch) * S * S), size_t(S) * S, x.begin() + long((size_t(ch) * B + n) * S * S));
+  }
+  return x;
+}
+
 std::vector<float> MobileNetV2::input_chw(const Image8& img) {
   if (img.channels < 3) throw std::invalid_argument("mobilenet_v2 input: need an RGB image, got " + std::to_string(img.channels) + " channels");
   const size_t n = size_t(img.width) * img.height;

@@ -41,6 +41,9 @@ class MobileNetV2 {
   double flops(int height, int width, int last_block) const;
   // RGB(A) 8-bit -> (rgb - 127.5) / 127.5 as CHW floats.
   static std::vector<float> input_chw(const Image8& rgb);
+  // Images [first, first + count) resized to side x side (bilinear, as PIL) and stacked
+  // along the height as input_chw floats: the input of record(..., batch = count).
+  static std::vector<float> batch_input_chw(const std::vector<Image8>& images, size_t first, int count, int side);
 
  private:
   struct Block {

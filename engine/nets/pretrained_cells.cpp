@@ -89,14 +89,7 @@ std::vector<float> PretrainedCells::describe(const std::vector<Image8>& crops) {
   for (size_t b0 = 0; b0 < crops.size(); b0 += size_t(o_.batch)) {
     const int B = int(std::min(crops.size() - b0, size_t(o_.batch)));
     // The batch stacked along the height: one dispatch per layer for all crops.
-    std::vector<float> x(size_t(3) * S * S * B);
-    for (int n = 0; n < B; ++n) {
-      const Image8& c = crops[b0 + size_t(n)];
-      const Image8 r = c.width == S && c.height == S ? c : resize_bilinear_pil(c, S, S);
-      const std::vector<float> chw = MobileNetV2::input_chw(r);
-      for (int ch = 0; ch < 3; ++ch)
-        std::copy_n(chw.begin() + long(size_t(ch) * S * S), size_t(S) * S, x.begin() + long((size_t(ch) * B + n) * S * S));
-    }
+    const std::vector<float> x = MobileNetV2::batch_input_chw(crops, b0, B, S);
     const nn::Tensor& xt = arena_.tensor("input", 3, S * B, S);
     upload_chw(sched_, x, xt);
     vk::Recorder rec = sched_.record();

@@ -158,14 +158,7 @@ PretrainedMatcher::PretrainedMatcher(vk::Context& ctx, vk::Scheduler& sched, con
 
 std::vector<std::vector<float>> PretrainedMatcher::grids(const std::vector<Image8>& images, int* dim_out) {
   const int S = o_.input, B = int(images.size());
-  std::vector<float> x(size_t(3) * S * S * B);
-  for (int n = 0; n < B; ++n) {
-    const Image8& c = images[size_t(n)];
-    const Image8 r = c.width == S && c.height == S ? c : resize_bilinear_pil(c, S, S);
-    const std::vector<float> chw = MobileNetV2::input_chw(r);
-    for (int ch = 0; ch < 3; ++ch)
-      std::copy_n(chw.begin() + long(size_t(ch) * S * S), size_t(S) * S, x.begin() + long((size_t(ch) * B + n) * S * S));
-  }
+  const std::vector<float> x = MobileNetV2::batch_input_chw(images, 0, B, S);
   const nn::Tensor& xt = arena_.tensor("input", 3, S * B, S);
   upload_chw(sched_, x, xt);
   vk::Recorder rec = sched_.record();
