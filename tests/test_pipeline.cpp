@@ -163,6 +163,34 @@ TEST_F(PipelineTest, TrainedStage2VectorsOnlyWhenAskedFor) {
   fs::remove_all(oo.cache_dir);
 }
 
+// A fresh onboarding without the trained stage 2 renders its templates a chunk at a time
+// for the cells (render_bank_chunk) instead of the whole bank's maps first: the cells and
+// coverage are those computed from a bank that has every map, bit for bit, across chunks
+// (294 templates: two 256-template chunks, the second partial).
+TEST_F(PipelineTest, ChunkedOnboardingGivesTheWholeBanksCells) {
+  if (!fs::exists(kWeights) || !fs::exists(kPretrained)) GTEST_SKIP() << "no weights or pretrained extractor";
+  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
+  pipeline::ObjectOptions oo = tiny_bank();
+  oo.onboard.views.views = 42, oo.onboard.views.inplane = 7;
+  oo.trained_stage2 = false;  // slim from the start: the chunked path
+  const pipeline::ObjectModel chunked = pipeline::load_object(nets, kDemo, oo);
+  oo.trained_stage2 = true;  // the whole bank's maps rendered first
+  const pipeline::ObjectModel whole = pipeline::load_object(nets, kDemo, oo);
+  ASSERT_EQ(chunked.bank.count(), whole.bank.count());
+  ASSERT_GT(chunked.bank.count(), 256u) << "the test bank should span several chunks";
+  EXPECT_FALSE(chunked.bank.has_maps());
+  EXPECT_EQ(chunked.cell_coverage, whole.cell_coverage);
+  const size_t n = chunked.cells.size() / 4;
+  ASSERT_EQ(n, whole.cells.size() / 4);
+  EXPECT_EQ(sched().download<float>(chunked.cells, n), sched().download<float>(whole.cells, n));
+  // A chunk out of range is refused, naming it.
+  EXPECT_THROW(chunked.rendered_chunk(nets, chunked.bank.count() - 1, 2), std::out_of_range);
+  const TemplateBank one = chunked.rendered_chunk(nets, 5, 1);
+  const pipeline::BankTemplate& t5 = chunked.bank_template(nets, 5);
+  EXPECT_EQ(one.mask, t5.mask);
+  EXPECT_EQ(one.rgb, t5.rgb.pixels);
+}
+
 TEST_F(PipelineTest, CorruptCacheIsRebuilt) {
   if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);

@@ -73,6 +73,7 @@ struct Options {
   GemmConfig gemm;
   bool tune = false;
   bool roofs = true;  // --no-roofs: only the cases asked for run (for profiling one kernel)
+  bool layers = false;  // --layers: the MobileNetV2 cases print each command's share
 };
 
 double seconds_since(Clock::time_point t0) {
@@ -178,6 +179,8 @@ class Bench {
     if (name == "mnv2_body") return run_mnv2(224, 224, 1, 16);
     if (name == "mnv2_s16_64") return run_mnv2(64, 64, 64, nets::kMobileNetV2LevelBlock[2]);
     if (name == "mnv2_s16_128") return run_mnv2(128, 128, 16, nets::kMobileNetV2LevelBlock[2]);
+    // What onboarding runs per template: stage 2's pretrained cells (PretrainedCellsOptions).
+    if (name == "mnv2_cells") return run_mnv2(128, 128, 32, 5);
     throw std::runtime_error("unknown case '" + name + "'");
   }
 
@@ -629,6 +632,7 @@ class Bench {
       ref = cvnet.forward();
     });
     const double t = time_device(s_, o_.reps, record);
+    if (o_.layers) print_layers(record);
     const double flops = net.flops(h, w, last_block) * batch;
     Row row;
     row.name = "MobileNetV2 to block " + std::to_string(last_block) + " (stride " + (last_block >= 13 ? "32" : "16") + ") " +
@@ -646,6 +650,18 @@ class Bench {
     if (h == 64) os << "; target <= 2 ms per crop";
     row.note = os.str();
     return row;
+  }
+
+  // One run with a timestamp after every command: each command's share of the whole
+  // (per-command timestamps serialise lavapipe and add time, so shares, not totals).
+  void print_layers(const std::function<void(vk::Recorder&)>& record) {
+    vk::Recorder r = s_.record(vk::Profiling::PerCommand);
+    record(r);
+    const auto prof = r.profile();
+    s_.run(r);
+    double sum = 0;
+    for (const auto& e : prof->entries) sum += e.ms;
+    for (const auto& e : prof->entries) std::fprintf(stderr, "    %-40s %8.3f ms %5.1f %%\n", e.label.c_str(), e.ms, 100 * e.ms / sum);
   }
 
   static std::string pretrained_path() { return std::string(OSOP_SHARED_DATA) + "/pretrained/mobilenet_v2_1.0_224_quant.tflite"; }
@@ -738,9 +754,10 @@ std::vector<std::string> split(const std::string& s, char sep) {
 }
 
 constexpr const char* kUsage =
-    "usage: osop-bench [--case NAME[,NAME...]] [--reps N] [--json] [--gemm WG,TM,TN] [--tune] [--no-roofs]\n"
+    "usage: osop-bench [--case NAME[,NAME...]] [--reps N] [--json] [--gemm WG,TM,TN] [--tune] [--no-roofs] [--layers]\n"
     "cases: empty copy fma gemm gemm_nt gemm_f16 stage2 corr corr_f16 conv conv1x1 conv_s2 resize eltwise\n"
-    "       dw dw_s2 mnv2_224 mnv2_body mnv2_s16_64 mnv2_s16_128 (the pretrained MobileNetV2)\n"
+    "       dw dw_s2 mnv2_224 mnv2_body mnv2_s16_64 mnv2_s16_128 mnv2_cells (the pretrained MobileNetV2;\n"
+    "       mnv2_cells: to block 5 on 32 crops of 128^2, what onboarding runs per template)\n"
     "       conv_stem conv_expand conv_project conv_head (MobileNetV2's convolution shapes)\n"
     "       (default: empty,copy,fma,gemm,gemm_nt,stage2,corr,conv,dw,eltwise,mnv2_224,mnv2_s16_64)\n"
     "Each case verifies its output against a CPU reference, then times the shader with\n"
@@ -748,7 +765,8 @@ constexpr const char* kUsage =
     "GEMM and conv cases use the device's tuned tiles (tuned on first use,\n"
     "pipeline/tile_tuning.hpp); --tune tunes them again and prints every candidate;\n"
     "--gemm overrides the GEMM tile. --no-roofs skips the FMA and copy roofs (no /bound\n"
-    "column): only the named cases run, as scripts/jit_profile.sh wants for one kernel.\n";
+    "column): only the named cases run, as scripts/jit_profile.sh wants for one kernel.\n"
+    "--layers: the MobileNetV2 cases print every command's time and share (stderr).\n";
 
 }  // namespace
 
@@ -774,6 +792,8 @@ int main(int argc, char** argv) {
         o.tune = true;
       } else if (a == "--no-roofs") {
         o.roofs = false;
+      } else if (a == "--layers") {
+        o.layers = true;
       } else if (a == "--gemm") {
         const auto v = split(next(), ',');
         if (v.size() != 3) throw std::runtime_error("--gemm takes WG,TM,TN");

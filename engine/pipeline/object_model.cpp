@@ -114,6 +114,11 @@ const BankTemplate& ObjectModel::bank_template(Networks& n, size_t i) const {
   return bank_templates_.emplace(i, std::move(t)).first->second;
 }
 
+TemplateBank ObjectModel::rendered_chunk(Networks& n, size_t first, size_t count) const {
+  ensure_raster(n);
+  return render_bank_chunk(*raster_, raster_mesh_, bank, first, count);
+}
+
 std::vector<float> template_cell_coverage(const TemplateBank& bank, const nets::PretrainedCells& cells) {
   if (!bank.has_maps()) throw std::invalid_argument("template_cell_coverage: the bank has no masks (a slim bank)");
   const int C = cells.options().cells;
@@ -161,7 +166,10 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
   }
   const auto template_progress = [&](size_t d, size_t t) { if (progress) progress("templates", d, t); };
   if (!bank_loaded) {
-    m.bank = onboard(n.ctx, n.sched, m.mesh, model_path, o.onboard, template_progress);
+    // Only the trained stage 2 reads every template's maps at once; the cells render them a
+    // chunk at a time, so a fresh bank starts slim (92K templates' maps would be 3.8 GB).
+    m.bank = o.trained_stage2 ? onboard(n.ctx, n.sched, m.mesh, model_path, o.onboard, template_progress)
+                              : onboard_views(m.mesh, model_path, o.onboard);
     if (!o.cache_dir.empty()) fs::create_directories(o.cache_dir);  // the features are saved before the bank
   }
   // What is computed from the templates' pixels needs the maps; a slim bank from the cache
@@ -253,15 +261,27 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
       }
     }
     if (cells.empty()) {
-      ensure_maps();
-      m.cell_coverage = template_cell_coverage(m.bank, *n.cells);
+      // A chunk of templates at a time: its maps from the bank when it has them, else
+      // rendered now and dropped after (the same pixels: template_bank.hpp).
       const size_t chunk = 256;
+      m.cell_coverage.clear();
+      m.cell_coverage.reserve(size_t(count) * size_t(cc));
+      cells.reserve(size_t(count) * size_t(cdim));
       for (size_t b0 = 0; b0 < count; b0 += chunk) {
+        const size_t nb = std::min(chunk, count - b0);
+        TemplateBank rendered;
+        if (!m.bank.has_maps()) rendered = m.rendered_chunk(n, b0, nb);
+        const TemplateBank& maps = m.bank.has_maps() ? m.bank : rendered;
+        const size_t f = m.bank.has_maps() ? b0 : 0;
         std::vector<Image8> imgs;
-        for (size_t i = b0; i < std::min(count, b0 + chunk); ++i) imgs.push_back(m.bank.rgb_image(i));
+        for (size_t i = f; i < f + nb; ++i) {
+          imgs.push_back(maps.rgb_image(i));
+          const std::vector<float> c = nets::mask_cell_coverage(maps.mask_of(i), maps.options.size, n.cells->options().cells);
+          m.cell_coverage.insert(m.cell_coverage.end(), c.begin(), c.end());
+        }
         const std::vector<float> v = n.cells->describe(imgs);
         cells.insert(cells.end(), v.begin(), v.end());
-        if (progress) progress("template cells", std::min(count, b0 + chunk), count);
+        if (progress) progress("template cells", b0 + nb, count);
       }
       // As the cache stores them (int8 cells, float16 coverage), cached or not, so that
       // every run of an object matches against the same values.

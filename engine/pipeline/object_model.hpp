@@ -71,6 +71,9 @@ struct ObjectModel {
   // Template `i` for stage 3 (see TemplateMaps): rendered on first use and kept (the last
   // few hundred); the reference is valid until the next call.
   const TemplateMaps& stage3_template(Networks& nets, size_t i) const;
+  // Templates [first, first + n) with their maps (render_bank_chunk), rendered by this
+  // object's rasterizer: for work over every template when the bank is slim.
+  TemplateBank rendered_chunk(Networks& nets, size_t first, size_t n) const;
 
  private:
   mutable std::unique_ptr<Rasterizer> raster_;

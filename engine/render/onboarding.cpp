@@ -37,6 +37,12 @@ TemplateBank onboard(vk::Context& ctx, vk::Scheduler& sched, const std::string& 
 TemplateBank onboard(vk::Context& ctx, vk::Scheduler& sched, const Mesh& mesh, const std::string& model_path,
                      const OnboardOptions& o, const std::function<void(size_t, size_t)>& progress) {
   check_bank_fits(o);
+  TemplateBank bank = onboard_views(mesh, model_path, o);
+  render_bank_maps(ctx, sched, mesh, bank, o.batch, progress);
+  return bank;
+}
+
+TemplateBank onboard_views(const Mesh& mesh, const std::string& model_path, const OnboardOptions& o) {
   TemplateBank bank;
   bank.model_path = std::filesystem::absolute(model_path).string();
   bank.model_hash = hash_file(model_path);
@@ -52,8 +58,25 @@ TemplateBank onboard(vk::Context& ctx, vk::Scheduler& sched, const Mesh& mesh, c
     v.pose.t = v.pose.t.cast<float>().cast<double>();
     v.camera = {double(float(v.camera.fx)), double(float(v.camera.fy)), double(float(v.camera.cx)), double(float(v.camera.cy))};
   }
-  render_bank_maps(ctx, sched, mesh, bank, o.batch, progress);
   return bank;
+}
+
+TemplateBank render_bank_chunk(Rasterizer& raster, int mesh_id, const TemplateBank& bank, size_t first, size_t n) {
+  if (first > bank.count() || n > bank.count() - first)
+    throw std::out_of_range("render_bank_chunk: templates " + std::to_string(first) + " + " + std::to_string(n) + " of " +
+                            std::to_string(bank.count()));
+  TemplateBank c;
+  c.model_path = bank.model_path, c.model_hash = bank.model_hash, c.options = bank.options, c.diameter = bank.diameter;
+  c.bbox_min = bank.bbox_min, c.bbox_max = bank.bbox_max;
+  c.views.assign(bank.views.begin() + long(first), bank.views.begin() + long(first + n));
+  const size_t px = c.pixels();
+  c.rgb.resize(n * px * 3), c.mask.resize(n * px), c.xyz.resize(n * px * 3);
+  const size_t batch = render_batch_views(c.options.size, int(n));
+  for (size_t b0 = 0; b0 < n; b0 += batch) {
+    const size_t nb = std::min(batch, n - b0);
+    render_bank_templates(raster, mesh_id, c, b0, nb, c.rgb.data() + b0 * px * 3, c.mask.data() + b0 * px, c.xyz.data() + b0 * px * 3);
+  }
+  return c;
 }
 
 void render_bank_maps(vk::Context& ctx, vk::Scheduler& sched, const Mesh& mesh, TemplateBank& bank, int batch_views,

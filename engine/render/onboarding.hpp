@@ -35,7 +35,16 @@ TemplateBank onboard(vk::Context& ctx, vk::Scheduler& sched, const Mesh& mesh, c
                      const OnboardOptions& options,
                      const std::function<void(size_t, size_t)>& progress = {});
 
+// The bank's poses and cameras only (a slim bank, no maps): what onboard() renders, for
+// callers that render the maps a chunk at a time (render_bank_chunk).
+TemplateBank onboard_views(const Mesh& mesh, const std::string& model_path, const OnboardOptions& options);
+
 class Rasterizer;
+
+// Templates [first, first + n) of `bank` as a bank of their own with their maps rendered:
+// work over every template's pixels (onboarding's cells) holds one chunk's maps at a time
+// instead of the whole bank's (92,232 templates of 64^2: 3.8 GB).
+TemplateBank render_bank_chunk(Rasterizer& raster, int mesh_id, const TemplateBank& bank, size_t first, size_t n);
 
 // Renders every template's maps into `bank` (its views and options; a slim bank gets its
 // maps back), in batches of at most `batch_views`; progress(done, total) after each.
