@@ -166,12 +166,13 @@ TEST_F(PipelineTest, TrainedStage2VectorsOnlyWhenAskedFor) {
 // A fresh onboarding without the trained stage 2 renders its templates a chunk at a time
 // for the cells (render_bank_chunk) instead of the whole bank's maps first: the cells and
 // coverage are those computed from a bank that has every map, bit for bit, across chunks
-// (294 templates: two 256-template chunks, the second partial).
+// (294 templates rendered 280 a call: render chunks of 280 and 14, described 256 + 24 and 14).
 TEST_F(PipelineTest, ChunkedOnboardingGivesTheWholeBanksCells) {
   if (!fs::exists(kWeights) || !fs::exists(kPretrained)) GTEST_SKIP() << "no weights or pretrained extractor";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
   pipeline::ObjectOptions oo = tiny_bank();
   oo.onboard.views.views = 42, oo.onboard.views.inplane = 7;
+  oo.onboard.batch = 280;
   oo.trained_stage2 = false;  // slim from the start: the chunked path
   const pipeline::ObjectModel chunked = pipeline::load_object(nets, kDemo, oo);
   oo.trained_stage2 = true;  // the whole bank's maps rendered first

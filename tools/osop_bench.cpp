@@ -635,7 +635,9 @@ class Bench {
     if (o_.layers) print_layers(record);
     const double flops = net.flops(h, w, last_block) * batch;
     Row row;
-    row.name = "MobileNetV2 to block " + std::to_string(last_block) + " (stride " + (last_block >= 13 ? "32" : "16") + ") " +
+    // Output stride after a block: MobileNetV2's strided blocks are 1, 3, 6 and 13 (after the stem's 2).
+    const int stride = last_block >= 13 ? 32 : last_block >= 6 ? 16 : last_block >= 3 ? 8 : last_block >= 1 ? 4 : 2;
+    row.name = "MobileNetV2 to block " + std::to_string(last_block) + " (stride " + std::to_string(stride) + ") " +
                std::to_string(batch) + " x " + std::to_string(h) + "x" + std::to_string(w);
     row.unit = "GFLOP/s";
     row.value = flops / t * 1e-9;

@@ -261,27 +261,33 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
       }
     }
     if (cells.empty()) {
-      // A chunk of templates at a time: its maps from the bank when it has them, else
-      // rendered now and dropped after (the same pixels: template_bank.hpp).
-      const size_t chunk = 256;
+      // A render call's worth of templates at a time (render_batch_views: 2,048 of 64^2,
+      // 84 MB of maps), their maps from the bank when it has them, else rendered now and
+      // dropped after (the same pixels: template_bank.hpp); described 256 at a time.
+      // Rendering fewer views per call costs more per view (measured: 256 a call, 2 ms a
+      // template; 1,512 in one call, 0.36 ms).
+      const size_t render_chunk = m.bank.has_maps() ? count : render_batch_views(m.bank.options.size, o.onboard.batch);
+      const size_t describe_chunk = 256;
       m.cell_coverage.clear();
       m.cell_coverage.reserve(size_t(count) * size_t(cc));
       cells.reserve(size_t(count) * size_t(cdim));
-      for (size_t b0 = 0; b0 < count; b0 += chunk) {
-        const size_t nb = std::min(chunk, count - b0);
-        TemplateBank rendered;
-        if (!m.bank.has_maps()) rendered = m.rendered_chunk(n, b0, nb);
+      for (size_t r0 = 0; r0 < count; r0 += render_chunk) {
+        const size_t nr = std::min(render_chunk, count - r0);
+        const TemplateBank rendered = m.bank.has_maps() ? TemplateBank{} : m.rendered_chunk(n, r0, nr);
         const TemplateBank& maps = m.bank.has_maps() ? m.bank : rendered;
-        const size_t f = m.bank.has_maps() ? b0 : 0;
-        std::vector<Image8> imgs;
-        for (size_t i = f; i < f + nb; ++i) {
-          imgs.push_back(maps.rgb_image(i));
-          const std::vector<float> c = nets::mask_cell_coverage(maps.mask_of(i), maps.options.size, n.cells->options().cells);
-          m.cell_coverage.insert(m.cell_coverage.end(), c.begin(), c.end());
+        const size_t first = m.bank.has_maps() ? r0 : 0;  // template r0's index in `maps`
+        for (size_t b0 = 0; b0 < nr; b0 += describe_chunk) {
+          const size_t nb = std::min(describe_chunk, nr - b0);
+          std::vector<Image8> imgs;
+          for (size_t i = first + b0; i < first + b0 + nb; ++i) {
+            imgs.push_back(maps.rgb_image(i));
+            const std::vector<float> c = nets::mask_cell_coverage(maps.mask_of(i), maps.options.size, n.cells->options().cells);
+            m.cell_coverage.insert(m.cell_coverage.end(), c.begin(), c.end());
+          }
+          const std::vector<float> v = n.cells->describe(imgs);
+          cells.insert(cells.end(), v.begin(), v.end());
+          if (progress) progress("template cells", r0 + b0 + nb, count);
         }
-        const std::vector<float> v = n.cells->describe(imgs);
-        cells.insert(cells.end(), v.begin(), v.end());
-        if (progress) progress("template cells", b0 + nb, count);
       }
       // As the cache stores them (int8 cells, float16 coverage), cached or not, so that
       // every run of an object matches against the same values.
