@@ -192,6 +192,10 @@ TEST_F(PipelineTest, ChunkedOnboardingGivesTheWholeBanksCells) {
   EXPECT_EQ(one.rgb, t5.rgb.pixels);
 }
 
+// A flipped byte anywhere in a cache file (its first byte, a header field such as the
+// bank's diameter at byte 60 that no staleness check reads, the middle, the last) is found
+// by the file's checksum and the cache rebuilt, never used: the rebuilt object equals a
+// fresh one.
 TEST_F(PipelineTest, CorruptCacheIsRebuilt) {
   if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
@@ -199,18 +203,28 @@ TEST_F(PipelineTest, CorruptCacheIsRebuilt) {
   oo.cache_dir = (fs::temp_directory_path() / ("osop_corrupt_cache_" + std::to_string(::getpid()))).string();
   fs::remove_all(oo.cache_dir);
   const pipeline::ObjectModel fresh = pipeline::load_object(nets, kDemo, oo);
-  const size_t n = fresh.bank.count() * nets::kStage2VectorSize;
-  const auto want = sched().download<float>(fresh.stage2, n);
-  for (const char* name : {"features.safetensors", "cells.safetensors", "templates.osopbank"}) {
-    const fs::path f = fs::path(oo.cache_dir) / name;
-    ASSERT_TRUE(fs::exists(f)) << f;
-    std::fstream io(f, std::ios::in | std::ios::out | std::ios::binary);
-    io.seekp(std::streamoff(fs::file_size(f) - 64));
-    io.put('\x5a');
+  const size_t n = fresh.bank.count() * nets::kStage2VectorSize, nc = fresh.cells.size() / 4;
+  const auto want = sched().download<float>(fresh.stage2, n), want_cells = sched().download<float>(fresh.cells, nc);
+  for (const char* where : {"first", "byte 60", "middle", "last"}) {
+    for (const char* name : {"features.safetensors", "cells.safetensors", "templates.osopbank"}) {
+      const fs::path f = fs::path(oo.cache_dir) / name;
+      ASSERT_TRUE(fs::exists(f)) << f;
+      const auto size = std::streamoff(fs::file_size(f));
+      const std::string w = where;
+      const std::streamoff at = w == "first" ? 0 : w == "byte 60" ? 60 : w == "middle" ? size / 2 : size - 1;
+      std::fstream io(f, std::ios::in | std::ios::out | std::ios::binary);
+      io.seekg(at);
+      const char was = char(io.get());
+      io.seekp(at);
+      io.put(char(was ^ 0x10));
+    }
+    const pipeline::ObjectModel again = pipeline::load_object(nets, kDemo, oo);
+    EXPECT_EQ(sched().download<float>(again.stage2, n), want) << where;
+    EXPECT_EQ(sched().download<float>(again.cells, nc), want_cells) << where;
+    EXPECT_EQ(again.bank.count(), fresh.bank.count()) << where;
+    EXPECT_EQ(again.bank.diameter, fresh.bank.diameter) << where;
+    EXPECT_EQ(again.bank.bbox_min, fresh.bank.bbox_min) << where;
   }
-  const pipeline::ObjectModel again = pipeline::load_object(nets, kDemo, oo);
-  EXPECT_EQ(sched().download<float>(again.stage2, n), want);
-  EXPECT_EQ(again.bank.count(), fresh.bank.count());
   fs::remove_all(oo.cache_dir);
 }
 

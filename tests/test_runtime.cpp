@@ -209,6 +209,53 @@ TEST_F(RuntimeTest, UploadDownloadRoundTripWithOffsets) {
   EXPECT_TRUE(std::equal(data.begin(), data.begin() + 4096, got.begin()));
 }
 
+// A buffer replaced or destroyed after a recording used it stays alive until that recording
+// completes: its memory is neither freed nor handed to the buffer that replaces it (the
+// arena's growing slot). Before Buffer::lifetime the replacement, the same size, took the
+// freed range and its upload overwrote what the recorded copy was to read.
+TEST_F(RuntimeTest, BufferUsedByARecordingOutlivesItsOwner) {
+  const size_t n = 64 << 10;
+  std::vector<uint32_t> old_data(n), new_data(n, 0xdeadbeefu);
+  for (size_t i = 0; i < n; ++i) old_data[i] = uint32_t(i * 2654435761u);
+  vk::Buffer src(ctx(), n * 4, vk::MemoryUsage::Device, "slot"), dst(ctx(), n * 4, vk::MemoryUsage::Device, "dst");
+  sched().upload(src, old_data.data(), n * 4);
+  const uint64_t in_use = ctx().allocator().bytes_in_use();
+  vk::Recorder rec = sched().record();
+  rec.copy(src.span(), dst.span());
+  src = vk::Buffer(ctx(), n * 4, vk::MemoryUsage::Device, "slot, regrown");  // the old one is still recorded
+  EXPECT_GE(ctx().allocator().bytes_in_use(), in_use + n * 4) << "the replaced buffer's memory must not be reused yet";
+  sched().upload(src, new_data.data(), n * 4);
+  {
+    vk::Buffer gone(ctx(), 4096, vk::MemoryUsage::Device, "destroyed before submit");
+    rec.fill(gone.span(), 7u);
+  }
+  sched().run(rec);
+  EXPECT_EQ(sched().download<uint32_t>(dst, n), old_data);
+  EXPECT_EQ(sched().download<uint32_t>(src, n), new_data);
+  EXPECT_LE(ctx().allocator().bytes_in_use(), in_use) << "released once the recording completed";
+}
+
+// Recorded uploads are staged at once and run in order with the recorded work.
+TEST_F(RuntimeTest, RecordedUploadsAreOrderedWithTheWork) {
+  std::vector<float> a(1000), b(1000);
+  for (size_t i = 0; i < a.size(); ++i) a[i] = float(i), b[i] = -float(i);
+  vk::Buffer x(ctx(), 4000, vk::MemoryUsage::Device, "x"), y(ctx(), 4000, vk::MemoryUsage::Device, "y"),
+      z(ctx(), 4000, vk::MemoryUsage::Device, "z");
+  vk::Recorder rec = sched().record();
+  rec.upload(x.span(), a.data(), 4000);
+  rec.copy(x.span(), y.span());
+  rec.upload(x.span(), b.data(), 4000);  // after the copy that read a
+  std::fill(a.begin(), a.end(), 5.0f);   // the caller's memory is free at once
+  rec.copy(x.span(), z.span());
+  EXPECT_THROW(rec.upload(x.span(0, 16), b.data(), 32), vk::Error);
+  sched().run(rec);
+  const auto gy = sched().download<float>(y, 1000), gz = sched().download<float>(z, 1000);
+  for (size_t i = 0; i < 1000; ++i) {
+    ASSERT_EQ(gy[i], float(i)) << i;
+    ASSERT_EQ(gz[i], -float(i)) << i;
+  }
+}
+
 // The benchmark shaders are kernels too: fma_peak against the same recurrence on the host.
 TEST_F(RuntimeTest, FmaPeakComputesItsRecurrence) {
   vk::Kernel& k = ctx().kernels().get(vk::shaders::fma_peak, {{0, 64}});

@@ -184,7 +184,7 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
   // backbone); each is rebuilt on its own.
   // The templates' identity: the model file, and how the bank frames them (a rebuilt bank
   // of another framing has the same count but other images).
-  const std::string key_model = std::to_string(m.bank.model_hash) + ":bank" + std::to_string(TemplateBank::kVersion) + ":framing" +
+  const std::string key_model = std::to_string(m.bank.model_hash) + ":bank" + std::to_string(TemplateBank::kContentVersion) + ":framing" +
                                 std::to_string(int(m.bank.options.framing)) + ":" + std::to_string(m.bank.options.crop_fill),
                     key_w = std::to_string(n.features_hash),
                     key_d = std::to_string(n.descriptor_hash);

@@ -107,6 +107,7 @@ void TemplateBank::save(const std::string& path) const {
   std::snprintf(h.model_path, sizeof h.model_path, "%s", model_path.c_str());
   XXH3_state_t* st = XXH3_createState();
   XXH3_64bits_reset(st);
+  XXH3_64bits_update(st, &h, sizeof h);  // the header too (payload_hash still 0): every byte of the file is checked
   const std::pair<const void*, size_t> parts[] = {{poses.data(), poses.size() * 4}, {cams.data(), cams.size() * 4},
                                                   {rgb.data(), rgb.size()}, {mask.data(), mask.size()},
                                                   {xyz.data(), xyz.size() * 2}};  // empty in a slim bank
@@ -159,6 +160,9 @@ TemplateBank TemplateBank::load(const std::string& path) {
                                             {b.xyz.data(), b.xyz.size() * 2}};
   XXH3_state_t* st = XXH3_createState();
   XXH3_64bits_reset(st);
+  Header unhashed = h;  // the header as hashed on save: every byte but the hash itself
+  unhashed.payload_hash = 0;
+  XXH3_64bits_update(st, &unhashed, sizeof unhashed);
   for (const auto& [p, sz] : parts) {
     in.read(static_cast<char*>(p), std::streamsize(sz));
     XXH3_64bits_update(st, p, sz);

@@ -14,8 +14,8 @@
 // again on demand from the stored pose and camera (render_bank_templates), which gives the
 // same pixels, since onboarding renders from the same float-rounded poses.
 // The header records the model file's hash and the onboarding parameters (a bank built
-// from another model or other parameters is stale) and the payload's XXH3 hash (a bank
-// whose bytes changed is corrupt). Writes go to a temporary file that is renamed into place.
+// from another model or other parameters is stale) and an XXH3 hash of the header and
+// payload (a bank any of whose bytes changed is corrupt). Writes go to a temporary file that is renamed into place.
 #pragma once
 
 #include <Eigen/Core>
@@ -36,7 +36,10 @@ class BankError : public std::runtime_error {
 };
 
 struct TemplateBank {
-  static constexpr uint32_t kVersion = 3;  // 2: the framing of the templates; 3: slim banks
+  static constexpr uint32_t kVersion = 4;  // the file format. 2: the framing of the templates; 3: slim banks; 4: the header hashed too
+  // What the templates are (the same poses and pixels): what caches computed from them are
+  // keyed by. 3 since the bbox framing; a format change alone leaves it.
+  static constexpr uint32_t kContentVersion = 3;
   std::string model_path;
   uint64_t model_hash = 0;
   TemplateViewOptions options;

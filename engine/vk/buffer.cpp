@@ -8,7 +8,7 @@
 namespace osop::vk {
 
 Buffer::Buffer(Context& ctx, VkDeviceSize size, MemoryUsage usage, std::string name)
-    : ctx_(&ctx), size_(size), name_(std::move(name)) {
+    : size_(size), name_(std::move(name)) {
   if (size == 0) throw Error("Buffer '" + name_ + "': size must be positive");
   if (size > ctx.caps().max_buffer_size)
     throw Error("Buffer '" + name_ + "' of " + std::to_string(size) +
@@ -23,37 +23,27 @@ Buffer::Buffer(Context& ctx, VkDeviceSize size, MemoryUsage usage, std::string n
              VK_BUFFER_USAGE_UNIFORM_TEXEL_BUFFER_BIT | VK_BUFFER_USAGE_STORAGE_TEXEL_BUFFER_BIT |
              VK_BUFFER_USAGE_TRANSFER_SRC_BIT | VK_BUFFER_USAGE_TRANSFER_DST_BIT;
   ci.sharingMode = VK_SHARING_MODE_EXCLUSIVE;
-  OSOP_VK_CHECK(vkCreateBuffer(ctx.device(), &ci, nullptr, &buffer_));
+  auto res = std::make_shared<Resources>();
+  res->ctx = &ctx;
+  OSOP_VK_CHECK(vkCreateBuffer(ctx.device(), &ci, nullptr, &res->buffer));
   VkMemoryRequirements req;
-  vkGetBufferMemoryRequirements(ctx.device(), buffer_, &req);
-  try {
-    alloc_ = ctx.allocator().allocate(req, usage);
-    OSOP_VK_CHECK(vkBindBufferMemory(ctx.device(), buffer_, alloc_.memory, alloc_.offset));
-  } catch (...) {
-    release();
-    throw;
-  }
+  vkGetBufferMemoryRequirements(ctx.device(), res->buffer, &req);
+  res->alloc = ctx.allocator().allocate(req, usage);  // on failure ~Resources destroys the buffer
+  OSOP_VK_CHECK(vkBindBufferMemory(ctx.device(), res->buffer, res->alloc.memory, res->alloc.offset));
+  res_ = std::move(res);
 }
 
-Buffer::~Buffer() { release(); }
-
-void Buffer::release() {
-  if (!ctx_) return;
-  if (buffer_) vkDestroyBuffer(ctx_->device(), buffer_, nullptr);
-  ctx_->allocator().free(alloc_);
-  buffer_ = VK_NULL_HANDLE;
-  alloc_ = {};
-  ctx_ = nullptr;
+Buffer::Resources::~Resources() {
+  if (!ctx) return;
+  if (buffer) vkDestroyBuffer(ctx->device(), buffer, nullptr);
+  if (alloc.memory) ctx->allocator().free(alloc);
 }
 
 Buffer::Buffer(Buffer&& o) noexcept { *this = std::move(o); }
 
 Buffer& Buffer::operator=(Buffer&& o) noexcept {
   if (this != &o) {
-    release();
-    ctx_ = std::exchange(o.ctx_, nullptr);
-    buffer_ = std::exchange(o.buffer_, VK_NULL_HANDLE);
-    alloc_ = std::exchange(o.alloc_, Allocation{});
+    res_ = std::exchange(o.res_, nullptr);  // the old resources live on while a recording holds them
     size_ = std::exchange(o.size_, 0);
     name_ = std::move(o.name_);
   }

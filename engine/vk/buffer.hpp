@@ -7,6 +7,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <memory>
 #include <string>
 
 #include "vk/memory.hpp"
@@ -35,28 +36,39 @@ class Buffer {
   Buffer() = default;
   Buffer(Context& ctx, VkDeviceSize size, MemoryUsage usage = MemoryUsage::Device,
          std::string name = {});
-  ~Buffer();
   Buffer(Buffer&& o) noexcept;
   Buffer& operator=(Buffer&& o) noexcept;
   Buffer(const Buffer&) = delete;
   Buffer& operator=(const Buffer&) = delete;
 
-  VkBuffer handle() const { return buffer_; }
+  VkBuffer handle() const { return res_ ? res_->buffer : VK_NULL_HANDLE; }
   VkDeviceSize size() const { return size_; }
   const std::string& name() const { return name_; }
-  bool valid() const { return buffer_ != VK_NULL_HANDLE; }
+  bool valid() const { return handle() != VK_NULL_HANDLE; }
   // Host pointer when the memory is host-visible (always on lavapipe), else nullptr.
-  void* mapped() const { return alloc_.mapped; }
+  void* mapped() const { return res_ ? res_->alloc.mapped : nullptr; }
 
   BufferSpan span() const { return {this, 0, size_, VK_FORMAT_UNDEFINED}; }
   BufferSpan span(VkDeviceSize offset, VkDeviceSize size) const;
   operator BufferSpan() const { return span(); }  // NOLINT: a buffer binds as its whole range
 
+  // Shared ownership of the VkBuffer and its memory. A Recorder that binds, copies or fills
+  // the buffer holds one until its submission completes (or it is dropped unsubmitted), so
+  // destroying or replacing a Buffer — an arena slot that grows mid-recording — never
+  // frees or hands out memory that a recorded or pending command still reads or writes.
+  std::shared_ptr<const void> lifetime() const { return res_; }
+
  private:
-  void release();
-  Context* ctx_ = nullptr;
-  VkBuffer buffer_ = VK_NULL_HANDLE;
-  Allocation alloc_;
+  struct Resources {  // destroyed with the last owner: the Buffer, or a recording using it
+    Context* ctx = nullptr;
+    VkBuffer buffer = VK_NULL_HANDLE;
+    Allocation alloc;
+    Resources() = default;
+    Resources(const Resources&) = delete;
+    Resources& operator=(const Resources&) = delete;
+    ~Resources();
+  };
+  std::shared_ptr<Resources> res_;
   VkDeviceSize size_ = 0;
   std::string name_;
 };

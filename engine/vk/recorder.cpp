@@ -1,6 +1,7 @@
 #include "vk/recorder.hpp"
 
 #include <algorithm>
+#include <cstring>
 #include <sstream>
 
 #include "vk/context.hpp"
@@ -29,6 +30,8 @@ void Recorder::State::release() {
   views.clear();
   descriptor_pools.clear();
   query_pools.clear();
+  keep.clear();  // the buffers this recording used may go now (their owners may be gone)
+  staging.clear();
 }
 
 void Recorder::State::read_profile() {
@@ -96,6 +99,7 @@ void Recorder::track(BufferSpan span, bool read, bool write) {
     s.pending.clear();
   }
   s.pending.push_back({span.buffer, b, e, write});
+  if (span.buffer && (s.keep.empty() || s.keep.back() != span.buffer->lifetime())) s.keep.push_back(span.buffer->lifetime());
   (void)read;
 }
 
@@ -278,6 +282,21 @@ void Recorder::copy(BufferSpan src, BufferSpan dst) {
   vkCmdCopyBuffer(s.cmd, src.buffer->handle(), dst.buffer->handle(), 1, &region);
   ++s.commands;
   if (s.per_command) timestamp("copy");
+}
+
+void Recorder::upload(BufferSpan dst, const void* data, size_t bytes) {
+  if (!s_) throw Error("Recorder used after submit");
+  if (!dst.buffer || bytes != dst.size)
+    throw Error("upload: " + std::to_string(bytes) + " bytes for a destination range of " + std::to_string(dst.size));
+  if (bytes == 0) return;
+  State& s = *s_;
+  // The bytes are copied now into a host-visible buffer this recording owns; the copy into
+  // `dst` runs in order with the recorded work (after what reads `dst` before it).
+  s.staging.emplace_back(*s.ctx, bytes, MemoryUsage::Upload, "recorded upload");
+  const Buffer& st = s.staging.back();
+  if (!st.mapped()) throw Error("upload: the staging memory is not host-visible");
+  std::memcpy(st.mapped(), data, bytes);
+  copy(st.span(0, bytes), dst);
 }
 
 void Recorder::fill(BufferSpan dst, uint32_t word) {

@@ -67,6 +67,11 @@ class Recorder {
                     size_t params_size, Grid threads, const char* label);
 
   void copy(BufferSpan src, BufferSpan dst);
+  // `bytes` of host data into dst (whose size must be `bytes`), in the command stream: the
+  // data is staged now, so the caller's memory may change at once, and the copy is ordered
+  // after earlier recorded work on dst, like any other write (Scheduler::upload instead
+  // waits for all submitted work and writes at once).
+  void upload(BufferSpan dst, const void* data, size_t bytes);
   void fill(BufferSpan dst, uint32_t word);  // dst.offset and dst.size multiples of 4
 
   size_t dispatch_count() const;

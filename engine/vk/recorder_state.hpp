@@ -27,6 +27,10 @@ struct Recorder::State {
   std::shared_ptr<Profile> profile;
   bool per_command = false;
   std::vector<Access> pending;  // accesses since the last barrier
+  // Every buffer this recording touches, kept alive until it completes (Buffer::lifetime),
+  // and the staging buffers of recorded uploads.
+  std::vector<std::shared_ptr<const void>> keep;
+  std::vector<Buffer> staging;
   VkPipeline bound_pipeline = VK_NULL_HANDLE;
   size_t dispatches = 0;
   size_t barriers = 0;
