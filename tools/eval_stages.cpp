@@ -184,11 +184,13 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
   // The floors of stage 2: raw pixels, HOG and untrained pretrained cells, each framed
   // exactly as osop's stage 2 is (the same crop, the same bank).
   std::vector<Floor> floors;
-  floors.push_back({"raw grey pixels 32x32", per_image(raw_pixels), {}, {}});
-  floors.push_back({"HOG 8x8 cells x 9 bins", per_image(hog), {}, {}});
+  if (!a.no_floors) {
+    floors.push_back({"raw grey pixels 32x32", per_image(raw_pixels), {}, {}});
+    floors.push_back({"HOG 8x8 cells x 9 bins", per_image(hog), {}, {}});
+  }
   const std::string pretrained = !a.pretrained.empty() ? a.pretrained : std::string(OSOP_SHARED_DATA) + "/pretrained/mobilenet_v2_1.0_224_quant.tflite";
   std::unique_ptr<nets::PretrainedCells> cells;
-  if (fs::exists(pretrained)) {
+  if (!a.no_floors && fs::exists(pretrained)) {
     nets::PretrainedCellsOptions po;
     po.input = a.cells_input;
     const nn::WeightFile w = nets::import_mobilenet_v2(nn::tflite::load(pretrained), po.block + 1);
@@ -197,7 +199,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
                       [&](const std::vector<Image8>& imgs) { return cells->describe(imgs); }, {}, {}});
     floors.push_back({"  the same, each template's cells weighted by its mask", [&](const std::vector<Image8>& imgs) { return cells->describe(imgs); },
                       {}, {}, cells.get()});
-  } else {
+  } else if (!a.no_floors) {
     std::fprintf(stderr, "eval-stages: %s is absent: no pretrained-cells row\n", pretrained.c_str());
   }
   // The estimator's own cells (128^2, template-weighted) with and without the trained cell
@@ -205,12 +207,12 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
   // are loaded with (--cells-head), so only the other one is a floor row here (each floor
   // describes every template of every object again).
   const bool headed = a.cells_head == "trained";
-  if (nets.cells && headed) {  // the untrained cells the head is measured against
+  if (nets.cells && headed && !a.no_floors) {  // the untrained cells the head is measured against
     nets::PretrainedCells& c = *nets.cells;
     floors.push_back({"  the estimator's cells (" + std::to_string(c.options().input) + "^2, untrained), template-weighted",
                       [&c](const std::vector<Image8>& imgs) { return c.describe(imgs); }, {}, {}, nets.cells.get()});
   }
-  if (nets.cells && nets.cell_head && !headed) {  // what training would add
+  if (nets.cells && nets.cell_head && !headed && !a.no_floors) {  // what training would add
     nets::PretrainedCells& c = *nets.cells;
     const nets::CellHead& h = *nets.cell_head;
     const int C = c.options().cells;
@@ -510,7 +512,8 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
                 objs.empty() || !objs.begin()->second->cells_headed ? "untrained" : "through the trained head", "", in.median, in.under15,
                 in.under30, gm.median, gm.under15, gm.under30);
   }
-  std::printf("stage 2  floors on the same crops and bank (median deg / %% < 15 / %% < 30), background left in | GT mask applied:\n");
+  if (a.no_floors) std::printf("stage 2  floors not run (--no-floors)\n");
+  else std::printf("stage 2  floors on the same crops and bank (median deg / %% < 15 / %% < 30), background left in | GT mask applied:\n");
   for (const Floor& f : floors) {
     const Summary in = summarise(f.errors[0]), gm = summarise(f.errors[1]);
     std::printf("         %-58s %6.1f / %5.1f / %5.1f | %6.1f / %5.1f / %5.1f\n", f.name.c_str(), in.median, in.under15, in.under30,
@@ -533,16 +536,18 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
   for (int k3 = 0; k3 < 2; ++k3) {
     const Stage3Score& sc3 = stage3_scores[k3];
     if (k3 == 1 && !nets.matcher) continue;
-    std::string blocks;
-    for (int b : a.stage3_blocks) blocks += (blocks.empty() ? "" : ",") + std::to_string(b);
+    // Built by append (a GCC 12 -Wrestrict false positive on `"..." + std::string` chains).
+    std::string what = "trained head";
+    if (k3) {
+      what = "untrained, pretrained blocks ";
+      for (size_t i = 0; i < a.stage3_blocks.size(); ++i) what.append(i ? "," : "").append(std::to_string(a.stage3_blocks[i]));
+      if (a.stage3_no_align) what.append(" radius ").append(std::to_string(a.stage3_radius));
+      else what.append(a.stage3_align_centred ? " aligned (centred)" : " aligned").append(", radius ").append(std::to_string(a.stage3_local_radius));
+      what.append(" (on the GT mask)");
+    }
     std::printf("stage 3  %s: %.1f %% of %d visible pixels matched within 2 template pixels; of the %d correspondences the estimator "
                 "keeps, %.1f %% are\n",
-                k3 ? ("untrained, pretrained blocks " + blocks +
-                       (a.stage3_no_align ? " radius " + std::to_string(a.stage3_radius)
-                                           : std::string(a.stage3_align_centred ? " aligned (centred)" : " aligned") + ", radius " +
-                                                 std::to_string(a.stage3_local_radius)) +
-                       " (on the GT mask)").c_str()
-                   : "trained head",
+                what.c_str(),
                 100 * sc3.within2 / std::max(1.0, sc3.matched), int(sc3.matched), int(sc3.decoded),
                 100 * sc3.decoded_right / std::max(1.0, sc3.decoded));
   }

@@ -32,6 +32,9 @@ struct EvalStagesArgs {
   bool stage3_no_align = false;  // the untrained stage 3 without its alignment (PretrainedMatchOptions::align)
   int stage3_local_radius = nets::PretrainedMatchOptions{}.local_radius;
   int cells_input = 64;  // crops resized to this side for the pretrained cells
+  // Skip the stage-2 floor rows: each describes every template of every object again,
+  // which at 23,112 templates costs more than the rest of the run.
+  bool no_floors = false;
   // Onboard from the files `osop synth` rendered (models_info.json "source", e.g. textured
   // OBJs) instead of models/*.ply (geometry only for synth's output), in these units.
   bool from_source = false;

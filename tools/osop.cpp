@@ -311,6 +311,7 @@ Command add_eval_stages(CLI::App& app) {
       ->check(CLI::Range(1, 31))->capture_default_str();
   c->add_flag("--stage3-align-centred", a->stage3_align_centred, "the untrained stage 3's alignment on cosines less each cell's mean");
   c->add_flag("--stage3-no-align", a->stage3_no_align, "the untrained stage 3 without its alignment: each pixel searches --stage3-radius");
+  c->add_flag("--no-floors", a->no_floors, "skip the stage-2 floor rows (raw pixels, HOG, untrained cells: each describes every template again)");
   c->add_option("--stage3-local-radius", a->stage3_local_radius, "the untrained stage 3's search radius around its alignment")
       ->check(CLI::Range(0, 31))->capture_default_str();
   add_source_options(c, a->from_source, a->source_units);

@@ -261,8 +261,8 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
       }
     }
     if (cells.empty()) {
-      // A render call's worth of templates at a time (render_batch_views: 2,048 of 64^2,
-      // 84 MB of maps), their maps from the bank when it has them, else rendered now and
+      // A render call's worth of templates at a time (render_batch_views: 1,170 of 64^2
+      // under its 256 MB budget, 48 MB of maps), their maps from the bank when it has them, else rendered now and
       // dropped after (the same pixels: template_bank.hpp); described 256 at a time.
       // Rendering fewer views per call costs more per view (measured: 256 a call, 2 ms a
       // template; 1,512 in one call, 0.36 ms).

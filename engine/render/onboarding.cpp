@@ -26,6 +26,20 @@ void check_bank_fits(const OnboardOptions& o) {
                                 gigabytes(bytes) + " GB; osop's limit is " +
                                 std::to_string(kMaxBankBytes >> 30) + " GiB (fewer --views or --inplane, or a smaller --size)");
 }
+// Every template's maps of `bank` into the bank, render_batch_views(size, batch_views)
+// views a render call; progress(done, total) after each call.
+void render_all_maps(Rasterizer& raster, int mesh_id, TemplateBank& bank, int batch_views,
+                     const std::function<void(size_t, size_t)>& progress) {
+  const size_t n = bank.count(), px = bank.pixels();
+  bank.rgb.resize(n * px * 3), bank.mask.resize(n * px), bank.xyz.resize(n * px * 3);
+  const size_t batch = render_batch_views(bank.options.size, batch_views);
+  for (size_t b0 = 0; b0 < n; b0 += batch) {
+    const size_t nb = std::min(batch, n - b0);
+    render_bank_templates(raster, mesh_id, bank, b0, nb, bank.rgb.data() + b0 * px * 3, bank.mask.data() + b0 * px,
+                          bank.xyz.data() + b0 * px * 3);
+    if (progress) progress(b0 + nb, n);
+  }
+}
 }  // namespace
 
 TemplateBank onboard(vk::Context& ctx, vk::Scheduler& sched, const std::string& model_path,
@@ -69,31 +83,14 @@ TemplateBank render_bank_chunk(Rasterizer& raster, int mesh_id, const TemplateBa
   c.model_path = bank.model_path, c.model_hash = bank.model_hash, c.options = bank.options, c.diameter = bank.diameter;
   c.bbox_min = bank.bbox_min, c.bbox_max = bank.bbox_max;
   c.views.assign(bank.views.begin() + long(first), bank.views.begin() + long(first + n));
-  const size_t px = c.pixels();
-  c.rgb.resize(n * px * 3), c.mask.resize(n * px), c.xyz.resize(n * px * 3);
-  const size_t batch = render_batch_views(c.options.size, int(n));
-  for (size_t b0 = 0; b0 < n; b0 += batch) {
-    const size_t nb = std::min(batch, n - b0);
-    render_bank_templates(raster, mesh_id, c, b0, nb, c.rgb.data() + b0 * px * 3, c.mask.data() + b0 * px, c.xyz.data() + b0 * px * 3);
-  }
+  render_all_maps(raster, mesh_id, c, int(n), {});
   return c;
 }
 
 void render_bank_maps(vk::Context& ctx, vk::Scheduler& sched, const Mesh& mesh, TemplateBank& bank, int batch_views,
                       const std::function<void(size_t, size_t)>& progress) {
-  const size_t n = bank.count(), px = bank.pixels();
-  bank.rgb.resize(n * px * 3);
-  bank.mask.resize(n * px);
-  bank.xyz.resize(n * px * 3);
   Rasterizer raster(ctx, sched);
-  const int id = raster.add_mesh(mesh);
-  const size_t batch = render_batch_views(bank.options.size, batch_views);
-  for (size_t b0 = 0; b0 < n; b0 += batch) {
-    const size_t nb = std::min(batch, n - b0);
-    render_bank_templates(raster, id, bank, b0, nb, bank.rgb.data() + b0 * px * 3, bank.mask.data() + b0 * px,
-                          bank.xyz.data() + b0 * px * 3);
-    if (progress) progress(b0 + nb, n);
-  }
+  render_all_maps(raster, raster.add_mesh(mesh), bank, batch_views, progress);
 }
 
 void render_bank_templates(Rasterizer& raster, int mesh_id, const TemplateBank& bank, size_t first, size_t n,

@@ -3,6 +3,7 @@
 
 #include <vulkan/vulkan.h>
 
+#include <deque>
 #include <memory>
 #include <string>
 #include <vector>
@@ -30,7 +31,7 @@ struct Recorder::State {
   // Every buffer this recording touches, kept alive until it completes (Buffer::lifetime),
   // and the staging buffers of recorded uploads.
   std::vector<std::shared_ptr<const void>> keep;
-  std::vector<Buffer> staging;
+  std::deque<Buffer> staging;  // a deque: spans of earlier uploads keep pointing at their Buffer
   VkPipeline bound_pipeline = VK_NULL_HANDLE;
   size_t dispatches = 0;
   size_t barriers = 0;
