@@ -32,6 +32,7 @@
 #include "nets/arch.hpp"
 #include "nets/layers.hpp"
 #include "nets/mobilenet_v2.hpp"
+#include "nets/pretrained_cells.hpp"
 #include "nets/tflite_net.hpp"
 #include "nn/tflite.hpp"
 #include "nn/conv2d.hpp"
@@ -180,7 +181,10 @@ class Bench {
     if (name == "mnv2_s16_64") return run_mnv2(64, 64, 64, nets::kMobileNetV2LevelBlock[2]);
     if (name == "mnv2_s16_128") return run_mnv2(128, 128, 16, nets::kMobileNetV2LevelBlock[2]);
     // What onboarding runs per template: stage 2's pretrained cells (PretrainedCellsOptions).
-    if (name == "mnv2_cells") return run_mnv2(128, 128, 32, 5);
+    if (name == "mnv2_cells") {
+      const nets::PretrainedCellsOptions c;
+      return run_mnv2(c.input, c.input, c.batch, c.block);
+    }
     throw std::runtime_error("unknown case '" + name + "'");
   }
 
@@ -635,8 +639,8 @@ class Bench {
     if (o_.layers) print_layers(record);
     const double flops = net.flops(h, w, last_block) * batch;
     Row row;
-    // Output stride after a block: MobileNetV2's strided blocks are 1, 3, 6 and 13 (after the stem's 2).
-    const int stride = last_block >= 13 ? 32 : last_block >= 6 ? 16 : last_block >= 3 ? 8 : last_block >= 1 ? 4 : 2;
+    int stride = 2;  // the stem's, then each block's (the arch table)
+    for (int b = 0; b <= last_block; ++b) stride *= nets::kMobileNetV2Blocks[size_t(b)].stride;
     row.name = "MobileNetV2 to block " + std::to_string(last_block) + " (stride " + std::to_string(stride) + ") " +
                std::to_string(batch) + " x " + std::to_string(h) + "x" + std::to_string(w);
     row.unit = "GFLOP/s";

@@ -266,16 +266,17 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
       // dropped after (the same pixels: template_bank.hpp); described 256 at a time.
       // Rendering fewer views per call costs more per view (measured: 256 a call, 2 ms a
       // template; 1,512 in one call, 0.36 ms).
-      const size_t render_chunk = m.bank.has_maps() ? count : render_batch_views(m.bank.options.size, o.onboard.batch);
+      const bool whole = m.bank.has_maps();  // one pass over the bank's own maps
+      const size_t render_chunk = whole ? count : render_batch_views(m.bank.options.size, o.onboard.batch);
       const size_t describe_chunk = 256;
       m.cell_coverage.clear();
       m.cell_coverage.reserve(size_t(count) * size_t(cc));
       cells.reserve(size_t(count) * size_t(cdim));
       for (size_t r0 = 0; r0 < count; r0 += render_chunk) {
         const size_t nr = std::min(render_chunk, count - r0);
-        const TemplateBank rendered = m.bank.has_maps() ? TemplateBank{} : m.rendered_chunk(n, r0, nr);
-        const TemplateBank& maps = m.bank.has_maps() ? m.bank : rendered;
-        const size_t first = m.bank.has_maps() ? r0 : 0;  // template r0's index in `maps`
+        const TemplateBank rendered = whole ? TemplateBank{} : m.rendered_chunk(n, r0, nr);
+        const TemplateBank& maps = whole ? m.bank : rendered;
+        const size_t first = whole ? r0 : 0;  // template r0's index in `maps`
         for (size_t b0 = 0; b0 < nr; b0 += describe_chunk) {
           const size_t nb = std::min(describe_chunk, nr - b0);
           std::vector<Image8> imgs;

@@ -50,13 +50,13 @@ TemplateBank onboard(vk::Context& ctx, vk::Scheduler& sched, const std::string& 
 
 TemplateBank onboard(vk::Context& ctx, vk::Scheduler& sched, const Mesh& mesh, const std::string& model_path,
                      const OnboardOptions& o, const std::function<void(size_t, size_t)>& progress) {
-  check_bank_fits(o);
   TemplateBank bank = onboard_views(mesh, model_path, o);
   render_bank_maps(ctx, sched, mesh, bank, o.batch, progress);
   return bank;
 }
 
 TemplateBank onboard_views(const Mesh& mesh, const std::string& model_path, const OnboardOptions& o) {
+  check_bank_fits(o);  // the same refusal whether the maps are held at once or a chunk at a time
   TemplateBank bank;
   bank.model_path = std::filesystem::absolute(model_path).string();
   bank.model_hash = hash_file(model_path);

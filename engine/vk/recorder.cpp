@@ -99,7 +99,10 @@ void Recorder::track(BufferSpan span, bool read, bool write) {
     s.pending.clear();
   }
   s.pending.push_back({span.buffer, b, e, write});
-  if (span.buffer && (s.keep.empty() || s.keep.back() != span.buffer->lifetime())) s.keep.push_back(span.buffer->lifetime());
+  if (span.buffer) {
+    std::shared_ptr<const void> life = span.buffer->lifetime();
+    if (s.keep.empty() || s.keep.back() != life) s.keep.push_back(std::move(life));
+  }
   (void)read;
 }
 
