@@ -280,9 +280,12 @@ set_tests_properties(cli.runbop_resume_other_settings cli.runbop_unknown_object 
                      PROPERTIES FIXTURES_REQUIRED "cli_inputs;cli_runbop")
 # eval-stages end to end on the one-image synthetic set, without the floor rows.
 add_test(NAME cli.eval_stages_no_floors
-         COMMAND $<TARGET_FILE:osop_cli> eval-stages --dataset ${_cli}/small_set --cache ${_cli}/es_cache --views 12 --inplane 1 --no-floors)
+         COMMAND $<TARGET_FILE:osop_cli> eval-stages --dataset ${_cli}/small_set --cache ${_cli}/es_cache --views 12 --inplane 1 --no-floors
+                 --refine-view 2)
+# ... with stage 2's view refinement: the estimator's rows run it, the GT-crop rows add a refined one.
 set_tests_properties(cli.eval_stages_no_floors PROPERTIES FIXTURES_REQUIRED "cli_inputs;cli_small"
-                     PASS_REGULAR_EXPRESSION "floors not run \\(--no-floors\\)" FAIL_REGULAR_EXPRESSION "raw grey pixels")
+                     PASS_REGULAR_EXPRESSION "the best template refined \\(2 rounds, 13 views each\\)[^\n]*\n[^\n]*floors not run \\(--no-floors\\)"
+                     FAIL_REGULAR_EXPRESSION "raw grey pixels")
 add_test(NAME cli.estimate_depth_setup COMMAND $<TARGET_FILE:osop_cli> synth --models ${PROJECT_SOURCE_DIR}/assets/demo --out ${_cli}/small_set --images 1 --width 80 --height 60)
 add_test(NAME cli.estimate_depth_copy COMMAND ${CMAKE_COMMAND} -E copy ${_cli}/small_set/test/000000/rgb/000000.png ${_cli}/small.png)
 set_tests_properties(cli.estimate_depth_setup PROPERTIES FIXTURES_SETUP cli_small FIXTURES_REQUIRED cli_inputs)

@@ -7,10 +7,12 @@
 #include "eval/pose_error.hpp"
 #include "nets/stage2.hpp"
 #include "pipeline/estimator.hpp"
+#include "pipeline/view_refinement.hpp"
 #include "render/backgrounds.hpp"
 #include "render/onboarding.hpp"
 #include "render/rasterizer.hpp"
 #include "render/synth.hpp"
+#include "render/view_sampling.hpp"
 #include "vk_fixture.hpp"
 
 namespace osop::test {
@@ -371,6 +373,61 @@ TEST_F(PipelineTest, TemplatePoseEstimatesAreScoredBySimilarity) {
       }
     }
   }
+}
+
+// template_view frames any rotation as the bank frames its own: given a bank template's
+// rotation it gives back that template's camera and pose.
+TEST_F(PipelineTest, TemplateViewOfABankRotationIsTheBanksTemplate) {
+  OnboardOptions oo = tiny_bank().onboard;
+  oo.views.inplane = 3;
+  const Mesh mesh = load_mesh(kDemo, oo.mesh);
+  const std::vector<TemplateView> views = template_views(mesh, oo.views);
+  for (size_t i : {size_t(0), size_t(7), views.size() - 1}) {
+    const TemplateView v = template_view(mesh, oo.views, views[i].pose.R);
+    EXPECT_EQ(v.view, -1);
+    EXPECT_LT((v.pose.t - views[i].pose.t).norm(), 1e-9 * views[i].pose.t.norm()) << "template " << i;
+    EXPECT_NEAR(v.camera.fx, views[i].camera.fx, 1e-6 * views[i].camera.fx) << "template " << i;
+    EXPECT_NEAR(v.camera.cx, views[i].camera.cx, 1e-6) << "template " << i;
+    EXPECT_NEAR(v.camera.cy, views[i].camera.cy, 1e-6) << "template " << i;
+  }
+}
+
+// Stage 2's view refinement: a crop that shows the object exactly at a view between the
+// bank's (rendered as a template of that rotation) is matched to a bank template some
+// degrees off; the local search over views rendered on demand ends nearer the true view,
+// never scoring lower than where it started.
+TEST_F(PipelineTest, ViewRefinementMovesTowardsAViewBetweenTheBanksTemplates) {
+  if (!fs::exists(kWeights) || !fs::exists(kPretrained)) GTEST_SKIP() << "no weights";
+  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
+  pipeline::ObjectOptions oo = tiny_bank();
+  oo.onboard.views.views = 42, oo.onboard.views.inplane = 6;  // 31 deg between views, 60 in-plane
+  oo.cells_template_masked = true;
+  const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, oo);
+  const auto angle = [](const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
+    return Eigen::AngleAxisd(a.transpose() * b).angle() * 180 / M_PI;
+  };
+  for (size_t ti : {size_t(3), size_t(100)}) {
+    const Eigen::Matrix3d R_true =
+        Eigen::AngleAxisd(0.14, Eigen::Vector3d(1, 2, 0.5).normalized()).toRotationMatrix() * obj.bank.views[ti].pose.R;  // 8 deg off
+    const std::vector<pipeline::BankTemplate> crop = obj.render_views(nets, {template_view(obj.mesh, obj.bank.options, R_true)});
+    const std::vector<float> query = nets.cells->describe({crop.front().rgb});
+    size_t start = 0;  // the bank template nearest the true view
+    for (size_t i = 0; i < obj.bank.count(); ++i)
+      if (angle(obj.bank.views[i].pose.R, R_true) < angle(obj.bank.views[start].pose.R, R_true)) start = i;
+    pipeline::ViewRefineOptions ro;
+    ro.rounds = 4;
+    const pipeline::RefinedView rv = pipeline::refine_view(nets, obj, query, obj.bank.views[start], ro);
+    const double before = angle(obj.bank.views[start].pose.R, R_true), after = angle(rv.view.pose.R, R_true);
+    EXPECT_EQ(rv.rendered, 1 + 6 * ro.rounds);
+    EXPECT_GE(rv.similarity, rv.start_similarity);
+    EXPECT_LT(after, before - 2.0) << "template " << ti << ": " << before << " deg before, " << after << " after";
+    EXPECT_EQ(rv.maps.mask.size(), obj.bank.pixels());
+  }
+  pipeline::ViewRefineOptions off;  // no rounds: the start, scored
+  const pipeline::RefinedView same = pipeline::refine_view(nets, obj, std::vector<float>(size_t(nets.cells->dim()), 0.0f), obj.bank.views[0], off);
+  EXPECT_EQ(same.rendered, 1);
+  EXPECT_EQ(same.view.pose.R, obj.bank.views[0].pose.R);
+  EXPECT_THROW(pipeline::refine_view(nets, obj, std::vector<float>(3, 0.0f), obj.bank.views[0], off), std::invalid_argument);
 }
 
 // Stage 2's template carried into a crop (pipeline::template_pose): a crop whose camera is

@@ -27,6 +27,7 @@
 #include "nets/pretrained_cells.hpp"
 #include "nn/tflite.hpp"
 #include "pipeline/estimator.hpp"
+#include "pipeline/view_refinement.hpp"
 #include "pose/kdtree.hpp"
 #include "render/rasterizer.hpp"
 #include "vk/context.hpp"
@@ -241,6 +242,8 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
   // mask, [1] stage 1's crop with the GT mask, [2] the GT crop with stage 1's mask.
   std::vector<double> own_crop_unmasked, own_crop_gt_mask, gt_crop_own_mask;
   std::vector<double> gt_crop_as_run[2];  // the estimator's stage 2 on every GT crop: background in, GT mask
+  std::vector<double> gt_crop_refined[2];  // the same, the best template refined off the grid (--refine-view)
+  double refine_renders = 0;
   double crop_tp = 0, crop_fp = 0, crop_fn = 0;  // stage 1's mask in its own crop against the GT visible mask
   std::vector<double> crop_side_ratio, crop_offset;  // stage 1's crop against the GT crop: side ratio, centre offset / GT side
   struct Stage3Score {
@@ -298,6 +301,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
     as_run.stage1_second_scale = a.stage1_second_scale;
     as_run.stage1_fuse = stage1_fuse(a.stage1_fuse);
     as_run.cells_masked = !a.cells_unmasked;
+    as_run.view_refine_rounds = a.refine_view;
     pipeline::Estimator est_default(nets, as_run);
     as_run.cells_masked = false;
     pipeline::Estimator est_unmasked(nets, as_run);
@@ -347,7 +351,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
         }
         if (hit && best_iou >= 0.5) {
           detected = hit;
-          stage1_crop_errors.push_back(rotation_angle_deg(obj.bank.views[size_t(hit->template_index)].pose.R, R_view));
+          stage1_crop_errors.push_back(rotation_angle_deg(hit->template_rotation, R_view));
           const auto best_error = [&](pipeline::Estimator& e, const Image8& patch, const std::vector<float>& mask) {
             const std::vector<float> sim = e.match_templates(patch, mask, obj).similarities;
             return rotation_angle_deg(obj.bank.views[size_t(std::max_element(sim.begin(), sim.end()) - sim.begin())].pose.R, R_view);
@@ -375,8 +379,17 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
       rot_errors.push_back(rotation_angle_deg(obj.bank.views[best].pose.R, R_view));
       const Image8 patch_masked = masked(patch, pmask);
       for (int m = 0; m < 2; ++m) {  // the acceptance row: stage 2 exactly as the estimator runs it, on the GT crop
-        const std::vector<float> s = (m ? est_default : est_unmasked).match_templates(patch, m ? pmask : std::vector<float>{}, obj).similarities;
-        gt_crop_as_run[m].push_back(rotation_angle_deg(obj.bank.views[size_t(std::max_element(s.begin(), s.end()) - s.begin())].pose.R, R_view));
+        const pipeline::Estimator::PatchMatch pm_run = (m ? est_default : est_unmasked).match_templates(patch, m ? pmask : std::vector<float>{}, obj);
+        const std::vector<float>& s = pm_run.similarities;
+        const size_t top = size_t(std::max_element(s.begin(), s.end()) - s.begin());
+        gt_crop_as_run[m].push_back(rotation_angle_deg(obj.bank.views[top].pose.R, R_view));
+        if (a.refine_view > 0) {
+          pipeline::ViewRefineOptions ro;
+          ro.rounds = a.refine_view;
+          const pipeline::RefinedView rv = pipeline::refine_view(nets, obj, pm_run.query, obj.bank.views[top], ro);
+          gt_crop_refined[m].push_back(rotation_angle_deg(rv.view.pose.R, R_view));
+          refine_renders += rv.rendered;
+        }
       }
       for (Floor& f : floors) {
         if (!f.bank.count(t.obj_id)) {
@@ -511,6 +524,14 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
                 "         %-58s %6.1f / %5.1f / %5.1f | %6.1f / %5.1f / %5.1f\n",
                 objs.empty() || !objs.begin()->second->cells_headed ? "untrained" : "through the trained head", "", in.median, in.under15,
                 in.under30, gm.median, gm.under15, gm.under30);
+    if (a.refine_view > 0) {
+      const Summary ri = summarise(gt_crop_refined[0]), rg = summarise(gt_crop_refined[1]);
+      char what[96];
+      std::snprintf(what, sizeof what, "the best template refined (%d rounds, %.0f views each)", a.refine_view,
+                    refine_renders / std::max<size_t>(1, gt_crop_refined[0].size() + gt_crop_refined[1].size()));
+      std::printf("         %-58s %6.1f / %5.1f / %5.1f | %6.1f / %5.1f / %5.1f\n", what, ri.median, ri.under15, ri.under30, rg.median,
+                  rg.under15, rg.under30);
+    }
   }
   if (a.no_floors) std::printf("stage 2  floors not run (--no-floors)\n");
   else std::printf("stage 2  floors on the same crops and bank (median deg / %% < 15 / %% < 30), background left in | GT mask applied:\n");

@@ -35,6 +35,9 @@ struct EvalStagesArgs {
   // Skip the stage-2 floor rows: each describes every template of every object again,
   // which at 23,112 templates costs more than the rest of the run.
   bool no_floors = false;
+  // Stage 2's view refinement (the estimator's --refine-view): rounds, 0 off. On, the
+  // estimator's own rows use it and the GT-crop rows are printed refined as well.
+  int refine_view = 0;
   // Onboard from the files `osop synth` rendered (models_info.json "source", e.g. textured
   // OBJs) instead of models/*.ply (geometry only for synth's output), in these units.
   bool from_source = false;

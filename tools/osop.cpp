@@ -217,6 +217,9 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
                 "alone (inliers), x the silhouette's fit to stage 1's mask (silhouette), or, with the aligned template pose, x the "
                 "alignment's mean cosine (alignment)")
       ->check(CLI::IsMember({"silhouette", "inliers", "alignment"}))->capture_default_str();
+  c->add_option("--refine-view", m.refine_view, "RGB template poses: rounds of refining stage 2's template off the bank's grid "
+                "(six views rendered a round, the steps halved; 0: off)")
+      ->capture_default_str()->check(CLI::Range(0, 8));
   c->add_option("--rgb-pose", m.rgb_pose, "RGB pose from stage 3's matches + PnP (matches), stage 2's template carried into the crop "
                 "(template), that template placed by the untrained matcher's alignment (aligned), or the matches near where the template pose "
                 "puts them (guided)")
@@ -311,6 +314,8 @@ Command add_eval_stages(CLI::App& app) {
       ->check(CLI::Range(1, 31))->capture_default_str();
   c->add_flag("--stage3-align-centred", a->stage3_align_centred, "the untrained stage 3's alignment on cosines less each cell's mean");
   c->add_flag("--stage3-no-align", a->stage3_no_align, "the untrained stage 3 without its alignment: each pixel searches --stage3-radius");
+  c->add_option("--refine-view", a->refine_view, "stage 2's view refinement (the estimator's --refine-view), rounds; 0: off")
+      ->capture_default_str()->check(CLI::Range(0, 8));
   c->add_flag("--no-floors", a->no_floors, "skip the stage-2 floor rows (raw pixels, HOG, untrained cells: each describes every template again)");
   c->add_option("--stage3-local-radius", a->stage3_local_radius, "the untrained stage 3's search radius around its alignment")
       ->check(CLI::Range(0, 31))->capture_default_str();

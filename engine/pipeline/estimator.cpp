@@ -8,6 +8,7 @@
 #include <stdexcept>
 
 #include "kernels/gemm.hpp"
+#include "pipeline/view_refinement.hpp"
 #include "render/rasterizer.hpp"
 #include "vk/recorder.hpp"
 #include "vk/scheduler.hpp"
@@ -102,6 +103,7 @@ Estimator::PatchMatch Estimator::match_templates(const Image8& patch, const std:
           for (int c = 0; c < p.channels; ++c) p.pixels[i * p.channels + c] = 0;
     std::vector<float> q = n_.cells->describe({p});
     if (obj.cells_headed) n_.cell_head->project_query(q.data(), n_.cells->options().cells);
+    m.query = q;
     const size_t cdim = q.size();
     vk::Buffer qbuf(n_.ctx, cdim * 4, vk::MemoryUsage::Device, "patch cells");
     n_.sched.upload(qbuf, q.data(), cdim * 4);
@@ -372,28 +374,22 @@ std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const Image
   if (!depth && (o_.rgb_pose == EstimatorOptions::RgbPose::Template || o_.rgb_pose == EstimatorOptions::RgbPose::Aligned)) {
     Estimate h = base;
     h.template_index = ti;
+    h.template_rotation = obj.bank.views[size_t(ti)].pose.R;
     h.similarity = sim[size_t(ti)];
-    const BankTemplate& bt = obj.bank_template(n_, size_t(ti));
-    std::optional<nets::GridAlignment> al;
-    if (o_.rgb_pose == EstimatorOptions::RgbPose::Aligned) {
-      if (!n_.matcher)
-        throw std::invalid_argument("the aligned template pose (the RGB default) needs the pretrained extractor (Networks' pretrained_path); "
-                                    "without it ask for the template pose (EstimatorOptions::RgbPose::Template, --rgb-pose template)");
-      al.emplace();
-      n_.matcher->match(patch, bt.rgb, bt.mask, base.crop_mask, &*al);
-    }
-    const pose::PoseResult r = template_pose(bt, base.crop, K, al ? &*al : nullptr);
+    double align_score = 0;
+    const pose::PoseResult r = place_template(obj.bank_template(n_, size_t(ti)), base, patch, K, &align_score);
     res.times.stage4 += t.seconds();
     if (!r.ok) return std::nullopt;
     h.pose = r.pose;
     double score = std::max(0.0, h.similarity);
-    if (verify && al && o_.rgb_alignment_verify) score *= std::max(0.0, al->score);
+    if (verify && o_.rgb_pose == EstimatorOptions::RgbPose::Aligned && o_.rgb_alignment_verify) score *= std::max(0.0, align_score);
     if (verify && o_.rgb_silhouette) score *= verifier.silhouette_fit(h.pose, K, W, H, res, base.crop);
     return Fit{score, std::move(h)};
   }
   const PixelMatch pmt = match_pixels(patch, base.crop_mask, levels, obj, ti, &res.times.gpu_stage3_ms);
   Estimate h = base;
   h.template_index = ti;
+  h.template_rotation = obj.bank.views[size_t(ti)].pose.R;
   h.similarity = sim[size_t(ti)];
   Correspondences c = decode_correspondences(pmt.matches, *pmt.templ, base.crop);
   h.points2d = std::move(c.image), h.points3d = std::move(c.model);
@@ -437,6 +433,33 @@ std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const Image
     if (verify && o_.rgb_silhouette) score *= verifier.silhouette_fit(h.pose, K, W, H, res, base.crop);
   }
   return Fit{score, std::move(h)};
+}
+
+pose::PoseResult Estimator::place_template(const BankTemplate& bt, const Estimate& base, const Image8& patch, const Intrinsics& K,
+                                           double* align_score) const {
+  std::optional<nets::GridAlignment> al;
+  if (o_.rgb_pose == EstimatorOptions::RgbPose::Aligned) {
+    if (!n_.matcher)
+      throw std::invalid_argument("the aligned template pose (the RGB default) needs the pretrained extractor (Networks' pretrained_path); "
+                                  "without it ask for the template pose (EstimatorOptions::RgbPose::Template, --rgb-pose template)");
+    al.emplace();
+    n_.matcher->match(patch, bt.rgb, bt.mask, base.crop_mask, &*al);
+    if (align_score) *align_score = al->score;
+  }
+  return template_pose(bt, base.crop, K, al ? &*al : nullptr);
+}
+
+void Estimator::refine_view_of(Estimate& best, const std::vector<float>& query, const Image8& patch, const Intrinsics& K,
+                               const ObjectModel& obj, EstimateResult& res) {
+  const Stopwatch t;
+  ViewRefineOptions vo;
+  vo.rounds = o_.view_refine_rounds;
+  const RefinedView rv = refine_view(n_, obj, query, obj.bank.views[size_t(best.template_index)], vo);
+  if (rv.similarity > rv.start_similarity) {
+    const pose::PoseResult r = place_template(rv.maps, best, patch, K, nullptr);
+    if (r.ok) best.pose = r.pose, best.template_rotation = rv.view.pose.R, best.template_rgb = rv.maps.rgb;
+  }
+  res.times.stage2 += t.seconds();
 }
 
 // ICP from each of the best few hypotheses, then verify again: a hypothesis a few degrees
@@ -522,6 +545,8 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     const bool template_fit = !depth && (o_.rgb_pose == EstimatorOptions::RgbPose::Template || o_.rgb_pose == EstimatorOptions::RgbPose::Aligned);
     best.score = best.stage1_score * ((depth && verify) || template_fit ? fits.front().score : share);
     if (best.template_index >= 0) best.template_rgb = obj.bank_template(n_, size_t(best.template_index)).rgb;  // for overlays
+    if (template_fit && o_.view_refine_rounds > 0 && !pm.query.empty() && best.template_index >= 0)
+      refine_view_of(best, pm.query, in.patch, K, obj, res);
     res.estimates.push_back(std::move(best));
   }
   std::sort(res.estimates.begin(), res.estimates.end(), [](const Estimate& a, const Estimate& b) { return a.score > b.score; });

@@ -6,7 +6,8 @@
 //   stage 2  a square crop per instance (64 x 64, side = bbox / 0.8; optionally larger ones
 //            too, the best-matching kept), its masked cell
 //            descriptors against every template's (one GEMM), top-N templates after
-//            suppressing those within `suppression_deg` of a better one
+//            suppressing those within `suppression_deg` of a better one (optionally the
+//            chosen one refined off the grid: view_refinement.hpp)
 //   stage 3  per hypothesis, dense matches patch -> template pixel -> model point (the
 //            trained head, or the pretrained features untrained: nets/pretrained_matches.hpp)
 //   stage 4  PnP + RANSAC (RGB) or Kabsch + RANSAC on the depth map (RGB-D); RGB by
@@ -84,6 +85,11 @@ struct EstimatorOptions {
   int hypotheses = 0;
   int hypotheses_for(bool depth) const { return hypotheses > 0 ? hypotheses : !depth && rgb_pose == RgbPose::Aligned ? 5 : 1; }
   double suppression_deg = 15;
+  // RGB template poses (Template, Aligned): the chosen hypothesis's template refined off the
+  // bank's grid by this many rounds of local search over views rendered on demand
+  // (view_refinement.hpp: six views a round, steps halved each round), then placed again.
+  // 0: the bank's template as matched.
+  int view_refine_rounds = 0;
   // RGB with hypotheses: rank them by PnP's inliers times how well the model's silhouette
   // at the pose covers stage 1's mask (Verifier::silhouette_fit); off: inliers alone.
   bool rgb_silhouette = false;  // no measurable gain on held-out scenes (docs/results.md)
@@ -140,6 +146,9 @@ struct Estimate {
   Pose pose;
   double score = 0;          // stage-1 instance score x fit (inlier share, depth fit, or the template pose's similarity)
   int template_index = -1;   // the matched template (stage 2, or the verified hypothesis)
+  // Model -> camera rotation of the template the pose came from: the bank's template
+  // `template_index`, or the view it was refined to (EstimatorOptions::view_refine_rounds).
+  Eigen::Matrix3d template_rotation = Eigen::Matrix3d::Identity();
   double similarity = 0;     // its stage-2 similarity
   double stage1_score = 0;   // its stage-1 component's mean probability
   int stage1_rank = 0;       // that component's place among the image's, largest first
@@ -177,6 +186,7 @@ class Estimator {
   struct PatchMatch {
     nets::Levels levels;
     std::vector<float> similarities;  // one per template
+    std::vector<float> query;         // the crop's pretrained cells as compared (PretrainedCells; empty for Trained)
   };
   PatchMatch match_templates(const Image8& patch, const std::vector<float>& mask, const ObjectModel& obj, double* gpu_ms = nullptr);
   // Stage 3: dense matches of the patch (the 64 x 64 crop, and its levels from
@@ -206,6 +216,13 @@ class Estimator {
   std::optional<Fit> solve(const Estimate& base, const Image8& patch, const nets::Levels& levels, int ti, const std::vector<float>& sim, bool verify,
                            const Intrinsics& K, int width, int height, const std::vector<float>* depth, const ObjectModel& obj,
                            Verifier& verifier, EstimateResult& res);
+  // RGB template poses: template `bt` carried into the crop (through the matcher's
+  // alignment for RgbPose::Aligned, its score in *align_score).
+  pose::PoseResult place_template(const BankTemplate& bt, const Estimate& base, const Image8& patch, const Intrinsics& K,
+                                  double* align_score) const;
+  // view_refine_rounds: the chosen fit's template refined off the grid and placed again.
+  void refine_view_of(Estimate& best, const std::vector<float>& query, const Image8& patch, const Intrinsics& K, const ObjectModel& obj,
+                      EstimateResult& res);
   // RGB-D: point-to-plane ICP from the best few fits, each verified again; best first.
   void refine_icp(std::vector<Fit>& fits, const Estimate& base, const Intrinsics& K, int width, int height,
                   const std::vector<float>& depth, const ObjectModel& obj, Verifier& verifier) const;

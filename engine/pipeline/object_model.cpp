@@ -119,6 +119,27 @@ TemplateBank ObjectModel::rendered_chunk(Networks& n, size_t first, size_t count
   return render_bank_chunk(*raster_, raster_mesh_, bank, first, count);
 }
 
+std::vector<BankTemplate> ObjectModel::render_views(Networks& n, const std::vector<TemplateView>& views) const {
+  TemplateBank b;  // the bank's size and near plane, these views
+  b.options = bank.options, b.diameter = bank.diameter, b.views = views;
+  const int S = bank.options.size;
+  const size_t px = bank.pixels(), batch = render_batch_views(S, int(views.size()));
+  std::vector<BankTemplate> out;
+  out.reserve(views.size());
+  ensure_raster(n);
+  for (size_t b0 = 0; b0 < views.size(); b0 += batch) {
+    const size_t nb = std::min(batch, views.size() - b0);
+    std::vector<uint8_t> rgb(nb * px * 3), mask(nb * px);
+    std::vector<Eigen::half> xyz(nb * px * 3);
+    render_bank_templates(*raster_, raster_mesh_, b, b0, nb, rgb.data(), mask.data(), xyz.data());
+    for (size_t i = 0; i < nb; ++i)
+      out.push_back({Image8{S, S, 3, std::vector<uint8_t>(rgb.begin() + long(i * px * 3), rgb.begin() + long((i + 1) * px * 3))},
+                     std::vector<uint8_t>(mask.begin() + long(i * px), mask.begin() + long((i + 1) * px)),
+                     std::vector<Eigen::half>(xyz.begin() + long(i * px * 3), xyz.begin() + long((i + 1) * px * 3))});
+  }
+  return out;
+}
+
 std::vector<float> template_cell_coverage(const TemplateBank& bank, const nets::PretrainedCells& cells) {
   if (!bank.has_maps()) throw std::invalid_argument("template_cell_coverage: the bank has no masks (a slim bank)");
   const int C = cells.options().cells;
@@ -312,7 +333,7 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
       n.cell_head->project(cells.data(), count, n.cells->options().cells);
       m.cells_headed = true;
     }
-    if (o.cells_template_masked) weight_cells_by_template_masks(cells, m.cell_coverage, *n.cells);
+    if (o.cells_template_masked) weight_cells_by_template_masks(cells, m.cell_coverage, *n.cells), m.cells_weighted = true;
     m.cells = vk::Buffer(n.ctx, cells.size() * 4, vk::MemoryUsage::Device, "template cells");
     n.sched.upload(m.cells, cells.data(), cells.size() * 4);
   }

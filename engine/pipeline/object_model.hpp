@@ -64,6 +64,9 @@ struct ObjectModel {
   // Whether `cells` went through the trained cell head (ObjectOptions::cells_head): the
   // estimator then puts the query's cells through it too.
   bool cells_headed = false;
+  // Whether `cells` are weighted by each template's own mask (ObjectOptions::cells_template_masked):
+  // views rendered off the grid (render_views) are described and weighted alike.
+  bool cells_weighted = false;
   double onboard_seconds = 0;
   // Template `i`'s maps: rendered on first use and kept (the last few hundred); the
   // reference is valid until the next call.
@@ -74,6 +77,9 @@ struct ObjectModel {
   // Templates [first, first + n) with their maps (render_bank_chunk), rendered by this
   // object's rasterizer: for work over every template when the bank is slim.
   TemplateBank rendered_chunk(Networks& nets, size_t first, size_t n) const;
+  // The maps of any views (template_view: between the bank's, for stage 2's refinement) at
+  // the bank's size and framing; rendered in one call, not kept.
+  std::vector<BankTemplate> render_views(Networks& nets, const std::vector<TemplateView>& views) const;
 
  private:
   mutable std::unique_ptr<Rasterizer> raster_;

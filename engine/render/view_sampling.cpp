@@ -160,4 +160,21 @@ std::vector<TemplateView> template_views(const Mesh& mesh, const TemplateViewOpt
   return out;
 }
 
+TemplateView template_view(const Mesh& mesh, const TemplateViewOptions& o, const Eigen::Matrix3d& R) {
+  const TemplateFrame frame = template_frame(mesh, o);
+  TemplateView t;
+  t.pose = frame.pose(R);
+  t.camera = frame.camera;
+  t.view = t.inplane = -1;
+  if (o.framing == TemplateViewOptions::Framing::BoundingBox) {
+    std::vector<Eigen::Vector2d> proj;
+    proj.reserve(mesh.positions.size());
+    for (const auto& x : mesh.positions) proj.push_back(frame.camera.project(t.pose.apply(x.cast<double>())));
+    t.camera = bounding_box_crop(frame.camera, proj, o.crop_fill, o.size);
+  }
+  return t;
+}
+
+double view_spacing_deg(int views) { return std::sqrt(4.0 * M_PI / std::max(1, views)) * 180.0 / M_PI; }
+
 }  // namespace osop

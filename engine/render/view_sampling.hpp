@@ -51,6 +51,16 @@ std::vector<TemplateView> template_views(const Mesh& mesh, const TemplateViewOpt
 // of side max(w, h) / crop_fill about their bounding box's centre, `size` pixels wide.
 Intrinsics bounding_box_crop(const Intrinsics& K, const std::vector<Eigen::Vector2d>& points, double crop_fill, int size);
 
+// The template of any rotation R (model -> camera), framed as template_views frames the
+// bank's: the camera on the bank's sphere looking at the box centre, cropped as `o.framing`
+// says. Stage 2's view refinement renders views between the bank's (view_refinement.hpp).
+// view and inplane are -1: the view is off the grid.
+TemplateView template_view(const Mesh& mesh, const TemplateViewOptions& o, const Eigen::Matrix3d& R);
+
+// The angle between neighbouring points of sphere_points(views), about sqrt(4 pi / views)
+// radians (8.0 deg for 642 views, 4.0 for 2562), in degrees.
+double view_spacing_deg(int views);
+
 // The same template camera for any rotation (the trainer's templates, single views).
 struct TemplateFrame {
   Eigen::Vector3d centre;  // bounding-box centre, model frame
