@@ -172,11 +172,7 @@ pose::PoseResult template_pose(const BankTemplate& t, const Crop& crop, const In
 pose::PoseResult template_pose(const TemplateBank& bank, int ti, const Crop& crop, const Intrinsics& K, const nets::GridAlignment* al) {
   if (ti < 0 || size_t(ti) >= bank.count()) throw std::out_of_range("template_pose: template " + std::to_string(ti) + " of " + std::to_string(bank.count()));
   if (!bank.has_maps()) throw std::invalid_argument("template_pose: a slim bank has no maps (ObjectModel::bank_template renders them)");
-  const int S = bank.options.size;
-  const size_t px = bank.pixels(), i = size_t(ti);
-  BankTemplate t{Image8{S, S, 3, std::vector<uint8_t>(bank.rgb_of(i), bank.rgb_of(i) + px * 3)},
-                 std::vector<uint8_t>(bank.mask_of(i), bank.mask_of(i) + px), std::vector<Eigen::half>(bank.xyz_of(i), bank.xyz_of(i) + px * 3)};
-  return template_pose(t, crop, K, al);
+  return template_pose(bank_template_of(bank, size_t(ti)), crop, K, al);
 }
 
 std::vector<uint8_t> instance_mask(const EstimateResult& r, const Estimate& e, int W, int H) {

@@ -119,24 +119,23 @@ TemplateBank ObjectModel::rendered_chunk(Networks& n, size_t first, size_t count
   return render_bank_chunk(*raster_, raster_mesh_, bank, first, count);
 }
 
+BankTemplate bank_template_of(const TemplateBank& bank, size_t i) {
+  if (i >= bank.count() || !bank.has_maps())
+    throw std::out_of_range("bank_template_of: template " + std::to_string(i) + " of " + std::to_string(bank.count()) +
+                            (bank.has_maps() ? "" : " (a slim bank has no maps)"));
+  const size_t px = bank.pixels();
+  return {bank.rgb_image(i), std::vector<uint8_t>(bank.mask_of(i), bank.mask_of(i) + px),
+          std::vector<Eigen::half>(bank.xyz_of(i), bank.xyz_of(i) + px * 3)};
+}
+
 std::vector<BankTemplate> ObjectModel::render_views(Networks& n, const std::vector<TemplateView>& views) const {
   TemplateBank b;  // the bank's size and near plane, these views
   b.options = bank.options, b.diameter = bank.diameter, b.views = views;
-  const int S = bank.options.size;
-  const size_t px = bank.pixels(), batch = render_batch_views(S, int(views.size()));
+  ensure_raster(n);
+  const TemplateBank rendered = render_bank_chunk(*raster_, raster_mesh_, b, 0, views.size());
   std::vector<BankTemplate> out;
   out.reserve(views.size());
-  ensure_raster(n);
-  for (size_t b0 = 0; b0 < views.size(); b0 += batch) {
-    const size_t nb = std::min(batch, views.size() - b0);
-    std::vector<uint8_t> rgb(nb * px * 3), mask(nb * px);
-    std::vector<Eigen::half> xyz(nb * px * 3);
-    render_bank_templates(*raster_, raster_mesh_, b, b0, nb, rgb.data(), mask.data(), xyz.data());
-    for (size_t i = 0; i < nb; ++i)
-      out.push_back({Image8{S, S, 3, std::vector<uint8_t>(rgb.begin() + long(i * px * 3), rgb.begin() + long((i + 1) * px * 3))},
-                     std::vector<uint8_t>(mask.begin() + long(i * px), mask.begin() + long((i + 1) * px)),
-                     std::vector<Eigen::half>(xyz.begin() + long(i * px * 3), xyz.begin() + long((i + 1) * px * 3))});
-  }
+  for (size_t i = 0; i < views.size(); ++i) out.push_back(bank_template_of(rendered, i));
   return out;
 }
 

@@ -47,6 +47,9 @@ struct BankTemplate {
   std::vector<Eigen::half> xyz;    // size x size x 3 model coordinates, mm (0 off the object)
 };
 
+// Template `i`'s maps, copied out of a bank that keeps them (onboard's, or a rendered chunk).
+BankTemplate bank_template_of(const TemplateBank& bank, size_t i);
+
 struct ObjectModel {
   ObjectModel();
   ~ObjectModel();
