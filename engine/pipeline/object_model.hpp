@@ -81,7 +81,7 @@ struct ObjectModel {
   // object's rasterizer: for work over every template when the bank is slim.
   TemplateBank rendered_chunk(Networks& nets, size_t first, size_t n) const;
   // The maps of any views (template_view: between the bank's, for stage 2's refinement) at
-  // the bank's size and framing; rendered in one call, not kept.
+  // the bank's size and framing (render_bank_chunk), not kept.
   std::vector<BankTemplate> render_views(Networks& nets, const std::vector<TemplateView>& views) const;
 
  private:
