@@ -411,5 +411,49 @@ TEST(PipelineCache, PersistsAndRecoversFromCorruption) {
   std::filesystem::remove_all(dir);
 }
 
+// lavapipe compiles a kernel per variant key, and Mesa 22.3's key reads bits of each texel
+// view's byte size (a union read as a mip level); the recorder sets those bits alike for
+// every view (texel_view_range), so dispatches over tensors of any size share one compiled
+// variant and a second process finds in Mesa's disk cache every variant the first compiled
+// (docs/lavapipe.md: the cold start). Counted as the disk cache's entries; without the
+// canonical range, the 4,096-texel view (65,536 bytes) added an entry.
+TEST(DriverCache, ViewsOfAnySizeShareOneCompiledVariant) {
+  const auto dir = std::filesystem::temp_directory_path() / ("osop_mesa_" + std::to_string(getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);  // Mesa makes only the last folder of its path
+  setenv("MESA_SHADER_CACHE_DIR", (dir / "mesa").c_str(), 1);
+  setenv("OSOP_CACHE_DIR", (dir / "osop").c_str(), 1);
+  bool cpu = false;
+  auto entries_after = [&](const std::vector<uint32_t>& texels) {
+    {
+      vk::Context ctx;
+      cpu = ctx.caps().is_cpu;
+      vk::Scheduler sched(ctx);
+      vk::Kernel& k = ctx.kernels().get(vk::shaders::copy_vec4, {{0, 64}});
+      for (const uint32_t n : texels) {
+        vk::Buffer a(ctx, n * 16ull, vk::MemoryUsage::Device, "a"), b(ctx, n * 16ull, vk::MemoryUsage::Device, "b");
+        vk::Recorder rec = sched.record();
+        rec.dispatch(k, {a.span().as_texels(VK_FORMAT_R32G32B32A32_UINT), b.span().as_texels(VK_FORMAT_R32G32B32A32_UINT)},
+                     CopyParams{n}, {n});
+        sched.run(rec);
+      }
+    }  // the device's destruction waits for Mesa's cache writes
+    size_t n = 0;
+    std::error_code ec;
+    for (const auto& e : std::filesystem::recursive_directory_iterator(dir / "mesa", ec))
+      if (e.is_regular_file() && e.path().filename() != "index") ++n;
+    return n;
+  };
+  const size_t one = entries_after({1000});
+  if (!cpu || one == 0) {
+    std::filesystem::remove_all(dir);
+    GTEST_SKIP() << "not lavapipe with Mesa's disk cache: nothing to count";
+  }
+  EXPECT_EQ(entries_after({1000, 4096, 4112, 8192, 777}), one) << "views of other sizes compiled other variants";
+  unsetenv("MESA_SHADER_CACHE_DIR");
+  unsetenv("OSOP_CACHE_DIR");
+  std::filesystem::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace osop::test

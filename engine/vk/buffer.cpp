@@ -14,11 +14,16 @@ Buffer::Buffer(Context& ctx, VkDeviceSize size, MemoryUsage usage, std::string n
     throw Error("Buffer '" + name_ + "' of " + std::to_string(size) +
                 " bytes exceeds the device's maxBufferSize");
   VkBufferCreateInfo ci{VK_STRUCTURE_TYPE_BUFFER_CREATE_INFO};
-  // lavapipe keys a shader's compiled variant on whether each bound buffer's size is a
-  // power of two (its static texture state); a power-of-two size grows by 16 bytes so that
-  // every buffer reads the same, and a kernel compiles once and is found in the driver's
-  // disk cache by the next process (docs/lavapipe.md).
-  ci.size = (size & (size - 1)) == 0 && size + 16 <= ctx.caps().max_buffer_size ? size + 16 : size;
+  // lavapipe (Mesa 22.3) keys a shader's compiled variant on the bound buffers' state, and
+  // its disk-cache names drift between processes when one kernel meets several keys
+  // (docs/lavapipe.md). Two parts of that key come from the buffer: whether its size is a
+  // power of two (made never so, by 16 more bytes), and bits of a texel view's range that
+  // the recorder sets alike for every view (texel_view_range), which may reach up to
+  // kTexelViewSlack bytes past a tensor's end: every buffer has that much room beyond its size.
+  VkDeviceSize bytes = size + kTexelViewSlack;
+  if ((bytes & (bytes - 1)) == 0) bytes += 16;
+  ci.size = bytes <= ctx.caps().max_buffer_size ? bytes : size;
+  allocated_ = ci.size;
   ci.usage = VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT |
              VK_BUFFER_USAGE_UNIFORM_TEXEL_BUFFER_BIT | VK_BUFFER_USAGE_STORAGE_TEXEL_BUFFER_BIT |
              VK_BUFFER_USAGE_TRANSFER_SRC_BIT | VK_BUFFER_USAGE_TRANSFER_DST_BIT;
@@ -45,6 +50,7 @@ Buffer& Buffer::operator=(Buffer&& o) noexcept {
   if (this != &o) {
     res_ = std::exchange(o.res_, nullptr);  // the old resources live on while a recording holds them
     size_ = std::exchange(o.size_, 0);
+    allocated_ = std::exchange(o.allocated_, 0);
     name_ = std::move(o.name_);
   }
   return *this;

@@ -33,6 +33,10 @@ struct BufferSpan {
 
 class Buffer {
  public:
+  // Bytes every buffer holds past its size, so that a texel view may end later than its
+  // tensor (the recorder's texel_view_range; lavapipe's variant key, docs/lavapipe.md).
+  static constexpr VkDeviceSize kTexelViewSlack = 256;
+
   Buffer() = default;
   Buffer(Context& ctx, VkDeviceSize size, MemoryUsage usage = MemoryUsage::Device,
          std::string name = {});
@@ -43,6 +47,8 @@ class Buffer {
 
   VkBuffer handle() const { return res_ ? res_->buffer : VK_NULL_HANDLE; }
   VkDeviceSize size() const { return size_; }
+  // Bytes of the VkBuffer: size() and the slack past it (kTexelViewSlack).
+  VkDeviceSize allocated_size() const { return allocated_; }
   const std::string& name() const { return name_; }
   bool valid() const { return handle() != VK_NULL_HANDLE; }
   // Host pointer when the memory is host-visible (always on lavapipe), else nullptr.
@@ -70,6 +76,7 @@ class Buffer {
   };
   std::shared_ptr<Resources> res_;
   VkDeviceSize size_ = 0;
+  VkDeviceSize allocated_ = 0;
   std::string name_;
 };
 

@@ -127,6 +127,24 @@ static uint32_t format_bytes(VkFormat f) {
   }
 }
 
+// The byte range of a texel view of `b`: its whole texels, and on lavapipe possibly more.
+// Mesa 22.3's llvmpipe builds a kernel's variant key from the bound views and reads a
+// "mip level" field out of a buffer view's union, which aliases bits of the view's byte size:
+// bits 8-15 for a uniform texel buffer (sampler view), bits 0-7 for a storage one (image
+// view). Views of different sizes thus gave one kernel several keys, whose disk-cache names
+// drift between processes (docs/lavapipe.md). Setting those bits the same way for every view
+// keeps one key per kernel: a view whose bits are zero reaches a little past its tensor
+// (256 bytes, or one texel), into the slack every Buffer has; kernels never index that far.
+static VkDeviceSize texel_view_range(const BufferSpan& b, uint32_t texel, bool storage, const Capabilities& caps) {
+  const VkDeviceSize range = b.size / texel * texel;
+  if (!caps.is_cpu) return range;
+  const bool bits_zero = storage ? (range & 0xFF) == 0 : ((range >> 8) & 0xFF) == 0;
+  if (!bits_zero) return range;
+  const VkDeviceSize wider = range + (storage ? texel : 256);
+  if (b.offset + wider > b.buffer->allocated_size() || wider / texel > caps.max_texel_buffer_elements) return range;
+  return wider;
+}
+
 static std::string describe(const Kernel& k, size_t i) {
   const auto& b = k.reflection().bindings;
   std::ostringstream os;
@@ -160,6 +178,7 @@ void Recorder::dispatch_raw(Kernel& k, const BufferSpan* bindings, size_t n_bind
 
   std::vector<VkDescriptorBufferInfo> infos(n_bindings);
   std::vector<VkBufferView> views(n_bindings, VK_NULL_HANDLE);
+  std::vector<BufferSpan> reached(bindings, bindings + n_bindings);  // what each binding's view covers
   for (size_t i = 0; i < n_bindings; ++i) {
     const BufferSpan& b = bindings[i];
     const BindingKind kind = r.bindings[i].kind;
@@ -181,7 +200,8 @@ void Recorder::dispatch_raw(Kernel& k, const BufferSpan* bindings, size_t n_bind
       vi.buffer = b.buffer->handle();
       vi.format = b.format;
       vi.offset = b.offset;
-      vi.range = b.size / texel * texel;
+      vi.range = texel_view_range(b, texel, kind == BindingKind::StorageTexelBuffer, caps);
+      reached[i].size = vi.range;
       OSOP_VK_CHECK(vkCreateBufferView(s.ctx->device(), &vi, nullptr, &views[i]));
       s.views.push_back(views[i]);
       continue;
@@ -198,9 +218,10 @@ void Recorder::dispatch_raw(Kernel& k, const BufferSpan* bindings, size_t n_bind
     infos[i] = {b.buffer->handle(), b.offset, b.size};
   }
 
-  // Barriers first (they must precede the dispatch), reads then writes of each binding.
+  // Barriers first (they must precede the dispatch), reads then writes of each binding, over
+  // all that its view covers (the validation layer checks that range).
   for (size_t i = 0; i < n_bindings; ++i)
-    track(bindings[i], r.bindings[i].readable, r.bindings[i].writable);
+    track(reached[i], r.bindings[i].readable, r.bindings[i].writable);
 
   VkDescriptorSet set = VK_NULL_HANDLE;
   VkDescriptorSetLayout layout = k.set_layout();
