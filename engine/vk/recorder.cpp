@@ -127,7 +127,8 @@ static uint32_t format_bytes(VkFormat f) {
   }
 }
 
-// The byte range of a texel view of `b`: its whole texels, and on lavapipe possibly more.
+// The byte range of a texel view of `b`: its whole texels, and on a CPU device (lavapipe)
+// possibly more.
 // Mesa 22.3's llvmpipe builds a kernel's variant key from the bound views and reads a
 // "mip level" field out of a buffer view's union, which aliases bits of the view's byte size:
 // bits 8-15 for a uniform texel buffer (sampler view), bits 0-7 for a storage one (image
@@ -140,7 +141,8 @@ static VkDeviceSize texel_view_range(const BufferSpan& b, uint32_t texel, bool s
   if (!caps.is_cpu) return range;
   const bool bits_zero = storage ? (range & 0xFF) == 0 : ((range >> 8) & 0xFF) == 0;
   if (!bits_zero) return range;
-  const VkDeviceSize wider = range + (storage ? texel : 256);
+  static_assert(Buffer::kTexelViewSlack >= 256, "a uniform view may grow by 256 bytes");
+  const VkDeviceSize wider = range + (storage ? texel : 256);  // sets bit 8, or a low bit
   if (b.offset + wider > b.buffer->allocated_size() || wider / texel > caps.max_texel_buffer_elements) return range;
   return wider;
 }
