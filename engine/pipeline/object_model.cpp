@@ -151,6 +151,10 @@ std::vector<float> template_cell_coverage(const TemplateBank& bank, const nets::
   return cov;
 }
 
+void round_coverage_as_cached(std::vector<float>& coverage) {
+  for (float& w : coverage) w = float(Eigen::half(w));
+}
+
 void weight_cells_by_template_masks(std::vector<float>& d, const std::vector<float>& coverage, const nets::PretrainedCells& cells) {
   const int C = cells.options().cells;
   const size_t dim = size_t(cells.dim()), cc = size_t(C) * C;
@@ -314,7 +318,7 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
       // every run of an object matches against the same values.
       nets::QuantizedCells q = nets::quantize_cells(cells, n.cells->channels());
       cells = nets::dequantize_cells(q, n.cells->channels());
-      for (float& w : m.cell_coverage) w = float(Eigen::half(w));
+      round_coverage_as_cached(m.cell_coverage);
       if (!cells_path.empty()) {
         nn::WeightFile f;
         f.put("cells", {int64_t(count), cdim}, std::move(q.q), nn::Dtype::I8);

@@ -117,6 +117,10 @@ struct ObjectOptions {
 // of a bank that has them.
 std::vector<float> template_cell_coverage(const TemplateBank& bank, const nets::PretrainedCells& cells);
 
+// Cell coverage rounded as the object's cache stores it (float16), so that templates weigh
+// the same cached or not, and a view rendered at run time (describe_views) as the bank's do.
+void round_coverage_as_cached(std::vector<float>& coverage);
+
 // Weights every template's pretrained-cell descriptor (count x cells.dim(), in bank order)
 // by its own mask's coverage (nets::weight_cells): ObjectOptions::cells_template_masked.
 void weight_cells_by_template_masks(std::vector<float>& descriptors, const std::vector<float>& coverage,

@@ -22,9 +22,9 @@ std::vector<std::vector<float>> describe_views(Networks& n, const ObjectModel& o
   for (size_t i = 0; i < maps.size(); ++i) {
     out[i].assign(d.begin() + long(i * dim), d.begin() + long((i + 1) * dim));
     if (obj.cells_headed) n.cell_head->project(out[i].data(), 1, C);
-    if (obj.cells_weighted) {  // as load_object weights the bank's: the coverage as the cache keeps it (f16)
+    if (obj.cells_weighted) {  // as load_object weights the bank's
       std::vector<float> cov = nets::mask_cell_coverage(maps[i].mask.data(), maps[i].rgb.width, C);
-      for (float& w : cov) w = float(Eigen::half(w));
+      round_coverage_as_cached(cov);
       nets::weight_cells(out[i].data(), cov, n.cells->channels(), C);
     }
   }
