@@ -273,7 +273,13 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
     rb.width = W, rb.height = H;
     rb.cameras = {K};
     for (const auto& g : gts) {
-      if (!objs.count(g.obj_id)) {
+      const bool measured = a.objects.empty() || std::find(a.objects.begin(), a.objects.end(), g.obj_id) != a.objects.end();
+      if (!measured && !raster_ids.count(g.obj_id)) {  // only occludes: its mesh, not its onboarding
+        MeshOptions mo;
+        if (a.from_source) mo.unit = parse_length_unit(a.source_units);
+        raster_ids[g.obj_id] = raster.add_mesh(load_mesh(model_file(g.obj_id), mo));
+      }
+      if (measured && !objs.count(g.obj_id)) {
         pipeline::ObjectOptions oo;
         oo.onboard.views.views = a.views, oo.onboard.views.inplane = a.inplane, oo.onboard.views.size = T;
         if (a.from_source) oo.onboard.mesh.unit = parse_length_unit(a.source_units);
