@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cstring>
 #include <filesystem>
+#include <stdexcept>
 #include <fstream>
 
 #include "render/onboarding.hpp"
@@ -115,6 +116,24 @@ TEST_F(OnboardingTest, RenderBatchIsBoundedByMemory) {
   const TemplateBank bank = onboard(ctx(), sched(), OSOP_ASSETS "/demo/demo_object.obj", o, [&](size_t, size_t) { ++calls; });
   EXPECT_EQ(bank.count(), 96u);
   EXPECT_EQ(calls, 2u);
+}
+
+// Options that make no bank, or too big a one, are refused before anything is allocated,
+// each with its own reason.
+TEST_F(OnboardingTest, EmptyOrOversizedBanksAreRefusedWithTheirReason) {
+  const auto message = [&](int views, int inplane, int size) {
+    OnboardOptions o;
+    o.views.views = views, o.views.inplane = inplane, o.views.size = size;
+    try {
+      onboard(ctx(), sched(), OSOP_ASSETS "/demo/demo_object.obj", o);
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  EXPECT_NE(message(0, 12, 64).find("at least 1 view"), std::string::npos) << message(0, 12, 64);
+  EXPECT_NE(message(12, 0, 64).find("at least 1 view, 1 in-plane rotation"), std::string::npos);
+  EXPECT_NE(message(100000, 36, 64).find("osop's limit is"), std::string::npos) << message(100000, 36, 64);
 }
 
 TEST_F(OnboardingTest, BankRoundTripAndCacheChecks) {

@@ -291,9 +291,9 @@ Command add_eval_stages(CLI::App& app) {
   c->add_option("--targets", a->targets, "targets JSON (default: DATASET/test_targets_bop19.json)");
   c->add_option("--weights", a->weights, "network weights (default: the shipped ones)");
   c->add_option("--cache", a->cache, "onboarding cache folder")->capture_default_str();
-  c->add_option("--objects", a->objects, "only these object ids");
-  c->add_option("--views", a->views, "template viewpoints")->capture_default_str();
-  c->add_option("--inplane", a->inplane, "in-plane rotations")->capture_default_str();
+  c->add_option("--objects", a->objects, "only these object ids (the others are loaded as occluders only, not onboarded)");
+  c->add_option("--views", a->views, "template viewpoints")->capture_default_str()->check(CLI::Range(1, 100000));
+  c->add_option("--inplane", a->inplane, "in-plane rotations")->capture_default_str()->check(CLI::Range(1, 360));
   c->add_option("--max-targets", a->max_targets, "stop after this many instances");
   c->add_option("--stage1", a->stage1, "stage-1 features: auto, pretrained or scratch (as estimate's --stage1)")
       ->check(CLI::IsMember({"auto", "pretrained", "scratch"}))->capture_default_str();

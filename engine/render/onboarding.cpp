@@ -20,7 +20,11 @@ std::string gigabytes(double bytes) {
 // 3.8 GB; beyond kMaxBankBytes is refused instead of failing with bad_alloc.
 void check_bank_fits(const OnboardOptions& o) {
   const double bytes = double(o.views.views) * o.views.inplane * (double(o.views.size) * o.views.size * 10 + 256);
-  if (!(o.views.views >= 1 && o.views.inplane >= 1 && o.views.size >= 8) || bytes > double(kMaxBankBytes))
+  if (!(o.views.views >= 1 && o.views.inplane >= 1 && o.views.size >= 8))
+    throw std::invalid_argument("onboarding: " + std::to_string(o.views.views) + " views x " + std::to_string(o.views.inplane) +
+                                " in-plane templates of " + std::to_string(o.views.size) +
+                                "^2 pixels: at least 1 view, 1 in-plane rotation and 8 pixels are needed");
+  if (bytes > double(kMaxBankBytes))
     throw std::invalid_argument("onboarding: " + std::to_string(o.views.views) + " views x " + std::to_string(o.views.inplane) +
                                 " in-plane templates of " + std::to_string(o.views.size) + "^2 pixels need " +
                                 gigabytes(bytes) + " GB; osop's limit is " +
