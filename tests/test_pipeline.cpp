@@ -430,6 +430,96 @@ TEST_F(PipelineTest, ViewRefinementMovesTowardsAViewBetweenTheBanksTemplates) {
   EXPECT_THROW(pipeline::refine_view(nets, obj, std::vector<float>(3, 0.0f), obj.bank.views[0], off), std::invalid_argument);
 }
 
+// A turned crop (Crop::angle) turns its axes about its centre; framing a box in its own
+// axes, an unturned one is the box's square_crop.
+TEST(CropTest, TurnedCropsTurnAboutTheirCentreAndFrameTheBoxInTheirAxes) {
+  const pipeline::Crop c = pipeline::square_crop(100.0, 50.0, 32.0, 64);
+  pipeline::Crop t = c;
+  t.angle = M_PI / 2;
+  const double m = 31.5;  // the crop's centre pixel
+  EXPECT_NEAR((t.to_image(m, m) - Eigen::Vector2d(100, 50)).norm(), 0.0, 1e-9);
+  EXPECT_NEAR((t.centre() - c.centre()).norm(), 0.0, 1e-9);
+  // One crop pixel to the right of the centre lies one crop pixel (0.5 image px) below it.
+  EXPECT_NEAR((t.to_image(m + 1, m) - Eigen::Vector2d(100, 50.5)).norm(), 0.0, 1e-9);
+  EXPECT_NEAR((c.to_image(m + 1, m) - Eigen::Vector2d(100.5, 50)).norm(), 0.0, 1e-9);
+  // A 20 x 10 box of pixels (x 10..29, y 40..49): unturned, the box's own crop; turned a
+  // quarter, the same side (its larger extent is still 20) about the same centre.
+  std::vector<int> px;
+  for (int y = 40; y < 50; ++y)
+    for (int x = 10; x < 30; ++x) px.push_back(y * 64 + x);
+  const std::vector<Eigen::Vector2d> corners = pipeline::pixel_corners(px, 64, 1.0, 1.0);
+  const pipeline::Crop a = pipeline::turned_crop(corners, 0.0, 0.8, 16.0, 64), box = pipeline::square_crop(19.5, 44.5, 25.0, 64);
+  EXPECT_NEAR(a.x0, box.x0, 1e-9);
+  EXPECT_NEAR(a.y0, box.y0, 1e-9);
+  EXPECT_NEAR(a.scale, box.scale, 1e-9);
+  const pipeline::Crop q = pipeline::turned_crop(corners, M_PI / 2, 0.8, 16.0, 64);
+  EXPECT_NEAR(q.scale, box.scale, 1e-9);
+  EXPECT_NEAR((q.centre() - box.centre()).norm(), 0.0, 1e-9);
+  // Turned by 45 deg the box's extent in the turned axes is (20 + 10) / sqrt 2.
+  const pipeline::Crop d = pipeline::turned_crop(corners, M_PI / 4, 0.8, 16.0, 64);
+  EXPECT_NEAR(64 / d.scale, 30 / std::sqrt(2.0) / 0.8, 1e-9);
+  EXPECT_NEAR(pipeline::turned_crop(corners, 0.0, 0.8, 40.0, 64).scale, 64 / 40.0, 1e-12);  // the smallest side
+  EXPECT_THROW(pipeline::turned_crop({}, 0.0, 0.8, 16.0, 64), std::invalid_argument);
+}
+
+// Stage 2's turned crops (EstimatorOptions::query_rotations): an object spun about the
+// optical axis halfway between two of the bank's in-plane rotations (60 deg apart) is
+// matched 30 deg off by the crop as it is, and within a few degrees by the crops turned in
+// 10-deg steps; the template pose through the winning turned crop agrees with
+// in_plane_turn (the conventions of Crop::angle, template_pose and the estimate's rotation).
+TEST_F(PipelineTest, TurnedCropsFindAnInPlaneRotationBetweenTheBanksTemplates) {
+  if (!fs::exists(kWeights) || !fs::exists(kPretrained)) GTEST_SKIP() << "no weights";
+  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
+  pipeline::ObjectOptions oo = tiny_bank();
+  oo.onboard.views.views = 42, oo.onboard.views.inplane = 6;
+  oo.cells_template_masked = true;
+  const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, oo);
+  const auto angle = [](const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) { return Eigen::AngleAxisd(a.transpose() * b).angle() * 180 / M_PI; };
+  const Eigen::Vector3d c = ((obj.mesh.bbox_min + obj.mesh.bbox_max) * 0.5f).cast<double>();
+  Rasterizer raster(ctx(), sched());
+  const int mesh = raster.add_mesh(obj.mesh);
+  for (size_t ti : {size_t(3), size_t(100)}) {
+    Pose gt;
+    gt.R = pipeline::in_plane_turn(M_PI / 6, obj.bank.views[ti].pose.R);
+    gt.t = Eigen::Vector3d(0, 0, 5.0 * obj.mesh.diameter) - gt.R * c;
+    std::mt19937_64 rng(7);
+    const ObjectScene scene = render_object_scene(raster, mesh, kK, gt, 640, 480, rng);
+    std::vector<int> px;
+    std::vector<float> visible(scene.depth.size(), 0.0f);
+    for (size_t p = 0; p < scene.depth.size(); ++p)
+      if (scene.depth[p] > 0) px.push_back(int(p)), visible[p] = 1;
+    ASSERT_GT(px.size(), 400u);
+    const std::vector<Eigen::Vector2d> corners = pipeline::pixel_corners(px, 640, 1.0, 1.0);
+    double error[2] = {0, 0};
+    for (int q : {1, 6}) {
+      pipeline::EstimatorOptions eo;
+      eo.query_rotations = q;
+      pipeline::Estimator est(nets, eo);
+      const std::vector<double> angles = est.query_angles(obj);
+      ASSERT_EQ(angles.size(), size_t(q));
+      EXPECT_NEAR(angles.back(), (q - 1) * M_PI / 3 / q, 1e-12);
+      double best = -1e30, best_angle = 0;
+      size_t top = 0;
+      pipeline::Crop best_crop;
+      for (double a : angles) {
+        const pipeline::Crop crop = pipeline::turned_crop(corners, a, 0.8, 16.0, 64);
+        const std::vector<float> sim =
+            est.match_templates(pipeline::sample_crop(scene.rgb, crop), pipeline::sample_crop(visible, 640, 480, crop), obj).similarities;
+        const size_t t = size_t(std::max_element(sim.begin(), sim.end()) - sim.begin());
+        if (sim[t] > best) best = sim[t], top = t, best_angle = a, best_crop = crop;
+      }
+      error[q > 1] = angle(pipeline::in_plane_turn(best_angle, obj.bank.views[top].pose.R), gt.R);
+      if (q > 1) {
+        const pose::PoseResult r = pipeline::template_pose(obj.bank_template(nets, top), best_crop, kK);
+        ASSERT_TRUE(r.ok) << r.reason;
+        EXPECT_LT(angle(r.pose.R, pipeline::in_plane_turn(best_angle, obj.bank.views[top].pose.R)), 3.0) << "template " << ti;
+      }
+    }
+    EXPECT_GT(error[0], 20.0) << "template " << ti << ": the unturned crop should miss by about half a step";
+    EXPECT_LT(error[1], 10.0) << "template " << ti << ": turned crops " << error[1] << " deg, unturned " << error[0];
+  }
+}
+
 // Stage 2's template carried into a crop (pipeline::template_pose): a crop whose camera is
 // the template's gives back the template's own pose, wherever the crop lies in the image
 // and at whatever image scale.

@@ -240,7 +240,8 @@ int cmd_run_bop(const RunBopArgs& a) {
                 "\nstage1_second=" + std::to_string(a.m.stage1_second_scale) + " " + a.m.stage1_fuse +
                 (a.m.max_instances != ModelArgs{}.max_instances ? "\nmax_instances=" + std::to_string(a.m.max_instances) : "") +
                 (a.m.mask_threshold != ModelArgs{}.mask_threshold ? "\nmask_threshold=" + std::to_string(a.m.mask_threshold) : "") + (a.from_source ? "\nmodels=source " + a.source_units : "") +
-                (a.m.refine_view ? "\nrefine_view=" + std::to_string(a.m.refine_view) : "") + "\nrgb_verify=" + a.m.rgb_verify + "\nrgb_pose=" + a.m.rgb_pose + "\nstage3=" + a.m.stage3 + " align=" + a.m.align + "\ncrop_scales=" + [&] {
+                (a.m.refine_view ? "\nrefine_view=" + std::to_string(a.m.refine_view) : "") +
+                (a.m.query_rotations > 1 ? "\nquery_rotations=" + std::to_string(a.m.query_rotations) : "") + "\nrgb_verify=" + a.m.rgb_verify + "\nrgb_pose=" + a.m.rgb_pose + "\nstage3=" + a.m.stage3 + " align=" + a.m.align + "\ncrop_scales=" + [&] {
                   std::string c;
                   for (double x : a.m.crop_scales) c += std::to_string(x) + " ";
                   return c;

@@ -308,6 +308,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
     as_run.stage1_fuse = stage1_fuse(a.stage1_fuse);
     as_run.cells_masked = !a.cells_unmasked;
     as_run.view_refine_rounds = a.refine_view;
+    as_run.query_rotations = a.query_rotations;
     pipeline::Estimator est_default(nets, as_run);
     as_run.cells_masked = false;
     pipeline::Estimator est_unmasked(nets, as_run);
@@ -384,16 +385,31 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
       const size_t best = size_t(std::max_element(sim.begin(), sim.end()) - sim.begin());
       rot_errors.push_back(rotation_angle_deg(obj.bank.views[best].pose.R, R_view));
       const Image8 patch_masked = masked(patch, pmask);
+      // The GT crop turned as the estimator turns its crops (query_rotations), each framed
+      // by the visible pixels' box in its own axes.
+      std::vector<int> visible_px;
+      for (size_t p = 0; p < visible.size(); ++p)
+        if (visible[p] > 0) visible_px.push_back(int(p));
+      const std::vector<Eigen::Vector2d> visible_corners = pipeline::pixel_corners(visible_px, W, 1.0, 1.0);
       for (int m = 0; m < 2; ++m) {  // the acceptance row: stage 2 exactly as the estimator runs it, on the GT crop
-        const pipeline::Estimator::PatchMatch pm_run = (m ? est_default : est_unmasked).match_templates(patch, m ? pmask : std::vector<float>{}, obj);
-        const std::vector<float>& s = pm_run.similarities;
-        const size_t top = size_t(std::max_element(s.begin(), s.end()) - s.begin());
-        gt_crop_as_run[m].push_back(rotation_angle_deg(obj.bank.views[top].pose.R, R_view));
+        pipeline::Estimator& e = m ? est_default : est_unmasked;
+        pipeline::Estimator::PatchMatch pm_run;
+        double best_sim = -1e30, best_angle = 0;
+        size_t top = 0;
+        for (double angle : e.query_angles(obj)) {
+          const pipeline::Crop turned = angle == 0 ? crop : pipeline::turned_crop(visible_corners, angle, 0.8, 16.0, T);
+          pipeline::Estimator::PatchMatch pt = e.match_templates(angle == 0 ? patch : pipeline::sample_crop(rgb, turned),
+                                                                 m ? (angle == 0 ? pmask : pipeline::sample_crop(visible, W, H, turned)) : std::vector<float>{}, obj);
+          const std::vector<float>& s = pt.similarities;
+          const size_t t = size_t(std::max_element(s.begin(), s.end()) - s.begin());
+          if (s[t] > best_sim) best_sim = s[t], top = t, best_angle = angle, pm_run = std::move(pt);
+        }
+        gt_crop_as_run[m].push_back(rotation_angle_deg(pipeline::in_plane_turn(best_angle, obj.bank.views[top].pose.R), R_view));
         if (a.refine_view > 0) {
           pipeline::ViewRefineOptions ro;
           ro.rounds = a.refine_view;
           const pipeline::RefinedView rv = pipeline::refine_view(nets, obj, pm_run.query, obj.bank.views[top], ro);
-          gt_crop_refined[m].push_back(rotation_angle_deg(rv.view.pose.R, R_view));
+          gt_crop_refined[m].push_back(rotation_angle_deg(pipeline::in_plane_turn(best_angle, rv.view.pose.R), R_view));
           refine_renders += rv.rendered;
         }
       }
@@ -526,9 +542,11 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
   }
   {
     const Summary in = summarise(gt_crop_as_run[0]), gm = summarise(gt_crop_as_run[1]);
-    std::printf("stage 2  the estimator's stage 2 on every GT crop (as run: cells %s), background left in | GT mask applied:\n"
+    char turned[64] = "";
+    if (a.query_rotations > 1) std::snprintf(turned, sizeof turned, ", %d turned crops", a.query_rotations);
+    std::printf("stage 2  the estimator's stage 2 on every GT crop (as run: cells %s%s), background left in | GT mask applied:\n"
                 "         %-58s %6.1f / %5.1f / %5.1f | %6.1f / %5.1f / %5.1f\n",
-                objs.empty() || !objs.begin()->second->cells_headed ? "untrained" : "through the trained head", "", in.median, in.under15,
+                objs.empty() || !objs.begin()->second->cells_headed ? "untrained" : "through the trained head", turned, "", in.median, in.under15,
                 in.under30, gm.median, gm.under15, gm.under30);
     if (a.refine_view > 0) {
       const Summary ri = summarise(gt_crop_refined[0]), rg = summarise(gt_crop_refined[1]);

@@ -38,6 +38,9 @@ struct EvalStagesArgs {
   // Stage 2's view refinement (the estimator's --refine-view): rounds, 0 off. On, the
   // estimator's own rows use it and the GT-crop rows are printed refined as well.
   int refine_view = 0;
+  // Stage 2's turned crops (the estimator's --query-rotations): the estimator's own rows and
+  // the GT-crop rows use them.
+  int query_rotations = 1;
   // Onboard from the files `osop synth` rendered (models_info.json "source", e.g. textured
   // OBJs) instead of models/*.ply (geometry only for synth's output), in these units.
   bool from_source = false;

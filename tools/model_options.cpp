@@ -30,6 +30,8 @@ void check_model_args(const ModelArgs& m) {
   check_member("stage3", m.stage3, {"trained", "pretrained"});
   check_member("align", m.align, {"plain", "centred"});
   check_member("rgb_verify", m.rgb_verify, {"inliers", "silhouette", "alignment"});
+  if (m.query_rotations < 1 || m.query_rotations > 12)
+    throw std::invalid_argument("query_rotations must be in [1, 12], not " + std::to_string(m.query_rotations));
   if (m.refine_view < 0 || m.refine_view > 8) throw std::invalid_argument("refine_view must be in [0, 8] rounds, not " + std::to_string(m.refine_view));
   if (!(m.mask_grow >= 0 && m.mask_grow <= 1)) throw std::invalid_argument("mask_grow must be in [0, 1], not " + std::to_string(m.mask_grow));
   if (!(m.stage1_scale == 0 || (m.stage1_scale >= 0.05 && m.stage1_scale <= 1)))
@@ -130,6 +132,7 @@ pipeline::EstimatorOptions estimator_options(const ModelArgs& m) {
   o.rgb_silhouette = m.rgb_verify == "silhouette";
   o.rgb_alignment_verify = m.rgb_verify == "alignment";
   o.view_refine_rounds = m.refine_view;
+  o.query_rotations = m.query_rotations;
   using RgbPose = pipeline::EstimatorOptions::RgbPose;
   o.rgb_pose = m.rgb_pose == "template" ? RgbPose::Template
                : m.rgb_pose == "guided"  ? RgbPose::Guided

@@ -37,6 +37,7 @@ struct ModelArgs {
   std::string stage3 = "trained";  // stage 3's matcher: trained (nets/stage3.hpp) | pretrained (nets/pretrained_matches.hpp)
   std::string rgb_pose = "aligned";  // RGB pose from: aligned (stage 2's template placed by the untrained matcher's alignment) | template (at the same pixels) | matches (stage 3 + PnP) | guided
   int cells_input = 128;  // cells: crop side fed to the pretrained network (nets::PretrainedCellsOptions::input)
+  int query_rotations = 1;  // stage 2's turned crops per in-plane step of the bank (EstimatorOptions::query_rotations)
   int refine_view = 0;  // RGB template poses: rounds of stage 2's view refinement off the grid (EstimatorOptions::view_refine_rounds)
   std::string rgb_verify = "alignment";  // RGB hypotheses ranked by: inliers | silhouette (x the silhouette fit) | alignment (x the alignment's mean cosine)
 };

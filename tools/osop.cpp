@@ -220,6 +220,10 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
   c->add_option("--refine-view", m.refine_view, "RGB template poses: rounds of refining stage 2's template off the bank's grid "
                 "(six views rendered a round, the steps halved; 0: off)")
       ->capture_default_str()->check(CLI::Range(0, 8));
+  c->add_option("--query-rotations", m.query_rotations, "stage 2 also matches the crop turned by 1 .. N-1 N-ths of the bank's "
+                "in-plane step, the best kept: --inplane 6 --query-rotations 6 answers as 36 in-plane templates for the onboarding "
+                "cost of 6")
+      ->capture_default_str()->check(CLI::Range(1, 12));
   c->add_option("--rgb-pose", m.rgb_pose, "RGB pose from stage 3's matches + PnP (matches), stage 2's template carried into the crop "
                 "(template), that template placed by the untrained matcher's alignment (aligned), or the matches near where the template pose "
                 "puts them (guided)")
@@ -316,6 +320,8 @@ Command add_eval_stages(CLI::App& app) {
   c->add_flag("--stage3-no-align", a->stage3_no_align, "the untrained stage 3 without its alignment: each pixel searches --stage3-radius");
   c->add_option("--refine-view", a->refine_view, "stage 2's view refinement (the estimator's --refine-view), rounds; 0: off")
       ->capture_default_str()->check(CLI::Range(0, 8));
+  c->add_option("--query-rotations", a->query_rotations, "stage 2's turned crops per bank in-plane step (the estimator's --query-rotations)")
+      ->capture_default_str()->check(CLI::Range(1, 12));
   c->add_flag("--no-floors", a->no_floors, "skip the stage-2 floor rows (raw pixels, HOG, untrained cells: each describes every template again)");
   c->add_option("--stage3-local-radius", a->stage3_local_radius, "the untrained stage 3's search radius around its alignment")
       ->check(CLI::Range(0, 31))->capture_default_str();

@@ -190,6 +190,18 @@ std::vector<uint8_t> instance_mask(const EstimateResult& r, const Estimate& e, i
   return m;
 }
 
+Eigen::Matrix3d in_plane_turn(double angle, const Eigen::Matrix3d& R) {
+  return Eigen::AngleAxisd(angle, Eigen::Vector3d::UnitZ()).toRotationMatrix() * R;
+}
+
+std::vector<double> Estimator::query_angles(const ObjectModel& obj) const {
+  const int q = std::max(1, o_.query_rotations);
+  const double step = 2.0 * M_PI / std::max(1, obj.bank.options.inplane) / q;
+  std::vector<double> a;
+  for (int k = 0; k < q; ++k) a.push_back(k * step);
+  return a;
+}
+
 void check_intrinsics(const Intrinsics& K, int w, int h) {
   if (!(K.fx > 0) || !(K.fy > 0) || !std::isfinite(K.fx) || !std::isfinite(K.fy))
     throw std::invalid_argument("intrinsics: focal lengths must be positive (fx " + std::to_string(K.fx) + ", fy " + std::to_string(K.fy) + ")");
@@ -334,7 +346,7 @@ Component Estimator::first_pass_part(const Component& c, const EstimateResult& r
 
 // A component's square crop (side = bbox / crop_fill, as the bank frames its templates)
 // and its own mask in the crop.
-Estimator::Instance Estimator::crop_instance(const Component& c, const Image8& rgb, const EstimateResult& res, double enlarge) const {
+Estimator::Instance Estimator::crop_instance(const Component& c, const Image8& rgb, const EstimateResult& res, double enlarge, double angle) const {
   const int w1 = res.mask_width, h1 = res.mask_height;
   const double sx = double(rgb.width) / w1, sy = double(rgb.height) / h1;
   // Stage1Fuse::Frame: the box and mask from the first pass's pixels of the component.
@@ -350,6 +362,10 @@ Estimator::Instance Estimator::crop_instance(const Component& c, const Image8& r
   e.bbox[2] = int(std::ceil((f.x1 + 1) * sx)) - e.bbox[0], e.bbox[3] = int(std::ceil((f.y1 + 1) * sy)) - e.bbox[1];
   const double side = std::max(o_.min_crop_side, std::max(e.bbox[2], e.bbox[3]) / o_.crop_fill) * enlarge;
   e.crop = square_crop(e.bbox[0] + e.bbox[2] / 2.0 - 0.5, e.bbox[1] + e.bbox[3] / 2.0 - 0.5, side, T);
+  if (angle != 0) {  // framed by the component's box in the turned crop's own axes
+    e.crop = turned_crop(pixel_corners(f.indices, w1, sx, sy), angle, o_.crop_fill, o_.min_crop_side, T);
+    e.crop = square_crop(e.crop.centre().x(), e.crop.centre().y(), e.crop.size / e.crop.scale * enlarge, T), e.crop.angle = angle;
+  }
   in.patch = sample_crop(rgb, e.crop);
   // The same crop in stage-1 pixels (x_map = (x + 0.5) / sx - 0.5), restricted to this
   // component: other instances' pixels do not describe this one.
@@ -370,7 +386,7 @@ std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const Image
   if (!depth && (o_.rgb_pose == EstimatorOptions::RgbPose::Template || o_.rgb_pose == EstimatorOptions::RgbPose::Aligned)) {
     Estimate h = base;
     h.template_index = ti;
-    h.template_rotation = obj.bank.views[size_t(ti)].pose.R;
+    h.template_rotation = in_plane_turn(base.crop.angle, obj.bank.views[size_t(ti)].pose.R);
     h.similarity = sim[size_t(ti)];
     double align_score = 0;
     const pose::PoseResult r = place_template(obj.bank_template(n_, size_t(ti)), base, patch, K, &align_score);
@@ -385,7 +401,7 @@ std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const Image
   const PixelMatch pmt = match_pixels(patch, base.crop_mask, levels, obj, ti, &res.times.gpu_stage3_ms);
   Estimate h = base;
   h.template_index = ti;
-  h.template_rotation = obj.bank.views[size_t(ti)].pose.R;
+  h.template_rotation = in_plane_turn(base.crop.angle, obj.bank.views[size_t(ti)].pose.R);
   h.similarity = sim[size_t(ti)];
   Correspondences c = decode_correspondences(pmt.matches, *pmt.templ, base.crop);
   h.points2d = std::move(c.image), h.points3d = std::move(c.model);
@@ -453,7 +469,7 @@ void Estimator::refine_view_of(Estimate& best, const std::vector<float>& query, 
   const RefinedView rv = refine_view(n_, obj, query, obj.bank.views[size_t(best.template_index)], vo);
   if (rv.similarity > rv.start_similarity) {
     const pose::PoseResult r = place_template(rv.maps, best, patch, K, nullptr);
-    if (r.ok) best.pose = r.pose, best.template_rotation = rv.view.pose.R, best.template_rgb = rv.maps.rgb;
+    if (r.ok) best.pose = r.pose, best.template_rotation = in_plane_turn(best.crop.angle, rv.view.pose.R), best.template_rgb = rv.maps.rgb;
   }
   res.times.stage2 += t.seconds();
 }
@@ -502,22 +518,25 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
                                                seeded ? &res.first_pass_mask : nullptr)) {
     if (c.pixels < o_.min_instance_pixels || instances >= o_.max_instances) break;
     ++instances;
-    t.restart();  // stage 2, on the crop (or the enlarged crop) whose best template matches best
+    t.restart();  // stage 2, on the crop (enlarged, turned) whose best template matches best
     const std::vector<double> scales = o_.crop_scales.empty() ? std::vector<double>{1.0} : o_.crop_scales;
+    const std::vector<double> angles = query_angles(obj);
     Instance in;
     PatchMatch pm;
     double best_sim = -1e30;
-    size_t best_k = 0;
-    for (size_t k = 0; k < scales.size(); ++k) {
-      Instance cand = crop_instance(c, rgb, res, scales[k]);
-      PatchMatch m = match_templates(cand.patch, cand.estimate.crop_mask, obj, &res.times.gpu_stage2_ms);
-      const double top = m.similarities.empty() ? -1e30 : *std::max_element(m.similarities.begin(), m.similarities.end());
-      if (top > best_sim) best_sim = top, best_k = k, in = std::move(cand), pm = std::move(m);
-    }
+    size_t best_k = 0, tried = 0;
+    for (double scale : scales)
+      for (double angle : angles) {
+        Instance cand = crop_instance(c, rgb, res, scale, angle);
+        PatchMatch m = match_templates(cand.patch, cand.estimate.crop_mask, obj, &res.times.gpu_stage2_ms);
+        const double top = m.similarities.empty() ? -1e30 : *std::max_element(m.similarities.begin(), m.similarities.end());
+        if (top > best_sim) best_sim = top, best_k = tried, in = std::move(cand), pm = std::move(m);
+        ++tried;
+      }
     // The patch features live in the arena until the next match: a winner that was not the
     // last crop tried is matched again, so that stage 3 sees its own features.
     in.estimate.stage1_rank = instances - 1;
-    if (best_k + 1 != scales.size()) pm = match_templates(in.patch, in.estimate.crop_mask, obj, &res.times.gpu_stage2_ms);
+    if (best_k + 1 != tried) pm = match_templates(in.patch, in.estimate.crop_mask, obj, &res.times.gpu_stage2_ms);
     const std::vector<int> hyps = top_templates(pm.similarities, obj.bank, o_.hypotheses_for(depth != nullptr), o_.suppression_deg);
     res.times.stage2 += t.seconds();
     // With depth, hypotheses are ranked by how well the rendered model fits the depth map

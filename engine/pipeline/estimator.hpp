@@ -85,6 +85,13 @@ struct EstimatorOptions {
   int hypotheses = 0;
   int hypotheses_for(bool depth) const { return hypotheses > 0 ? hypotheses : !depth && rgb_pose == RgbPose::Aligned ? 5 : 1; }
   double suppression_deg = 15;
+  // Stage 2 also matches the crop turned by k / query_rotations of the bank's in-plane step
+  // (k = 1 .. query_rotations - 1; each turned crop framed by the instance's box in its own
+  // axes, as the templates are), the best-matching kept: a bank of V views x I in-plane
+  // rotations then answers as one of V x I x query_rotations templates, for the backbone
+  // cost of V x I at onboarding and query_rotations crops per instance (the paper's 2,562 x
+  // 36 as 2,562 x 6 x 6). 1: the crop as it is.
+  int query_rotations = 1;
   // RGB template poses (Template, Aligned): the chosen hypothesis's template refined off the
   // bank's grid by this many rounds of local search over views rendered on demand
   // (view_refinement.hpp: six views a round, steps halved each round), then placed again.
@@ -179,6 +186,10 @@ class Estimator {
   // rgb: any size; K: its intrinsics; depth_mm: width*height (0 = missing) or null.
   EstimateResult estimate(const Image8& rgb, const Intrinsics& K, const std::vector<float>* depth_mm, const ObjectModel& obj);
   const EstimatorOptions& options() const { return o_; }
+  // The crop angles stage 2 tries for obj (radians, 0 first): query_rotations of them within
+  // one in-plane step of obj's bank. A crop turned by a that matches template R shows the
+  // object as Rz(a) R (in_plane_turn).
+  std::vector<double> query_angles(const ObjectModel& obj) const;
 
   // The stages on their own (the estimator chains them; eval-stages feeds them ground truth).
   // Stage 2: the 64 x 64 patch's features (valid until the next call) and its similarity
@@ -209,7 +220,7 @@ class Estimator {
     Estimate estimate;
   };
   void run_stage1(const Image8& rgb, bool depth, const ObjectModel& obj, EstimateResult& res);
-  Instance crop_instance(const Component& c, const Image8& rgb, const EstimateResult& res, double enlarge = 1.0) const;
+  Instance crop_instance(const Component& c, const Image8& rgb, const EstimateResult& res, double enlarge = 1.0, double angle = 0.0) const;
   Component first_pass_part(const Component& c, const EstimateResult& res) const;
   // Stages 3-4 for template `ti`: the matches, then PnP (RGB) or Kabsch (RGB-D) and the
   // score hypotheses are ranked by; nothing when no pose is found.
@@ -261,6 +272,10 @@ double soft_iou(const std::vector<float>& rendered_depth, const std::vector<floa
 // estimated, row-major, 1 on the instance): each stage-1 pixel covers the image pixels
 // whose centres fall in it.
 std::vector<uint8_t> instance_mask(const EstimateResult& r, const Estimate& e, int width, int height);
+
+// The rotation under which an object shows in the image when a crop turned by `angle`
+// (Crop::angle) shows it under R: R spun by angle about the camera's optical axis.
+Eigen::Matrix3d in_plane_turn(double angle, const Eigen::Matrix3d& R);
 
 // Checks intrinsics against an image of w x h: positive focal lengths and a principal
 // point inside the image; throws std::invalid_argument saying what is wrong.

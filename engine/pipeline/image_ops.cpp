@@ -1,6 +1,7 @@
 #include "pipeline/image_ops.hpp"
 
 #include <algorithm>
+#include <Eigen/Geometry>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -32,6 +33,30 @@ Crop square_crop(double cx, double cy, double side, int size) {
   c.x0 = cx - side / 2.0 + 0.5;  // the crop centre (size - 1) / 2 maps to (cx, cy)
   c.y0 = cy - side / 2.0 + 0.5;
   return c;
+}
+
+Crop turned_crop(const std::vector<Eigen::Vector2d>& corners, double angle, double fill, double min_side, int size) {
+  if (corners.empty() || !(fill > 0 && fill <= 1)) throw std::invalid_argument("turned_crop: need points and 0 < fill <= 1");
+  const Eigen::Matrix2d R = Eigen::Rotation2Dd(angle).toRotationMatrix();  // turned axes -> image
+  Eigen::Vector2d lo(1e300, 1e300), hi(-1e300, -1e300);
+  for (const auto& p : corners) {
+    const Eigen::Vector2d q = R.transpose() * p;
+    lo = lo.cwiseMin(q), hi = hi.cwiseMax(q);
+  }
+  const Eigen::Vector2d mid = R * ((lo + hi) / 2.0);
+  Crop c = square_crop(mid.x(), mid.y(), std::max(min_side, std::max(hi.x() - lo.x(), hi.y() - lo.y()) / fill), size);
+  c.angle = angle;
+  return c;
+}
+
+std::vector<Eigen::Vector2d> pixel_corners(const std::vector<int>& indices, int w, double sx, double sy) {
+  std::vector<Eigen::Vector2d> out;
+  out.reserve(indices.size() * 4);
+  for (int i : indices) {
+    const double x = (i % w) * sx - 0.5, y = (i / w) * sy - 0.5;  // the pixel's top-left corner, image pixel centres at integers
+    out.insert(out.end(), {{x, y}, {x + sx, y}, {x, y + sy}, {x + sx, y + sy}});
+  }
+  return out;
 }
 
 Image8 sample_crop(const Image8& img, const Crop& c) {

@@ -2,6 +2,7 @@
 // crops for stages 2-3 (with the crop's intrinsics), and instances from the stage-1 mask.
 #pragma once
 
+#include <cmath>
 #include <vector>
 
 #include "io/image.hpp"
@@ -12,17 +13,34 @@ namespace osop::pipeline {
 // Area-averaged resize of an RGB(A) image to w x h RGB (any scale factor).
 Image8 resize_area(const Image8& img, int w, int h);
 
-// A square crop: image pixel x = x0 + (u + 0.5) / scale - 0.5 for crop pixel u.
+// A square crop: image pixel x = x0 + (u + 0.5) / scale - 0.5 for crop pixel u. Turned by
+// `angle` (radians), its axes are those of the image rotated by angle about the crop's
+// centre, so the object shows in it spun by -angle: stage 2 matches turned crops against a
+// bank with few in-plane rotations (EstimatorOptions::query_rotations).
 struct Crop {
   double x0 = 0, y0 = 0, scale = 1;  // crop pixels per image pixel
   int size = 64;
-  Eigen::Vector2d to_image(double u, double v) const { return {x0 + (u + 0.5) / scale - 0.5, y0 + (v + 0.5) / scale - 0.5}; }
-  Intrinsics camera(const Intrinsics& K) const {  // the crop's own pinhole camera
+  double angle = 0;
+  Eigen::Vector2d to_image(double u, double v) const {
+    if (angle == 0) return {x0 + (u + 0.5) / scale - 0.5, y0 + (v + 0.5) / scale - 0.5};
+    const double c = (size - 1) / 2.0, du = u - c, dv = v - c, cs = std::cos(angle), sn = std::sin(angle);
+    return {x0 + (c + 0.5 + cs * du - sn * dv) / scale - 0.5, y0 + (c + 0.5 + sn * du + cs * dv) / scale - 0.5};
+  }
+  Eigen::Vector2d centre() const { return to_image((size - 1) / 2.0, (size - 1) / 2.0); }  // image pixels
+  Intrinsics camera(const Intrinsics& K) const {  // the crop's own pinhole camera (not turned crops)
     return {K.fx * scale, K.fy * scale, (K.cx - x0 + 0.5) * scale - 0.5, (K.cy - y0 + 0.5) * scale - 0.5};
   }
 };
 // The square crop of side `side` image pixels centred on (cx, cy), `size` pixels wide.
 Crop square_crop(double cx, double cy, double side, int size);
+// The crop turned by `angle` that frames `corners` (image points, pixel centres at integers:
+// the corners of the object's pixels) as square_crop frames a box: their bounding box in the
+// turned axes, its larger side / fill (at least min_side) and its centre. Angle 0 gives the
+// axis-aligned crop of their box.
+Crop turned_crop(const std::vector<Eigen::Vector2d>& corners, double angle, double fill, double min_side, int size);
+// The corners of pixels `indices` (y * w + x) of a map w wide whose pixels span sx x sy image
+// pixels, in image coordinates (pixel centres at integers), for turned_crop.
+std::vector<Eigen::Vector2d> pixel_corners(const std::vector<int>& indices, int w, double sx, double sy);
 // Samples the crop from an RGB image (area-averaged sub-samples; black outside).
 Image8 sample_crop(const Image8& img, const Crop& c);
 // Samples a float map (w x h) into the crop, bilinear; 0 outside.
