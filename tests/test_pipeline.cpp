@@ -442,6 +442,8 @@ TEST(CropTest, TurnedCropsTurnAboutTheirCentreAndFrameTheBoxInTheirAxes) {
   // One crop pixel to the right of the centre lies one crop pixel (0.5 image px) below it.
   EXPECT_NEAR((t.to_image(m + 1, m) - Eigen::Vector2d(100, 50.5)).norm(), 0.0, 1e-9);
   EXPECT_NEAR((c.to_image(m + 1, m) - Eigen::Vector2d(100.5, 50)).norm(), 0.0, 1e-9);
+  for (const pipeline::Crop& k : {c, t})  // from_image inverts to_image
+    EXPECT_NEAR((k.from_image(k.to_image(3.0, 60.0)) - Eigen::Vector2d(3, 60)).norm(), 0.0, 1e-9);
   // A 20 x 10 box of pixels (x 10..29, y 40..49): unturned, the box's own crop; turned a
   // quarter, the same side (its larger extent is still 20) about the same centre.
   std::vector<int> px;
@@ -490,7 +492,7 @@ TEST_F(PipelineTest, TurnedCropsFindAnInPlaneRotationBetweenTheBanksTemplates) {
       if (scene.depth[p] > 0) px.push_back(int(p)), visible[p] = 1;
     ASSERT_GT(px.size(), 400u);
     const std::vector<Eigen::Vector2d> corners = pipeline::pixel_corners(px, 640, 1.0, 1.0);
-    double error[2] = {0, 0};
+    double error[2] = {0, 0}, estimated[2] = {0, 0};
     for (int q : {1, 6}) {
       pipeline::EstimatorOptions eo;
       eo.query_rotations = q;
@@ -501,12 +503,28 @@ TEST_F(PipelineTest, TurnedCropsFindAnInPlaneRotationBetweenTheBanksTemplates) {
       double best = -1e30, best_angle = 0;
       size_t top = 0;
       pipeline::Crop best_crop;
+      std::vector<Image8> patches;
+      std::vector<std::vector<float>> masks, one_by_one;
       for (double a : angles) {
         const pipeline::Crop crop = pipeline::turned_crop(corners, a, 0.8, 16.0, 64);
-        const std::vector<float> sim =
-            est.match_templates(pipeline::sample_crop(scene.rgb, crop), pipeline::sample_crop(visible, 640, 480, crop), obj).similarities;
+        patches.push_back(pipeline::sample_crop(scene.rgb, crop)), masks.push_back(pipeline::sample_crop(visible, 640, 480, crop));
+        const std::vector<float> sim = est.match_templates(patches.back(), masks.back(), obj).similarities;
         const size_t t = size_t(std::max_element(sim.begin(), sim.end()) - sim.begin());
         if (sim[t] > best) best = sim[t], top = t, best_angle = a, best_crop = crop;
+        one_by_one.push_back(sim);
+      }
+      // The estimator scores its turned crops in one batch: the same similarities.
+      const std::vector<std::vector<float>> batched = est.cell_similarities(patches, masks, obj);
+      ASSERT_EQ(batched.size(), one_by_one.size());
+      for (size_t k = 0; k < batched.size(); ++k)
+        for (size_t i = 0; i < batched[k].size(); i += 37) ASSERT_NEAR(batched[k][i], one_by_one[k][i], 1e-5) << "crop " << k << ", template " << i;
+      // And the estimator itself on stage 1's crop (its mask less exact than the GT's): nearer
+      // with turned crops than without.
+      const pipeline::EstimateResult r = est.estimate(scene.rgb, kK, nullptr, obj);
+      ASSERT_FALSE(r.estimates.empty());
+      estimated[q > 1] = angle(r.estimates.front().template_rotation, gt.R);
+      if (q > 1) {  // it turns stage 1's crop as far as the GT crop's best turn
+        EXPECT_NEAR(r.estimates.front().crop.angle, best_angle, 1e-9) << "template " << ti;
       }
       error[q > 1] = angle(pipeline::in_plane_turn(best_angle, obj.bank.views[top].pose.R), gt.R);
       if (q > 1) {
@@ -517,6 +535,7 @@ TEST_F(PipelineTest, TurnedCropsFindAnInPlaneRotationBetweenTheBanksTemplates) {
     }
     EXPECT_GT(error[0], 20.0) << "template " << ti << ": the unturned crop should miss by about half a step";
     EXPECT_LT(error[1], 10.0) << "template " << ti << ": turned crops " << error[1] << " deg, unturned " << error[0];
+    EXPECT_LT(estimated[1], estimated[0] - 5.0) << "template " << ti << ": the estimator with turned crops " << estimated[1] << " deg, without " << estimated[0];
   }
 }
 

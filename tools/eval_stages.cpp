@@ -146,9 +146,21 @@ size_t best_row(const std::vector<float>& bank, const std::vector<float>& q) {
 // A map in one crop's pixels resampled into another crop's (bilinear; 0 outside): `to`
 // expressed in `from`'s pixels, sampled as sample_crop samples an image.
 std::vector<float> recrop(const std::vector<float>& m, const pipeline::Crop& from, const pipeline::Crop& to) {
-  pipeline::Crop rel = to;
-  rel.x0 = (to.x0 - from.x0) * from.scale, rel.y0 = (to.y0 - from.y0) * from.scale, rel.scale = to.scale / from.scale;
-  return pipeline::sample_crop(m, from.size, from.size, rel);
+  std::vector<float> out(size_t(to.size) * to.size, 0.0f);
+  const int n = from.size;
+  for (int v = 0; v < to.size; ++v)
+    for (int u = 0; u < to.size; ++u) {  // bilinear, 0 outside `from`
+      const Eigen::Vector2d q = from.from_image(to.to_image(u, v));
+      const int x0 = int(std::floor(q.x())), y0 = int(std::floor(q.y()));
+      const double fx = q.x() - x0, fy = q.y() - y0;
+      double acc = 0;
+      for (int j = 0; j < 2; ++j)
+        for (int i = 0; i < 2; ++i)
+          if (x0 + i >= 0 && y0 + j >= 0 && x0 + i < n && y0 + j < n)
+            acc += (i ? fx : 1 - fx) * (j ? fy : 1 - fy) * m[size_t(y0 + j) * n + x0 + i];
+      out[size_t(v) * to.size + u] = float(acc);
+    }
+  return out;
 }
 
 struct Summary {
@@ -359,9 +371,10 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
         if (hit && best_iou >= 0.5) {
           detected = hit;
           stage1_crop_errors.push_back(rotation_angle_deg(hit->template_rotation, R_view));
-          const auto best_error = [&](pipeline::Estimator& e, const Image8& patch, const std::vector<float>& mask) {
+          // The best template's error, for a patch cut by a crop turned by `angle`.
+          const auto best_error = [&](pipeline::Estimator& e, const Image8& patch, const std::vector<float>& mask, double angle) {
             const std::vector<float> sim = e.match_templates(patch, mask, obj).similarities;
-            return rotation_angle_deg(obj.bank.views[size_t(std::max_element(sim.begin(), sim.end()) - sim.begin())].pose.R, R_view);
+            return rotation_angle_deg(pipeline::in_plane_turn(angle, obj.bank.views[size_t(std::max_element(sim.begin(), sim.end()) - sim.begin())].pose.R), R_view);
           };
           const Image8 own_patch = pipeline::sample_crop(rgb, hit->crop);
           const std::vector<float> gt_in_own = pipeline::sample_crop(visible, W, H, hit->crop);
@@ -372,9 +385,9 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
           const double own_side = hit->crop.size / hit->crop.scale, gt_side = crop.size / crop.scale;
           crop_side_ratio.push_back(own_side / gt_side);
           crop_offset.push_back(std::hypot(hit->crop.x0 + own_side / 2 - (crop.x0 + gt_side / 2), hit->crop.y0 + own_side / 2 - (crop.y0 + gt_side / 2)) / gt_side);
-          own_crop_unmasked.push_back(best_error(est_unmasked, own_patch, {}));
-          own_crop_gt_mask.push_back(best_error(est_default, own_patch, gt_in_own));
-          gt_crop_own_mask.push_back(best_error(est_default, patch, recrop(hit->crop_mask, hit->crop, crop)));
+          own_crop_unmasked.push_back(best_error(est_unmasked, own_patch, {}, hit->crop.angle));
+          own_crop_gt_mask.push_back(best_error(est_default, own_patch, gt_in_own, hit->crop.angle));
+          gt_crop_own_mask.push_back(best_error(est_default, patch, recrop(hit->crop_mask, hit->crop, crop), 0.0));
         }
       }
       // Stage 2 on the GT crop, masked by the GT visible mask.
@@ -431,19 +444,31 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
           f.errors[m].push_back(rotation_angle_deg(obj.bank.views[b].pose.R, R_view));
         }
       }
-      // Stage 3 with the template closest in rotation.
+      // Stage 3 with the template closest in rotation: of the bank's templates seen through
+      // each of the estimator's turned crops (query_rotations), on that turned GT crop.
+      const auto closest_through = [&](double angle) {
+        size_t best_i = 0;
+        double e_best = 1e9;
+        for (size_t i = 0; i < count; ++i) {
+          const double e = rotation_angle_deg(pipeline::in_plane_turn(angle, obj.bank.views[i].pose.R), R_view);
+          if (e < e_best) e_best = e, best_i = i;
+        }
+        return std::pair{best_i, e_best};
+      };
       size_t closest = 0;
-      double cbest = 1e9;
-      for (size_t i = 0; i < count; ++i) {
-        const double e = rotation_angle_deg(obj.bank.views[i].pose.R, R_view);
-        if (e < cbest) cbest = e, closest = i;
-      }
+      double cbest = 1e9, closest_angle = 0;
+      for (double angle : est_default.query_angles(obj))
+        if (const auto [i, e] = closest_through(angle); e < cbest) cbest = e, closest = i, closest_angle = angle;
+      const pipeline::Crop crop3 = closest_angle == 0 ? crop : pipeline::turned_crop(visible_corners, closest_angle, 0.8, 16.0, T);
+      const Image8 patch3 = closest_angle == 0 ? patch : pipeline::sample_crop(rgb, crop3);
+      const std::vector<float> pmask3 = closest_angle == 0 ? pmask : pipeline::sample_crop(visible, W, H, crop3);
+      const nets::Levels levels3 = closest_angle == 0 ? pm.levels : est.match_templates(patch3, pmask3, obj).levels;
       // The template pose of that template (stage 4 of the template-pose RGB path), placed
       // as it is and through the untrained matcher's alignment: its relative depth error,
       // on the GT crop with the GT mask and on stage 1's own crop with its own mask.
       if (nets.matcher) {
-        const pipeline::BankTemplate& bt = obj.bank_template(nets, closest);
         const auto depth_error = [&](const Image8& p, const std::vector<float>& m, const pipeline::Crop& c, int slot) {
+          const pipeline::BankTemplate& bt = obj.bank_template(nets, c.angle == closest_angle ? closest : closest_through(c.angle).first);
           nets::GridAlignment al;
           nets.matcher->match(p, bt.rgb, bt.mask, m, &al);
           for (int k = 0; k < 2; ++k) {
@@ -451,7 +476,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
             if (tp.ok) template_depth_error[slot + k].push_back(std::abs(tp.pose.t.z() - g.t.z()) / g.t.z());
           }
         };
-        depth_error(patch, pmask, crop, 0);
+        depth_error(patch3, pmask3, crop3, 0);
         if (detected) depth_error(pipeline::sample_crop(rgb, detected->crop), detected->crop_mask, detected->crop, 2);
       }
       // Each matcher against its own rendering of that template (the trained one's sphere-
@@ -460,7 +485,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
       for (int k3 = 0; k3 < 2; ++k3) {
         Stage3Score& sc3 = stage3_scores[k3];
         if (k3 == 1 && !nets.matcher) continue;
-        const pipeline::Estimator::PixelMatch pmt = (k3 ? est_matcher : est).match_pixels(patch, k3 ? pmask : std::vector<float>{}, pm.levels, obj, int(closest));
+        const pipeline::Estimator::PixelMatch pmt = (k3 ? est_matcher : est).match_pixels(patch3, k3 ? pmask3 : std::vector<float>{}, levels3, obj, int(closest));
         const nets::Matches& mt = pmt.matches;
         const pipeline::TemplateMaps& tmaps = *pmt.templ;
         std::vector<Eigen::Vector3d> tpts;
@@ -477,7 +502,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
         std::vector<int> gt_uv(size_t(O) * O, -1);  // the GT template pixel of each output pixel (v * T + u), -1: none
         for (int p = 0; p < O * O; ++p) {
           // The GT 3D point at this output pixel (patch pixel 2j + 0.5: sample the image there).
-          const Eigen::Vector2d q = crop.to_image(2.0 * (p % O) + 0.5, 2.0 * (p / O) + 0.5);
+          const Eigen::Vector2d q = crop3.to_image(2.0 * (p % O) + 0.5, 2.0 * (p / O) + 0.5);
           const int x = int(std::lround(q.x())), y = int(std::lround(q.y()));
           if (x < 0 || y < 0 || x >= W || y >= H || gt_render.instance[size_t(y) * W + x] != inst) continue;
           const size_t i = size_t(y) * W + x;
@@ -495,7 +520,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
         nets::Matches kept = mt;
         if (k3 == 1)
           for (int p = 0; p < O * O; ++p) {
-            const Eigen::Vector2d q = crop.to_image(2.0 * (p % O) + 0.5, 2.0 * (p / O) + 0.5);
+            const Eigen::Vector2d q = crop3.to_image(2.0 * (p % O) + 0.5, 2.0 * (p / O) + 0.5);
             const int x = int(std::lround(q.x())), y = int(std::lround(q.y()));
             if (x < 0 || y < 0 || x >= W || y >= H || gt_render.instance[size_t(y) * W + x] != inst) kept.mask[size_t(p)] = 0;
           }

@@ -93,27 +93,54 @@ Estimator::PatchMatch Estimator::match_templates(const Image8& patch, const std:
     run_timed(n_.sched, rec, gpu_ms);
   }
   if (o_.stage2 == EstimatorOptions::Stage2::PretrainedCells) {
-    if (!n_.cells || obj.cells.size() == 0)
-      throw std::invalid_argument("stage 2 from pretrained cells needs the pretrained extractor (Networks' pretrained_path)");
-    // The crop as the templates show the object: outside the mask black, when asked.
-    Image8 p = patch;
+    std::vector<float> q;
+    m.similarities = std::move(cell_similarities({patch}, {mask}, obj, gpu_ms, &q).front());
+    m.query = std::move(q);
+    return m;
+  }
+  m.similarities = n_.sched.download<float>(sims, count);
+  return m;
+}
+
+std::vector<std::vector<float>> Estimator::cell_similarities(const std::vector<Image8>& patches, const std::vector<std::vector<float>>& masks,
+                                                             const ObjectModel& obj, double* gpu_ms) {
+  return cell_similarities(patches, masks, obj, gpu_ms, nullptr);
+}
+
+std::vector<std::vector<float>> Estimator::cell_similarities(const std::vector<Image8>& patches, const std::vector<std::vector<float>>& masks,
+                                                             const ObjectModel& obj, double* gpu_ms, std::vector<float>* query) {
+  if (!n_.cells || obj.cells.size() == 0)
+    throw std::invalid_argument("stage 2 from pretrained cells needs the pretrained extractor (Networks' pretrained_path)");
+  if (masks.size() != patches.size()) throw std::invalid_argument("cell_similarities: one mask (or none) per patch");
+  // Each crop as the templates show the object: outside the mask black, when asked.
+  std::vector<Image8> shown = patches;
+  for (size_t k = 0; k < shown.size(); ++k) {
+    const std::vector<float>& mask = masks[k];
+    Image8& p = shown[k];
+    if (!mask.empty() && mask.size() != size_t(p.width) * p.height)
+      throw std::invalid_argument("cell_similarities: mask " + std::to_string(k) + " has " + std::to_string(mask.size()) + " values for a " +
+                                  std::to_string(p.width) + "x" + std::to_string(p.height) + " patch");
     if (o_.cells_masked && !mask.empty())
       for (size_t i = 0; i < mask.size(); ++i)
         if (mask[i] < 0.5f)
           for (int c = 0; c < p.channels; ++c) p.pixels[i * p.channels + c] = 0;
-    std::vector<float> q = n_.cells->describe({p});
-    if (obj.cells_headed) n_.cell_head->project_query(q.data(), n_.cells->options().cells);
-    m.query = q;
-    const size_t cdim = q.size();
-    vk::Buffer qbuf(n_.ctx, cdim * 4, vk::MemoryUsage::Device, "patch cells");
-    n_.sched.upload(qbuf, q.data(), cdim * 4);
-    vk::Recorder rec = n_.sched.record(vk::Profiling::Total);
-    gemm(n_.ctx, rec, matrix(qbuf, 1, uint32_t(cdim)), matrix(obj.cells, uint32_t(count), uint32_t(cdim)), matrix(sims, 1, uint32_t(count)),
-         /*b_transposed=*/true);
-    run_timed(n_.sched, rec, gpu_ms);
   }
-  m.similarities = n_.sched.download<float>(sims, count);
-  return m;
+  std::vector<float> q = n_.cells->describe(shown);
+  const size_t n = shown.size(), cdim = q.size() / n, count = obj.bank.count();
+  if (obj.cells_headed)
+    for (size_t k = 0; k < n; ++k) n_.cell_head->project_query(q.data() + k * cdim, n_.cells->options().cells);
+  vk::Buffer qbuf(n_.ctx, q.size() * 4, vk::MemoryUsage::Device, "patch cells");
+  vk::Buffer sims(n_.ctx, n * count * 4, vk::MemoryUsage::Device, "stage2 similarities");
+  n_.sched.upload(qbuf, q.data(), q.size() * 4);
+  vk::Recorder rec = n_.sched.record(vk::Profiling::Total);
+  gemm(n_.ctx, rec, matrix(qbuf, uint32_t(n), uint32_t(cdim)), matrix(obj.cells, uint32_t(count), uint32_t(cdim)),
+       matrix(sims, uint32_t(n), uint32_t(count)), /*b_transposed=*/true);
+  run_timed(n_.sched, rec, gpu_ms);
+  const std::vector<float> all = n_.sched.download<float>(sims, n * count);
+  std::vector<std::vector<float>> out(n);
+  for (size_t k = 0; k < n; ++k) out[k].assign(all.begin() + long(k * count), all.begin() + long((k + 1) * count));
+  if (query) *query = std::move(q);
+  return out;
 }
 
 Estimator::PixelMatch Estimator::match_pixels(const Image8& patch, const std::vector<float>& mask, const nets::Levels& levels,
@@ -521,22 +548,31 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     t.restart();  // stage 2, on the crop (enlarged, turned) whose best template matches best
     const std::vector<double> scales = o_.crop_scales.empty() ? std::vector<double>{1.0} : o_.crop_scales;
     const std::vector<double> angles = query_angles(obj);
-    Instance in;
-    PatchMatch pm;
-    double best_sim = -1e30;
-    size_t best_k = 0, tried = 0;
+    std::vector<Instance> cands;
     for (double scale : scales)
-      for (double angle : angles) {
-        Instance cand = crop_instance(c, rgb, res, scale, angle);
-        PatchMatch m = match_templates(cand.patch, cand.estimate.crop_mask, obj, &res.times.gpu_stage2_ms);
-        const double top = m.similarities.empty() ? -1e30 : *std::max_element(m.similarities.begin(), m.similarities.end());
-        if (top > best_sim) best_sim = top, best_k = tried, in = std::move(cand), pm = std::move(m);
-        ++tried;
+      for (double angle : angles) cands.push_back(crop_instance(c, rgb, res, scale, angle));
+    size_t best_k = 0;
+    if (cands.size() > 1) {
+      std::vector<std::vector<float>> sims;
+      if (o_.stage2 == EstimatorOptions::Stage2::PretrainedCells) {  // every candidate in one batch
+        std::vector<Image8> patches;
+        std::vector<std::vector<float>> masks;
+        for (const Instance& k : cands) patches.push_back(k.patch), masks.push_back(k.estimate.crop_mask);
+        sims = cell_similarities(patches, masks, obj, &res.times.gpu_stage2_ms);
+      } else {
+        for (const Instance& k : cands) sims.push_back(match_templates(k.patch, k.estimate.crop_mask, obj, &res.times.gpu_stage2_ms).similarities);
       }
-    // The patch features live in the arena until the next match: a winner that was not the
-    // last crop tried is matched again, so that stage 3 sees its own features.
+      double best_sim = -1e30;
+      for (size_t k = 0; k < sims.size(); ++k) {
+        const double top = sims[k].empty() ? -1e30 : *std::max_element(sims[k].begin(), sims[k].end());
+        if (top > best_sim) best_sim = top, best_k = k;
+      }
+    }
+    // The winner matched on its own: its patch features (stage 3's, in the arena until the
+    // next match) and its query.
+    Instance in = std::move(cands[best_k]);
     in.estimate.stage1_rank = instances - 1;
-    if (best_k + 1 != tried) pm = match_templates(in.patch, in.estimate.crop_mask, obj, &res.times.gpu_stage2_ms);
+    const PatchMatch pm = match_templates(in.patch, in.estimate.crop_mask, obj, &res.times.gpu_stage2_ms);
     const std::vector<int> hyps = top_templates(pm.similarities, obj.bank, o_.hypotheses_for(depth != nullptr), o_.suppression_deg);
     res.times.stage2 += t.seconds();
     // With depth, hypotheses are ranked by how well the rendered model fits the depth map

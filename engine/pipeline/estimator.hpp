@@ -200,6 +200,11 @@ class Estimator {
     std::vector<float> query;         // the crop's pretrained cells as compared (PretrainedCells; empty for Trained)
   };
   PatchMatch match_templates(const Image8& patch, const std::vector<float>& mask, const ObjectModel& obj, double* gpu_ms = nullptr);
+  // Stage 2 from pretrained cells for several patches at once (one batch through the
+  // network, one GEMM): each patch's similarity to every template, as match_templates gives
+  // them (masks: 64 x 64 each, or empty).
+  std::vector<std::vector<float>> cell_similarities(const std::vector<Image8>& patches, const std::vector<std::vector<float>>& masks,
+                                                    const ObjectModel& obj, double* gpu_ms = nullptr);
   // Stage 3: dense matches of the patch (the 64 x 64 crop, and its levels from
   // match_templates) to template `index`, by options().stage3's matcher, with the template
   // maps they index (valid until the next call). mask (64 x 64, [0, 1]; empty: none): the
@@ -220,6 +225,8 @@ class Estimator {
     Estimate estimate;
   };
   void run_stage1(const Image8& rgb, bool depth, const ObjectModel& obj, EstimateResult& res);
+  std::vector<std::vector<float>> cell_similarities(const std::vector<Image8>& patches, const std::vector<std::vector<float>>& masks,
+                                                    const ObjectModel& obj, double* gpu_ms, std::vector<float>* query);
   Instance crop_instance(const Component& c, const Image8& rgb, const EstimateResult& res, double enlarge = 1.0, double angle = 0.0) const;
   Component first_pass_part(const Component& c, const EstimateResult& res) const;
   // Stages 3-4 for template `ti`: the matches, then PnP (RGB) or Kabsch (RGB-D) and the

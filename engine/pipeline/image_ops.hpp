@@ -27,6 +27,11 @@ struct Crop {
     return {x0 + (c + 0.5 + cs * du - sn * dv) / scale - 0.5, y0 + (c + 0.5 + sn * du + cs * dv) / scale - 0.5};
   }
   Eigen::Vector2d centre() const { return to_image((size - 1) / 2.0, (size - 1) / 2.0); }  // image pixels
+  Eigen::Vector2d from_image(const Eigen::Vector2d& p) const {  // the crop pixel at image point p (to_image's inverse)
+    const double c = (size - 1) / 2.0, cs = std::cos(angle), sn = std::sin(angle);
+    const Eigen::Vector2d d = (p - centre()) * scale;
+    return {c + cs * d.x() + sn * d.y(), c - sn * d.x() + cs * d.y()};
+  }
   Intrinsics camera(const Intrinsics& K) const {  // the crop's own pinhole camera (not turned crops)
     return {K.fx * scale, K.fy * scale, (K.cx - x0 + 0.5) * scale - 0.5, (K.cy - y0 + 0.5) * scale - 0.5};
   }
