@@ -216,3 +216,18 @@ CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_642x36")
 run ycb_heldout80_642x36_two_frame "$OUT/synth_ycb_heldout80" --stage1-fuse frame
 CACHE=(--cache "$OUT/cache_642x36")
 run lmo_rgb_642x36_two_frame "$LMO" --stage1-fuse frame
+
+# Session 21: stage 2 on turned crops (--query-rotations 6) over a bank of 2,562 views x 6
+# in-plane rotations, which answers as the paper's 2,562 x 36: the driller's onboarding,
+# stage 2 on real GT crops (the driller against its full 92,232-template bank, then all
+# eight objects), and the held-out 80 renders end to end against the 642 x 36 rows above.
+/usr/bin/time -v $OSOP onboard "$LMO/models/obj_000008.ply" --views 2562 --inplane 6 --out "$OUT/driller_2562x6" 2>&1 | tail -25
+for q in 1 6; do
+  $OSOP eval-stages --dataset "$LMO" --objects 8 --views 2562 --inplane 6 --query-rotations $q --cache "$OUT/cache_2562x6" --no-floors \
+    | tee "$OUT/stages_lmo_driller_2562x6_q$q.txt"
+done
+$OSOP eval-stages --dataset "$LMO" --objects 8 --views 2562 --inplane 36 --cache "$OUT/cache_2562x36" --no-floors | tee "$OUT/stages_lmo_driller_2562x36.txt"
+$OSOP eval-stages --dataset "$LMO" --views 2562 --inplane 6 --query-rotations 6 --cache "$OUT/cache_2562x6" --no-floors | tee "$OUT/stages_lmo_2562x6_q6.txt"
+TPL=(--views 2562 --inplane 6)
+CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
+run ycb_heldout80_2562x6_q6 "$OUT/synth_ycb_heldout80" --query-rotations 6

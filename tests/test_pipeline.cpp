@@ -526,6 +526,12 @@ TEST_F(PipelineTest, TurnedCropsFindAnInPlaneRotationBetweenTheBanksTemplates) {
       if (q > 1) {  // it turns stage 1's crop as far as the GT crop's best turn
         EXPECT_NEAR(r.estimates.front().crop.angle, best_angle, 1e-9) << "template " << ti;
       }
+      // instance_crop cuts an estimate's crop again (eval-stages' per-factor rows), at any turn.
+      const pipeline::Estimate& f = r.estimates.front();
+      const pipeline::Estimator::InstanceCrop again = est.instance_crop(scene.rgb, r, f, f.crop.angle);
+      EXPECT_NEAR((again.crop.centre() - f.crop.centre()).norm(), 0.0, 1e-9);
+      EXPECT_DOUBLE_EQ(again.crop.scale, f.crop.scale);
+      EXPECT_EQ(again.mask, f.crop_mask);
       error[q > 1] = angle(pipeline::in_plane_turn(best_angle, obj.bank.views[top].pose.R), gt.R);
       if (q > 1) {
         const pose::PoseResult r = pipeline::template_pose(obj.bank_template(nets, top), best_crop, kK);

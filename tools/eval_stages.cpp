@@ -299,8 +299,9 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
         oo.cache_dir = (fs::path(a.cache) / ("obj_" + bop::id6(g.obj_id))).string();
         oo.cells_template_masked = cells_template_masked(a.cells_weight, /*with_depth=*/false);  // eval-stages is RGB
         oo.cells_head = a.cells_head == "trained";
+        StagedProgress onboarding;  // minutes per object at paper scale: say so on stderr
         objs[g.obj_id] = std::make_unique<pipeline::ObjectModel>(
-            pipeline::load_object(nets, model_file(g.obj_id), oo));
+            pipeline::load_object(nets, model_file(g.obj_id), oo, onboarding.callback()));
         raster_ids[g.obj_id] = raster.add_mesh(objs[g.obj_id]->mesh);
       }
       rb.instances.push_back({raster_ids[g.obj_id], {g.pose}});
@@ -357,6 +358,25 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
       const double side = std::max(16.0, std::max(x1 - x0 + 1, y1 - y0 + 1) / 0.8);
       const pipeline::Crop crop = pipeline::square_crop((x0 + x1) / 2.0, (y0 + y1) / 2.0, side, T);
       const Image8 patch = pipeline::sample_crop(rgb, crop);
+      // The GT crop turned as the estimator turns its crops (query_rotations), each framed
+      // by the visible pixels' box in its own axes.
+      std::vector<int> visible_px;
+      for (size_t p = 0; p < visible.size(); ++p)
+        if (visible[p] > 0) visible_px.push_back(int(p));
+      const std::vector<Eigen::Vector2d> visible_corners = pipeline::pixel_corners(visible_px, W, 1.0, 1.0);
+      const auto gt_crop_at = [&](double angle) { return angle == 0 ? crop : pipeline::turned_crop(visible_corners, angle, 0.8, 16.0, T); };
+      // Stage 2's best template over the estimator's turned crops (cut(angle): each crop's
+      // patch and mask), as the estimator keeps the best-matching crop: its error.
+      const auto best_turned = [&](pipeline::Estimator& e, const std::function<std::pair<Image8, std::vector<float>>(double)>& cut) {
+        double best_sim = -1e30, err = 0;
+        for (double angle : e.query_angles(obj)) {
+          const auto [p, m] = cut(angle);
+          const std::vector<float> sim = e.match_templates(p, m, obj).similarities;
+          const size_t t = size_t(std::max_element(sim.begin(), sim.end()) - sim.begin());
+          if (sim[t] > best_sim) best_sim = sim[t], err = rotation_angle_deg(pipeline::in_plane_turn(angle, obj.bank.views[t].pose.R), R_view);
+        }
+        return err;
+      };
       // Stage 2 as the estimator runs it, on stage 1's own crop of this instance: the
       // estimate whose box overlaps the visible GT box best (IoU >= 0.5).
       const pipeline::Estimate* detected = nullptr;  // stage 1's estimate of this instance, if any
@@ -371,11 +391,6 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
         if (hit && best_iou >= 0.5) {
           detected = hit;
           stage1_crop_errors.push_back(rotation_angle_deg(hit->template_rotation, R_view));
-          // The best template's error, for a patch cut by a crop turned by `angle`.
-          const auto best_error = [&](pipeline::Estimator& e, const Image8& patch, const std::vector<float>& mask, double angle) {
-            const std::vector<float> sim = e.match_templates(patch, mask, obj).similarities;
-            return rotation_angle_deg(pipeline::in_plane_turn(angle, obj.bank.views[size_t(std::max_element(sim.begin(), sim.end()) - sim.begin())].pose.R), R_view);
-          };
           const Image8 own_patch = pipeline::sample_crop(rgb, hit->crop);
           const std::vector<float> gt_in_own = pipeline::sample_crop(visible, W, H, hit->crop);
           for (size_t p = 0; p < gt_in_own.size(); ++p) {
@@ -385,9 +400,18 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
           const double own_side = hit->crop.size / hit->crop.scale, gt_side = crop.size / crop.scale;
           crop_side_ratio.push_back(own_side / gt_side);
           crop_offset.push_back(std::hypot(hit->crop.x0 + own_side / 2 - (crop.x0 + gt_side / 2), hit->crop.y0 + own_side / 2 - (crop.y0 + gt_side / 2)) / gt_side);
-          own_crop_unmasked.push_back(best_error(est_unmasked, own_patch, {}, hit->crop.angle));
-          own_crop_gt_mask.push_back(best_error(est_default, own_patch, gt_in_own, hit->crop.angle));
-          gt_crop_own_mask.push_back(best_error(est_default, patch, recrop(hit->crop_mask, hit->crop, crop), 0.0));
+          // One factor at a time, each over the turned crops the estimator would try.
+          own_crop_unmasked.push_back(best_turned(est_unmasked, [&](double a) {
+            return std::pair{est_default.instance_crop(rgb, r, *hit, a).patch, std::vector<float>{}};
+          }));
+          own_crop_gt_mask.push_back(best_turned(est_default, [&](double a) {
+            pipeline::Estimator::InstanceCrop ic = est_default.instance_crop(rgb, r, *hit, a);
+            return std::pair{std::move(ic.patch), pipeline::sample_crop(visible, W, H, ic.crop)};
+          }));
+          gt_crop_own_mask.push_back(best_turned(est_default, [&](double a) {
+            const pipeline::Crop gc = gt_crop_at(a);
+            return std::pair{pipeline::sample_crop(rgb, gc), recrop(hit->crop_mask, hit->crop, gc)};
+          }));
         }
       }
       // Stage 2 on the GT crop, masked by the GT visible mask.
@@ -398,19 +422,13 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
       const size_t best = size_t(std::max_element(sim.begin(), sim.end()) - sim.begin());
       rot_errors.push_back(rotation_angle_deg(obj.bank.views[best].pose.R, R_view));
       const Image8 patch_masked = masked(patch, pmask);
-      // The GT crop turned as the estimator turns its crops (query_rotations), each framed
-      // by the visible pixels' box in its own axes.
-      std::vector<int> visible_px;
-      for (size_t p = 0; p < visible.size(); ++p)
-        if (visible[p] > 0) visible_px.push_back(int(p));
-      const std::vector<Eigen::Vector2d> visible_corners = pipeline::pixel_corners(visible_px, W, 1.0, 1.0);
       for (int m = 0; m < 2; ++m) {  // the acceptance row: stage 2 exactly as the estimator runs it, on the GT crop
         pipeline::Estimator& e = m ? est_default : est_unmasked;
         pipeline::Estimator::PatchMatch pm_run;
         double best_sim = -1e30, best_angle = 0;
         size_t top = 0;
         for (double angle : e.query_angles(obj)) {
-          const pipeline::Crop turned = angle == 0 ? crop : pipeline::turned_crop(visible_corners, angle, 0.8, 16.0, T);
+          const pipeline::Crop turned = gt_crop_at(angle);
           pipeline::Estimator::PatchMatch pt = e.match_templates(angle == 0 ? patch : pipeline::sample_crop(rgb, turned),
                                                                  m ? (angle == 0 ? pmask : pipeline::sample_crop(visible, W, H, turned)) : std::vector<float>{}, obj);
           const std::vector<float>& s = pt.similarities;
@@ -459,7 +477,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
       double cbest = 1e9, closest_angle = 0;
       for (double angle : est_default.query_angles(obj))
         if (const auto [i, e] = closest_through(angle); e < cbest) cbest = e, closest = i, closest_angle = angle;
-      const pipeline::Crop crop3 = closest_angle == 0 ? crop : pipeline::turned_crop(visible_corners, closest_angle, 0.8, 16.0, T);
+      const pipeline::Crop crop3 = gt_crop_at(closest_angle);
       const Image8 patch3 = closest_angle == 0 ? patch : pipeline::sample_crop(rgb, crop3);
       const std::vector<float> pmask3 = closest_angle == 0 ? pmask : pipeline::sample_crop(visible, W, H, crop3);
       const nets::Levels levels3 = closest_angle == 0 ? pm.levels : est.match_templates(patch3, pmask3, obj).levels;

@@ -406,6 +406,19 @@ Estimator::Instance Estimator::crop_instance(const Component& c, const Image8& r
   return in;
 }
 
+Estimator::InstanceCrop Estimator::instance_crop(const Image8& rgb, const EstimateResult& res, const Estimate& e, double angle) const {
+  if (e.stage1_pixels.empty()) throw std::invalid_argument("instance_crop: the estimate has no stage-1 pixels");
+  Component c;  // e's component, as components() made it
+  c.x0 = res.mask_width, c.y0 = res.mask_height, c.x1 = c.y1 = -1;
+  for (int i : e.stage1_pixels) {
+    const int x = i % res.mask_width, y = i / res.mask_width;
+    c.x0 = std::min(c.x0, x), c.y0 = std::min(c.y0, y), c.x1 = std::max(c.x1, x), c.y1 = std::max(c.y1, y);
+  }
+  c.indices = e.stage1_pixels, c.pixels = int(c.indices.size()), c.mean = e.stage1_score;
+  Instance in = crop_instance(c, rgb, res, 1.0, angle);
+  return {in.estimate.crop, std::move(in.patch), std::move(in.estimate.crop_mask)};
+}
+
 std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const Image8& patch, const nets::Levels& levels, int ti, const std::vector<float>& sim,
                                                bool verify, const Intrinsics& K, int W, int H, const std::vector<float>* depth,
                                                const ObjectModel& obj, Verifier& verifier, EstimateResult& res) {

@@ -214,6 +214,14 @@ class Estimator {
     nets::Matches matches;
     const TemplateMaps* templ = nullptr;
   };
+  // The crop, patch and stage-1 mask stage 2 cuts for estimate e's stage-1 component
+  // (res: the result e belongs to), turned by `angle` (one of query_angles).
+  struct InstanceCrop {
+    Crop crop;
+    Image8 patch;
+    std::vector<float> mask;
+  };
+  InstanceCrop instance_crop(const Image8& rgb, const EstimateResult& res, const Estimate& e, double angle) const;
   PixelMatch match_pixels(const Image8& patch, const std::vector<float>& mask, const nets::Levels& levels, const ObjectModel& obj, int index,
                           double* gpu_ms = nullptr);
 

@@ -61,17 +61,18 @@ Image8 overlay(const Image8& rgb, const Intrinsics& K, const EstimateResult& r, 
   // Side panel: the crop with its matches coloured by normalised object coordinates
   // (top), and the matched template (bottom), each P x P.
   const Estimate& e = r.estimates.front();
-  const Image8 crop = sample_crop(rgb, square_crop(e.crop.x0 + (e.crop.size / 2.0) / e.crop.scale - 0.5,
-                                                   e.crop.y0 + (e.crop.size / 2.0) / e.crop.scale - 0.5, e.crop.size / e.crop.scale, P));
-  const Crop big = square_crop(e.crop.x0 + (e.crop.size / 2.0) / e.crop.scale - 0.5, e.crop.y0 + (e.crop.size / 2.0) / e.crop.scale - 0.5,
-                               e.crop.size / e.crop.scale, P);
+  // The crop as stage 2 saw it (turned, where it turned it), so it looks like its template.
+  Crop big = square_crop(e.crop.centre().x(), e.crop.centre().y(), e.crop.size / e.crop.scale, P);
+  big.angle = e.crop.angle;
+  const Image8 crop = sample_crop(rgb, big);
   for (int y = 0; y < P && y < H; ++y)
     for (int x = 0; x < P; ++x)
       for (int c = 0; c < 3; ++c) out.pixels[(size_t(y) * (W + P) + W + x) * 3 + c] = uint8_t(crop.at(x, y)[c] / 2);
   const Eigen::Vector3f lo = obj.mesh.bbox_min, sz = obj.mesh.bbox_size().cwiseMax(Eigen::Vector3f::Constant(1e-3f));
   for (size_t i = 0; i < e.points2d.size(); ++i) {
     const Eigen::Vector2d p = e.points2d[i];
-    const int x = int(std::lround((p.x() - big.x0 + 0.5) * big.scale - 0.5)), y = int(std::lround((p.y() - big.y0 + 0.5) * big.scale - 0.5));
+    const Eigen::Vector2d q = big.from_image(p);
+    const int x = int(std::lround(q.x())), y = int(std::lround(q.y()));
     uint8_t c[3];
     for (int k = 0; k < 3; ++k) c[k] = uint8_t(std::clamp((float(e.points3d[i][k]) - lo[k]) / sz[k], 0.f, 1.f) * 255);
     for (int dy = -1; dy <= 1; ++dy)
