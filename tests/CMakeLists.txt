@@ -286,6 +286,12 @@ add_test(NAME cli.eval_stages_no_floors
 set_tests_properties(cli.eval_stages_no_floors PROPERTIES FIXTURES_REQUIRED "cli_inputs;cli_small"
                      PASS_REGULAR_EXPRESSION "the best template refined \\(2 rounds, 13 views each\\)[^\n]*\n[^\n]*floors not run \\(--no-floors\\)"
                      FAIL_REGULAR_EXPRESSION "raw grey pixels")
+# ... with stage 2's turned crops: the estimator's rows and the GT-crop rows turn their crops.
+add_test(NAME cli.eval_stages_turned_crops
+         COMMAND $<TARGET_FILE:osop_cli> eval-stages --dataset ${_cli}/small_set --cache ${_cli}/es_cache_turned --views 12 --inplane 2 --no-floors
+                 --query-rotations 3)
+set_tests_properties(cli.eval_stages_turned_crops PROPERTIES FIXTURES_REQUIRED "cli_inputs;cli_small"
+                     PASS_REGULAR_EXPRESSION "as run: cells untrained, 3 turned crops\\), background left in[^\n]*\n[^\n]*[0-9]+\\.[0-9] / [^\n]*\n[^\n]*floors not run")
 add_test(NAME cli.estimate_depth_setup COMMAND $<TARGET_FILE:osop_cli> synth --models ${PROJECT_SOURCE_DIR}/assets/demo --out ${_cli}/small_set --images 1 --width 80 --height 60)
 add_test(NAME cli.estimate_depth_copy COMMAND ${CMAKE_COMMAND} -E copy ${_cli}/small_set/test/000000/rgb/000000.png ${_cli}/small.png)
 set_tests_properties(cli.estimate_depth_setup PROPERTIES FIXTURES_SETUP cli_small FIXTURES_REQUIRED cli_inputs)
