@@ -146,21 +146,10 @@ size_t best_row(const std::vector<float>& bank, const std::vector<float>& q) {
 // A map in one crop's pixels resampled into another crop's (bilinear; 0 outside): `to`
 // expressed in `from`'s pixels, sampled as sample_crop samples an image.
 std::vector<float> recrop(const std::vector<float>& m, const pipeline::Crop& from, const pipeline::Crop& to) {
-  std::vector<float> out(size_t(to.size) * to.size, 0.0f);
-  const int n = from.size;
-  for (int v = 0; v < to.size; ++v)
-    for (int u = 0; u < to.size; ++u) {  // bilinear, 0 outside `from`
-      const Eigen::Vector2d q = from.from_image(to.to_image(u, v));
-      const int x0 = int(std::floor(q.x())), y0 = int(std::floor(q.y()));
-      const double fx = q.x() - x0, fy = q.y() - y0;
-      double acc = 0;
-      for (int j = 0; j < 2; ++j)
-        for (int i = 0; i < 2; ++i)
-          if (x0 + i >= 0 && y0 + j >= 0 && x0 + i < n && y0 + j < n)
-            acc += (i ? fx : 1 - fx) * (j ? fy : 1 - fy) * m[size_t(y0 + j) * n + x0 + i];
-      out[size_t(v) * to.size + u] = float(acc);
-    }
-  return out;
+  const Eigen::Vector2d c = from.from_image(to.centre());  // `to` in `from`'s pixels: same centre, relative scale and turn
+  pipeline::Crop rel = pipeline::square_crop(c.x(), c.y(), to.size * from.scale / to.scale, to.size);
+  rel.angle = to.angle - from.angle;
+  return pipeline::sample_crop(m, from.size, from.size, rel);
 }
 
 struct Summary {

@@ -66,6 +66,13 @@ pose::PoseResult guided_pnp(const std::vector<Eigen::Vector3d>& model, const std
 
 }  // namespace
 
+nets::Levels Estimator::patch_levels(const Image8& patch, double* gpu_ms) {
+  vk::Recorder rec = n_.sched.record(vk::Profiling::Total);
+  nets::Levels levels = n_.features(rec, patch, "patch.", n_.backbone);
+  run_timed(n_.sched, rec, gpu_ms);
+  return levels;
+}
+
 Estimator::PatchMatch Estimator::match_templates(const Image8& patch, const std::vector<float>& mask, const ObjectModel& obj,
                                                 double* gpu_ms) {
   const size_t count = obj.bank.count(), dim = nets::kStage2VectorSize;
@@ -565,13 +572,16 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     for (double scale : scales)
       for (double angle : angles) cands.push_back(crop_instance(c, rgb, res, scale, angle));
     size_t best_k = 0;
+    PatchMatch pm;
+    const bool batched = cands.size() > 1 && o_.stage2 == EstimatorOptions::Stage2::PretrainedCells;
     if (cands.size() > 1) {
       std::vector<std::vector<float>> sims;
-      if (o_.stage2 == EstimatorOptions::Stage2::PretrainedCells) {  // every candidate in one batch
+      std::vector<float> queries;
+      if (batched) {  // every candidate in one batch
         std::vector<Image8> patches;
         std::vector<std::vector<float>> masks;
         for (const Instance& k : cands) patches.push_back(k.patch), masks.push_back(k.estimate.crop_mask);
-        sims = cell_similarities(patches, masks, obj, &res.times.gpu_stage2_ms);
+        sims = cell_similarities(patches, masks, obj, &res.times.gpu_stage2_ms, &queries);
       } else {
         for (const Instance& k : cands) sims.push_back(match_templates(k.patch, k.estimate.crop_mask, obj, &res.times.gpu_stage2_ms).similarities);
       }
@@ -580,12 +590,18 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
         const double top = sims[k].empty() ? -1e30 : *std::max_element(sims[k].begin(), sims[k].end());
         if (top > best_sim) best_sim = top, best_k = k;
       }
+      if (batched) {  // the winner's similarities and query from the batch
+        const size_t dim = queries.size() / cands.size();
+        pm.similarities = std::move(sims[best_k]);
+        pm.query.assign(queries.begin() + long(best_k * dim), queries.begin() + long((best_k + 1) * dim));
+      }
     }
-    // The winner matched on its own: its patch features (stage 3's, in the arena until the
-    // next match) and its query.
     Instance in = std::move(cands[best_k]);
     in.estimate.stage1_rank = instances - 1;
-    const PatchMatch pm = match_templates(in.patch, in.estimate.crop_mask, obj, &res.times.gpu_stage2_ms);
+    // The patch features (stage 3's) live in the arena until the next match: the winner's
+    // are made last. One candidate, or trained stage 2: matched on its own.
+    if (batched) pm.levels = patch_levels(in.patch, &res.times.gpu_stage2_ms);
+    else pm = match_templates(in.patch, in.estimate.crop_mask, obj, &res.times.gpu_stage2_ms);
     const std::vector<int> hyps = top_templates(pm.similarities, obj.bank, o_.hypotheses_for(depth != nullptr), o_.suppression_deg);
     res.times.stage2 += t.seconds();
     // With depth, hypotheses are ranked by how well the rendered model fits the depth map

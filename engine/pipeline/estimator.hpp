@@ -235,6 +235,7 @@ class Estimator {
   void run_stage1(const Image8& rgb, bool depth, const ObjectModel& obj, EstimateResult& res);
   std::vector<std::vector<float>> cell_similarities(const std::vector<Image8>& patches, const std::vector<std::vector<float>>& masks,
                                                     const ObjectModel& obj, double* gpu_ms, std::vector<float>* query);
+  nets::Levels patch_levels(const Image8& patch, double* gpu_ms);  // the patch's backbone features (stage 3's), as match_templates records them
   Instance crop_instance(const Component& c, const Image8& rgb, const EstimateResult& res, double enlarge = 1.0, double angle = 0.0) const;
   Component first_pass_part(const Component& c, const EstimateResult& res) const;
   // Stages 3-4 for template `ti`: the matches, then PnP (RGB) or Kabsch (RGB-D) and the
