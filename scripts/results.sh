@@ -13,7 +13,9 @@ OUT=${1:-results-run}
 OSOP=build/tools/osop
 LMO=${OSOP_LMO:-../shared/data/lmo}
 mkdir -p "$OUT"
-TPL=(--views 162 --inplane 12)  # 1,944 templates per object (the paper: 92K; see docs/results.md)
+# 1,944 templates per object (the paper: 92K; see docs/results.md), the crop as it is: since
+# session 22 the default --query-rotations 0 (auto) would turn 12-in-plane crops 3 times.
+TPL=(--views 162 --inplane 12 --query-rotations 1)
 CACHE=(--cache "$OUT/cache")
 
 # Synthetic RGB-D scenes of the LM-O models (rendered by osop, photo backgrounds).
@@ -231,3 +233,15 @@ $OSOP eval-stages --dataset "$LMO" --views 2562 --inplane 6 --query-rotations 6 
 TPL=(--views 2562 --inplane 6)
 CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
 run ycb_heldout80_2562x6_q6 "$OUT/synth_ycb_heldout80" --query-rotations 6
+
+# Session 22: the paper-scale default (2,562 x 6 templates answered through 6 turned crops,
+# what the rows above call 2562x6_q6, is now what no option gives) against the default it
+# replaced (642 x 12 = 7,704 templates, the crop as it is) on the three held-out sets; and
+# where a fresh onboarding's time goes (osop onboard prints its parts).
+TPL=(--views 642 --inplane 12 --query-rotations 1)
+CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_642x12")
+for ho in 80 160 80fx; do run ycb_heldout${ho}_642x12 "$OUT/synth_ycb_heldout$ho"; done
+TPL=()
+CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
+for ho in 80 160 80fx; do run ycb_heldout${ho}_default "$OUT/synth_ycb_heldout$ho"; done
+/usr/bin/time -v $OSOP onboard "$LMO/models/obj_000008.ply" --out "$OUT/driller_default" --force 2>&1 | tail -25

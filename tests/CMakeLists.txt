@@ -233,7 +233,7 @@ set_tests_properties(cli.estimate_depth_scale_zero cli.estimate_rgb_as_depth cli
 # A bank that cannot fit is refused from the options (std::bad_alloc before).
 add_test(NAME cli.onboard_too_many_templates
          COMMAND ${_fail} "1000000 views x 36 in-plane templates of 64.2 pixels need 1483.8 GB"
-                 $<TARGET_FILE:osop_cli> onboard ${_model} --views 1000000 --out ${_cli}/huge --full-bank)
+                 $<TARGET_FILE:osop_cli> onboard ${_model} --views 1000000 --inplane 36 --out ${_cli}/huge --full-bank)
 set_tests_properties(cli.onboard_too_many_templates PROPERTIES FIXTURES_REQUIRED cli_inputs)
 # osop onboard builds the estimator's cache (slim bank, stage-1 descriptor, int8 cells).
 add_test(NAME cli.onboard_estimator_cache

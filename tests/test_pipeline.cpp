@@ -320,6 +320,23 @@ TEST_F(PipelineTest, SecondStage1PassFusesIntoTheFirstsMap) {
     differs = std::max(differs, double(std::abs(whole.mask[i] - up[i])));
   }
   EXPECT_GT(differs, 0.05) << "the two passes' maps should differ somewhere";
+  // A third pass (EstimatorOptions::stage1_third_scale) fuses in alike: max of the three
+  // maps, or their mean.
+  const auto three = [&](F f) {
+    pipeline::EstimatorOptions o;
+    o.stage1_scale = 1.0, o.stage1_second_scale = 0.5, o.stage1_third_scale = 0.25, o.stage1_fuse = f;
+    return pipeline::Estimator(nets, o).estimate(rgb, K, nullptr, obj);
+  };
+  const auto quarter = run(0.25, 0, F::Max), tmax = three(F::Max), tmean = three(F::Mean);
+  ASSERT_EQ(tmax.mask.size(), whole.mask.size());
+  const auto up4 = pipeline::resize_bilinear(quarter.mask, quarter.mask_width, quarter.mask_height, whole.mask_width, whole.mask_height);
+  double third_differs = 0;
+  for (size_t i = 0; i < whole.mask.size(); ++i) {
+    ASSERT_NEAR(tmax.mask[i], std::max({whole.mask[i], up[i], up4[i]}), 1e-5) << i;
+    ASSERT_NEAR(tmean.mask[i], (whole.mask[i] + up[i] + up4[i]) / 3.0f, 1e-5) << i;
+    third_differs = std::max(third_differs, double(std::abs(tmean.mask[i] - fmean.mask[i])));
+  }
+  EXPECT_GT(third_differs, 0.01) << "the quarter-size pass should move the mean somewhere";
   // Frame: an instance's box is that of the first pass's pixels (above the grow threshold)
   // of its component, unless they are too few.
   const pipeline::EstimatorOptions d;
@@ -462,6 +479,22 @@ TEST(CropTest, TurnedCropsTurnAboutTheirCentreAndFrameTheBoxInTheirAxes) {
   EXPECT_NEAR(64 / d.scale, 30 / std::sqrt(2.0) / 0.8, 1e-9);
   EXPECT_NEAR(pipeline::turned_crop(corners, 0.0, 0.8, 40.0, 64).scale, 64 / 40.0, 1e-12);  // the smallest side
   EXPECT_THROW(pipeline::turned_crop({}, 0.0, 0.8, 16.0, 64), std::invalid_argument);
+}
+
+// query_rotations 0 (the command line's default) turns the crop until the bank's in-plane
+// step is the paper's 10 deg; a number given is kept whatever the bank.
+TEST(EstimatorOptionsTest, AutoQueryRotationsBringTheInPlaneStepToTenDegrees) {
+  pipeline::EstimatorOptions o;
+  EXPECT_EQ(o.query_rotations_for(6), 1);  // the engine's default: the crop as it is
+  o.query_rotations = 0;
+  EXPECT_EQ(o.query_rotations_for(6), 6);
+  EXPECT_EQ(o.query_rotations_for(12), 3);
+  EXPECT_EQ(o.query_rotations_for(36), 1);
+  EXPECT_EQ(o.query_rotations_for(72), 1);
+  EXPECT_EQ(o.query_rotations_for(4), 9);
+  EXPECT_EQ(o.query_rotations_for(1), 12);  // at most 12 crops
+  o.query_rotations = 2;
+  EXPECT_EQ(o.query_rotations_for(36), 2);
 }
 
 // Stage 2's turned crops (EstimatorOptions::query_rotations): an object spun about the

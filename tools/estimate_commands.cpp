@@ -112,6 +112,12 @@ int cmd_onboard_object(const OnboardObjectArgs& a) {
   std::printf("onboarded %s: %zu templates (%d views x %d in-plane) into %s in %.1f s (%.0f templates/s), cache %.1f MB\n",
               a.model.c_str(), obj.bank.count(), a.m.views, a.m.inplane, a.cache.c_str(), t.seconds(), obj.bank.count() / t.seconds(),
               folder_bytes(a.cache) / 1e6);
+  const auto& ot = obj.onboard_times;
+  if (ot.descriptor + ot.render + ot.cells > 0)
+    std::printf("  of which: stage-1 descriptor %.1f s, rendering %.1f s (%.2f ms a template), pretrained cells %.1f s (%.2f ms a "
+                "template), the rest %.1f s\n",
+                ot.descriptor, ot.render, 1e3 * ot.render / obj.bank.count(), ot.cells, 1e3 * ot.cells / obj.bank.count(),
+                obj.onboard_seconds - ot.descriptor - ot.render - ot.cells);
   return 0;
 }
 
@@ -232,16 +238,18 @@ int cmd_run_bop(const RunBopArgs& a) {
   const auto nets_ptr = make_networks(ctx, sched, a.m);
   pipeline::Networks& nets = *nets_ptr;
   // What the results depend on: a resumed run must match (bop::SplitRunOptions::settings).
+  const int query_rotations = estimator_options(a.m).query_rotations_for(a.m.inplane);
   so.settings = "weights=" + std::to_string(nets.weights_hash) + "\nviews=" + std::to_string(a.m.views) + "x" + std::to_string(a.m.inplane) +
                 "\nhypotheses=" + std::to_string(a.m.hypotheses) + "\nicp=" + std::to_string(a.m.icp) + "\nstage1=" +
                 (nets.stage1.features() == nets::Stage1Features::Pretrained ? "pretrained" : "scratch") + "\nstage2=" + a.m.stage2 +
                 (a.m.cells_unmasked ? " unmasked" : "") + " weight=" + a.m.cells_weight + " head=" + a.m.cells_head + " input=" + std::to_string(a.m.cells_input) + "\nmask_grow=" + std::to_string(a.m.mask_grow) +
                 "\nstage1_scale=" + std::to_string(a.m.stage1_scale) +
                 "\nstage1_second=" + std::to_string(a.m.stage1_second_scale) + " " + a.m.stage1_fuse +
+                (a.m.stage1_third_scale > 0 ? "\nstage1_third=" + std::to_string(a.m.stage1_third_scale) : "") +
                 (a.m.max_instances != ModelArgs{}.max_instances ? "\nmax_instances=" + std::to_string(a.m.max_instances) : "") +
                 (a.m.mask_threshold != ModelArgs{}.mask_threshold ? "\nmask_threshold=" + std::to_string(a.m.mask_threshold) : "") + (a.from_source ? "\nmodels=source " + a.source_units : "") +
                 (a.m.refine_view ? "\nrefine_view=" + std::to_string(a.m.refine_view) : "") +
-                (a.m.query_rotations > 1 ? "\nquery_rotations=" + std::to_string(a.m.query_rotations) : "") + "\nrgb_verify=" + a.m.rgb_verify + "\nrgb_pose=" + a.m.rgb_pose + "\nstage3=" + a.m.stage3 + " align=" + a.m.align + "\ncrop_scales=" + [&] {
+                (query_rotations > 1 ? "\nquery_rotations=" + std::to_string(query_rotations) : "") + "\nrgb_verify=" + a.m.rgb_verify + "\nrgb_pose=" + a.m.rgb_pose + "\nstage3=" + a.m.stage3 + " align=" + a.m.align + "\ncrop_scales=" + [&] {
                   std::string c;
                   for (double x : a.m.crop_scales) c += std::to_string(x) + " ";
                   return c;

@@ -307,6 +307,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
     as_run.mask_grow_threshold = a.mask_grow;
     as_run.stage1_scale = a.stage1_scale;
     as_run.stage1_second_scale = a.stage1_second_scale;
+    as_run.stage1_third_scale = a.stage1_third_scale;
     as_run.stage1_fuse = stage1_fuse(a.stage1_fuse);
     as_run.cells_masked = !a.cells_unmasked;
     as_run.view_refine_rounds = a.refine_view;
@@ -575,7 +576,9 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
   {
     const Summary in = summarise(gt_crop_as_run[0]), gm = summarise(gt_crop_as_run[1]);
     char turned[64] = "";
-    if (a.query_rotations > 1) std::snprintf(turned, sizeof turned, ", %d turned crops", a.query_rotations);
+    pipeline::EstimatorOptions turns;
+    turns.query_rotations = a.query_rotations;
+    if (const int q = turns.query_rotations_for(a.inplane); q > 1) std::snprintf(turned, sizeof turned, ", %d turned crops", q);
     std::printf("stage 2  the estimator's stage 2 on every GT crop (as run: cells %s%s), background left in | GT mask applied:\n"
                 "         %-58s %6.1f / %5.1f / %5.1f | %6.1f / %5.1f / %5.1f\n",
                 objs.empty() || !objs.begin()->second->cells_headed ? "untrained" : "through the trained head", turned, "", in.median, in.under15,

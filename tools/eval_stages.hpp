@@ -12,7 +12,7 @@ namespace osop::cli {
 struct EvalStagesArgs {
   std::string dataset, split = "test", targets, weights, cache = "osop-cache";
   std::vector<int> objects;
-  int views = 642, inplane = 12;
+  int views = ModelArgs{}.views, inplane = ModelArgs{}.inplane;  // the estimator's defaults
   int max_targets = 0;
   std::string framing = "bbox";  // of the templates: bbox (as the estimator crops) or sphere
   // The pretrained extractor for the stage-2 floor rows (untrained MobileNetV2 cells);
@@ -22,6 +22,7 @@ struct EvalStagesArgs {
   float mask_grow = 0.25f;      // the estimator's --mask-grow
   double stage1_scale = 0;      // the estimator's --stage1-scale (0: auto)
   double stage1_second_scale = pipeline::EstimatorOptions{}.stage1_second_scale;  // the estimator's --stage1-second-scale
+  double stage1_third_scale = 0;    // the estimator's --stage1-third-scale
   std::string stage1_fuse = "max";  // the estimator's --stage1-fuse
   bool cells_unmasked = false;  // the estimator's --cells-unmasked
   std::string cells_head = "none";     // the estimator's --cells-head
@@ -39,8 +40,8 @@ struct EvalStagesArgs {
   // estimator's own rows use it and the GT-crop rows are printed refined as well.
   int refine_view = 0;
   // Stage 2's turned crops (the estimator's --query-rotations): the estimator's own rows and
-  // the GT-crop rows use them.
-  int query_rotations = 1;
+  // the GT-crop rows use them. 0: auto, as the estimator (EstimatorOptions::query_rotations_for).
+  int query_rotations = ModelArgs{}.query_rotations;
   // Onboard from the files `osop synth` rendered (models_info.json "source", e.g. textured
   // OBJs) instead of models/*.ply (geometry only for synth's output), in these units.
   bool from_source = false;

@@ -30,14 +30,16 @@ void check_model_args(const ModelArgs& m) {
   check_member("stage3", m.stage3, {"trained", "pretrained"});
   check_member("align", m.align, {"plain", "centred"});
   check_member("rgb_verify", m.rgb_verify, {"inliers", "silhouette", "alignment"});
-  if (m.query_rotations < 1 || m.query_rotations > 12)
-    throw std::invalid_argument("query_rotations must be in [1, 12], not " + std::to_string(m.query_rotations));
+  if (m.query_rotations < 0 || m.query_rotations > 12)
+    throw std::invalid_argument("query_rotations must be in [0, 12] (0: auto), not " + std::to_string(m.query_rotations));
   if (m.refine_view < 0 || m.refine_view > 8) throw std::invalid_argument("refine_view must be in [0, 8] rounds, not " + std::to_string(m.refine_view));
   if (!(m.mask_grow >= 0 && m.mask_grow <= 1)) throw std::invalid_argument("mask_grow must be in [0, 1], not " + std::to_string(m.mask_grow));
   if (!(m.stage1_scale == 0 || (m.stage1_scale >= 0.05 && m.stage1_scale <= 1)))
     throw std::invalid_argument("stage1_scale must be 0 (auto) or in [0.05, 1], not " + std::to_string(m.stage1_scale));
   if (!(m.stage1_second_scale == -1 || m.stage1_second_scale == 0 || (m.stage1_second_scale >= 0.05 && m.stage1_second_scale <= 1)))
     throw std::invalid_argument("stage1_second_scale must be -1 (auto), 0 (none) or in [0.05, 1], not " + std::to_string(m.stage1_second_scale));
+  if (!(m.stage1_third_scale == 0 || (m.stage1_third_scale >= 0.05 && m.stage1_third_scale <= 1)))
+    throw std::invalid_argument("stage1_third_scale must be 0 (none) or in [0.05, 1], not " + std::to_string(m.stage1_third_scale));
   stage1_fuse(m.stage1_fuse);  // throws on a name outside its choices
   if (m.cells_input < 64 || m.cells_input > 512 || m.cells_input % 8)
     throw std::invalid_argument("cells_input must be a multiple of 8 in [64, 512] (8 x 8 cells of a stride-8 map), not " +
@@ -127,6 +129,7 @@ pipeline::EstimatorOptions estimator_options(const ModelArgs& m) {
   o.max_instances = m.max_instances;
   o.stage1_scale = m.stage1_scale;
   o.stage1_second_scale = m.stage1_second_scale;
+  o.stage1_third_scale = m.stage1_third_scale;
   o.stage1_fuse = stage1_fuse(m.stage1_fuse);
   o.crop_scales = m.crop_scales;
   o.rgb_silhouette = m.rgb_verify == "silhouette";

@@ -16,7 +16,9 @@ namespace osop::cli {
 
 struct ModelArgs {
   std::string weights;            // default: OSOP_WEIGHTS, else the shipped assets/weights
-  int views = 642, inplane = 12;  // stage-2 templates (the paper's 90K: 2562 x 36)
+  // Stage-2 templates: the paper's 2,562 views x 36 in-plane angles, stored as 2,562 x 6 and
+  // answered with 6 turned crops (query_rotations auto): docs/results.md, sessions 21-22.
+  int views = 2562, inplane = 6;
   int hypotheses = 0;  // 0: auto (EstimatorOptions::hypotheses_for: 5 for RGB with the aligned pose, else 1)
   bool icp = false;
   bool profile = false;  // per-layer stage-1 times
@@ -31,13 +33,14 @@ struct ModelArgs {
   float mask_grow = 0.25f;         // instance extent by hysteresis (EstimatorOptions::mask_grow_threshold)
   double stage1_scale = 0;         // stage-1 input size relative to the image, 0: auto (EstimatorOptions::stage1_scale)
   double stage1_second_scale = pipeline::EstimatorOptions{}.stage1_second_scale;  // a second stage-1 pass fused in, -1: auto, 0: none (EstimatorOptions::stage1_second_scale)
+  double stage1_third_scale = 0;   // a third stage-1 pass, 0: none (EstimatorOptions::stage1_third_scale)
   std::string stage1_fuse = "max";  // max | mean | grow (EstimatorOptions::Stage1Fuse)
   std::vector<double> crop_scales{1.0};  // stage-2 crop sizes tried (EstimatorOptions::crop_scales)
   std::string align = "plain";  // the untrained matcher's alignment scores: plain cosines | centred (PretrainedMatchOptions::align_centred)
   std::string stage3 = "trained";  // stage 3's matcher: trained (nets/stage3.hpp) | pretrained (nets/pretrained_matches.hpp)
   std::string rgb_pose = "aligned";  // RGB pose from: aligned (stage 2's template placed by the untrained matcher's alignment) | template (at the same pixels) | matches (stage 3 + PnP) | guided
   int cells_input = 128;  // cells: crop side fed to the pretrained network (nets::PretrainedCellsOptions::input)
-  int query_rotations = 1;  // stage 2's turned crops per in-plane step of the bank (EstimatorOptions::query_rotations)
+  int query_rotations = 0;  // stage 2's turned crops per in-plane step of the bank, 0: auto (EstimatorOptions::query_rotations)
   int refine_view = 0;  // RGB template poses: rounds of stage 2's view refinement off the grid (EstimatorOptions::view_refine_rounds)
   std::string rgb_verify = "alignment";  // RGB hypotheses ranked by: inliers | silhouette (x the silhouette fit) | alignment (x the alignment's mean cosine)
 };

@@ -139,6 +139,7 @@ Command add_devices(CLI::App& app) {
 
 Command add_onboard(CLI::App& app) {
   auto a = std::make_shared<OnboardArgs>();
+  a->o.views.views = a->m.views, a->o.views.inplane = a->m.inplane;  // the estimator's bank unless told otherwise
   CLI::App* c = app.add_subcommand("onboard", "onboard a model into DIR: the estimator's cache (estimate --cache DIR), or with "
                                    "--full-bank every template's maps in DIR/templates.osopbank");
   c->add_option("model", a->model, "textured model: .ply, .obj, .gltf or .glb")->required();
@@ -222,8 +223,8 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
       ->capture_default_str()->check(CLI::Range(0, 8));
   c->add_option("--query-rotations", m.query_rotations, "stage 2 also matches the crop turned by 1 .. N-1 N-ths of the bank's "
                 "in-plane step, the best kept: --inplane 6 --query-rotations 6 answers as 36 in-plane templates for the onboarding "
-                "cost of 6")
-      ->capture_default_str()->check(CLI::Range(1, 12));
+                "cost of 6; 0: auto, as many as make the step 10 deg (6 for --inplane 6, 1 for 36)")
+      ->capture_default_str()->check(CLI::Range(0, 12));
   c->add_option("--rgb-pose", m.rgb_pose, "RGB pose from stage 3's matches + PnP (matches), stage 2's template carried into the crop "
                 "(template), that template placed by the untrained matcher's alignment (aligned), or the matches near where the template pose "
                 "puts them (guided)")
@@ -242,6 +243,9 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
   c->add_option("--stage1-second-scale", m.stage1_second_scale, "a second stage-1 pass at this input size, its map fused with the "
                 "first's (-1: auto, 0.5 for RGB when the first pass is larger, none with depth; 0: none)")
       ->check(CLI::Range(-1.0, 1.0))->capture_default_str();
+  c->add_option("--stage1-third-scale", m.stage1_third_scale, "a third stage-1 pass at this input size (with a second pass), fused "
+                "in as the second is (0: none)")
+      ->check(CLI::Range(0.0, 1.0))->capture_default_str();
   c->add_option("--stage1-fuse", m.stage1_fuse, "how the two stage-1 passes' maps are fused: max, mean, grow (max, instances "
                 "started by the first pass only) or frame (max, instances framed by the first pass)")
       ->check(CLI::IsMember({"max", "mean", "grow", "frame"}))->capture_default_str();
@@ -269,7 +273,7 @@ Command add_estimate(CLI::App& app) {
 Command add_demo(CLI::App& app) {
   auto a = std::make_shared<osop::cli::DemoArgs>();
   CLI::App* c = app.add_subcommand("demo", "render a scene of the bundled demo object, estimate its pose, print the error");
-  a->m.views = 162;
+  a->m.views = 162;  // the defaults otherwise (162 x 6 templates, 6 turned crops): onboarded in seconds
   add_model_options(c, a->m);
   c->add_option("--out", a->out, "output folder (overlays, scene, cache)")->capture_default_str();
   c->add_option("--seed", a->seed, "scene seed")->capture_default_str();
@@ -307,6 +311,7 @@ Command add_eval_stages(CLI::App& app) {
   c->add_option("--mask-grow", a->mask_grow, "as estimate's --mask-grow")->check(CLI::Range(0.0, 1.0))->capture_default_str();
   c->add_option("--stage1-scale", a->stage1_scale, "as estimate's --stage1-scale")->check(CLI::Range(0.0, 1.0))->capture_default_str();
   c->add_option("--stage1-second-scale", a->stage1_second_scale, "as estimate's --stage1-second-scale")->check(CLI::Range(-1.0, 1.0))->capture_default_str();
+  c->add_option("--stage1-third-scale", a->stage1_third_scale, "as estimate's --stage1-third-scale")->check(CLI::Range(0.0, 1.0))->capture_default_str();
   c->add_option("--stage1-fuse", a->stage1_fuse, "as estimate's --stage1-fuse")->check(CLI::IsMember({"max", "mean", "grow", "frame"}))->capture_default_str();
   c->add_option("--framing", a->framing, "template framing: bbox (as the estimator crops) or sphere")
       ->check(CLI::IsMember({"bbox", "sphere"}))->capture_default_str();
@@ -320,8 +325,8 @@ Command add_eval_stages(CLI::App& app) {
   c->add_flag("--stage3-no-align", a->stage3_no_align, "the untrained stage 3 without its alignment: each pixel searches --stage3-radius");
   c->add_option("--refine-view", a->refine_view, "stage 2's view refinement (the estimator's --refine-view), rounds; 0: off")
       ->capture_default_str()->check(CLI::Range(0, 8));
-  c->add_option("--query-rotations", a->query_rotations, "stage 2's turned crops per bank in-plane step (the estimator's --query-rotations)")
-      ->capture_default_str()->check(CLI::Range(1, 12));
+  c->add_option("--query-rotations", a->query_rotations, "stage 2's turned crops per bank in-plane step (the estimator's --query-rotations; 0: auto)")
+      ->capture_default_str()->check(CLI::Range(0, 12));
   c->add_flag("--no-floors", a->no_floors, "skip the stage-2 floor rows (raw pixels, HOG, untrained cells: each describes every template again)");
   c->add_option("--stage3-local-radius", a->stage3_local_radius, "the untrained stage 3's search radius around its alignment")
       ->check(CLI::Range(0, 31))->capture_default_str();

@@ -228,8 +228,13 @@ Eigen::Matrix3d in_plane_turn(double angle, const Eigen::Matrix3d& R) {
   return Eigen::AngleAxisd(angle, Eigen::Vector3d::UnitZ()).toRotationMatrix() * R;
 }
 
+int EstimatorOptions::query_rotations_for(int inplane) const {
+  if (query_rotations > 0) return query_rotations;
+  return std::clamp(int(std::lround(36.0 / std::max(1, inplane))), 1, 12);
+}
+
 std::vector<double> Estimator::query_angles(const ObjectModel& obj) const {
-  const int q = std::max(1, o_.query_rotations);
+  const int q = o_.query_rotations_for(obj.bank.options.inplane);
   const double step = 2.0 * M_PI / std::max(1, obj.bank.options.inplane) / q;
   std::vector<double> a;
   for (int k = 0; k < q; ++k) a.push_back(k * step);
@@ -350,13 +355,18 @@ void Estimator::run_stage1(const Image8& rgb, bool depth, const ObjectModel& obj
   res.mask = pass(o_.stage1_scale_for(depth), &res.mask_width, &res.mask_height);
   const double second_scale = o_.stage1_second_scale_for(depth);
   if (second_scale <= 0) return;
-  int w2 = 0, h2 = 0;
-  const std::vector<float> second = pass(second_scale, &w2, &h2);
-  const std::vector<float> up = resize_bilinear(second, w2, h2, res.mask_width, res.mask_height);
   using F = EstimatorOptions::Stage1Fuse;
   if (o_.stage1_fuse == F::Grow || o_.stage1_fuse == F::Frame) res.first_pass_mask = res.mask;
-  for (size_t i = 0; i < res.mask.size(); ++i)
-    res.mask[i] = o_.stage1_fuse == F::Mean ? 0.5f * (res.mask[i] + up[i]) : std::max(res.mask[i], up[i]);
+  std::vector<double> more{second_scale};
+  if (o_.stage1_third_scale > 0) more.push_back(o_.stage1_third_scale);
+  for (size_t k = 0; k < more.size(); ++k) {  // pass k + 2, resampled to the first's size
+    int w2 = 0, h2 = 0;
+    const std::vector<float> map = pass(more[k], &w2, &h2);
+    const std::vector<float> up = resize_bilinear(map, w2, h2, res.mask_width, res.mask_height);
+    const float kept = float(k + 1) / float(k + 2);  // Mean: the running mean of the passes so far
+    for (size_t i = 0; i < res.mask.size(); ++i)
+      res.mask[i] = o_.stage1_fuse == F::Mean ? kept * res.mask[i] + (1 - kept) * up[i] : std::max(res.mask[i], up[i]);
+  }
 }
 
 // The pixels of component c where the first pass's map is above the grow threshold (the

@@ -59,6 +59,11 @@ struct EstimatorOptions {
   double stage1_second_scale_for(bool depth) const {
     return stage1_second_scale >= 0 ? stage1_second_scale : depth || stage1_scale_for(depth) <= 0.5 ? 0.0 : 0.5;
   }
+  // A third pass at this scale (0: none; only with a second pass), fused in as the second
+  // is (Mean: the mean of the three): the whole image and half of it still split objects
+  // over ~160 px across (held-out AR 0.026 at that size, docs/results.md, session 14) and
+  // real ones such as a 190-px bottle into its cap and body; a quarter keeps them whole.
+  double stage1_third_scale = 0;
   enum class Stage1Fuse { Max, Mean, Grow, Frame } stage1_fuse = Stage1Fuse::Max;
   float mask_threshold = 0.5f;
   // An instance's extent: the connected pixels above this around its pixels above
@@ -90,8 +95,12 @@ struct EstimatorOptions {
   // axes, as the templates are), the best-matching kept: a bank of V views x I in-plane
   // rotations then answers as one of V x I x query_rotations templates, for the backbone
   // cost of V x I at onboarding and query_rotations crops per instance (the paper's 2,562 x
-  // 36 as 2,562 x 6 x 6). 1: the crop as it is.
+  // 36 as 2,562 x 6 x 6). 1: the crop as it is. 0: auto, as many as bring the bank's in-plane
+  // step to the paper's 10 deg (query_rotations_for).
   int query_rotations = 1;
+  // The turned crops for a bank of `inplane` rotations per view: query_rotations, or with 0
+  // round(360 / inplane / 10) within [1, 12] (6 for 6 in-plane, 3 for 12, 1 for 36).
+  int query_rotations_for(int inplane) const;
   // RGB template poses (Template, Aligned): the chosen hypothesis's template refined off the
   // bank's grid by this many rounds of local search over views rendered on demand
   // (view_refinement.hpp: six views a round, steps halved each round), then placed again.

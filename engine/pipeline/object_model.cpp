@@ -237,7 +237,9 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
   }
   if (!desc_cached) {
     if (progress) progress("stage-1 descriptor", 0, 1);
+    const Stopwatch td;
     m.descriptor = compute_descriptor(n, m.mesh);
+    m.onboard_times.descriptor = td.seconds();
   }
   const bool computed_stage2 = !stage2_cached;
   if (computed_stage2) {
@@ -298,7 +300,9 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
       cells.reserve(size_t(count) * size_t(cdim));
       for (size_t r0 = 0; r0 < count; r0 += render_chunk) {
         const size_t nr = std::min(render_chunk, count - r0);
+        const Stopwatch tr;
         const TemplateBank rendered = whole ? TemplateBank{} : m.rendered_chunk(n, r0, nr);
+        m.onboard_times.render += tr.seconds();
         const TemplateBank& maps = whole ? m.bank : rendered;
         const size_t first = whole ? r0 : 0;  // template r0's index in `maps`
         for (size_t b0 = 0; b0 < nr; b0 += describe_chunk) {
@@ -309,7 +313,9 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
             const std::vector<float> c = nets::mask_cell_coverage(maps.mask_of(i), maps.options.size, n.cells->options().cells);
             m.cell_coverage.insert(m.cell_coverage.end(), c.begin(), c.end());
           }
+          const Stopwatch tc;
           const std::vector<float> v = n.cells->describe(imgs);
+          m.onboard_times.cells += tc.seconds();
           cells.insert(cells.end(), v.begin(), v.end());
           if (progress) progress("template cells", r0 + b0 + nb, count);
         }

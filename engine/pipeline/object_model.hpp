@@ -71,6 +71,12 @@ struct ObjectModel {
   // views rendered off the grid (render_views) are described and weighted alike.
   bool cells_weighted = false;
   double onboard_seconds = 0;
+  // Where a fresh onboarding's time went (0 for what came from the cache): the stage-1
+  // descriptor, rendering the templates' maps for the cells, and the pretrained network on
+  // them; the rest of onboard_seconds is the mesh, coverage, quantizing and saving.
+  struct OnboardTimes {
+    double descriptor = 0, render = 0, cells = 0;
+  } onboard_times;
   // Template `i`'s maps: rendered on first use and kept (the last few hundred); the
   // reference is valid until the next call.
   const BankTemplate& bank_template(Networks& nets, size_t i) const;

@@ -124,7 +124,9 @@ def test_bad_settings_raise_value_error(networks):
     with pytest.raises(ValueError, match="hypotheses"):
         osop.Estimator(networks, hypotheses=101)
     with pytest.raises(ValueError, match="query_rotations"):
-        osop.Estimator(networks, query_rotations=0)
+        osop.Estimator(networks, query_rotations=-1)  # 0 is auto
+    with pytest.raises(ValueError, match="query_rotations"):
+        osop.Estimator(networks, query_rotations=13)
 
 
 def test_icp_without_depth_is_refused(networks, small_object):

@@ -3,7 +3,7 @@
 //   import osop
 //   dev = osop.Device()                          # lavapipe or a GPU ($OSOP_DEVICE, or name=)
 //   nets = osop.Networks(dev)                    # the shipped weights and pretrained extractor
-//   obj = osop.Object(nets, "obj.ply", views=642, inplane=12)   # onboarding, cached
+//   obj = osop.Object(nets, "obj.ply")           # onboarding (2,562 views x 6 in-plane), cached
 //   res = osop.Estimator(nets).estimate(obj, rgb, K, depth=None)
 //   for inst in res.instances: inst.R, inst.t, inst.score, inst.bbox, inst.mask
 //
@@ -285,7 +285,7 @@ PYBIND11_MODULE(osop, m) {
              o->get(false);  // onboard now (RGB's variant); depth's is loaded from the cache when first used
              return o;
            }),
-           py::arg("networks"), py::arg("model"), py::arg("units") = "mm", py::arg("views") = 642, py::arg("inplane") = 12,
+           py::arg("networks"), py::arg("model"), py::arg("units") = "mm", py::arg("views") = cli::ModelArgs{}.views, py::arg("inplane") = cli::ModelArgs{}.inplane,
            py::arg("cache") = py::none(), py::arg("cells_weight") = "auto", py::arg("force") = false, py::arg("progress") = nullptr,
            "model: .ply, .obj, .gltf or .glb in units mm | cm | m; views x inplane templates; cache: a folder "
            "(None = MODEL's folder / STEM.osop, '' = none); progress(stage, done, total) is called during onboarding")
