@@ -276,8 +276,13 @@ TEST_F(PipelineTest, Stage1ScaleIsTheWholeImageForRgbAndHalfWithDepth) {
   pipeline::EstimatorOptions o;
   EXPECT_EQ(o.stage1_second_scale_for(false), 0.5);  // RGB: a second pass at half, fused in
   EXPECT_EQ(o.stage1_second_scale_for(true), 0.0);   // RGB-D: the half-size pass alone
+  EXPECT_EQ(o.stage1_third_scale_for(false), 0.0);  // no third pass unless asked for
+  o.stage1_third_scale = -1;                         // auto: RGB at a quarter, none with depth
+  EXPECT_EQ(o.stage1_third_scale_for(false), 0.25);
+  EXPECT_EQ(o.stage1_third_scale_for(true), 0.0);
   o.stage1_scale = 0.25;
   EXPECT_EQ(o.stage1_second_scale_for(false), 0.0);  // a first pass at half or less: no second at half
+  EXPECT_EQ(o.stage1_third_scale_for(false), 0.0);   // nor a third
   pipeline::Estimator quarter(nets, o);
   EXPECT_EQ(quarter.estimate(rgb, K, nullptr, obj).mask_width, 80);
   EXPECT_EQ(quarter.estimate(rgb, K, &depth, obj).mask_width, 80);
@@ -286,7 +291,7 @@ TEST_F(PipelineTest, Stage1ScaleIsTheWholeImageForRgbAndHalfWithDepth) {
 // A second stage-1 pass fuses into the first's map at the first's size: max is never
 // below either pass (each checked against its own run), mean lies between them, grow is
 // max with the first pass's map kept for seeding instances, frame is max with each
-// instance boxed by the first pass's pixels of its component.
+// instance boxed by the first pass's pixels of its component; a third pass alike.
 TEST_F(PipelineTest, SecondStage1PassFusesIntoTheFirstsMap) {
   if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
@@ -295,7 +300,7 @@ TEST_F(PipelineTest, SecondStage1PassFusesIntoTheFirstsMap) {
   const Image8 rgb = tilted_scene(obj, 4.0).rgb;
   const auto run = [&](double first, double second, pipeline::EstimatorOptions::Stage1Fuse f) {
     pipeline::EstimatorOptions o;
-    o.stage1_scale = first, o.stage1_second_scale = second, o.stage1_fuse = f;
+    o.stage1_scale = first, o.stage1_second_scale = second, o.stage1_third_scale = 0, o.stage1_fuse = f;
     return pipeline::Estimator(nets, o).estimate(rgb, K, nullptr, obj);
   };
   using F = pipeline::EstimatorOptions::Stage1Fuse;

@@ -38,8 +38,8 @@ void check_model_args(const ModelArgs& m) {
     throw std::invalid_argument("stage1_scale must be 0 (auto) or in [0.05, 1], not " + std::to_string(m.stage1_scale));
   if (!(m.stage1_second_scale == -1 || m.stage1_second_scale == 0 || (m.stage1_second_scale >= 0.05 && m.stage1_second_scale <= 1)))
     throw std::invalid_argument("stage1_second_scale must be -1 (auto), 0 (none) or in [0.05, 1], not " + std::to_string(m.stage1_second_scale));
-  if (!(m.stage1_third_scale == 0 || (m.stage1_third_scale >= 0.05 && m.stage1_third_scale <= 1)))
-    throw std::invalid_argument("stage1_third_scale must be 0 (none) or in [0.05, 1], not " + std::to_string(m.stage1_third_scale));
+  if (!(m.stage1_third_scale == -1 || m.stage1_third_scale == 0 || (m.stage1_third_scale >= 0.05 && m.stage1_third_scale <= 1)))
+    throw std::invalid_argument("stage1_third_scale must be -1 (auto), 0 (none) or in [0.05, 1], not " + std::to_string(m.stage1_third_scale));
   stage1_fuse(m.stage1_fuse);  // throws on a name outside its choices
   if (m.cells_input < 64 || m.cells_input > 512 || m.cells_input % 8)
     throw std::invalid_argument("cells_input must be a multiple of 8 in [64, 512] (8 x 8 cells of a stride-8 map), not " +

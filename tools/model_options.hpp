@@ -33,7 +33,7 @@ struct ModelArgs {
   float mask_grow = 0.25f;         // instance extent by hysteresis (EstimatorOptions::mask_grow_threshold)
   double stage1_scale = 0;         // stage-1 input size relative to the image, 0: auto (EstimatorOptions::stage1_scale)
   double stage1_second_scale = pipeline::EstimatorOptions{}.stage1_second_scale;  // a second stage-1 pass fused in, -1: auto, 0: none (EstimatorOptions::stage1_second_scale)
-  double stage1_third_scale = 0;   // a third stage-1 pass, 0: none (EstimatorOptions::stage1_third_scale)
+  double stage1_third_scale = pipeline::EstimatorOptions{}.stage1_third_scale;  // a third stage-1 pass, -1: auto, 0: none (EstimatorOptions::stage1_third_scale)
   std::string stage1_fuse = "max";  // max | mean | grow (EstimatorOptions::Stage1Fuse)
   std::vector<double> crop_scales{1.0};  // stage-2 crop sizes tried (EstimatorOptions::crop_scales)
   std::string align = "plain";  // the untrained matcher's alignment scores: plain cosines | centred (PretrainedMatchOptions::align_centred)

@@ -358,7 +358,7 @@ void Estimator::run_stage1(const Image8& rgb, bool depth, const ObjectModel& obj
   using F = EstimatorOptions::Stage1Fuse;
   if (o_.stage1_fuse == F::Grow || o_.stage1_fuse == F::Frame) res.first_pass_mask = res.mask;
   std::vector<double> more{second_scale};
-  if (o_.stage1_third_scale > 0) more.push_back(o_.stage1_third_scale);
+  if (const double third = o_.stage1_third_scale_for(depth); third > 0) more.push_back(third);
   for (size_t k = 0; k < more.size(); ++k) {  // pass k + 2, resampled to the first's size
     int w2 = 0, h2 = 0;
     const std::vector<float> map = pass(more[k], &w2, &h2);

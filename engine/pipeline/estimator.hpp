@@ -59,11 +59,17 @@ struct EstimatorOptions {
   double stage1_second_scale_for(bool depth) const {
     return stage1_second_scale >= 0 ? stage1_second_scale : depth || stage1_scale_for(depth) <= 0.5 ? 0.0 : 0.5;
   }
-  // A third pass at this scale (0: none; only with a second pass), fused in as the second
-  // is (Mean: the mean of the three): the whole image and half of it still split objects
-  // over ~160 px across (held-out AR 0.026 at that size, docs/results.md, session 14) and
-  // real ones such as a 190-px bottle into its cap and body; a quarter keeps them whole.
+  // A third pass at this scale (only with a second pass), fused in as the second is (Mean:
+  // the mean of the three): the whole image and half of it still split objects over ~160 px
+  // across (held-out AR 0.09 at that size) and real ones such as a 190-px bottle into its cap
+  // and body; a quarter keeps them whole. -1: auto — half the second pass's scale for RGB
+  // (0.25), none with depth; 0: none (the default: held-out renders gained, real LM-O
+  // photos lost at every object size, docs/results.md, session 22).
   double stage1_third_scale = 0;
+  double stage1_third_scale_for(bool depth) const {
+    const double second = stage1_second_scale_for(depth);
+    return second <= 0 ? 0.0 : stage1_third_scale >= 0 ? stage1_third_scale : depth ? 0.0 : 0.5 * second;
+  }
   enum class Stage1Fuse { Max, Mean, Grow, Frame } stage1_fuse = Stage1Fuse::Max;
   float mask_threshold = 0.5f;
   // An instance's extent: the connected pixels above this around its pixels above
