@@ -235,7 +235,7 @@ CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
 run ycb_heldout80_2562x6_q6 "$OUT/synth_ycb_heldout80" --query-rotations 6
 
 # Session 22: the paper-scale default (2,562 x 6 templates answered through 6 turned crops,
-# what the rows above call 2562x6_q6, is now what no option gives) against the default it
+# what the rows above call 2562x6_q6, is now what a run with no bank option gets) against the default it
 # replaced (642 x 12 = 7,704 templates, the crop as it is) on the three held-out sets; and
 # where a fresh onboarding's time goes (osop onboard prints its parts).
 TPL=(--views 642 --inplane 12 --query-rotations 1)
@@ -245,3 +245,9 @@ TPL=()
 CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
 for ho in 80 160 80fx; do run ycb_heldout${ho}_default "$OUT/synth_ycb_heldout$ho"; done
 /usr/bin/time -v $OSOP onboard "$LMO/models/obj_000008.ply" --out "$OUT/driller_default" --force 2>&1 | tail -25
+# The third stage-1 pass (--stage1-third-scale 0.25) on the three held-out sets at the default
+# bank, then LM-O once (not adopted: docs/results.md, session 22).
+for ho in 80 160 80fx; do run ycb_heldout${ho}_third25 "$OUT/synth_ycb_heldout$ho" --stage1-third-scale 0.25; done
+CACHE=(--cache "$OUT/cache_default")
+run lmo_rgb_default "$LMO"
+run lmo_rgb_third25 "$LMO" --stage1-third-scale 0.25
