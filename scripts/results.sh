@@ -243,11 +243,11 @@ CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_642x12")
 for ho in 80 160 80fx; do run ycb_heldout${ho}_642x12 "$OUT/synth_ycb_heldout$ho"; done
 TPL=()
 CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
-for ho in 80 160 80fx; do run ycb_heldout${ho}_default "$OUT/synth_ycb_heldout$ho"; done
+for ho in 80 160 80fx; do run ycb_heldout${ho}_2562x6_default "$OUT/synth_ycb_heldout$ho"; done
 /usr/bin/time -v $OSOP onboard "$LMO/models/obj_000008.ply" --out "$OUT/driller_default" --force 2>&1 | tail -25
 # The third stage-1 pass (--stage1-third-scale 0.25) on the three held-out sets at the default
 # bank, then LM-O once (not adopted: docs/results.md, session 22).
 for ho in 80 160 80fx; do run ycb_heldout${ho}_third25 "$OUT/synth_ycb_heldout$ho" --stage1-third-scale 0.25; done
-CACHE=(--cache "$OUT/cache_default")
+CACHE=(--cache "$OUT/cache_2562x6")  # eval-stages' caches of the session-21 block
 run lmo_rgb_default "$LMO"
 run lmo_rgb_third25 "$LMO" --stage1-third-scale 0.25

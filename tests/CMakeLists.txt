@@ -218,6 +218,14 @@ add_test(NAME cli.estimate_rgb_as_depth
 add_test(NAME cli.estimate_icp_without_depth
          COMMAND ${_fail} "icp refines with the depth map"
                  $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_img} --icp --K 150,150,80,60)
+# A third stage-1 pass where there is no second, and one too small: refused before any work.
+add_test(NAME cli.estimate_third_pass_without_second
+         COMMAND ${_fail} "stage1_third_scale 0.250000 needs a second stage-1 pass"
+                 $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_img} --stage1-second-scale 0 --stage1-third-scale 0.25 --K 150,150,80,60)
+add_test(NAME cli.estimate_third_pass_too_small
+         COMMAND ${_fail} "stage1_third_scale must be -1 \\(auto\\), 0 \\(none\\) or in \\[0.05, 1\\]"
+                 $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_img} --stage1-third-scale 0.01 --K 150,150,80,60)
+set_tests_properties(cli.estimate_third_pass_without_second cli.estimate_third_pass_too_small PROPERTIES FIXTURES_REQUIRED cli_inputs)
 # A cell head asked for with weights that hold none: refused before any onboarding.
 add_test(NAME cli.estimate_cells_head_absent
          COMMAND ${_fail} "the cell head was asked for, but the weights file .* has none"
@@ -240,13 +248,13 @@ add_test(NAME cli.onboard_estimator_cache
          COMMAND $<TARGET_FILE:osop_cli> onboard ${PROJECT_SOURCE_DIR}/assets/demo/demo_object.obj --out ${CMAKE_CURRENT_BINARY_DIR}/demo_cache
                  --views 12 --inplane 1 --force)
 set_tests_properties(cli.onboard_estimator_cache PROPERTIES
-                     PASS_REGULAR_EXPRESSION "onboarded .*demo_object.obj: 12 templates \\(12 views x 1 in-plane\\) into .*demo_cache in [0-9.]+ s .*cache [0-9.]+ MB")
+                     PASS_REGULAR_EXPRESSION "onboarded .*demo_object.obj: 12 templates \\(12 views x 1 in-plane\\) into .*demo_cache in [0-9.]+ s .*cache [0-9.]+ MB\n  of which: stage-1 descriptor [0-9.]+ s, rendering [0-9.]+ s [^\n]*pretrained cells [0-9.]+ s")
 add_test(NAME cli.onboard_size_without_full_bank
          COMMAND ${_fail} "--size and --distance apply to --full-bank only" $<TARGET_FILE:osop_cli> onboard ${PROJECT_SOURCE_DIR}/assets/demo/demo_object.obj --out ${CMAKE_CURRENT_BINARY_DIR}/demo_cache
                  --size 128)
 add_test(NAME cli.runbop_clean COMMAND ${CMAKE_COMMAND} -E rm -rf ${_cli}/rb)  # a rerun starts from no CSV
 add_test(NAME cli.runbop_first
-         COMMAND $<TARGET_FILE:osop_cli> run-bop --dataset ${_cli} --out ${_cli}/rb/r.csv --views 12 --inplane 1 --max-images 1)
+         COMMAND $<TARGET_FILE:osop_cli> run-bop --dataset ${_cli} --out ${_cli}/rb/r.csv --views 12 --inplane 1 --query-rotations 1 --max-images 1)
 # ... printing a line per image (to stderr, in a log as on a terminal).
 set_tests_properties(cli.runbop_first PROPERTIES PASS_REGULAR_EXPRESSION "run-bop 1/1: scene 0 image 0, [0-9]+ objects, [0-9]+ estimates")
 set_tests_properties(cli.runbop_clean PROPERTIES FIXTURES_SETUP cli_runbop FIXTURES_REQUIRED cli_inputs)
@@ -257,7 +265,7 @@ set_tests_properties(cli.runbop_first PROPERTIES FIXTURES_SETUP cli_runbop FIXTU
 add_test(NAME cli.runbop_three_instances
          COMMAND $<TARGET_FILE:osop_cli> synth --models ${PROJECT_SOURCE_DIR}/assets/demo --out ${_cli}/three --images 1 --seed 2)
 add_test(NAME cli.runbop_one_instance
-         COMMAND $<TARGET_FILE:osop_cli> run-bop --dataset ${_cli}/three --out ${_cli}/rb/one.csv --views 42 --inplane 4 --max-instances 1)
+         COMMAND $<TARGET_FILE:osop_cli> run-bop --dataset ${_cli}/three --out ${_cli}/rb/one.csv --views 42 --inplane 4 --query-rotations 1 --max-instances 1)
 set_tests_properties(cli.runbop_three_instances PROPERTIES FIXTURES_SETUP cli_runbop_one PASS_REGULAR_EXPRESSION "with 3 object instances")
 add_test(NAME cli.runbop_detection_figures
          COMMAND python3 -c "import json,collections,sys; d=json.load(open(sys.argv[1])); assert d, 'no detections'; \
@@ -269,7 +277,7 @@ set_tests_properties(cli.runbop_one_instance PROPERTIES FIXTURES_REQUIRED "cli_r
 set_tests_properties(cli.runbop_detection_figures PROPERTIES FIXTURES_REQUIRED "cli_runbop_one" PASS_REGULAR_EXPRESSION "^ok [0-9]+")
 add_test(NAME cli.runbop_resume_other_settings
          COMMAND ${_fail} "was made with other settings"
-                 $<TARGET_FILE:osop_cli> run-bop --dataset ${_cli} --out ${_cli}/rb/r.csv --views 12 --inplane 1 --hypotheses 2)
+                 $<TARGET_FILE:osop_cli> run-bop --dataset ${_cli} --out ${_cli}/rb/r.csv --views 12 --inplane 1 --query-rotations 1 --hypotheses 2)
 add_test(NAME cli.runbop_unknown_object
          COMMAND ${_fail} "object 999 has no target"
                  $<TARGET_FILE:osop_cli> run-bop --dataset ${_cli} --out ${_cli}/rb/other.csv --views 12 --inplane 1 --objects 999)
@@ -280,7 +288,7 @@ set_tests_properties(cli.runbop_resume_other_settings cli.runbop_unknown_object 
                      PROPERTIES FIXTURES_REQUIRED "cli_inputs;cli_runbop")
 # eval-stages end to end on the one-image synthetic set, without the floor rows.
 add_test(NAME cli.eval_stages_no_floors
-         COMMAND $<TARGET_FILE:osop_cli> eval-stages --dataset ${_cli}/small_set --cache ${_cli}/es_cache --views 12 --inplane 1 --no-floors
+         COMMAND $<TARGET_FILE:osop_cli> eval-stages --dataset ${_cli}/small_set --cache ${_cli}/es_cache --views 12 --inplane 1 --query-rotations 1 --no-floors
                  --refine-view 2)
 # ... with stage 2's view refinement: the estimator's rows run it, the GT-crop rows add a refined one.
 set_tests_properties(cli.eval_stages_no_floors PROPERTIES FIXTURES_REQUIRED "cli_inputs;cli_small"

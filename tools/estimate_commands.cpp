@@ -126,6 +126,7 @@ int cmd_estimate(const EstimateArgs& a) {
   for (const auto& out : {a.out, a.vis}) check_not_an_input(out, {a.model, a.rgb, a.depth, a.camera});
   const Image8 rgb = to_rgb(read_image8(a.rgb, 3));  // a grey photo runs as grey RGB
   if (a.m.icp && a.depth.empty()) throw std::invalid_argument("--icp refines with the depth map: give --depth too");
+  check_model_args(a.m, !a.depth.empty());
   if (a.camera.empty() == a.K.empty()) throw std::runtime_error("give the intrinsics with exactly one of --camera or --K");
   const Intrinsics K = a.camera.empty() ? parse_K(a.K) : load_K(a.camera);
   pipeline::check_intrinsics(K, rgb.width, rgb.height);
@@ -159,6 +160,7 @@ int cmd_estimate(const EstimateArgs& a) {
 }
 
 int cmd_demo(const DemoArgs& a) {
+  check_model_args(a.m);
   const Stopwatch t0;
   const std::string model = assets_dir() + "/demo/demo_object.obj";
   if (!fs::exists(model)) throw std::runtime_error("the demo object '" + model + "' is missing (assets/demo)");
@@ -232,6 +234,7 @@ int cmd_demo(const DemoArgs& a) {
 }
 
 int cmd_run_bop(const RunBopArgs& a) {
+  check_model_args(a.m, a.split.depth);
   bop::SplitRunOptions so = a.split;
   vk::Context ctx;
   vk::Scheduler sched(ctx);

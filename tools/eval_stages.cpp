@@ -168,6 +168,13 @@ Summary summarise(std::vector<double> e) {
 }  // namespace
 
 int cmd_eval_stages(const EvalStagesArgs& a) {
+  {  // the settings it shares with the estimator, checked as the estimator's are (RGB)
+    ModelArgs m;
+    m.views = a.views, m.inplane = a.inplane, m.query_rotations = a.query_rotations, m.refine_view = a.refine_view;
+    m.mask_grow = a.mask_grow, m.stage1_scale = a.stage1_scale, m.stage1_second_scale = a.stage1_second_scale;
+    m.stage1_third_scale = a.stage1_third_scale, m.stage1_fuse = a.stage1_fuse;
+    check_model_args(m);
+  }
   const fs::path root(a.dataset);
   const auto targets = bop::load_targets(a.targets.empty() ? (root / "test_targets_bop19.json").string() : a.targets);
   vk::Context ctx;

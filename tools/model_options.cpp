@@ -17,7 +17,7 @@ void check_member(const char* name, const std::string& v, std::initializer_list<
 }
 }  // namespace
 
-void check_model_args(const ModelArgs& m) {
+void check_model_args(const ModelArgs& m, bool with_depth) {
   if (m.views < 1 || m.views > 100000) throw std::invalid_argument("views must be in [1, 100000], not " + std::to_string(m.views));
   if (m.inplane < 1 || m.inplane > 360) throw std::invalid_argument("inplane must be in [1, 360], not " + std::to_string(m.inplane));
   if (m.hypotheses < 0 || m.hypotheses > 100)
@@ -40,6 +40,10 @@ void check_model_args(const ModelArgs& m) {
     throw std::invalid_argument("stage1_second_scale must be -1 (auto), 0 (none) or in [0.05, 1], not " + std::to_string(m.stage1_second_scale));
   if (!(m.stage1_third_scale == -1 || m.stage1_third_scale == 0 || (m.stage1_third_scale >= 0.05 && m.stage1_third_scale <= 1)))
     throw std::invalid_argument("stage1_third_scale must be -1 (auto), 0 (none) or in [0.05, 1], not " + std::to_string(m.stage1_third_scale));
+  if (m.stage1_third_scale > 0 && estimator_options(m).stage1_second_scale_for(with_depth) <= 0)
+    throw std::invalid_argument("stage1_third_scale " + std::to_string(m.stage1_third_scale) + " needs a second stage-1 pass, and " +
+                                std::string(with_depth ? "with depth " : "") + "there is none (give stage1_second_scale; by default " +
+                                "only RGB with a first pass over half the image has one)");
   stage1_fuse(m.stage1_fuse);  // throws on a name outside its choices
   if (m.cells_input < 64 || m.cells_input > 512 || m.cells_input % 8)
     throw std::invalid_argument("cells_input must be a multiple of 8 in [64, 512] (8 x 8 cells of a stride-8 map), not " +

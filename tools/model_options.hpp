@@ -46,8 +46,10 @@ struct ModelArgs {
 };
 
 // Throws std::invalid_argument naming the setting when one has a value outside its choices
-// or range (the command line checks these too; the Python module relies on this).
-void check_model_args(const ModelArgs& m);
+// or range (the command line checks these too; the Python module relies on this), or when
+// settings contradict each other for an input with or without depth (a third stage-1 pass
+// where there is no second).
+void check_model_args(const ModelArgs& m, bool with_depth = false);
 
 // The shipped assets (weights/, pretrained/, demo/): the source tree's assets/ when it is
 // there, else an installed copy's PREFIX/share/osop/assets beside PREFIX/bin/osop.

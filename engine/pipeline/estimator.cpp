@@ -230,6 +230,7 @@ Eigen::Matrix3d in_plane_turn(double angle, const Eigen::Matrix3d& R) {
 
 int EstimatorOptions::query_rotations_for(int inplane) const {
   if (query_rotations > 0) return query_rotations;
+  if (query_rotations < 0) throw std::invalid_argument("query_rotations must be >= 0 (0: auto), not " + std::to_string(query_rotations));
   return std::clamp(int(std::lround(36.0 / std::max(1, inplane))), 1, 12);
 }
 
@@ -523,6 +524,7 @@ void Estimator::refine_view_of(Estimate& best, const std::vector<float>& query, 
   const Stopwatch t;
   ViewRefineOptions vo;
   vo.rounds = o_.view_refine_rounds;
+  vo.inplane_divisions = o_.query_rotations_for(obj.bank.options.inplane);
   const RefinedView rv = refine_view(n_, obj, query, obj.bank.views[size_t(best.template_index)], vo);
   if (rv.similarity > rv.start_similarity) {
     const pose::PoseResult r = place_template(rv.maps, best, patch, K, nullptr);

@@ -73,7 +73,8 @@ struct ObjectModel {
   double onboard_seconds = 0;
   // Where a fresh onboarding's time went (0 for what came from the cache): the stage-1
   // descriptor, rendering the templates' maps for the cells, and the pretrained network on
-  // them; the rest of onboard_seconds is the mesh, coverage, quantizing and saving.
+  // them; the rest of onboard_seconds is the mesh, coverage, quantizing and saving, and with
+  // the trained stage 2 (ObjectOptions::trained_stage2) its whole-bank render and vectors.
   struct OnboardTimes {
     double descriptor = 0, render = 0, cells = 0;
   } onboard_times;

@@ -45,7 +45,7 @@ RefinedView refine_view(Networks& n, const ObjectModel& obj, const std::vector<f
   };
   const TemplateViewOptions& vo = obj.bank.options;
   const double deg = M_PI / 180.0;
-  double step_out = o.first_step * view_spacing_deg(vo.views) * deg, step_in = o.first_step * 360.0 / std::max(1, vo.inplane) * deg;
+  double step_out = o.first_step * view_spacing_deg(vo.views) * deg, step_in = o.first_step * 360.0 / std::max(1, vo.inplane) / std::max(1, o.inplane_divisions) * deg;
   RefinedView best;
   best.view = start;
   {

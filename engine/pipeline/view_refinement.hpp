@@ -18,6 +18,9 @@ namespace osop::pipeline {
 struct ViewRefineOptions {
   int rounds = 0;             // 0: off. Each round renders and describes six views
   double first_step = 0.5;    // of the bank's spacing (view_spacing_deg out of plane, 360 / inplane in-plane)
+  // The in-plane spacing's divisions already searched by stage 2's turned crops
+  // (EstimatorOptions::query_rotations_for): in-plane steps start at 360 / inplane / this.
+  int inplane_divisions = 1;
 };
 
 struct RefinedView {

@@ -127,6 +127,10 @@ def test_bad_settings_raise_value_error(networks):
         osop.Estimator(networks, query_rotations=-1)  # 0 is auto
     with pytest.raises(ValueError, match="query_rotations"):
         osop.Estimator(networks, query_rotations=13)
+    with pytest.raises(ValueError, match="stage1_third_scale"):
+        osop.Estimator(networks, stage1_third_scale=-0.5)  # -1 is auto, 0 none
+    with pytest.raises(ValueError, match="needs a second stage-1 pass"):
+        osop.Estimator(networks, stage1_second_scale=0, stage1_third_scale=0.25)
 
 
 def test_icp_without_depth_is_refused(networks, small_object):

@@ -21,13 +21,15 @@ int main(int argc, char** argv) {
     // The trained networks and the pretrained extractor (stage 2's cells).
     osop::pipeline::Networks nets(ctx, sched, OSOP_ASSETS "/weights/osop.safetensors",
                                   OSOP_ASSETS "/pretrained/mobilenet_v2_imagenet.safetensors");
-    osop::pipeline::ObjectOptions oo;      // templates: 642 views x 12 in-plane unless given
-    oo.onboard.views.views = argc == 9 ? std::atoi(argv[7]) : 642;
-    oo.onboard.views.inplane = argc == 9 ? std::atoi(argv[8]) : 12;
+    osop::pipeline::ObjectOptions oo;      // templates: 2,562 views x 6 in-plane (osop's default) unless given
+    oo.onboard.views.views = argc == 9 ? std::atoi(argv[7]) : 2562;
+    oo.onboard.views.inplane = argc == 9 ? std::atoi(argv[8]) : 6;
     oo.onboard.views.size = 64;
     oo.cache_dir = std::string(argv[1]) + ".osop";  // onboarding is cached
     const osop::pipeline::ObjectModel object = osop::pipeline::load_object(nets, argv[1], oo);
-    osop::pipeline::Estimator estimator(nets);  // EstimatorOptions: hypotheses, ICP, ...
+    osop::pipeline::EstimatorOptions eo;   // hypotheses, ICP, ...
+    eo.query_rotations = 0;                // stage 2 turns the crop until the in-plane step is 10 deg, as osop estimate does
+    osop::pipeline::Estimator estimator(nets, eo);
     const osop::Image8 rgb = osop::read_image8(argv[2], 3);
     const osop::Intrinsics K{std::atof(argv[3]), std::atof(argv[4]), std::atof(argv[5]), std::atof(argv[6])};
     for (const auto& e : estimator.estimate(rgb, K, /*depth_mm=*/nullptr, object).estimates)

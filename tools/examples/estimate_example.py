@@ -12,7 +12,7 @@ import osop
 
 lmo = pathlib.Path(sys.argv[1] if len(sys.argv) > 1 else "../shared/data/lmo")
 out = sys.argv[2] if len(sys.argv) > 2 else "driller_overlay.png"
-views, inplane = (int(sys.argv[3]), int(sys.argv[4])) if len(sys.argv) > 4 else (642, 12)
+views, inplane = (int(sys.argv[3]), int(sys.argv[4])) if len(sys.argv) > 4 else (2562, 6)  # the default bank
 scene = lmo / "test" / "000002"
 
 device = osop.Device()                      # lavapipe here; a GPU where there is one
