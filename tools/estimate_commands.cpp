@@ -241,7 +241,8 @@ int cmd_run_bop(const RunBopArgs& a) {
   const auto nets_ptr = make_networks(ctx, sched, a.m);
   pipeline::Networks& nets = *nets_ptr;
   // What the results depend on: a resumed run must match (bop::SplitRunOptions::settings).
-  const int query_rotations = estimator_options(a.m).query_rotations_for(a.m.inplane);
+  const pipeline::EstimatorOptions eo = estimator_options(a.m);
+  const int query_rotations = eo.query_rotations_for(a.m.inplane);
   so.settings = "weights=" + std::to_string(nets.weights_hash) + "\nviews=" + std::to_string(a.m.views) + "x" + std::to_string(a.m.inplane) +
                 "\nhypotheses=" + std::to_string(a.m.hypotheses) + "\nicp=" + std::to_string(a.m.icp) + "\nstage1=" +
                 (nets.stage1.features() == nets::Stage1Features::Pretrained ? "pretrained" : "scratch") + "\nstage2=" + a.m.stage2 +
@@ -257,7 +258,7 @@ int cmd_run_bop(const RunBopArgs& a) {
                   for (double x : a.m.crop_scales) c += std::to_string(x) + " ";
                   return c;
                 }();
-  pipeline::Estimator est(nets, estimator_options(a.m));
+  pipeline::Estimator est(nets, eo);
   std::map<int, std::unique_ptr<pipeline::ObjectModel>> objects;
   const std::string cache = a.cache.empty() ? (fs::path(so.out).parent_path() / "osop-cache").string() : a.cache;
   pipeline::StageTimes sum;  // over every (image, object) estimate of this invocation
