@@ -6,7 +6,8 @@
 # sessions before it were made at --stage1-scale 0.5 (OSOP_STAGE1_SCALE=0.5 adds that to
 # every run below). Since session 14 RGB adds a second stage-1 pass at half the image, fused
 # by the maximum; the rows before it had none (OSOP_STAGE1_SECOND=0 adds
-# --stage1-second-scale 0 to every run below).
+# --stage1-second-scale 0 to every run below). Since session 23 each instance is cropped again where its pose puts
+# the model (--reframe, auto): the rows before the session-23 block pin --reframe 0 (RF).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-results-run}
@@ -17,6 +18,7 @@ mkdir -p "$OUT"
 # session 22 the default --query-rotations 0 (auto) would turn 12-in-plane crops 3 times.
 TPL=(--views 162 --inplane 12 --query-rotations 1)
 CACHE=(--cache "$OUT/cache")
+RF=(--reframe 0)
 
 # Synthetic RGB-D scenes of the LM-O models (rendered by osop, photo backgrounds).
 if [ ! -d "$OUT/synth_lmo" ]; then
@@ -31,7 +33,7 @@ run() {  # name dataset extra-args...   (TARGETS=file: only those targets)
   local T=(); [ -n "${TARGETS:-}" ] && T=(--targets "$TARGETS")
   local S=(); [ -n "${OSOP_STAGE1_SCALE:-}" ] && S=(--stage1-scale "$OSOP_STAGE1_SCALE")
   [ -n "${OSOP_STAGE1_SECOND:-}" ] && S+=(--stage1-second-scale "$OSOP_STAGE1_SECOND")
-  $OSOP run-bop --dataset "$data" --out "$OUT/$name.csv" "${CACHE[@]}" "${TPL[@]}" "${T[@]}" "${S[@]}" "$@"
+  $OSOP run-bop --dataset "$data" --out "$OUT/$name.csv" "${CACHE[@]}" "${TPL[@]}" "${RF[@]}" "${T[@]}" "${S[@]}" "$@"
   $OSOP eval --dataset "$data" --results "$OUT/$name.csv" --detections "$OUT/$name.csv.detections.json" "${T[@]}" > "$OUT/$name.eval.txt"
   $OSOP eval --dataset "$data" --results "$OUT/$name.csv" --json "${T[@]}" > "$OUT/$name.eval.json"
   echo "== $name"; cat "$OUT/$name.eval.txt"
@@ -59,11 +61,11 @@ run synth_rgbd_kabsch_hyp25_icp "$OUT/synth_lmo" --depth --hypotheses 25 --icp  
 
 # Held-out stage metrics (GT-fed), real LM-O and synthetic; then textured renders of six
 # YCB training objects (the evidence stage 2's default was chosen on, docs/networks.md).
-$OSOP eval-stages --dataset "$LMO" "${CACHE[@]}" "${TPL[@]}" | tee "$OUT/stages_lmo.txt"
+$OSOP eval-stages "${RF[@]}" --dataset "$LMO" "${CACHE[@]}" "${TPL[@]}" | tee "$OUT/stages_lmo.txt"
 # Session 15: the same with stage 1's whole-image pass alone (session 13's default), to see
 # per stage what the second pass does on real photos (docs/results.md, session 15).
-$OSOP eval-stages --dataset "$LMO" "${CACHE[@]}" "${TPL[@]}" --stage1-second-scale 0 | tee "$OUT/stages_lmo_one_pass.txt"
-$OSOP eval-stages --dataset "$OUT/synth_lmo" "${CACHE[@]}" "${TPL[@]}" | tee "$OUT/stages_synth.txt"
+$OSOP eval-stages "${RF[@]}" --dataset "$LMO" "${CACHE[@]}" "${TPL[@]}" --stage1-second-scale 0 | tee "$OUT/stages_lmo_one_pass.txt"
+$OSOP eval-stages "${RF[@]}" --dataset "$OUT/synth_lmo" "${CACHE[@]}" "${TPL[@]}" | tee "$OUT/stages_synth.txt"
 if [ ! -d "$OUT/synth_ycb" ]; then
   mkdir -p "$OUT/ycb6"
   for o in 011_banana 037_scissors 050_medium_clamp 072-c_toy_airplane 033_spatula 051_large_clamp; do
@@ -71,7 +73,7 @@ if [ ! -d "$OUT/synth_ycb" ]; then
   done
   $OSOP synth --models "$OUT/ycb6" --out "$OUT/synth_ycb" --scenes 1 --images 15 --objects 3 --units m --seed 3
 fi
-$OSOP eval-stages --dataset "$OUT/synth_ycb" --from-source --source-units m --cache "$OUT/cache_ycb" "${TPL[@]}" | tee "$OUT/stages_ycb.txt"
+$OSOP eval-stages "${RF[@]}" --dataset "$OUT/synth_ycb" --from-source --source-units m --cache "$OUT/cache_ycb" "${TPL[@]}" | tee "$OUT/stages_ycb.txt"
 
 # Stage 1's selection evidence: synthetic scenes of the three YCB objects the trainer held
 # out (028_skillet_lid, 044_flat_screwdriver, 062_dice; never trained on), per stage 1.
@@ -83,7 +85,7 @@ if [ ! -d "$OUT/synth_ycb_heldout" ]; then
     --backgrounds /usr/share/backgrounds
 fi
 for s1 in pretrained scratch; do
-  $OSOP eval-stages --dataset "$OUT/synth_ycb_heldout" --from-source --source-units m --cache "$OUT/cache_ycb_heldout" "${TPL[@]}" \
+  $OSOP eval-stages "${RF[@]}" --dataset "$OUT/synth_ycb_heldout" --from-source --source-units m --cache "$OUT/cache_ycb_heldout" "${TPL[@]}" \
     --stage1 $s1 | tee "$OUT/stages_ycb_heldout_$s1.txt"
 done
 
@@ -95,7 +97,7 @@ if [ ! -d "$OUT/synth_ycb_heldout80" ]; then
     --backgrounds /usr/share/backgrounds
 fi
 HO=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout80")
-$OSOP eval-stages --dataset "$OUT/synth_ycb_heldout80" "${HO[@]}" "${TPL[@]}" | tee "$OUT/stages_ycb_heldout80.txt"
+$OSOP eval-stages "${RF[@]}" --dataset "$OUT/synth_ycb_heldout80" "${HO[@]}" "${TPL[@]}" | tee "$OUT/stages_ycb_heldout80.txt"
 CACHE=("${HO[@]}")
 run ycb_heldout80_rgb_pnp "$OUT/synth_ycb_heldout80"
 run ycb_heldout80_rgb_pnp_hyp5 "$OUT/synth_ycb_heldout80" --hypotheses 5
@@ -114,7 +116,7 @@ if [ ! -d "$OUT/synth_ycb_heldout80fx" ]; then  # a camera's look and more occlu
 fi
 for w in none template; do
   for ho in 80 80fx; do
-    $OSOP eval-stages --dataset "$OUT/synth_ycb_heldout$ho" "${HO[@]}" "${TPL[@]}" --cells-weight $w | tee "$OUT/stages_ycb_heldout${ho}_$w.txt"
+    $OSOP eval-stages "${RF[@]}" --dataset "$OUT/synth_ycb_heldout$ho" "${HO[@]}" "${TPL[@]}" --cells-weight $w | tee "$OUT/stages_ycb_heldout${ho}_$w.txt"
   done
 done
 for ho in 80 160 80fx; do
@@ -126,7 +128,7 @@ for ho in 80 160 80fx; do
 done
 CACHE=(--cache "$OUT/cache")
 for w in none template; do
-  $OSOP eval-stages --dataset "$LMO" "${CACHE[@]}" "${TPL[@]}" --cells-weight $w | tee "$OUT/stages_lmo_$w.txt"
+  $OSOP eval-stages "${RF[@]}" --dataset "$LMO" "${CACHE[@]}" "${TPL[@]}" --cells-weight $w | tee "$OUT/stages_lmo_$w.txt"
 done
 run lmo_rgb_s7 "$LMO" --cells-weight none --rgb-pose matches
 run lmo_rgb_weighted "$LMO" --cells-weight template --rgb-pose matches
@@ -225,11 +227,11 @@ run lmo_rgb_642x36_two_frame "$LMO" --stage1-fuse frame
 # eight objects), and the held-out 80 renders end to end against the 642 x 36 rows above.
 /usr/bin/time -v $OSOP onboard "$LMO/models/obj_000008.ply" --views 2562 --inplane 6 --out "$OUT/driller_2562x6" 2>&1 | tail -25
 for q in 1 6; do
-  $OSOP eval-stages --dataset "$LMO" --objects 8 --views 2562 --inplane 6 --query-rotations $q --cache "$OUT/cache_2562x6" --no-floors \
+  $OSOP eval-stages "${RF[@]}" --dataset "$LMO" --objects 8 --views 2562 --inplane 6 --query-rotations $q --cache "$OUT/cache_2562x6" --no-floors \
     | tee "$OUT/stages_lmo_driller_2562x6_q$q.txt"
 done
-$OSOP eval-stages --dataset "$LMO" --objects 8 --views 2562 --inplane 36 --cache "$OUT/cache_2562x36" --no-floors | tee "$OUT/stages_lmo_driller_2562x36.txt"
-$OSOP eval-stages --dataset "$LMO" --views 2562 --inplane 6 --query-rotations 6 --cache "$OUT/cache_2562x6" --no-floors | tee "$OUT/stages_lmo_2562x6_q6.txt"
+$OSOP eval-stages "${RF[@]}" --dataset "$LMO" --objects 8 --views 2562 --inplane 36 --cache "$OUT/cache_2562x36" --no-floors | tee "$OUT/stages_lmo_driller_2562x36.txt"
+$OSOP eval-stages "${RF[@]}" --dataset "$LMO" --views 2562 --inplane 6 --query-rotations 6 --cache "$OUT/cache_2562x6" --no-floors | tee "$OUT/stages_lmo_2562x6_q6.txt"
 TPL=(--views 2562 --inplane 6)
 CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
 run ycb_heldout80_2562x6_q6 "$OUT/synth_ycb_heldout80" --query-rotations 6
@@ -251,3 +253,34 @@ for ho in 80 160 80fx; do run ycb_heldout${ho}_third25 "$OUT/synth_ycb_heldout$h
 CACHE=(--cache "$OUT/cache_2562x6")  # eval-stages' caches of the session-21 block
 run lmo_rgb_default "$LMO"
 run lmo_rgb_third25 "$LMO" --stage1-third-scale 0.25
+
+# Session 23: each instance cropped again where its pose puts the model (--reframe 1; auto,
+# the default now, is one round except where depth verifies several hypotheses or ICP) on
+# the three held-out sets (RGB) and the 80 and 160 sets (RGB-D), then LM-O once; a crowded
+# held-out set (10 objects an image, the 3 held-out objects among 9 training-object
+# distractors) as a proxy for LM-O's clutter.
+RF=()
+CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
+for ho in 80 160 80fx; do run ycb_heldout${ho}_reframe1 "$OUT/synth_ycb_heldout$ho" --reframe 1; done
+for ho in 80 160; do
+  run ycb_heldout${ho}_rgbd_reframe0 "$OUT/synth_ycb_heldout$ho" --depth --reframe 0
+  run ycb_heldout${ho}_rgbd_reframe1 "$OUT/synth_ycb_heldout$ho" --depth --reframe 1
+done
+for rf in 0 1; do run ycb_heldout80_rgbd_h25_icp_reframe$rf "$OUT/synth_ycb_heldout80" --depth --hypotheses 25 --icp --reframe $rf; done
+if [ ! -d "$OUT/synth_ycb_crowd80" ]; then
+  mkdir -p "$OUT/ycb_crowd"
+  i=0; for o in 028_skillet_lid 044_flat_screwdriver 062_dice; do  # sorted first: object ids 1-3, as the held-out sets'
+    l=$(printf "\\x$(printf %x $((97 + i)))"); mkdir -p "$OUT/ycb_crowd/00${l}_$o"; cp ../shared/data/ycb/$o/* "$OUT/ycb_crowd/00${l}_$o/"; i=$((i + 1))
+  done
+  for o in 011_banana 013_apple 030_fork 037_scissors 050_medium_clamp 056_tennis_ball 061_foam_brick 072-c_toy_airplane 077_rubiks_cube; do
+    mkdir -p "$OUT/ycb_crowd/$o"; cp ../shared/data/ycb/$o/* "$OUT/ycb_crowd/$o/"
+  done
+  $OSOP synth --models "$OUT/ycb_crowd" --out "$OUT/synth_ycb_crowd80" --scenes 4 --images 20 --objects 10 --units m --seed 23 \
+    --backgrounds /usr/share/backgrounds --camera-effects
+  python3 -c "import json,sys; d=sys.argv[1]; json.dump([t for t in json.load(open(d+'/test_targets_bop19.json')) if t['obj_id'] <= 3], open(d+'/targets_heldout.json','w'))" "$OUT/synth_ycb_crowd80"
+fi
+TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_reframe0 "$OUT/synth_ycb_crowd80" --reframe 0
+TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_third25 "$OUT/synth_ycb_crowd80" --reframe 0 --stage1-third-scale 0.25
+TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_reframe1 "$OUT/synth_ycb_crowd80" --reframe 1
+CACHE=(--cache "$OUT/cache_2562x6")
+run lmo_rgb_reframe1 "$LMO" --reframe 1

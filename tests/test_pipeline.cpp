@@ -502,6 +502,21 @@ TEST(EstimatorOptionsTest, AutoQueryRotationsBringTheInPlaneStepToTenDegrees) {
   EXPECT_EQ(o.query_rotations_for(36), 2);
 }
 
+TEST(EstimatorOptionsTest, AutoReframingIsOneRoundExceptWhereDepthVerifies) {
+  pipeline::EstimatorOptions o;
+  ASSERT_EQ(o.reframe_rounds, -1);  // auto
+  EXPECT_EQ(o.reframe_rounds_for(false), 1);
+  EXPECT_EQ(o.reframe_rounds_for(true), 1);  // one Kabsch hypothesis, unverified
+  o.hypotheses = 25;
+  EXPECT_EQ(o.reframe_rounds_for(true), 0);
+  EXPECT_EQ(o.reframe_rounds_for(false), 1);  // RGB hypotheses are no depth verification
+  o.hypotheses = 1, o.icp = true;
+  EXPECT_EQ(o.reframe_rounds_for(true), 0);
+  o.reframe_rounds = 2;
+  EXPECT_EQ(o.reframe_rounds_for(true), 2);
+  EXPECT_EQ(o.reframe_rounds_for(false), 2);
+}
+
 // Stage 2's turned crops (EstimatorOptions::query_rotations): an object spun about the
 // optical axis halfway between two of the bank's in-plane rotations (60 deg apart) is
 // matched 30 deg off by the crop as it is, and within a few degrees by the crops turned in
@@ -534,6 +549,7 @@ TEST_F(PipelineTest, TurnedCropsFindAnInPlaneRotationBetweenTheBanksTemplates) {
     for (int q : {1, 6}) {
       pipeline::EstimatorOptions eo;
       eo.query_rotations = q;
+      eo.reframe_rounds = 0;  // stage 1's crops, as they are turned
       pipeline::Estimator est(nets, eo);
       const std::vector<double> angles = est.query_angles(obj);
       ASSERT_EQ(angles.size(), size_t(q));
@@ -618,6 +634,73 @@ TEST_F(PipelineTest, TemplatePoseInACropWithTheTemplatesCameraIsTheTemplatesPose
     }
   }
   EXPECT_THROW(pipeline::template_pose(bank, int(bank.count()), pipeline::Crop{}, bank.views[0].camera), std::out_of_range);
+}
+
+// pose_crop frames a pose as the bank frames its templates: in an image whose crop camera
+// for (x0, y0, scale) is a template's camera, the template's own pose gives back that crop;
+// a model behind the camera gives none.
+TEST_F(PipelineTest, PoseCropOfATemplatesPoseIsItsCrop) {
+  const pipeline::ObjectOptions oo = tiny_bank();
+  const Mesh mesh = load_mesh(kDemo, oo.onboard.mesh);
+  const TemplateBank bank = onboard_views(mesh, kDemo, oo.onboard);
+  ASSERT_EQ(bank.options.framing, TemplateViewOptions::Framing::BoundingBox);
+  for (int ti : {0, 5, 11}) {
+    const TemplateView& v = bank.views[size_t(ti)];
+    const Intrinsics& C = v.camera;
+    for (const auto& [x0, y0, scale] : {std::tuple{0.0, 0.0, 1.0}, std::tuple{100.0, 37.0, 0.5}, std::tuple{12.5, 3.0, 0.25}}) {
+      const Intrinsics K{C.fx / scale, C.fy / scale, (C.cx + 0.5) / scale - 0.5 + x0, (C.cy + 0.5) / scale - 0.5 + y0};
+      const std::optional<pipeline::Crop> c = pipeline::pose_crop(mesh, v.pose, K, 0.0, bank.options.crop_fill, 1.0, 64, 1 << 30);
+      ASSERT_TRUE(c.has_value());
+      EXPECT_NEAR(c->x0, x0, 0.01 / scale) << "template " << ti << ", scale " << scale;
+      EXPECT_NEAR(c->y0, y0, 0.01 / scale) << "template " << ti << ", scale " << scale;
+      EXPECT_NEAR(c->scale, scale, 1e-4 * scale) << "template " << ti;
+      EXPECT_EQ(c->size, 64);
+      // Turned, it frames the same object about the same centre in its own axes.
+      const std::optional<pipeline::Crop> t = pipeline::pose_crop(mesh, v.pose, K, 0.5, bank.options.crop_fill, 1.0, 64, 1 << 30);
+      ASSERT_TRUE(t.has_value());
+      EXPECT_DOUBLE_EQ(t->angle, 0.5);
+      EXPECT_LT((t->centre() - c->centre()).norm(), 0.25 * 64 / scale) << "template " << ti;
+    }
+  }
+  Pose behind = bank.views[0].pose;
+  behind.t.z() = -behind.t.z();
+  EXPECT_FALSE(pipeline::pose_crop(mesh, behind, bank.views[0].camera, 0.0, 0.8, 1.0, 64).has_value());
+}
+
+// Reframing keeps a new crop's pose only where its fit beats the first crop's: every
+// instance scores at least as well with it as without, RGB and RGB-D, and where it changed
+// an instance's crop, the new one is not stage 1's.
+TEST_F(PipelineTest, ReframingKeepsAPoseOnlyWhereItsFitIsBetter) {
+  if (!fs::exists(kWeights) || !fs::exists(kPretrained)) GTEST_SKIP() << "no weights";
+  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
+  pipeline::ObjectOptions oo = tiny_bank();
+  oo.onboard.views.views = 42, oo.onboard.views.inplane = 6;
+  oo.cells_template_masked = true;
+  const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, oo);
+  const ObjectScene scene = tilted_scene(obj, 5.0);
+  int changed = 0;
+  for (const bool with_depth : {false, true}) {
+    pipeline::EstimatorOptions eo;
+    eo.max_instances = 3;
+    eo.reframe_rounds = 0;
+    const pipeline::EstimateResult plain = pipeline::Estimator(nets, eo).estimate(scene.rgb, kK, with_depth ? &scene.depth : nullptr, obj);
+    eo.reframe_rounds = 2;
+    pipeline::Estimator est(nets, eo);
+    const pipeline::EstimateResult again = est.estimate(scene.rgb, kK, with_depth ? &scene.depth : nullptr, obj);
+    ASSERT_FALSE(plain.estimates.empty());
+    ASSERT_EQ(again.estimates.size(), plain.estimates.size()) << "reframing finds the same instances";
+    for (const pipeline::Estimate& a : again.estimates) {
+      const auto p = std::find_if(plain.estimates.begin(), plain.estimates.end(), [&](const pipeline::Estimate& e) { return e.stage1_rank == a.stage1_rank; });
+      ASSERT_NE(p, plain.estimates.end());
+      EXPECT_GE(a.score, p->score - 1e-9) << (with_depth ? "RGB-D" : "RGB") << ", stage-1 component " << a.stage1_rank;
+      const pipeline::Estimator::InstanceCrop first = est.instance_crop(scene.rgb, again, a, a.crop.angle);
+      if ((first.crop.centre() - a.crop.centre()).norm() > 1e-6 || std::abs(first.crop.scale - a.crop.scale) > 1e-9) {
+        ++changed;
+        EXPECT_GT(a.score, p->score) << "a crop replaced without a better fit";
+      }
+    }
+  }
+  EXPECT_GE(changed, 1) << "no instance was reframed: the case tests nothing";
 }
 
 TEST_F(PipelineTest, FeatureCacheFollowsTheTemplatesFraming) {

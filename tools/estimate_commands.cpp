@@ -253,6 +253,7 @@ int cmd_run_bop(const RunBopArgs& a) {
                 (a.m.max_instances != ModelArgs{}.max_instances ? "\nmax_instances=" + std::to_string(a.m.max_instances) : "") +
                 (a.m.mask_threshold != ModelArgs{}.mask_threshold ? "\nmask_threshold=" + std::to_string(a.m.mask_threshold) : "") + (a.from_source ? "\nmodels=source " + a.source_units : "") +
                 (a.m.refine_view ? "\nrefine_view=" + std::to_string(a.m.refine_view) : "") +
+                (eo.reframe_rounds_for(a.split.depth) ? "\nreframe=" + std::to_string(eo.reframe_rounds_for(a.split.depth)) : "") +
                 (query_rotations > 1 ? "\nquery_rotations=" + std::to_string(query_rotations) : "") + "\nrgb_verify=" + a.m.rgb_verify + "\nrgb_pose=" + a.m.rgb_pose + "\nstage3=" + a.m.stage3 + " align=" + a.m.align + "\ncrop_scales=" + [&] {
                   std::string c;
                   for (double x : a.m.crop_scales) c += std::to_string(x) + " ";

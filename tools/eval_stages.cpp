@@ -171,6 +171,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
   {  // the settings it shares with the estimator, checked as the estimator's are (RGB)
     ModelArgs m;
     m.views = a.views, m.inplane = a.inplane, m.query_rotations = a.query_rotations, m.refine_view = a.refine_view;
+    m.reframe = a.reframe;
     m.mask_grow = a.mask_grow, m.stage1_scale = a.stage1_scale, m.stage1_second_scale = a.stage1_second_scale;
     m.stage1_third_scale = a.stage1_third_scale, m.stage1_fuse = a.stage1_fuse;
     check_model_args(m);
@@ -318,6 +319,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
     as_run.stage1_fuse = stage1_fuse(a.stage1_fuse);
     as_run.cells_masked = !a.cells_unmasked;
     as_run.view_refine_rounds = a.refine_view;
+    as_run.reframe_rounds = a.reframe;
     as_run.query_rotations = a.query_rotations;
     pipeline::Estimator est_default(nets, as_run);
     as_run.cells_masked = false;
@@ -559,9 +561,15 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
               100 * under15, a.framing.c_str());
   {
     const Summary s1 = summarise(stage1_crop_errors);
-    std::printf("stage 2  the estimator's own (cells on stage 1's crop and mask): %zu of %d instances detected (box IoU >= 0.5), "
+    char reframed[128] = "";
+    pipeline::EstimatorOptions rounds;
+    rounds.reframe_rounds = a.reframe;
+    if (const int n = rounds.reframe_rounds_for(false); n > 0)
+      std::snprintf(reframed, sizeof reframed, ", framed again by its pose up to %d round%s; so are the side-ratio and mask rows", n,
+                    n > 1 ? "s" : "");
+    std::printf("stage 2  the estimator's own (cells on stage 1's crop and mask%s): %zu of %d instances detected (box IoU >= 0.5), "
                 "their template's error median %.1f deg, %.1f %% < 15, %.1f %% < 30\n",
-                stage1_crop_errors.size(), done, s1.median, s1.under15, s1.under30);
+                reframed, stage1_crop_errors.size(), done, s1.median, s1.under15, s1.under30);
     const auto row = [](const char* what, const std::vector<double>& e) {
       const Summary s = summarise(e);
       std::printf("           %-44s %6.1f / %5.1f / %5.1f\n", what, s.median, s.under15, s.under30);

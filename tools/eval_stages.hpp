@@ -39,6 +39,7 @@ struct EvalStagesArgs {
   // Stage 2's view refinement (the estimator's --refine-view): rounds, 0 off. On, the
   // estimator's own rows use it and the GT-crop rows are printed refined as well.
   int refine_view = 0;
+  int reframe = pipeline::EstimatorOptions{}.reframe_rounds;  // the estimator's reframe rounds (its --reframe)
   // Stage 2's turned crops (the estimator's --query-rotations): the estimator's own rows and
   // the GT-crop rows use them. 0: auto, as the estimator (EstimatorOptions::query_rotations_for).
   int query_rotations = ModelArgs{}.query_rotations;

@@ -221,6 +221,9 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
   c->add_option("--refine-view", m.refine_view, "RGB template poses: rounds of refining stage 2's template off the bank's grid "
                 "(six views rendered a round, the steps halved; 0: off)")
       ->capture_default_str()->check(CLI::Range(0, 8));
+  c->add_option("--reframe", m.reframe, "rounds of cropping each instance again where its pose puts the model (as the templates "
+                "are framed) and estimating again, kept while the fit improves (-1: auto, one round but none where depth verifies several hypotheses or ICP; 0: off)")
+      ->capture_default_str()->check(CLI::Range(-1, 4));
   c->add_option("--query-rotations", m.query_rotations, "stage 2 also matches the crop turned by 1 .. N-1 N-ths of the bank's "
                 "in-plane step, the best kept: --inplane 6 --query-rotations 6 answers as 36 in-plane templates for the onboarding "
                 "cost of 6; 0: auto, as many as make the step 10 deg (6 for --inplane 6, 1 for 36)")
@@ -326,6 +329,8 @@ Command add_eval_stages(CLI::App& app) {
   c->add_flag("--stage3-no-align", a->stage3_no_align, "the untrained stage 3 without its alignment: each pixel searches --stage3-radius");
   c->add_option("--refine-view", a->refine_view, "stage 2's view refinement (the estimator's --refine-view), rounds; 0: off")
       ->capture_default_str()->check(CLI::Range(0, 8));
+  c->add_option("--reframe", a->reframe, "the estimator's --reframe (each instance cropped again where its pose puts the model), rounds (-1: auto, one round for RGB; 0: off)")
+      ->capture_default_str()->check(CLI::Range(-1, 4));
   c->add_option("--query-rotations", a->query_rotations, "stage 2's turned crops per bank in-plane step (the estimator's --query-rotations; 0: auto)")
       ->capture_default_str()->check(CLI::Range(0, 12));
   c->add_flag("--no-floors", a->no_floors, "skip the stage-2 floor rows (raw pixels, HOG, untrained cells: each describes every template again)");

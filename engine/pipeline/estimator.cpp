@@ -224,6 +224,20 @@ std::vector<uint8_t> instance_mask(const EstimateResult& r, const Estimate& e, i
   return m;
 }
 
+std::optional<Crop> pose_crop(const Mesh& mesh, const Pose& pose, const Intrinsics& K, double angle, double fill, double min_side, int size,
+                              int max_points) {
+  const auto& v = mesh.positions;
+  const size_t step = std::max<size_t>(1, v.size() / size_t(std::max(1, max_points)));
+  std::vector<Eigen::Vector2d> pts;
+  for (size_t i = 0; i < v.size(); i += step) {
+    const Eigen::Vector3d X = pose.R * v[i].cast<double>() + pose.t;
+    if (!(X.z() > 1e-3)) return std::nullopt;
+    pts.push_back(K.project(X));
+  }
+  if (pts.empty()) return std::nullopt;
+  return turned_crop(pts, angle, fill, min_side, size);
+}
+
 Eigen::Matrix3d in_plane_turn(double angle, const Eigen::Matrix3d& R) {
   return Eigen::AngleAxisd(angle, Eigen::Vector3d::UnitZ()).toRotationMatrix() * R;
 }
@@ -281,6 +295,14 @@ class Estimator::Verifier {
                     int(std::ceil((crop.x0 + side) * sx)), int(std::ceil((crop.y0 + side) * sy)));
   }
 
+  // The model's silhouette at the pose (1 on it, 0 elsewhere), w x h.
+  std::vector<float> silhouette(const Pose& p, const Intrinsics& K, int w, int h) {
+    const RenderOutput out = render(p, K, w, h);
+    std::vector<float> m(out.depth.size());
+    for (size_t i = 0; i < m.size(); ++i) m[i] = out.depth[i] > 0 ? 1.0f : 0.0f;
+    return m;
+  }
+
  private:
   RenderOutput render(const Pose& p, const Intrinsics& K, int w, int h) {
     if (!raster_) raster_ = std::make_unique<Rasterizer>(n_.ctx, n_.sched), id_ = raster_->add_mesh(mesh_);
@@ -299,6 +321,13 @@ class Estimator::Verifier {
 struct Estimator::Instance {
   Estimate estimate;          // bbox, crop, crop_mask and stage1_score filled in
   Image8 patch;               // the 64 x 64 crop
+};
+
+struct Estimator::Solved {
+  Instance instance;         // the crop stage 2 chose
+  std::vector<float> query;  // its pretrained cells as compared (view refinement)
+  std::vector<Fit> fits;     // best first, never empty
+  bool verified = false;     // the fits' scores come from verification
 };
 
 double soft_iou(const std::vector<float>& depth, const std::vector<float>& map, int w, int h, int x0, int y0, int x1, int y1) {
@@ -389,6 +418,19 @@ Component Estimator::first_pass_part(const Component& c, const EstimateResult& r
   return p;
 }
 
+namespace {
+// Stage-1 map `map`'s pixels `indices` (one component), 0 elsewhere, sampled into `crop`
+// (x_map = (x + 0.5) / sx - 0.5): other instances' pixels do not describe this one.
+std::vector<float> component_crop_mask(const std::vector<int>& indices, const std::vector<float>& map, const EstimateResult& res, const Crop& crop,
+                                       double sx, double sy) {
+  Crop cm = crop;
+  cm.x0 = crop.x0 / sx, cm.y0 = crop.y0 / sy, cm.scale = crop.scale * sx;
+  std::vector<float> only(map.size(), 0.0f);
+  for (int i : indices) only[size_t(i)] = map[size_t(i)];
+  return sample_crop(only, res.mask_width, res.mask_height, cm);
+}
+}  // namespace
+
 // A component's square crop (side = bbox / crop_fill, as the bank frames its templates)
 // and its own mask in the crop.
 Estimator::Instance Estimator::crop_instance(const Component& c, const Image8& rgb, const EstimateResult& res, double enlarge, double angle) const {
@@ -412,13 +454,7 @@ Estimator::Instance Estimator::crop_instance(const Component& c, const Image8& r
     e.crop = square_crop(e.crop.centre().x(), e.crop.centre().y(), e.crop.size / e.crop.scale * enlarge, T), e.crop.angle = angle;
   }
   in.patch = sample_crop(rgb, e.crop);
-  // The same crop in stage-1 pixels (x_map = (x + 0.5) / sx - 0.5), restricted to this
-  // component: other instances' pixels do not describe this one.
-  Crop cm = e.crop;
-  cm.x0 = e.crop.x0 / sx, cm.y0 = e.crop.y0 / sy, cm.scale = e.crop.scale * sx;
-  std::vector<float> only(res.mask.size(), 0.0f);
-  for (int i : f.indices) only[size_t(i)] = map[size_t(i)];
-  e.crop_mask = sample_crop(only, w1, h1, cm);
+  e.crop_mask = component_crop_mask(f.indices, map, res, e.crop, sx, sy);
   e.stage1_pixels = c.indices;
   e.stage1_score = c.mean;
   return in;
@@ -557,6 +593,85 @@ void Estimator::refine_icp(std::vector<Fit>& fits, const Estimate& base, const I
   std::stable_sort(fits.begin(), fits.end(), [](const Fit& a, const Fit& b) { return a.score > b.score; });
 }
 
+// Stages 2-4 for one instance: stage 2 on each candidate crop, the one whose best template
+// matches best kept; its top templates through stages 3-4, best fit first. Nothing where no
+// hypothesis gives a pose.
+std::optional<Estimator::Solved> Estimator::solve_instance(std::vector<Instance> cands, const Intrinsics& K, int W, int H,
+                                                           const std::vector<float>* depth, const ObjectModel& obj, Verifier& verifier,
+                                                           EstimateResult& res) {
+  Stopwatch t;
+  size_t best_k = 0;
+  PatchMatch pm;
+  const bool batched = cands.size() > 1 && o_.stage2 == EstimatorOptions::Stage2::PretrainedCells;
+  if (cands.size() > 1) {
+    std::vector<std::vector<float>> sims;
+    std::vector<float> queries;
+    if (batched) {  // every candidate in one batch
+      std::vector<Image8> patches;
+      std::vector<std::vector<float>> masks;
+      for (const Instance& k : cands) patches.push_back(k.patch), masks.push_back(k.estimate.crop_mask);
+      sims = cell_similarities(patches, masks, obj, &res.times.gpu_stage2_ms, &queries);
+    } else {
+      for (const Instance& k : cands) sims.push_back(match_templates(k.patch, k.estimate.crop_mask, obj, &res.times.gpu_stage2_ms).similarities);
+    }
+    double best_sim = -1e30;
+    for (size_t k = 0; k < sims.size(); ++k) {
+      const double top = sims[k].empty() ? -1e30 : *std::max_element(sims[k].begin(), sims[k].end());
+      if (top > best_sim) best_sim = top, best_k = k;
+    }
+    if (batched) {  // the winner's similarities and query from the batch
+      const size_t dim = queries.size() / cands.size();
+      pm.similarities = std::move(sims[best_k]);
+      pm.query.assign(queries.begin() + long(best_k * dim), queries.begin() + long((best_k + 1) * dim));
+    }
+  }
+  Solved s{std::move(cands[best_k]), {}, {}, false};
+  // The patch features (stage 3's) live in the arena until the next match: the winner's
+  // are made last. One candidate, or trained stage 2: matched on its own.
+  if (batched) pm.levels = patch_levels(s.instance.patch, &res.times.gpu_stage2_ms);
+  else pm = match_templates(s.instance.patch, s.instance.estimate.crop_mask, obj, &res.times.gpu_stage2_ms);
+  const std::vector<int> hyps = top_templates(pm.similarities, obj.bank, o_.hypotheses_for(depth != nullptr), o_.suppression_deg);
+  res.times.stage2 += t.seconds();
+  // With depth, hypotheses are ranked by how well the rendered model fits the depth map
+  // (several hypotheses or ICP); a single one keeps Kabsch's own inlier score. Without,
+  // by PnP's inliers, times the silhouette's fit to stage 1's mask where asked.
+  s.verified = depth ? hyps.size() > 1 || o_.icp : hyps.size() > 1 && (o_.rgb_silhouette || o_.rgb_alignment_verify);
+  for (int ti : hyps)  // stages 3-4 per hypothesis
+    if (auto f = solve(s.instance.estimate, s.instance.patch, pm.levels, ti, pm.similarities, s.verified, K, W, H, depth, obj, verifier, res))
+      s.fits.push_back(std::move(*f));
+  if (s.fits.empty()) return std::nullopt;
+  std::stable_sort(s.fits.begin(), s.fits.end(), [](const Fit& a, const Fit& b) { return a.score > b.score; });
+  s.query = std::move(pm.query);
+  return s;
+}
+
+std::vector<Estimator::Instance> Estimator::reframed_instances(const Instance& in, const Pose& pose, const Intrinsics& K, const Image8& rgb,
+                                                               const EstimateResult& res, const ObjectModel& obj, Verifier& verifier) const {
+  const std::optional<Crop> frame = pose_crop(obj.mesh, pose, K, 0.0, o_.crop_fill, o_.min_crop_side, T, o_.reframe_model_points);
+  if (!frame) return {};
+  // A frame off the image, or larger than it several times over, shows nothing of it.
+  const double side = frame->size / frame->scale, W = rgb.width, H = rgb.height;
+  if (frame->x0 + side < 0 || frame->y0 + side < 0 || frame->x0 > W || frame->y0 > H || side > 4 * std::max(W, H)) return {};
+  const double sx = W / res.mask_width, sy = H / res.mask_height;
+  // The object's pixels: stage 1's, and with ReframeMask::Silhouette also the model's at the pose.
+  const std::vector<float> sil =
+      o_.reframe_mask == EstimatorOptions::ReframeMask::Silhouette ? verifier.silhouette(pose, K, rgb.width, rgb.height) : std::vector<float>{};
+  std::vector<Instance> out;
+  for (double angle : query_angles(obj)) {
+    Instance k;
+    k.estimate = in.estimate;
+    k.estimate.crop = angle == 0 ? *frame : *pose_crop(obj.mesh, pose, K, angle, o_.crop_fill, o_.min_crop_side, T, o_.reframe_model_points);
+    k.patch = sample_crop(rgb, k.estimate.crop);
+    k.estimate.crop_mask = component_crop_mask(in.estimate.stage1_pixels, res.mask, res, k.estimate.crop, sx, sy);
+    if (!sil.empty()) {
+      const std::vector<float> m = sample_crop(sil, rgb.width, rgb.height, k.estimate.crop);
+      for (size_t i = 0; i < m.size(); ++i) k.estimate.crop_mask[i] = std::max(k.estimate.crop_mask[i], m[i]);
+    }
+    out.push_back(std::move(k));
+  }
+  return out;
+}
+
 EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const std::vector<float>* depth, const ObjectModel& obj) {
   const Stopwatch t_start;
   const int W = rgb.width, H = rgb.height;
@@ -577,68 +692,47 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
                                                seeded ? &res.first_pass_mask : nullptr)) {
     if (c.pixels < o_.min_instance_pixels || instances >= o_.max_instances) break;
     ++instances;
-    t.restart();  // stage 2, on the crop (enlarged, turned) whose best template matches best
     const std::vector<double> scales = o_.crop_scales.empty() ? std::vector<double>{1.0} : o_.crop_scales;
-    const std::vector<double> angles = query_angles(obj);
-    std::vector<Instance> cands;
+    std::vector<Instance> cands;  // stage 2 on the crop (enlarged, turned) whose best template matches best
     for (double scale : scales)
-      for (double angle : angles) cands.push_back(crop_instance(c, rgb, res, scale, angle));
-    size_t best_k = 0;
-    PatchMatch pm;
-    const bool batched = cands.size() > 1 && o_.stage2 == EstimatorOptions::Stage2::PretrainedCells;
-    if (cands.size() > 1) {
-      std::vector<std::vector<float>> sims;
-      std::vector<float> queries;
-      if (batched) {  // every candidate in one batch
-        std::vector<Image8> patches;
-        std::vector<std::vector<float>> masks;
-        for (const Instance& k : cands) patches.push_back(k.patch), masks.push_back(k.estimate.crop_mask);
-        sims = cell_similarities(patches, masks, obj, &res.times.gpu_stage2_ms, &queries);
-      } else {
-        for (const Instance& k : cands) sims.push_back(match_templates(k.patch, k.estimate.crop_mask, obj, &res.times.gpu_stage2_ms).similarities);
+      for (double angle : query_angles(obj)) {
+        cands.push_back(crop_instance(c, rgb, res, scale, angle));
+        cands.back().estimate.stage1_rank = instances - 1;
       }
-      double best_sim = -1e30;
-      for (size_t k = 0; k < sims.size(); ++k) {
-        const double top = sims[k].empty() ? -1e30 : *std::max_element(sims[k].begin(), sims[k].end());
-        if (top > best_sim) best_sim = top, best_k = k;
-      }
-      if (batched) {  // the winner's similarities and query from the batch
-        const size_t dim = queries.size() / cands.size();
-        pm.similarities = std::move(sims[best_k]);
-        pm.query.assign(queries.begin() + long(best_k * dim), queries.begin() + long((best_k + 1) * dim));
-      }
-    }
-    Instance in = std::move(cands[best_k]);
-    in.estimate.stage1_rank = instances - 1;
-    // The patch features (stage 3's) live in the arena until the next match: the winner's
-    // are made last. One candidate, or trained stage 2: matched on its own.
-    if (batched) pm.levels = patch_levels(in.patch, &res.times.gpu_stage2_ms);
-    else pm = match_templates(in.patch, in.estimate.crop_mask, obj, &res.times.gpu_stage2_ms);
-    const std::vector<int> hyps = top_templates(pm.similarities, obj.bank, o_.hypotheses_for(depth != nullptr), o_.suppression_deg);
-    res.times.stage2 += t.seconds();
-    // With depth, hypotheses are ranked by how well the rendered model fits the depth map
-    // (several hypotheses or ICP); a single one keeps Kabsch's own inlier score. Without,
-    // by PnP's inliers, times the silhouette's fit to stage 1's mask where asked.
-    const bool verify = depth ? hyps.size() > 1 || o_.icp : hyps.size() > 1 && (o_.rgb_silhouette || o_.rgb_alignment_verify);
-
-    std::vector<Fit> fits;  // stages 3-4 per hypothesis
-    for (int ti : hyps)
-      if (auto f = solve(in.estimate, in.patch, pm.levels, ti, pm.similarities, verify, K, W, H, depth, obj, verifier, res)) fits.push_back(std::move(*f));
-    if (fits.empty()) continue;
-    std::stable_sort(fits.begin(), fits.end(), [](const Fit& a, const Fit& b) { return a.score > b.score; });
-    t.restart();
-    if (depth && o_.icp) refine_icp(fits, in.estimate, K, W, H, *depth, obj, verifier);
-    res.times.stage4 += t.seconds();
-    Estimate& best = fits.front().estimate;
-    // The instance's score: stage 1's confidence times the fit its pose was chosen by. A
-    // template pose has no matches to count inliers of: its fit is the stage-2 similarity
-    // (times the silhouette's, where verified), so instances of one object still rank.
-    const double share = double(best.inliers) / std::max(1, best.matches);
+    // The fit an instance's pose was chosen by, which its score carries: the verification's
+    // (with depth, where verified), a template pose's similarity (times the alignment's or
+    // the silhouette's, where verified: it has no matches to count inliers of, so instances
+    // of one object still rank), else the inlier share of its matches.
     const bool template_fit = !depth && (o_.rgb_pose == EstimatorOptions::RgbPose::Template || o_.rgb_pose == EstimatorOptions::RgbPose::Aligned);
-    best.score = best.stage1_score * ((depth && verify) || template_fit ? fits.front().score : share);
+    const auto fit_of = [&](const Solved& x) {
+      const Estimate& b = x.fits.front().estimate;
+      return (depth && x.verified) || template_fit ? x.fits.front().score : double(b.inliers) / std::max(1, b.matches);
+    };
+    // Stages 2-4 on a set of candidate crops, ICP included: crops compare by their final fit.
+    const auto solve_crops = [&](std::vector<Instance> crops) {
+      std::optional<Solved> x = solve_instance(std::move(crops), K, W, H, depth, obj, verifier, res);
+      if (x && depth && o_.icp) {
+        t.restart();
+        refine_icp(x->fits, x->instance.estimate, K, W, H, *depth, obj, verifier);
+        res.times.stage4 += t.seconds();
+      }
+      return x;
+    };
+    std::optional<Solved> s = solve_crops(std::move(cands));
+    if (!s) continue;
+    // Framed again where the pose puts the model, while the new crop's fit beats the last.
+    for (int round = 0, rounds = o_.reframe_rounds_for(depth != nullptr); round < rounds; ++round) {
+      std::vector<Instance> again = reframed_instances(s->instance, s->fits.front().estimate.pose, K, rgb, res, obj, verifier);
+      if (again.empty()) break;
+      std::optional<Solved> r = solve_crops(std::move(again));
+      if (!r || fit_of(*r) <= fit_of(*s)) break;
+      s = std::move(r);
+    }
+    Estimate& best = s->fits.front().estimate;
+    best.score = best.stage1_score * fit_of(*s);  // stage 1's confidence times the fit
     if (best.template_index >= 0) best.template_rgb = obj.bank_template(n_, size_t(best.template_index)).rgb;  // for overlays
-    if (template_fit && o_.view_refine_rounds > 0 && !pm.query.empty() && best.template_index >= 0)
-      refine_view_of(best, pm.query, in.patch, K, obj, res);
+    if (template_fit && o_.view_refine_rounds > 0 && !s->query.empty() && best.template_index >= 0)
+      refine_view_of(best, s->query, s->instance.patch, K, obj, res);
     res.estimates.push_back(std::move(best));
   }
   std::sort(res.estimates.begin(), res.estimates.end(), [](const Estimate& a, const Estimate& b) { return a.score > b.score; });

@@ -112,6 +112,24 @@ struct EstimatorOptions {
   // (view_refinement.hpp: six views a round, steps halved each round), then placed again.
   // 0: the bank's template as matched.
   int view_refine_rounds = 0;
+  // Rounds of framing each instance again where its pose puts the model (the box of the
+  // projected vertices / crop_fill, as the bank frames its templates) and running stages
+  // 2-4 on that crop, the new pose kept while its fit beats the last. Stage 1's mask frames
+  // the first crop on the part of the object it covers (the demo's dark object: its left
+  // half); a pose near enough frames the whole object as the templates show it.
+  // -1: auto — one round for RGB and for depth with one unverified hypothesis (held-out
+  // renders: RGB pooled AR 0.1186 -> 0.1235, RGB-D 0.140 -> 0.183; LM-O real RGB 0.124 ->
+  // 0.128; the demo's RGB-D pose 0.50 d -> 0.08 d), none where depth verifies hypotheses
+  // (several, or ICP): there a pose whose model overhangs pixels without depth fits as well,
+  // and the end-to-end test lost one of its eight scenes (docs/results.md, session 23). 0: off.
+  int reframe_rounds = -1;
+  int reframe_rounds_for(bool depth) const {
+    return reframe_rounds >= 0 ? reframe_rounds : depth && (hypotheses_for(depth) > 1 || icp) ? 0 : 1;
+  }
+  int reframe_model_points = 2000;  // model vertices projected to frame the crop
+  // The reframed crop's object mask: stage 1's pixels, or those and the model's silhouette
+  // at the pose (a mask on part of the object would hide the rest in the new crop too).
+  enum class ReframeMask { Stage1, Silhouette } reframe_mask = ReframeMask::Silhouette;
   // RGB with hypotheses: rank them by PnP's inliers times how well the model's silhouette
   // at the pose covers stage 1's mask (Verifier::silhouette_fit); off: inliers alone.
   bool rgb_silhouette = false;  // no measurable gain on held-out scenes (docs/results.md)
@@ -265,6 +283,14 @@ class Estimator {
   // view_refine_rounds: the chosen fit's template refined off the grid and placed again.
   void refine_view_of(Estimate& best, const std::vector<float>& query, const Image8& patch, const Intrinsics& K, const ObjectModel& obj,
                       EstimateResult& res);
+  // Stages 2-4 for one instance from its candidate crops (the stage-2 winner's).
+  struct Solved;
+  std::optional<Solved> solve_instance(std::vector<Instance> candidates, const Intrinsics& K, int width, int height,
+                                       const std::vector<float>* depth, const ObjectModel& obj, Verifier& verifier, EstimateResult& res);
+  // reframe_rounds: instance `in`'s crops (each query angle) framed where `pose` puts the
+  // model, as the bank frames its templates; empty where there is no such frame in the image.
+  std::vector<Instance> reframed_instances(const Instance& in, const Pose& pose, const Intrinsics& K, const Image8& rgb,
+                                           const EstimateResult& res, const ObjectModel& obj, Verifier& verifier) const;
   // RGB-D: point-to-plane ICP from the best few fits, each verified again; best first.
   void refine_icp(std::vector<Fit>& fits, const Estimate& base, const Intrinsics& K, int width, int height,
                   const std::vector<float>& depth, const ObjectModel& obj, Verifier& verifier) const;
@@ -303,6 +329,13 @@ double soft_iou(const std::vector<float>& rendered_depth, const std::vector<floa
 // estimated, row-major, 1 on the instance): each stage-1 pixel covers the image pixels
 // whose centres fall in it.
 std::vector<uint8_t> instance_mask(const EstimateResult& r, const Estimate& e, int width, int height);
+
+// The crop turned by `angle` that frames the mesh where `pose` puts it (camera K) as the
+// bank frames its templates: the box, in the crop's axes, of at most max_points of its
+// vertices projected, its larger side / fill (at least min_side px). Nothing where a vertex
+// lies behind the camera. EstimatorOptions::reframe_rounds crops instances again by it.
+std::optional<Crop> pose_crop(const Mesh& mesh, const Pose& pose, const Intrinsics& K, double angle, double fill, double min_side, int size,
+                              int max_points = 2000);
 
 // The rotation under which an object shows in the image when a crop turned by `angle`
 // (Crop::angle) shows it under R: R spun by angle about the camera's optical axis.

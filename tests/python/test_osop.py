@@ -129,6 +129,10 @@ def test_bad_settings_raise_value_error(networks):
         osop.Estimator(networks, query_rotations=13)
     with pytest.raises(ValueError, match="stage1_third_scale"):
         osop.Estimator(networks, stage1_third_scale=-0.5)  # -1 is auto, 0 none
+    with pytest.raises(ValueError, match="reframe"):
+        osop.Estimator(networks, reframe=-2)  # -1 is auto
+    with pytest.raises(ValueError, match="reframe"):
+        osop.Estimator(networks, reframe=5)
     with pytest.raises(ValueError, match="needs a second stage-1 pass"):
         osop.Estimator(networks, stage1_second_scale=0, stage1_third_scale=0.25)
 

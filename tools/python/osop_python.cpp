@@ -328,7 +328,7 @@ PYBIND11_MODULE(osop, m) {
       .def(py::init([](std::shared_ptr<Networks> nets, int hypotheses, bool icp, const std::string& rgb_pose, const std::string& rgb_verify,
                        std::vector<double> crop_scales, float mask_grow, double stage1_scale, bool cells_unmasked,
                        double stage1_second_scale, const std::string& stage1_fuse, int refine_view, int query_rotations,
-                       double stage1_third_scale) {
+                       double stage1_third_scale, int reframe) {
              Estimator e;
              e.nets = std::move(nets);
              e.args = e.nets->args;
@@ -339,6 +339,7 @@ PYBIND11_MODULE(osop, m) {
              e.args.refine_view = refine_view;
              e.args.query_rotations = query_rotations;
              e.args.stage1_third_scale = stage1_third_scale;
+             e.args.reframe = reframe;
              checked([&] { cli::check_model_args(e.args); return 0; });
              e.est = std::make_unique<pipeline::Estimator>(*e.nets->nets, cli::estimator_options(e.args));
              return e;
@@ -348,7 +349,7 @@ PYBIND11_MODULE(osop, m) {
            py::arg("stage1_scale") = 0.0, py::arg("cells_unmasked") = false,
            py::arg("stage1_second_scale") = cli::ModelArgs{}.stage1_second_scale, py::arg("stage1_fuse") = cli::ModelArgs{}.stage1_fuse,
            py::arg("refine_view") = cli::ModelArgs{}.refine_view, py::arg("query_rotations") = cli::ModelArgs{}.query_rotations,
-           py::arg("stage1_third_scale") = cli::ModelArgs{}.stage1_third_scale)
+           py::arg("stage1_third_scale") = cli::ModelArgs{}.stage1_third_scale, py::arg("reframe") = cli::ModelArgs{}.reframe)
       .def("estimate", &Estimator::estimate, py::arg("object"), py::arg("rgb"), py::arg("K"), py::arg("depth") = py::none(),
            py::arg("depth_scale") = 1.0,
            "rgb: uint8 H x W x 3; K: 3 x 3; depth: H x W float32 mm or uint16 (x depth_scale mm), 0 = missing");
