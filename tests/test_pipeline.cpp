@@ -515,6 +515,8 @@ TEST(EstimatorOptionsTest, AutoReframingIsOneRoundExceptWhereDepthVerifies) {
   o.reframe_rounds = 2;
   EXPECT_EQ(o.reframe_rounds_for(true), 2);
   EXPECT_EQ(o.reframe_rounds_for(false), 2);
+  o.reframe_rounds = -2;
+  EXPECT_THROW(o.reframe_rounds_for(false), std::invalid_argument);
 }
 
 // Stage 2's turned crops (EstimatorOptions::query_rotations): an object spun about the

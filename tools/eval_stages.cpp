@@ -565,7 +565,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
     pipeline::EstimatorOptions rounds;
     rounds.reframe_rounds = a.reframe;
     if (const int n = rounds.reframe_rounds_for(false); n > 0)
-      std::snprintf(reframed, sizeof reframed, ", framed again by its pose up to %d round%s; so are the side-ratio and mask rows", n,
+      std::snprintf(reframed, sizeof reframed, ", framed again by its pose up to %d round%s; so are the side-ratio, mask and GT-crop rows", n,
                     n > 1 ? "s" : "");
     std::printf("stage 2  the estimator's own (cells on stage 1's crop and mask%s): %zu of %d instances detected (box IoU >= 0.5), "
                 "their template's error median %.1f deg, %.1f %% < 15, %.1f %% < 30\n",

@@ -226,6 +226,7 @@ std::vector<uint8_t> instance_mask(const EstimateResult& r, const Estimate& e, i
 
 std::optional<Crop> pose_crop(const Mesh& mesh, const Pose& pose, const Intrinsics& K, double angle, double fill, double min_side, int size,
                               int max_points) {
+  if (max_points < 1) throw std::invalid_argument("pose_crop: max_points must be positive, not " + std::to_string(max_points));
   const auto& v = mesh.positions;
   const size_t step = std::max<size_t>(1, v.size() / size_t(std::max(1, max_points)));
   std::vector<Eigen::Vector2d> pts;
@@ -265,7 +266,10 @@ void check_intrinsics(const Intrinsics& K, int w, int h) {
                                 " image: K does not fit this image");
 }
 
-Estimator::Estimator(Networks& nets, EstimatorOptions o) : n_(nets), o_(o) {}
+Estimator::Estimator(Networks& nets, EstimatorOptions o) : n_(nets), o_(o) {
+  o_.reframe_rounds_for(false);  // settings that cannot work are refused before any image
+  if (o_.reframe_model_points < 1) throw std::invalid_argument("reframe_model_points must be positive");
+}
 
 // Share of the model's rendered pixels whose observed depth agrees within tol (RGB-D
 // verification); pixels without a measurement are ignored.
@@ -692,6 +696,7 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
                                                seeded ? &res.first_pass_mask : nullptr)) {
     if (c.pixels < o_.min_instance_pixels || instances >= o_.max_instances) break;
     ++instances;
+    t.restart();  // cutting the crops counts as stage 2
     const std::vector<double> scales = o_.crop_scales.empty() ? std::vector<double>{1.0} : o_.crop_scales;
     std::vector<Instance> cands;  // stage 2 on the crop (enlarged, turned) whose best template matches best
     for (double scale : scales)
@@ -718,14 +723,18 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
       }
       return x;
     };
+    res.times.stage2 += t.seconds();
     std::optional<Solved> s = solve_crops(std::move(cands));
     if (!s) continue;
     // Framed again where the pose puts the model, while the new crop's fit beats the last.
     for (int round = 0, rounds = o_.reframe_rounds_for(depth != nullptr); round < rounds; ++round) {
+      t.restart();
       std::vector<Instance> again = reframed_instances(s->instance, s->fits.front().estimate.pose, K, rgb, res, obj, verifier);
+      res.times.stage2 += t.seconds();
       if (again.empty()) break;
       std::optional<Solved> r = solve_crops(std::move(again));
-      if (!r || fit_of(*r) <= fit_of(*s)) break;
+      // Fits compare only when measured alike (suppression can leave one hypothesis unverified).
+      if (!r || r->verified != s->verified || fit_of(*r) <= fit_of(*s)) break;
       s = std::move(r);
     }
     Estimate& best = s->fits.front().estimate;

@@ -25,6 +25,8 @@
 #pragma once
 
 #include <optional>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "nets/pretrained_matches.hpp"
@@ -123,10 +125,11 @@ struct EstimatorOptions {
   // (several, or ICP): there a pose whose model overhangs pixels without depth fits as well,
   // and the end-to-end test lost one of its eight scenes (docs/results.md, session 23). 0: off.
   int reframe_rounds = -1;
-  int reframe_rounds_for(bool depth) const {
+  int reframe_rounds_for(bool depth) const {  // throws std::invalid_argument below -1
+    if (reframe_rounds < -1) throw std::invalid_argument("reframe_rounds must be -1 (auto) or >= 0, not " + std::to_string(reframe_rounds));
     return reframe_rounds >= 0 ? reframe_rounds : depth && (hypotheses_for(depth) > 1 || icp) ? 0 : 1;
   }
-  int reframe_model_points = 2000;  // model vertices projected to frame the crop
+  int reframe_model_points = 2000;  // about this many model vertices projected to frame the crop (every n-th)
   // The reframed crop's object mask: stage 1's pixels, or those and the model's silhouette
   // at the pose (a mask on part of the object would hide the rest in the new crop too).
   enum class ReframeMask { Stage1, Silhouette } reframe_mask = ReframeMask::Silhouette;
@@ -331,8 +334,8 @@ double soft_iou(const std::vector<float>& rendered_depth, const std::vector<floa
 std::vector<uint8_t> instance_mask(const EstimateResult& r, const Estimate& e, int width, int height);
 
 // The crop turned by `angle` that frames the mesh where `pose` puts it (camera K) as the
-// bank frames its templates: the box, in the crop's axes, of at most max_points of its
-// vertices projected, its larger side / fill (at least min_side px). Nothing where a vertex
+// bank frames its templates: the box, in the crop's axes, of its vertices projected (every
+// n-th, n = count / max_points, so up to twice max_points), its larger side / fill (at least min_side px). Nothing where a vertex
 // lies behind the camera. EstimatorOptions::reframe_rounds crops instances again by it.
 std::optional<Crop> pose_crop(const Mesh& mesh, const Pose& pose, const Intrinsics& K, double angle, double fill, double min_side, int size,
                               int max_points = 2000);
