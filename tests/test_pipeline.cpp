@@ -31,6 +31,15 @@ pipeline::ObjectOptions tiny_bank() {
   return oo;
 }
 
+// 42 views x 6 in-plane, cells weighted by each template's mask (RGB's stage 2): a bank
+// whose in-plane step (60 deg) the turned crops divide.
+pipeline::ObjectOptions turned_bank() {
+  pipeline::ObjectOptions oo = tiny_bank();
+  oo.onboard.views.views = 42, oo.onboard.views.inplane = 6;
+  oo.cells_template_masked = true;
+  return oo;
+}
+
 class PipelineTest : public VkTest {
  protected:
   static constexpr Intrinsics kK{572.4, 573.6, 319.5, 239.5};
@@ -527,10 +536,7 @@ TEST(EstimatorOptionsTest, AutoReframingIsOneRoundExceptWhereDepthVerifies) {
 TEST_F(PipelineTest, TurnedCropsFindAnInPlaneRotationBetweenTheBanksTemplates) {
   if (!fs::exists(kWeights) || !fs::exists(kPretrained)) GTEST_SKIP() << "no weights";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
-  pipeline::ObjectOptions oo = tiny_bank();
-  oo.onboard.views.views = 42, oo.onboard.views.inplane = 6;
-  oo.cells_template_masked = true;
-  const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, oo);
+  const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, turned_bank());
   const auto angle = [](const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) { return Eigen::AngleAxisd(a.transpose() * b).angle() * 180 / M_PI; };
   const Eigen::Vector3d c = ((obj.mesh.bbox_min + obj.mesh.bbox_max) * 0.5f).cast<double>();
   Rasterizer raster(ctx(), sched());
@@ -675,10 +681,7 @@ TEST_F(PipelineTest, PoseCropOfATemplatesPoseIsItsCrop) {
 TEST_F(PipelineTest, ReframingKeepsAPoseOnlyWhereItsFitIsBetter) {
   if (!fs::exists(kWeights) || !fs::exists(kPretrained)) GTEST_SKIP() << "no weights";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
-  pipeline::ObjectOptions oo = tiny_bank();
-  oo.onboard.views.views = 42, oo.onboard.views.inplane = 6;
-  oo.cells_template_masked = true;
-  const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, oo);
+  const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, turned_bank());
   const ObjectScene scene = tilted_scene(obj, 5.0);
   int changed = 0;
   for (const bool with_depth : {false, true}) {
