@@ -57,6 +57,7 @@ add_library(osop
   pipeline/networks.cpp
   pipeline/tile_tuning.cpp
   pipeline/image_ops.cpp
+  pipeline/colour.cpp
   pipeline/object_model.cpp
   pipeline/view_refinement.cpp
   pipeline/estimator.cpp

@@ -6,6 +6,7 @@
 
 #include "eval/pose_error.hpp"
 #include "nets/stage2.hpp"
+#include "pipeline/colour.hpp"
 #include "pipeline/estimator.hpp"
 #include "pipeline/view_refinement.hpp"
 #include "render/backgrounds.hpp"
@@ -147,6 +148,82 @@ TEST(SoftIou, WindowedAndSoft) {
 // Without ObjectOptions::trained_stage2 onboarding skips the trained vectors; the trained
 // stage 2 then refuses the object, and asking for them later computes them from the same
 // cache (equal to a fresh onboarding's), the stage-1 descriptor kept.
+// Colour agreement (pipeline/colour.hpp): a hue agrees with itself at any brightness and
+// across the circle's seam (359 vs 1 deg), a slight cast keeps most of it, another hue and
+// an achromatic grey share nothing; black and white are told apart; empty is 0.
+TEST(ColourTest, HuesAgreeAcrossBrightnessAndTheSeam) {
+  const auto of = [](std::initializer_list<std::array<uint8_t, 3>> px) {
+    pipeline::ColourHistogram h;
+    for (const auto& p : px) h.add(p[0], p[1], p[2]);
+    return h;
+  };
+  const auto red = of({{200, 20, 20}}), dark_red = of({{100, 10, 10}});
+  EXPECT_NEAR(pipeline::colour_agreement(red, dark_red), 1.0, 1e-9);
+  // Hue 359 and 1 deg (r max, g and b a hair apart): the same two bins.
+  EXPECT_GT(pipeline::colour_agreement(of({{200, 20, 23}}), of({{200, 23, 20}})), 0.99);
+  EXPECT_GT(pipeline::colour_agreement(red, of({{200, 60, 20}})), 0.5) << "a 13-deg cast keeps most of the agreement";
+  EXPECT_LT(pipeline::colour_agreement(red, of({{20, 200, 20}})), 1e-9) << "green is not red";
+  EXPECT_LT(pipeline::colour_agreement(red, of({{128, 128, 128}})), 1e-9) << "grey is not red";
+  EXPECT_LT(pipeline::colour_agreement(of({{10, 10, 10}}), of({{250, 250, 250}})), 1e-9);
+  EXPECT_EQ(pipeline::colour_agreement(red, pipeline::ColourHistogram{}), 0.0);
+  // Two colours half and half agree with one of them by sqrt(1/2).
+  EXPECT_NEAR(pipeline::colour_agreement(red, of({{100, 10, 10}, {20, 200, 20}})), std::sqrt(0.5), 1e-9);
+}
+
+// region_colours reads every image pixel of each listed cell's block: a 2 x 2 map over an
+// 8 x 8 image whose left half is red and right half green.
+TEST(ColourTest, RegionColoursReadTheCellsBlocks) {
+  Image8 img{8, 8, 3, std::vector<uint8_t>(8 * 8 * 3, 0)};
+  for (int y = 0; y < 8; ++y)
+    for (int x = 0; x < 8; ++x) img.pixels[size_t(y * 8 + x) * 3 + (x < 4 ? 0 : 1)] = 200;
+  pipeline::ColourHistogram red, green;
+  red.add(200, 0, 0), green.add(0, 200, 0);
+  const pipeline::ColourHistogram left = pipeline::region_colours(img, {0, 2}, 2, 2);
+  EXPECT_DOUBLE_EQ(left.total, 32.0) << "two 4 x 4 blocks";
+  EXPECT_NEAR(pipeline::colour_agreement(left, red), 1.0, 1e-9);
+  EXPECT_NEAR(pipeline::colour_agreement(pipeline::region_colours(img, {1}, 2, 2), green), 1.0, 1e-9);
+  EXPECT_NEAR(pipeline::colour_agreement(pipeline::region_colours(img, {0, 1}, 2, 2), red), std::sqrt(0.5), 1e-9);
+  EXPECT_THROW(pipeline::region_colours(img, {4}, 2, 2), std::out_of_range);
+  EXPECT_EQ(pipeline::region_colours(img, {}, 2, 2).total, 0.0);
+}
+
+// The object's colours come from its rendered templates: a scene of the object agrees with
+// them far more on the object's pixels than on the background's; the estimator reports
+// each instance's agreement and, with colour_weight, scores by it (score x colour^w, the
+// instances and poses unchanged); a negative weight is refused.
+TEST_F(PipelineTest, ColourWeightScoresInstancesByTheObjectsColours) {
+  if (!fs::exists(kWeights) || !fs::exists(kPretrained)) GTEST_SKIP() << "no weights";
+  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
+  const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, tiny_bank());
+  const ObjectScene scene = tilted_scene(obj, 5.0);
+  std::vector<int> on, off;
+  for (int i = 0; i < 640 * 480; ++i) (scene.depth[size_t(i)] > 0 ? on : off).push_back(i);
+  const pipeline::ColourHistogram& model = obj.colours(nets);
+  EXPECT_GT(model.total, 1000.0);
+  const double c_on = pipeline::colour_agreement(model, pipeline::region_colours(scene.rgb, on, 640, 480));
+  const double c_off = pipeline::colour_agreement(model, pipeline::region_colours(scene.rgb, off, 640, 480));
+  EXPECT_GT(c_on, 0.8);
+  EXPECT_LT(c_off, c_on - 0.3) << "the background agrees nearly as well as the object";
+  pipeline::EstimatorOptions eo;
+  eo.max_instances = 3;
+  const pipeline::EstimateResult plain = pipeline::Estimator(nets, eo).estimate(scene.rgb, kK, nullptr, obj);
+  eo.colour_weight = 2;
+  const pipeline::EstimateResult weighted = pipeline::Estimator(nets, eo).estimate(scene.rgb, kK, nullptr, obj);
+  ASSERT_FALSE(plain.estimates.empty());
+  ASSERT_EQ(weighted.estimates.size(), plain.estimates.size());
+  for (const pipeline::Estimate& w : weighted.estimates) {
+    const auto p = std::find_if(plain.estimates.begin(), plain.estimates.end(), [&](const pipeline::Estimate& e) { return e.stage1_rank == w.stage1_rank; });
+    ASSERT_NE(p, plain.estimates.end());
+    EXPECT_GE(w.colour, 0.0);
+    EXPECT_LE(w.colour, 1.0);
+    EXPECT_DOUBLE_EQ(w.colour, p->colour);
+    EXPECT_NEAR(w.score, p->score * w.colour * w.colour, 1e-12);
+    EXPECT_TRUE(w.pose.R.isApprox(p->pose.R, 1e-12)) << "the weight changes scores only";
+  }
+  eo.colour_weight = -1;
+  EXPECT_THROW(pipeline::Estimator(nets, eo), std::invalid_argument);
+}
+
 TEST_F(PipelineTest, TrainedStage2VectorsOnlyWhenAskedFor) {
   if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);

@@ -107,7 +107,8 @@ TEST(PretrainedMatches, AlignmentRecoversScaleAndShift) {
   EXPECT_NEAR(ac.scale, s, 0.03);
   EXPECT_NEAR(ac.dx, dx, 0.5);
   EXPECT_NEAR(ac.dy, dy, 0.5);
-  EXPECT_LT(ac.score, al.score);  // less the mean
+  // Its score is the plain mean cosine at the alignment found (hypotheses rank by it alike).
+  EXPECT_NEAR(ac.score, al.score, 0.02);
   // Searching 1 cell around the aligned position finds each object cell where it went.
   std::vector<float> centre(size_t(kGrid) * kGrid * 2);
   const double c = 0.5 * (kGrid - 1);

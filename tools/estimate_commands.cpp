@@ -87,7 +87,7 @@ json pose_json(const pipeline::Estimate& e) {
   for (int i = 0; i < 9; ++i) R.push_back(e.pose.R(i / 3, i % 3));
   for (int i = 0; i < 3; ++i) t.push_back(e.pose.t[i]);
   return {{"R", R}, {"t_mm", t}, {"score", e.score}, {"bbox", {e.bbox[0], e.bbox[1], e.bbox[2], e.bbox[3]}},
-          {"template", e.template_index}, {"matches", e.matches}, {"inliers", e.inliers}};
+          {"template", e.template_index}, {"similarity", e.similarity}, {"colour", e.colour}, {"matches", e.matches}, {"inliers", e.inliers}};
 }
 
 void print_times(const pipeline::StageTimes& t) {
@@ -254,6 +254,7 @@ int cmd_run_bop(const RunBopArgs& a) {
                 (a.m.mask_threshold != ModelArgs{}.mask_threshold ? "\nmask_threshold=" + std::to_string(a.m.mask_threshold) : "") + (a.from_source ? "\nmodels=source " + a.source_units : "") +
                 (a.m.refine_view ? "\nrefine_view=" + std::to_string(a.m.refine_view) : "") +
                 (eo.reframe_rounds_for(a.split.depth) ? "\nreframe=" + std::to_string(eo.reframe_rounds_for(a.split.depth)) : "") +
+                (a.m.colour_weight != 0 ? "\ncolour_weight=" + std::to_string(a.m.colour_weight) : "") +
                 (query_rotations > 1 ? "\nquery_rotations=" + std::to_string(query_rotations) : "") + "\nrgb_verify=" + a.m.rgb_verify + "\nrgb_pose=" + a.m.rgb_pose + "\nstage3=" + a.m.stage3 + " align=" + a.m.align + "\ncrop_scales=" + [&] {
                   std::string c;
                   for (double x : a.m.crop_scales) c += std::to_string(x) + " ";
@@ -285,7 +286,7 @@ int cmd_run_bop(const RunBopArgs& a) {
         d.estimate.obj_id = obj_id, d.estimate.score = e.score, d.estimate.pose = e.pose;
         std::copy(e.bbox, e.bbox + 4, d.bbox);
         d.extra = {{"stage1_score", e.stage1_score}, {"stage1_rank", e.stage1_rank}, {"stage1_pixels", double(e.stage1_pixels.size())},
-                   {"similarity", e.similarity}, {"inliers", e.inliers}, {"matches", e.matches}};
+                   {"similarity", e.similarity}, {"colour", e.colour}, {"inliers", e.inliers}, {"matches", e.matches}};
         mine.push_back(d);
       }
     }

@@ -43,6 +43,7 @@ struct ModelArgs {
   int query_rotations = 0;  // stage 2's turned crops per in-plane step of the bank, 0: auto (EstimatorOptions::query_rotations)
   int refine_view = 0;  // RGB template poses: rounds of stage 2's view refinement off the grid (EstimatorOptions::view_refine_rounds)
   int reframe = -1;     // rounds of cropping each instance again where its pose puts the model; -1 auto (EstimatorOptions::reframe_rounds)
+  double colour_weight = 0;  // instance score x colour agreement^this (EstimatorOptions::colour_weight)
   std::string rgb_verify = "alignment";  // RGB hypotheses ranked by: inliers | silhouette (x the silhouette fit) | alignment (x the alignment's mean cosine)
 };
 

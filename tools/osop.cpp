@@ -224,6 +224,9 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
   c->add_option("--reframe", m.reframe, "rounds of cropping each instance again where its pose puts the model (as the templates "
                 "are framed) and estimating again, kept while the fit improves (-1: auto, one round but none where depth verifies several hypotheses or ICP; 0: off)")
       ->capture_default_str()->check(CLI::Range(-1, 4));
+  c->add_option("--colour-weight", m.colour_weight, "instances scored x their colour agreement with the object (hue histograms of its "
+                "templates and of the image under the stage-1 component) to this power (0: measured, not used)")
+      ->capture_default_str()->check(CLI::Range(0.0, 8.0));
   c->add_option("--query-rotations", m.query_rotations, "stage 2 also matches the crop turned by 1 .. N-1 N-ths of the bank's "
                 "in-plane step, the best kept: --inplane 6 --query-rotations 6 answers as 36 in-plane templates for the onboarding "
                 "cost of 6; 0: auto, as many as make the step 10 deg (6 for --inplane 6, 1 for 36)")

@@ -128,22 +128,31 @@ GridAlignment align_grids(const std::vector<float>& cos, const std::vector<uint8
   // Then finer, around the best: a quarter cell of shift, a quarter step of scale.
   const GridAlignment coarse = best;
   const double step = o.align_scales > 1 ? 2 * o.align_scale / (o.align_scales - 1) : 0.0;
+  const auto mean_at = [&](double s, double dx, double dy) {  // bilinear between the template's cells
+    double sum = 0;
+    for (size_t a = 0; a < qs.size(); ++a) {
+      const double u = c + s * (qs[a] % grid - c) + dx, v = c + s * (qs[a] / grid - c) + dy;
+      const int u0 = int(std::floor(u)), v0 = int(std::floor(v));
+      const double wu = u - u0, wv = v - v0;
+      sum += (1 - wv) * ((1 - wu) * at(a, u0, v0) + wu * at(a, u0 + 1, v0)) + wv * ((1 - wu) * at(a, u0, v0 + 1) + wu * at(a, u0 + 1, v0 + 1));
+    }
+    return sum / qs.size();
+  };
   best.score = -1e30;
   for (int si = -4; si <= 4; ++si) {
     const double s = coarse.scale * std::exp(step * si / 8);
     for (int jy = -4; jy <= 4; ++jy)
       for (int jx = -4; jx <= 4; ++jx) {
         const double dx = coarse.dx + 0.25 * jx, dy = coarse.dy + 0.25 * jy;
-        double sum = 0;
-        for (size_t a = 0; a < qs.size(); ++a) {
-          const double u = c + s * (qs[a] % grid - c) + dx, v = c + s * (qs[a] / grid - c) + dy;
-          const int u0 = int(std::floor(u)), v0 = int(std::floor(v));
-          const double wu = u - u0, wv = v - v0;
-          sum += (1 - wv) * ((1 - wu) * at(a, u0, v0) + wu * at(a, u0 + 1, v0)) + wv * ((1 - wu) * at(a, u0, v0 + 1) + wu * at(a, u0 + 1, v0 + 1));
-        }
-        const double score = sum / qs.size();
+        const double score = mean_at(s, dx, dy);
         if (score > best.score) best = {s, dx, dy, score};
       }
+  }
+  // The score is the plain mean cosine at the alignment found, whichever objective found it,
+  // so that hypotheses ranked by it (EstimatorOptions::rgb_alignment_verify) rank alike.
+  if (o.align_centred) {
+    std::fill(mean.begin(), mean.end(), 0.0f);
+    best.score = mean_at(best.scale, best.dx, best.dy);
   }
   return best;
 }

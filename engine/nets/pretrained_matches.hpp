@@ -70,7 +70,7 @@ GridMatch match_grids(const std::vector<float>& cos, const std::vector<uint8_t>&
 // steps, then a finer one at a quarter of each, the cosine interpolated bilinearly.
 struct GridAlignment {
   double scale = 1, dx = 0, dy = 0;
-  double score = 0;  // the mean cosine over the query cells
+  double score = 0;  // the mean (plain) cosine over the query cells there, also where centred scores chose it
 };
 GridAlignment align_grids(const std::vector<float>& cos, const std::vector<uint8_t>& q_on, const std::vector<uint8_t>& t_on, int grid,
                           const PretrainedMatchOptions& o);

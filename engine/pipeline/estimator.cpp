@@ -8,6 +8,7 @@
 #include <stdexcept>
 
 #include "kernels/gemm.hpp"
+#include "pipeline/colour.hpp"
 #include "pipeline/view_refinement.hpp"
 #include "render/rasterizer.hpp"
 #include "vk/recorder.hpp"
@@ -269,6 +270,8 @@ void check_intrinsics(const Intrinsics& K, int w, int h) {
 Estimator::Estimator(Networks& nets, EstimatorOptions o) : n_(nets), o_(o) {
   o_.reframe_rounds_for(false);  // settings that cannot work are refused before any image
   if (o_.reframe_model_points < 1) throw std::invalid_argument("reframe_model_points must be positive");
+  if (!(o_.colour_weight >= 0) || !std::isfinite(o_.colour_weight))
+    throw std::invalid_argument("colour_weight must be a finite number >= 0, not " + std::to_string(o_.colour_weight));
 }
 
 // Share of the model's rendered pixels whose observed depth agrees within tol (RGB-D
@@ -738,7 +741,11 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
       s = std::move(r);
     }
     Estimate& best = s->fits.front().estimate;
-    best.score = best.stage1_score * fit_of(*s);  // stage 1's confidence times the fit
+    t.restart();  // the colours (the object's rendered on first use) count as stage 2
+    best.colour = colour_agreement(obj.colours(n_), region_colours(rgb, best.stage1_pixels, res.mask_width, res.mask_height));
+    res.times.stage2 += t.seconds();
+    // Stage 1's confidence times the fit (times the colours' agreement where weighted).
+    best.score = best.stage1_score * fit_of(*s) * (o_.colour_weight > 0 ? std::pow(best.colour, o_.colour_weight) : 1.0);
     if (best.template_index >= 0) best.template_rgb = obj.bank_template(n_, size_t(best.template_index)).rgb;  // for overlays
     if (template_fit && o_.view_refine_rounds > 0 && !s->query.empty() && best.template_index >= 0)
       refine_view_of(best, s->query, s->instance.patch, K, obj, res);

@@ -130,6 +130,12 @@ struct EstimatorOptions {
     return reframe_rounds >= 0 ? reframe_rounds : depth && (hypotheses_for(depth) > 1 || icp) ? 0 : 1;
   }
   int reframe_model_points = 2000;  // about this many model vertices projected to frame the crop (every n-th)
+  // An instance's score times its colour agreement (pipeline/colour.hpp: the object's
+  // templates' hue histogram against the image under its stage-1 component) to this power:
+  // ranks the components of a cluttered image, which stages 1-2's colour-blind features
+  // confuse, by the cue they discard. 0: the agreement is measured (Estimate::colour) but
+  // not used.
+  double colour_weight = 0;
   // The reframed crop's object mask: stage 1's pixels, or those and the model's silhouette
   // at the pose (a mask on part of the object would hide the rest in the new crop too).
   enum class ReframeMask { Stage1, Silhouette } reframe_mask = ReframeMask::Silhouette;
@@ -187,7 +193,7 @@ struct StageTimes {
 
 struct Estimate {
   Pose pose;
-  double score = 0;          // stage-1 instance score x fit (inlier share, depth fit, or the template pose's similarity)
+  double score = 0;          // stage-1 instance score x fit (inlier share, depth fit, or the template pose's similarity) x colour^colour_weight
   int template_index = -1;   // the matched template (stage 2, or the verified hypothesis)
   // Model -> camera rotation of the template the pose came from: the bank's template
   // `template_index`, or the view it was refined to (EstimatorOptions::view_refine_rounds).
@@ -195,6 +201,7 @@ struct Estimate {
   double similarity = 0;     // its stage-2 similarity
   double stage1_score = 0;   // its stage-1 component's mean probability
   int stage1_rank = 0;       // that component's place among the image's, largest first
+  double colour = 0;         // its colour agreement with the object (pipeline/colour.hpp), [0, 1]
   Image8 template_rgb;       // that template's RGB (the bank keeps none; overlays show it)
   int matches = 0, inliers = 0;
   int bbox[4] = {0, 0, 0, 0};  // x, y, w, h in the image (from the stage-1 mask)

@@ -119,6 +119,18 @@ TemplateBank ObjectModel::rendered_chunk(Networks& n, size_t first, size_t count
   return render_bank_chunk(*raster_, raster_mesh_, bank, first, count);
 }
 
+const ColourHistogram& ObjectModel::colours(Networks& n) const {
+  if (colours_) return *colours_;
+  if (bank.count() == 0) throw std::invalid_argument("ObjectModel::colours: the object has no templates");
+  std::vector<TemplateView> views;  // every step-th template: views and in-plane turns alike
+  const size_t step = std::max<size_t>(1, bank.count() / kColourTemplates);
+  for (size_t i = 0; i < bank.count(); i += step) views.push_back(bank.views[i]);
+  auto h = std::make_unique<ColourHistogram>();
+  for (const BankTemplate& t : render_views(n, views)) add_masked(*h, t.rgb, t.mask);
+  colours_ = std::move(h);
+  return *colours_;
+}
+
 BankTemplate bank_template_of(const TemplateBank& bank, size_t i) {
   if (i >= bank.count() || !bank.has_maps())
     throw std::out_of_range("bank_template_of: template " + std::to_string(i) + " of " + std::to_string(bank.count()) +

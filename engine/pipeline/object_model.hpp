@@ -18,6 +18,7 @@
 
 #include "geometry/camera.hpp"
 #include "render/mesh.hpp"
+#include "pipeline/colour.hpp"
 #include "pipeline/networks.hpp"
 #include "render/onboarding.hpp"
 #include "vk/buffer.hpp"
@@ -90,12 +91,17 @@ struct ObjectModel {
   // The maps of any views (template_view: between the bank's, for stage 2's refinement) at
   // the bank's size and framing (render_bank_chunk), not kept.
   std::vector<BankTemplate> render_views(Networks& nets, const std::vector<TemplateView>& views) const;
+  // The object's colours (pipeline/colour.hpp) over kColourTemplates of its templates spread
+  // over the bank: rendered on first use and kept.
+  const ColourHistogram& colours(Networks& nets) const;
+  static constexpr size_t kColourTemplates = 128;
 
  private:
   mutable std::unique_ptr<Rasterizer> raster_;
   mutable int raster_mesh_ = -1;
   mutable std::map<size_t, TemplateMaps> stage3_;
   mutable std::map<size_t, BankTemplate> bank_templates_;
+  mutable std::unique_ptr<ColourHistogram> colours_;
   void ensure_raster(Networks& nets) const;
 };
 

@@ -145,7 +145,7 @@ struct Object {
 
 struct Instance {
   py::array_t<double> R, t;
-  double score, similarity;
+  double score, similarity, colour;
   int template_index, matches, inliers;
   py::array_t<int> bbox;
   py::array_t<bool> mask;
@@ -170,7 +170,7 @@ Instance instance_of(const pipeline::EstimateResult& r, const pipeline::Estimate
   in.R = matrix(e.pose.R);
   in.t = py::array_t<double>(3);
   for (int i = 0; i < 3; ++i) in.t.mutable_data()[i] = e.pose.t[i];
-  in.score = e.score, in.similarity = e.similarity;
+  in.score = e.score, in.similarity = e.similarity, in.colour = e.colour;
   in.template_index = e.template_index, in.matches = e.matches, in.inliers = e.inliers;
   in.bbox = py::array_t<int>(4);
   std::copy(e.bbox, e.bbox + 4, in.bbox.mutable_data());
@@ -308,6 +308,7 @@ PYBIND11_MODULE(osop, m) {
       .def_readonly("mask", &Instance::mask, "H x W bool: the instance's stage-1 segment")
       .def_readonly("template", &Instance::template_index)
       .def_readonly("similarity", &Instance::similarity, "stage 2's similarity of that template")
+      .def_readonly("colour", &Instance::colour, "its colour agreement with the object, [0, 1] (scored by colour_weight)")
       .def_readonly("matches", &Instance::matches)
       .def_readonly("inliers", &Instance::inliers)
       .def("__repr__", [](const Instance& i) {
@@ -328,7 +329,7 @@ PYBIND11_MODULE(osop, m) {
       .def(py::init([](std::shared_ptr<Networks> nets, int hypotheses, bool icp, const std::string& rgb_pose, const std::string& rgb_verify,
                        std::vector<double> crop_scales, float mask_grow, double stage1_scale, bool cells_unmasked,
                        double stage1_second_scale, const std::string& stage1_fuse, int refine_view, int query_rotations,
-                       double stage1_third_scale, int reframe) {
+                       double stage1_third_scale, int reframe, double colour_weight) {
              Estimator e;
              e.nets = std::move(nets);
              e.args = e.nets->args;
@@ -340,6 +341,7 @@ PYBIND11_MODULE(osop, m) {
              e.args.query_rotations = query_rotations;
              e.args.stage1_third_scale = stage1_third_scale;
              e.args.reframe = reframe;
+             e.args.colour_weight = colour_weight;
              checked([&] { cli::check_model_args(e.args); return 0; });
              e.est = std::make_unique<pipeline::Estimator>(*e.nets->nets, cli::estimator_options(e.args));
              return e;
@@ -349,7 +351,8 @@ PYBIND11_MODULE(osop, m) {
            py::arg("stage1_scale") = 0.0, py::arg("cells_unmasked") = false,
            py::arg("stage1_second_scale") = cli::ModelArgs{}.stage1_second_scale, py::arg("stage1_fuse") = cli::ModelArgs{}.stage1_fuse,
            py::arg("refine_view") = cli::ModelArgs{}.refine_view, py::arg("query_rotations") = cli::ModelArgs{}.query_rotations,
-           py::arg("stage1_third_scale") = cli::ModelArgs{}.stage1_third_scale, py::arg("reframe") = cli::ModelArgs{}.reframe)
+           py::arg("stage1_third_scale") = cli::ModelArgs{}.stage1_third_scale, py::arg("reframe") = cli::ModelArgs{}.reframe,
+           py::arg("colour_weight") = cli::ModelArgs{}.colour_weight)
       .def("estimate", &Estimator::estimate, py::arg("object"), py::arg("rgb"), py::arg("K"), py::arg("depth") = py::none(),
            py::arg("depth_scale") = 1.0,
            "rgb: uint8 H x W x 3; K: 3 x 3; depth: H x W float32 mm or uint16 (x depth_scale mm), 0 = missing");
