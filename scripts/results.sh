@@ -284,3 +284,25 @@ TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_third25 "$
 TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_reframe1 "$OUT/synth_ycb_crowd80" --reframe 1
 CACHE=(--cache "$OUT/cache_2562x6")
 run lmo_rgb_reframe1 "$LMO" --reframe 1
+
+# Session 24: every estimate's colour agreement with the object (written to the detections
+# file; scores as the default's) on the three held-out sets, the crowded one and LM-O, then
+# score x colour^w rescored offline (scripts/rescore.py: exactly what --colour-weight w gives,
+# the weight changing scores only); and --align centred on the 80 set.
+RF=()
+CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
+rescore() {  # name dataset
+  for w in 0.5 1 2 3; do
+    python3 scripts/rescore.py "$OUT/$1.csv" "$OUT/$1_colour$w" "score*colour**$w"
+    $OSOP eval --dataset "$2" --results "$OUT/$1_colour$w.csv" --detections "$OUT/$1_colour$w.csv.detections.json" "${T[@]}" > "$OUT/$1_colour$w.eval.txt"
+    echo "== $1, score x colour^$w"; cat "$OUT/$1_colour$w.eval.txt"
+  done
+}
+for ho in 80 160 80fx; do
+  run ycb_heldout${ho}_s24 "$OUT/synth_ycb_heldout$ho"; T=(); rescore ycb_heldout${ho}_s24 "$OUT/synth_ycb_heldout$ho"
+done
+run ycb_heldout80_centred "$OUT/synth_ycb_heldout80" --align centred
+TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_s24 "$OUT/synth_ycb_crowd80"
+T=(--targets "$OUT/synth_ycb_crowd80/targets_heldout.json"); rescore ycb_crowd80_s24 "$OUT/synth_ycb_crowd80"; T=()
+CACHE=(--cache "$OUT/cache_2562x6")
+run lmo_rgb_s24 "$LMO"; rescore lmo_rgb_s24 "$LMO"
