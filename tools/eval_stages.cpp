@@ -258,8 +258,8 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
   struct Stage3Score {
     double within2 = 0, matched = 0, decoded = 0, decoded_right = 0;
   } stage3_scores[2];  // the trained head, the untrained pretrained matcher
-  // The closest template's pose in the crop, relative depth error: GT crop + GT mask as
-  // placed, aligned; stage 1's crop + mask as placed, aligned.
+  // The closest template's pose in the crop, relative depth error (signed: + too far): GT
+  // crop + GT mask as placed, aligned; stage 1's crop + mask as placed, aligned.
   std::vector<double> template_depth_error[4];
   int done = 0;
   Progress progress("eval-stages", targets.size());  // targets visited (instances are counted inside)
@@ -490,7 +490,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
           nets.matcher->match(p, bt.rgb, bt.mask, m, &al);
           for (int k = 0; k < 2; ++k) {
             const pose::PoseResult tp = pipeline::template_pose(bt, c, K, k ? &al : nullptr);
-            if (tp.ok) template_depth_error[slot + k].push_back(std::abs(tp.pose.t.z() - g.t.z()) / g.t.z());
+            if (tp.ok) template_depth_error[slot + k].push_back((tp.pose.t.z() - g.t.z()) / g.t.z());
           }
         };
         depth_error(patch3, pmask3, crop3, 0);
@@ -615,16 +615,23 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
                 gm.median, gm.under15, gm.under30);
   }
   if (nets.matcher) {
-    const auto q = [](std::vector<double> v) {
+    const auto q = [](std::vector<double> v) {  // quartiles of |error|
+      for (double& x : v) x = std::abs(x);
       std::sort(v.begin(), v.end());
       return v.empty() ? std::array<double, 3>{0, 0, 0} : std::array<double, 3>{v[v.size() / 4], v[v.size() / 2], v[v.size() * 3 / 4]};
     };
-    std::printf("stage 4  the closest template's pose in the crop, relative depth error (quartiles), placed as framed | through the "
-                "untrained matcher's alignment:\n");
+    const auto median = [](std::vector<double> v) {  // signed: a bias (+ too far, - too near)
+      if (v.empty()) return 0.0;
+      std::nth_element(v.begin(), v.begin() + long(v.size() / 2), v.end());
+      return v[v.size() / 2];
+    };
+    std::printf("stage 4  the closest template's pose in the crop, relative depth error (quartiles of |error|, then the signed median: "
+                "+ too far), placed as framed | through the untrained matcher's alignment:\n");
     const char* what[2] = {"GT crop, GT mask", "stage 1's crop and mask (detected)"};
     for (int k = 0; k < 2; ++k) {
       const auto a0 = q(template_depth_error[2 * k]), a1 = q(template_depth_error[2 * k + 1]);
-      std::printf("         %-36s %5.3f / %5.3f / %5.3f | %5.3f / %5.3f / %5.3f  (%zu)\n", what[k], a0[0], a0[1], a0[2], a1[0], a1[1], a1[2],
+      std::printf("         %-36s %5.3f / %5.3f / %5.3f, %+6.3f | %5.3f / %5.3f / %5.3f, %+6.3f  (%zu)\n", what[k], a0[0], a0[1], a0[2],
+                  median(template_depth_error[2 * k]), a1[0], a1[1], a1[2], median(template_depth_error[2 * k + 1]),
                   template_depth_error[2 * k].size());
     }
   }
