@@ -131,6 +131,12 @@ std::function<std::vector<float>(const std::vector<Image8>&)> per_image(std::vec
   };
 }
 
+// Lower quartile, median, upper quartile (v[n / 4], v[n / 2], v[3n / 4] sorted); zeros when empty.
+std::array<double, 3> quartiles(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? std::array<double, 3>{0, 0, 0} : std::array<double, 3>{v[v.size() / 4], v[v.size() / 2], v[v.size() * 3 / 4]};
+}
+
 size_t best_row(const std::vector<float>& bank, const std::vector<float>& q) {
   const size_t dim = q.size(), n = bank.size() / dim;
   size_t best = 0;
@@ -578,10 +584,6 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
     row("stage 1's crop, no mask", own_crop_unmasked);
     row("stage 1's crop, GT mask", own_crop_gt_mask);
     row("GT crop (bbox / 0.8), stage 1's mask", gt_crop_own_mask);
-    const auto quartiles = [](std::vector<double> v) {
-      std::sort(v.begin(), v.end());
-      return v.empty() ? std::array<double, 3>{0, 0, 0} : std::array<double, 3>{v[v.size() / 4], v[v.size() / 2], v[v.size() * 3 / 4]};
-    };
     const auto sr = quartiles(crop_side_ratio), off = quartiles(crop_offset);
     std::printf("           stage 1's crop against the GT crop: side ratio %.2f / %.2f / %.2f, centre offset %.2f / %.2f / %.2f of the GT side "
                 "(quartiles)\n", sr[0], sr[1], sr[2], off[0], off[1], off[2]);
@@ -617,14 +619,9 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
   if (nets.matcher) {
     const auto q = [](std::vector<double> v) {  // quartiles of |error|
       for (double& x : v) x = std::abs(x);
-      std::sort(v.begin(), v.end());
-      return v.empty() ? std::array<double, 3>{0, 0, 0} : std::array<double, 3>{v[v.size() / 4], v[v.size() / 2], v[v.size() * 3 / 4]};
+      return quartiles(std::move(v));
     };
-    const auto median = [](std::vector<double> v) {  // signed: a bias (+ too far, - too near)
-      if (v.empty()) return 0.0;
-      std::nth_element(v.begin(), v.begin() + long(v.size() / 2), v.end());
-      return v[v.size() / 2];
-    };
+    const auto median = [](const std::vector<double>& v) { return quartiles(v)[1]; };  // signed: a bias (+ too far, - too near)
     std::printf("stage 4  the closest template's pose in the crop, relative depth error (quartiles of |error|, then the signed median: "
                 "+ too far), placed as framed | through the untrained matcher's alignment:\n");
     const char* what[2] = {"GT crop, GT mask", "stage 1's crop and mask (detected)"};

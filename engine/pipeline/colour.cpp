@@ -5,6 +5,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "pipeline/image_ops.hpp"
+
 namespace osop::pipeline {
 
 void ColourHistogram::add(uint8_t r8, uint8_t g8, uint8_t b8, double w) {
@@ -52,13 +54,11 @@ void add_masked(ColourHistogram& h, const Image8& rgb, const std::vector<uint8_t
 ColourHistogram region_colours(const Image8& rgb, const std::vector<int>& indices, int mw, int mh) {
   if (rgb.channels < 3 || mw <= 0 || mh <= 0) throw std::invalid_argument("region_colours: need an RGB image and a map size");
   ColourHistogram h;
-  const double sx = double(rgb.width) / mw, sy = double(rgb.height) / mh;
   for (int i : indices) {
     if (i < 0 || i >= mw * mh) throw std::out_of_range("region_colours: cell " + std::to_string(i) + " of " + std::to_string(mw * mh));
-    const int cx = i % mw, cy = i / mw;
-    const int x0 = int(cx * sx), x1 = std::max(x0 + 1, int((cx + 1) * sx)), y0 = int(cy * sy), y1 = std::max(y0 + 1, int((cy + 1) * sy));
-    for (int y = y0; y < std::min(y1, rgb.height); ++y)
-      for (int x = x0; x < std::min(x1, rgb.width); ++x) {
+    const PixelBlock b = cell_pixels(i, mw, mh, rgb.width, rgb.height);
+    for (int y = b.y0; y < b.y1; ++y)
+      for (int x = b.x0; x < b.x1; ++x) {
         const uint8_t* p = rgb.at(x, y);
         h.add(p[0], p[1], p[2]);
       }

@@ -34,7 +34,8 @@ struct ColourHistogram {
 void add_masked(ColourHistogram& h, const Image8& rgb, const std::vector<uint8_t>& mask);
 
 // The image pixels under the cells `indices` (y * mask_width + x) of a map that covers
-// `rgb` at mask_width x mask_height: every pixel of each cell's block.
+// `rgb` at mask_width x mask_height: every pixel whose centre lies in one of them (cell_pixels,
+// as instance_mask takes them).
 ColourHistogram region_colours(const Image8& rgb, const std::vector<int>& indices, int mask_width, int mask_height);
 
 // Bhattacharyya coefficient of the two normalised histograms: 1 alike, 0 disjoint; 0 where

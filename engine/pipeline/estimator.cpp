@@ -213,14 +213,11 @@ pose::PoseResult template_pose(const TemplateBank& bank, int ti, const Crop& cro
 std::vector<uint8_t> instance_mask(const EstimateResult& r, const Estimate& e, int W, int H) {
   std::vector<uint8_t> m(size_t(W) * size_t(H), 0);
   if (r.mask_width <= 0 || r.mask_height <= 0) return m;
-  const double sx = double(W) / r.mask_width, sy = double(H) / r.mask_height;
-  // Image pixel x has its centre in stage-1 pixel floor((x + 0.5) / sx): the first such x is ceil(xm * sx - 0.5).
-  auto first = [](int i, double s, int n) { return std::clamp(int(std::ceil(i * s - 0.5)), 0, n); };
   for (int i : e.stage1_pixels) {
     if (i < 0 || size_t(i) >= size_t(r.mask_width) * size_t(r.mask_height)) continue;
-    const int xm = i % r.mask_width, ym = i / r.mask_width;
-    for (int y = first(ym, sy, H); y < first(ym + 1, sy, H); ++y)
-      for (int x = first(xm, sx, W); x < first(xm + 1, sx, W); ++x) m[size_t(y) * W + x] = 1;
+    const PixelBlock b = cell_pixels(i, r.mask_width, r.mask_height, W, H);
+    for (int y = b.y0; y < b.y1; ++y)
+      for (int x = b.x0; x < b.x1; ++x) m[size_t(y) * W + x] = 1;
   }
   return m;
 }

@@ -8,6 +8,14 @@
 
 namespace osop::pipeline {
 
+PixelBlock cell_pixels(int i, int mw, int mh, int W, int H) {
+  const double sx = double(W) / mw, sy = double(H) / mh;
+  // Image pixel x has its centre in map cell floor((x + 0.5) / sx): the first such x is ceil(xm * sx - 0.5).
+  auto first = [](int k, double s, int n) { return std::clamp(int(std::ceil(k * s - 0.5)), 0, n); };
+  const int xm = i % mw, ym = i / mw;
+  return {first(xm, sx, W), first(xm + 1, sx, W), first(ym, sy, H), first(ym + 1, sy, H)};
+}
+
 Image8 resize_area(const Image8& img, int w, int h) {
   if (img.channels < 3 || w <= 0 || h <= 0) throw std::invalid_argument("resize_area: need an RGB image and a positive size");
   Image8 out{w, h, 3, std::vector<uint8_t>(size_t(w) * h * 3)};

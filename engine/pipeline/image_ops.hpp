@@ -63,6 +63,14 @@ struct Component {
   int x0 = 0, y0 = 0, x1 = 0, y1 = 0;  // inclusive bounding box
   std::vector<int> indices;    // pixel indices y * w + x
 };
+// The image pixels [x0, x1) x [y0, y1) whose centres lie in cell `i` (y * map_width + x) of a
+// map_width x map_height map laid over a width x height image (the stage-1 mask over the
+// image): an instance's pixels (instance_mask) and its colours (region_colours) alike.
+struct PixelBlock {
+  int x0 = 0, x1 = 0, y0 = 0, y1 = 0;
+};
+PixelBlock cell_pixels(int i, int map_width, int map_height, int width, int height);
+
 // With `seeds` (w x h), a component starts only at a pixel where seeds > threshold too, and
 // grows through `map` as above.
 std::vector<Component> components(const std::vector<float>& map, int w, int h, float threshold, float grow = -1,
