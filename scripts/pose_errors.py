@@ -1,10 +1,13 @@
 #!/usr/bin/env python3
 """Where a BOP result's pose errors lie: for every GT target, the best-scored estimate of
 its object in its image; rotation error (deg), the error of the projected centre (px), and
-the relative depth error |tz - tz_gt| / tz_gt.   scripts/pose_errors.py DATASET RESULTS.csv"""
+the relative depth error |tz - tz_gt| / tz_gt; then the signed depth error of well-placed
+estimates (the best-scored of the object's estimates in the image within 20 px and 15 deg of
+a GT instance), all and by the instance's visible box, the bias --rgb-distance-scale corrects.
+  scripts/pose_errors.py DATASET RESULTS.csv [TARGETS.json]"""
 import csv, json, math, os, sys
 root, res = sys.argv[1], sys.argv[2]
-targets = json.load(open(os.path.join(root, "test_targets_bop19.json")))
+targets = json.load(open(sys.argv[3] if len(sys.argv) > 3 else os.path.join(root, "test_targets_bop19.json")))
 est = {}
 for r in csv.DictReader(open(res)):
     k = (int(r["scene_id"]), int(r["im_id"]), int(r["obj_id"]))
@@ -44,3 +47,29 @@ for lo, hi in ((0, .5), (.5, .8), (.8, 1.01)):
     v = [r for r in near if lo <= r[1] < hi]
     if v: print(f"  visib {lo:.1f}-{hi:.1f}: {len(v)} near; |depth| rel median {q([abs(r[4]) for r in v], .5):.3g}, "
                 f"signed mean {sum(r[4] for r in v)/len(v):.3g}")
+
+# Signed depth error of well-placed estimates (docs/results.md, session 25).
+placed = []
+for sc in sorted({t["scene_id"] for t in targets}):
+    d = os.path.join(root, "test", "%06d" % sc)
+    gt = json.load(open(os.path.join(d, "scene_gt.json")))
+    info = json.load(open(os.path.join(d, "scene_gt_info.json")))
+    cam = json.load(open(os.path.join(d, "scene_camera.json")))
+    wanted = {(t["im_id"], t["obj_id"]) for t in targets if t["scene_id"] == sc}
+    for im in sorted({i for i, _ in wanted}):
+        K = cam[str(im)]["cam_K"]
+        p = lambda v: (K[0] * v[0] / v[2] + K[2], K[4] * v[1] / v[2] + K[5])
+        for j, g in enumerate(gt[str(im)]):
+            if (im, g["obj_id"]) not in wanted: continue
+            b, best = p(g["cam_t_m2c"]), None
+            for s, R, tt in est.get((sc, im, g["obj_id"]), []):
+                a = p(tt)
+                if math.hypot(a[0] - b[0], a[1] - b[1]) < 20 and rot_err(R, g["cam_R_m2c"]) < 15 and (best is None or s > best[0]):
+                    best = (s, tt)
+            if best:
+                box = info[str(im)][j]["bbox_visib"]
+                placed.append(((best[1][2] - g["cam_t_m2c"][2]) / g["cam_t_m2c"][2], max(box[2], box[3])))
+for name, keep in (("all", lambda px: True), ("box < 40 px", lambda px: px < 40), ("box >= 40 px", lambda px: px >= 40)):
+    v = [z for z, px in placed if keep(px)]
+    if v: print(f"  well placed (20 px, 15 deg), {name}: {len(v)}; signed depth rel quartiles "
+                f"{100*q(v,.25):+.2f} / {100*q(v,.5):+.2f} / {100*q(v,.75):+.2f} %, |depth| rel median {100*q([abs(z) for z in v],.5):.2f} %")

@@ -306,3 +306,20 @@ TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_s24 "$OUT/
 T=(--targets "$OUT/synth_ycb_crowd80/targets_heldout.json"); rescore ycb_crowd80_s24 "$OUT/synth_ycb_crowd80"; T=()
 CACHE=(--cache "$OUT/cache_2562x6")
 run lmo_rgb_s24 "$LMO"; rescore lmo_rgb_s24 "$LMO"
+
+# Session 25: the RGB template pose's distance x k (--rgb-distance-scale; default 1.018 since
+# this session). k from the 160 set's well-placed estimates of >= 40 px at k = 1
+# (scripts/pose_errors.py prints the signed depth error by box size), judged on the 80,
+# camera-effects and crowded sets; LM-O once; the per-stage depth rows on LM-O.
+CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
+for ho in 160 80 80fx; do
+  for k in 1 1.018 1.041; do run ycb_heldout${ho}_k$k "$OUT/synth_ycb_heldout$ho" --rgb-distance-scale $k; done
+  python3 scripts/pose_errors.py "$OUT/synth_ycb_heldout$ho" "$OUT/ycb_heldout${ho}_k1.csv" | tee "$OUT/ycb_heldout${ho}_k1.depth.txt"
+done
+for k in 1 1.018 1.041; do
+  TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_k$k "$OUT/synth_ycb_crowd80" --rgb-distance-scale $k
+done
+CACHE=(--cache "$OUT/cache_2562x6")
+for k in 1 1.018 1.041; do run lmo_rgb_k$k "$LMO" --rgb-distance-scale $k; done
+python3 scripts/pose_errors.py "$LMO" "$OUT/lmo_rgb_k1.csv" | tee "$OUT/lmo_rgb_k1.depth.txt"
+$OSOP eval-stages --dataset "$LMO" "${CACHE[@]}" --no-floors --max-targets 120 | tee "$OUT/stages_lmo_s25.txt"

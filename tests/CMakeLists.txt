@@ -234,6 +234,10 @@ add_test(NAME cli.estimate_colour_weight_out_of_range
          COMMAND ${_fail} "--colour-weight: Value 9 not in range"
                  $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_img} --colour-weight 9 --K 150,150,80,60)
 set_tests_properties(cli.estimate_colour_weight_out_of_range PROPERTIES FIXTURES_REQUIRED cli_inputs)
+add_test(NAME cli.estimate_rgb_distance_scale_out_of_range
+         COMMAND ${_fail} "--rgb-distance-scale: Value 0.3 not in range"
+                 $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_img} --rgb-distance-scale 0.3 --K 150,150,80,60)
+set_tests_properties(cli.estimate_rgb_distance_scale_out_of_range PROPERTIES FIXTURES_REQUIRED cli_inputs)
 # A cell head asked for with weights that hold none: refused before any onboarding.
 add_test(NAME cli.estimate_cells_head_absent
          COMMAND ${_fail} "the cell head was asked for, but the weights file .* has none"

@@ -224,6 +224,39 @@ TEST_F(PipelineTest, ColourWeightScoresInstancesByTheObjectsColours) {
   EXPECT_THROW(pipeline::Estimator(nets, eo), std::invalid_argument);
 }
 
+// The RGB distance scale moves each template pose along its viewing ray and nothing else;
+// poses found with depth stay where Kabsch put them.
+TEST_F(PipelineTest, RgbDistanceScaleMovesTemplatePosesAlongTheRay) {
+  if (!fs::exists(kWeights) || !fs::exists(kPretrained)) GTEST_SKIP() << "no weights";
+  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
+  const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, tiny_bank());
+  const ObjectScene scene = tilted_scene(obj, 5.0);
+  pipeline::EstimatorOptions eo;
+  eo.max_instances = 2;
+  eo.rgb_distance_scale = 1;  // as placed (the default corrects by 1.018)
+  const pipeline::EstimateResult plain = pipeline::Estimator(nets, eo).estimate(scene.rgb, kK, nullptr, obj);
+  const pipeline::EstimateResult plain_d = pipeline::Estimator(nets, eo).estimate(scene.rgb, kK, &scene.depth, obj);
+  eo.rgb_distance_scale = 1.05;
+  const pipeline::EstimateResult scaled = pipeline::Estimator(nets, eo).estimate(scene.rgb, kK, nullptr, obj);
+  const pipeline::EstimateResult scaled_d = pipeline::Estimator(nets, eo).estimate(scene.rgb, kK, &scene.depth, obj);
+  ASSERT_FALSE(plain.estimates.empty());
+  ASSERT_EQ(scaled.estimates.size(), plain.estimates.size());
+  for (size_t i = 0; i < plain.estimates.size(); ++i) {
+    const pipeline::Estimate &p = plain.estimates[i], &s = scaled.estimates[i];
+    EXPECT_DOUBLE_EQ(s.score, p.score);
+    EXPECT_TRUE(s.pose.R.isApprox(p.pose.R, 1e-12));
+    EXPECT_TRUE(s.pose.t.isApprox(1.05 * p.pose.t, 1e-12)) << s.pose.t.transpose() << " against " << p.pose.t.transpose();
+  }
+  ASSERT_FALSE(plain_d.estimates.empty());
+  ASSERT_EQ(scaled_d.estimates.size(), plain_d.estimates.size());
+  for (size_t i = 0; i < plain_d.estimates.size(); ++i)
+    EXPECT_TRUE(scaled_d.estimates[i].pose.t.isApprox(plain_d.estimates[i].pose.t, 1e-12)) << "a pose from depth moved";
+  for (double bad : {0.0, 0.4, 2.5, std::nan("")}) {
+    eo.rgb_distance_scale = bad;
+    EXPECT_THROW(pipeline::Estimator(nets, eo), std::invalid_argument) << bad;
+  }
+}
+
 TEST_F(PipelineTest, TrainedStage2VectorsOnlyWhenAskedFor) {
   if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);

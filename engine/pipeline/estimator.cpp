@@ -269,6 +269,8 @@ Estimator::Estimator(Networks& nets, EstimatorOptions o) : n_(nets), o_(o) {
   if (o_.reframe_model_points < 1) throw std::invalid_argument("reframe_model_points must be positive");
   if (!(o_.colour_weight >= 0) || !std::isfinite(o_.colour_weight))
     throw std::invalid_argument("colour_weight must be a finite number >= 0, not " + std::to_string(o_.colour_weight));
+  if (!(o_.rgb_distance_scale >= 0.5 && o_.rgb_distance_scale <= 2))
+    throw std::invalid_argument("rgb_distance_scale must be in [0.5, 2], not " + std::to_string(o_.rgb_distance_scale));
 }
 
 // Share of the model's rendered pixels whose observed depth agrees within tol (RGB-D
@@ -746,6 +748,7 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     if (best.template_index >= 0) best.template_rgb = obj.bank_template(n_, size_t(best.template_index)).rgb;  // for overlays
     if (template_fit && o_.view_refine_rounds > 0 && !s->query.empty() && best.template_index >= 0)
       refine_view_of(best, s->query, s->instance.patch, K, obj, res);
+    if (template_fit) best.pose.t *= o_.rgb_distance_scale;  // last, so that reframing and view refinement see the pose as placed
     res.estimates.push_back(std::move(best));
   }
   std::sort(res.estimates.begin(), res.estimates.end(), [](const Estimate& a, const Estimate& b) { return a.score > b.score; });

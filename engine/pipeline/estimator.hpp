@@ -136,6 +136,15 @@ struct EstimatorOptions {
   // confuse, by the cue they discard. 0: the agreement is measured (Estimate::colour) but
   // not used.
   double colour_weight = 0;
+  // RGB template poses (Template, Aligned): the pose's translation times this, moving the
+  // object along its viewing ray (its image and its rotation stay as they are). The aligned
+  // pose places the object too near: the alignment scores the crop's mask cells on the
+  // template's object and 0 off it, a one-sided containment that a mask reaching past the
+  // object, or a template a little smaller than the crop's object, satisfies better than the
+  // true scale. 1.018: the held-out 160 set's median for objects of >= 40 px, signed depth
+  // error -1.7 % (all sizes -3.9 %: the 19-px dice's -5.3 % dominate); held-out 80 / fx /
+  // crowded AR 0.1089 -> 0.1110 pooled (docs/results.md, session 25). 1: as placed.
+  double rgb_distance_scale = 1.018;
   // The reframed crop's object mask: stage 1's pixels, or those and the model's silhouette
   // at the pose (a mask on part of the object would hide the rest in the new crop too).
   enum class ReframeMask { Stage1, Silhouette } reframe_mask = ReframeMask::Silhouette;
