@@ -323,3 +323,9 @@ CACHE=(--cache "$OUT/cache_2562x6")
 for k in 1 1.018 1.041; do run lmo_rgb_k$k "$LMO" --rgb-distance-scale $k; done
 python3 scripts/pose_errors.py "$LMO" "$OUT/lmo_rgb_k1.csv" | tee "$OUT/lmo_rgb_k1.depth.txt"
 $OSOP eval-stages --dataset "$LMO" "${CACHE[@]}" --no-floors --max-targets 120 | tee "$OUT/stages_lmo_s25.txt"
+# The centred alignment per stage (a lead, nothing chosen): LM-O and the held-out 80 set.
+$OSOP eval-stages --dataset "$LMO" "${CACHE[@]}" --no-floors --max-targets 120 --stage3-align-centred | tee "$OUT/stages_lmo_s25_centred.txt"
+HO80=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
+for c in "" --stage3-align-centred; do
+  $OSOP eval-stages --dataset "$OUT/synth_ycb_heldout80" "${HO80[@]}" --no-floors --max-targets 120 $c | tee "$OUT/stages_ycb_heldout80_s25${c:+_centred}.txt"
+done
