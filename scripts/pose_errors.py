@@ -16,7 +16,7 @@ for r in csv.DictReader(open(res)):
 def rot_err(A, B):
     tr = sum(A[i] * B[i] for i in range(9))  # trace(A^T B)
     return math.degrees(math.acos(max(-1, min(1, (tr - 1) / 2))))
-rows = []
+rows, placed = [], []  # placed: (signed depth rel, visible box px) of well-placed estimates
 for sc in sorted({t["scene_id"] for t in targets}):
     d = os.path.join(root, "test", "%06d" % sc)
     gt = json.load(open(os.path.join(d, "scene_gt.json")))
@@ -29,10 +29,17 @@ for sc in sorted({t["scene_id"] for t in targets}):
             if g["obj_id"] != t["obj_id"]: continue
             vis = info[str(im)][j]["visib_fract"]
             e = sorted(est.get((sc, im, g["obj_id"]), []), key=lambda x: -x[0])
-            if not e: rows.append((g["obj_id"], vis, None, None, None)); continue
-            _, R, tt = e[0]; Rg = g["cam_R_m2c"]; tg = g["cam_t_m2c"]
+            Rg = g["cam_R_m2c"]; tg = g["cam_t_m2c"]
             p = lambda v: (K[0] * v[0] / v[2] + K[2], K[4] * v[1] / v[2] + K[5])
-            a, b = p(tt), p(tg)
+            b = p(tg)
+            # Well placed: the best-scored of the object's estimates within 20 px and 15 deg of this instance.
+            near_this = [x for x in e if math.hypot(p(x[2])[0] - b[0], p(x[2])[1] - b[1]) < 20 and rot_err(x[1], Rg) < 15]
+            if near_this:
+                box = info[str(im)][j]["bbox_visib"]
+                placed.append(((near_this[0][2][2] - tg[2]) / tg[2], max(box[2], box[3])))
+            if not e: rows.append((g["obj_id"], vis, None, None, None)); continue
+            _, R, tt = e[0]
+            a = p(tt)
             rows.append((g["obj_id"], vis, rot_err(R, Rg), math.hypot(a[0] - b[0], a[1] - b[1]), (tt[2] - tg[2]) / tg[2]))
 def q(v, f): v = sorted(v); return v[min(len(v) - 1, int(f * len(v)))] if v else float("nan")
 ok = [r for r in rows if r[2] is not None]
@@ -49,26 +56,6 @@ for lo, hi in ((0, .5), (.5, .8), (.8, 1.01)):
                 f"signed mean {sum(r[4] for r in v)/len(v):.3g}")
 
 # Signed depth error of well-placed estimates (docs/results.md, session 25).
-placed = []
-for sc in sorted({t["scene_id"] for t in targets}):
-    d = os.path.join(root, "test", "%06d" % sc)
-    gt = json.load(open(os.path.join(d, "scene_gt.json")))
-    info = json.load(open(os.path.join(d, "scene_gt_info.json")))
-    cam = json.load(open(os.path.join(d, "scene_camera.json")))
-    wanted = {(t["im_id"], t["obj_id"]) for t in targets if t["scene_id"] == sc}
-    for im in sorted({i for i, _ in wanted}):
-        K = cam[str(im)]["cam_K"]
-        p = lambda v: (K[0] * v[0] / v[2] + K[2], K[4] * v[1] / v[2] + K[5])
-        for j, g in enumerate(gt[str(im)]):
-            if (im, g["obj_id"]) not in wanted: continue
-            b, best = p(g["cam_t_m2c"]), None
-            for s, R, tt in est.get((sc, im, g["obj_id"]), []):
-                a = p(tt)
-                if math.hypot(a[0] - b[0], a[1] - b[1]) < 20 and rot_err(R, g["cam_R_m2c"]) < 15 and (best is None or s > best[0]):
-                    best = (s, tt)
-            if best:
-                box = info[str(im)][j]["bbox_visib"]
-                placed.append(((best[1][2] - g["cam_t_m2c"][2]) / g["cam_t_m2c"][2], max(box[2], box[3])))
 for name, keep in (("all", lambda px: True), ("box < 40 px", lambda px: px < 40), ("box >= 40 px", lambda px: px >= 40)):
     v = [z for z, px in placed if keep(px)]
     if v: print(f"  well placed (20 px, 15 deg), {name}: {len(v)}; signed depth rel quartiles "
