@@ -37,8 +37,7 @@ void check_model_args(const ModelArgs& m, bool with_depth) {
     throw std::invalid_argument("reframe must be -1 (auto) or in [0, 4] rounds, not " + std::to_string(m.reframe));
   if (!(m.colour_weight >= 0 && m.colour_weight <= 8))
     throw std::invalid_argument("colour_weight must be in [0, 8], not " + std::to_string(m.colour_weight));
-  if (!(m.rgb_distance_scale >= 0.5 && m.rgb_distance_scale <= 2))
-    throw std::invalid_argument("rgb_distance_scale must be in [0.5, 2], not " + std::to_string(m.rgb_distance_scale));
+  pipeline::check_rgb_distance_scale(m.rgb_distance_scale);
   if (!(m.mask_grow >= 0 && m.mask_grow <= 1)) throw std::invalid_argument("mask_grow must be in [0, 1], not " + std::to_string(m.mask_grow));
   if (!(m.stage1_scale == 0 || (m.stage1_scale >= 0.05 && m.stage1_scale <= 1)))
     throw std::invalid_argument("stage1_scale must be 0 (auto) or in [0.05, 1], not " + std::to_string(m.stage1_scale));

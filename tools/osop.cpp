@@ -229,7 +229,7 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
       ->capture_default_str()->check(CLI::Range(0.0, 8.0));
   c->add_option("--rgb-distance-scale", m.rgb_distance_scale, "RGB template poses (aligned, template): the translation times this, "
                 "the object moved along its viewing ray (corrects the aligned pose's bias towards the camera; 1: as placed)")
-      ->capture_default_str()->check(CLI::Range(0.5, 2.0));
+      ->capture_default_str()->check(CLI::Range(osop::pipeline::EstimatorOptions::kRgbDistanceScaleMin, osop::pipeline::EstimatorOptions::kRgbDistanceScaleMax));
   c->add_option("--query-rotations", m.query_rotations, "stage 2 also matches the crop turned by 1 .. N-1 N-ths of the bank's "
                 "in-plane step, the best kept: --inplane 6 --query-rotations 6 answers as 36 in-plane templates for the onboarding "
                 "cost of 6; 0: auto, as many as make the step 10 deg (6 for --inplane 6, 1 for 36)")

@@ -264,13 +264,18 @@ void check_intrinsics(const Intrinsics& K, int w, int h) {
                                 " image: K does not fit this image");
 }
 
+void check_rgb_distance_scale(double k) {
+  if (!(k >= EstimatorOptions::kRgbDistanceScaleMin && k <= EstimatorOptions::kRgbDistanceScaleMax))
+    throw std::invalid_argument("rgb_distance_scale must be in [" + std::to_string(EstimatorOptions::kRgbDistanceScaleMin) + ", " +
+                                std::to_string(EstimatorOptions::kRgbDistanceScaleMax) + "], not " + std::to_string(k));
+}
+
 Estimator::Estimator(Networks& nets, EstimatorOptions o) : n_(nets), o_(o) {
   o_.reframe_rounds_for(false);  // settings that cannot work are refused before any image
   if (o_.reframe_model_points < 1) throw std::invalid_argument("reframe_model_points must be positive");
   if (!(o_.colour_weight >= 0) || !std::isfinite(o_.colour_weight))
     throw std::invalid_argument("colour_weight must be a finite number >= 0, not " + std::to_string(o_.colour_weight));
-  if (!(o_.rgb_distance_scale >= 0.5 && o_.rgb_distance_scale <= 2))
-    throw std::invalid_argument("rgb_distance_scale must be in [0.5, 2], not " + std::to_string(o_.rgb_distance_scale));
+  check_rgb_distance_scale(o_.rgb_distance_scale);
 }
 
 // Share of the model's rendered pixels whose observed depth agrees within tol (RGB-D

@@ -145,6 +145,7 @@ struct EstimatorOptions {
   // error -1.7 % (all sizes -3.9 %: the 19-px dice's -5.3 % dominate); held-out 80 / fx /
   // crowded AR 0.1089 -> 0.1110 pooled (docs/results.md, session 25). 1: as placed.
   double rgb_distance_scale = 1.018;
+  static constexpr double kRgbDistanceScaleMin = 0.5, kRgbDistanceScaleMax = 2;  // the range accepted
   // The reframed crop's object mask: stage 1's pixels, or those and the model's silhouette
   // at the pose (a mask on part of the object would hide the rest in the new crop too).
   enum class ReframeMask { Stage1, Silhouette } reframe_mask = ReframeMask::Silhouette;
@@ -363,5 +364,7 @@ Eigen::Matrix3d in_plane_turn(double angle, const Eigen::Matrix3d& R);
 // Checks intrinsics against an image of w x h: positive focal lengths and a principal
 // point inside the image; throws std::invalid_argument saying what is wrong.
 void check_intrinsics(const Intrinsics& K, int w, int h);
+// Throws std::invalid_argument unless k lies in EstimatorOptions' accepted range (NaN does not).
+void check_rgb_distance_scale(double k);
 
 }  // namespace osop::pipeline
