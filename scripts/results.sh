@@ -329,3 +329,22 @@ HO80=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
 for c in "" --stage3-align-centred; do
   $OSOP eval-stages --dataset "$OUT/synth_ycb_heldout80" "${HO80[@]}" --no-floors --max-targets 120 $c | tee "$OUT/stages_ycb_heldout80_s25${c:+_centred}.txt"
 done
+
+# Session 26: the chosen RGB pose's template placed again on centred cosines (--align final,
+# the default since this session), beside plain and --align centred (every placement centred,
+# hypotheses ranked by the plain alignment's score) on every held-out set; compare_runs.py
+# tells a placement change from a change of which estimates reach the top; k recalibrated
+# from the 160 set at k = 1; LM-O once per alignment.
+CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
+for ho in 80 80fx 160; do
+  for a in plain centred final; do run ycb_heldout${ho}_$a "$OUT/synth_ycb_heldout$ho" --align $a; done
+  for a in centred final; do python3 scripts/compare_runs.py "$OUT/synth_ycb_heldout$ho" "$OUT/ycb_heldout${ho}_plain.csv" "$OUT/ycb_heldout${ho}_$a.csv"; done
+done
+for a in plain centred final; do
+  TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_$a "$OUT/synth_ycb_crowd80" --align $a
+done
+run ycb_heldout160_final_k1 "$OUT/synth_ycb_heldout160" --align final --rgb-distance-scale 1
+python3 scripts/pose_errors.py "$OUT/synth_ycb_heldout160" "$OUT/ycb_heldout160_final_k1.csv" | tee "$OUT/ycb_heldout160_final_k1.depth.txt"
+CACHE=(--cache "$OUT/cache_2562x6")
+for a in plain centred final; do run lmo_rgb_$a "$LMO" --align $a; done
+python3 scripts/compare_runs.py "$LMO" "$OUT/lmo_rgb_plain.csv" "$OUT/lmo_rgb_final.csv"

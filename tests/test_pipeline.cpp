@@ -257,6 +257,41 @@ TEST_F(PipelineTest, RgbDistanceScaleMovesTemplatePosesAlongTheRay) {
   }
 }
 
+// rgb_final_centred places the chosen template once more, on centred cosines: every choice
+// (instances, scores, templates) is the plain alignment's; only the RGB pose moves, by a
+// few per cent along and across the ray at most; poses from depth do not move.
+TEST_F(PipelineTest, FinalCentredPlacementMovesOnlyTheRgbPose) {
+  if (!fs::exists(kWeights) || !fs::exists(kPretrained)) GTEST_SKIP() << "no weights";
+  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
+  const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, tiny_bank());
+  const ObjectScene scene = tilted_scene(obj, 5.0);
+  pipeline::EstimatorOptions eo;
+  eo.max_instances = 2;
+  eo.rgb_final_centred = false;  // the plain alignment's placement (the default places once more)
+  const pipeline::EstimateResult plain = pipeline::Estimator(nets, eo).estimate(scene.rgb, kK, nullptr, obj);
+  const pipeline::EstimateResult plain_d = pipeline::Estimator(nets, eo).estimate(scene.rgb, kK, &scene.depth, obj);
+  eo.rgb_final_centred = true;
+  const pipeline::EstimateResult fin = pipeline::Estimator(nets, eo).estimate(scene.rgb, kK, nullptr, obj);
+  const pipeline::EstimateResult fin_d = pipeline::Estimator(nets, eo).estimate(scene.rgb, kK, &scene.depth, obj);
+  ASSERT_FALSE(plain.estimates.empty());
+  ASSERT_EQ(fin.estimates.size(), plain.estimates.size());
+  int moved = 0;
+  for (size_t i = 0; i < plain.estimates.size(); ++i) {
+    const pipeline::Estimate &p = plain.estimates[i], &f = fin.estimates[i];
+    EXPECT_DOUBLE_EQ(f.score, p.score);
+    EXPECT_EQ(f.template_index, p.template_index);
+    for (int k = 0; k < 4; ++k) EXPECT_EQ(f.bbox[k], p.bbox[k]);
+    const double deg = Eigen::AngleAxisd(f.pose.R * p.pose.R.transpose()).angle() * 180 / M_PI;
+    EXPECT_LT(deg, 3.0) << "the same template, turned only by the ray's change";
+    EXPECT_LT((f.pose.t - p.pose.t).norm(), 0.1 * p.pose.t.norm()) << f.pose.t.transpose() << " against " << p.pose.t.transpose();
+    moved += !f.pose.t.isApprox(p.pose.t, 1e-9);
+  }
+  EXPECT_GT(moved, 0) << "no RGB pose was placed again";
+  ASSERT_EQ(fin_d.estimates.size(), plain_d.estimates.size());
+  for (size_t i = 0; i < plain_d.estimates.size(); ++i)
+    EXPECT_TRUE(fin_d.estimates[i].pose.t.isApprox(plain_d.estimates[i].pose.t, 1e-12)) << "a pose from depth moved";
+}
+
 TEST_F(PipelineTest, TrainedStage2VectorsOnlyWhenAskedFor) {
   if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);

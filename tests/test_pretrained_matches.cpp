@@ -107,8 +107,8 @@ TEST(PretrainedMatches, AlignmentRecoversScaleAndShift) {
   EXPECT_NEAR(ac.scale, s, 0.03);
   EXPECT_NEAR(ac.dx, dx, 0.5);
   EXPECT_NEAR(ac.dy, dy, 0.5);
-  // Its score is the plain mean cosine at the alignment found (hypotheses rank by it alike).
-  EXPECT_NEAR(ac.score, al.score, 0.02);
+  // Its score is the plain alignment's (hypotheses rank by it exactly as with plain scores).
+  EXPECT_DOUBLE_EQ(ac.score, al.score);
   // Searching 1 cell around the aligned position finds each object cell where it went.
   std::vector<float> centre(size_t(kGrid) * kGrid * 2);
   const double c = 0.5 * (kGrid - 1);
@@ -126,6 +126,33 @@ TEST(PretrainedMatches, AlignmentRecoversScaleAndShift) {
       right += std::hypot(m.x[i] - (c + s * (x - c) + dx), m.y[i] - (c + s * (y - c) + dy)) <= 1.0;
     }
   EXPECT_GE(right, n * 9 / 10) << right << " of " << n;
+}
+
+TEST(PretrainedMatches, CentredAlignmentKeepsTheScaleAndRanksByThePlainScore) {
+  // A mask that bleeds two cells past the object, and cosines as real features give them:
+  // 0.8 to anywhere on the template's object, 1 at the cell's own place. Plain scores then
+  // gain by shrinking the crop until the bleeding cells land on the object too (the
+  // containment pull); centred ones find the true scale. The centred alignment's score is
+  // the plain alignment's own, so hypotheses rank exactly as with plain scores.
+  const size_t n = size_t(kGrid) * kGrid;
+  std::vector<uint8_t> q_on(n, 0), t_on(n, 0);
+  for (int y = 6; y < 26; ++y)
+    for (int x = 6; x < 26; ++x) q_on[size_t(y) * kGrid + x] = 1;
+  for (int y = 8; y < 24; ++y)
+    for (int x = 8; x < 24; ++x) t_on[size_t(y) * kGrid + x] = 1;
+  std::vector<float> cos(n * n, 0.0f);
+  for (size_t a = 0; a < n; ++a)
+    for (size_t j = 0; j < n; ++j) cos[a * n + j] = t_on[j] ? (a == j ? 1.0f : 0.8f) : 0.1f;
+  nets::PretrainedMatchOptions o;
+  const nets::GridAlignment plain = nets::align_grids(cos, q_on, t_on, kGrid, o);
+  o.align_centred = true;
+  const nets::GridAlignment centred = nets::align_grids(cos, q_on, t_on, kGrid, o);
+  EXPECT_LT(plain.scale, 0.9);
+  EXPECT_NEAR(centred.scale, 1.0, 0.02);
+  EXPECT_NEAR(centred.dx, 0.0, 0.3);
+  EXPECT_NEAR(centred.dy, 0.0, 0.3);
+  EXPECT_GT(plain.score, 0.79);  // every crop cell on the object
+  EXPECT_DOUBLE_EQ(centred.score, plain.score);  // not 0.64, the plain cosine where centred put it
 }
 
 TEST(PretrainedMatches, SizesThatDoNotFitAreNamed) {

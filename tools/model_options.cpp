@@ -28,7 +28,7 @@ void check_model_args(const ModelArgs& m, bool with_depth) {
   check_member("stage1", m.stage1, {"auto", "pretrained", "scratch"});
   check_member("rgb_pose", m.rgb_pose, {"matches", "template", "guided", "aligned"});
   check_member("stage3", m.stage3, {"trained", "pretrained"});
-  check_member("align", m.align, {"plain", "centred"});
+  check_member("align", m.align, {"plain", "centred", "final"});
   check_member("rgb_verify", m.rgb_verify, {"inliers", "silhouette", "alignment"});
   if (m.query_rotations < 0 || m.query_rotations > 12)
     throw std::invalid_argument("query_rotations must be in [0, 12] (0: auto), not " + std::to_string(m.query_rotations));
@@ -98,9 +98,9 @@ std::unique_ptr<pipeline::Networks> make_networks(vk::Context& ctx, vk::Schedule
   nets::PretrainedCellsOptions co;
   co.input = m.cells_input;
   auto n = std::make_unique<pipeline::Networks>(ctx, sched, m.weights.empty() ? default_weights() : m.weights, pre, stage1_choice(m.stage1), co);
-  if (n->cells && m.align != "plain") {
+  if (n->cells && m.align == "centred") {
     nets::PretrainedMatchOptions mo;
-    mo.align_centred = m.align == "centred";
+    mo.align_centred = true;
     n->matcher = std::make_unique<nets::PretrainedMatcher>(ctx, sched, n->cells->network(), mo);
   }
   return n;
@@ -147,6 +147,7 @@ pipeline::EstimatorOptions estimator_options(const ModelArgs& m) {
   o.reframe_rounds = m.reframe;
   o.colour_weight = m.colour_weight;
   o.rgb_distance_scale = m.rgb_distance_scale;
+  o.rgb_final_centred = m.align == "final";
   o.query_rotations = m.query_rotations;
   using RgbPose = pipeline::EstimatorOptions::RgbPose;
   o.rgb_pose = m.rgb_pose == "template" ? RgbPose::Template

@@ -36,7 +36,7 @@ struct ModelArgs {
   double stage1_third_scale = pipeline::EstimatorOptions{}.stage1_third_scale;  // a third stage-1 pass, -1: auto, 0: none (EstimatorOptions::stage1_third_scale)
   std::string stage1_fuse = "max";  // max | mean | grow (EstimatorOptions::Stage1Fuse)
   std::vector<double> crop_scales{1.0};  // stage-2 crop sizes tried (EstimatorOptions::crop_scales)
-  std::string align = "plain";  // the untrained matcher's alignment scores: plain cosines | centred (PretrainedMatchOptions::align_centred)
+  std::string align = "final";  // the untrained matcher's alignment scores: plain cosines | centred (PretrainedMatchOptions::align_centred) | final (EstimatorOptions::rgb_final_centred)
   std::string stage3 = "trained";  // stage 3's matcher: trained (nets/stage3.hpp) | pretrained (nets/pretrained_matches.hpp)
   std::string rgb_pose = "aligned";  // RGB pose from: aligned (stage 2's template placed by the untrained matcher's alignment) | template (at the same pixels) | matches (stage 3 + PnP) | guided
   int cells_input = 128;  // cells: crop side fed to the pretrained network (nets::PretrainedCellsOptions::input)

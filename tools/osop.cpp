@@ -238,9 +238,10 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
                 "(template), that template placed by the untrained matcher's alignment (aligned), or the matches near where the template pose "
                 "puts them (guided)")
       ->check(CLI::IsMember({"matches", "template", "guided", "aligned"}))->capture_default_str();
-  c->add_option("--align", m.align, "the untrained matcher's alignment (the aligned pose, --stage3 pretrained) scores plain cosines or "
-                "centred ones (each crop cell's less its mean over the template's object)")
-      ->check(CLI::IsMember({"plain", "centred"}))->capture_default_str();
+  c->add_option("--align", m.align, "the untrained matcher's alignment (the aligned pose, --stage3 pretrained) scores plain cosines, "
+                "centred ones (each crop cell's less its mean over the template's object; hypotheses still ranked by the plain score), "
+                "or plain ones with the chosen pose's template placed again by centred ones (final)")
+      ->check(CLI::IsMember({"plain", "centred", "final"}))->capture_default_str();
   c->add_option("--stage3", m.stage3, "stage 3's matcher (with --rgb-pose matches or guided, and with depth): trained (the head on "
                 "osop's backbone) or pretrained (the pretrained extractor's features compared in a local window, untrained)")
       ->check(CLI::IsMember({"trained", "pretrained"}))->capture_default_str();

@@ -148,11 +148,13 @@ GridAlignment align_grids(const std::vector<float>& cos, const std::vector<uint8
         if (score > best.score) best = {s, dx, dy, score};
       }
   }
-  // The score is the plain mean cosine at the alignment found, whichever objective found it,
-  // so that hypotheses ranked by it (EstimatorOptions::rgb_alignment_verify) rank alike.
+  // Where centred scores placed the template, the score is the plain alignment's own (its
+  // best mean cosine), so that hypotheses ranked by it (EstimatorOptions::rgb_alignment_verify)
+  // rank exactly as with plain scores: only the placement differs.
   if (o.align_centred) {
-    std::fill(mean.begin(), mean.end(), 0.0f);
-    best.score = mean_at(best.scale, best.dx, best.dy);
+    PretrainedMatchOptions plain = o;
+    plain.align_centred = false;
+    best.score = align_grids(cos, q_on, t_on, grid, plain).score;
   }
   return best;
 }
@@ -223,7 +225,7 @@ std::vector<float> PretrainedMatcher::cosines(const std::vector<float>& q, const
 }
 
 Matches PretrainedMatcher::match(const Image8& patch, const Image8& templ, const std::vector<uint8_t>& template_mask,
-                                 const std::vector<float>& patch_mask, GridAlignment* alignment) {
+                                 const std::vector<float>& patch_mask, GridAlignment* alignment, bool centred) {
   if (templ.width != templ.height || template_mask.size() != size_t(templ.width) * templ.height)
     throw vk::Error("pretrained matches: the template must be square with a mask of its size (" + std::to_string(templ.width) + "x" +
                     std::to_string(templ.height) + ", " + std::to_string(template_mask.size()) + " mask values)");
@@ -256,7 +258,9 @@ Matches PretrainedMatcher::match(const Image8& patch, const Image8& templ, const
   const std::vector<float> cos = cosines(g[0], g[1], dim);
   GridMatch gm;
   if (o_.align) {
-    const GridAlignment al = align_grids(cos, q_on, on, G, o_);
+    PretrainedMatchOptions ao = o_;
+    ao.align_centred = o_.align_centred || centred;
+    const GridAlignment al = align_grids(cos, q_on, on, G, ao);
     if (alignment) *alignment = al;
     std::vector<float> centre(size_t(G) * G * 2);
     const double c = 0.5 * (G - 1);

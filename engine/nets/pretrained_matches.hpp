@@ -42,7 +42,8 @@ struct PretrainedMatchOptions {
   // landing anywhere on the template scores 0 and only a specific match scores above it: a
   // plain cosine is positive almost everywhere on the object, so the alignment would also
   // fit the mask into the template's silhouette (on real photos, whose features are less
-  // like the renders', mostly that), shrinking the crop.
+  // like the renders', mostly that), shrinking the crop. The score that ranks hypotheses
+  // stays the plain alignment's (GridAlignment::score): centring moves the placement only.
   bool align_centred = false;
   int local_radius = 1;  // chosen on held-out renders over 0 and 2 (docs/results.md, session 17)
 };
@@ -70,7 +71,7 @@ GridMatch match_grids(const std::vector<float>& cos, const std::vector<uint8_t>&
 // steps, then a finer one at a quarter of each, the cosine interpolated bilinearly.
 struct GridAlignment {
   double scale = 1, dx = 0, dy = 0;
-  double score = 0;  // the mean (plain) cosine over the query cells there, also where centred scores chose it
+  double score = 0;  // the mean plain cosine over the query cells there; where centred scores placed it, the plain alignment's own score
 };
 GridAlignment align_grids(const std::vector<float>& cos, const std::vector<uint8_t>& q_on, const std::vector<uint8_t>& t_on, int grid,
                           const PretrainedMatchOptions& o);
@@ -83,9 +84,10 @@ class PretrainedMatcher {
   // template_mask: templ's size squared, nonzero on the object; patch_mask: the patch's
   // size squared, >= 0.5 on the object (empty: all of it). Returns the 32 x 32 matches in
   // 64 x 64 template pixels; mask 1 where the patch is on the object and a match was found
-  // above min_cosine. *alignment (optional) receives the alignment found.
+  // above min_cosine. *alignment (optional) receives the alignment found; centred: this
+  // call's alignment on centred cosines whatever the options say.
   Matches match(const Image8& patch, const Image8& templ, const std::vector<uint8_t>& template_mask,
-                const std::vector<float>& patch_mask = {}, GridAlignment* alignment = nullptr);
+                const std::vector<float>& patch_mask = {}, GridAlignment* alignment = nullptr, bool centred = false);
   // Each image's features resampled to the 32 x 32 output grid, per cell the levels
   // concatenated, each level unit / sqrt(levels): one G^2 x dim grid per image.
   std::vector<std::vector<float>> grids(const std::vector<Image8>& images, int* dim);

@@ -553,14 +553,14 @@ std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const Image
 }
 
 pose::PoseResult Estimator::place_template(const BankTemplate& bt, const Estimate& base, const Image8& patch, const Intrinsics& K,
-                                           double* align_score) const {
+                                           double* align_score, bool centred) const {
   std::optional<nets::GridAlignment> al;
   if (o_.rgb_pose == EstimatorOptions::RgbPose::Aligned) {
     if (!n_.matcher)
       throw std::invalid_argument("the aligned template pose (the RGB default) needs the pretrained extractor (Networks' pretrained_path); "
                                   "without it ask for the template pose (EstimatorOptions::RgbPose::Template, --rgb-pose template)");
     al.emplace();
-    n_.matcher->match(patch, bt.rgb, bt.mask, base.crop_mask, &*al);
+    n_.matcher->match(patch, bt.rgb, bt.mask, base.crop_mask, &*al, centred);
     if (align_score) *align_score = al->score;
   }
   return template_pose(bt, base.crop, K, al ? &*al : nullptr);
@@ -574,7 +574,7 @@ void Estimator::refine_view_of(Estimate& best, const std::vector<float>& query, 
   vo.inplane_divisions = o_.query_rotations_for(obj.bank.options.inplane);
   const RefinedView rv = refine_view(n_, obj, query, obj.bank.views[size_t(best.template_index)], vo);
   if (rv.similarity > rv.start_similarity) {
-    const pose::PoseResult r = place_template(rv.maps, best, patch, K, nullptr);
+    const pose::PoseResult r = place_template(rv.maps, best, patch, K, nullptr, o_.rgb_final_centred);
     if (r.ok) best.pose = r.pose, best.template_rotation = in_plane_turn(best.crop.angle, rv.view.pose.R), best.template_rgb = rv.maps.rgb;
   }
   res.times.stage2 += t.seconds();
@@ -751,6 +751,12 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     // Stage 1's confidence times the fit (times the colours' agreement where weighted).
     best.score = best.stage1_score * fit_of(*s) * (o_.colour_weight > 0 ? std::pow(best.colour, o_.colour_weight) : 1.0);
     if (best.template_index >= 0) best.template_rgb = obj.bank_template(n_, size_t(best.template_index)).rgb;  // for overlays
+    if (template_fit && o_.rgb_final_centred && o_.rgb_pose == EstimatorOptions::RgbPose::Aligned && best.template_index >= 0) {
+      t.restart();
+      const pose::PoseResult r = place_template(obj.bank_template(n_, size_t(best.template_index)), best, s->instance.patch, K, nullptr, true);
+      if (r.ok) best.pose = r.pose;
+      res.times.stage4 += t.seconds();
+    }
     if (template_fit && o_.view_refine_rounds > 0 && !s->query.empty() && best.template_index >= 0)
       refine_view_of(best, s->query, s->instance.patch, K, obj, res);
     if (template_fit) best.pose.t *= o_.rgb_distance_scale;  // last, so that reframing and view refinement see the pose as placed

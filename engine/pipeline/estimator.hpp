@@ -145,6 +145,15 @@ struct EstimatorOptions {
   // error -1.7 % (all sizes -3.9 %: the 19-px dice's -5.3 % dominate); held-out 80 / fx /
   // crowded AR 0.1089 -> 0.1110 pooled (docs/results.md, session 25). 1: as placed.
   double rgb_distance_scale = 1.018;
+  // RGB, aligned template pose: once the instance's pose is chosen (hypotheses ranked,
+  // reframed), its template placed again through the alignment on centred cosines
+  // (nets::PretrainedMatchOptions::align_centred), which the containment pull does not
+  // shrink; rotation, score and every choice before stay the plain alignment's. Centred
+  // cosines for every placement placed better but, through reframing, reshuffled which
+  // estimates reach the top and lost on the camera-effects renders; placing once, last,
+  // keeps the plain choices: held-out 80 / fx / crowded AR 0.1110 -> 0.1133 pooled
+  // (docs/results.md, session 26). false: the plain alignment's placement.
+  bool rgb_final_centred = true;
   static constexpr double kRgbDistanceScaleMin = 0.5, kRgbDistanceScaleMax = 2;  // the range accepted
   // The reframed crop's object mask: stage 1's pixels, or those and the model's silhouette
   // at the pose (a mask on part of the object would hide the rest in the new crop too).
@@ -299,7 +308,7 @@ class Estimator {
   // RGB template poses: template `bt` carried into the crop (through the matcher's
   // alignment for RgbPose::Aligned, its score in *align_score).
   pose::PoseResult place_template(const BankTemplate& bt, const Estimate& base, const Image8& patch, const Intrinsics& K,
-                                  double* align_score) const;
+                                  double* align_score, bool centred = false) const;
   // view_refine_rounds: the chosen fit's template refined off the grid and placed again.
   void refine_view_of(Estimate& best, const std::vector<float>& query, const Image8& patch, const Intrinsics& K, const ObjectModel& obj,
                       EstimateResult& res);
