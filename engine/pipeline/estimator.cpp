@@ -751,6 +751,8 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     // Stage 1's confidence times the fit (times the colours' agreement where weighted).
     best.score = best.stage1_score * fit_of(*s) * (o_.colour_weight > 0 ? std::pow(best.colour, o_.colour_weight) : 1.0);
     if (best.template_index >= 0) best.template_rgb = obj.bank_template(n_, size_t(best.template_index)).rgb;  // for overlays
+    // The chosen template placed once more, on centred cosines: after every choice, so that
+    // reframing and ranking stay the plain alignment's (EstimatorOptions::rgb_final_centred).
     if (template_fit && o_.rgb_final_centred && o_.rgb_pose == EstimatorOptions::RgbPose::Aligned && best.template_index >= 0) {
       t.restart();
       const pose::PoseResult r = place_template(obj.bank_template(n_, size_t(best.template_index)), best, s->instance.patch, K, nullptr, true);

@@ -145,6 +145,7 @@ struct EstimatorOptions {
   // error -1.7 % (all sizes -3.9 %: the 19-px dice's -5.3 % dominate); held-out 80 / fx /
   // crowded AR 0.1089 -> 0.1110 pooled (docs/results.md, session 25). 1: as placed.
   double rgb_distance_scale = 1.018;
+  static constexpr double kRgbDistanceScaleMin = 0.5, kRgbDistanceScaleMax = 2;  // the range accepted
   // RGB, aligned template pose: once the instance's pose is chosen (hypotheses ranked,
   // reframed), its template placed again through the alignment on centred cosines
   // (nets::PretrainedMatchOptions::align_centred), which the containment pull does not
@@ -154,7 +155,6 @@ struct EstimatorOptions {
   // keeps the plain choices: held-out 80 / fx / crowded AR 0.1110 -> 0.1133 pooled
   // (docs/results.md, session 26). false: the plain alignment's placement.
   bool rgb_final_centred = true;
-  static constexpr double kRgbDistanceScaleMin = 0.5, kRgbDistanceScaleMax = 2;  // the range accepted
   // The reframed crop's object mask: stage 1's pixels, or those and the model's silhouette
   // at the pose (a mask on part of the object would hide the rest in the new crop too).
   enum class ReframeMask { Stage1, Silhouette } reframe_mask = ReframeMask::Silhouette;
@@ -306,7 +306,8 @@ class Estimator {
                            const Intrinsics& K, int width, int height, const std::vector<float>* depth, const ObjectModel& obj,
                            Verifier& verifier, EstimateResult& res);
   // RGB template poses: template `bt` carried into the crop (through the matcher's
-  // alignment for RgbPose::Aligned, its score in *align_score).
+  // alignment for RgbPose::Aligned, its score in *align_score; centred: that alignment on
+  // centred cosines).
   pose::PoseResult place_template(const BankTemplate& bt, const Estimate& base, const Image8& patch, const Intrinsics& K,
                                   double* align_score, bool centred = false) const;
   // view_refine_rounds: the chosen fit's template refined off the grid and placed again.
