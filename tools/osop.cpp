@@ -332,7 +332,8 @@ Command add_eval_stages(CLI::App& app) {
       ->delimiter(',')->check(CLI::Range(0, 16))->capture_default_str();
   c->add_option("--stage3-radius", a->stage3_radius, "the untrained stage 3's search radius, in 2-px steps of the 64-px template")
       ->check(CLI::Range(1, 31))->capture_default_str();
-  c->add_flag("--stage3-align-centred", a->stage3_align_centred, "the untrained stage 3's alignment on cosines less each cell's mean");
+  c->add_flag("--stage3-align-centred", a->stage3_align_centred, "the untrained stage 3's alignment on cosines less each cell's mean (as the estimator "
+              "places its chosen RGB pose by default, --align final; without the flag: plain cosines, as it chooses)");
   c->add_flag("--stage3-no-align", a->stage3_no_align, "the untrained stage 3 without its alignment: each pixel searches --stage3-radius");
   c->add_option("--refine-view", a->refine_view, "stage 2's view refinement (the estimator's --refine-view), rounds; 0: off")
       ->capture_default_str()->check(CLI::Range(0, 8));
