@@ -153,6 +153,12 @@ TEST(PretrainedMatches, CentredAlignmentKeepsTheScaleAndRanksByThePlainScore) {
   EXPECT_NEAR(centred.dy, 0.0, 0.3);
   EXPECT_GT(plain.score, 0.79);  // every crop cell on the object
   EXPECT_DOUBLE_EQ(centred.score, plain.score);  // not 0.64, the plain cosine where centred put it
+  // A caller that only places skips the plain search: the same alignment, its own score.
+  const nets::GridAlignment placed = nets::align_grids(cos, q_on, t_on, kGrid, o, /*ranking_score=*/false);
+  EXPECT_DOUBLE_EQ(placed.scale, centred.scale);
+  EXPECT_DOUBLE_EQ(placed.dx, centred.dx);
+  EXPECT_DOUBLE_EQ(placed.dy, centred.dy);
+  EXPECT_LT(placed.score, 0.5);  // the centred objective's (about 0.13), not the plain 0.80
 }
 
 TEST(PretrainedMatches, SizesThatDoNotFitAreNamed) {

@@ -84,7 +84,7 @@ GridMatch match_grids(const std::vector<float>& cos, const std::vector<uint8_t>&
 }
 
 GridAlignment align_grids(const std::vector<float>& cos, const std::vector<uint8_t>& q_on, const std::vector<uint8_t>& t_on, int grid,
-                          const PretrainedMatchOptions& o) {
+                          const PretrainedMatchOptions& o, bool ranking_score) {
   check_grid(cos, q_on, grid, "align_grids");
   check_grid(cos, t_on, grid, "align_grids");
   const size_t n = size_t(grid) * grid;
@@ -151,7 +151,7 @@ GridAlignment align_grids(const std::vector<float>& cos, const std::vector<uint8
   // Where centred scores placed the template, the score is the plain alignment's own (its
   // best mean cosine), so that hypotheses ranked by it (EstimatorOptions::rgb_alignment_verify)
   // rank exactly as with plain scores: only the placement differs.
-  if (o.align_centred) {
+  if (o.align_centred && ranking_score) {
     PretrainedMatchOptions plain = o;
     plain.align_centred = false;
     best.score = align_grids(cos, q_on, t_on, grid, plain).score;
@@ -260,7 +260,7 @@ Matches PretrainedMatcher::match(const Image8& patch, const Image8& templ, const
   if (o_.align) {
     PretrainedMatchOptions ao = o_;
     ao.align_centred = o_.align_centred || centred;
-    const GridAlignment al = align_grids(cos, q_on, on, G, ao);
+    const GridAlignment al = align_grids(cos, q_on, on, G, ao, /*ranking_score=*/!centred || o_.align_centred);
     if (alignment) *alignment = al;
     std::vector<float> centre(size_t(G) * G * 2);
     const double c = 0.5 * (G - 1);

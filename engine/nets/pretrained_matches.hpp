@@ -73,8 +73,10 @@ struct GridAlignment {
   double scale = 1, dx = 0, dy = 0;
   double score = 0;  // the mean plain cosine over the query cells there; where centred scores placed it, the plain alignment's own score
 };
+// ranking_score false (a caller that only places): with centred scores, the plain search
+// that GridAlignment::score needs is skipped and the score left at the centred objective's.
 GridAlignment align_grids(const std::vector<float>& cos, const std::vector<uint8_t>& q_on, const std::vector<uint8_t>& t_on, int grid,
-                          const PretrainedMatchOptions& o);
+                          const PretrainedMatchOptions& o, bool ranking_score = true);
 
 class PretrainedMatcher {
  public:
@@ -85,7 +87,8 @@ class PretrainedMatcher {
   // size squared, >= 0.5 on the object (empty: all of it). Returns the 32 x 32 matches in
   // 64 x 64 template pixels; mask 1 where the patch is on the object and a match was found
   // above min_cosine. *alignment (optional) receives the alignment found; centred: this
-  // call's alignment on centred cosines whatever the options say.
+  // call's alignment on centred cosines whatever the options say, for placing only (its
+  // score is then not the ranking one: align_grids' ranking_score).
   Matches match(const Image8& patch, const Image8& templ, const std::vector<uint8_t>& template_mask,
                 const std::vector<float>& patch_mask = {}, GridAlignment* alignment = nullptr, bool centred = false);
   // Each image's features resampled to the 32 x 32 output grid, per cell the levels
