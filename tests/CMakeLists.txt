@@ -154,6 +154,17 @@ if(OSOP_BUILD_TRAINER)
   add_test(NAME trainer.parity_stage1m COMMAND test_nets --gtest_filter=NetsTest.PretrainedStage1MatchesTrainer)
   set_tests_properties(trainer.parity_stage1m PROPERTIES FIXTURES_REQUIRED trainer_parity
                        ENVIRONMENT "OSOP_NETS_WEIGHTS=${_parity_dir}/w.safetensors;OSOP_NETS_PARITY_S1M=${_parity_dir}/p.safetensors")
+  # Stage-1 scenes follow their options: every target absent, then (the same run folder,
+  # other options, so rendered anew rather than reloaded) none absent.
+  file(MAKE_DIRECTORY ${_parity_dir}/no_meshes)  # procedural objects only; one photo (assets/demo)
+  set(_scenes_args data --run ${_parity_dir}/scenes --objects ${_parity_dir}/no_meshes --procedural 8 --backgrounds ${PROJECT_SOURCE_DIR}/assets/demo
+                   --pairs 16 --val-pairs 16 --scenes 32 --val-scenes 16 --scene-distractors 5)
+  add_test(NAME trainer.scenes_all_absent COMMAND osop-train ${_scenes_args} --scene-target-absent 0.9 --scene-distractor-share 0)
+  set_tests_properties(trainer.scenes_all_absent PROPERTIES FIXTURES_SETUP trainer_scenes
+                       PASS_REGULAR_EXPRESSION "scenes: 32, the target absent from ([7-9][0-9]|100)\\.[0-9] %")
+  add_test(NAME trainer.scenes_none_absent COMMAND osop-train ${_scenes_args} --scene-target-absent 0 --scene-touching 1)
+  set_tests_properties(trainer.scenes_none_absent PROPERTIES FIXTURES_REQUIRED trainer_scenes
+                       PASS_REGULAR_EXPRESSION "scenes: 32, the target absent from 0\\.0 %")
   # The pretrained MobileNetV2: a fresh pair from the trainer's libtorch module, then the engine.
   add_test(NAME trainer.mobilenet_parity_export
            COMMAND $<TARGET_FILE:osop-train> parity-mobilenet --weights ${PROJECT_SOURCE_DIR}/assets/pretrained/mobilenet_v2_imagenet.safetensors

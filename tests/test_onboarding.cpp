@@ -9,6 +9,7 @@
 #include <stdexcept>
 #include <fstream>
 
+#include "pipeline/object_model.hpp"
 #include "render/onboarding.hpp"
 #include "render/rasterizer.hpp"
 #include "render/view_sampling.hpp"
@@ -89,6 +90,26 @@ TEST(ViewSampling, BoundingBoxFramingMatchesTheEstimatorsCrop) {
   }
   // The scale follows the view (a sphere framing would give one focal length for all).
   EXPECT_GT(max_side / min_side, 1.05);
+}
+
+TEST(ViewSampling, Stage1GridFramings) {
+  // The box-framed grid (the trainer's, which the pretrained stage 1 learnt on) fills 0.8
+  // of every template; the sphere-framed one has one focal length for every view.
+  const Mesh m = lmo_or_box();
+  const auto pre = template_views(m, pipeline::stage1_grid_options(TemplateViewOptions::Framing::BoundingBox));
+  const auto scr = template_views(m, pipeline::stage1_grid_options(TemplateViewOptions::Framing::Sphere));
+  ASSERT_EQ(pre.size(), size_t(nets::kStage1Templates));
+  ASSERT_EQ(scr.size(), size_t(nets::kStage1Templates));
+  const double fill = TemplateViewOptions{}.crop_fill, size = nets::kTemplateSize;
+  for (size_t i = 0; i < pre.size(); ++i) {
+    Eigen::Vector2d lo(1e9, 1e9), hi(-1e9, -1e9);
+    for (const auto& p : m.positions) {
+      const Eigen::Vector2d q = pre[i].camera.project(pre[i].pose.apply(p.cast<double>()));
+      lo = lo.cwiseMin(q), hi = hi.cwiseMax(q);
+    }
+    ASSERT_NEAR(std::max(hi.x() - lo.x(), hi.y() - lo.y()), fill * size, 1e-6) << "template " << i;
+    ASSERT_NEAR(scr[i].camera.fx, scr[0].camera.fx, 1e-9) << "template " << i;
+  }
 }
 
 class OnboardingTest : public VkTest {

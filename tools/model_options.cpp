@@ -115,6 +115,7 @@ pipeline::ObjectOptions object_options(const ModelArgs& m, const std::string& un
   o.cache_dir = cache;
   o.cells_template_masked = cells_template_masked(m.cells_weight, with_depth);
   o.cells_head = m.cells_head == "trained";
+  o.stage1_grid_box = !with_depth;  // ObjectOptions::stage1_grid_box: RGB only, for now
   o.trained_stage2 = m.stage2 == "trained";  // the pretrained cells need no trained vectors
   return o;
 }

@@ -17,12 +17,9 @@ namespace {
 constexpr int T = nets::kTemplateSize;
 constexpr size_t kStage3Cached = 512;  // stage-3 templates kept per object
 
-// The stage-1 grid (arch.hpp: 42 views x 4 in-plane), rendered as the trainer renders it.
-nets::Stage1Descriptor compute_descriptor(Networks& n, const Mesh& mesh) {
-  TemplateViewOptions vo;
-  vo.views = nets::kStage1Views, vo.inplane = nets::kStage1Inplane, vo.size = T;
-  vo.framing = TemplateViewOptions::Framing::Sphere;  // as the trainer frames stage 1's templates
-  const auto views = template_views(mesh, vo);
+// The stage-1 descriptor of the stage 1 in use, from the grid framed by `framing`.
+nets::Stage1Descriptor compute_descriptor(Networks& n, const Mesh& mesh, TemplateViewOptions::Framing framing) {
+  const auto views = template_views(mesh, stage1_grid_options(framing));
   Rasterizer raster(n.ctx, n.sched);
   const int id = raster.add_mesh(mesh);
   RenderBatch rb;
@@ -70,6 +67,13 @@ ObjectModel::ObjectModel() = default;
 ObjectModel::~ObjectModel() = default;
 ObjectModel::ObjectModel(ObjectModel&&) noexcept = default;
 ObjectModel& ObjectModel::operator=(ObjectModel&&) noexcept = default;
+
+TemplateViewOptions stage1_grid_options(TemplateViewOptions::Framing framing) {
+  TemplateViewOptions vo;
+  vo.views = nets::kStage1Views, vo.inplane = nets::kStage1Inplane, vo.size = T;
+  vo.framing = framing;
+  return vo;
+}
 
 const TemplateMaps& ObjectModel::stage3_template(Networks& n, size_t i) const {
   if (i >= bank.count()) throw std::out_of_range("stage3_template: template " + std::to_string(i) + " of " + std::to_string(bank.count()));
@@ -214,6 +218,9 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
     if (!m.bank.has_maps()) render_bank_maps(n.ctx, n.sched, m.mesh, m.bank, o.onboard.batch, template_progress);
   };
   const size_t count = m.bank.count(), dim = nets::kStage2VectorSize;
+  const TemplateViewOptions::Framing grid = o.stage1_grid_box && n.stage1.features() == nets::Stage1Features::Pretrained
+                                                ? TemplateViewOptions::Framing::BoundingBox
+                                                : TemplateViewOptions::Framing::Sphere;
   if (o.trained_stage2) m.stage2 = vk::Buffer(n.ctx, count * dim * 4, vk::MemoryUsage::Device, "stage2 templates");
   // The cache holds two parts with their own keys: the stage-2 vectors (shared backbone +
   // stage 2; absent when onboarded without them) and the stage-1 descriptor (stage 1's
@@ -223,7 +230,7 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
   const std::string key_model = std::to_string(m.bank.model_hash) + ":bank" + std::to_string(TemplateBank::kContentVersion) + ":framing" +
                                 std::to_string(int(m.bank.options.framing)) + ":" + std::to_string(m.bank.options.crop_fill),
                     key_w = std::to_string(n.features_hash),
-                    key_d = std::to_string(n.descriptor_hash);
+                    key_d = std::to_string(n.descriptor_hash) + (grid == TemplateViewOptions::Framing::BoundingBox ? ":grid-box" : "");
   const auto desc_dim = [&](int k) { return nets::stage1_level_dim(n.stage1.features(), k); };
   bool stage2_cached = !o.trained_stage2, desc_cached = false;  // not wanted: nothing to compute
   std::vector<float> stage2_host;
@@ -250,7 +257,7 @@ ObjectModel load_object(Networks& n, const std::string& model_path, const Object
   if (!desc_cached) {
     if (progress) progress("stage-1 descriptor", 0, 1);
     const Stopwatch td;
-    m.descriptor = compute_descriptor(n, m.mesh);
+    m.descriptor = compute_descriptor(n, m.mesh, grid);
     m.onboard_times.descriptor = td.seconds();
   }
   const bool computed_stage2 = !stage2_cached;

@@ -51,6 +51,12 @@ struct BankTemplate {
 // Template `i`'s maps, copied out of a bank that keeps them (onboard's, or a rendered chunk).
 BankTemplate bank_template_of(const TemplateBank& bank, size_t i);
 
+// The stage-1 descriptor grid (arch.hpp: 42 views x 4 in-plane, 64 px), framed as asked.
+// The trainer renders its grid from this with BoundingBox (osop-train stage1m, trained after
+// the bank's framing change, learnt on templates cropped to their box as the bank's are); the
+// from-scratch stage 1 was trained before it, on the bounding sphere at 0.9.
+TemplateViewOptions stage1_grid_options(TemplateViewOptions::Framing framing);
+
 struct ObjectModel {
   ObjectModel();
   ~ObjectModel();
@@ -124,6 +130,14 @@ struct ObjectOptions {
   // the bank (a fifth of its time with pretrained cells) and stage2 stays empty. The command
   // line asks for them with --stage2 trained only.
   bool trained_stage2 = true;
+  // The pretrained stage 1's descriptor grid framed by each template's bounding box, as it
+  // was trained (stage1_grid_options); off, by the sphere at 0.9, as every run before session
+  // 27 gave it (the from-scratch stage 1 always gets the sphere, as it was trained). The
+  // command line turns it on for RGB (held-out AR 0.113 -> 0.126, real LM-O 0.150 -> 0.160,
+  // docs/results.md); with depth the end-to-end test lost one of its eight scenes (stage 1
+  // split the driller in two) and the synthetic RGB-D set was not measured again, so RGB-D
+  // keeps the sphere-framed grid until it is.
+  bool stage1_grid_box = false;
 };
 
 // Every template's cell coverage (count x cells^2, nets::mask_cell_coverage) from the maps

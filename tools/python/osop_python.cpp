@@ -121,11 +121,11 @@ struct Object {
   cli::ModelArgs args;  // views, inplane, cells_weight
   bool force = false;
   Progress progress;
-  std::map<bool, std::shared_ptr<pipeline::ObjectModel>> models;  // by cells_template_masked
+  std::map<std::pair<bool, bool>, std::shared_ptr<pipeline::ObjectModel>> models;  // by cells_template_masked, stage1_grid_box
 
   std::shared_ptr<pipeline::ObjectModel> get(bool with_depth) {
     const pipeline::ObjectOptions o = cli::object_options(args, units, cache, with_depth);
-    auto& m = models[o.cells_template_masked];
+    auto& m = models[{o.cells_template_masked, o.stage1_grid_box}];
     if (m) return m;
     std::function<void(const char*, size_t, size_t)> cb;
     if (progress)

@@ -5,11 +5,13 @@
 #include <cmath>
 #include <filesystem>
 #include <random>
+#include <sstream>
 #include <stdexcept>
 
 #include "io/progress.hpp"
 #include "nets/arch.hpp"
 #include "pipeline/image_ops.hpp"
+#include "pipeline/object_model.hpp"
 #include "render/procedural_mesh.hpp"
 
 namespace osop::train {
@@ -20,13 +22,10 @@ namespace {
 
 constexpr int T = nets::kTemplateSize;
 
-TemplateViewOptions template_options() {
-  TemplateViewOptions o;
-  o.size = T;
-  o.views = nets::kStage1Views;
-  o.inplane = nets::kStage1Inplane;
-  return o;
-}
+// The stage-1 descriptor grid, framed by each template's bounding box as the bank's are
+// (pipeline::stage1_grid_options; the engine's ObjectOptions::stage1_grid_box; the
+// from-scratch stage 1 was trained on the sphere-framed grid, before the bank's framing).
+TemplateViewOptions template_options() { return pipeline::stage1_grid_options(TemplateViewOptions::Framing::BoundingBox); }
 
 // A pose that puts the mesh behind the camera: clipped away entirely (an absent instance).
 Pose hidden_pose() { return {Eigen::Matrix3d::Identity(), Eigen::Vector3d(0, 0, -1e5)}; }
@@ -249,7 +248,7 @@ SceneSet render_scenes(ObjectSet& objects, const BackgroundSource& bg, int count
   SceneSet sc;
   sc.rgb = torch::zeros({count, 3, S, S}, torch::kUInt8), sc.mask = torch::zeros({count, 1, S, S}, torch::kUInt8);
   sc.obj = torch::zeros({count}, torch::kInt64);
-  const int batch = 16, n_obj = int(objects.size()), distractors = 3;
+  const int batch = 16, n_obj = int(objects.size()), distractors = std::min(so.distractors, n_obj - 1);
   const double f = 1.2 * S, c = (S - 1) / 2.0;
   Progress progress("rendering scenes", size_t(count));
   for (int s0 = 0; s0 < count; s0 += batch) {
@@ -270,7 +269,7 @@ SceneSet render_scenes(ObjectSet& objects, const BackgroundSource& bg, int count
       double target_px = 0, target_py = 0, target_z = 0, target_d_px = 0;
       const bool cut = so.cut_occluder > 0 && u(rng) < so.cut_occluder;
       for (size_t j = 0; j < ids.size(); ++j) {
-        const bool present = j == 0 ? u(rng) < 0.9 : (j == 1 && cut) || u(rng) < 0.6;
+        const bool present = j == 0 ? u(rng) >= so.target_absent : (j == 1 && cut) || u(rng) < so.distractor_present;
         if (!present) {
           rb.instances[j].poses.push_back(hidden_pose());
           continue;
@@ -289,6 +288,12 @@ SceneSet render_scenes(ObjectSet& objects, const BackgroundSource& bg, int count
           const double ang = 2 * M_PI * u(rng), off = (0.3 + 0.5 * u(rng)) * target_d_px / 2;
           px = target_px + off * std::cos(ang), py = target_py + off * std::sin(ang);
           z = std::min(z, target_z * (0.55 + 0.3 * u(rng)));
+        } else if (j > 0 && target_z > 0 && u(rng) < so.touching) {
+          // Against the target, at about its depth: the two outlines meet or overlap a little,
+          // as objects standing side by side on a table do.
+          z = target_z * (0.85 + 0.3 * u(rng));
+          const double ang = 2 * M_PI * u(rng), off = (0.6 + 0.4 * u(rng)) * (target_d_px + f * m.diameter / z) / 2;
+          px = target_px + off * std::cos(ang), py = target_py + off * std::sin(ang);
         }
         const Eigen::Vector3d oc = ((m.bbox_min + m.bbox_max) * 0.5f).cast<double>();
         Pose q;
@@ -305,6 +310,20 @@ SceneSet render_scenes(ObjectSet& objects, const BackgroundSource& bg, int count
     }
   }
   return sc;
+}
+
+std::string describe(const SceneOptions& so) {
+  std::ostringstream d;
+  d << "size=" << so.size << " px=" << so.min_px << "," << so.max_px << (so.log_uniform ? " log" : " uniform") << " cut=" << so.cut_occluder
+    << " distractors=" << so.distractors << " present=" << so.distractor_present << " absent=" << so.target_absent
+    << " touching=" << so.touching;
+  return d.str();
+}
+
+double empty_mask_share(const SceneSet& s) {
+  if (s.size() == 0) return 0.0;
+  const torch::Tensor any = s.mask.reshape({s.mask.size(0), -1}).amax(1);
+  return (any == 0).sum().item<double>() / double(s.size());
 }
 
 TemplateSet render_descriptor_templates(ObjectSet& objects) {

@@ -106,9 +106,19 @@ struct SceneOptions {
   double min_px = 24, max_px = 80;      // target diameter in the image, px
   bool log_uniform = false;             // diameters log-uniform (else uniform) in [min_px, max_px]
   double cut_occluder = 0;              // share of scenes where a distractor lies in front of the target, over part of it
+  // Clutter (the defaults: the first runs' sparse scenes). Real tables such as LM-O's put
+  // several objects against the target; stage 1 must tell it from them by appearance.
+  int distractors = 3;                  // other objects drawn per batch of scenes
+  double distractor_present = 0.6;      // chance that each is in a scene
+  double target_absent = 0.1;           // share of scenes without the target (an empty mask)
+  double touching = 0;                  // chance that a present distractor lies against the target, at about its depth
 };
 SceneSet render_scenes(ObjectSet& objects, const BackgroundSource& bg, int count, const SceneOptions& so, uint64_t seed,
                        const std::vector<int>& targets);
+// The options as one line (kept beside a run's scenes, so that other options render anew).
+std::string describe(const SceneOptions& so);
+// Share of scenes whose target mask is empty (the target absent or wholly hidden).
+double empty_mask_share(const SceneSet& s);
 TemplateSet render_descriptor_templates(ObjectSet& objects);
 
 // Brightness, contrast, per-channel gain, sensor noise and (blur) a random Gaussian

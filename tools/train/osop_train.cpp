@@ -56,6 +56,11 @@ void add_data_options(CLI::App* c, DataOptions& d) {
   c->add_flag("--scene-log-scale", d.scene.log_uniform, "target diameters log-uniform in that range (else uniform)");
   c->add_option("--scene-cut-occluders", d.scene.cut_occluder, "share of scenes with a distractor in front of part of the target")
       ->check(CLI::Range(0.0, 1.0));
+  c->add_option("--scene-distractors", d.scene.distractors, "other objects drawn per batch of scenes")->check(CLI::Range(1, 16));
+  c->add_option("--scene-distractor-share", d.scene.distractor_present, "chance that each distractor is in a scene")->check(CLI::Range(0.0, 1.0));
+  c->add_option("--scene-target-absent", d.scene.target_absent, "share of scenes without the target")->check(CLI::Range(0.0, 0.9));
+  c->add_option("--scene-touching", d.scene.touching, "chance that a distractor lies against the target, at about its depth")
+      ->check(CLI::Range(0.0, 1.0));
   c->add_option("--val-pairs", d.val_pairs, "held-out pairs");
   c->add_option("--cell-pairs", d.cell_pairs, "box-framed crop/template pairs (stage2m)");
   c->add_option("--val-cell-pairs", d.val_cell_pairs, "held-out box-framed pairs");
@@ -110,14 +115,23 @@ Datasets prepare(const std::string& run, const DataOptions& o) {
                        {"mask2", p.mask2}, {"obj", p.obj}, {"R1", p.R1}, {"R2", p.R2}});
   };
   const auto scenes = [&](SceneSet& s, const std::string& name, int n, uint64_t seed, const std::vector<int>& ids) {
-    const std::string path = run + "/" + name + ".pt";
-    if (fs::exists(path)) {
+    const std::string path = run + "/" + name + ".pt", opts_path = run + "/" + name + ".options";
+    const std::string want = describe(o.scene_options());
+    const auto report = [&] {
+      std::printf("%s: %d, the target absent from %.1f %% (%s)\n", name.c_str(), n, 100 * empty_mask_share(s), want.c_str());
+    };
+    // Scenes rendered with other options (or before the options were kept) are rendered anew.
+    std::string had;
+    if (std::ifstream f(opts_path); f) std::getline(f, had);
+    if (fs::exists(path) && had == want) {
       auto v = load_bundle(path, {"rgb", "mask", "obj"});
       s = {v[0], v[1], v[2]};
-      if (s.size() == n) return;
+      if (s.size() == n) return report();
     }
     timed(("render " + std::to_string(n) + " " + name).c_str(), [&] { s = render_scenes(objects, bg, n, o.scene_options(), seed, ids); });
     save_bundle(path, {{"rgb", s.rgb}, {"mask", s.mask}, {"obj", s.obj}});
+    std::ofstream(opts_path) << want << "\n";
+    report();
   };
   pairs(d.pairs, "pairs", o.pairs, o.seed * 100 + 1, train_ids);
   pairs(d.val_pairs, "val_pairs", o.val_pairs, o.seed * 100 + 2, val_ids);
