@@ -319,6 +319,31 @@ TEST_F(PipelineTest, TrainedStage2VectorsOnlyWhenAskedFor) {
   fs::remove_all(oo.cache_dir);
 }
 
+// The pretrained stage 1's descriptor grid framed by the box (ObjectOptions::stage1_grid_box,
+// the command line's RGB) or by the sphere: other descriptors, and one cache serves both
+// without handing either the other's (the key names the framing).
+TEST_F(PipelineTest, Stage1GridFramingChangesTheDescriptorAndItsCacheKey) {
+  if (!fs::exists(kWeights)) GTEST_SKIP() << "no weights";
+  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
+  ASSERT_EQ(nets.stage1.features(), nets::Stage1Features::Pretrained);
+  pipeline::ObjectOptions oo = tiny_bank();
+  oo.cache_dir = (fs::temp_directory_path() / ("osop_grid_cache_" + std::to_string(::getpid()))).string();
+  fs::remove_all(oo.cache_dir);
+  pipeline::ObjectOptions fresh_o = tiny_bank();  // no cache
+  const pipeline::ObjectModel sphere_fresh = pipeline::load_object(nets, kDemo, fresh_o);
+  fresh_o.stage1_grid_box = true;
+  const pipeline::ObjectModel box_fresh = pipeline::load_object(nets, kDemo, fresh_o);
+  EXPECT_NE(box_fresh.descriptor.vectors[0], sphere_fresh.descriptor.vectors[0]) << "the framing made no difference";
+  oo.stage1_grid_box = false;
+  (void)pipeline::load_object(nets, kDemo, oo);  // the cache now holds the sphere's
+  oo.stage1_grid_box = true;
+  const pipeline::ObjectModel box_cached = pipeline::load_object(nets, kDemo, oo);
+  EXPECT_EQ(box_cached.descriptor.vectors[0], box_fresh.descriptor.vectors[0]) << "the box grid was given the sphere's cached descriptor";
+  const pipeline::ObjectModel box_again = pipeline::load_object(nets, kDemo, oo);  // from the cache
+  EXPECT_EQ(box_again.descriptor.vectors[0], box_fresh.descriptor.vectors[0]);
+  fs::remove_all(oo.cache_dir);
+}
+
 // A fresh onboarding without the trained stage 2 renders its templates a chunk at a time
 // for the cells (render_bank_chunk) instead of the whole bank's maps first: the cells and
 // coverage are those computed from a bank that has every map, bit for bit, across chunks
