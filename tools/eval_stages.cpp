@@ -301,6 +301,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
         oo.onboard.views.framing = a.framing == "sphere" ? TemplateViewOptions::Framing::Sphere : TemplateViewOptions::Framing::BoundingBox;
         oo.cache_dir = (fs::path(a.cache) / ("obj_" + bop::id6(g.obj_id))).string();
         oo.cells_template_masked = cells_template_masked(a.cells_weight, /*with_depth=*/false);  // eval-stages is RGB
+        oo.stage1_grid_box = true;  // stage 1's grid as the RGB estimator frames it (session 27)
         oo.cells_head = a.cells_head == "trained";
         StagedProgress onboarding;  // minutes per object at paper scale: say so on stderr
         objs[g.obj_id] = std::make_unique<pipeline::ObjectModel>(
