@@ -288,7 +288,7 @@ SceneSet render_scenes(ObjectSet& objects, const BackgroundSource& bg, int count
           const double ang = 2 * M_PI * u(rng), off = (0.3 + 0.5 * u(rng)) * target_d_px / 2;
           px = target_px + off * std::cos(ang), py = target_py + off * std::sin(ang);
           z = std::min(z, target_z * (0.55 + 0.3 * u(rng)));
-        } else if (j > 0 && target_z > 0 && u(rng) < so.touching) {
+        } else if (so.touching > 0 && j > 0 && target_z > 0 && u(rng) < so.touching) {  // no draw at 0: the shipped data stays reproducible
           // Against the target, at about its depth: the two outlines meet or overlap a little,
           // as objects standing side by side on a table do.
           z = target_z * (0.85 + 0.3 * u(rng));
