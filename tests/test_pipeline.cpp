@@ -698,6 +698,23 @@ TEST(EstimatorOptionsTest, AutoReframingIsOneRoundExceptWhereDepthVerifies) {
   EXPECT_THROW(o.reframe_rounds_for(false), std::invalid_argument);
 }
 
+// An instance's score: stage 1 x fit (x colour^w), and for RGB the rank prior where set:
+// the second component of an image scores 1 / sqrt 2 of the first at exponent 0.5; with
+// depth, or at the default exponent 0, the rank changes nothing.
+TEST(EstimatorOptionsTest, RgbInstanceScoresFallWithTheirStage1Rank) {
+  pipeline::EstimatorOptions o;
+  EXPECT_DOUBLE_EQ(pipeline::instance_score(o, 0.8, 0.5, 0.3, 2, false), 0.4);  // off by default
+  o.rgb_rank_exponent = 0.5;
+  EXPECT_DOUBLE_EQ(pipeline::instance_score(o, 0.8, 0.5, 0.3, 0, false), 0.4);
+  EXPECT_DOUBLE_EQ(pipeline::instance_score(o, 0.8, 0.5, 0.3, 1, false), 0.4 / std::sqrt(2.0));
+  EXPECT_DOUBLE_EQ(pipeline::instance_score(o, 0.8, 0.5, 0.3, 3, false), 0.2);
+  EXPECT_DOUBLE_EQ(pipeline::instance_score(o, 0.8, 0.5, 0.3, 3, true), 0.4);  // depth: no prior
+  o.colour_weight = 2;
+  EXPECT_NEAR(pipeline::instance_score(o, 0.8, 0.5, 0.3, 0, true), 0.4 * 0.09, 1e-12);
+  o.rgb_rank_exponent = 0;
+  EXPECT_NEAR(pipeline::instance_score(o, 0.8, 0.5, 0.3, 2, false), 0.4 * 0.09, 1e-12);
+}
+
 // Stage 2's turned crops (EstimatorOptions::query_rotations): an object spun about the
 // optical axis halfway between two of the bank's in-plane rotations (60 deg apart) is
 // matched 30 deg off by the crop as it is, and within a few degrees by the crops turned in

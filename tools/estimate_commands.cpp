@@ -256,6 +256,7 @@ int cmd_run_bop(const RunBopArgs& a) {
                 (eo.reframe_rounds_for(a.split.depth) ? "\nreframe=" + std::to_string(eo.reframe_rounds_for(a.split.depth)) : "") +
                 (a.m.colour_weight != 0 ? "\ncolour_weight=" + std::to_string(a.m.colour_weight) : "") +
                 (a.split.depth ? "" : "\nrgb_distance_scale=" + std::to_string(a.m.rgb_distance_scale)) +
+                (a.split.depth || a.m.rgb_rank_exponent == 0 ? "" : "\nrgb_rank_exponent=" + std::to_string(a.m.rgb_rank_exponent)) +
                 (query_rotations > 1 ? "\nquery_rotations=" + std::to_string(query_rotations) : "") + "\nrgb_verify=" + a.m.rgb_verify + "\nrgb_pose=" + a.m.rgb_pose + "\nstage3=" + a.m.stage3 + " align=" + a.m.align + "\ncrop_scales=" + [&] {
                   std::string c;
                   for (double x : a.m.crop_scales) c += std::to_string(x) + " ";

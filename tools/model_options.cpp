@@ -147,6 +147,7 @@ pipeline::EstimatorOptions estimator_options(const ModelArgs& m) {
   o.view_refine_rounds = m.refine_view;
   o.reframe_rounds = m.reframe;
   o.colour_weight = m.colour_weight;
+  o.rgb_rank_exponent = m.rgb_rank_exponent;
   o.rgb_distance_scale = m.rgb_distance_scale;
   o.rgb_final_centred = m.align == "final";
   o.query_rotations = m.query_rotations;

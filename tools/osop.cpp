@@ -227,6 +227,10 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
   c->add_option("--colour-weight", m.colour_weight, "instances scored x their colour agreement with the object (hue histograms of its "
                 "templates and of the image under the stage-1 component) to this power (0: measured, not used)")
       ->capture_default_str()->check(CLI::Range(0.0, 8.0));
+  c->add_option("--rgb-rank-exponent", m.rgb_rank_exponent, "RGB: each instance's score divided by (1 + its stage-1 component's "
+                "rank, largest first)^this, so that smaller components (fragments, clutter) rank below other images' first ones (0: off, the default; an option that "
+                "raised held-out detection F1 and lost on real LM-O, docs/results.md session 28)")
+      ->capture_default_str()->check(CLI::Range(0.0, 4.0));
   c->add_option("--rgb-distance-scale", m.rgb_distance_scale, "RGB template poses (aligned, template): the translation times this, "
                 "the object moved along its viewing ray (corrects the aligned pose's bias towards the camera; 1: as placed)")
       ->capture_default_str()->check(CLI::Range(osop::pipeline::EstimatorOptions::kRgbDistanceScaleMin, osop::pipeline::EstimatorOptions::kRgbDistanceScaleMax));

@@ -270,12 +270,20 @@ void check_rgb_distance_scale(double k) {
                                 std::to_string(EstimatorOptions::kRgbDistanceScaleMax) + "], not " + std::to_string(k));
 }
 
+double instance_score(const EstimatorOptions& o, double stage1_score, double fit, double colour, int stage1_rank, bool depth) {
+  double s = stage1_score * fit * (o.colour_weight > 0 ? std::pow(colour, o.colour_weight) : 1.0);
+  if (!depth && o.rgb_rank_exponent > 0) s /= std::pow(1.0 + std::max(0, stage1_rank), o.rgb_rank_exponent);
+  return s;
+}
+
 Estimator::Estimator(Networks& nets, EstimatorOptions o) : n_(nets), o_(o) {
   o_.reframe_rounds_for(false);  // settings that cannot work are refused before any image
   if (o_.reframe_model_points < 1) throw std::invalid_argument("reframe_model_points must be positive");
   if (!(o_.colour_weight >= 0) || !std::isfinite(o_.colour_weight))
     throw std::invalid_argument("colour_weight must be a finite number >= 0, not " + std::to_string(o_.colour_weight));
   check_rgb_distance_scale(o_.rgb_distance_scale);
+  if (!(o_.rgb_rank_exponent >= 0 && o_.rgb_rank_exponent <= 4))
+    throw std::invalid_argument("rgb_rank_exponent must be in [0, 4], not " + std::to_string(o_.rgb_rank_exponent));
 }
 
 // Share of the model's rendered pixels whose observed depth agrees within tol (RGB-D
@@ -748,8 +756,7 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     t.restart();  // the colours (the object's rendered on first use) count as stage 2
     best.colour = colour_agreement(obj.colours(n_), region_colours(rgb, best.stage1_pixels, res.mask_width, res.mask_height));
     res.times.stage2 += t.seconds();
-    // Stage 1's confidence times the fit (times the colours' agreement where weighted).
-    best.score = best.stage1_score * fit_of(*s) * (o_.colour_weight > 0 ? std::pow(best.colour, o_.colour_weight) : 1.0);
+    best.score = instance_score(o_, best.stage1_score, fit_of(*s), best.colour, best.stage1_rank, depth != nullptr);
     if (best.template_index >= 0) best.template_rgb = obj.bank_template(n_, size_t(best.template_index)).rgb;  // for overlays
     // The chosen template placed once more, on centred cosines: after every choice, so that
     // reframing and ranking stay the plain alignment's (EstimatorOptions::rgb_final_centred).

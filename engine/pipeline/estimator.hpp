@@ -136,6 +136,16 @@ struct EstimatorOptions {
   // confuse, by the cue they discard. 0: the agreement is measured (Estimate::colour) but
   // not used.
   double colour_weight = 0;
+  // RGB: an instance's score divided by (1 + its stage-1 rank)^this, the rank being its
+  // component's place among the image's components, largest first: a prior that the smaller
+  // components are fragments or clutter, which the fit alone ranks too high against other
+  // images' first components. An option, off by default (session 28, docs/results.md): at
+  // 0.5 held-out best F1 rose on every set (80 / fx / crowded / 160: 0.533 / 0.283 / 0.228 /
+  // 0.418 -> 0.553 / 0.293 / 0.236 / 0.439) at equal AR (0.1259 -> 0.1258 pooled), but on
+  // real LM-O AR fell 0.160 -> 0.151 and detection recall at best F1 0.449 -> 0.395 (F1 0.396
+  // -> 0.415): within a real cluttered image the fit picks the right component better than
+  // its size does. Never applied with depth. 0: off.
+  double rgb_rank_exponent = 0;
   // RGB template poses (Template, Aligned): the pose's translation times this, moving the
   // object along its viewing ray (its image and its rotation stay as they are). The aligned
   // pose places the object too near: the alignment scores the crop's mask cells on the
@@ -212,7 +222,7 @@ struct StageTimes {
 
 struct Estimate {
   Pose pose;
-  double score = 0;          // stage-1 instance score x fit (inlier share, depth fit, or the template pose's similarity) x colour^colour_weight
+  double score = 0;          // instance_score(): stage-1 instance score x fit x colour^colour_weight (/ (1 + stage1_rank)^rgb_rank_exponent for RGB, where set)
   int template_index = -1;   // the matched template (stage 2, or the verified hypothesis)
   // Model -> camera rotation of the template the pose came from: the bank's template
   // `template_index`, or the view it was refined to (EstimatorOptions::view_refine_rounds).
@@ -376,5 +386,11 @@ Eigen::Matrix3d in_plane_turn(double angle, const Eigen::Matrix3d& R);
 void check_intrinsics(const Intrinsics& K, int w, int h);
 // Throws std::invalid_argument unless k lies in EstimatorOptions' accepted range (NaN does not).
 void check_rgb_distance_scale(double k);
+
+// An instance's score: its stage-1 component's mean probability times its fit (the
+// verification's, the template pose's similarity, or the inlier share), times its colour
+// agreement to the power colour_weight, and for RGB divided by (1 + its stage-1 rank) to
+// the power rgb_rank_exponent.
+double instance_score(const EstimatorOptions& o, double stage1_score, double fit, double colour, int stage1_rank, bool depth);
 
 }  // namespace osop::pipeline
