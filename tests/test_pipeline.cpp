@@ -862,6 +862,28 @@ TEST_F(PipelineTest, PoseCropOfATemplatesPoseIsItsCrop) {
   EXPECT_FALSE(pipeline::pose_crop(mesh, behind, bank.views[0].camera, 0.0, 0.8, 1.0, 64).has_value());
 }
 
+// pose_box: the projected vertices' box in whole pixels, clipped to the image; nothing for a
+// model behind the camera or wholly off the image.
+TEST(PoseBoxTest, ProjectsTheVerticesAndClipsToTheImage) {
+  Mesh m;
+  for (float x : {-10.f, 10.f})
+    for (float y : {-20.f, 20.f})
+      for (float z : {-5.f, 5.f}) m.positions.emplace_back(x, y, z);
+  const Intrinsics K{500, 500, 320, 240};
+  Pose p;
+  p.t = Eigen::Vector3d(0, 0, 1000);
+  // x in [320 - 10 * 500 / 995, 320 + 10 * 500 / 995] = [314.97, 325.03], y in [229.95, 250.05].
+  EXPECT_EQ(pipeline::pose_box(m, p, K, 640, 480), (std::array<int, 4>{314, 229, 12, 22}));
+  p.t = Eigen::Vector3d(-320 * 2, 0, 1000);  // the centre at x = 0: most of the box is off the image
+  const std::array<int, 4> half = pipeline::pose_box(m, p, K, 640, 480);
+  EXPECT_EQ(half[0], 0);
+  EXPECT_EQ(half[2], 7);  // the right edge: x = 10 at z = 1005, 320 + 500 * -630 / 1005 = 6.57
+  p.t = Eigen::Vector3d(5000, 0, 1000);  // wholly right of the image
+  EXPECT_EQ(pipeline::pose_box(m, p, K, 640, 480), (std::array<int, 4>{0, 0, 0, 0}));
+  p.t = Eigen::Vector3d(0, 0, -1000);  // behind the camera
+  EXPECT_EQ(pipeline::pose_box(m, p, K, 640, 480), (std::array<int, 4>{0, 0, 0, 0}));
+}
+
 // Reframing keeps a new crop's pose only where its fit beats the first crop's: every
 // instance scores at least as well with it as without, RGB and RGB-D, and where it changed
 // an instance's crop, the new one is not stage 1's.

@@ -87,7 +87,7 @@ json pose_json(const pipeline::Estimate& e) {
   for (int i = 0; i < 9; ++i) R.push_back(e.pose.R(i / 3, i % 3));
   for (int i = 0; i < 3; ++i) t.push_back(e.pose.t[i]);
   return {{"R", R}, {"t_mm", t}, {"score", e.score}, {"bbox", {e.bbox[0], e.bbox[1], e.bbox[2], e.bbox[3]}},
-          {"template", e.template_index}, {"similarity", e.similarity}, {"colour", e.colour}, {"matches", e.matches}, {"inliers", e.inliers}};
+          {"pose_bbox", {e.pose_bbox[0], e.pose_bbox[1], e.pose_bbox[2], e.pose_bbox[3]}}, {"template", e.template_index}, {"similarity", e.similarity}, {"colour", e.colour}, {"matches", e.matches}, {"inliers", e.inliers}};
 }
 
 void print_times(const pipeline::StageTimes& t) {
@@ -243,7 +243,7 @@ int cmd_run_bop(const RunBopArgs& a) {
   // What the results depend on: a resumed run must match (bop::SplitRunOptions::settings).
   const pipeline::EstimatorOptions eo = estimator_options(a.m);
   const int query_rotations = eo.query_rotations_for(a.m.inplane);
-  so.settings = "weights=" + std::to_string(nets.weights_hash) + "\nviews=" + std::to_string(a.m.views) + "x" + std::to_string(a.m.inplane) +
+  so.settings = "weights=" + std::to_string(nets.weights_hash) + (a.detection_box != RunBopArgs{}.detection_box ? "\ndetection_box=" + a.detection_box : "") + "\nviews=" + std::to_string(a.m.views) + "x" + std::to_string(a.m.inplane) +
                 "\nhypotheses=" + std::to_string(a.m.hypotheses) + "\nicp=" + std::to_string(a.m.icp) + "\nstage1=" +
                 (nets.stage1.features() == nets::Stage1Features::Pretrained ? "pretrained" : "scratch") + "\nstage2=" + a.m.stage2 +
                 (a.m.cells_unmasked ? " unmasked" : "") + " weight=" + a.m.cells_weight + " head=" + a.m.cells_head + " input=" + std::to_string(a.m.cells_input) + "\nmask_grow=" + std::to_string(a.m.mask_grow) +
@@ -286,8 +286,11 @@ int cmd_run_bop(const RunBopArgs& a) {
       for (const auto& e : r.estimates) {
         bop::Detection d;
         d.estimate.obj_id = obj_id, d.estimate.score = e.score, d.estimate.pose = e.pose;
-        std::copy(e.bbox, e.bbox + 4, d.bbox);
-        d.extra = {{"stage1_score", e.stage1_score}, {"stage1_rank", e.stage1_rank}, {"stage1_pixels", double(e.stage1_pixels.size())},
+        // The pose's box where it has one (a pose behind the camera has none: stage 1's then).
+        const bool by_pose = a.detection_box == "pose" && e.pose_bbox[2] > 0 && e.pose_bbox[3] > 0;
+        std::copy(by_pose ? e.pose_bbox : e.bbox, (by_pose ? e.pose_bbox : e.bbox) + 4, d.bbox);
+        d.extra = {{"stage1_x", e.bbox[0]}, {"stage1_y", e.bbox[1]}, {"stage1_w", e.bbox[2]}, {"stage1_h", e.bbox[3]},
+                   {"stage1_score", e.stage1_score}, {"stage1_rank", e.stage1_rank}, {"stage1_pixels", double(e.stage1_pixels.size())},
                    {"similarity", e.similarity}, {"colour", e.colour}, {"inliers", e.inliers}, {"matches", e.matches}};
         mine.push_back(d);
       }

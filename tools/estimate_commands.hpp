@@ -45,6 +45,9 @@ struct RunBopArgs {
   // instead of models/*.ply, in these units.
   bool from_source = false;
   std::string source_units = "mm";
+  // The 2D detection written beside the CSV: stage 1's component box (Estimate::bbox, the
+  // default) or the model projected at the pose (Estimate::pose_bbox; session 28).
+  std::string detection_box = "stage1";
 };
 int cmd_run_bop(const RunBopArgs& a);
 

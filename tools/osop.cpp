@@ -303,6 +303,10 @@ Command add_run_bop(CLI::App& app) {
   c->add_option("--cache", a->cache, "onboarding cache (default: OUT's folder / osop-cache)");
   c->add_flag("--depth", a->split.depth, "use depth maps where the split has them (Kabsch instead of PnP)");
   add_source_options(c, a->from_source, a->source_units);
+  c->add_option("--detection-box", a->detection_box, "the 2D detections' boxes (OUT.detections.json): stage 1's component (stage1) "
+                "or the model projected at the estimated pose, occluded parts included (pose; better on held-out renders, worse on real LM-O: "
+                "docs/results.md session 28)")
+      ->check(CLI::IsMember({"pose", "stage1"}))->capture_default_str();
   return {c, [a] { return osop::cli::cmd_run_bop(*a); }};
 }
 

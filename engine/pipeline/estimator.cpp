@@ -237,6 +237,20 @@ std::optional<Crop> pose_crop(const Mesh& mesh, const Pose& pose, const Intrinsi
   return turned_crop(pts, angle, fill, min_side, size);
 }
 
+std::array<int, 4> pose_box(const Mesh& mesh, const Pose& pose, const Intrinsics& K, int w, int h) {
+  double x0 = w, y0 = h, x1 = 0, y1 = 0;
+  for (const auto& v : mesh.positions) {
+    const Eigen::Vector3d X = pose.R * v.cast<double>() + pose.t;
+    if (!(X.z() > 1e-3)) return {0, 0, 0, 0};
+    const Eigen::Vector2d u = K.project(X);
+    x0 = std::min(x0, u.x()), y0 = std::min(y0, u.y()), x1 = std::max(x1, u.x()), y1 = std::max(y1, u.y());
+  }
+  const int bx0 = int(std::floor(std::clamp(x0, 0.0, double(w)))), by0 = int(std::floor(std::clamp(y0, 0.0, double(h))));
+  const int bx1 = int(std::ceil(std::clamp(x1, 0.0, double(w)))), by1 = int(std::ceil(std::clamp(y1, 0.0, double(h))));
+  if (bx1 <= bx0 || by1 <= by0) return {0, 0, 0, 0};
+  return {bx0, by0, bx1 - bx0, by1 - by0};
+}
+
 Eigen::Matrix3d in_plane_turn(double angle, const Eigen::Matrix3d& R) {
   return Eigen::AngleAxisd(angle, Eigen::Vector3d::UnitZ()).toRotationMatrix() * R;
 }
@@ -769,6 +783,8 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     if (template_fit && o_.view_refine_rounds > 0 && !s->query.empty() && best.template_index >= 0)
       refine_view_of(best, s->query, s->instance.patch, K, obj, res);
     if (template_fit) best.pose.t *= o_.rgb_distance_scale;  // last, so that reframing and view refinement see the pose as placed
+    const std::array<int, 4> pb = pose_box(obj.mesh, best.pose, K, W, H);
+    std::copy(pb.begin(), pb.end(), best.pose_bbox);
     res.estimates.push_back(std::move(best));
   }
   std::sort(res.estimates.begin(), res.estimates.end(), [](const Estimate& a, const Estimate& b) { return a.score > b.score; });

@@ -24,6 +24,7 @@
 //   for (const Estimate& e : est.estimate(rgb, K, nullptr, obj)) use(e.pose, e.score);
 #pragma once
 
+#include <array>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -234,6 +235,12 @@ struct Estimate {
   Image8 template_rgb;       // that template's RGB (the bank keeps none; overlays show it)
   int matches = 0, inliers = 0;
   int bbox[4] = {0, 0, 0, 0};  // x, y, w, h in the image (from the stage-1 mask)
+  // x, y, w, h of the model projected at `pose`, clipped to the image (pose_box): the whole
+  // object's box as the pose states it, occluded parts included (`run-bop --detection-box
+  // pose`; an option: on held-out renders a better 2D detection than stage 1's box, which
+  // frames only a fragment where stage 1 found part of the object; on real LM-O, whose
+  // objects are occluded more and whose poses are worse, not: docs/results.md, session 28).
+  int pose_bbox[4] = {0, 0, 0, 0};
   Crop crop;                 // the stage-2/3 crop
   std::vector<float> crop_mask;  // this instance's stage-1 probabilities in the crop (crop.size^2, row-major)
   std::vector<int> stage1_pixels;  // its stage-1 component: indices into EstimateResult::mask (instance_mask)
@@ -376,6 +383,11 @@ std::vector<uint8_t> instance_mask(const EstimateResult& r, const Estimate& e, i
 // lies behind the camera. EstimatorOptions::reframe_rounds crops instances again by it.
 std::optional<Crop> pose_crop(const Mesh& mesh, const Pose& pose, const Intrinsics& K, double angle, double fill, double min_side, int size,
                               int max_points = 2000);
+
+// The box (x, y, w, h, integer pixels) of the mesh's vertices projected where `pose` puts it,
+// clipped to a w x h image: the instance's 2D detection as its pose states it (Estimate::
+// pose_bbox). w = h = 0 where a vertex lies behind the camera or nothing falls in the image.
+std::array<int, 4> pose_box(const Mesh& mesh, const Pose& pose, const Intrinsics& K, int w, int h);
 
 // The rotation under which an object shows in the image when a crop turned by `angle`
 // (Crop::angle) shows it under R: R spun by angle about the camera's optical axis.

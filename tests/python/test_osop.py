@@ -52,7 +52,7 @@ def test_estimate_equals_the_command_line(networks, lmo, work):
         np.testing.assert_allclose(np.array(c["R"]).reshape(3, 3), p.R, rtol=0, atol=1e-9)
         np.testing.assert_allclose(np.array(c["t_mm"]), p.t, rtol=0, atol=1e-6)
         assert c["score"] == pytest.approx(p.score, abs=1e-12)
-        assert c["bbox"] == list(p.bbox) and c["template"] == p.template
+        assert c["bbox"] == list(p.bbox) and c["pose_bbox"] == list(p.pose_bbox) and c["template"] == p.template
 
     inst = res.instances[0]
     assert inst.R.shape == (3, 3) and inst.t.shape == (3,)
@@ -61,6 +61,8 @@ def test_estimate_equals_the_command_line(networks, lmo, work):
     x, y, w, h = inst.bbox
     ys, xs = np.nonzero(inst.mask)
     assert ys.size > 0 and xs.min() >= x and xs.max() < x + w and ys.min() >= y and ys.max() < y + h
+    px, py, pw, ph = inst.pose_bbox  # the model projected at the pose, inside the image
+    assert pw > 0 and ph > 0 and px >= 0 and py >= 0 and px + pw <= 640 and py + ph <= 480
 
     pic = osop.overlay(rgb, res)
     assert pic.dtype == np.uint8 and pic.shape[0] == 480 and pic.shape[1] >= 640

@@ -147,7 +147,7 @@ struct Instance {
   py::array_t<double> R, t;
   double score, similarity, colour;
   int template_index, matches, inliers;
-  py::array_t<int> bbox;
+  py::array_t<int> bbox, pose_bbox;
   py::array_t<bool> mask;
 };
 
@@ -174,6 +174,8 @@ Instance instance_of(const pipeline::EstimateResult& r, const pipeline::Estimate
   in.template_index = e.template_index, in.matches = e.matches, in.inliers = e.inliers;
   in.bbox = py::array_t<int>(4);
   std::copy(e.bbox, e.bbox + 4, in.bbox.mutable_data());
+  in.pose_bbox = py::array_t<int>(4);
+  std::copy(e.pose_bbox, e.pose_bbox + 4, in.pose_bbox.mutable_data());
   const std::vector<uint8_t> m = pipeline::instance_mask(r, e, w, h);
   in.mask = py::array_t<bool>({py::ssize_t(h), py::ssize_t(w)});
   for (size_t i = 0; i < m.size(); ++i) in.mask.mutable_data()[i] = m[i] != 0;
@@ -305,6 +307,7 @@ PYBIND11_MODULE(osop, m) {
       .def_readonly("t", &Instance::t, "translation (mm)")
       .def_readonly("score", &Instance::score)
       .def_readonly("bbox", &Instance::bbox, "x, y, w, h in the image (from the stage-1 mask)")
+      .def_readonly("pose_bbox", &Instance::pose_bbox, "x, y, w, h of the model projected at the pose, clipped to the image")
       .def_readonly("mask", &Instance::mask, "H x W bool: the instance's stage-1 segment")
       .def_readonly("template", &Instance::template_index)
       .def_readonly("similarity", &Instance::similarity, "stage 2's similarity of that template")
