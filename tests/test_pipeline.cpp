@@ -257,6 +257,41 @@ TEST_F(PipelineTest, RgbDistanceScaleMovesTemplatePosesAlongTheRay) {
   }
 }
 
+// The RGB rank prior divides each instance's score by (1 + its stage-1 rank)^E and changes
+// nothing else; with depth it is not applied. Every estimate's pose_bbox is its final pose's
+// box (after the distance scale). Exponents outside [0, 4] are refused.
+TEST_F(PipelineTest, RgbRankExponentDividesScoresByTheStage1Rank) {
+  if (!fs::exists(kWeights) || !fs::exists(kPretrained)) GTEST_SKIP() << "no weights";
+  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
+  const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, tiny_bank());
+  const ObjectScene scene = tilted_scene(obj, 5.0);
+  pipeline::EstimatorOptions eo;
+  eo.max_instances = 3;
+  const pipeline::EstimateResult plain = pipeline::Estimator(nets, eo).estimate(scene.rgb, kK, nullptr, obj);
+  const pipeline::EstimateResult plain_d = pipeline::Estimator(nets, eo).estimate(scene.rgb, kK, &scene.depth, obj);
+  eo.rgb_rank_exponent = 1;
+  const pipeline::EstimateResult ranked = pipeline::Estimator(nets, eo).estimate(scene.rgb, kK, nullptr, obj);
+  const pipeline::EstimateResult ranked_d = pipeline::Estimator(nets, eo).estimate(scene.rgb, kK, &scene.depth, obj);
+  ASSERT_FALSE(plain.estimates.empty());
+  ASSERT_EQ(ranked.estimates.size(), plain.estimates.size());
+  ASSERT_TRUE(std::any_of(ranked.estimates.begin(), ranked.estimates.end(), [](const pipeline::Estimate& e) { return e.stage1_rank > 0; }))
+      << "the scene gives one stage-1 component only: nothing to rank";
+  for (const pipeline::Estimate& r : ranked.estimates) {
+    const auto p = std::find_if(plain.estimates.begin(), plain.estimates.end(), [&](const pipeline::Estimate& e) { return e.stage1_rank == r.stage1_rank; });
+    ASSERT_NE(p, plain.estimates.end());
+    EXPECT_NEAR(r.score, p->score / (1 + r.stage1_rank), 1e-12);
+    EXPECT_TRUE(r.pose.R.isApprox(p->pose.R, 1e-12) && r.pose.t.isApprox(p->pose.t, 1e-12)) << "the prior changes scores only";
+    EXPECT_EQ(pipeline::pose_box(obj.mesh, r.pose, kK, scene.rgb.width, scene.rgb.height),
+              (std::array<int, 4>{r.pose_bbox[0], r.pose_bbox[1], r.pose_bbox[2], r.pose_bbox[3]}));
+  }
+  ASSERT_EQ(ranked_d.estimates.size(), plain_d.estimates.size());
+  for (size_t i = 0; i < plain_d.estimates.size(); ++i) EXPECT_DOUBLE_EQ(ranked_d.estimates[i].score, plain_d.estimates[i].score) << "depth: no prior";
+  for (double bad : {-0.5, 4.5, std::nan("")}) {
+    eo.rgb_rank_exponent = bad;
+    EXPECT_THROW(pipeline::Estimator(nets, eo), std::invalid_argument) << bad;
+  }
+}
+
 // rgb_final_centred places the chosen template once more, on centred cosines: every choice
 // (instances, scores, templates) is the plain alignment's; only the RGB pose moves, by a
 // few per cent along and across the ray at most; poses from depth do not move.
@@ -862,26 +897,34 @@ TEST_F(PipelineTest, PoseCropOfATemplatesPoseIsItsCrop) {
   EXPECT_FALSE(pipeline::pose_crop(mesh, behind, bank.views[0].camera, 0.0, 0.8, 1.0, 64).has_value());
 }
 
-// pose_box: the projected vertices' box in whole pixels, clipped to the image; nothing for a
-// model behind the camera or wholly off the image.
+// pose_box: the pixels the projected vertices fall in (pixel j spans [j - 0.5, j + 0.5)),
+// from the first to the last, clipped to the image; nothing for a model with any vertex
+// behind the camera, or wholly off the image.
 TEST(PoseBoxTest, ProjectsTheVerticesAndClipsToTheImage) {
   Mesh m;
   for (float x : {-10.f, 10.f})
     for (float y : {-20.f, 20.f})
       for (float z : {-5.f, 5.f}) m.positions.emplace_back(x, y, z);
   const Intrinsics K{500, 500, 320, 240};
-  Pose p;
-  p.t = Eigen::Vector3d(0, 0, 1000);
-  // x in [320 - 10 * 500 / 995, 320 + 10 * 500 / 995] = [314.97, 325.03], y in [229.95, 250.05].
-  EXPECT_EQ(pipeline::pose_box(m, p, K, 640, 480), (std::array<int, 4>{314, 229, 12, 22}));
-  p.t = Eigen::Vector3d(-320 * 2, 0, 1000);  // the centre at x = 0: most of the box is off the image
-  const std::array<int, 4> half = pipeline::pose_box(m, p, K, 640, 480);
-  EXPECT_EQ(half[0], 0);
-  EXPECT_EQ(half[2], 7);  // the right edge: x = 10 at z = 1005, 320 + 500 * -630 / 1005 = 6.57
-  p.t = Eigen::Vector3d(5000, 0, 1000);  // wholly right of the image
-  EXPECT_EQ(pipeline::pose_box(m, p, K, 640, 480), (std::array<int, 4>{0, 0, 0, 0}));
-  p.t = Eigen::Vector3d(0, 0, -1000);  // behind the camera
-  EXPECT_EQ(pipeline::pose_box(m, p, K, 640, 480), (std::array<int, 4>{0, 0, 0, 0}));
+  const auto box = [&](double tx, double ty, double tz) {
+    Pose p;
+    p.t = Eigen::Vector3d(tx, ty, tz);
+    return pipeline::pose_box(m, p, K, 640, 480);
+  };
+  using B = std::array<int, 4>;
+  // x in 320 +- 10 * 500 / 995 = [314.97, 325.03]: pixels 315 .. 325; y in [229.95, 250.05]: 230 .. 250.
+  EXPECT_EQ(box(0, 0, 1000), (B{315, 230, 11, 21}));
+  // The centre at x = 0: the right edge x = 10 at z = 1005, 320 + 500 * -630 / 1005 = 6.57, pixel 7.
+  EXPECT_EQ(box(-640, 0, 1000), (B{0, 230, 8, 21}));
+  // The centre at x = 640: the left edge 320 + 500 * 630 / 1005 = 633.43, pixel 633, to the last column.
+  EXPECT_EQ(box(640, 0, 1000), (B{633, 230, 7, 21}));
+  // The centre at y = 480: the top edge 240 + 500 * 460 / 1005 = 468.86, pixel 469, to the last row.
+  EXPECT_EQ(box(0, 480, 1000), (B{315, 469, 11, 11}));
+  EXPECT_EQ(box(5000, 0, 1000), (B{0, 0, 0, 0}));   // wholly right of the image
+  EXPECT_EQ(box(0, 0, -1000), (B{0, 0, 0, 0}));     // behind the camera
+  m.positions.emplace_back(0.f, 0.f, -1500.f);      // one vertex behind it, the rest in view
+  EXPECT_EQ(box(0, 0, 1000), (B{0, 0, 0, 0}));
+  EXPECT_EQ(pipeline::pose_box(Mesh{}, Pose{}, K, 640, 480), (B{0, 0, 0, 0}));  // no vertex
 }
 
 // Reframing keeps a new crop's pose only where its fit beats the first crop's: every

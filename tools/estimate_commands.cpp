@@ -286,10 +286,10 @@ int cmd_run_bop(const RunBopArgs& a) {
       for (const auto& e : r.estimates) {
         bop::Detection d;
         d.estimate.obj_id = obj_id, d.estimate.score = e.score, d.estimate.pose = e.pose;
-        // The pose's box where it has one (a pose behind the camera has none: stage 1's then).
+        // The pose's box where it has one (none behind the camera or off the image: stage 1's then).
         const bool by_pose = a.detection_box == "pose" && e.pose_bbox[2] > 0 && e.pose_bbox[3] > 0;
         std::copy(by_pose ? e.pose_bbox : e.bbox, (by_pose ? e.pose_bbox : e.bbox) + 4, d.bbox);
-        d.extra = {{"stage1_x", e.bbox[0]}, {"stage1_y", e.bbox[1]}, {"stage1_w", e.bbox[2]}, {"stage1_h", e.bbox[3]},
+        d.extra = {{"pose_box", by_pose ? 1 : 0}, {"stage1_x", e.bbox[0]}, {"stage1_y", e.bbox[1]}, {"stage1_w", e.bbox[2]}, {"stage1_h", e.bbox[3]},
                    {"stage1_score", e.stage1_score}, {"stage1_rank", e.stage1_rank}, {"stage1_pixels", double(e.stage1_pixels.size())},
                    {"similarity", e.similarity}, {"colour", e.colour}, {"inliers", e.inliers}, {"matches", e.matches}};
         mine.push_back(d);

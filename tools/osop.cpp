@@ -230,7 +230,7 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
   c->add_option("--rgb-rank-exponent", m.rgb_rank_exponent, "RGB: each instance's score divided by (1 + its stage-1 component's "
                 "rank, largest first)^this, so that smaller components (fragments, clutter) rank below other images' first ones (0: off, the default; an option that "
                 "raised held-out detection F1 and lost on real LM-O, docs/results.md session 28)")
-      ->capture_default_str()->check(CLI::Range(0.0, 4.0));
+      ->capture_default_str()->check(CLI::Range(0.0, osop::pipeline::EstimatorOptions::kRgbRankExponentMax));
   c->add_option("--rgb-distance-scale", m.rgb_distance_scale, "RGB template poses (aligned, template): the translation times this, "
                 "the object moved along its viewing ray (corrects the aligned pose's bias towards the camera; 1: as placed)")
       ->capture_default_str()->check(CLI::Range(osop::pipeline::EstimatorOptions::kRgbDistanceScaleMin, osop::pipeline::EstimatorOptions::kRgbDistanceScaleMax));
@@ -305,8 +305,8 @@ Command add_run_bop(CLI::App& app) {
   add_source_options(c, a->from_source, a->source_units);
   c->add_option("--detection-box", a->detection_box, "the 2D detections' boxes (OUT.detections.json): stage 1's component (stage1) "
                 "or the model projected at the estimated pose, occluded parts included (pose; better on held-out renders, worse on real LM-O: "
-                "docs/results.md session 28)")
-      ->check(CLI::IsMember({"pose", "stage1"}))->capture_default_str();
+                "docs/results.md session 28; where a pose projects to nothing in the image, its stage-1 box; each entry's pose_box says which)")
+      ->capture_default_str()->check(CLI::IsMember({"pose", "stage1"}));
   return {c, [a] { return osop::cli::cmd_run_bop(*a); }};
 }
 

@@ -3,6 +3,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <memory>
 #include <stdexcept>
@@ -237,18 +238,20 @@ std::optional<Crop> pose_crop(const Mesh& mesh, const Pose& pose, const Intrinsi
   return turned_crop(pts, angle, fill, min_side, size);
 }
 
-std::array<int, 4> pose_box(const Mesh& mesh, const Pose& pose, const Intrinsics& K, int w, int h) {
-  double x0 = w, y0 = h, x1 = 0, y1 = 0;
+std::array<int, 4> pose_box(const Mesh& mesh, const Pose& pose, const Intrinsics& K, int W, int H) {
+  double u0 = std::numeric_limits<double>::infinity(), v0 = u0, u1 = -u0, v1 = -u0;
   for (const auto& v : mesh.positions) {
     const Eigen::Vector3d X = pose.R * v.cast<double>() + pose.t;
     if (!(X.z() > 1e-3)) return {0, 0, 0, 0};
     const Eigen::Vector2d u = K.project(X);
-    x0 = std::min(x0, u.x()), y0 = std::min(y0, u.y()), x1 = std::max(x1, u.x()), y1 = std::max(y1, u.y());
+    u0 = std::min(u0, u.x()), v0 = std::min(v0, u.y()), u1 = std::max(u1, u.x()), v1 = std::max(v1, u.y());
   }
-  const int bx0 = int(std::floor(std::clamp(x0, 0.0, double(w)))), by0 = int(std::floor(std::clamp(y0, 0.0, double(h))));
-  const int bx1 = int(std::ceil(std::clamp(x1, 0.0, double(w)))), by1 = int(std::ceil(std::clamp(y1, 0.0, double(h))));
-  if (bx1 <= bx0 || by1 <= by0) return {0, 0, 0, 0};
-  return {bx0, by0, bx1 - bx0, by1 - by0};
+  if (!(u1 >= u0 && v1 >= v0)) return {0, 0, 0, 0};  // no vertex (or not finite)
+  // The pixels the extremes fall in (pixel j spans [j - 0.5, j + 0.5)), clipped to the image.
+  const auto pixel = [](double c, int n) { return int(std::clamp(std::floor(c + 0.5), -1.0, double(n))); };
+  const int x0 = std::max(0, pixel(u0, W)), y0 = std::max(0, pixel(v0, H)), x1 = std::min(W - 1, pixel(u1, W)), y1 = std::min(H - 1, pixel(v1, H));
+  if (x1 < x0 || y1 < y0) return {0, 0, 0, 0};
+  return {x0, y0, x1 - x0 + 1, y1 - y0 + 1};
 }
 
 Eigen::Matrix3d in_plane_turn(double angle, const Eigen::Matrix3d& R) {
@@ -296,8 +299,9 @@ Estimator::Estimator(Networks& nets, EstimatorOptions o) : n_(nets), o_(o) {
   if (!(o_.colour_weight >= 0) || !std::isfinite(o_.colour_weight))
     throw std::invalid_argument("colour_weight must be a finite number >= 0, not " + std::to_string(o_.colour_weight));
   check_rgb_distance_scale(o_.rgb_distance_scale);
-  if (!(o_.rgb_rank_exponent >= 0 && o_.rgb_rank_exponent <= 4))
-    throw std::invalid_argument("rgb_rank_exponent must be in [0, 4], not " + std::to_string(o_.rgb_rank_exponent));
+  if (!(o_.rgb_rank_exponent >= 0 && o_.rgb_rank_exponent <= EstimatorOptions::kRgbRankExponentMax))
+    throw std::invalid_argument("rgb_rank_exponent must be in [0, " + std::to_string(EstimatorOptions::kRgbRankExponentMax) + "], not " +
+                                std::to_string(o_.rgb_rank_exponent));
 }
 
 // Share of the model's rendered pixels whose observed depth agrees within tol (RGB-D

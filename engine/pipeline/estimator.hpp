@@ -142,11 +142,12 @@ struct EstimatorOptions {
   // components are fragments or clutter, which the fit alone ranks too high against other
   // images' first components. An option, off by default (session 28, docs/results.md): at
   // 0.5 held-out best F1 rose on every set (80 / fx / crowded / 160: 0.533 / 0.283 / 0.228 /
-  // 0.418 -> 0.553 / 0.293 / 0.236 / 0.439) at equal AR (0.1259 -> 0.1258 pooled), but on
+  // 0.418 -> 0.583 / 0.293 / 0.236 / 0.439) at equal AR (0.1259 -> 0.1258 pooled), but on
   // real LM-O AR fell 0.160 -> 0.151 and detection recall at best F1 0.449 -> 0.395 (F1 0.396
   // -> 0.415): within a real cluttered image the fit picks the right component better than
   // its size does. Never applied with depth. 0: off.
   double rgb_rank_exponent = 0;
+  static constexpr double kRgbRankExponentMax = 4;  // accepted: [0, this]
   // RGB template poses (Template, Aligned): the pose's translation times this, moving the
   // object along its viewing ray (its image and its rotation stay as they are). The aligned
   // pose places the object too near: the alignment scores the crop's mask cells on the
@@ -384,10 +385,12 @@ std::vector<uint8_t> instance_mask(const EstimateResult& r, const Estimate& e, i
 std::optional<Crop> pose_crop(const Mesh& mesh, const Pose& pose, const Intrinsics& K, double angle, double fill, double min_side, int size,
                               int max_points = 2000);
 
-// The box (x, y, w, h, integer pixels) of the mesh's vertices projected where `pose` puts it,
-// clipped to a w x h image: the instance's 2D detection as its pose states it (Estimate::
-// pose_bbox). w = h = 0 where a vertex lies behind the camera or nothing falls in the image.
-std::array<int, 4> pose_box(const Mesh& mesh, const Pose& pose, const Intrinsics& K, int w, int h);
+// The box (x, y, w, h in whole pixels, as stage 1's boxes and BOP's bbox_visib count them:
+// from the first pixel to the last, pixel centres at integer coordinates) of the mesh's
+// vertices projected where `pose` puts them, clipped to a W x H image: the instance's 2D
+// detection as its pose states it (Estimate::pose_bbox). {0, 0, 0, 0} where any vertex lies
+// behind the camera or nothing falls in the image.
+std::array<int, 4> pose_box(const Mesh& mesh, const Pose& pose, const Intrinsics& K, int W, int H);
 
 // The rotation under which an object shows in the image when a crop turned by `angle`
 // (Crop::angle) shows it under R: R spun by angle about the camera's optical axis.

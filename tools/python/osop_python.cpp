@@ -332,7 +332,7 @@ PYBIND11_MODULE(osop, m) {
       .def(py::init([](std::shared_ptr<Networks> nets, int hypotheses, bool icp, const std::string& rgb_pose, const std::string& rgb_verify,
                        std::vector<double> crop_scales, float mask_grow, double stage1_scale, bool cells_unmasked,
                        double stage1_second_scale, const std::string& stage1_fuse, int refine_view, int query_rotations,
-                       double stage1_third_scale, int reframe, double colour_weight, double rgb_distance_scale) {
+                       double stage1_third_scale, int reframe, double colour_weight, double rgb_distance_scale, double rgb_rank_exponent) {
              Estimator e;
              e.nets = std::move(nets);
              e.args = e.nets->args;
@@ -346,6 +346,7 @@ PYBIND11_MODULE(osop, m) {
              e.args.reframe = reframe;
              e.args.colour_weight = colour_weight;
              e.args.rgb_distance_scale = rgb_distance_scale;
+             e.args.rgb_rank_exponent = rgb_rank_exponent;
              checked([&] { cli::check_model_args(e.args); return 0; });
              e.est = std::make_unique<pipeline::Estimator>(*e.nets->nets, cli::estimator_options(e.args));
              return e;
@@ -357,7 +358,8 @@ PYBIND11_MODULE(osop, m) {
            py::arg("refine_view") = cli::ModelArgs{}.refine_view, py::arg("query_rotations") = cli::ModelArgs{}.query_rotations,
            py::arg("stage1_third_scale") = cli::ModelArgs{}.stage1_third_scale, py::arg("reframe") = cli::ModelArgs{}.reframe,
            py::arg("colour_weight") = cli::ModelArgs{}.colour_weight,
-           py::arg("rgb_distance_scale") = cli::ModelArgs{}.rgb_distance_scale)
+           py::arg("rgb_distance_scale") = cli::ModelArgs{}.rgb_distance_scale,
+           py::arg("rgb_rank_exponent") = cli::ModelArgs{}.rgb_rank_exponent)
       .def("estimate", &Estimator::estimate, py::arg("object"), py::arg("rgb"), py::arg("K"), py::arg("depth") = py::none(),
            py::arg("depth_scale") = 1.0,
            "rgb: uint8 H x W x 3; K: 3 x 3; depth: H x W float32 mm or uint16 (x depth_scale mm), 0 = missing");
