@@ -38,9 +38,7 @@ void check_model_args(const ModelArgs& m, bool with_depth) {
   if (!(m.colour_weight >= 0 && m.colour_weight <= 8))
     throw std::invalid_argument("colour_weight must be in [0, 8], not " + std::to_string(m.colour_weight));
   pipeline::check_rgb_distance_scale(m.rgb_distance_scale);
-  if (!(m.rgb_rank_exponent >= 0 && m.rgb_rank_exponent <= pipeline::EstimatorOptions::kRgbRankExponentMax))
-    throw std::invalid_argument("rgb_rank_exponent must be in [0, " + std::to_string(pipeline::EstimatorOptions::kRgbRankExponentMax) +
-                                "], not " + std::to_string(m.rgb_rank_exponent));
+  pipeline::check_rgb_rank_exponent(m.rgb_rank_exponent);
   if (!(m.mask_grow >= 0 && m.mask_grow <= 1)) throw std::invalid_argument("mask_grow must be in [0, 1], not " + std::to_string(m.mask_grow));
   if (!(m.stage1_scale == 0 || (m.stage1_scale >= 0.05 && m.stage1_scale <= 1)))
     throw std::invalid_argument("stage1_scale must be 0 (auto) or in [0.05, 1], not " + std::to_string(m.stage1_scale));

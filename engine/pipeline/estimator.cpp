@@ -3,6 +3,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <map>
 #include <memory>
@@ -287,6 +288,14 @@ void check_rgb_distance_scale(double k) {
                                 std::to_string(EstimatorOptions::kRgbDistanceScaleMax) + "], not " + std::to_string(k));
 }
 
+void check_rgb_rank_exponent(double e) {
+  if (!(e >= 0 && e <= EstimatorOptions::kRgbRankExponentMax)) {
+    char msg[96];
+    std::snprintf(msg, sizeof msg, "rgb_rank_exponent must be in [0, %g], not %g", EstimatorOptions::kRgbRankExponentMax, e);
+    throw std::invalid_argument(msg);
+  }
+}
+
 double instance_score(const EstimatorOptions& o, double stage1_score, double fit, double colour, int stage1_rank, bool depth) {
   double s = stage1_score * fit * (o.colour_weight > 0 ? std::pow(colour, o.colour_weight) : 1.0);
   if (!depth && o.rgb_rank_exponent > 0) s /= std::pow(1.0 + std::max(0, stage1_rank), o.rgb_rank_exponent);
@@ -299,9 +308,7 @@ Estimator::Estimator(Networks& nets, EstimatorOptions o) : n_(nets), o_(o) {
   if (!(o_.colour_weight >= 0) || !std::isfinite(o_.colour_weight))
     throw std::invalid_argument("colour_weight must be a finite number >= 0, not " + std::to_string(o_.colour_weight));
   check_rgb_distance_scale(o_.rgb_distance_scale);
-  if (!(o_.rgb_rank_exponent >= 0 && o_.rgb_rank_exponent <= EstimatorOptions::kRgbRankExponentMax))
-    throw std::invalid_argument("rgb_rank_exponent must be in [0, " + std::to_string(EstimatorOptions::kRgbRankExponentMax) + "], not " +
-                                std::to_string(o_.rgb_rank_exponent));
+  check_rgb_rank_exponent(o_.rgb_rank_exponent);
 }
 
 // Share of the model's rendered pixels whose observed depth agrees within tol (RGB-D

@@ -401,6 +401,8 @@ Eigen::Matrix3d in_plane_turn(double angle, const Eigen::Matrix3d& R);
 void check_intrinsics(const Intrinsics& K, int w, int h);
 // Throws std::invalid_argument unless k lies in EstimatorOptions' accepted range (NaN does not).
 void check_rgb_distance_scale(double k);
+// Throws std::invalid_argument unless e lies in [0, EstimatorOptions::kRgbRankExponentMax].
+void check_rgb_rank_exponent(double e);
 
 // An instance's score: its stage-1 component's mean probability times its fit (the
 // verification's, the template pose's similarity, or the inlier share), times its colour
