@@ -253,6 +253,10 @@ add_test(NAME cli.estimate_rgb_rank_exponent_out_of_range
          COMMAND ${_fail} "--rgb-rank-exponent: Value 5 not in range"
                  $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_img} --rgb-rank-exponent 5 --K 150,150,80,60)
 set_tests_properties(cli.estimate_rgb_rank_exponent_out_of_range PROPERTIES FIXTURES_REQUIRED cli_inputs)
+add_test(NAME cli.estimate_stage1_grid_unknown
+         COMMAND ${_fail} "--stage1-grid: foo not in"
+                 $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_img} --stage1-grid foo --K 150,150,80,60)
+set_tests_properties(cli.estimate_stage1_grid_unknown PROPERTIES FIXTURES_REQUIRED cli_inputs)
 # A cell head asked for with weights that hold none: refused before any onboarding.
 add_test(NAME cli.estimate_cells_head_absent
          COMMAND ${_fail} "the cell head was asked for, but the weights file .* has none"

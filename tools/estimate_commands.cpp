@@ -170,12 +170,12 @@ int cmd_demo(const DemoArgs& a) {
   const auto nets_ptr = make_networks(ctx, sched, a.m);
   pipeline::Networks& nets = *nets_ptr;
   ModelArgs m = a.m;
-  // The object for RGB and, where they differ (--cells-weight auto), for RGB-D (its cache reused).
+  // The object for RGB and, where they differ (--cells-weight, --stage1-grid auto), for RGB-D (its cache reused).
   const std::string cache = (fs::path(a.out) / "cache").string();
   const pipeline::ObjectOptions for_rgb = object_options(m, "mm", cache, false), for_depth = object_options(m, "mm", cache, true);
   const pipeline::ObjectModel obj = load_with_progress(nets, model, for_rgb);
   const std::unique_ptr<pipeline::ObjectModel> obj_depth =
-      for_depth.cells_template_masked == for_rgb.cells_template_masked ? nullptr
+      for_depth.cells_template_masked == for_rgb.cells_template_masked && for_depth.stage1_grid_box == for_rgb.stage1_grid_box ? nullptr
                                                                        : std::make_unique<pipeline::ObjectModel>(load_with_progress(nets, model, for_depth));
   std::printf("onboarded the demo object (%zu templates, diameter %.0f mm) in %.1f s\n", obj.bank.count(), obj.mesh.diameter,
               obj.onboard_seconds);
@@ -246,7 +246,8 @@ int cmd_run_bop(const RunBopArgs& a) {
   so.settings = "weights=" + std::to_string(nets.weights_hash) + (a.detection_box != RunBopArgs{}.detection_box ? "\ndetection_box=" + a.detection_box : "") + "\nviews=" + std::to_string(a.m.views) + "x" + std::to_string(a.m.inplane) +
                 "\nhypotheses=" + std::to_string(a.m.hypotheses) + "\nicp=" + std::to_string(a.m.icp) + "\nstage1=" +
                 (nets.stage1.features() == nets::Stage1Features::Pretrained ? "pretrained" : "scratch") + "\nstage2=" + a.m.stage2 +
-                (a.m.cells_unmasked ? " unmasked" : "") + " weight=" + a.m.cells_weight + " head=" + a.m.cells_head + " input=" + std::to_string(a.m.cells_input) + "\nmask_grow=" + std::to_string(a.m.mask_grow) +
+                (a.m.cells_unmasked ? " unmasked" : "") + " weight=" + a.m.cells_weight + " head=" + a.m.cells_head + " input=" + std::to_string(a.m.cells_input) +
+                (a.m.stage1_grid != ModelArgs{}.stage1_grid ? "\nstage1_grid=" + a.m.stage1_grid : "") + "\nmask_grow=" + std::to_string(a.m.mask_grow) +
                 "\nstage1_scale=" + std::to_string(a.m.stage1_scale) +
                 "\nstage1_second=" + std::to_string(a.m.stage1_second_scale) + " " + a.m.stage1_fuse +
                 (a.m.stage1_third_scale != 0 ? "\nstage1_third=" + std::to_string(a.m.stage1_third_scale) : "") +

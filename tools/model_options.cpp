@@ -116,7 +116,9 @@ pipeline::ObjectOptions object_options(const ModelArgs& m, const std::string& un
   o.cache_dir = cache;
   o.cells_template_masked = cells_template_masked(m.cells_weight, with_depth);
   o.cells_head = m.cells_head == "trained";
-  o.stage1_grid_box = !with_depth;  // ObjectOptions::stage1_grid_box: RGB only, for now
+  check_member("stage1_grid", m.stage1_grid, {"auto", "box", "sphere"});
+  // Auto: the box for RGB only, for now (with depth the end-to-end test lost a scene with it).
+  o.stage1_grid_box = m.stage1_grid == "auto" ? !with_depth : m.stage1_grid == "box";
   o.trained_stage2 = m.stage2 == "trained";  // the pretrained cells need no trained vectors
   return o;
 }

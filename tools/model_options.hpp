@@ -24,6 +24,9 @@ struct ModelArgs {
   bool profile = false;  // per-layer stage-1 times
   std::string stage2 = "cells";    // cells (the pretrained extractor, untrained) | trained
   bool cells_unmasked = false;     // cells: keep the crop's background (no stage-1 mask)
+  // Stage 1's descriptor grid (ObjectOptions::stage1_grid_box): auto (each template framed by
+  // its bounding box for RGB, by the sphere with depth) | box | sphere.
+  std::string stage1_grid = "auto";
   std::string cells_weight = "auto";  // cells: auto (template for RGB, none with depth) | none | template (ObjectOptions)
   std::string cells_head = "none";    // cells: none (untrained) | trained (the weights' cell head: ObjectOptions::cells_head)
   std::string pretrained;          // default: OSOP_PRETRAINED, else assets/pretrained

@@ -206,6 +206,9 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
   c->add_option("--cells-weight", m.cells_weight, "with --stage2 cells: template (each template's cells weighted by its own mask), none, "
                 "or auto (template for RGB, none with depth)")
       ->check(CLI::IsMember({"auto", "none", "template"}))->capture_default_str();
+  c->add_option("--stage1-grid", m.stage1_grid, "stage 1's descriptor templates framed by each one's bounding box (box, as the pretrained "
+                "stage 1 was trained) or by the bounding sphere (sphere); auto: box for RGB, sphere with depth")
+      ->capture_default_str()->check(CLI::IsMember({"auto", "box", "sphere"}));
   c->add_option("--cells-head", m.cells_head, "with --stage2 cells: trained (the weights' head on the cells, osop-train stage2m) or none")
       ->check(CLI::IsMember({"none", "trained"}))->capture_default_str();
   c->add_option("--stage1", m.stage1, "stage-1 features: auto (pretrained where the weights have that stage 1), pretrained or scratch")
