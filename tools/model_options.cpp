@@ -24,6 +24,7 @@ void check_model_args(const ModelArgs& m, bool with_depth) {
     throw std::invalid_argument("hypotheses must be 0 (auto) or in [1, 100], not " + std::to_string(m.hypotheses));
   check_member("stage2", m.stage2, {"cells", "trained"});
   check_member("cells_weight", m.cells_weight, {"auto", "none", "template"});
+  check_member("stage1_grid", m.stage1_grid, {"auto", "box", "sphere"});
   check_member("cells_head", m.cells_head, {"none", "trained"});
   check_member("stage1", m.stage1, {"auto", "pretrained", "scratch"});
   check_member("rgb_pose", m.rgb_pose, {"matches", "template", "guided", "aligned"});
@@ -116,7 +117,6 @@ pipeline::ObjectOptions object_options(const ModelArgs& m, const std::string& un
   o.cache_dir = cache;
   o.cells_template_masked = cells_template_masked(m.cells_weight, with_depth);
   o.cells_head = m.cells_head == "trained";
-  check_member("stage1_grid", m.stage1_grid, {"auto", "box", "sphere"});
   // Auto: the box for RGB only, for now (with depth the end-to-end test lost a scene with it).
   o.stage1_grid_box = m.stage1_grid == "auto" ? !with_depth : m.stage1_grid == "box";
   o.trained_stage2 = m.stage2 == "trained";  // the pretrained cells need no trained vectors

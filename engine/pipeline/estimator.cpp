@@ -224,11 +224,12 @@ std::vector<uint8_t> instance_mask(const EstimateResult& r, const Estimate& e, i
   return m;
 }
 
-std::optional<Crop> pose_crop(const Mesh& mesh, const Pose& pose, const Intrinsics& K, double angle, double fill, double min_side, int size,
-                              int max_points) {
-  if (max_points < 1) throw std::invalid_argument("pose_crop: max_points must be positive, not " + std::to_string(max_points));
+namespace {
+// The mesh's vertices (every n-th, n = count / max_points) projected where `pose` puts them;
+// nothing where one lies behind the camera or the mesh has none.
+std::optional<std::vector<Eigen::Vector2d>> projected_vertices(const Mesh& mesh, const Pose& pose, const Intrinsics& K, size_t max_points) {
   const auto& v = mesh.positions;
-  const size_t step = std::max<size_t>(1, v.size() / size_t(std::max(1, max_points)));
+  const size_t step = std::max<size_t>(1, v.size() / std::max<size_t>(1, max_points));
   std::vector<Eigen::Vector2d> pts;
   for (size_t i = 0; i < v.size(); i += step) {
     const Eigen::Vector3d X = pose.R * v[i].cast<double>() + pose.t;
@@ -236,18 +237,24 @@ std::optional<Crop> pose_crop(const Mesh& mesh, const Pose& pose, const Intrinsi
     pts.push_back(K.project(X));
   }
   if (pts.empty()) return std::nullopt;
-  return turned_crop(pts, angle, fill, min_side, size);
+  return pts;
+}
+}  // namespace
+
+std::optional<Crop> pose_crop(const Mesh& mesh, const Pose& pose, const Intrinsics& K, double angle, double fill, double min_side, int size,
+                              int max_points) {
+  if (max_points < 1) throw std::invalid_argument("pose_crop: max_points must be positive, not " + std::to_string(max_points));
+  const auto pts = projected_vertices(mesh, pose, K, size_t(max_points));
+  if (!pts) return std::nullopt;
+  return turned_crop(*pts, angle, fill, min_side, size);
 }
 
 std::array<int, 4> pose_box(const Mesh& mesh, const Pose& pose, const Intrinsics& K, int W, int H) {
+  const auto pts = projected_vertices(mesh, pose, K, mesh.positions.size());  // every vertex: the box's extremes
+  if (!pts) return {0, 0, 0, 0};
   double u0 = std::numeric_limits<double>::infinity(), v0 = u0, u1 = -u0, v1 = -u0;
-  for (const auto& v : mesh.positions) {
-    const Eigen::Vector3d X = pose.R * v.cast<double>() + pose.t;
-    if (!(X.z() > 1e-3)) return {0, 0, 0, 0};
-    const Eigen::Vector2d u = K.project(X);
-    u0 = std::min(u0, u.x()), v0 = std::min(v0, u.y()), u1 = std::max(u1, u.x()), v1 = std::max(v1, u.y());
-  }
-  if (!(u1 >= u0 && v1 >= v0)) return {0, 0, 0, 0};  // no vertex (or not finite)
+  for (const Eigen::Vector2d& u : *pts) u0 = std::min(u0, u.x()), v0 = std::min(v0, u.y()), u1 = std::max(u1, u.x()), v1 = std::max(v1, u.y());
+  if (!(u1 >= u0 && v1 >= v0)) return {0, 0, 0, 0};  // not finite
   // The pixels the extremes fall in (pixel j spans [j - 0.5, j + 0.5)), clipped to the image.
   const auto pixel = [](double c, int n) { return int(std::clamp(std::floor(c + 0.5), -1.0, double(n))); };
   const int x0 = std::max(0, pixel(u0, W)), y0 = std::max(0, pixel(v0, H)), x1 = std::min(W - 1, pixel(u1, W)), y1 = std::min(H - 1, pixel(v1, H));

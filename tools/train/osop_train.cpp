@@ -13,6 +13,7 @@
 #include <fstream>
 
 #include "io/image.hpp"
+#include "io/text_file.hpp"
 #include "nn/safetensors.hpp"
 #include "render/backgrounds.hpp"
 #include "render/procedural_mesh.hpp"
@@ -130,7 +131,7 @@ Datasets prepare(const std::string& run, const DataOptions& o) {
     }
     timed(("render " + std::to_string(n) + " " + name).c_str(), [&] { s = render_scenes(objects, bg, n, o.scene_options(), seed, ids); });
     save_bundle(path, {{"rgb", s.rgb}, {"mask", s.mask}, {"obj", s.obj}});
-    std::ofstream(opts_path) << want << "\n";
+    write_text_atomic(opts_path, want + "\n");
     report();
   };
   pairs(d.pairs, "pairs", o.pairs, o.seed * 100 + 1, train_ids);
