@@ -60,5 +60,51 @@ TEST_F(PipelineTest, RecoversAnLmoPoseFromRgbd) {
   EXPECT_EQ(within, scenes) << "poses within ADD 0.1 d";
 }
 
+// Stage 1 on the bounding-box-framed descriptor grid splits the driller of the scene above
+// whose seed is 6 into its grip and its head, and the pose of either fragment alone is
+// wrong (0.5 and 0.8 d); solved as one instance (EstimatorOptions::merge_gap) the union
+// fits better and its pose is right.
+TEST_F(PipelineTest, MergesTheFragmentsStage1SplitAnObjectInto) {
+  const std::string model = OSOP_SHARED_DATA "/lmo/models/obj_000008.ply";  // driller
+  if (!fs::exists(model)) GTEST_SKIP() << model << " is absent (../shared/data): skipping the end-to-end case";
+  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
+  pipeline::ObjectOptions oo;
+  oo.onboard.views.views = 162, oo.onboard.views.inplane = 12, oo.onboard.views.size = 64;
+  oo.stage1_grid_box = true;
+  const pipeline::ObjectModel obj = pipeline::load_object(nets, model, oo);
+  const int W = 640, H = 480;
+  const Intrinsics K{572.4, 573.6, 325.3, 242.0};
+  std::mt19937_64 rng(11);
+  Rasterizer raster(ctx(), sched());
+  const int id = raster.add_mesh(obj.mesh);
+  Pose gt;
+  ObjectScene scene;
+  for (int s = 0; s <= 6; ++s) {  // the test above's scenes, drawn in order to reach the seventh
+    gt.R = random_rotation(rng);
+    const Eigen::Vector3d c = ((obj.mesh.bbox_min + obj.mesh.bbox_max) * 0.5f).cast<double>();
+    gt.t = Eigen::Vector3d(40.0 * (s - 1), 20.0, 900.0) - gt.R * c;
+    scene = render_object_scene(raster, id, K, gt, W, H, rng);
+  }
+  std::vector<Eigen::Vector3d> pts;
+  for (const auto& v : obj.mesh.positions) pts.push_back(v.cast<double>());
+  for (double gap : {0.0, 0.25}) {
+    pipeline::EstimatorOptions eo;
+    eo.hypotheses = 25, eo.icp = true, eo.merge_gap = gap;
+    pipeline::Estimator est(nets, eo);
+    const pipeline::EstimateResult r = est.estimate(scene.rgb, K, &scene.depth, obj);
+    ASSERT_FALSE(r.estimates.empty()) << "merge_gap " << gap << ": no instance found";
+    const pipeline::Estimate& e = r.estimates.front();
+    const double add = eval::add(e.pose, gt, pts) / obj.mesh.diameter;
+    std::printf("merge_gap %.2f: ADD %.3f d, %d stage-1 component(s), %zu instances\n", gap, add, e.stage1_parts, r.estimates.size());
+    if (gap == 0) {
+      EXPECT_EQ(e.stage1_parts, 1);
+      EXPECT_GT(add, 0.1) << "stage 1 no longer splits this driller: the case no longer tests merging";
+    } else {
+      EXPECT_GE(e.stage1_parts, 2) << "the fragments were not merged";
+      EXPECT_LT(add, 0.1);
+    }
+  }
+}
+
 }  // namespace
 }  // namespace osop::test

@@ -106,6 +106,38 @@ TEST(Components, ThresholdAndHysteresis) {
   EXPECT_THROW(pipeline::components(m, w, h, 0.5f, 0.25f, &wrong), std::invalid_argument);
 }
 
+// Fragments of one object (EstimatorOptions::merge_gap): the gap between two components'
+// boxes is the pixels between them along the axis where they lie farthest apart (0 where
+// they touch or overlap), and their union has both pixel sets, the joint box and the
+// pixel-weighted mean.
+TEST(Components, GapAndMerge) {
+  const int w = 12, h = 6;
+  std::vector<float> m(size_t(w) * h, 0.0f);
+  for (int y = 0; y <= 2; ++y)
+    for (int x = 0; x <= 2; ++x) m[size_t(y) * w + x] = 0.9f;  // 9 px at x 0-2, y 0-2
+  for (int y = 3; y <= 4; ++y)
+    for (int x = 6; x <= 7; ++x) m[size_t(y) * w + x] = 0.6f;  // 4 px at x 6-7, y 3-4 (3 columns apart, touching rows)
+  m[size_t(5) * w + 11] = 0.7f;                                 // 1 px at (11, 5)
+  const auto c = pipeline::components(m, w, h, 0.5f);
+  ASSERT_EQ(c.size(), 3u);
+  EXPECT_EQ(pipeline::box_gap(c[0], c[1]), 3);
+  EXPECT_EQ(pipeline::box_gap(c[1], c[0]), 3);
+  EXPECT_EQ(pipeline::box_gap(c[1], c[2]), 3);  // 3 columns (8-10) and 0 rows apart
+  EXPECT_EQ(pipeline::box_gap(c[0], c[2]), 8);
+  EXPECT_EQ(pipeline::box_gap(c[0], c[0]), 0);
+  const pipeline::Component u = pipeline::merge_components(c[0], {&c[1], &c[2]});
+  EXPECT_EQ(u.pixels, 14);
+  EXPECT_EQ(u.indices.size(), 14u);
+  EXPECT_EQ(u.x0, 0);
+  EXPECT_EQ(u.y0, 0);
+  EXPECT_EQ(u.x1, 11);
+  EXPECT_EQ(u.y1, 5);
+  EXPECT_NEAR(u.mean, (9 * 0.9 + 4 * 0.6 + 0.7) / 14, 1e-6);
+  const pipeline::Component alone = pipeline::merge_components(c[1], {});
+  EXPECT_EQ(alone.pixels, 4);
+  EXPECT_EQ(alone.x0, 6);
+}
+
 // The second stage-1 pass's map is brought to the first's size by this: pixel centres
 // aligned (a 2x upsample puts each source value at 0.25 / 0.75 between its neighbours),
 // edges clamped, a constant map stays constant.

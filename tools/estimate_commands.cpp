@@ -87,7 +87,8 @@ json pose_json(const pipeline::Estimate& e) {
   for (int i = 0; i < 9; ++i) R.push_back(e.pose.R(i / 3, i % 3));
   for (int i = 0; i < 3; ++i) t.push_back(e.pose.t[i]);
   return {{"R", R}, {"t_mm", t}, {"score", e.score}, {"bbox", {e.bbox[0], e.bbox[1], e.bbox[2], e.bbox[3]}},
-          {"pose_bbox", {e.pose_bbox[0], e.pose_bbox[1], e.pose_bbox[2], e.pose_bbox[3]}}, {"template", e.template_index}, {"similarity", e.similarity}, {"colour", e.colour}, {"matches", e.matches}, {"inliers", e.inliers}};
+          {"pose_bbox", {e.pose_bbox[0], e.pose_bbox[1], e.pose_bbox[2], e.pose_bbox[3]}}, {"template", e.template_index}, {"similarity", e.similarity}, {"colour", e.colour}, {"matches", e.matches}, {"inliers", e.inliers},
+          {"stage1_parts", e.stage1_parts}};
 }
 
 void print_times(const pipeline::StageTimes& t) {
@@ -255,6 +256,7 @@ int cmd_run_bop(const RunBopArgs& a) {
                 (a.m.mask_threshold != ModelArgs{}.mask_threshold ? "\nmask_threshold=" + std::to_string(a.m.mask_threshold) : "") + (a.from_source ? "\nmodels=source " + a.source_units : "") +
                 (a.m.refine_view ? "\nrefine_view=" + std::to_string(a.m.refine_view) : "") +
                 (eo.reframe_rounds_for(a.split.depth) ? "\nreframe=" + std::to_string(eo.reframe_rounds_for(a.split.depth)) : "") +
+                (eo.merge_gap_for(a.split.depth) != 0 ? "\nmerge_gap=" + std::to_string(eo.merge_gap_for(a.split.depth)) : "") +
                 (a.m.colour_weight != 0 ? "\ncolour_weight=" + std::to_string(a.m.colour_weight) : "") +
                 (a.split.depth ? "" : "\nrgb_distance_scale=" + std::to_string(a.m.rgb_distance_scale)) +
                 (a.split.depth || a.m.rgb_rank_exponent == 0 ? "" : "\nrgb_rank_exponent=" + std::to_string(a.m.rgb_rank_exponent)) +
@@ -292,7 +294,7 @@ int cmd_run_bop(const RunBopArgs& a) {
         const int* box = by_pose ? e.pose_bbox : e.bbox;
         std::copy(box, box + 4, d.bbox);
         d.extra = {{"pose_box", by_pose ? 1 : 0}, {"stage1_x", e.bbox[0]}, {"stage1_y", e.bbox[1]}, {"stage1_w", e.bbox[2]}, {"stage1_h", e.bbox[3]},
-                   {"stage1_score", e.stage1_score}, {"stage1_rank", e.stage1_rank}, {"stage1_pixels", double(e.stage1_pixels.size())},
+                   {"stage1_score", e.stage1_score}, {"stage1_rank", e.stage1_rank}, {"stage1_parts", e.stage1_parts}, {"stage1_pixels", double(e.stage1_pixels.size())},
                    {"similarity", e.similarity}, {"colour", e.colour}, {"inliers", e.inliers}, {"matches", e.matches}};
         mine.push_back(d);
       }

@@ -303,6 +303,14 @@ void check_rgb_rank_exponent(double e) {
   }
 }
 
+void check_merge_gap(double g) {
+  if (!(g == -1 || (g >= 0 && g <= EstimatorOptions::kMergeGapMax))) {
+    char msg[96];
+    std::snprintf(msg, sizeof msg, "merge_gap must be -1 (auto) or in [0, %g], not %g", EstimatorOptions::kMergeGapMax, g);
+    throw std::invalid_argument(msg);
+  }
+}
+
 double instance_score(const EstimatorOptions& o, double stage1_score, double fit, double colour, int stage1_rank, bool depth) {
   double s = stage1_score * fit * (o.colour_weight > 0 ? std::pow(colour, o.colour_weight) : 1.0);
   if (!depth && o.rgb_rank_exponent > 0) s /= std::pow(1.0 + std::max(0, stage1_rank), o.rgb_rank_exponent);
@@ -316,6 +324,7 @@ Estimator::Estimator(Networks& nets, EstimatorOptions o) : n_(nets), o_(o) {
     throw std::invalid_argument("colour_weight must be a finite number >= 0, not " + std::to_string(o_.colour_weight));
   check_rgb_distance_scale(o_.rgb_distance_scale);
   check_rgb_rank_exponent(o_.rgb_rank_exponent);
+  check_merge_gap(o_.merge_gap);
 }
 
 // Share of the model's rendered pixels whose observed depth agrees within tol (RGB-D
@@ -739,18 +748,30 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
   Verifier verifier(n_, obj.mesh);
   int instances = 0;
   const bool seeded = o_.stage1_fuse == EstimatorOptions::Stage1Fuse::Grow && !res.first_pass_mask.empty();
-  for (const Component& c : components(res.mask, res.mask_width, res.mask_height, o_.mask_threshold, o_.mask_grow_threshold,
-                                               seeded ? &res.first_pass_mask : nullptr)) {
+  const std::vector<Component> comps = components(res.mask, res.mask_width, res.mask_height, o_.mask_threshold, o_.mask_grow_threshold,
+                                                  seeded ? &res.first_pass_mask : nullptr);
+  std::vector<bool> used(comps.size(), false);  // taken into an earlier instance's union (merge_gap)
+  for (size_t ci = 0; ci < comps.size(); ++ci) {
+    const Component& c = comps[ci];
     if (c.pixels < o_.min_instance_pixels || instances >= o_.max_instances) break;
+    if (used[ci]) continue;
     ++instances;
     t.restart();  // cutting the crops counts as stage 2
     const std::vector<double> scales = o_.crop_scales.empty() ? std::vector<double>{1.0} : o_.crop_scales;
-    std::vector<Instance> cands;  // stage 2 on the crop (enlarged, turned) whose best template matches best
-    for (double scale : scales)
-      for (double angle : query_angles(obj)) {
-        cands.push_back(crop_instance(c, rgb, res, scale, angle));
-        cands.back().estimate.stage1_rank = instances - 1;
-      }
+    const auto crops_of = [&](const Component& comp) {  // stage 2 on the crop (enlarged, turned) whose best template matches best
+      std::vector<Instance> cands;
+      for (double scale : scales)
+        for (double angle : query_angles(obj)) {
+          cands.push_back(crop_instance(comp, rgb, res, scale, angle));
+          cands.back().estimate.stage1_rank = instances - 1;
+        }
+      return cands;
+    };
+    std::vector<Instance> cands = crops_of(c);
+    std::vector<size_t> near;  // c's fragments (merge_gap)
+    if (const double gap = o_.merge_gap_for(depth != nullptr); gap > 0)
+      for (size_t j = ci + 1; j < comps.size() && comps[j].pixels >= o_.min_instance_pixels; ++j)
+        if (!used[j] && box_gap(c, comps[j]) <= gap * std::max(c.x1 - c.x0 + 1, c.y1 - c.y0 + 1)) near.push_back(j);
     // The fit an instance's pose was chosen by, which its score carries: the verification's
     // (with depth, where verified), a template pose's similarity (times the alignment's or
     // the silhouette's, where verified: it has no matches to count inliers of, so instances
@@ -772,6 +793,19 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     };
     res.times.stage2 += t.seconds();
     std::optional<Solved> s = solve_crops(std::move(cands));
+    if (!near.empty()) {  // c with its fragments, kept where it fits better
+      t.restart();
+      std::vector<const Component*> parts;
+      for (size_t j : near) parts.push_back(&comps[j]);
+      std::vector<Instance> whole = crops_of(merge_components(c, parts));
+      for (Instance& k : whole) k.estimate.stage1_parts = int(parts.size()) + 1;
+      res.times.stage2 += t.seconds();
+      std::optional<Solved> u = solve_crops(std::move(whole));
+      if (u && (!s || (u->verified == s->verified && fit_of(*u) > fit_of(*s)))) {
+        s = std::move(u);
+        for (size_t j : near) used[j] = true;
+      }
+    }
     if (!s) continue;
     // Framed again where the pose puts the model, while the new crop's fit beats the last.
     for (int round = 0, rounds = o_.reframe_rounds_for(depth != nullptr); round < rounds; ++round) {

@@ -2,7 +2,8 @@
 //   stage 1  the whole image for RGB, half of it with depth (at most 640 px a side, sides
 //            multiples of 16)
 //            -> mask; instances = connected components above 0.5, each grown through
-//            connected pixels above 0.25 (hysteresis), largest first
+//            connected pixels above 0.25 (hysteresis), largest first; each also solved
+//            joined with the smaller components near it (merge_gap), kept where it fits better
 //   stage 2  a square crop per instance (64 x 64, side = bbox / 0.8; optionally larger ones
 //            too, the best-matching kept), its masked cell
 //            descriptors against every template's (one GEMM), top-N templates after
@@ -81,6 +82,20 @@ struct EstimatorOptions {
   float mask_grow_threshold = 0.25f;  // chosen on held-out YCB scenes (docs/results.md)
   int min_instance_pixels = 12;  // at stage-1 resolution
   int max_instances = 3;
+  // Stage 1 splits some objects into fragments (the end-to-end test's driller into its grip
+  // and its head): each instance is also solved as the union of its component and the later
+  // (smaller), unused components (of at least min_instance_pixels) whose boxes lie within
+  // merge_gap x its box's larger side, and the union kept where its final fit beats the
+  // component's own (measured alike); the fragments it took make no instances of their own.
+  // -1: auto — 1 with depth (held-out YCB RGB-D renders, 25 hypotheses + ICP: AR 0.184 ->
+  // 0.202, 0.5 ties it, 0.25: 0.193; crowded ones 0.086 -> 0.098), off for RGB: on held-out renders 0.5 won (80 / fx /
+  // crowded AR 0.1259 -> 0.1366 pooled, recall at best F1 240 -> 281 of 841), but on real
+  // LM-O detection recall at best F1 fell 0.449 -> 0.427 (AR 0.160 -> 0.161): unions of a
+  // cluttered photo's components swallow the clutter beside the object (docs/results.md,
+  // session 29). 0: off.
+  double merge_gap = -1;
+  double merge_gap_for(bool depth) const { return merge_gap >= 0 ? merge_gap : depth ? 1.0 : 0.0; }
+  static constexpr double kMergeGapMax = 2;  // accepted: -1 or [0, this]
   double crop_fill = 0.8;      // instance bbox side / crop side (the bank's templates are framed alike)
   // Stage 2 tries the crop at each of these sizes (x the side above, same centre) and keeps
   // the one whose best template matches best: a mask that covers only part of the object
@@ -232,6 +247,7 @@ struct Estimate {
   double similarity = 0;     // its stage-2 similarity
   double stage1_score = 0;   // its stage-1 component's mean probability
   int stage1_rank = 0;       // that component's place among the image's, largest first
+  int stage1_parts = 1;      // the components its stage-1 pixels join: more than one where fragments were merged (merge_gap)
   double colour = 0;         // its colour agreement with the object (pipeline/colour.hpp), [0, 1]
   Image8 template_rgb;       // that template's RGB (the bank keeps none; overlays show it)
   int matches = 0, inliers = 0;
@@ -403,6 +419,8 @@ void check_intrinsics(const Intrinsics& K, int w, int h);
 void check_rgb_distance_scale(double k);
 // Throws std::invalid_argument unless e lies in [0, EstimatorOptions::kRgbRankExponentMax].
 void check_rgb_rank_exponent(double e);
+// Throws std::invalid_argument unless g is -1 (auto) or lies in [0, EstimatorOptions::kMergeGapMax].
+void check_merge_gap(double g);
 
 // An instance's score: its stage-1 component's mean probability times its fit (the
 // verification's, the template pose's similarity, or the inlier share), times its colour

@@ -164,4 +164,21 @@ std::vector<Component> components(const std::vector<float>& map, int w, int h, f
   return out;
 }
 
+int box_gap(const Component& a, const Component& b) {
+  const int dx = std::max({0, b.x0 - a.x1 - 1, a.x0 - b.x1 - 1}), dy = std::max({0, b.y0 - a.y1 - 1, a.y0 - b.y1 - 1});
+  return std::max(dx, dy);
+}
+
+Component merge_components(const Component& a, const std::vector<const Component*>& parts) {
+  Component m = a;
+  double sum = a.mean * a.pixels;
+  for (const Component* p : parts) {
+    m.indices.insert(m.indices.end(), p->indices.begin(), p->indices.end());
+    m.pixels += p->pixels, sum += p->mean * p->pixels;
+    m.x0 = std::min(m.x0, p->x0), m.y0 = std::min(m.y0, p->y0), m.x1 = std::max(m.x1, p->x1), m.y1 = std::max(m.y1, p->y1);
+  }
+  m.mean = m.pixels ? sum / m.pixels : 0;
+  return m;
+}
+
 }  // namespace osop::pipeline

@@ -76,4 +76,11 @@ PixelBlock cell_pixels(int i, int map_width, int map_height, int width, int heig
 std::vector<Component> components(const std::vector<float>& map, int w, int h, float threshold, float grow = -1,
                                   const std::vector<float>* seeds = nullptr);
 
+// The pixels between the boxes of a and b along the axis where they lie farthest apart (0
+// where the boxes touch or overlap): how far apart two fragments of one object are.
+int box_gap(const Component& a, const Component& b);
+// One component of a's and parts' pixels: their box, their pixel-weighted mean (stage 1 split
+// an object into fragments, which are one instance).
+Component merge_components(const Component& a, const std::vector<const Component*>& parts);
+
 }  // namespace osop::pipeline

@@ -139,6 +139,8 @@ def test_bad_settings_raise_value_error(networks):
         osop.Estimator(networks, colour_weight=-0.5)
     with pytest.raises(ValueError, match="rgb_distance_scale"):
         osop.Estimator(networks, rgb_distance_scale=0.1)
+    with pytest.raises(ValueError, match="merge_gap"):
+        osop.Estimator(networks, merge_gap=-0.5)
     with pytest.raises(ValueError, match="needs a second stage-1 pass"):
         osop.Estimator(networks, stage1_second_scale=0, stage1_third_scale=0.25)
 
