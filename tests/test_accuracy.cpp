@@ -23,36 +23,58 @@ const std::string kPretrained = OSOP_ASSETS "/pretrained/mobilenet_v2_imagenet.s
 
 class PipelineTest : public VkTest {};
 
-TEST_F(PipelineTest, RecoversAnLmoPoseFromRgbd) {
-  const std::string model = OSOP_SHARED_DATA "/lmo/models/obj_000008.ply";  // driller
-  if (!fs::exists(model)) GTEST_SKIP() << model << " is absent (../shared/data): skipping the end-to-end case";
-  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
+const std::string kDriller = OSOP_SHARED_DATA "/lmo/models/obj_000008.ply";
+const int kW = 640, kH = 480;
+const Intrinsics kK{572.4, 573.6, 325.3, 242.0};
+
+// The driller onboarded with 162 x 12 templates; box_grid: stage 1's descriptor grid framed
+// by each template's bounding box (ObjectOptions::stage1_grid_box), else by the sphere.
+pipeline::ObjectModel load_driller(pipeline::Networks& nets, bool box_grid) {
   pipeline::ObjectOptions oo;
   oo.onboard.views.views = 162, oo.onboard.views.inplane = 12, oo.onboard.views.size = 64;
-  const pipeline::ObjectModel obj = pipeline::load_object(nets, model, oo);
-  const int W = 640, H = 480;
-  const Intrinsics K{572.4, 573.6, 325.3, 242.0};
+  oo.stage1_grid_box = box_grid;
+  return pipeline::load_object(nets, kDriller, oo);
+}
+
+// Scene s of the sequence rng(11) draws: a random rotation, the driller's centre at
+// (40 (s - 1), 20, 900) mm, over a procedural background. Scenes are drawn in order.
+struct DrillerScene {
+  Pose gt;
+  ObjectScene scene;
+};
+DrillerScene next_scene(Rasterizer& raster, int id, const Mesh& mesh, int s, std::mt19937_64& rng) {
+  DrillerScene d;
+  d.gt.R = random_rotation(rng);
+  const Eigen::Vector3d c = ((mesh.bbox_min + mesh.bbox_max) * 0.5f).cast<double>();
+  d.gt.t = Eigen::Vector3d(40.0 * (s - 1), 20.0, 900.0) - d.gt.R * c;
+  d.scene = render_object_scene(raster, id, kK, d.gt, kW, kH, rng);
+  return d;
+}
+
+std::vector<Eigen::Vector3d> model_points(const Mesh& mesh) {
+  std::vector<Eigen::Vector3d> pts;
+  for (const auto& v : mesh.positions) pts.push_back(v.cast<double>());
+  return pts;
+}
+
+TEST_F(PipelineTest, RecoversAnLmoPoseFromRgbd) {
+  if (!fs::exists(kDriller)) GTEST_SKIP() << kDriller << " is absent (../shared/data): skipping the end-to-end case";
+  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
+  const pipeline::ObjectModel obj = load_driller(nets, false);
+  const std::vector<Eigen::Vector3d> pts = model_points(obj.mesh);
+  Rasterizer raster(ctx(), sched());
+  const int id = raster.add_mesh(obj.mesh);
   std::mt19937_64 rng(11);
   int within = 0;
   const int scenes = 8;
   for (int s = 0; s < scenes; ++s) {
-    Pose gt;
-    gt.R = random_rotation(rng);
-    const Eigen::Vector3d c = ((obj.mesh.bbox_min + obj.mesh.bbox_max) * 0.5f).cast<double>();
-    gt.t = Eigen::Vector3d(40.0 * (s - 1), 20.0, 900.0) - gt.R * c;
-    Rasterizer raster(ctx(), sched());
-    const int id = raster.add_mesh(obj.mesh);
-    const ObjectScene scene = render_object_scene(raster, id, K, gt, W, H, rng);
-    const Image8& rgb = scene.rgb;
-    const std::vector<float>& depth = scene.depth;
+    const DrillerScene d = next_scene(raster, id, obj.mesh, s, rng);
     pipeline::EstimatorOptions eo;
     eo.hypotheses = 25, eo.icp = true;
     pipeline::Estimator est(nets, eo);
-    const pipeline::EstimateResult r = est.estimate(rgb, K, &depth, obj);
+    const pipeline::EstimateResult r = est.estimate(d.scene.rgb, kK, &d.scene.depth, obj);
     ASSERT_FALSE(r.estimates.empty()) << "scene " << s << ": no instance found";
-    std::vector<Eigen::Vector3d> pts;
-    for (const auto& v : obj.mesh.positions) pts.push_back(v.cast<double>());
-    const double add = eval::add(r.estimates.front().pose, gt, pts);
+    const double add = eval::add(r.estimates.front().pose, d.gt, pts);
     std::printf("scene %d: ADD %.1f mm = %.3f d, %d/%d inliers, %.2f s\n", s, add, add / obj.mesh.diameter,
                 r.estimates.front().inliers, r.estimates.front().matches, r.times.total);
     within += add < 0.1 * obj.mesh.diameter;
@@ -65,36 +87,23 @@ TEST_F(PipelineTest, RecoversAnLmoPoseFromRgbd) {
 // wrong (0.5 and 0.8 d); solved as one instance (EstimatorOptions::merge_gap) the union
 // fits better and its pose is right.
 TEST_F(PipelineTest, MergesTheFragmentsStage1SplitAnObjectInto) {
-  const std::string model = OSOP_SHARED_DATA "/lmo/models/obj_000008.ply";  // driller
-  if (!fs::exists(model)) GTEST_SKIP() << model << " is absent (../shared/data): skipping the end-to-end case";
+  if (!fs::exists(kDriller)) GTEST_SKIP() << kDriller << " is absent (../shared/data): skipping the end-to-end case";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
-  pipeline::ObjectOptions oo;
-  oo.onboard.views.views = 162, oo.onboard.views.inplane = 12, oo.onboard.views.size = 64;
-  oo.stage1_grid_box = true;
-  const pipeline::ObjectModel obj = pipeline::load_object(nets, model, oo);
-  const int W = 640, H = 480;
-  const Intrinsics K{572.4, 573.6, 325.3, 242.0};
-  std::mt19937_64 rng(11);
+  const pipeline::ObjectModel obj = load_driller(nets, true);
+  const std::vector<Eigen::Vector3d> pts = model_points(obj.mesh);
   Rasterizer raster(ctx(), sched());
   const int id = raster.add_mesh(obj.mesh);
-  Pose gt;
-  ObjectScene scene;
-  for (int s = 0; s <= 6; ++s) {  // the test above's scenes, drawn in order to reach the seventh
-    gt.R = random_rotation(rng);
-    const Eigen::Vector3d c = ((obj.mesh.bbox_min + obj.mesh.bbox_max) * 0.5f).cast<double>();
-    gt.t = Eigen::Vector3d(40.0 * (s - 1), 20.0, 900.0) - gt.R * c;
-    scene = render_object_scene(raster, id, K, gt, W, H, rng);
-  }
-  std::vector<Eigen::Vector3d> pts;
-  for (const auto& v : obj.mesh.positions) pts.push_back(v.cast<double>());
+  std::mt19937_64 rng(11);
+  DrillerScene d;
+  for (int s = 0; s <= 6; ++s) d = next_scene(raster, id, obj.mesh, s, rng);  // the test above's scenes, in order, to reach the seventh
   for (double gap : {0.0, 0.25}) {
     pipeline::EstimatorOptions eo;
     eo.hypotheses = 25, eo.icp = true, eo.merge_gap = gap;
     pipeline::Estimator est(nets, eo);
-    const pipeline::EstimateResult r = est.estimate(scene.rgb, K, &scene.depth, obj);
+    const pipeline::EstimateResult r = est.estimate(d.scene.rgb, kK, &d.scene.depth, obj);
     ASSERT_FALSE(r.estimates.empty()) << "merge_gap " << gap << ": no instance found";
     const pipeline::Estimate& e = r.estimates.front();
-    const double add = eval::add(e.pose, gt, pts) / obj.mesh.diameter;
+    const double add = eval::add(e.pose, d.gt, pts) / obj.mesh.diameter;
     std::printf("merge_gap %.2f: ADD %.3f d, %d stage-1 component(s), %zu instances\n", gap, add, e.stage1_parts, r.estimates.size());
     if (gap == 0) {
       EXPECT_EQ(e.stage1_parts, 1);

@@ -781,6 +781,11 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
       const Estimate& b = x.fits.front().estimate;
       return (depth && x.verified) || template_fit ? x.fits.front().score : double(b.inliers) / std::max(1, b.matches);
     };
+    // x beats y: solved, and y not, or its fit higher (fits compare only when measured alike:
+    // suppression can leave one hypothesis unverified).
+    const auto better = [&](const std::optional<Solved>& x, const std::optional<Solved>& y) {
+      return x && (!y || (x->verified == y->verified && fit_of(*x) > fit_of(*y)));
+    };
     // Stages 2-4 on a set of candidate crops, ICP included: crops compare by their final fit.
     const auto solve_crops = [&](std::vector<Instance> crops) {
       std::optional<Solved> x = solve_instance(std::move(crops), K, W, H, depth, obj, verifier, res);
@@ -801,7 +806,7 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
       for (Instance& k : whole) k.estimate.stage1_parts = int(parts.size()) + 1;
       res.times.stage2 += t.seconds();
       std::optional<Solved> u = solve_crops(std::move(whole));
-      if (u && (!s || (u->verified == s->verified && fit_of(*u) > fit_of(*s)))) {
+      if (better(u, s)) {
         s = std::move(u);
         for (size_t j : near) used[j] = true;
       }
@@ -814,8 +819,7 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
       res.times.stage2 += t.seconds();
       if (again.empty()) break;
       std::optional<Solved> r = solve_crops(std::move(again));
-      // Fits compare only when measured alike (suppression can leave one hypothesis unverified).
-      if (!r || r->verified != s->verified || fit_of(*r) <= fit_of(*s)) break;
+      if (!better(r, s)) break;
       s = std::move(r);
     }
     Estimate& best = s->fits.front().estimate;
