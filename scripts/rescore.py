@@ -3,7 +3,8 @@
 
   scripts/rescore.py RESULTS.csv OUT FORMULA [K]
 
-FORMULA is a Python expression of s1 (the stage-1 component's mean probability), score (the estimate's own score), colour (its colour agreement with the object, 0 where the run kept none), sim (the
+FORMULA is a Python expression of s1 (the stage-1 component's mean probability), score (the estimate's own score), colour (its colour agreement with the object, 0 where the run kept none), edge (how well the model's outline at the pose lies
+on the image's edges, 0 where the run kept none), sim (the
 best template's stage-2 similarity, negatives as 0), px (the component's stage-1 pixels)
 and rank (its place among the image's components, largest first); `math` is at hand.
 K keeps only the estimates of components ranked below K (a run with --max-instances 8
@@ -28,7 +29,7 @@ for r, d in zip(body, dets):
     if d["stage1_rank"] >= K:
         continue
     s = float(eval(code, {"math": math, "s1": d["stage1_score"], "sim": max(0.0, d["similarity"]), "score": d["score"],
-                          "colour": d.get("colour", 0.0),
+                          "colour": d.get("colour", 0.0), "edge": d.get("edge_fit", 0.0),
                           "px": d["stage1_pixels"], "rank": d["stage1_rank"]}))
     out_rows.append(r[:3] + ["%.6f" % s] + r[4:])
     out_dets.append(dict(d, score=s))

@@ -7,6 +7,7 @@
 #include "eval/pose_error.hpp"
 #include "nets/stage2.hpp"
 #include "pipeline/colour.hpp"
+#include "pipeline/edge_fit.hpp"
 #include "pipeline/estimator.hpp"
 #include "pipeline/view_refinement.hpp"
 #include "render/backgrounds.hpp"
@@ -219,6 +220,42 @@ TEST(ColourTest, RegionColoursReadTheCellsBlocks) {
   EXPECT_EQ(pipeline::region_colours(img, {}, 2, 2).total, 0.0);
 }
 
+// edge_fit: a silhouette on the outline of a lighter disc (the disc darker on a light
+// ground, too: the sign is dropped) fits ~1; moved off it by more than the search reach,
+// or over a flat image, it fits 0; an empty silhouette fits 0; sizes must agree.
+TEST(EdgeFitTest, OutlinesOnTheImagesEdgesFit) {
+  const int W = 96, H = 80;
+  const auto disc = [&](double cx, double cy, double r) {
+    std::vector<float> m(size_t(W) * H, 0.0f);
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x) m[size_t(y) * W + x] = std::hypot(x - cx, y - cy) <= r ? 1.0f : 0.0f;
+    return m;
+  };
+  const auto image = [&](const std::vector<float>& m, uint8_t in, uint8_t out) {
+    Image8 img{W, H, 3, std::vector<uint8_t>(size_t(W) * H * 3)};
+    for (size_t i = 0; i < m.size(); ++i)
+      for (int c = 0; c < 3; ++c) img.pixels[i * 3 + c] = m[i] > 0.5f ? in : out;
+    return img;
+  };
+  const std::vector<float> at = disc(48, 40, 20);
+  const pipeline::ImageGradients light = pipeline::image_gradients(image(at, 220, 30));
+  const pipeline::ImageGradients dark = pipeline::image_gradients(image(at, 30, 220));
+  EXPECT_GT(pipeline::edge_fit(light, at), 0.9);
+  EXPECT_GT(pipeline::edge_fit(dark, at), 0.9);
+  EXPECT_GT(pipeline::edge_fit(light, disc(49, 40, 20)), 0.8) << "a pixel off: within the search reach";
+  EXPECT_LT(pipeline::edge_fit(light, disc(60, 40, 20)), 0.25) << "12 px off: only where the two outlines cross";
+  EXPECT_EQ(pipeline::edge_fit(pipeline::image_gradients(image(at, 120, 120)), at), 0.0) << "no edges";
+  EXPECT_EQ(pipeline::edge_fit(light, std::vector<float>(size_t(W) * H, 0.0f)), 0.0) << "nothing rendered";
+  EXPECT_THROW(pipeline::edge_fit(light, std::vector<float>(10, 1.0f)), std::invalid_argument);
+  // The silhouette of a window only (the disc's box and a pixel more a side): the same fit.
+  std::vector<float> window;
+  for (int y = 19; y < 62; ++y)
+    for (int x = 27; x < 70; ++x) window.push_back(at[size_t(y) * W + x]);
+  EXPECT_DOUBLE_EQ(pipeline::edge_fit(light, window, 27, 19, 43, 43), pipeline::edge_fit(light, at));
+  EXPECT_THROW(pipeline::edge_fit(light, window, 60, 19, 43, 43), std::invalid_argument) << "a window past the image";
+  EXPECT_THROW(pipeline::edge_fit(light, window, 27, 19, 42, 43), std::invalid_argument) << "a silhouette of another size";
+}
+
 // The object's colours come from its rendered templates: a scene of the object agrees with
 // them far more on the object's pixels than on the background's; the estimator reports
 // each instance's agreement and, with colour_weight, scores by it (score x colour^w, the
@@ -254,6 +291,44 @@ TEST_F(PipelineTest, ColourWeightScoresInstancesByTheObjectsColours) {
   }
   eo.colour_weight = -1;
   EXPECT_THROW(pipeline::Estimator(nets, eo), std::invalid_argument);
+}
+
+// The edge fit on a rendered scene: the object's own outline lies on the image's edges,
+// the outline moved sideways by 0.15 d far less; every estimate reports the fit of the
+// outline at its own pose (with the edge in the RGB hypotheses' verification too).
+TEST_F(PipelineTest, EdgeFitMeasuresTheOutlineAtThePose) {
+  if (!fs::exists(kWeights) || !fs::exists(kPretrained)) GTEST_SKIP() << "no weights";
+  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
+  const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, tiny_bank());
+  const ObjectScene scene = tilted_scene(obj, 5.0);
+  const pipeline::ImageGradients g = pipeline::image_gradients(scene.rgb);
+  Rasterizer raster(ctx(), sched());
+  const int mesh = raster.add_mesh(obj.mesh);
+  const auto silhouette = [&](const Pose& p) {
+    std::mt19937_64 rng(1);
+    const std::vector<float> depth = render_object_scene(raster, mesh, kK, p, 640, 480, rng).depth;
+    std::vector<float> m(depth.size());
+    for (size_t i = 0; i < m.size(); ++i) m[i] = depth[i] > 0 ? 1.0f : 0.0f;
+    return m;
+  };
+  std::vector<float> own(scene.depth.size());
+  for (size_t i = 0; i < own.size(); ++i) own[i] = scene.depth[i] > 0 ? 1.0f : 0.0f;
+  const double at_object = pipeline::edge_fit(g, own);
+  Pose gt;  // tilted_scene's pose, moved sideways
+  gt.R = Eigen::AngleAxisd(0.6, Eigen::Vector3d(1, 1, 0).normalized()).toRotationMatrix();
+  gt.t = Eigen::Vector3d(0.15 * obj.mesh.diameter, 0, 5.0 * obj.mesh.diameter) - gt.R * ((obj.mesh.bbox_min + obj.mesh.bbox_max) * 0.5f).cast<double>();
+  const double moved = pipeline::edge_fit(g, silhouette(gt));
+  EXPECT_GT(at_object, 0.45) << "dark parts of the object meet dark stripes of the background";
+  EXPECT_LT(moved, at_object - 0.2);
+  pipeline::EstimatorOptions eo;
+  eo.rgb_edge_verify = true;
+  const pipeline::EstimateResult r = pipeline::Estimator(nets, eo).estimate(scene.rgb, kK, nullptr, obj);
+  ASSERT_FALSE(r.estimates.empty());
+  for (const pipeline::Estimate& e : r.estimates) {
+    EXPECT_GE(e.edge_fit, 0.0);
+    EXPECT_LE(e.edge_fit, 1.0);
+    EXPECT_NEAR(e.edge_fit, pipeline::edge_fit(g, silhouette(e.pose)), 1e-9);
+  }
 }
 
 // The RGB distance scale moves each template pose along its viewing ray and nothing else;

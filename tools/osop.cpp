@@ -219,8 +219,8 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
       ->check(CLI::Range(0.0, 1.0))->capture_default_str();
   c->add_option("--rgb-verify", m.rgb_verify, "RGB hypotheses ranked by their fit (PnP inliers; a template pose: its similarity) "
                 "alone (inliers), x the silhouette's fit to stage 1's mask (silhouette), or, with the aligned template pose, x the "
-                "alignment's mean cosine (alignment)")
-      ->check(CLI::IsMember({"silhouette", "inliers", "alignment"}))->capture_default_str();
+                "alignment's mean cosine (alignment), or that x how well the model's outline at the pose lies on the image's edges (edge)")
+      ->check(CLI::IsMember({"silhouette", "inliers", "alignment", "edge"}))->capture_default_str();
   c->add_option("--refine-view", m.refine_view, "RGB template poses: rounds of refining stage 2's template off the bank's grid "
                 "(six views rendered a round, the steps halved; 0: off)")
       ->capture_default_str()->check(CLI::Range(0, 8));

@@ -11,6 +11,7 @@
 
 #include "kernels/gemm.hpp"
 #include "pipeline/colour.hpp"
+#include "pipeline/edge_fit.hpp"
 #include "pipeline/view_refinement.hpp"
 #include "render/rasterizer.hpp"
 #include "vk/recorder.hpp"
@@ -355,6 +356,18 @@ class Estimator::Verifier {
                     int(std::ceil((crop.x0 + side) * sx)), int(std::ceil((crop.y0 + side) * sy)));
   }
 
+  // edge_fit of the model's outline at the pose, rendered only in the pose's box and a
+  // margin (a full-image render per hypothesis costs more than the rest of the check).
+  double outline_fit(const ImageGradients& g, const Pose& p, const Intrinsics& K) {
+    const std::array<int, 4> b = pose_box(mesh_, p, K, g.width, g.height);
+    if (b[2] <= 0 || b[3] <= 0) return 0.0;
+    const int m = 2, x0 = std::max(0, b[0] - m), y0 = std::max(0, b[1] - m);
+    const int w = std::min(g.width, b[0] + b[2] + m) - x0, h = std::min(g.height, b[1] + b[3] + m) - y0;
+    Intrinsics k = K;
+    k.cx -= x0, k.cy -= y0;
+    return edge_fit(g, silhouette(p, k, w, h), x0, y0, w, h);
+  }
+
   // The model's silhouette at the pose (1 on it, 0 elsewhere), w x h.
   std::vector<float> silhouette(const Pose& p, const Intrinsics& K, int w, int h) {
     const RenderOutput out = render(p, K, w, h);
@@ -550,7 +563,9 @@ std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const Image
     double score = std::max(0.0, h.similarity);
     if (verify && o_.rgb_pose == EstimatorOptions::RgbPose::Aligned && o_.rgb_alignment_verify) score *= std::max(0.0, align_score);
     if (verify && o_.rgb_silhouette) score *= verifier.silhouette_fit(h.pose, K, W, H, res, base.crop);
-    return Fit{score, std::move(h)};
+    std::optional<double> edge_free;
+    if (verify && o_.rgb_edge_verify) edge_free = score, score *= verifier.outline_fit(grads_, h.pose, K);
+    return Fit{score, std::move(h), edge_free};
   }
   const PixelMatch pmt = match_pixels(patch, base.crop_mask, levels, obj, ti, &res.times.gpu_stage3_ms);
   Estimate h = base;
@@ -597,6 +612,8 @@ std::optional<Estimator::Fit> Estimator::solve(const Estimate& base, const Image
     h.pose = r.pose, h.inliers = int(r.inliers.size());
     score = double(h.inliers) / std::max(1, h.matches) * std::sqrt(double(h.inliers));  // share and support
     if (verify && o_.rgb_silhouette) score *= verifier.silhouette_fit(h.pose, K, W, H, res, base.crop);
+    // (The instance's score carries the inlier share here, not this fit: nothing to keep apart.)
+    if (verify && o_.rgb_edge_verify) score *= verifier.outline_fit(grads_, h.pose, K);
   }
   return Fit{score, std::move(h)};
 }
@@ -695,7 +712,7 @@ std::optional<Estimator::Solved> Estimator::solve_instance(std::vector<Instance>
   // With depth, hypotheses are ranked by how well the rendered model fits the depth map
   // (several hypotheses or ICP); a single one keeps Kabsch's own inlier score. Without,
   // by PnP's inliers, times the silhouette's fit to stage 1's mask where asked.
-  s.verified = depth ? hyps.size() > 1 || o_.icp : hyps.size() > 1 && (o_.rgb_silhouette || o_.rgb_alignment_verify);
+  s.verified = depth ? hyps.size() > 1 || o_.icp : hyps.size() > 1 && (o_.rgb_silhouette || o_.rgb_alignment_verify || o_.rgb_edge_verify);
   for (int ti : hyps)  // stages 3-4 per hypothesis
     if (auto f = solve(s.instance.estimate, s.instance.patch, pm.levels, ti, pm.similarities, s.verified, K, W, H, depth, obj, verifier, res))
       s.fits.push_back(std::move(*f));
@@ -742,6 +759,7 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
                                 std::to_string(W) + "x" + std::to_string(H));
   EstimateResult res;
   Stopwatch t;
+  grads_ = image_gradients(rgb);
   run_stage1(rgb, depth != nullptr, obj, res);
   res.times.stage1 = t.seconds();
 
@@ -826,7 +844,8 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     t.restart();  // the colours (the object's rendered on first use) count as stage 2
     best.colour = colour_agreement(obj.colours(n_), region_colours(rgb, best.stage1_pixels, res.mask_width, res.mask_height));
     res.times.stage2 += t.seconds();
-    best.score = instance_score(o_, best.stage1_score, fit_of(*s), best.colour, best.stage1_rank, depth != nullptr);
+    const double fit = s->fits.front().edge_free ? *s->fits.front().edge_free : fit_of(*s);
+    best.score = instance_score(o_, best.stage1_score, fit, best.colour, best.stage1_rank, depth != nullptr);
     if (best.template_index >= 0) best.template_rgb = obj.bank_template(n_, size_t(best.template_index)).rgb;  // for overlays
     // The chosen template placed once more, on centred cosines: after every choice, so that
     // reframing and ranking stay the plain alignment's (EstimatorOptions::rgb_final_centred).
@@ -839,6 +858,9 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     if (template_fit && o_.view_refine_rounds > 0 && !s->query.empty() && best.template_index >= 0)
       refine_view_of(best, s->query, s->instance.patch, K, obj, res);
     if (template_fit) best.pose.t *= o_.rgb_distance_scale;  // last, so that reframing and view refinement see the pose as placed
+    t.restart();  // the outline's check of the final pose counts as stage 4
+    best.edge_fit = verifier.outline_fit(grads_, best.pose, K);
+    res.times.stage4 += t.seconds();
     const std::array<int, 4> pb = pose_box(obj.mesh, best.pose, K, W, H);
     std::copy(pb.begin(), pb.end(), best.pose_bbox);
     res.estimates.push_back(std::move(best));

@@ -33,6 +33,7 @@
 
 #include "nets/pretrained_matches.hpp"
 #include "nets/stage3.hpp"
+#include "pipeline/edge_fit.hpp"
 #include "pipeline/image_ops.hpp"
 #include "pipeline/object_model.hpp"
 #include "pose/solvers.hpp"
@@ -192,6 +193,15 @@ struct EstimatorOptions {
   // alignment's mean cosine (how well the template explains the crop's object cells, cell
   // by cell) instead of the similarity alone.
   bool rgb_alignment_verify = true;
+  // RGB with hypotheses: their fit also times how well the model's outline at the pose lies
+  // on the image's edges (Estimate::edge_fit, pipeline/edge_fit.hpp), so the pose whose
+  // outline the image shows is chosen. It chooses among an instance's hypotheses only: the
+  // instance's score carries the fit without it (Fit::edge_free), for as a factor of the
+  // score it raised held-out precision but lowered recall at best F1. An option: held-out
+  // 80 / fx / crowded AR 0.2043 / 0.1042 / 0.0756 -> 0.2154 / 0.1080 / 0.0826 (recall at best
+  // F1 240 -> 259 of 841), but real LM-O AR 0.1596 -> 0.1585 and recall at best F1 0.449 ->
+  // 0.384 (docs/results.md, session 30).
+  bool rgb_edge_verify = false;
   // RGB: the pose from stage 3's dense matches and PnP (the paper); or stage 2's template
   // pose carried into the crop (template_pose: the pose under which the object looks in the
   // crop as it does in its template; no stage 3); or Guided: stage 3's matches that land
@@ -249,6 +259,7 @@ struct Estimate {
   int stage1_rank = 0;       // that component's place among the image's, largest first
   int stage1_parts = 1;      // the components its stage-1 pixels join: more than one where fragments were merged (merge_gap)
   double colour = 0;         // its colour agreement with the object (pipeline/colour.hpp), [0, 1]
+  double edge_fit = 0;       // how well the model's outline at `pose` lies on the image's edges (pipeline/edge_fit.hpp), [0, 1]
   Image8 template_rgb;       // that template's RGB (the bank keeps none; overlays show it)
   int matches = 0, inliers = 0;
   int bbox[4] = {0, 0, 0, 0};  // x, y, w, h in the image (from the stage-1 mask)
@@ -327,6 +338,9 @@ class Estimator {
   struct Fit {      // one hypothesis with a pose and its verification score
     double score;
     Estimate estimate;
+    // rgb_edge_verify: the score without the edge factor, which the instance's score carries
+    // (the factor chooses among an instance's hypotheses, not between instances).
+    std::optional<double> edge_free;
   };
   void run_stage1(const Image8& rgb, bool depth, const ObjectModel& obj, EstimateResult& res);
   std::vector<std::vector<float>> cell_similarities(const std::vector<Image8>& patches, const std::vector<std::vector<float>>& masks,
@@ -360,6 +374,7 @@ class Estimator {
                   const std::vector<float>& depth, const ObjectModel& obj, Verifier& verifier) const;
   Networks& n_;
   EstimatorOptions o_;
+  ImageGradients grads_;    // the image's, made at the start of each estimate() (edge_fit)
   TemplateMaps bank_maps_;  // Stage3::Pretrained: the last bank template matched, as TemplateMaps
 };
 

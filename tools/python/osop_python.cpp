@@ -145,7 +145,7 @@ struct Object {
 
 struct Instance {
   py::array_t<double> R, t;
-  double score, similarity, colour;
+  double score, similarity, colour, edge_fit;
   int template_index, matches, inliers;
   py::array_t<int> bbox, pose_bbox;
   py::array_t<bool> mask;
@@ -170,7 +170,7 @@ Instance instance_of(const pipeline::EstimateResult& r, const pipeline::Estimate
   in.R = matrix(e.pose.R);
   in.t = py::array_t<double>(3);
   for (int i = 0; i < 3; ++i) in.t.mutable_data()[i] = e.pose.t[i];
-  in.score = e.score, in.similarity = e.similarity, in.colour = e.colour;
+  in.score = e.score, in.similarity = e.similarity, in.colour = e.colour, in.edge_fit = e.edge_fit;
   in.template_index = e.template_index, in.matches = e.matches, in.inliers = e.inliers;
   in.bbox = py::array_t<int>(4);
   std::copy(e.bbox, e.bbox + 4, in.bbox.mutable_data());
@@ -312,6 +312,7 @@ PYBIND11_MODULE(osop, m) {
       .def_readonly("template", &Instance::template_index)
       .def_readonly("similarity", &Instance::similarity, "stage 2's similarity of that template")
       .def_readonly("colour", &Instance::colour, "its colour agreement with the object, [0, 1] (scored by colour_weight)")
+      .def_readonly("edge_fit", &Instance::edge_fit, "how well the model's outline at the pose lies on the image's edges, [0, 1]")
       .def_readonly("matches", &Instance::matches)
       .def_readonly("inliers", &Instance::inliers)
       .def("__repr__", [](const Instance& i) {
@@ -353,7 +354,7 @@ PYBIND11_MODULE(osop, m) {
              return e;
            }),
            py::arg("networks"), py::arg("hypotheses") = 0, py::arg("icp") = false, py::arg("rgb_pose") = "aligned",
-           py::arg("rgb_verify") = "alignment", py::arg("crop_scales") = std::vector<double>{1.0}, py::arg("mask_grow") = 0.25f,
+           py::arg("rgb_verify") = cli::ModelArgs{}.rgb_verify, py::arg("crop_scales") = std::vector<double>{1.0}, py::arg("mask_grow") = 0.25f,
            py::arg("stage1_scale") = 0.0, py::arg("cells_unmasked") = false,
            py::arg("stage1_second_scale") = cli::ModelArgs{}.stage1_second_scale, py::arg("stage1_fuse") = cli::ModelArgs{}.stage1_fuse,
            py::arg("refine_view") = cli::ModelArgs{}.refine_view, py::arg("query_rotations") = cli::ModelArgs{}.query_rotations,
