@@ -27,6 +27,7 @@
 #include "nets/pretrained_cells.hpp"
 #include "nn/tflite.hpp"
 #include "pipeline/estimator.hpp"
+#include "pipeline/image_ops.hpp"
 #include "pipeline/view_refinement.hpp"
 #include "pose/kdtree.hpp"
 #include "render/rasterizer.hpp"
@@ -48,13 +49,6 @@ Eigen::Matrix3d centring_rotation(const Eigen::Vector3d& p) {
 
 // ---- the stage-2 floors: descriptors every trained stage 2 must beat -----------------------
 
-std::vector<float> grey(const Image8& img) {
-  std::vector<float> g(size_t(img.width) * img.height);
-  for (size_t p = 0; p < g.size(); ++p)
-    g[p] = 0.299f * img.pixels[p * img.channels] + 0.587f * img.pixels[p * img.channels + 1] + 0.114f * img.pixels[p * img.channels + 2];
-  return g;
-}
-
 void normalise(std::vector<float>& v) {
   double n = 0;
   for (float x : v) n += double(x) * x;
@@ -64,7 +58,7 @@ void normalise(std::vector<float>& v) {
 
 // Grey pixels 2x2-averaged to 32 x 32, unit length (a cosine).
 std::vector<float> raw_pixels(const Image8& img) {
-  const std::vector<float> g = grey(img);
+  const std::vector<float> g = pipeline::grey_levels(img);
   const int w = img.width / 2, h = img.height / 2;
   std::vector<float> v(size_t(w) * h);
   for (int y = 0; y < h; ++y)
@@ -78,7 +72,7 @@ std::vector<float> raw_pixels(const Image8& img) {
 // HOG: 8 x 8 cells of 9 unsigned orientation bins (central differences, magnitude
 // weighted), each cell L2-normalised, the whole unit length.
 std::vector<float> hog(const Image8& img) {
-  const std::vector<float> g = grey(img);
+  const std::vector<float> g = pipeline::grey_levels(img);
   const int W = img.width, H = img.height, C = 8, bins = 9;
   std::vector<float> v(size_t(C) * C * bins, 0.f);
   for (int y = 1; y < H - 1; ++y)

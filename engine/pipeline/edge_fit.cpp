@@ -5,16 +5,14 @@
 #include <stdexcept>
 #include <string>
 
+#include "pipeline/image_ops.hpp"
+
 namespace osop::pipeline {
 
 ImageGradients image_gradients(const Image8& rgb) {
   if (rgb.channels < 1 || rgb.width < 3 || rgb.height < 3) throw std::invalid_argument("image_gradients: need an image of at least 3x3");
-  const int W = rgb.width, H = rgb.height, C = rgb.channels;
-  std::vector<float> grey(size_t(W) * H);
-  for (size_t i = 0; i < grey.size(); ++i) {
-    const uint8_t* p = &rgb.pixels[i * C];
-    grey[i] = C >= 3 ? 0.299f * p[0] + 0.587f * p[1] + 0.114f * p[2] : float(p[0]);
-  }
+  const int W = rgb.width, H = rgb.height;
+  const std::vector<float> grey = grey_levels(rgb);
   ImageGradients g;
   g.width = W, g.height = H;
   g.gx.assign(grey.size(), 0.0f), g.gy.assign(grey.size(), 0.0f);
@@ -29,10 +27,7 @@ ImageGradients image_gradients(const Image8& rgb) {
 }
 
 double edge_fit(const ImageGradients& g, const std::vector<float>& sil, const EdgeFitOptions& o) {
-  if (sil.size() != size_t(g.width) * g.height)
-    throw std::invalid_argument("edge_fit: the silhouette has " + std::to_string(sil.size()) + " values for a " + std::to_string(g.width) +
-                                "x" + std::to_string(g.height) + " image");
-  return edge_fit(g, sil, 0, 0, g.width, g.height, o);
+  return edge_fit(g, sil, 0, 0, g.width, g.height, o);  // the window's checks are the image's
 }
 
 double edge_fit(const ImageGradients& g, const std::vector<float>& sil, int wx, int wy, int ww, int wh, const EdgeFitOptions& o) {

@@ -16,6 +16,16 @@ PixelBlock cell_pixels(int i, int mw, int mh, int W, int H) {
   return {first(xm, sx, W), first(xm + 1, sx, W), first(ym, sy, H), first(ym + 1, sy, H)};
 }
 
+std::vector<float> grey_levels(const Image8& img) {
+  const int C = img.channels;
+  std::vector<float> g(size_t(img.width) * img.height);
+  for (size_t i = 0; i < g.size(); ++i) {
+    const uint8_t* p = &img.pixels[i * C];
+    g[i] = C >= 3 ? 0.299f * p[0] + 0.587f * p[1] + 0.114f * p[2] : float(p[0]);
+  }
+  return g;
+}
+
 Image8 resize_area(const Image8& img, int w, int h) {
   if (img.channels < 3 || w <= 0 || h <= 0) throw std::invalid_argument("resize_area: need an RGB image and a positive size");
   Image8 out{w, h, 3, std::vector<uint8_t>(size_t(w) * h * 3)};

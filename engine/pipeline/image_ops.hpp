@@ -13,6 +13,10 @@ namespace osop::pipeline {
 // Area-averaged resize of an RGB(A) image to w x h RGB (any scale factor).
 Image8 resize_area(const Image8& img, int w, int h);
 
+// Each pixel's grey level (Rec. 601 luma of R, G, B; the first channel of a 1- or
+// 2-channel image), width x height.
+std::vector<float> grey_levels(const Image8& img);
+
 // A square crop: image pixel x = x0 + (u + 0.5) / scale - 0.5 for crop pixel u. Turned by
 // `angle` (radians), its axes are those of the image rotated by angle about the crop's
 // centre, so the object shows in it spun by -angle: stage 2 matches turned crops against a
