@@ -58,6 +58,7 @@ add_library(osop
   pipeline/tile_tuning.cpp
   pipeline/image_ops.cpp
   pipeline/colour.cpp
+  pipeline/mask_completion.cpp
   pipeline/edge_fit.cpp
   pipeline/object_model.cpp
   pipeline/view_refinement.cpp

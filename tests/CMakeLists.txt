@@ -253,6 +253,10 @@ add_test(NAME cli.estimate_merge_gap_out_of_range
          COMMAND ${_fail} "merge_gap must be -1 \\(auto\\) or in \\[0, 2\\], not -0.5"
                  $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_img} --merge-gap -0.5 --K 150,150,80,60)
 set_tests_properties(cli.estimate_merge_gap_out_of_range PROPERTIES FIXTURES_REQUIRED cli_inputs)
+add_test(NAME cli.estimate_complete_window_out_of_range
+         COMMAND ${_fail} "complete_window must be -1 \\(auto\\) or in \\[0, 2\\], not -0.5"
+                 $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_img} --complete-by-colour -0.5 --K 150,150,80,60)
+set_tests_properties(cli.estimate_complete_window_out_of_range PROPERTIES FIXTURES_REQUIRED cli_inputs)
 add_test(NAME cli.estimate_rgb_rank_exponent_out_of_range
          COMMAND ${_fail} "--rgb-rank-exponent: Value 5 not in range"
                  $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_img} --rgb-rank-exponent 5 --K 150,150,80,60)

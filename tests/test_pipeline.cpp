@@ -4,10 +4,12 @@
 #include <fstream>
 #include <unistd.h>
 
+#include "eval/detection.hpp"
 #include "eval/pose_error.hpp"
 #include "nets/stage2.hpp"
 #include "pipeline/colour.hpp"
 #include "pipeline/edge_fit.hpp"
+#include "pipeline/mask_completion.hpp"
 #include "pipeline/estimator.hpp"
 #include "pipeline/view_refinement.hpp"
 #include "render/backgrounds.hpp"
@@ -256,6 +258,76 @@ TEST(EdgeFitTest, OutlinesOnTheImagesEdgesFit) {
   EXPECT_THROW(pipeline::edge_fit(light, window, 27, 19, 42, 43), std::invalid_argument) << "a silhouette of another size";
 }
 
+// Completing a fragment by colour: a dark disc on yellow and purple stripes, stage 1 sure of
+// its left half only. A window that reaches past the disc joins the right half (the box
+// becomes the disc's); one that does not reach past it leaks and joins nothing; a ring of
+// the disc's own colour (no background to tell apart) or another component's cells stop it.
+TEST(MaskCompletionTest, CompletesAFragmentByItsColours) {
+  const int W = 120, H = 100, cx = 60, cy = 50, r = 22;
+  Image8 img{W, H, 3, std::vector<uint8_t>(size_t(W) * H * 3)};
+  const auto in_disc = [&](int x, int y) { return std::hypot(x - cx, y - cy) <= r; };
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      uint8_t* p = &img.pixels[(size_t(y) * W + x) * 3];
+      const bool yellow = ((x + y) / 4) % 2 == 0;
+      const uint8_t c[3] = {uint8_t(in_disc(x, y) ? 35 : yellow ? 230 : 120), uint8_t(in_disc(x, y) ? 35 : yellow ? 210 : 40),
+                            uint8_t(in_disc(x, y) ? 38 : yellow ? 40 : 150)};
+      std::copy(c, c + 3, p);
+    }
+  std::vector<float> map(size_t(W) * H, 0.0f);
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < cx; ++x)
+      if (in_disc(x, y)) map[size_t(y) * W + x] = 0.9f;
+  const std::vector<pipeline::Component> comps = pipeline::components(map, W, H, 0.5f);
+  ASSERT_EQ(comps.size(), 1u);
+  const pipeline::Component& half = comps[0];
+  EXPECT_LT(half.x1, cx);
+  pipeline::ColourCompletion o;
+  o.window = 1.0;
+  const pipeline::Completed whole = pipeline::complete_by_colour(half, img, map, W, H, 0.25f, o);
+  EXPECT_FALSE(whole.leaked);
+  int disc_pixels = 0;
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) disc_pixels += in_disc(x, y);
+  EXPECT_EQ(whole.component.pixels, half.pixels + whole.joined);
+  EXPECT_EQ(whole.component.pixels, disc_pixels) << "the disc, and nothing of the stripes";
+  EXPECT_EQ(whole.component.x0, cx - r);
+  EXPECT_EQ(whole.component.x1, cx + r);
+  EXPECT_EQ(whole.component.mean, half.mean) << "the stage-1 score stays the component's";
+  o.window = 0.3;  // 14 cells: the disc reaches 23 past the fragment's box
+  const pipeline::Completed short_window = pipeline::complete_by_colour(half, img, map, W, H, 0.25f, o);
+  EXPECT_TRUE(short_window.leaked);
+  EXPECT_EQ(short_window.joined, 0);
+  EXPECT_EQ(short_window.component.pixels, half.pixels);
+  o.window = 0;
+  EXPECT_EQ(pipeline::complete_by_colour(half, img, map, W, H, 0.25f, o).joined, 0) << "0: off";
+  // Another component's cells (above the free threshold) are not taken.
+  o.window = 1.0;
+  std::vector<float> other = map;
+  for (int y = 0; y < H; ++y)
+    for (int x = cx + 8; x < W; ++x) other[size_t(y) * W + x] = 0.3f;
+  const pipeline::Completed blocked = pipeline::complete_by_colour(half, img, other, W, H, 0.25f, o);
+  EXPECT_FALSE(blocked.leaked);
+  for (int i : blocked.component.indices) EXPECT_LT(i % W, cx + 8);
+  EXPECT_LT(blocked.component.pixels, disc_pixels);
+  // A band of the disc's colour from the disc on past the window: the growth follows it to
+  // the window's border, leaked.
+  Image8 band = img;
+  for (int y = cy - 5; y < cy + 5; ++y)
+    for (int x = cx; x < W; ++x)
+      for (int c = 0; c < 3; ++c) band.pixels[(size_t(y) * W + x) * 3 + c] = img.pixels[(size_t(cy) * W + cx) * 3 + c];
+  const pipeline::Completed leaked = pipeline::complete_by_colour(half, band, map, W, H, 0.25f, o);
+  EXPECT_TRUE(leaked.leaked);
+  EXPECT_EQ(leaked.component.pixels, half.pixels);
+  // Everything the disc's colour: nothing tells object from background, nothing joins.
+  Image8 flat = img;
+  for (size_t i = 0; i < flat.pixels.size(); ++i) flat.pixels[i] = img.pixels[(size_t(cy) * W + cx) * 3 + i % 3];
+  EXPECT_EQ(pipeline::complete_by_colour(half, flat, map, W, H, 0.25f, o).joined, 0);
+  EXPECT_THROW(pipeline::complete_by_colour(half, img, std::vector<float>(10, 0.0f), W, H, 0.25f, o), std::invalid_argument);
+  o.ratio = 0;
+  EXPECT_THROW(pipeline::complete_by_colour(half, img, map, W, H, 0.25f, o), std::invalid_argument);
+}
+
 // The object's colours come from its rendered templates: a scene of the object agrees with
 // them far more on the object's pixels than on the background's; the estimator reports
 // each instance's agreement and, with colour_weight, scores by it (score x colour^w, the
@@ -329,6 +401,47 @@ TEST_F(PipelineTest, EdgeFitMeasuresTheOutlineAtThePose) {
     EXPECT_LE(e.edge_fit, 1.0);
     EXPECT_NEAR(e.edge_fit, pipeline::edge_fit(g, silhouette(e.pose)), 1e-9);
   }
+}
+
+// The estimator completes each stage-1 component by colour where complete_window says so
+// (auto: with depth, not for RGB): the instance's pixels are its component's and the cells
+// that joined, those cells stand at the seed threshold in the returned map, and on the demo
+// object's scene the completed instance covers the object at least as well.
+TEST_F(PipelineTest, CompletesStage1ComponentsByColourWithDepth) {
+  if (!fs::exists(kWeights) || !fs::exists(kPretrained)) GTEST_SKIP() << "no weights";
+  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
+  const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, tiny_bank());
+  const ObjectScene scene = tilted_scene(obj, 5.0);
+  pipeline::EstimatorOptions eo;
+  EXPECT_EQ(eo.complete_window_for(false), 0.0);
+  EXPECT_EQ(eo.complete_window_for(true), 1.0);
+  eo.complete_window = 0;
+  const pipeline::EstimateResult plain = pipeline::Estimator(nets, eo).estimate(scene.rgb, kK, &scene.depth, obj);
+  eo.complete_window = -1;
+  const pipeline::EstimateResult done = pipeline::Estimator(nets, eo).estimate(scene.rgb, kK, &scene.depth, obj);
+  ASSERT_FALSE(plain.estimates.empty());
+  ASSERT_EQ(done.estimates.size(), plain.estimates.size());
+  std::vector<uint8_t> object(scene.depth.size());
+  for (size_t i = 0; i < object.size(); ++i) object[i] = scene.depth[i] > 0 ? 255 : 0;
+  int joined = 0;
+  for (const pipeline::Estimate& d : done.estimates) {
+    const auto p = std::find_if(plain.estimates.begin(), plain.estimates.end(), [&](const pipeline::Estimate& e) { return e.stage1_rank == d.stage1_rank; });
+    ASSERT_NE(p, plain.estimates.end());
+    EXPECT_EQ(p->stage1_completed, 0);
+    EXPECT_EQ(d.stage1_pixels.size(), p->stage1_pixels.size() + size_t(d.stage1_completed));
+    for (size_t j = p->stage1_pixels.size(); j < d.stage1_pixels.size(); ++j)
+      EXPECT_EQ(done.mask[size_t(d.stage1_pixels[j])], eo.mask_threshold);
+    joined += d.stage1_completed;
+    const double iou_plain = eval::mask_iou(pipeline::instance_mask(plain, *p, 640, 480), object);
+    const double iou_done = eval::mask_iou(pipeline::instance_mask(done, d, 640, 480), object);
+    std::printf("rank %d: %zu stage-1 cells + %d joined, mask IoU %.3f -> %.3f\n", d.stage1_rank, p->stage1_pixels.size(), d.stage1_completed, iou_plain, iou_done);
+    if (d.stage1_rank == 0) {
+      EXPECT_GE(iou_done, iou_plain - 1e-9);
+    }
+  }
+  EXPECT_GT(joined, 0) << "nothing completed: the test no longer tests completion";
+  eo.complete_window = 3;
+  EXPECT_THROW(pipeline::Estimator(nets, eo), std::invalid_argument);
 }
 
 // The RGB distance scale moves each template pose along its viewing ray and nothing else;

@@ -88,7 +88,7 @@ json pose_json(const pipeline::Estimate& e) {
   for (int i = 0; i < 3; ++i) t.push_back(e.pose.t[i]);
   return {{"R", R}, {"t_mm", t}, {"score", e.score}, {"bbox", {e.bbox[0], e.bbox[1], e.bbox[2], e.bbox[3]}},
           {"pose_bbox", {e.pose_bbox[0], e.pose_bbox[1], e.pose_bbox[2], e.pose_bbox[3]}}, {"template", e.template_index}, {"similarity", e.similarity}, {"colour", e.colour}, {"edge_fit", e.edge_fit}, {"matches", e.matches}, {"inliers", e.inliers},
-          {"stage1_parts", e.stage1_parts}};
+          {"stage1_parts", e.stage1_parts}, {"stage1_completed", e.stage1_completed}};
 }
 
 void print_times(const pipeline::StageTimes& t) {
@@ -257,6 +257,7 @@ int cmd_run_bop(const RunBopArgs& a) {
                 (a.m.refine_view ? "\nrefine_view=" + std::to_string(a.m.refine_view) : "") +
                 (eo.reframe_rounds_for(a.split.depth) ? "\nreframe=" + std::to_string(eo.reframe_rounds_for(a.split.depth)) : "") +
                 (eo.merge_gap_for(a.split.depth) != 0 ? "\nmerge_gap=" + std::to_string(eo.merge_gap_for(a.split.depth)) : "") +
+                (eo.complete_window_for(a.split.depth) != 0 ? "\ncomplete_window=" + std::to_string(eo.complete_window_for(a.split.depth)) : "") +
                 (a.m.colour_weight != 0 ? "\ncolour_weight=" + std::to_string(a.m.colour_weight) : "") +
                 (a.split.depth ? "" : "\nrgb_distance_scale=" + std::to_string(a.m.rgb_distance_scale)) +
                 (a.split.depth || a.m.rgb_rank_exponent == 0 ? "" : "\nrgb_rank_exponent=" + std::to_string(a.m.rgb_rank_exponent)) +
@@ -294,7 +295,7 @@ int cmd_run_bop(const RunBopArgs& a) {
         const int* box = by_pose ? e.pose_bbox : e.bbox;
         std::copy(box, box + 4, d.bbox);
         d.extra = {{"pose_box", by_pose ? 1 : 0}, {"stage1_x", e.bbox[0]}, {"stage1_y", e.bbox[1]}, {"stage1_w", e.bbox[2]}, {"stage1_h", e.bbox[3]},
-                   {"stage1_score", e.stage1_score}, {"stage1_rank", e.stage1_rank}, {"stage1_parts", e.stage1_parts}, {"stage1_pixels", double(e.stage1_pixels.size())},
+                   {"stage1_score", e.stage1_score}, {"stage1_rank", e.stage1_rank}, {"stage1_parts", e.stage1_parts}, {"stage1_completed", e.stage1_completed}, {"stage1_pixels", double(e.stage1_pixels.size())},
                    {"similarity", e.similarity}, {"colour", e.colour}, {"edge_fit", e.edge_fit}, {"inliers", e.inliers}, {"matches", e.matches}};
         mine.push_back(d);
       }

@@ -41,6 +41,7 @@ void check_model_args(const ModelArgs& m, bool with_depth) {
   pipeline::check_rgb_distance_scale(m.rgb_distance_scale);
   pipeline::check_rgb_rank_exponent(m.rgb_rank_exponent);
   pipeline::check_merge_gap(m.merge_gap);
+  pipeline::check_complete_window(m.complete_window);
   if (!(m.mask_grow >= 0 && m.mask_grow <= 1)) throw std::invalid_argument("mask_grow must be in [0, 1], not " + std::to_string(m.mask_grow));
   if (!(m.stage1_scale == 0 || (m.stage1_scale >= 0.05 && m.stage1_scale <= 1)))
     throw std::invalid_argument("stage1_scale must be 0 (auto) or in [0.05, 1], not " + std::to_string(m.stage1_scale));
@@ -154,6 +155,7 @@ pipeline::EstimatorOptions estimator_options(const ModelArgs& m) {
   o.colour_weight = m.colour_weight;
   o.rgb_rank_exponent = m.rgb_rank_exponent;
   o.merge_gap = m.merge_gap;
+  o.complete_window = m.complete_window;
   o.rgb_distance_scale = m.rgb_distance_scale;
   o.rgb_final_centred = m.align == "final";
   o.query_rotations = m.query_rotations;

@@ -47,6 +47,7 @@ struct ModelArgs {
   int refine_view = 0;  // RGB template poses: rounds of stage 2's view refinement off the grid (EstimatorOptions::view_refine_rounds)
   int reframe = -1;     // rounds of cropping each instance again where its pose puts the model; -1 auto (EstimatorOptions::reframe_rounds)
   double colour_weight = 0;  // instance score x colour agreement^this (EstimatorOptions::colour_weight)
+  double complete_window = pipeline::EstimatorOptions{}.complete_window;  // stage-1 components completed by colour within this x the box side, -1: auto, 0: off (EstimatorOptions::complete_window)
   double merge_gap = pipeline::EstimatorOptions{}.merge_gap;  // stage-1 fragments within this x the box side also solved as one instance, -1: auto (EstimatorOptions::merge_gap)
   double rgb_rank_exponent = pipeline::EstimatorOptions{}.rgb_rank_exponent;  // RGB: score / (1 + stage-1 rank)^this
   double rgb_distance_scale = pipeline::EstimatorOptions{}.rgb_distance_scale;  // RGB template poses: translation x this (the engine's default)

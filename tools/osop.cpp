@@ -230,6 +230,10 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
   c->add_option("--colour-weight", m.colour_weight, "instances scored x their colour agreement with the object (hue histograms of its "
                 "templates and of the image under the stage-1 component) to this power (0: measured, not used)")
       ->capture_default_str()->check(CLI::Range(0.0, 8.0));
+  c->add_option("--complete-by-colour", m.complete_window, "each stage-1 component completed by colour: the cells within this x its box's "
+                "larger side whose colours its own pixels explain better than the background around them join it (stage 1 finds pieces of "
+                "some objects; -1: auto, 1 with depth, off for RGB, where it lost on real photos; 0: off)")
+      ->capture_default_str()->check(CLI::Range(-1.0, osop::pipeline::EstimatorOptions::kCompleteWindowMax));
   c->add_option("--merge-gap", m.merge_gap, "each instance also solved as the union of its stage-1 component and the smaller "
                 "components within this x its box's larger side, the union kept where it fits better (stage 1 splits some objects "
                 "into fragments; -1: auto, 1 with depth, off for RGB; 0: off)")

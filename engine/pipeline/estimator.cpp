@@ -312,6 +312,14 @@ void check_merge_gap(double g) {
   }
 }
 
+void check_complete_window(double w) {
+  if (!(w == -1 || (w >= 0 && w <= EstimatorOptions::kCompleteWindowMax))) {
+    char msg[96];
+    std::snprintf(msg, sizeof msg, "complete_window must be -1 (auto) or in [0, %g], not %g", EstimatorOptions::kCompleteWindowMax, w);
+    throw std::invalid_argument(msg);
+  }
+}
+
 double instance_score(const EstimatorOptions& o, double stage1_score, double fit, double colour, int stage1_rank, bool depth) {
   double s = stage1_score * fit * (o.colour_weight > 0 ? std::pow(colour, o.colour_weight) : 1.0);
   if (!depth && o.rgb_rank_exponent > 0) s /= std::pow(1.0 + std::max(0, stage1_rank), o.rgb_rank_exponent);
@@ -326,6 +334,7 @@ Estimator::Estimator(Networks& nets, EstimatorOptions o) : n_(nets), o_(o) {
   check_rgb_distance_scale(o_.rgb_distance_scale);
   check_rgb_rank_exponent(o_.rgb_rank_exponent);
   check_merge_gap(o_.merge_gap);
+  check_complete_window(o_.complete_window);
 }
 
 // Share of the model's rendered pixels whose observed depth agrees within tol (RGB-D
@@ -770,10 +779,23 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
                                                   seeded ? &res.first_pass_mask : nullptr);
   std::vector<bool> used(comps.size(), false);  // taken into an earlier instance's union (merge_gap)
   for (size_t ci = 0; ci < comps.size(); ++ci) {
-    const Component& c = comps[ci];
-    if (c.pixels < o_.min_instance_pixels || instances >= o_.max_instances) break;
+    if (comps[ci].pixels < o_.min_instance_pixels || instances >= o_.max_instances) break;
     if (used[ci]) continue;
     ++instances;
+    Component c = comps[ci];
+    int completed = 0;  // cells the colour completion joined to c
+    if (const double window = o_.complete_window_for(depth != nullptr); window > 0) {
+      t.restart();  // counts as stage 1
+      const float free_below = std::min(o_.mask_grow_threshold >= 0 ? o_.mask_grow_threshold : o_.mask_threshold, o_.mask_threshold);
+      ColourCompletion cc = o_.colour_completion;
+      cc.window = window;
+      Completed k = complete_by_colour(c, rgb, res.mask, res.mask_width, res.mask_height, free_below, cc);
+      // The joined cells take the seed threshold's value: c's crop mask and the overlays show
+      // them, and no later component's completion takes them again.
+      for (size_t j = size_t(c.pixels); j < k.component.indices.size(); ++j) res.mask[size_t(k.component.indices[j])] = o_.mask_threshold;
+      c = std::move(k.component), completed = k.joined;
+      res.times.stage1 += t.seconds();
+    }
     t.restart();  // cutting the crops counts as stage 2
     const std::vector<double> scales = o_.crop_scales.empty() ? std::vector<double>{1.0} : o_.crop_scales;
     const auto crops_of = [&](const Component& comp) {  // stage 2 on the crop (enlarged, turned) whose best template matches best
@@ -782,6 +804,7 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
         for (double angle : query_angles(obj)) {
           cands.push_back(crop_instance(comp, rgb, res, scale, angle));
           cands.back().estimate.stage1_rank = instances - 1;
+          cands.back().estimate.stage1_completed = completed;
         }
       return cands;
     };
