@@ -260,10 +260,12 @@ TEST(EdgeFitTest, OutlinesOnTheImagesEdgesFit) {
 
 // Completing a fragment by colour: a dark disc on yellow and purple stripes, stage 1 sure of
 // its left half only. A window that reaches past the disc joins the right half (the box
-// becomes the disc's); one that does not reach past it leaks and joins nothing; a ring of
-// the disc's own colour (no background to tell apart) or another component's cells stop it.
+// becomes the disc's); one that does not reach past it leaks and joins nothing; a colour
+// neither the disc nor the ring shows does not join; another component's cells are not
+// taken; a band of the disc's colour running out of the window leaks; an image all of the
+// disc's colour joins nothing.
 TEST(MaskCompletionTest, CompletesAFragmentByItsColours) {
-  const int W = 120, H = 100, cx = 60, cy = 50, r = 22;
+  const int W = 240, H = 200, cx = 120, cy = 100, r = 22;
   Image8 img{W, H, 3, std::vector<uint8_t>(size_t(W) * H * 3)};
   const auto in_disc = [&](int x, int y) { return std::hypot(x - cx, y - cy) <= r; };
   for (int y = 0; y < H; ++y)
@@ -301,8 +303,19 @@ TEST(MaskCompletionTest, CompletesAFragmentByItsColours) {
   EXPECT_EQ(short_window.component.pixels, half.pixels);
   o.window = 0;
   EXPECT_EQ(pipeline::complete_by_colour(half, img, map, W, H, 0.25f, o).joined, 0) << "0: off";
-  // Another component's cells (above the free threshold) are not taken.
+  // A patch of a colour neither the disc nor the ring shows (green), beside the disc: not the
+  // object's for want of evidence, so it does not join.
+  Image8 green = img;
+  for (int y = cy - 6; y < cy + 6; ++y)
+    for (int x = cx + r + 1; x < cx + r + 9; ++x) {
+      uint8_t* p = &green.pixels[(size_t(y) * W + x) * 3];
+      p[0] = 40, p[1] = 200, p[2] = 60;
+    }
   o.window = 1.0;
+  const pipeline::Completed with_green = pipeline::complete_by_colour(half, green, map, W, H, 0.25f, o);
+  EXPECT_FALSE(with_green.leaked);
+  EXPECT_EQ(with_green.component.pixels, disc_pixels) << "the unseen colour joined";
+  // Another component's cells (above the free threshold) are not taken.
   std::vector<float> other = map;
   for (int y = 0; y < H; ++y)
     for (int x = cx + 8; x < W; ++x) other[size_t(y) * W + x] = 0.3f;
@@ -413,6 +426,7 @@ TEST_F(PipelineTest, CompletesStage1ComponentsByColourWithDepth) {
   const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, tiny_bank());
   const ObjectScene scene = tilted_scene(obj, 5.0);
   pipeline::EstimatorOptions eo;
+  eo.merge_gap = 0;  // an instance's pixels: its component's, then the joined cells (no fragments after them)
   EXPECT_EQ(eo.complete_window_for(false), 0.0);
   EXPECT_EQ(eo.complete_window_for(true), 1.0);
   eo.complete_window = 0;

@@ -790,9 +790,10 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
       ColourCompletion cc = o_.colour_completion;
       cc.window = window;
       Completed k = complete_by_colour(c, rgb, res.mask, res.mask_width, res.mask_height, free_below, cc);
-      // The joined cells take the seed threshold's value: c's crop mask and the overlays show
-      // them, and no later component's completion takes them again.
-      for (size_t j = size_t(c.pixels); j < k.component.indices.size(); ++j) res.mask[size_t(k.component.indices[j])] = o_.mask_threshold;
+      // The joined cells take the seed threshold's value (above free_below, where hysteresis is
+      // off too): c's crop mask and the overlays show them, and no later completion takes them.
+      const float joined_value = std::max(o_.mask_threshold, std::nextafter(free_below, 1.0f));
+      for (size_t j = size_t(c.pixels); j < k.component.indices.size(); ++j) res.mask[size_t(k.component.indices[j])] = joined_value;
       c = std::move(k.component), completed = k.joined;
       res.times.stage1 += t.seconds();
     }

@@ -84,6 +84,20 @@ struct EstimatorOptions {
   float mask_grow_threshold = 0.25f;  // chosen on held-out YCB scenes (docs/results.md)
   int min_instance_pixels = 12;  // at stage-1 resolution
   int max_instances = 3;
+  // Each stage-1 component completed by colour before stages 2-4 (pipeline/mask_completion.hpp):
+  // the cells within complete_window x its box's larger side that its colours explain better
+  // than the background's around them join it, so that a fragment's crop frames the whole
+  // object. -1: auto — 1 with depth (held-out YCB RGB-D renders, 25 hypotheses + ICP: AR
+  // 0.202 -> 0.219, crowded ones 0.098 -> 0.135), off for RGB: held-out RGB renders gained
+  // (pooled AR 0.126 -> 0.135, recall at best F1 240 -> 276 of 841) but real LM-O photos lost
+  // (AR 0.160 -> 0.136, detection recall at best F1 0.449 -> 0.296): the grey and dark
+  // objects of a photo share their colours with the table and the clutter around them, and
+  // with depth a leaked mask costs less (the points, not the box, place the object;
+  // docs/results.md, session 31). 0: off.
+  double complete_window = -1;
+  double complete_window_for(bool depth) const { return complete_window >= 0 ? complete_window : depth ? 1.0 : 0.0; }
+  static constexpr double kCompleteWindowMax = 2;  // accepted: -1 or [0, this]
+  ColourCompletion colour_completion;  // its ring and ratio (the window is complete_window's)
   // Stage 1 splits some objects into fragments (the end-to-end test's driller into its grip
   // and its head): each instance is also solved as the union of its component and the later
   // (smaller), unused components (of at least min_instance_pixels) whose boxes lie within
@@ -95,20 +109,6 @@ struct EstimatorOptions {
   // LM-O detection recall at best F1 fell 0.449 -> 0.427 (AR 0.160 -> 0.161): unions of a
   // cluttered photo's components swallow the clutter beside the object (docs/results.md,
   // session 29). 0: off.
-  // Each stage-1 component completed by colour before stages 2-4 (pipeline/mask_completion.hpp):
-  // the cells within complete_window x its box's larger side that its colours explain better
-  // than the background's around them join it, so that a fragment's crop frames the whole
-  // object. -1: auto — 1 with depth (held-out YCB RGB-D renders, 25 hypotheses + ICP: AR
-  // 0.202 -> 0.222, crowded ones 0.098 -> 0.137), off for RGB: held-out RGB renders gained
-  // (pooled AR 0.126 -> 0.132, recall at best F1 240 -> 277 of 841) but real LM-O photos lost
-  // (AR 0.160 -> 0.130, detection recall at best F1 0.449 -> 0.312): the grey and dark
-  // objects of a photo share their colours with the table and the clutter around them, and
-  // with depth a leaked mask costs less (the points, not the box, place the object;
-  // docs/results.md, session 31). 0: off.
-  double complete_window = -1;
-  double complete_window_for(bool depth) const { return complete_window >= 0 ? complete_window : depth ? 1.0 : 0.0; }
-  static constexpr double kCompleteWindowMax = 2;  // accepted: -1 or [0, this]
-  ColourCompletion colour_completion;  // its ring and ratio (the window is complete_window's)
   double merge_gap = -1;
   double merge_gap_for(bool depth) const { return merge_gap >= 0 ? merge_gap : depth ? 1.0 : 0.0; }
   static constexpr double kMergeGapMax = 2;  // accepted: -1 or [0, this]
@@ -452,6 +452,7 @@ void check_rgb_distance_scale(double k);
 void check_rgb_rank_exponent(double e);
 // Throws std::invalid_argument unless g is -1 (auto) or lies in [0, EstimatorOptions::kMergeGapMax].
 void check_merge_gap(double g);
+// Throws std::invalid_argument unless w is -1 (auto) or lies in [0, EstimatorOptions::kCompleteWindowMax].
 void check_complete_window(double w);
 
 // An instance's score: its stage-1 component's mean probability times its fit (the

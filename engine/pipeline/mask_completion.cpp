@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <optional>
 #include <stdexcept>
 #include <string>
 
@@ -17,21 +18,22 @@ struct Rect {
 };
 
 Rect grown(const Component& c, double by, int w, int h) {
-  const int d = int(std::ceil(by * std::max(c.x1 - c.x0 + 1, c.y1 - c.y0 + 1)));
+  const int d = int(std::min<double>(std::max(w, h), std::ceil(by * std::max(c.x1 - c.x0 + 1, c.y1 - c.y0 + 1))));
   return {std::max(0, c.x0 - d), std::max(0, c.y0 - d), std::min(w - 1, c.x1 + d), std::min(h - 1, c.y1 + d)};
 }
 
-// The mean colour of the image pixels under map cell i.
-std::array<uint8_t, 3> cell_colour(const Image8& rgb, int i, int mw, int mh) {
+// The mean colour of the image pixels under map cell i; none where no pixel's centre lies in
+// it (a map a little larger than the image: its cells past the image's edge).
+std::optional<std::array<uint8_t, 3>> cell_colour(const Image8& rgb, int i, int mw, int mh) {
   const PixelBlock b = cell_pixels(i, mw, mh, rgb.width, rgb.height);
   double s[3] = {0, 0, 0};
   int n = 0;
   for (int y = b.y0; y < b.y1; ++y)
     for (int x = b.x0; x < b.x1; ++x, ++n)
       for (int k = 0; k < 3; ++k) s[k] += rgb.at(x, y)[k];
+  if (n == 0) return std::nullopt;
   std::array<uint8_t, 3> c{0, 0, 0};
-  if (n > 0)
-    for (int k = 0; k < 3; ++k) c[size_t(k)] = uint8_t(std::lround(s[k] / n));
+  for (int k = 0; k < 3; ++k) c[size_t(k)] = uint8_t(std::lround(s[k] / n));
   return c;
 }
 }  // namespace
@@ -41,8 +43,11 @@ Completed complete_by_colour(const Component& c, const Image8& rgb, const std::v
   if (rgb.channels < 3 || mw <= 0 || mh <= 0 || map.size() != size_t(mw) * mh)
     throw std::invalid_argument("complete_by_colour: need an RGB image and a map of map_width x map_height = " + std::to_string(mw) + " x " +
                                 std::to_string(mh) + " values");
-  if (!(o.window >= 0) || !(o.ring > 0) || !(o.ratio > 0))
-    throw std::invalid_argument("complete_by_colour: window must be >= 0, ring and ratio > 0");
+  if (!(o.window >= 0 && std::isfinite(o.window)) || !(o.ring > 0 && std::isfinite(o.ring)) || !(o.ratio > 0 && std::isfinite(o.ratio)))
+    throw std::invalid_argument("complete_by_colour: window must be finite and >= 0, ring and ratio finite and > 0");
+  for (int i : c.indices)
+    if (i < 0 || i >= mw * mh || i % mw < c.x0 || i % mw > c.x1 || i / mw < c.y0 || i / mw > c.y1)
+      throw std::invalid_argument("complete_by_colour: the component's cell " + std::to_string(i) + " lies outside its box or the map");
   Completed out{c, 0, false};
   if (o.window == 0 || c.indices.empty()) return out;
   const Rect win = grown(c, o.window, mw, mh), outer = grown(c, o.window + o.ring, mw, mh);
@@ -53,10 +58,14 @@ Completed complete_by_colour(const Component& c, const Image8& rgb, const std::v
   if (ring.empty()) return out;  // the window is the whole map: no background to tell apart
   const ColourHistogram obj = region_colours(rgb, c.indices, mw, mh), bg = region_colours(rgb, ring, mw, mh);
   // Each histogram's density at a colour: the bins it falls into (as add() spreads a pixel),
-  // smoothed by one pixel's weight spread over all bins so that an empty bin is not impossible.
-  const auto density = [](const ColourHistogram& h, const ColourHistogram& at) {
+  // the normalised histogram mixed with a uniform one at kUniformShare, so that an empty bin
+  // is not impossible. The share, not a pixel count, smooths: a colour neither histogram has
+  // seen is then equally likely under both and does not join (with a count, the larger
+  // histogram — the ring — would make every unseen colour the object's).
+  constexpr double kUniformShare = 0.05;
+  const auto density = [&](const ColourHistogram& h, const ColourHistogram& at) {
     double p = 0;
-    for (size_t k = 0; k < h.bins.size(); ++k) p += at.bins[k] * (h.bins[k] + 1.0 / kColourBins) / (h.total + 1.0);
+    for (size_t k = 0; k < h.bins.size(); ++k) p += at.bins[k] * ((1 - kUniformShare) * h.bins[k] / h.total + kUniformShare / kColourBins);
     return p;
   };
   const int ww = win.x1 - win.x0 + 1;
@@ -77,9 +86,10 @@ Completed complete_by_colour(const Component& c, const Image8& rgb, const std::v
       state[local(nx, ny)] = 2;
       const int n = ny * mw + nx;
       if (map[size_t(n)] > free_below) continue;  // another component's (or c's own, already in)
-      const std::array<uint8_t, 3> col = cell_colour(rgb, n, mw, mh);
+      const std::optional<std::array<uint8_t, 3>> col = cell_colour(rgb, n, mw, mh);
+      if (!col) continue;
       ColourHistogram one;
-      one.add(col[0], col[1], col[2]);
+      one.add((*col)[0], (*col)[1], (*col)[2]);
       if (density(obj, one) <= o.ratio * density(bg, one)) continue;
       // Reaching the window's border (where the map does not end) means the object's colours
       // go on into the background: the growth has leaked.

@@ -18,7 +18,7 @@ namespace osop::pipeline {
 struct ColourCompletion {
   // The cells that may join: those in the component's box grown by window x its larger side
   // on each side. 0: off.
-  double window = 0.5;
+  double window = 1.0;
   // The background's colours: the ring of this x the box's larger side around the window.
   double ring = 0.25;
   // A cell joins where its colour is this many times likelier under the component's colour
@@ -34,9 +34,11 @@ struct Completed {
 
 // Grows component c (cells of a map_width x map_height map laid over `rgb`, as
 // components() makes them) through the 4-connected cells of its window whose map value is
-// <= free_below (no other component's) and whose mean colour passes the ratio test
-// (colour.hpp's histograms, smoothed). Growth that reaches the window's border is taken to
-// have leaked into a background of the object's colours, and c is returned as it was.
+// <= free_below (the grow threshold: no component's, none an earlier completion took) and
+// whose mean colour passes the ratio test (colour.hpp's histograms of every pixel under c and
+// under the ring, smoothed). Growth that reaches the window's border is taken to have leaked
+// into a background of the object's colours, and c is returned as it was. The map is not
+// changed: the estimator writes the joined cells into it, above free_below.
 Completed complete_by_colour(const Component& c, const Image8& rgb, const std::vector<float>& map, int map_width, int map_height,
                              float free_below, const ColourCompletion& opts = {});
 
