@@ -304,21 +304,20 @@ void check_rgb_rank_exponent(double e) {
   }
 }
 
-void check_merge_gap(double g) {
-  if (!(g == -1 || (g >= 0 && g <= EstimatorOptions::kMergeGapMax))) {
-    char msg[96];
-    std::snprintf(msg, sizeof msg, "merge_gap must be -1 (auto) or in [0, %g], not %g", EstimatorOptions::kMergeGapMax, g);
+namespace {
+// A setting that is -1 (auto) or lies in [0, max].
+void check_auto_or_within(const char* name, double v, double max) {
+  if (!(v == -1 || (v >= 0 && v <= max))) {
+    char msg[112];
+    std::snprintf(msg, sizeof msg, "%s must be -1 (auto) or in [0, %g], not %g", name, max, v);
     throw std::invalid_argument(msg);
   }
 }
+}  // namespace
 
-void check_complete_window(double w) {
-  if (!(w == -1 || (w >= 0 && w <= EstimatorOptions::kCompleteWindowMax))) {
-    char msg[96];
-    std::snprintf(msg, sizeof msg, "complete_window must be -1 (auto) or in [0, %g], not %g", EstimatorOptions::kCompleteWindowMax, w);
-    throw std::invalid_argument(msg);
-  }
-}
+void check_merge_gap(double g) { check_auto_or_within("merge_gap", g, EstimatorOptions::kMergeGapMax); }
+
+void check_complete_window(double w) { check_auto_or_within("complete_window", w, EstimatorOptions::kCompleteWindowMax); }
 
 double instance_score(const EstimatorOptions& o, double stage1_score, double fit, double colour, int stage1_rank, bool depth) {
   double s = stage1_score * fit * (o.colour_weight > 0 ? std::pow(colour, o.colour_weight) : 1.0);
@@ -484,7 +483,7 @@ void Estimator::run_stage1(const Image8& rgb, bool depth, const ObjectModel& obj
 // The pixels of component c where the first pass's map is above the grow threshold (the
 // threshold itself where growing is off), with their box and mean.
 Component Estimator::first_pass_part(const Component& c, const EstimateResult& res) const {
-  const float thr = o_.mask_grow_threshold >= 0 ? std::min(o_.mask_grow_threshold, o_.mask_threshold) : o_.mask_threshold;
+  const float thr = o_.grow_threshold();
   Component p;
   p.x0 = res.mask_width, p.y0 = res.mask_height, p.x1 = p.y1 = -1;
   double sum = 0;
@@ -786,7 +785,7 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
     int completed = 0;  // cells the colour completion joined to c
     if (const double window = o_.complete_window_for(depth != nullptr); window > 0) {
       t.restart();  // counts as stage 1
-      const float free_below = std::min(o_.mask_grow_threshold >= 0 ? o_.mask_grow_threshold : o_.mask_threshold, o_.mask_threshold);
+      const float free_below = o_.grow_threshold();  // cells at or below it are no component's
       ColourCompletion cc = o_.colour_completion;
       cc.window = window;
       Completed k = complete_by_colour(c, rgb, res.mask, res.mask_width, res.mask_height, free_below, cc);

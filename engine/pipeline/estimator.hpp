@@ -25,6 +25,7 @@
 //   for (const Estimate& e : est.estimate(rgb, K, nullptr, obj)) use(e.pose, e.score);
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <optional>
 #include <stdexcept>
@@ -82,6 +83,9 @@ struct EstimatorOptions {
   // mask_threshold (hysteresis). A mask confident on only part of an object would
   // otherwise frame the crop on that part. mask_threshold: off.
   float mask_grow_threshold = 0.25f;  // chosen on held-out YCB scenes (docs/results.md)
+  // The threshold components() grows through: mask_grow_threshold, at most mask_threshold
+  // (mask_threshold itself where growing is off).
+  float grow_threshold() const { return mask_grow_threshold >= 0 ? std::min(mask_grow_threshold, mask_threshold) : mask_threshold; }
   int min_instance_pixels = 12;  // at stage-1 resolution
   int max_instances = 3;
   // Each stage-1 component completed by colour before stages 2-4 (pipeline/mask_completion.hpp):
