@@ -348,3 +348,25 @@ python3 scripts/pose_errors.py "$OUT/synth_ycb_heldout160" "$OUT/ycb_heldout160_
 CACHE=(--cache "$OUT/cache_2562x6")
 for a in plain centred final; do run lmo_rgb_$a "$LMO" --align $a; done
 python3 scripts/compare_runs.py "$LMO" "$OUT/lmo_rgb_plain.csv" "$OUT/lmo_rgb_final.csv"
+
+# Session 32 (sessions 27-31 changed no RGB default after session 27's box-framed grid, so
+# these are today's RGB defaults): an object's weaker candidates scored down, score x score /
+# best (detections only: within an object's candidates the order, and so AR, is unchanged),
+# and where the pose's AR is lost (scripts/pose_oracle.py: each estimate given the GT depth,
+# rotation or both).
+CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
+s32() {  # name dataset
+  python3 scripts/rescore.py "$OUT/$1.csv" "$OUT/$1_rel" "score*score/best"
+  $OSOP eval --dataset "$2" --results "$OUT/$1_rel.csv" --detections "$OUT/$1_rel.csv.detections.json" "${T[@]}" > "$OUT/$1_rel.eval.txt"
+  echo "== $1, score x score / best"; tail -1 "$OUT/$1_rel.eval.txt"
+  python3 scripts/pose_oracle.py "$2" "$OUT/$1.csv" "$OUT/$1_oracle"
+  for k in depth rotation both; do
+    $OSOP eval --dataset "$2" --results "$OUT/$1_oracle_$k.csv" "${T[@]}" > "$OUT/$1_oracle_$k.eval.txt"
+    echo "== $1, GT $k: $(grep '^AR ' "$OUT/$1_oracle_$k.eval.txt")"
+  done
+}
+for ho in 80 80fx 160; do run ycb_heldout${ho}_s32 "$OUT/synth_ycb_heldout$ho"; T=(); s32 ycb_heldout${ho}_s32 "$OUT/synth_ycb_heldout$ho"; done
+TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_s32 "$OUT/synth_ycb_crowd80"
+T=(--targets "$OUT/synth_ycb_crowd80/targets_heldout.json"); s32 ycb_crowd80_s32 "$OUT/synth_ycb_crowd80"; T=()
+CACHE=(--cache "$OUT/cache_2562x6")
+run lmo_rgb_s32 "$LMO"; s32 lmo_rgb_s32 "$LMO"
