@@ -299,7 +299,8 @@ set_tests_properties(cli.runbop_first PROPERTIES PASS_REGULAR_EXPRESSION "run-bo
 set_tests_properties(cli.runbop_clean PROPERTIES FIXTURES_SETUP cli_runbop FIXTURES_REQUIRED cli_inputs)
 set_tests_properties(cli.runbop_first PROPERTIES FIXTURES_SETUP cli_runbop FIXTURES_REQUIRED cli_inputs DEPENDS cli.runbop_clean)
 # --max-instances 1 keeps one stage-1 component per object, and the detections file carries
-# each estimate's stage-1 score, rank and similarity (for studying a score offline).
+# each estimate's stage-1 score, rank and similarity (for studying a score offline); its
+# boxes are in bbox_visib's convention (w = x_max - x_min), stage1_* in whole pixels.
 # (A full-size image with three instances of the demo object: the 160 x 120 one has none found.)
 add_test(NAME cli.runbop_three_instances
          COMMAND $<TARGET_FILE:osop_cli> synth --models ${PROJECT_SOURCE_DIR}/assets/demo --out ${_cli}/three --images 1 --seed 2)
@@ -310,7 +311,7 @@ add_test(NAME cli.runbop_detection_figures
          COMMAND python3 -c "import json,collections,sys; d=json.load(open(sys.argv[1])); assert d, 'no detections'; \
 c=collections.Counter((x['image_id'],x['category_id']) for x in d); assert max(c.values())==1, c; \
 assert all(x['stage1_rank']==0 and 0<x['stage1_score']<=1 and -1<=x['similarity']<=1 and x['stage1_pixels']>0 for x in d), d; \
-assert all(x['bbox']==[x['stage1_x'],x['stage1_y'],x['stage1_w'],x['stage1_h']] for x in d), d; print('ok', len(d))"
+assert all(x['bbox']==[x['stage1_x'],x['stage1_y'],x['stage1_w']-1,x['stage1_h']-1] for x in d), d; print('ok', len(d))"
                  ${_cli}/rb/one.csv.detections.json)
 # --detection-box pose: the same estimates, each box the model projected at its pose (inside
 # the image, not stage 1's box, which stays in the stage1_* fields).
@@ -321,7 +322,7 @@ add_test(NAME cli.runbop_pose_box_figures
          COMMAND python3 -c "import json,sys; a=json.load(open(sys.argv[1])); b=json.load(open(sys.argv[2])); assert len(a)==len(b)>0, (len(a),len(b)); \
 assert all(x['stage1_x']==y['stage1_x'] and x['score']==y['score'] for x,y in zip(a,b)), 'other estimates'; \
 assert all(w>0 and h>0 and x>=0 and y>=0 and x+w<=640 and y+h<=480 for x,y,w,h in (d['bbox'] for d in b)), b; \
-assert any(d['bbox']!=[d['stage1_x'],d['stage1_y'],d['stage1_w'],d['stage1_h']] for d in b), 'pose boxes are stage 1 boxes'; print('ok', len(b))"
+assert any(d['bbox']!=[d['stage1_x'],d['stage1_y'],d['stage1_w']-1,d['stage1_h']-1] for d in b), 'pose boxes are stage 1 boxes'; print('ok', len(b))"
                  ${_cli}/rb/one.csv.detections.json ${_cli}/rb/pose.csv.detections.json)
 set_tests_properties(cli.runbop_pose_boxes PROPERTIES FIXTURES_REQUIRED "cli_runbop_one" FIXTURES_SETUP cli_runbop_pose)
 set_tests_properties(cli.runbop_pose_box_figures PROPERTIES FIXTURES_REQUIRED "cli_runbop_one;cli_runbop_pose" PASS_REGULAR_EXPRESSION "^ok [0-9]+")

@@ -78,6 +78,15 @@ TEST(BopTargets, NonIntegerIdsAreRefused) {
   fs::remove(p);
 }
 
+// A box of whole pixels in BOP's convention: a one-pixel object's box has sides 0, as the
+// toolkit's calc_2d_bbox gives it; 'none' (negative sides) passes through.
+TEST(BopBox, WholePixelsBecomeTheToolkitsConvention) {
+  const int b[4] = {10, 20, 30, 5}, one[4] = {3, 4, 1, 1}, none[4] = {-1, -1, -1, -1};
+  EXPECT_EQ(bop::bop_box(b), (std::array<int, 4>{10, 20, 29, 4}));
+  EXPECT_EQ(bop::bop_box(one), (std::array<int, 4>{3, 4, 0, 0}));
+  EXPECT_EQ(bop::bop_box(none), (std::array<int, 4>{-1, -1, -1, -1}));
+}
+
 TEST(BopResults, CsvRoundTripAndErrors) {
   const fs::path p = fs::temp_directory_path() / "osop_test_results.csv";
   bop::Estimate e;

@@ -7,6 +7,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include "io/bop.hpp"
 #include "io/image.hpp"
 #include "geometry/camera.hpp"
 #include "render/synth.hpp"
@@ -77,10 +78,13 @@ TEST_F(SynthTest, WritesConsistentBopScenes) {
       const Image8 mask = read_image8((scene / "mask" / mname).string(), 1);
       const Image8 visib = read_image8((scene / "mask_visib" / mname).string(), 1);
       int all = 0, vis = 0;
+      int px_box[4] = {w, h, -1, -1};  // the visible pixels' box: x0, y0, x1, y1, then whole pixels
       for (size_t i = 0; i < mask.pixels.size(); ++i) {
         all += mask.pixels[i] > 0;
         vis += visib.pixels[i] > 0;
         if (visib.pixels[i]) {
+          const int x = int(i % size_t(w)), y = int(i / size_t(w));
+          px_box[0] = std::min(px_box[0], x), px_box[1] = std::min(px_box[1], y), px_box[2] = std::max(px_box[2], x), px_box[3] = std::max(px_box[3], y);
           EXPECT_TRUE(mask.pixels[i]) << "a visible pixel outside the silhouette";
           EXPECT_EQ(owner[i], -1) << "two instances visible in one pixel";
           owner[i] = int(g);
@@ -95,6 +99,11 @@ TEST_F(SynthTest, WritesConsistentBopScenes) {
         ++visible_instances;
         const auto& bo = in["bbox_obj"];
         const auto& bv = in["bbox_visib"];
+        // bbox_visib in BOP's convention (x_max - x_min): what bop_box makes of the same
+        // pixels' box in whole pixels, as run-bop writes its detections.
+        const int whole[4] = {px_box[0], px_box[1], px_box[2] - px_box[0] + 1, px_box[3] - px_box[1] + 1};
+        const std::array<int, 4> expected = bop::bop_box(whole);
+        for (int i = 0; i < 4; ++i) EXPECT_EQ(bv[i].get<int>(), expected[size_t(i)]) << "bbox_visib[" << i << "]";
         EXPECT_GE(bv[0].get<int>(), bo[0].get<int>());
         EXPECT_LE(bv[0].get<int>() + bv[2].get<int>(), bo[0].get<int>() + bo[2].get<int>());
         // The recorded pose puts the (convex) box's centre inside its silhouette box.

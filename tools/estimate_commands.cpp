@@ -292,8 +292,10 @@ int cmd_run_bop(const RunBopArgs& a) {
         d.estimate.obj_id = obj_id, d.estimate.score = e.score, d.estimate.pose = e.pose;
         // The pose's box where it has one (none behind the camera or off the image: stage 1's then).
         const bool by_pose = a.detection_box == "pose" && e.pose_bbox[2] > 0 && e.pose_bbox[3] > 0;
-        const int* box = by_pose ? e.pose_bbox : e.bbox;
-        std::copy(box, box + 4, d.bbox);
+        // In bbox_visib's convention (bop::bop_box), against which the detections are scored;
+        // the stage1_* fields keep Estimate::bbox, in whole pixels.
+        const std::array<int, 4> box = bop::bop_box(by_pose ? e.pose_bbox : e.bbox);
+        std::copy(box.begin(), box.end(), d.bbox);
         d.extra = {{"pose_box", by_pose ? 1 : 0}, {"stage1_x", e.bbox[0]}, {"stage1_y", e.bbox[1]}, {"stage1_w", e.bbox[2]}, {"stage1_h", e.bbox[3]},
                    {"stage1_score", e.stage1_score}, {"stage1_rank", e.stage1_rank}, {"stage1_parts", e.stage1_parts}, {"stage1_completed", e.stage1_completed}, {"stage1_pixels", double(e.stage1_pixels.size())},
                    {"similarity", e.similarity}, {"colour", e.colour}, {"edge_fit", e.edge_fit}, {"inliers", e.inliers}, {"matches", e.matches}};

@@ -2,6 +2,7 @@
 
 #include "io/text_file.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include <Eigen/LU>
@@ -216,6 +217,11 @@ std::vector<Estimate> read_results(const std::string& path) {
     out.push_back(e);
   }
   return out;
+}
+
+std::array<int, 4> bop_box(const int* b) {
+  if (b[2] < 0 || b[3] < 0) return {b[0], b[1], b[2], b[3]};
+  return {b[0], b[1], std::max(0, b[2] - 1), std::max(0, b[3] - 1)};
 }
 
 void write_results(const std::string& path, const std::vector<Estimate>& ests) {

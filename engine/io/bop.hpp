@@ -2,6 +2,7 @@
 // toolkit (docs: bop_toolkit's dataset format). Errors name the file and the problem.
 #pragma once
 
+#include <array>
 #include <map>
 #include <stdexcept>
 #include <string>
@@ -48,6 +49,13 @@ struct GtPose {
   int obj_id = 0;
   Pose pose;
 };
+// A box of whole pixels (x, y, and the pixel columns and rows it spans, as Estimate::bbox and
+// OpenCV's boundingRect give it) in BOP's convention for bbox_visib and bbox_obj: [x_min,
+// y_min, x_max - x_min, y_max - y_min] (the BOP toolkit's calc_2d_bbox; docs/BOP_EVAL.md), so
+// that a detection of exactly an object's visible pixels has its ground-truth box. A box
+// with a negative side (none) is returned as it is.
+std::array<int, 4> bop_box(const int* pixel_box);
+
 struct GtInfo {
   double visib_fract = 0;
   int bbox_obj[4] = {-1, -1, -1, -1}, bbox_visib[4] = {-1, -1, -1, -1};
