@@ -341,6 +341,24 @@ TEST(MaskCompletionTest, CompletesAFragmentByItsColours) {
   EXPECT_THROW(pipeline::complete_by_colour(half, img, map, W, H, 0.25f, o), std::invalid_argument);
 }
 
+// A map twice as fine as the image: only cells of odd x and odd y hold a pixel's centre. A
+// component on a cell without one has no colours, so nothing can be likelier under them, and
+// nothing joins (an empty histogram once gave NaN densities, whose ratio test let cells in).
+TEST(MaskCompletionTest, AComponentWithoutPixelsJoinsNothing) {
+  const int W = 20, H = 20, mw = 2 * W, mh = 2 * H;
+  Image8 img{W, H, 3, std::vector<uint8_t>(size_t(W) * H * 3, 90)};
+  std::vector<float> map(size_t(mw) * mh, 0.0f);
+  map[size_t(11) * mw + 10] = 0.9f;  // cell (10, 11): x even, no pixel under it
+  const std::vector<pipeline::Component> comps = pipeline::components(map, mw, mh, 0.5f);
+  ASSERT_EQ(comps.size(), 1u);
+  pipeline::ColourCompletion o;
+  o.window = 2.0;  // cell (11, 11), which has pixel (5, 5), lies inside the window, off its border
+  const pipeline::Completed c = pipeline::complete_by_colour(comps[0], img, map, mw, mh, 0.25f, o);
+  EXPECT_EQ(c.joined, 0);
+  EXPECT_FALSE(c.leaked);
+  EXPECT_EQ(c.component.pixels, 1);
+}
+
 // The object's colours come from its rendered templates: a scene of the object agrees with
 // them far more on the object's pixels than on the background's; the estimator reports
 // each instance's agreement and, with colour_weight, scores by it (score x colour^w, the

@@ -57,6 +57,10 @@ Completed complete_by_colour(const Component& c, const Image8& rgb, const std::v
       if (!win.contains(x, y)) ring.push_back(y * mw + x);
   if (ring.empty()) return out;  // the window is the whole map: no background to tell apart
   const ColourHistogram obj = region_colours(rgb, c.indices, mw, mh), bg = region_colours(rgb, ring, mw, mh);
+  // No pixel under the component or under the ring (a map finer than the image leaves cells
+  // without one): no colour evidence on one side, and density() would divide by zero (a NaN
+  // fails every ratio test's `<=`, so the cell would join). The guard colour_agreement has.
+  if (!(obj.total > 0) || !(bg.total > 0)) return out;
   // Each histogram's density at a colour: the bins it falls into (as add() spreads a pixel),
   // the normalised histogram mixed with a uniform one at kUniformShare, so that an empty bin
   // is not impossible. The share, not a pixel count, smooths: a colour neither histogram has
