@@ -370,3 +370,10 @@ TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_s32 "$OUT/
 T=(--targets "$OUT/synth_ycb_crowd80/targets_heldout.json"); s32 ycb_crowd80_s32 "$OUT/synth_ycb_crowd80"; T=()
 CACHE=(--cache "$OUT/cache_2562x6")
 run lmo_rgb_s32 "$LMO"; s32 lmo_rgb_s32 "$LMO"
+
+# Session 33: stage 1's seed threshold at 0.4, and a third stage-1 pass at 0.75 of the image
+# (held-out renders only; the crowded set first, as the rules in docs/results.md say).
+CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
+TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_seed040 "$OUT/synth_ycb_crowd80" --mask-threshold 0.4
+TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_third075 "$OUT/synth_ycb_crowd80" --stage1-third-scale 0.75
+for ho in 80 80fx; do run ycb_heldout${ho}_third075 "$OUT/synth_ycb_heldout$ho" --stage1-third-scale 0.75; done

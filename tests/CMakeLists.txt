@@ -332,6 +332,12 @@ set_tests_properties(cli.runbop_detection_figures PROPERTIES FIXTURES_REQUIRED "
 add_test(NAME cli.runbop_resume_other_settings
          COMMAND ${_fail} "was made with other settings"
                  $<TARGET_FILE:osop_cli> run-bop --dataset ${_cli} --out ${_cli}/rb/r.csv --views 12 --inplane 1 --query-rotations 1 --hypotheses 2)
+# The settings name the detections' box convention: a run begun before it was bbox_visib's
+# (its settings without the line) is refused, not resumed into a file of mixed boxes.
+add_test(NAME cli.runbop_settings_name_the_box_convention
+         COMMAND ${CMAKE_COMMAND} -E cat ${_cli}/rb/r.csv.settings)
+set_tests_properties(cli.runbop_settings_name_the_box_convention PROPERTIES FIXTURES_REQUIRED "cli_inputs;cli_runbop"
+                     PASS_REGULAR_EXPRESSION "\ndetection_boxes=bbox_visib\n")
 add_test(NAME cli.runbop_unknown_object
          COMMAND ${_fail} "object 999 has no target"
                  $<TARGET_FILE:osop_cli> run-bop --dataset ${_cli} --out ${_cli}/rb/other.csv --views 12 --inplane 1 --objects 999)

@@ -244,7 +244,9 @@ int cmd_run_bop(const RunBopArgs& a) {
   // What the results depend on: a resumed run must match (bop::SplitRunOptions::settings).
   const pipeline::EstimatorOptions eo = estimator_options(a.m);
   const int query_rotations = eo.query_rotations_for(a.m.inplane);
-  so.settings = "weights=" + std::to_string(nets.weights_hash) + (a.detection_box != RunBopArgs{}.detection_box ? "\ndetection_box=" + a.detection_box : "") + "\nviews=" + std::to_string(a.m.views) + "x" + std::to_string(a.m.inplane) +
+  // detection_boxes: the detections file's box convention (session 32 moved it from whole
+  // pixels to bbox_visib's), so a run begun in the other convention does not resume into one file.
+  so.settings = "weights=" + std::to_string(nets.weights_hash) + "\ndetection_boxes=bbox_visib" + (a.detection_box != RunBopArgs{}.detection_box ? "\ndetection_box=" + a.detection_box : "") + "\nviews=" + std::to_string(a.m.views) + "x" + std::to_string(a.m.inplane) +
                 "\nhypotheses=" + std::to_string(a.m.hypotheses) + "\nicp=" + std::to_string(a.m.icp) + "\nstage1=" +
                 (nets.stage1.features() == nets::Stage1Features::Pretrained ? "pretrained" : "scratch") + "\nstage2=" + a.m.stage2 +
                 (a.m.cells_unmasked ? " unmasked" : "") + " weight=" + a.m.cells_weight + " head=" + a.m.cells_head + " input=" + std::to_string(a.m.cells_input) +
