@@ -71,7 +71,9 @@ struct EstimatorOptions {
   // across (held-out AR 0.09 at that size) and real ones such as a 190-px bottle into its cap
   // and body; a quarter keeps them whole. -1: auto — half the second pass's scale for RGB
   // (0.25), none with depth; 0: none (the default: held-out renders gained, real LM-O
-  // photos lost at every object size, docs/results.md, session 22).
+  // photos lost at every object size, docs/results.md, session 22). At 0.75 (a denser
+  // pyramid, not a smaller scale) held-out detection recall at best F1 rose 238 -> 263 of 841
+  // but the crowded set's AR fell 0.0756 -> 0.0711, so it is not the default either (session 33).
   double stage1_third_scale = 0;
   double stage1_third_scale_for(bool depth) const {
     const double second = stage1_second_scale_for(depth);
