@@ -377,3 +377,5 @@ CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
 TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_seed040 "$OUT/synth_ycb_crowd80" --mask-threshold 0.4
 TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_third075 "$OUT/synth_ycb_crowd80" --stage1-third-scale 0.75
 for ho in 80 80fx; do run ycb_heldout${ho}_third075 "$OUT/synth_ycb_heldout$ho" --stage1-third-scale 0.75; done
+# D was an experiment outside the code (/work/runs/r33/exp_d.diff, env OSOP_EXP_D_MIN_PX=80 with
+# --stage1-third-scale 0.75); it is not reproducible from this tree.
