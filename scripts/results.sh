@@ -377,5 +377,14 @@ CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
 TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_seed040 "$OUT/synth_ycb_crowd80" --mask-threshold 0.4
 TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_third075 "$OUT/synth_ycb_crowd80" --stage1-third-scale 0.75
 for ho in 80 80fx; do run ycb_heldout${ho}_third075 "$OUT/synth_ycb_heldout$ho" --stage1-third-scale 0.75; done
-# D was an experiment outside the code (/work/runs/r33/exp_d.diff, env OSOP_EXP_D_MIN_PX=80 with
-# --stage1-third-scale 0.75); it is not reproducible from this tree.
+# D was an experiment outside the code in session 33 (env OSOP_EXP_D_MIN_PX=80); session 34 landed
+# it as --stage1-third-grows-from, and the block below runs it.
+
+# Session 34: D (the 0.75 pass growing only the components of >= 80 px) on the four held-out sets
+# beside the default, then LM-O once (it lost there a little on both AR and recall at best F1, so
+# D is an option, not the default).
+D34=(--stage1-third-scale 0.75 --stage1-third-grows-from 80)
+for ho in 80 80fx 160; do run ycb_heldout${ho}_s34_D "$OUT/synth_ycb_heldout$ho" "${D34[@]}"; done
+TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_s34_D "$OUT/synth_ycb_crowd80" "${D34[@]}"
+CACHE=(--cache "$OUT/cache_2562x6")
+run lmo_rgb_s34_D "$LMO" "${D34[@]}"

@@ -236,7 +236,16 @@ add_test(NAME cli.estimate_third_pass_without_second
 add_test(NAME cli.estimate_third_pass_too_small
          COMMAND ${_fail} "stage1_third_scale must be -1 \\(auto\\), 0 \\(none\\) or in \\[0.05, 1\\]"
                  $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_img} --stage1-third-scale 0.01 --K 150,150,80,60)
-set_tests_properties(cli.estimate_third_pass_without_second cli.estimate_third_pass_too_small PROPERTIES FIXTURES_REQUIRED cli_inputs)
+# Growing by a third pass where there is none, or with a fusion other than max: refused alike.
+add_test(NAME cli.estimate_third_grows_without_third
+         COMMAND ${_fail} "stage1_third_grows_from 80.000000 needs a third stage-1 pass"
+                 $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_img} --stage1-third-grows-from 80 --K 150,150,80,60)
+add_test(NAME cli.estimate_third_grows_needs_max
+         COMMAND ${_fail} "stage1_third_grows_from needs stage1_fuse max"
+                 $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_img} --stage1-third-scale 0.75 --stage1-third-grows-from 80
+                 --stage1-fuse mean --K 150,150,80,60)
+set_tests_properties(cli.estimate_third_pass_without_second cli.estimate_third_pass_too_small cli.estimate_third_grows_without_third
+                     cli.estimate_third_grows_needs_max PROPERTIES FIXTURES_REQUIRED cli_inputs)
 add_test(NAME cli.estimate_reframe_out_of_range
          COMMAND ${_fail} "--reframe: Value 5 not in range -1 to 4"
                  $<TARGET_FILE:osop_cli> estimate --model ${_model} --rgb ${_img} --reframe 5 --K 150,150,80,60)

@@ -141,6 +141,49 @@ TEST(Components, GapAndMerge) {
   EXPECT_EQ(alone.x0, 6);
 }
 
+// A third stage-1 pass that only grows large components (EstimatorOptions::
+// stage1_third_grows_from): in the wider map a weak bridge joins a large piece to its
+// fragment and a small piece to its neighbour. Only the large piece grows (its score kept,
+// the fragment it took in dropped, its cells given the wider map's values); the small piece
+// and its neighbour stay two components.
+TEST(Components, TheWiderMapGrowsOnlyLargeComponents) {
+  const int w = 20, h = 6;
+  std::vector<float> m(size_t(w) * h, 0.0f);
+  const auto fill = [&](std::vector<float>& v, int x0, int x1, int y0, int y1, float p) {
+    for (int y = y0; y <= y1; ++y)
+      for (int x = x0; x <= x1; ++x) v[size_t(y) * w + x] = p;
+  };
+  fill(m, 0, 5, 1, 3, 0.9f);    // large: 6 x 3 cells
+  fill(m, 8, 9, 1, 2, 0.8f);    // its fragment
+  fill(m, 13, 14, 1, 2, 0.9f);  // small: 2 x 2 cells
+  fill(m, 17, 18, 1, 2, 0.8f);  // its neighbour
+  std::vector<float> wider = m;
+  fill(wider, 6, 7, 2, 2, 0.4f);    // a weak bridge from the large piece to its fragment
+  fill(wider, 15, 16, 1, 1, 0.4f);  // and one from the small piece to its neighbour
+  const auto comps = pipeline::components(m, w, h, 0.5f, 0.25f);
+  ASSERT_EQ(comps.size(), 4u);
+  std::vector<float> map = m;
+  const auto out = pipeline::grow_large_components(comps, map, wider, w, h, 0.5f, 0.25f, 5);
+  ASSERT_EQ(out.size(), 3u);
+  EXPECT_EQ(out[0].pixels, 18 + 2 + 4);  // the large piece, the bridge and the fragment
+  EXPECT_EQ(out[0].x0, 0);
+  EXPECT_EQ(out[0].x1, 9);
+  EXPECT_NEAR(out[0].mean, 0.9, 1e-6);  // the large piece's own score
+  EXPECT_EQ(out[1].pixels, 4);
+  EXPECT_EQ(out[2].pixels, 4);
+  EXPECT_EQ(out[1].x1 - out[1].x0 + out[2].x1 - out[2].x0, 2);  // the small ones unjoined
+  EXPECT_FLOAT_EQ(map[size_t(2) * w + 6], 0.4f);   // the grown cells take the wider map's values ...
+  EXPECT_FLOAT_EQ(map[size_t(1) * w + 15], 0.0f);  // ... the small ones' bridge does not
+  // A bar above every component's side grows none; a wider map of another size is refused.
+  std::vector<float> untouched = m;
+  const auto none = pipeline::grow_large_components(comps, untouched, wider, w, h, 0.5f, 0.25f, 7);
+  ASSERT_EQ(none.size(), 4u);
+  for (size_t k = 0; k < none.size(); ++k) EXPECT_EQ(none[k].pixels, comps[k].pixels);
+  EXPECT_EQ(untouched, m);
+  EXPECT_THROW(pipeline::grow_large_components(comps, untouched, std::vector<float>(3, 1.0f), w, h, 0.5f, 0.25f, 5),
+               std::invalid_argument);
+}
+
 // The second stage-1 pass's map is brought to the first's size by this: pixel centres
 // aligned (a 2x upsample puts each source value at 0.25 / 0.75 between its neighbours),
 // edges clamped, a constant map stays constant.
@@ -743,6 +786,7 @@ TEST_F(PipelineTest, Stage1ScaleIsTheWholeImageForRgbAndHalfWithDepth) {
   EXPECT_EQ(o.stage1_second_scale_for(false), 0.5);  // RGB: a second pass at half, fused in
   EXPECT_EQ(o.stage1_second_scale_for(true), 0.0);   // RGB-D: the half-size pass alone
   EXPECT_EQ(o.stage1_third_scale_for(false), 0.0);  // no third pass unless asked for
+  EXPECT_EQ(o.stage1_third_grows_from, 0.0);         // and then fused in as the second
   o.stage1_third_scale = -1;                         // auto: RGB at a quarter, none with depth
   EXPECT_EQ(o.stage1_third_scale_for(false), 0.25);
   EXPECT_EQ(o.stage1_third_scale_for(true), 0.0);
@@ -808,6 +852,38 @@ TEST_F(PipelineTest, SecondStage1PassFusesIntoTheFirstsMap) {
     third_differs = std::max(third_differs, double(std::abs(tmean.mask[i] - fmean.mask[i])));
   }
   EXPECT_GT(third_differs, 0.01) << "the quarter-size pass should move the mean somewhere";
+  // A third pass (at 0.75) that only grows large components keeps the two passes' map for
+  // seeding and the three's maximum aside to grow through: every cell lies between the two.
+  {
+    pipeline::EstimatorOptions o;
+    o.stage1_scale = 1.0, o.stage1_second_scale = 0.5, o.stage1_third_scale = 0.75;
+    const auto t75 = pipeline::Estimator(nets, o).estimate(rgb, K, nullptr, obj);  // fused in: the three maps' maximum
+    o.stage1_third_grows_from = 1;
+    const auto grows = pipeline::Estimator(nets, o).estimate(rgb, K, nullptr, obj);
+    ASSERT_EQ(grows.grow_mask.size(), whole.mask.size());
+    ASSERT_EQ(grows.mask.size(), whole.mask.size());
+    for (size_t i = 0; i < whole.mask.size(); ++i) {
+      ASSERT_NEAR(grows.grow_mask[i], t75.mask[i], 1e-5) << i;
+      ASSERT_GE(grows.mask[i], fmax.mask[i] - 1e-5f) << i;
+      ASSERT_LE(grows.mask[i], grows.grow_mask[i] + 1e-5f) << i;
+    }
+    EXPECT_TRUE(fmax.grow_mask.empty() && t75.grow_mask.empty());
+    // A bar above every component's side grows none: the map is the two passes' alone, though
+    // the third pass raises the maximum somewhere.
+    o.stage1_third_grows_from = pipeline::EstimatorOptions::kStage1ThirdGrowsFromMax;
+    const auto none = pipeline::Estimator(nets, o).estimate(rgb, K, nullptr, obj);
+    ASSERT_EQ(none.mask.size(), fmax.mask.size());
+    double raised = 0;
+    for (size_t i = 0; i < fmax.mask.size(); ++i) {
+      ASSERT_NEAR(none.mask[i], fmax.mask[i], 1e-6) << i;
+      raised = std::max(raised, double(t75.mask[i] - fmax.mask[i]));
+    }
+    EXPECT_GT(raised, 0.01) << "the third pass should raise the maximum somewhere";
+    o.stage1_third_grows_from = 1, o.stage1_fuse = F::Mean;  // the grown cells take the maximum, so only max fusion has them
+    EXPECT_THROW(pipeline::Estimator(nets, o), std::invalid_argument);
+    o.stage1_fuse = F::Max, o.stage1_third_grows_from = -1;
+    EXPECT_THROW(pipeline::Estimator(nets, o), std::invalid_argument);
+  }
   // Frame: an instance's box is that of the first pass's pixels (above the grow threshold)
   // of its component, unless they are too few.
   const pipeline::EstimatorOptions d;

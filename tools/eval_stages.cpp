@@ -173,7 +173,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
     m.views = a.views, m.inplane = a.inplane, m.query_rotations = a.query_rotations, m.refine_view = a.refine_view;
     m.reframe = a.reframe;
     m.mask_grow = a.mask_grow, m.stage1_scale = a.stage1_scale, m.stage1_second_scale = a.stage1_second_scale;
-    m.stage1_third_scale = a.stage1_third_scale, m.stage1_fuse = a.stage1_fuse;
+    m.stage1_third_scale = a.stage1_third_scale, m.stage1_fuse = a.stage1_fuse, m.stage1_third_grows_from = a.stage1_third_grows_from;
     check_model_args(m);
   }
   const fs::path root(a.dataset);
@@ -317,6 +317,7 @@ int cmd_eval_stages(const EvalStagesArgs& a) {
     as_run.stage1_scale = a.stage1_scale;
     as_run.stage1_second_scale = a.stage1_second_scale;
     as_run.stage1_third_scale = a.stage1_third_scale;
+    as_run.stage1_third_grows_from = a.stage1_third_grows_from;
     as_run.stage1_fuse = stage1_fuse(a.stage1_fuse);
     as_run.cells_masked = !a.cells_unmasked;
     as_run.view_refine_rounds = a.refine_view;

@@ -23,6 +23,7 @@ struct EvalStagesArgs {
   double stage1_scale = 0;      // the estimator's --stage1-scale (0: auto)
   double stage1_second_scale = pipeline::EstimatorOptions{}.stage1_second_scale;  // the estimator's --stage1-second-scale
   double stage1_third_scale = pipeline::EstimatorOptions{}.stage1_third_scale;  // the estimator's --stage1-third-scale
+  double stage1_third_grows_from = pipeline::EstimatorOptions{}.stage1_third_grows_from;  // the estimator's --stage1-third-grows-from
   std::string stage1_fuse = "max";  // the estimator's --stage1-fuse
   bool cells_unmasked = false;  // the estimator's --cells-unmasked
   std::string cells_head = "none";     // the estimator's --cells-head

@@ -54,6 +54,10 @@ void check_model_args(const ModelArgs& m, bool with_depth) {
                                 std::string(with_depth ? "with depth " : "") + "there is none (give stage1_second_scale; by default " +
                                 "only RGB with a first pass over half the image has one)");
   stage1_fuse(m.stage1_fuse);  // throws on a name outside its choices
+  pipeline::check_stage1_third_grows_from(estimator_options(m));
+  if (m.stage1_third_grows_from > 0 && estimator_options(m).stage1_third_scale_for(with_depth) <= 0)
+    throw std::invalid_argument("stage1_third_grows_from " + std::to_string(m.stage1_third_grows_from) + " needs a third stage-1 pass, and " +
+                                std::string(with_depth ? "with depth " : "") + "there is none (give stage1_third_scale)");
   if (m.cells_input < 64 || m.cells_input > 512 || m.cells_input % 8)
     throw std::invalid_argument("cells_input must be a multiple of 8 in [64, 512] (8 x 8 cells of a stride-8 map), not " +
                                 std::to_string(m.cells_input));
@@ -145,6 +149,7 @@ pipeline::EstimatorOptions estimator_options(const ModelArgs& m) {
   o.stage1_scale = m.stage1_scale;
   o.stage1_second_scale = m.stage1_second_scale;
   o.stage1_third_scale = m.stage1_third_scale;
+  o.stage1_third_grows_from = m.stage1_third_grows_from;
   o.stage1_fuse = stage1_fuse(m.stage1_fuse);
   o.crop_scales = m.crop_scales;
   o.rgb_silhouette = m.rgb_verify == "silhouette";

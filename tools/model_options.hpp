@@ -37,6 +37,7 @@ struct ModelArgs {
   double stage1_scale = 0;         // stage-1 input size relative to the image, 0: auto (EstimatorOptions::stage1_scale)
   double stage1_second_scale = pipeline::EstimatorOptions{}.stage1_second_scale;  // a second stage-1 pass fused in, -1: auto, 0: none (EstimatorOptions::stage1_second_scale)
   double stage1_third_scale = pipeline::EstimatorOptions{}.stage1_third_scale;  // a third stage-1 pass, -1: auto, 0: none (EstimatorOptions::stage1_third_scale)
+  double stage1_third_grows_from = pipeline::EstimatorOptions{}.stage1_third_grows_from;  // image px; 0: off (EstimatorOptions::stage1_third_grows_from)
   std::string stage1_fuse = "max";  // max | mean | grow (EstimatorOptions::Stage1Fuse)
   std::vector<double> crop_scales{1.0};  // stage-2 crop sizes tried (EstimatorOptions::crop_scales)
   std::string align = "final";  // the untrained matcher's alignment scores: plain cosines | centred (PretrainedMatchOptions::align_centred) | final (EstimatorOptions::rgb_final_centred)

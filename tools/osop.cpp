@@ -269,9 +269,14 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
                 "first's (-1: auto, 0.5 for RGB when the first pass is larger, none with depth; 0: none)")
       ->check(CLI::Range(-1.0, 1.0))->capture_default_str();
   c->add_option("--stage1-third-scale", m.stage1_third_scale, "a third stage-1 pass at this input size (with a second pass), fused "
-                "in as the second is (-1: auto, half the second's for RGB, none with depth; 0: none; an option that gained on held-out renders "
-                "and lost on real LM-O photos, docs/results.md session 22)")
+                "in as the second is or growing the large components (--stage1-third-grows-from) (-1: auto, half the second's for RGB, none "
+                "with depth; 0: none; an option that gained on held-out renders and lost on real LM-O photos, docs/results.md sessions 22, 34)")
       ->check(CLI::Range(-1.0, 1.0))->capture_default_str();
+  c->add_option("--stage1-third-grows-from", m.stage1_third_grows_from, "with a third pass: it only grows the stage-1 components of "
+                "the first two passes whose box's larger side is at least this many pixels of the first pass's input, into the three "
+                "passes' map (0: off, the third fused in as the second; needs --stage1-fuse max; 0.75 and 80: held-out renders gained, "
+                "real LM-O photos lost, docs/results.md session 34)")
+      ->check(CLI::Range(0.0, osop::pipeline::EstimatorOptions::kStage1ThirdGrowsFromMax))->capture_default_str();
   c->add_option("--stage1-fuse", m.stage1_fuse, "how the two stage-1 passes' maps are fused: max, mean, grow (max, instances "
                 "started by the first pass only) or frame (max, instances framed by the first pass)")
       ->check(CLI::IsMember({"max", "mean", "grow", "frame"}))->capture_default_str();
@@ -342,6 +347,8 @@ Command add_eval_stages(CLI::App& app) {
   c->add_option("--stage1-scale", a->stage1_scale, "as estimate's --stage1-scale")->check(CLI::Range(0.0, 1.0))->capture_default_str();
   c->add_option("--stage1-second-scale", a->stage1_second_scale, "as estimate's --stage1-second-scale")->check(CLI::Range(-1.0, 1.0))->capture_default_str();
   c->add_option("--stage1-third-scale", a->stage1_third_scale, "as estimate's --stage1-third-scale")->check(CLI::Range(-1.0, 1.0))->capture_default_str();
+  c->add_option("--stage1-third-grows-from", a->stage1_third_grows_from, "as estimate's --stage1-third-grows-from")
+      ->check(CLI::Range(0.0, osop::pipeline::EstimatorOptions::kStage1ThirdGrowsFromMax))->capture_default_str();
   c->add_option("--stage1-fuse", a->stage1_fuse, "as estimate's --stage1-fuse")->check(CLI::IsMember({"max", "mean", "grow", "frame"}))->capture_default_str();
   c->add_option("--framing", a->framing, "template framing: bbox (as the estimator crops) or sphere")
       ->check(CLI::IsMember({"bbox", "sphere"}))->capture_default_str();

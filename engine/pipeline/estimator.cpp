@@ -319,6 +319,17 @@ void check_merge_gap(double g) { check_auto_or_within("merge_gap", g, EstimatorO
 
 void check_complete_window(double w) { check_auto_or_within("complete_window", w, EstimatorOptions::kCompleteWindowMax); }
 
+void check_stage1_third_grows_from(const EstimatorOptions& o) {
+  const double px = o.stage1_third_grows_from;
+  if (!(px >= 0 && px <= EstimatorOptions::kStage1ThirdGrowsFromMax)) {
+    char msg[112];
+    std::snprintf(msg, sizeof msg, "stage1_third_grows_from must be in [0, %g] pixels, not %g", EstimatorOptions::kStage1ThirdGrowsFromMax, px);
+    throw std::invalid_argument(msg);
+  }
+  if (px > 0 && o.stage1_fuse != EstimatorOptions::Stage1Fuse::Max)
+    throw std::invalid_argument("stage1_third_grows_from needs stage1_fuse max (the grown cells take the passes' maximum)");
+}
+
 double instance_score(const EstimatorOptions& o, double stage1_score, double fit, double colour, int stage1_rank, bool depth) {
   double s = stage1_score * fit * (o.colour_weight > 0 ? std::pow(colour, o.colour_weight) : 1.0);
   if (!depth && o.rgb_rank_exponent > 0) s /= std::pow(1.0 + std::max(0, stage1_rank), o.rgb_rank_exponent);
@@ -334,6 +345,7 @@ Estimator::Estimator(Networks& nets, EstimatorOptions o) : n_(nets), o_(o) {
   check_rgb_rank_exponent(o_.rgb_rank_exponent);
   check_merge_gap(o_.merge_gap);
   check_complete_window(o_.complete_window);
+  check_stage1_third_grows_from(o_);
 }
 
 // Share of the model's rendered pixels whose observed depth agrees within tol (RGB-D
@@ -474,6 +486,11 @@ void Estimator::run_stage1(const Image8& rgb, bool depth, const ObjectModel& obj
     int w2 = 0, h2 = 0;
     const std::vector<float> map = pass(more[k], &w2, &h2);
     const std::vector<float> up = resize_bilinear(map, w2, h2, res.mask_width, res.mask_height);
+    if (k == 1 && o_.stage1_third_grows_from > 0) {  // the third pass kept aside: it grows large components only
+      res.grow_mask.resize(res.mask.size());
+      for (size_t i = 0; i < res.mask.size(); ++i) res.grow_mask[i] = std::max(res.mask[i], up[i]);
+      continue;
+    }
     const float kept = float(k + 1) / float(k + 2);  // Mean: the running mean of the passes so far
     for (size_t i = 0; i < res.mask.size(); ++i)
       res.mask[i] = o_.stage1_fuse == F::Mean ? kept * res.mask[i] + (1 - kept) * up[i] : std::max(res.mask[i], up[i]);
@@ -774,8 +791,11 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
   Verifier verifier(n_, obj.mesh);
   int instances = 0;
   const bool seeded = o_.stage1_fuse == EstimatorOptions::Stage1Fuse::Grow && !res.first_pass_mask.empty();
-  const std::vector<Component> comps = components(res.mask, res.mask_width, res.mask_height, o_.mask_threshold, o_.mask_grow_threshold,
-                                                  seeded ? &res.first_pass_mask : nullptr);
+  std::vector<Component> comps = components(res.mask, res.mask_width, res.mask_height, o_.mask_threshold, o_.mask_grow_threshold,
+                                            seeded ? &res.first_pass_mask : nullptr);
+  if (!res.grow_mask.empty())
+    comps = grow_large_components(comps, res.mask, res.grow_mask, res.mask_width, res.mask_height, o_.mask_threshold, o_.mask_grow_threshold,
+                                  int(std::ceil(o_.stage1_third_grows_from)));  // the map's cells are the first pass's input pixels
   std::vector<bool> used(comps.size(), false);  // taken into an earlier instance's union (merge_gap)
   for (size_t ci = 0; ci < comps.size(); ++ci) {
     if (comps[ci].pixels < o_.min_instance_pixels || instances >= o_.max_instances) break;

@@ -67,18 +67,32 @@ struct EstimatorOptions {
     return stage1_second_scale >= 0 ? stage1_second_scale : depth || stage1_scale_for(depth) <= 0.5 ? 0.0 : 0.5;
   }
   // A third pass at this scale (only with a second pass), fused in as the second is (Mean:
-  // the mean of the three): the whole image and half of it still split objects over ~160 px
-  // across (held-out AR 0.09 at that size) and real ones such as a 190-px bottle into its cap
-  // and body; a quarter keeps them whole. -1: auto — half the second pass's scale for RGB
-  // (0.25), none with depth; 0: none (the default: held-out renders gained, real LM-O
-  // photos lost at every object size, docs/results.md, session 22). At 0.75 (a denser
-  // pyramid, not a smaller scale) held-out detection recall at best F1 rose 238 -> 263 of 841
-  // but the crowded set's AR fell 0.0756 -> 0.0711, so it is not the default either (session 33).
+  // the mean of the three) or only growing the large components (below): the whole image and
+  // half of it still split objects over ~160 px across (held-out AR 0.09 at that size) and
+  // real ones such as a 190-px bottle into its cap and body; a quarter keeps them whole. -1:
+  // auto — half the second pass's scale for RGB (0.25), none with depth; 0: none (the
+  // default: held-out renders gained, real LM-O photos lost at every object size,
+  // docs/results.md, session 22). At 0.75 (a denser pyramid, not a smaller scale) fused in,
+  // held-out detection recall at best F1 rose 238 -> 263 of 841 but the crowded set's AR
+  // fell 0.0756 -> 0.0711 (session 33); growing only, see stage1_third_grows_from.
   double stage1_third_scale = 0;
   double stage1_third_scale_for(bool depth) const {
     const double second = stage1_second_scale_for(depth);
     return second <= 0 ? 0.0 : stage1_third_scale >= 0 ? stage1_third_scale : depth ? 0.0 : 0.5 * second;
   }
+  // With a third pass and max fusion, > 0: the third pass neither starts nor adds instances;
+  // it only grows the components of the first two passes' map whose box's larger side is at
+  // least this many pixels of the first pass's input (its map's cells; the image's up to 640
+  // a side: grow_large_components in image_ops.hpp). The whole-image pass splits objects
+  // larger than stage 1's training targets (at most 80 px) into fragments the 0.75 pass
+  // joins, while growing every component joins small objects to their neighbours (held-out
+  // crowded renders: a 19-px dice placed too near; session 33). 0: off (the default), the
+  // third pass fused in as the second. At 0.75 and 80 (80: the largest training target,
+  // fixed before any run) held-out renders gained (pooled AR 0.1352 -> 0.1366, recall at
+  // best F1 390 -> 418 of 1,317) but real LM-O photos lost a little on both (AR 0.1596 ->
+  // 0.1592, recall at best F1 163 -> 160 of 365; docs/results.md, session 34).
+  double stage1_third_grows_from = 0;
+  static constexpr double kStage1ThirdGrowsFromMax = 4096;  // accepted: [0, this]
   enum class Stage1Fuse { Max, Mean, Grow, Frame } stage1_fuse = Stage1Fuse::Max;
   float mask_threshold = 0.5f;
   // An instance's extent: the connected pixels above this around its pixels above
@@ -306,6 +320,10 @@ struct EstimateResult {
   // The first pass's map where the fusion uses it (Grow: instances start there; Frame: it
   // frames them), else empty.
   std::vector<float> first_pass_mask;
+  // With stage1_third_grows_from: the first two passes' map with the third's fused in (max),
+  // which the large components grew through (mask holds the two passes' map and the grown
+  // cells), else empty.
+  std::vector<float> grow_mask;
   std::vector<std::pair<std::string, double>> stage1_layers_ms;  // with options.profile
 };
 
@@ -460,6 +478,9 @@ void check_rgb_rank_exponent(double e);
 void check_merge_gap(double g);
 // Throws std::invalid_argument unless w is -1 (auto) or lies in [0, EstimatorOptions::kCompleteWindowMax].
 void check_complete_window(double w);
+// Throws std::invalid_argument unless o.stage1_third_grows_from lies in [0,
+// EstimatorOptions::kStage1ThirdGrowsFromMax], and is 0 unless stage1_fuse is Max.
+void check_stage1_third_grows_from(const EstimatorOptions& o);
 
 // An instance's score: its stage-1 component's mean probability times its fit (the
 // verification's, the template pose's similarity, or the inlier share), times its colour

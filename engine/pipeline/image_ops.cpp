@@ -174,6 +174,38 @@ std::vector<Component> components(const std::vector<float>& map, int w, int h, f
   return out;
 }
 
+std::vector<Component> grow_large_components(const std::vector<Component>& comps, std::vector<float>& map, const std::vector<float>& wider,
+                                             int w, int h, float threshold, float grow, int min_side) {
+  if (wider.size() != map.size()) throw std::invalid_argument("grow_large_components: the wider map must have as many values as the map");
+  const std::vector<Component> whole = components(wider, w, h, threshold, grow, &map);
+  std::vector<int> owner(map.size(), -1);  // the component of `whole` each cell belongs to
+  for (size_t j = 0; j < whole.size(); ++j)
+    for (int i : whole[j].indices) owner[size_t(i)] = int(j);
+  // owner_of(c): the component of `whole` holding c (all of it: wider >= map keeps c's cells
+  // connected), found by its first cell (a seed, above threshold in map).
+  const auto owner_of = [&](const Component& c) { return c.indices.empty() ? -1 : owner[size_t(c.indices.front())]; };
+  std::vector<int> grower(whole.size(), -1);  // the component of comps grown into each, largest first
+  for (size_t k = 0; k < comps.size(); ++k) {
+    const Component& c = comps[k];
+    const int j = owner_of(c);
+    if (j >= 0 && grower[size_t(j)] < 0 && std::max(c.x1 - c.x0, c.y1 - c.y0) + 1 >= min_side) grower[size_t(j)] = int(k);
+  }
+  std::vector<Component> out;
+  for (size_t k = 0; k < comps.size(); ++k) {
+    const int j = owner_of(comps[k]);
+    if (j < 0 || grower[size_t(j)] < 0) {
+      out.push_back(comps[k]);  // small, and in no large component's growth
+    } else if (grower[size_t(j)] == int(k)) {
+      Component g = whole[size_t(j)];
+      g.mean = comps[k].mean;
+      for (int i : g.indices) map[size_t(i)] = std::max(map[size_t(i)], wider[size_t(i)]);
+      out.push_back(std::move(g));
+    }  // else taken in by a larger component's growth
+  }
+  std::stable_sort(out.begin(), out.end(), [](const Component& a, const Component& b) { return a.pixels > b.pixels; });
+  return out;
+}
+
 int box_gap(const Component& a, const Component& b) {
   const int dx = std::max({0, b.x0 - a.x1 - 1, a.x0 - b.x1 - 1}), dy = std::max({0, b.y0 - a.y1 - 1, a.y0 - b.y1 - 1});
   return std::max(dx, dy);

@@ -144,6 +144,10 @@ def test_bad_settings_raise_value_error(networks):
         osop.Estimator(networks, merge_gap=-0.5)
     with pytest.raises(ValueError, match="needs a second stage-1 pass"):
         osop.Estimator(networks, stage1_second_scale=0, stage1_third_scale=0.25)
+    with pytest.raises(ValueError, match="stage1_third_grows_from must be in"):
+        osop.Estimator(networks, stage1_third_scale=0.75, stage1_third_grows_from=-1)
+    with pytest.raises(ValueError, match="needs a third stage-1 pass"):
+        osop.Estimator(networks, stage1_third_grows_from=80)
 
 
 def test_icp_without_depth_is_refused(networks, small_object):
