@@ -774,6 +774,60 @@ std::vector<Estimator::Instance> Estimator::reframed_instances(const Instance& i
   return out;
 }
 
+std::vector<Component> Estimator::stage1_components(EstimateResult& res) const {
+  const bool seeded = o_.stage1_fuse == EstimatorOptions::Stage1Fuse::Grow && !res.first_pass_mask.empty();
+  std::vector<Component> comps = components(res.mask, res.mask_width, res.mask_height, o_.mask_threshold, o_.mask_grow_threshold,
+                                            seeded ? &res.first_pass_mask : nullptr);
+  if (!res.grow_mask.empty())
+    comps = grow_large_components(comps, res.mask, res.grow_mask, res.mask_width, res.mask_height, o_.mask_threshold, o_.mask_grow_threshold,
+                                  int(std::ceil(o_.stage1_third_grows_from)));  // the map's cells are the first pass's input pixels
+  return comps;
+}
+
+int Estimator::complete_component(Component& c, const Image8& rgb, bool depth, EstimateResult& res) const {
+  const double window = o_.complete_window_for(depth);
+  if (window <= 0) return 0;
+  const Stopwatch t;  // counts as stage 1
+  const float free_below = o_.grow_threshold();  // cells at or below it are no component's
+  ColourCompletion cc = o_.colour_completion;
+  cc.window = window;
+  Completed k = complete_by_colour(c, rgb, res.mask, res.mask_width, res.mask_height, free_below, cc);
+  // The joined cells take the seed threshold's value (above free_below, where hysteresis is
+  // off too): c's crop mask and the overlays show them, and no later completion takes them.
+  const float joined_value = std::max(o_.mask_threshold, std::nextafter(free_below, 1.0f));
+  for (size_t j = size_t(c.pixels); j < k.component.indices.size(); ++j) res.mask[size_t(k.component.indices[j])] = joined_value;
+  c = std::move(k.component);
+  res.times.stage1 += t.seconds();
+  return k.joined;
+}
+
+Estimate Estimator::finish_estimate(Solved& s, double fit, bool template_fit, const Intrinsics& K, const Image8& rgb, bool depth,
+                                    const ObjectModel& obj, Verifier& verifier, EstimateResult& res) {
+  Estimate best = std::move(s.fits.front().estimate);
+  Stopwatch t;  // the colours (the object's rendered on first use) count as stage 2
+  best.colour = colour_agreement(obj.colours(n_), region_colours(rgb, best.stage1_pixels, res.mask_width, res.mask_height));
+  res.times.stage2 += t.seconds();
+  best.score = instance_score(o_, best.stage1_score, fit, best.colour, best.stage1_rank, depth);
+  if (best.template_index >= 0) best.template_rgb = obj.bank_template(n_, size_t(best.template_index)).rgb;  // for overlays
+  // The chosen template placed once more, on centred cosines: after every choice, so that
+  // reframing and ranking stay the plain alignment's (EstimatorOptions::rgb_final_centred).
+  if (template_fit && o_.rgb_final_centred && o_.rgb_pose == EstimatorOptions::RgbPose::Aligned && best.template_index >= 0) {
+    t.restart();
+    const pose::PoseResult r = place_template(obj.bank_template(n_, size_t(best.template_index)), best, s.instance.patch, K, nullptr, true);
+    if (r.ok) best.pose = r.pose;
+    res.times.stage4 += t.seconds();
+  }
+  if (template_fit && o_.view_refine_rounds > 0 && !s.query.empty() && best.template_index >= 0)
+    refine_view_of(best, s.query, s.instance.patch, K, obj, res);
+  if (template_fit) best.pose.t *= o_.rgb_distance_scale;  // last, so that reframing and view refinement see the pose as placed
+  t.restart();  // the outline's check of the final pose counts as stage 4
+  best.edge_fit = verifier.outline_fit(grads_, best.pose, K);
+  res.times.stage4 += t.seconds();
+  const std::array<int, 4> pb = pose_box(obj.mesh, best.pose, K, rgb.width, rgb.height);
+  std::copy(pb.begin(), pb.end(), best.pose_bbox);
+  return best;
+}
+
 EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const std::vector<float>* depth, const ObjectModel& obj) {
   const Stopwatch t_start;
   const int W = rgb.width, H = rgb.height;
@@ -790,32 +844,14 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
 
   Verifier verifier(n_, obj.mesh);
   int instances = 0;
-  const bool seeded = o_.stage1_fuse == EstimatorOptions::Stage1Fuse::Grow && !res.first_pass_mask.empty();
-  std::vector<Component> comps = components(res.mask, res.mask_width, res.mask_height, o_.mask_threshold, o_.mask_grow_threshold,
-                                            seeded ? &res.first_pass_mask : nullptr);
-  if (!res.grow_mask.empty())
-    comps = grow_large_components(comps, res.mask, res.grow_mask, res.mask_width, res.mask_height, o_.mask_threshold, o_.mask_grow_threshold,
-                                  int(std::ceil(o_.stage1_third_grows_from)));  // the map's cells are the first pass's input pixels
+  const std::vector<Component> comps = stage1_components(res);
   std::vector<bool> used(comps.size(), false);  // taken into an earlier instance's union (merge_gap)
   for (size_t ci = 0; ci < comps.size(); ++ci) {
     if (comps[ci].pixels < o_.min_instance_pixels || instances >= o_.max_instances) break;
     if (used[ci]) continue;
     ++instances;
     Component c = comps[ci];
-    int completed = 0;  // cells the colour completion joined to c
-    if (const double window = o_.complete_window_for(depth != nullptr); window > 0) {
-      t.restart();  // counts as stage 1
-      const float free_below = o_.grow_threshold();  // cells at or below it are no component's
-      ColourCompletion cc = o_.colour_completion;
-      cc.window = window;
-      Completed k = complete_by_colour(c, rgb, res.mask, res.mask_width, res.mask_height, free_below, cc);
-      // The joined cells take the seed threshold's value (above free_below, where hysteresis is
-      // off too): c's crop mask and the overlays show them, and no later completion takes them.
-      const float joined_value = std::max(o_.mask_threshold, std::nextafter(free_below, 1.0f));
-      for (size_t j = size_t(c.pixels); j < k.component.indices.size(); ++j) res.mask[size_t(k.component.indices[j])] = joined_value;
-      c = std::move(k.component), completed = k.joined;
-      res.times.stage1 += t.seconds();
-    }
+    const int completed = complete_component(c, rgb, depth != nullptr, res);  // cells the colour completion joined to c
     t.restart();  // cutting the crops counts as stage 2
     const std::vector<double> scales = o_.crop_scales.empty() ? std::vector<double>{1.0} : o_.crop_scales;
     const auto crops_of = [&](const Component& comp) {  // stage 2 on the crop (enlarged, turned) whose best template matches best
@@ -883,30 +919,8 @@ EstimateResult Estimator::estimate(const Image8& rgb, const Intrinsics& K, const
       if (!better(r, s)) break;
       s = std::move(r);
     }
-    Estimate& best = s->fits.front().estimate;
-    t.restart();  // the colours (the object's rendered on first use) count as stage 2
-    best.colour = colour_agreement(obj.colours(n_), region_colours(rgb, best.stage1_pixels, res.mask_width, res.mask_height));
-    res.times.stage2 += t.seconds();
     const double fit = s->fits.front().edge_free ? *s->fits.front().edge_free : fit_of(*s);
-    best.score = instance_score(o_, best.stage1_score, fit, best.colour, best.stage1_rank, depth != nullptr);
-    if (best.template_index >= 0) best.template_rgb = obj.bank_template(n_, size_t(best.template_index)).rgb;  // for overlays
-    // The chosen template placed once more, on centred cosines: after every choice, so that
-    // reframing and ranking stay the plain alignment's (EstimatorOptions::rgb_final_centred).
-    if (template_fit && o_.rgb_final_centred && o_.rgb_pose == EstimatorOptions::RgbPose::Aligned && best.template_index >= 0) {
-      t.restart();
-      const pose::PoseResult r = place_template(obj.bank_template(n_, size_t(best.template_index)), best, s->instance.patch, K, nullptr, true);
-      if (r.ok) best.pose = r.pose;
-      res.times.stage4 += t.seconds();
-    }
-    if (template_fit && o_.view_refine_rounds > 0 && !s->query.empty() && best.template_index >= 0)
-      refine_view_of(best, s->query, s->instance.patch, K, obj, res);
-    if (template_fit) best.pose.t *= o_.rgb_distance_scale;  // last, so that reframing and view refinement see the pose as placed
-    t.restart();  // the outline's check of the final pose counts as stage 4
-    best.edge_fit = verifier.outline_fit(grads_, best.pose, K);
-    res.times.stage4 += t.seconds();
-    const std::array<int, 4> pb = pose_box(obj.mesh, best.pose, K, W, H);
-    std::copy(pb.begin(), pb.end(), best.pose_bbox);
-    res.estimates.push_back(std::move(best));
+    res.estimates.push_back(finish_estimate(*s, fit, template_fit, K, rgb, depth != nullptr, obj, verifier, res));
   }
   std::sort(res.estimates.begin(), res.estimates.end(), [](const Estimate& a, const Estimate& b) { return a.score > b.score; });
   res.times.total = t_start.seconds();

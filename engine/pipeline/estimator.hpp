@@ -388,6 +388,13 @@ class Estimator {
   nets::Levels patch_levels(const Image8& patch, double* gpu_ms);  // the patch's backbone features (stage 3's), as match_templates records them
   Instance crop_instance(const Component& c, const Image8& rgb, const EstimateResult& res, double enlarge = 1.0, double angle = 0.0) const;
   Component first_pass_part(const Component& c, const EstimateResult& res) const;
+  // Stage 1's instances: the components of res.mask, largest first (seeded by the first
+  // pass's map for Stage1Fuse::Grow; the large ones grown through res.grow_mask with
+  // stage1_third_grows_from, their cells marked in res.mask).
+  std::vector<Component> stage1_components(EstimateResult& res) const;
+  // complete_window (auto by depth): c completed by colour, the joined cells marked in
+  // res.mask; returns how many joined (0 where completion is off).
+  int complete_component(Component& c, const Image8& rgb, bool depth, EstimateResult& res) const;
   // Stages 3-4 for template `ti`: the matches, then PnP (RGB) or Kabsch (RGB-D) and the
   // score hypotheses are ranked by; nothing when no pose is found.
   std::optional<Fit> solve(const Estimate& base, const Image8& patch, const nets::Levels& levels, int ti, const std::vector<float>& sim, bool verify,
@@ -405,6 +412,12 @@ class Estimator {
   struct Solved;
   std::optional<Solved> solve_instance(std::vector<Instance> candidates, const Intrinsics& K, int width, int height,
                                        const std::vector<float>* depth, const ObjectModel& obj, Verifier& verifier, EstimateResult& res);
+  // The instance's estimate from its chosen fit: its colour agreement, its score (from `fit`,
+  // the fit its pose was chosen by), its template for overlays, the RGB template pose placed
+  // once more on centred cosines, refined off the grid and scaled in distance, then its
+  // outline fit and pose box.
+  Estimate finish_estimate(Solved& s, double fit, bool template_fit, const Intrinsics& K, const Image8& rgb, bool depth, const ObjectModel& obj,
+                           Verifier& verifier, EstimateResult& res);
   // reframe_rounds: instance `in`'s crops (each query angle) framed where `pose` puts the
   // model, as the bank frames its templates; empty where there is no such frame in the image.
   std::vector<Instance> reframed_instances(const Instance& in, const Pose& pose, const Intrinsics& K, const Image8& rgb,
