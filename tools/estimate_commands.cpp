@@ -253,8 +253,8 @@ int cmd_run_bop(const RunBopArgs& a) {
                 (a.m.stage1_grid != ModelArgs{}.stage1_grid ? "\nstage1_grid=" + a.m.stage1_grid : "") + "\nmask_grow=" + std::to_string(a.m.mask_grow) +
                 "\nstage1_scale=" + std::to_string(a.m.stage1_scale) +
                 "\nstage1_second=" + std::to_string(a.m.stage1_second_scale) + " " + a.m.stage1_fuse +
-                (a.m.stage1_third_scale != 0 ? "\nstage1_third=" + std::to_string(a.m.stage1_third_scale) : "") +
-                (a.m.stage1_third_grows_from != 0 ? " grows_from=" + std::to_string(a.m.stage1_third_grows_from) : "") +
+                (a.m.stage1_third_scale != 0 ? "\nstage1_third=" + std::to_string(a.m.stage1_third_scale) +
+                 (a.m.stage1_third_grows_from != 0 ? " grows_from=" + std::to_string(a.m.stage1_third_grows_from) : "") : "") +
                 (a.m.max_instances != ModelArgs{}.max_instances ? "\nmax_instances=" + std::to_string(a.m.max_instances) : "") +
                 (a.m.mask_threshold != ModelArgs{}.mask_threshold ? "\nmask_threshold=" + std::to_string(a.m.mask_threshold) : "") + (a.from_source ? "\nmodels=source " + a.source_units : "") +
                 (a.m.refine_view ? "\nrefine_view=" + std::to_string(a.m.refine_view) : "") +

@@ -54,8 +54,9 @@ void check_model_args(const ModelArgs& m, bool with_depth) {
                                 std::string(with_depth ? "with depth " : "") + "there is none (give stage1_second_scale; by default " +
                                 "only RGB with a first pass over half the image has one)");
   stage1_fuse(m.stage1_fuse);  // throws on a name outside its choices
-  pipeline::check_stage1_third_grows_from(estimator_options(m));
-  if (m.stage1_third_grows_from > 0 && estimator_options(m).stage1_third_scale_for(with_depth) <= 0)
+  const pipeline::EstimatorOptions eo = estimator_options(m);
+  pipeline::check_stage1_third_grows_from(eo);
+  if (m.stage1_third_grows_from > 0 && eo.stage1_third_scale_for(with_depth) <= 0)
     throw std::invalid_argument("stage1_third_grows_from " + std::to_string(m.stage1_third_grows_from) + " needs a third stage-1 pass, and " +
                                 std::string(with_depth ? "with depth " : "") + "there is none (give stage1_third_scale)");
   if (m.cells_input < 64 || m.cells_input > 512 || m.cells_input % 8)

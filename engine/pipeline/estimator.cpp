@@ -296,15 +296,15 @@ void check_rgb_distance_scale(double k) {
                                 std::to_string(EstimatorOptions::kRgbDistanceScaleMax) + "], not " + std::to_string(k));
 }
 
-void check_rgb_rank_exponent(double e) {
-  if (!(e >= 0 && e <= EstimatorOptions::kRgbRankExponentMax)) {
-    char msg[96];
-    std::snprintf(msg, sizeof msg, "rgb_rank_exponent must be in [0, %g], not %g", EstimatorOptions::kRgbRankExponentMax, e);
+namespace {
+// A setting that lies in [0, max] (NaN does not).
+void check_within(const char* name, double v, double max) {
+  if (!(v >= 0 && v <= max)) {
+    char msg[112];
+    std::snprintf(msg, sizeof msg, "%s must be in [0, %g], not %g", name, max, v);
     throw std::invalid_argument(msg);
   }
 }
-
-namespace {
 // A setting that is -1 (auto) or lies in [0, max].
 void check_auto_or_within(const char* name, double v, double max) {
   if (!(v == -1 || (v >= 0 && v <= max))) {
@@ -315,18 +315,16 @@ void check_auto_or_within(const char* name, double v, double max) {
 }
 }  // namespace
 
+void check_rgb_rank_exponent(double e) { check_within("rgb_rank_exponent", e, EstimatorOptions::kRgbRankExponentMax); }
+
+
 void check_merge_gap(double g) { check_auto_or_within("merge_gap", g, EstimatorOptions::kMergeGapMax); }
 
 void check_complete_window(double w) { check_auto_or_within("complete_window", w, EstimatorOptions::kCompleteWindowMax); }
 
 void check_stage1_third_grows_from(const EstimatorOptions& o) {
-  const double px = o.stage1_third_grows_from;
-  if (!(px >= 0 && px <= EstimatorOptions::kStage1ThirdGrowsFromMax)) {
-    char msg[112];
-    std::snprintf(msg, sizeof msg, "stage1_third_grows_from must be in [0, %g] pixels, not %g", EstimatorOptions::kStage1ThirdGrowsFromMax, px);
-    throw std::invalid_argument(msg);
-  }
-  if (px > 0 && o.stage1_fuse != EstimatorOptions::Stage1Fuse::Max)
+  check_within("stage1_third_grows_from", o.stage1_third_grows_from, EstimatorOptions::kStage1ThirdGrowsFromMax);
+  if (o.stage1_third_grows_from > 0 && o.stage1_fuse != EstimatorOptions::Stage1Fuse::Max)
     throw std::invalid_argument("stage1_third_grows_from needs stage1_fuse max (the grown cells take the passes' maximum)");
 }
 

@@ -84,10 +84,10 @@ std::vector<Component> components(const std::vector<float>& map, int w, int h, f
 // whose box's larger side is at least min_side cells is replaced by the component of `wider`
 // (map with one more stage-1 pass fused in, >= map everywhere) that holds it, seeded where
 // map is above threshold and grown as components() grows: a large object that map splits
-// into fragments, whole. A grown component keeps its
-// seed's mean (map's score), its cells take wider's values in map, and the components its
-// growth takes in are dropped. Smaller components are kept as they are: growing them joins a
-// small object to its neighbours. Largest first.
+// into fragments, whole. A grown component keeps its seed's mean (map's score), its cells
+// take wider's values in map, and the components its growth takes in are dropped. Smaller
+// components are kept as they are: growing them joins a small object to its neighbours.
+// Returns them largest first.
 std::vector<Component> grow_large_components(const std::vector<Component>& comps, std::vector<float>& map, const std::vector<float>& wider,
                                              int w, int h, float threshold, float grow, int min_side);
 
