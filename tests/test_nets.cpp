@@ -144,7 +144,9 @@ TEST_F(NetsTest, PretrainedStage1MatchesTrainer) {
   const std::string mp = path_from("OSOP_MNV2_WEIGHTS", OSOP_ASSETS "/pretrained/mobilenet_v2_imagenet.safetensors");
   ASSERT_TRUE(std::filesystem::exists(pp)) << "missing parity pair " << pp;
   const nn::WeightFile p = nn::WeightFile::load(pp);
-  const nets::MobileNetV2 mnv2(ctx(), sched(), nn::WeightFile::load(mp));
+  // Stage 1's extractor: the pretrained one with the weights' tuned blocks, if any (the
+  // random-init pair perturbs blocks 10-12, so the merge is checked too).
+  const nets::MobileNetV2 mnv2(ctx(), sched(), nets::stage1_extractor_weights(nn::WeightFile::load(mp), weights));
   const int T = nets::kTemplateSize, S = 128, N = nets::kStage1Templates;
   const std::vector<int> taps(nets::kMobileNetV2LevelBlock.begin(), nets::kMobileNetV2LevelBlock.end());
   nn::Arena arena(ctx());
@@ -208,6 +210,44 @@ TEST_F(NetsTest, MissingOrMisshapenTensorIsNamed) {
   } catch (const nn::WeightError& e) {
     EXPECT_NE(std::string(e.what()).find("stage1.dec0.weight"), std::string::npos) << e.what();
   }
+}
+
+// Stage 1's extractor (osop-train fit --tune-from-block): the weights' tuned tensors
+// ("pretrained.mnv2.*") replace the pretrained file's of the same name, the rest and the
+// metadata stay; a tuned tensor with no counterpart, or another shape, is refused by name.
+TEST(TunedExtractor, TunedTensorsReplaceThePretrainedOnes) {
+  nn::WeightFile pretrained, weights;
+  pretrained.put("mnv2.stem.weight", {2}, {1.f, 2.f});
+  pretrained.put("mnv2.block12.dw.bias", {3}, {3.f, 4.f, 5.f});
+  pretrained.metadata()["mnv2.dilated"] = "0";
+  weights.put("pretrained.stage1.dec0.bias", {1}, {7.f});  // stage 1's head: not an extractor tensor
+  EXPECT_FALSE(nets::has_tuned_extractor(weights));
+  const nn::WeightFile same = nets::stage1_extractor_weights(pretrained, weights);
+  EXPECT_EQ(same.tensors().size(), 2u);
+  EXPECT_EQ(same.get("mnv2.block12.dw.bias", {3}), (std::vector<float>{3.f, 4.f, 5.f}));
+
+  weights.put("pretrained.mnv2.block12.dw.bias", {3}, {-1.f, 0.5f, 9.f});
+  EXPECT_TRUE(nets::has_tuned_extractor(weights));
+  const nn::WeightFile tuned = nets::stage1_extractor_weights(pretrained, weights);
+  EXPECT_EQ(tuned.tensors().size(), 2u);
+  EXPECT_EQ(tuned.get("mnv2.block12.dw.bias", {3}), (std::vector<float>{-1.f, 0.5f, 9.f}));
+  EXPECT_EQ(tuned.get("mnv2.stem.weight", {2}), (std::vector<float>{1.f, 2.f}));
+  EXPECT_EQ(tuned.metadata().at("mnv2.dilated"), "0");
+
+  const auto refused = [&](const nn::WeightFile& w, const std::string& name) {
+    try {
+      nets::stage1_extractor_weights(pretrained, w);
+      ADD_FAILURE() << "accepted " << name;
+    } catch (const nn::WeightError& e) {
+      EXPECT_NE(std::string(e.what()).find(name), std::string::npos) << e.what();
+    }
+  };
+  nn::WeightFile misshapen = weights;
+  misshapen.put("pretrained.mnv2.block12.dw.bias", {4}, {0.f, 0.f, 0.f, 0.f});
+  refused(misshapen, "pretrained.mnv2.block12.dw.bias");
+  nn::WeightFile unknown = weights;
+  unknown.put("pretrained.mnv2.block13.dw.bias", {3}, {0.f, 0.f, 0.f});
+  refused(unknown, "pretrained.mnv2.block13.dw.bias");
 }
 
 // The pretrained MobileNetV2: the engine (nets/mobilenet_v2) and the trainer's libtorch

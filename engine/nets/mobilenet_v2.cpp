@@ -127,6 +127,31 @@ nn::WeightFile import_mobilenet_v2(const tfl::Model& m, int blocks, std::vector<
   return w;
 }
 
+namespace {
+std::string tuned_prefix() { return std::string(kStage1PretrainedPrefix) + kMobileNetV2Prefix; }
+}  // namespace
+
+bool has_tuned_extractor(const nn::WeightFile& weights) {
+  const std::string p = tuned_prefix();
+  const auto it = weights.tensors().lower_bound(p);
+  return it != weights.tensors().end() && it->first.rfind(p, 0) == 0;
+}
+
+nn::WeightFile stage1_extractor_weights(const nn::WeightFile& pretrained, const nn::WeightFile& weights) {
+  nn::WeightFile out = pretrained;
+  const std::string p = tuned_prefix();
+  for (auto it = weights.tensors().lower_bound(p); it != weights.tensors().end() && it->first.rfind(p, 0) == 0; ++it) {
+    const std::string name = it->first.substr(std::string(kStage1PretrainedPrefix).size());
+    const auto base = pretrained.tensors().find(name);
+    if (base == pretrained.tensors().end())
+      throw nn::WeightError("tuned extractor tensor '" + it->first + "' has no '" + name + "' in the pretrained extractor to replace");
+    if (base->second.shape != it->second.shape)
+      throw nn::WeightError("tuned extractor tensor '" + it->first + "' has another shape than the pretrained '" + name + "'");
+    out.put(name, it->second.shape, it->second.values, nn::Dtype::F32);
+  }
+  return out;
+}
+
 MobileNetV2::MobileNetV2(vk::Context& ctx, vk::Scheduler& sched, const nn::WeightFile& w) : ctx_(ctx) {
   const auto it = w.metadata().find("mnv2.dilated");
   dilated_ = it != w.metadata().end() && it->second == "1";

@@ -26,6 +26,15 @@ namespace osop::nets {
 // block_outputs (optional): the TFLite tensor holding each imported block's output.
 nn::WeightFile import_mobilenet_v2(const nn::tflite::Model& model, int blocks = 17, std::vector<int>* block_outputs = nullptr);
 
+// Stage 1's extractor: the pretrained network with the tensors that osop-train fine-tuned
+// for stage 1 (fit --tune-from-block; weights "<kStage1PretrainedPrefix>mnv2.*", e.g.
+// "pretrained.mnv2.block12.dw.weight") in place of its own. Stage 2's cells keep the
+// pretrained network. Throws WeightError naming a tuned tensor the pretrained file lacks
+// or whose shape differs.
+nn::WeightFile stage1_extractor_weights(const nn::WeightFile& pretrained, const nn::WeightFile& weights);
+// Whether `weights` holds any such tuned tensor.
+bool has_tuned_extractor(const nn::WeightFile& weights);
+
 class MobileNetV2 {
  public:
   // Every block present in `w` (at least one), as its metadata says (dilated or not).

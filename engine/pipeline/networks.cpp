@@ -86,9 +86,16 @@ Networks::Networks(vk::Context& c, vk::Scheduler& s, const std::string& path, co
     matcher = std::make_unique<nets::PretrainedMatcher>(c, s, cells->network());
     if (nets::CellHead::present(weights)) cell_head = std::make_unique<nets::CellHead>(weights, cells->channels());
   }
-  descriptor_hash = stage1.features() == nets::Stage1Features::Pretrained
-                        ? mix(pretrained_hash, /*the pretrained variant*/ 1)
-                        : hash_tensors(weights, {std::string(nets::kStage1BackbonePrefix) + "backbone."});
+  const bool tuned = stage1.features() == nets::Stage1Features::Pretrained && nets::has_tuned_extractor(weights);
+  if (tuned) stage1_extractor = std::make_unique<nets::MobileNetV2>(c, s, nets::stage1_extractor_weights(pretrained, weights));
+  // The untuned key is what it always was, so caches of the shipped weights stay valid.
+  const std::string tuned_prefix = std::string(nets::kStage1PretrainedPrefix) + nets::kMobileNetV2Prefix;
+  if (stage1.features() == nets::Stage1Features::Pretrained) {
+    descriptor_hash = mix(pretrained_hash, /*the pretrained variant*/ 1);
+    if (tuned) descriptor_hash = mix(descriptor_hash, hash_tensors(weights, {tuned_prefix}));
+  } else {
+    descriptor_hash = hash_tensors(weights, {std::string(nets::kStage1BackbonePrefix) + "backbone."});
+  }
 }
 
 nets::Levels Networks::features(vk::Recorder& rec, const Image8& rgb, const std::string& prefix, const nets::Backbone& net) {
@@ -102,7 +109,7 @@ nets::Levels Networks::stage1_levels(vk::Recorder& rec, const Image8& rgb, const
   const nn::Tensor& x = arena.tensor(prefix + "input", 3, rgb.height, rgb.width);
   nets::upload_chw(sched, nets::MobileNetV2::input_chw(rgb), x);
   const std::vector<int> taps(nets::kMobileNetV2LevelBlock.begin(), nets::kMobileNetV2LevelBlock.end());
-  const auto t = cells->network().record(rec, x, arena, taps, prefix + "mnv2.");
+  const auto t = (stage1_extractor ? *stage1_extractor : cells->network()).record(rec, x, arena, taps, prefix + "mnv2.");
   return {t[0], t[1], t[2]};
 }
 

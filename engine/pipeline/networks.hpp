@@ -47,6 +47,9 @@ struct Networks {
   // its network also gives stage 1's levels when stage 1 runs on pretrained features.
   std::unique_ptr<nets::PretrainedCells> cells;
   uint64_t cells_hash = 0;  // XXH3 of its weights: the bank's cell descriptors depend on nothing else
+  // Stage 1's own extractor when the weights fine-tuned some of its blocks
+  // (nets::stage1_extractor_weights); else stage 1 reads the cells' network.
+  std::unique_ptr<nets::MobileNetV2> stage1_extractor;
   // Stage 2's trained head on those cells (nets/cell_head.hpp), when the weights file has
   // one (osop-train stage2m) and the cells are there; ObjectOptions::cells_head applies it.
   std::unique_ptr<nets::CellHead> cell_head;

@@ -85,6 +85,11 @@ Stage1Impl::Stage1Impl(nets::Stage1Features f) : features(f) {
   if (f == nets::Stage1Features::Scratch) backbone = register_module("backbone", Backbone(nets::kStage1BackbonePrefix));
 }
 
+void Stage1Impl::own_extractor(std::shared_ptr<MobileNetV2Impl> copy) {
+  extractor = register_module("extractor", std::move(copy));
+  for (auto& p : extractor->parameters()) p.set_requires_grad(false);
+}
+
 std::vector<ConvBlock> Stage1Impl::blocks() const {
   std::vector<ConvBlock> b = corr;
   b.insert(b.end(), feat.begin(), feat.end());
@@ -261,6 +266,18 @@ std::vector<torch::Tensor> MobileNetV2Impl::forward(const torch::Tensor& x, cons
       if (taps[k] == b) out[k] = cur;
   }
   return out;
+}
+
+int MobileNetV2Impl::block_of(const std::string& parameter) {
+  if (parameter.rfind("block", 0) != 0) return -1;
+  return std::stoi(parameter.substr(5, parameter.find('_') - 5));
+}
+
+std::string MobileNetV2Impl::engine_name(const std::string& parameter) {
+  std::string name = parameter;  // loaded_conv turned the first '.' into '_'
+  const auto u = name.find('_');
+  if (u != std::string::npos) name[u] = '.';
+  return std::string(nets::kMobileNetV2Prefix) + name;
 }
 
 std::vector<torch::Tensor> MobileNetV2Impl::levels(const torch::Tensor& x) {

@@ -52,6 +52,8 @@ std::vector<torch::Tensor> template_descriptors(const std::vector<torch::Tensor>
 // Eq. 2-3 for a batch: raw B x 1 x H x W, last (optional) already upsampled.
 torch::Tensor pixel_attention(const torch::Tensor& raw, const torch::Tensor& last);
 
+struct MobileNetV2Impl;
+
 struct Stage1Impl : torch::nn::Module {
   // Scratch: with its own copy of osop's backbone; Pretrained: fed the frozen pretrained
   // MobileNetV2's level taps (no backbone of its own).
@@ -63,6 +65,11 @@ struct Stage1Impl : torch::nn::Module {
   std::vector<ConvBlock> blocks() const;
   std::vector<ConvBlock> corr, feat, dec;
   Backbone backbone{nullptr};  // stage 1's own feature extractor (nets::kStage1BackbonePrefix); Scratch only
+  // Pretrained only: stage 1's own copy of the pretrained MobileNetV2, registered as
+  // "extractor" by own_extractor (every parameter frozen there); fit --tune-from-block
+  // fine-tunes its upper blocks. Untuned, it equals the pretrained network.
+  std::shared_ptr<MobileNetV2Impl> extractor;
+  void own_extractor(std::shared_ptr<MobileNetV2Impl> copy);
   nets::Stage1Features features;
 };
 TORCH_MODULE(Stage1);
@@ -93,7 +100,6 @@ struct CellHeadImpl : torch::nn::Module {
   torch::nn::Conv2d fc1{nullptr}, fc2{nullptr}, w1{nullptr}, w2{nullptr};
 };
 TORCH_MODULE(CellHead);
-struct MobileNetV2Impl;
 // Cells of 64^2 crops (u8 B x 3 x 64 x 64, or floats in [0, 1]) as the engine computes them.
 torch::Tensor pretrained_cells(MobileNetV2Impl& net, const torch::Tensor& rgb01);
 // Per-cell coverage of masks (B x 1 x 64 x 64 in {0, 1}) in the same 8 x 8 split.
@@ -132,6 +138,10 @@ struct MobileNetV2Impl : torch::nn::Module {
   std::vector<torch::Tensor> forward(const torch::Tensor& x, const std::vector<int>& taps);
   // OSOP's three levels (nets::kMobileNetV2LevelBlock).
   std::vector<torch::Tensor> levels(const torch::Tensor& x);
+  // The block a parameter name belongs to ("block7_dw.weight" -> 7), -1 for the stem.
+  static int block_of(const std::string& parameter);
+  // A parameter's name in the engine's weights ("block7_dw.weight" -> "mnv2.block7.dw.weight").
+  static std::string engine_name(const std::string& parameter);
   struct Block {
     torch::nn::Conv2d expand{nullptr}, dw{nullptr}, project{nullptr};
     int stride = 1, dilation = 1;

@@ -193,6 +193,21 @@ void write_preview(const std::string& run, const Datasets& d) {
   write_image8(run + "/preview_cell_pairs.png", cp);
 }
 
+// The tensors of stage 1's extractor copy that fine-tuning changed (compared bit for bit
+// with the pretrained network), under the engine's names after kStage1PretrainedPrefix
+// ("pretrained.mnv2.block12.dw.weight"); none for a frozen run. The engine runs stage 1 on
+// the pretrained file with these replacing its own (nets::stage1_extractor_weights).
+void export_tuned_extractor(Networks& n, std::vector<ExportTensor>& out) {
+  if (!n.stage1m->extractor || !n.mnv2) return;
+  const auto original = n.mnv2->named_parameters();
+  for (const auto& p : n.stage1m->extractor->named_parameters()) {
+    const torch::Tensor v = p.value().detach().contiguous().to(torch::kFloat32);
+    if (torch::equal(v, original[p.key()])) continue;
+    out.push_back({std::string(nets::kStage1PretrainedPrefix) + MobileNetV2Impl::engine_name(p.key()), v.sizes().vec(),
+                   std::vector<float>(v.data_ptr<float>(), v.data_ptr<float>() + v.numel())});
+  }
+}
+
 // stage1m: also stage 1 on the pretrained extractor (names kStage1PretrainedPrefix + ...).
 void export_weights(Networks& n, const std::string& out, bool stage1m) {
   std::vector<ExportTensor> t;
@@ -200,6 +215,7 @@ void export_weights(Networks& n, const std::string& out, bool stage1m) {
   export_blocks(n.stage1->backbone->layers, t, n.stage1->backbone->prefix);
   export_blocks(n.stage1->blocks(), t);
   if (stage1m) export_blocks(n.stage1m->blocks(), t, nets::kStage1PretrainedPrefix);
+  if (stage1m) export_tuned_extractor(n, t);
   export_blocks({n.stage2->proj}, t);
   std::vector<ConvBlock> s3{n.stage3->feat};
   s3.insert(s3.end(), n.stage3->head.begin(), n.stage3->head.end());
@@ -264,7 +280,8 @@ void put_stage1m_parity(Networks& n, const torch::Tensor& trgb, const torch::Ten
     if (!w.has(name)) put_tensor(w, name, t, f16);
   };
   const torch::Tensor masked = trgb * tmask;
-  const auto pdesc = template_descriptors(n.mnv2->levels(pretrained_input(masked / 255.0)), tmask);
+  MobileNetV2Impl& x = n.stage1m->extractor ? *n.stage1m->extractor : *n.mnv2;  // tuned blocks included
+  const auto pdesc = template_descriptors(x.levels(pretrained_input(masked / 255.0)), tmask);
   std::vector<torch::Tensor> pd;
   for (int k = 0; k < nets::kLevels; ++k) {
     put("in.pdesc" + std::to_string(k), pdesc[size_t(k)], false);
@@ -273,7 +290,7 @@ void put_stage1m_parity(Networks& n, const torch::Tensor& trgb, const torch::Ten
   put("in.scene", scene, true);
   put("in.templates_rgb", masked.slice(0, 0, 4), true);
   put("in.templates_mask", tmask.slice(0, 0, 4), true);
-  put("out.stage1m_mask", torch::sigmoid(n.stage1m->forward(n.mnv2->levels(pretrained_input(scene / 255.0)), pd)), false);
+  put("out.stage1m_mask", torch::sigmoid(n.stage1m->forward(x.levels(pretrained_input(scene / 255.0)), pd)), false);
 }
 
 // The stored pair of the pretrained-feature stage 1 alone (assets/weights/parity_stage1m.safetensors),
@@ -303,6 +320,7 @@ void merge_stage1m(Networks& n, const std::string& into) {
   w.metadata() = base.metadata();
   std::vector<ExportTensor> t;
   export_blocks(n.stage1m->blocks(), t, nets::kStage1PretrainedPrefix);
+  export_tuned_extractor(n, t);
   for (auto& e : t) w.put(e.name, e.shape, std::move(e.values), /*f16=*/false);
   w.save(into);
   std::printf("wrote %zu stage1m tensors into %s\n", t.size(), into.c_str());
@@ -447,7 +465,10 @@ int main(int argc, char** argv) {
   c_fit->add_option("--lr", fo.lr, "Adam learning rate");
   c_fit->add_option("--eval-every", fo.eval_every, "held-out evaluation interval, steps");
   c_fit->add_option("--phase", fo.phase, "training phase: a higher one restarts the step count from the checkpoint's weights");
-  c_fit->add_option("--backbone-lr-scale", fo.backbone_lr_scale, "stage 1: learning rate of its backbone copy relative to --lr");
+  c_fit->add_option("--backbone-lr-scale", fo.backbone_lr_scale, "stage 1: learning rate of its backbone copy relative to --lr (stage1m: of its tuned extractor blocks)");
+  c_fit->add_option("--tune-from-block", fo.tune_from_block,
+                    "stage1m: fine-tune stage 1's copy of MobileNetV2 from this block to block 12 (-1: frozen)")
+      ->check(CLI::Range(-1, 12));
   c_fit->add_option("--ranking-weight", fo.ranking_weight, "stage 2: weight of the ranking term (0 = the paper's triplet loss alone)");
   add_data_options(c_fit, data);
 
@@ -496,7 +517,14 @@ int main(int argc, char** argv) {
   torch::set_num_threads(threads);
   try {
     Networks n{Backbone(), Stage1(), Stage2(), Stage3()};
-    if (!pretrained.empty() && fs::exists(pretrained)) n.mnv2 = MobileNetV2(nn::WeightFile::load(pretrained)), n.pretrained_path = pretrained;
+    // Stage 1's own copy of the extractor beside it (fit --tune-from-block tunes the copy).
+    const auto attach_pretrained = [&](Networks& nets) {
+      if (pretrained.empty() || !fs::exists(pretrained)) return;
+      const nn::WeightFile w = nn::WeightFile::load(pretrained);
+      nets.mnv2 = MobileNetV2(w), nets.pretrained_path = pretrained;
+      nets.stage1m->own_extractor(std::make_shared<MobileNetV2Impl>(w));
+    };
+    attach_pretrained(n);
     if (c_demo->parsed()) {
       std::mt19937_64 rng(demo_seed);
       Mesh m;
@@ -533,14 +561,18 @@ int main(int argc, char** argv) {
     if (c_parity->parsed()) {
       if (random_init) {
         torch::manual_seed(3);
-        MobileNetV2 mnv2 = n.mnv2;
         n = Networks{Backbone(), Stage1(), Stage2(), Stage3()};
-        n.mnv2 = mnv2;
+        attach_pretrained(n);
         for (torch::nn::Module* m : std::initializer_list<torch::nn::Module*>{n.backbone.get(), n.stage1.get(), n.stage1m.get(),
                                                                               n.stage2.get(), n.stage3.get()})
           randomize_batch_norms(*m);
         torch::NoGradGuard ng;  // a head whose every layer acts (a trained one's last layers start at zero)
         for (auto& p : n.cell_head->parameters()) p.normal_(0.0, 0.3);
+        // Stage 1's extractor copy as if its upper blocks were tuned (blocks 10-12 perturbed
+        // by a few per cent), so the pair also checks the engine's tuned-block merge.
+        if (n.stage1m->extractor)
+          for (auto& p : n.stage1m->extractor->named_parameters())
+            if (MobileNetV2Impl::block_of(p.key()) >= 10) p.value().mul_(1.0 + 0.05 * torch::randn_like(p.value()));
       } else {
         load_checkpoints(n, run);
       }

@@ -166,9 +166,15 @@ std::vector<torch::Tensor> object_descriptors(Networks& n, const TemplateSet& t)
   return out;
 }
 
-// From the frozen pretrained MobileNetV2 (stage1m).
+// Stage 1's extractor (stage1m): its own copy of the pretrained MobileNetV2 where it has
+// one, else the pretrained network itself.
+MobileNetV2Impl& stage1m_extractor(Networks& n) { return n.stage1m->extractor ? *n.stage1m->extractor : *n.mnv2; }
+
+// From stage 1's pretrained extractor (stage1m; constants between refreshes when its upper
+// blocks are fine-tuned).
 std::vector<torch::Tensor> pretrained_descriptors(Networks& n, const TemplateSet& t) {
-  return descriptor_grid(t, [&](const torch::Tensor& rgb) { return n.mnv2->levels(pretrained_input(rgb.to(torch::kFloat32) / 255.0)); });
+  MobileNetV2Impl& x = stage1m_extractor(n);
+  return descriptor_grid(t, [&](const torch::Tensor& rgb) { return x.levels(pretrained_input(rgb.to(torch::kFloat32) / 255.0)); });
 }
 
 struct Stage1Batch {
@@ -191,16 +197,19 @@ Stage1Batch stage1_forward(Networks& n, const SceneSet& s, const std::vector<tor
   return {n.stage1->forward(levels, d), s.mask.index({ids}).to(torch::kFloat32)};
 }
 
-// Stage 1 on the frozen pretrained extractor: photometric augmentation and blur on the
-// image, no gradient through MobileNetV2.
+// Stage 1 on the pretrained extractor: photometric augmentation and blur on the image; a
+// gradient through MobileNetV2 only when its upper blocks are tuned (the frozen lower
+// blocks build no graph: nothing upstream of them needs one).
 Stage1Batch stage1m_forward(Networks& n, const SceneSet& s, const std::vector<torch::Tensor>& desc, const torch::Tensor& ids,
-                            std::mt19937_64& rng, bool train) {
+                            std::mt19937_64& rng, bool train, bool tune_extractor = false) {
   const torch::Tensor rgb = s.rgb.index({ids});
   const torch::Tensor x = pretrained_input(train ? photometric(rgb, rng, true) : rgb.to(torch::kFloat32) / 255.0);
   std::vector<torch::Tensor> levels;
-  {
+  if (tune_extractor) {
+    levels = stage1m_extractor(n).levels(x);
+  } else {
     torch::NoGradGuard ng;
-    levels = n.mnv2->levels(x);
+    levels = stage1m_extractor(n).levels(x);
   }
   std::vector<torch::Tensor> d;
   for (const auto& l : desc) d.push_back(l.index({s.obj.index({ids})}));
@@ -375,7 +384,10 @@ int load_checkpoint(torch::nn::Module& m, torch::optim::Optimizer* opt, const st
     std::vector<std::string> missing;
     load_present(m, a, "", missing);
     const bool old_stage1 = n && &m == n->stage1.get() && missing == std::vector<std::string>{"backbone.*"};
-    if (!missing.empty() && !old_stage1) throw std::runtime_error("no tensor '" + missing.front() + "'");
+    // A stage1m checkpoint from before stage 1 had its own extractor copy: a frozen run, so
+    // the copy stays the pretrained network it was made from.
+    const bool frozen_stage1m = n && &m == n->stage1m.get() && missing == std::vector<std::string>{"extractor.*"};
+    if (!missing.empty() && !old_stage1 && !frozen_stage1m) throw std::runtime_error("no tensor '" + missing.front() + "'");
     if (old_stage1) {
       copy_shared_backbone(*n);
       std::printf("%s: no stage-1 backbone yet; it starts as a copy of the shared one\n", path.c_str());
@@ -495,9 +507,26 @@ std::string evaluate(Networks& n, Datasets& data, const std::string& stage) {
 int fit(Networks& n, Datasets& data, const FitOptions& o) {
   torch::nn::Module& m = module_of(n, o.stage);
   const int batch = o.batch > 0 ? o.batch : default_batch(o.stage);
-  // Stage 1 fine-tunes its backbone copy at a tenth of the head's rate (o.backbone_lr_scale).
+  // Stage 1 fine-tunes its backbone copy at a tenth of the head's rate (o.backbone_lr_scale);
+  // stage1m its extractor copy's blocks tune_from_block..12 (the last level tap) at that
+  // rate, the rest of the copy frozen and left out of the optimiser. The blocks hold no
+  // batch norm (folded at import), so what the engine runs is exactly what trained.
+  const bool tune_extractor = o.stage == "stage1m" && o.tune_from_block >= 0;
+  if (o.stage == "stage1m") {
+    if (!n.stage1m->extractor) throw std::runtime_error("stage1m: no extractor copy (--pretrained)");
+    const int last = *std::max_element(nets::kMobileNetV2LevelBlock.begin(), nets::kMobileNetV2LevelBlock.end());
+    if (o.tune_from_block > last) throw std::runtime_error("--tune-from-block must be at most " + std::to_string(last));
+    for (auto& p : n.stage1m->extractor->named_parameters()) {
+      const int b = MobileNetV2Impl::block_of(p.key());
+      p.value().set_requires_grad(tune_extractor && b >= o.tune_from_block && b <= last);
+    }
+  }
   std::vector<torch::Tensor> head, tuned;
-  for (auto& p : m.named_parameters()) (o.stage == "stage1" && p.key().rfind("backbone.", 0) == 0 ? tuned : head).push_back(p.value());
+  for (auto& p : m.named_parameters()) {
+    const bool in_extractor = p.key().rfind("extractor.", 0) == 0;
+    if (in_extractor && !p.value().requires_grad()) continue;
+    (in_extractor || (o.stage == "stage1" && p.key().rfind("backbone.", 0) == 0) ? tuned : head).push_back(p.value());
+  }
   std::vector<torch::optim::OptimizerParamGroup> param_groups{torch::optim::OptimizerParamGroup(head)};
   if (!tuned.empty()) param_groups.emplace_back(tuned, std::make_unique<torch::optim::AdamOptions>(o.lr * o.backbone_lr_scale));
   const std::vector<double> group_scale{1.0, o.backbone_lr_scale};
@@ -517,7 +546,7 @@ int fit(Networks& n, Datasets& data, const FitOptions& o) {
   torch::manual_seed(uint64_t(step));
   std::vector<torch::Tensor> desc;
   if (o.stage == "stage1") desc = object_descriptors(n, data.templates);
-  if (o.stage == "stage1m") desc = pretrained_descriptors(n, data.templates);  // constant: the extractor is frozen
+  if (o.stage == "stage1m") desc = pretrained_descriptors(n, data.templates);  // refreshed below when the extractor is tuned
   const auto groups = by_object(data.pairs, data.diameters.size(0));
   CellBank cbank;
   QueryCells qcells;
@@ -545,6 +574,7 @@ int fit(Networks& n, Datasets& data, const FitOptions& o) {
       n.stage1->backbone->eval();
       if (step % kDescriptorRefresh == 0 && step > 0) desc = object_descriptors(n, data.templates);
     }
+    if (tune_extractor && step % kDescriptorRefresh == 0 && step > first_step) desc = pretrained_descriptors(n, data.templates);
     torch::Tensor loss;
     if (o.stage == "backbone") {
       loss = correspondence_loss(n, data.pairs, random_ids(data.pairs.size(), batch, rng), data.diameters, rng);
@@ -555,7 +585,7 @@ int fit(Networks& n, Datasets& data, const FitOptions& o) {
     } else if (o.stage == "stage1m") {
       // Dice for the shape, plus per-pixel cross-entropy so that background far from the
       // object is pushed below the estimator's 0.5 threshold too (absent targets: 10 %).
-      const auto b = stage1m_forward(n, data.scenes, desc, random_ids(data.scenes.size(), batch, rng), rng, true);
+      const auto b = stage1m_forward(n, data.scenes, desc, random_ids(data.scenes.size(), batch, rng), rng, true, tune_extractor);
       loss = dice_loss(b.logits, b.target) + 0.5 * F::binary_cross_entropy_with_logits(b.logits, b.target);
     } else if (o.stage == "stage2") {
       // The paper's triplet loss plus the ranking among a block of templates.

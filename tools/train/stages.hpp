@@ -46,6 +46,9 @@ struct FitOptions {
   int eval_every = 250;
   double ranking_weight = 1.0;  // stage 2: weight of the ranking term beside the triplet loss
   double backbone_lr_scale = 0.1;  // stage 1: learning rate of its backbone copy / the head's (0: frozen)
+  // stage1m: fine-tune its extractor copy's blocks from this one to the last level tap (12)
+  // at backbone_lr_scale x lr; -1: the extractor stays frozen (the shipped run).
+  int tune_from_block = -1;
   int phase = 1;                   // a later phase restarts the schedule from an earlier phase's checkpoint
 };
 
@@ -55,8 +58,9 @@ struct Networks {
   Stage1 stage1;
   Stage2 stage2;
   Stage3 stage3;
-  // Stage 1 on the pretrained extractor ("stage1m"), and that extractor (frozen; loaded from
-  // --pretrained when the file exists).
+  // Stage 1 on the pretrained extractor ("stage1m", with its own copy of it once
+  // own_extractor is called), and that extractor (frozen; loaded from --pretrained when the
+  // file exists; stage 2's cells).
   Stage1 stage1m = Stage1(nets::Stage1Features::Pretrained);
   MobileNetV2 mnv2{nullptr};
   std::string pretrained_path;  // its weights file (stage2m computes cells with the engine)
