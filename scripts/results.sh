@@ -388,3 +388,15 @@ for ho in 80 80fx 160; do run ycb_heldout${ho}_s34_D "$OUT/synth_ycb_heldout$ho"
 TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_s34_D "$OUT/synth_ycb_crowd80" "${D34[@]}"
 CACHE=(--cache "$OUT/cache_2562x6")
 run lmo_rgb_s34_D "$LMO" "${D34[@]}"
+
+# Session 35: stage 1 with its extractor's blocks 6-12 fine-tuned (T, assets/weights/REPORT.md),
+# tried and not shipped (it lost on every held-out set but the crowded set's detections). Its
+# rows need that run's weights, which only training makes (osop-train ... --tune-from-block 6).
+WT=${OSOP_S35_WEIGHTS:-train-run-s1t/osop_T.safetensors}
+if [ -f "$WT" ]; then
+  CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
+  for ho in 80 80fx; do run ycb_heldout${ho}_s35_T "$OUT/synth_ycb_heldout$ho" --weights "$WT"; done
+  TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_s35_T "$OUT/synth_ycb_crowd80" --weights "$WT"
+else
+  echo "session 35's rows skipped: no $WT (train it: assets/weights/REPORT.md, session 35)"
+fi
