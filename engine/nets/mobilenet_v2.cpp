@@ -127,19 +127,17 @@ nn::WeightFile import_mobilenet_v2(const tfl::Model& m, int blocks, std::vector<
   return w;
 }
 
-namespace {
-std::string tuned_prefix() { return std::string(kStage1PretrainedPrefix) + kMobileNetV2Prefix; }
-}  // namespace
+std::string tuned_extractor_prefix() { return std::string(kStage1PretrainedPrefix) + kMobileNetV2Prefix; }
 
 bool has_tuned_extractor(const nn::WeightFile& weights) {
-  const std::string p = tuned_prefix();
+  const std::string p = tuned_extractor_prefix();
   const auto it = weights.tensors().lower_bound(p);
   return it != weights.tensors().end() && it->first.rfind(p, 0) == 0;
 }
 
 nn::WeightFile stage1_extractor_weights(const nn::WeightFile& pretrained, const nn::WeightFile& weights) {
   nn::WeightFile out = pretrained;
-  const std::string p = tuned_prefix();
+  const std::string p = tuned_extractor_prefix();
   for (auto it = weights.tensors().lower_bound(p); it != weights.tensors().end() && it->first.rfind(p, 0) == 0; ++it) {
     const std::string name = it->first.substr(std::string(kStage1PretrainedPrefix).size());
     const auto base = pretrained.tensors().find(name);

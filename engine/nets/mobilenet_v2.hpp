@@ -32,8 +32,9 @@ nn::WeightFile import_mobilenet_v2(const nn::tflite::Model& model, int blocks = 
 // pretrained network. Throws WeightError naming a tuned tensor the pretrained file lacks
 // or whose shape differs.
 nn::WeightFile stage1_extractor_weights(const nn::WeightFile& pretrained, const nn::WeightFile& weights);
-// Whether `weights` holds any such tuned tensor.
+// Whether `weights` holds any such tuned tensor, and the prefix they share ("pretrained.mnv2.").
 bool has_tuned_extractor(const nn::WeightFile& weights);
+std::string tuned_extractor_prefix();
 
 class MobileNetV2 {
  public:

@@ -89,10 +89,9 @@ Networks::Networks(vk::Context& c, vk::Scheduler& s, const std::string& path, co
   const bool tuned = stage1.features() == nets::Stage1Features::Pretrained && nets::has_tuned_extractor(weights);
   if (tuned) stage1_extractor = std::make_unique<nets::MobileNetV2>(c, s, nets::stage1_extractor_weights(pretrained, weights));
   // The untuned key is what it always was, so caches of the shipped weights stay valid.
-  const std::string tuned_prefix = std::string(nets::kStage1PretrainedPrefix) + nets::kMobileNetV2Prefix;
   if (stage1.features() == nets::Stage1Features::Pretrained) {
     descriptor_hash = mix(pretrained_hash, /*the pretrained variant*/ 1);
-    if (tuned) descriptor_hash = mix(descriptor_hash, hash_tensors(weights, {tuned_prefix}));
+    if (tuned) descriptor_hash = mix(descriptor_hash, hash_tensors(weights, {nets::tuned_extractor_prefix()}));
   } else {
     descriptor_hash = hash_tensors(weights, {std::string(nets::kStage1BackbonePrefix) + "backbone."});
   }
