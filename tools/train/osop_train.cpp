@@ -214,8 +214,10 @@ void export_weights(Networks& n, const std::string& out, bool stage1m) {
   export_blocks(n.backbone->layers, t);
   export_blocks(n.stage1->backbone->layers, t, n.stage1->backbone->prefix);
   export_blocks(n.stage1->blocks(), t);
-  if (stage1m) export_blocks(n.stage1m->blocks(), t, nets::kStage1PretrainedPrefix);
-  if (stage1m) export_tuned_extractor(n, t);
+  if (stage1m) {
+    export_blocks(n.stage1m->blocks(), t, nets::kStage1PretrainedPrefix);
+    export_tuned_extractor(n, t);
+  }
   export_blocks({n.stage2->proj}, t);
   std::vector<ConvBlock> s3{n.stage3->feat};
   s3.insert(s3.end(), n.stage3->head.begin(), n.stage3->head.end());
@@ -280,7 +282,7 @@ void put_stage1m_parity(Networks& n, const torch::Tensor& trgb, const torch::Ten
     if (!w.has(name)) put_tensor(w, name, t, f16);
   };
   const torch::Tensor masked = trgb * tmask;
-  MobileNetV2Impl& x = n.stage1m->extractor ? *n.stage1m->extractor : *n.mnv2;  // tuned blocks included
+  MobileNetV2Impl& x = stage1m_extractor(n);  // tuned blocks included
   const auto pdesc = template_descriptors(x.levels(pretrained_input(masked / 255.0)), tmask);
   std::vector<torch::Tensor> pd;
   for (int k = 0; k < nets::kLevels; ++k) {

@@ -18,6 +18,9 @@ namespace osop::train {
 
 namespace fs = std::filesystem;
 namespace F = torch::nn::functional;
+
+MobileNetV2Impl& stage1m_extractor(Networks& n) { return n.stage1m->extractor ? *n.stage1m->extractor : *n.mnv2; }
+
 namespace {
 
 
@@ -166,10 +169,6 @@ std::vector<torch::Tensor> object_descriptors(Networks& n, const TemplateSet& t)
   return out;
 }
 
-// Stage 1's extractor (stage1m): its own copy of the pretrained MobileNetV2 where it has
-// one, else the pretrained network itself.
-MobileNetV2Impl& stage1m_extractor(Networks& n) { return n.stage1m->extractor ? *n.stage1m->extractor : *n.mnv2; }
-
 // From stage 1's pretrained extractor (stage1m; constants between refreshes when its upper
 // blocks are fine-tuned).
 std::vector<torch::Tensor> pretrained_descriptors(Networks& n, const TemplateSet& t) {
@@ -205,10 +204,8 @@ Stage1Batch stage1m_forward(Networks& n, const SceneSet& s, const std::vector<to
   const torch::Tensor rgb = s.rgb.index({ids});
   const torch::Tensor x = pretrained_input(train ? photometric(rgb, rng, true) : rgb.to(torch::kFloat32) / 255.0);
   std::vector<torch::Tensor> levels;
-  if (tune_extractor) {
-    levels = stage1m_extractor(n).levels(x);
-  } else {
-    torch::NoGradGuard ng;
+  {
+    const torch::AutoGradMode grad(tune_extractor);
     levels = stage1m_extractor(n).levels(x);
   }
   std::vector<torch::Tensor> d;

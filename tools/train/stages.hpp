@@ -73,5 +73,8 @@ int fit(Networks& nets, Datasets& data, const FitOptions& o);
 void load_checkpoints(Networks& nets, const std::string& run_dir);
 // Held-out metrics of a stage on the validation sets (printed and returned as "k=v ...").
 std::string evaluate(Networks& nets, Datasets& data, const std::string& stage);
+// Stage 1's extractor (stage1m): its own copy of the pretrained MobileNetV2 where it has
+// one, else the pretrained network itself.
+MobileNetV2Impl& stage1m_extractor(Networks& nets);
 
 }  // namespace osop::train
