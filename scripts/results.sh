@@ -400,3 +400,15 @@ if [ -f "$WT" ]; then
 else
   echo "session 35's rows skipped: no $WT (train it: assets/weights/REPORT.md, session 35)"
 fi
+
+# Session 36: T2 (T on 256² scenes) and T3 (T2 on targets 20-240 px), tried and not shipped; their
+# weights likewise come only from training (assets/weights/REPORT.md, session 35's section).
+for t in T2:train-run-s1t2 T3:train-run-s1t3; do
+  WT=${t#*:}/osop_${t%%:*}.safetensors
+  if [ -f "$WT" ]; then
+    CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
+    for ho in 80 80fx; do run ycb_heldout${ho}_s36_${t%%:*} "$OUT/synth_ycb_heldout$ho" --weights "$WT"; done
+  else
+    echo "session 36's ${t%%:*} rows skipped: no $WT (train it: assets/weights/REPORT.md)"
+  fi
+done
