@@ -389,26 +389,25 @@ TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_s34_D "$OU
 CACHE=(--cache "$OUT/cache_2562x6")
 run lmo_rgb_s34_D "$LMO" "${D34[@]}"
 
-# Session 35: stage 1 with its extractor's blocks 6-12 fine-tuned (T, assets/weights/REPORT.md),
-# tried and not shipped (it lost on every held-out set but the crowded set's detections). Its
-# rows need that run's weights, which only training makes (osop-train ... --tune-from-block 6).
-WT=${OSOP_S35_WEIGHTS:-train-run-s1t/osop_T.safetensors}
-if [ -f "$WT" ]; then
-  CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
-  for ho in 80 80fx; do run ycb_heldout${ho}_s35_T "$OUT/synth_ycb_heldout$ho" --weights "$WT"; done
-  TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_s35_T "$OUT/synth_ycb_crowd80" --weights "$WT"
-else
-  echo "session 35's rows skipped: no $WT (train it: assets/weights/REPORT.md, session 35)"
-fi
-
-# Session 36: T2 (T on 256² scenes) and T3 (T2 on targets 20-240 px), tried and not shipped; their
-# weights likewise come only from training (assets/weights/REPORT.md, session 35's section).
-for t in T2:train-run-s1t2 T3:train-run-s1t3; do
-  WT=${t#*:}/osop_${t%%:*}.safetensors
-  if [ -f "$WT" ]; then
-    CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
-    for ho in 80 80fx; do run ycb_heldout${ho}_s36_${t%%:*} "$OUT/synth_ycb_heldout$ho" --weights "$WT"; done
-  else
-    echo "session 36's ${t%%:*} rows skipped: no $WT (train it: assets/weights/REPORT.md)"
+# Rows of a stage-1 run fine-tuned in sessions 35-36 (assets/weights/REPORT.md), tried and not
+# shipped. Their weights come only from training (osop-train ... --tune-from-block 6), so the rows
+# are skipped without them.
+tuned_rows() {  # session tag weights held-out-sets...   (crowd80: the crowded set's held-out targets)
+  local session=$1 tag=$2 wt=$3; shift 3
+  if [ ! -f "$wt" ]; then
+    echo "session $session's $tag rows skipped: no $wt (train it: assets/weights/REPORT.md)"; return
   fi
-done
+  CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
+  for ho in "$@"; do
+    if [ "$ho" = crowd80 ]; then
+      TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_s${session}_$tag "$OUT/synth_ycb_crowd80" --weights "$wt"
+    else
+      run ycb_heldout${ho}_s${session}_$tag "$OUT/synth_ycb_heldout$ho" --weights "$wt"
+    fi
+  done
+}
+# Session 35: T, blocks 6-12 tuned (it lost on every held-out set but the crowded set's detections).
+tuned_rows 35 T "${OSOP_S35_WEIGHTS:-train-run-s1t/osop_T.safetensors}" 80 80fx crowd80
+# Session 36: T2 (T on 256² scenes) and T3 (T2 on targets 20-240 px).
+tuned_rows 36 T2 train-run-s1t2/osop_T2.safetensors 80 80fx
+tuned_rows 36 T3 train-run-s1t3/osop_T3.safetensors 80 80fx
