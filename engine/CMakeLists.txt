@@ -60,6 +60,7 @@ add_library(osop
   pipeline/colour.cpp
   pipeline/mask_completion.cpp
   pipeline/edge_fit.cpp
+  pipeline/contour_refinement.cpp
   pipeline/object_model.cpp
   pipeline/view_refinement.cpp
   pipeline/estimator.cpp

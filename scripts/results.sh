@@ -7,7 +7,9 @@
 # every run below). Since session 14 RGB adds a second stage-1 pass at half the image, fused
 # by the maximum; the rows before it had none (OSOP_STAGE1_SECOND=0 adds
 # --stage1-second-scale 0 to every run below). Since session 23 each instance is cropped again where its pose puts
-# the model (--reframe, auto): the rows before the session-23 block pin --reframe 0 (RF).
+# the model (--reframe, auto): the rows before the session-23 block pin --reframe 0 (RF). Since
+# session 37 each final RGB pose is refined on the image (--contour-refine 3): the rows before the
+# session-37 block pin it off (CR).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-results-run}
@@ -19,6 +21,7 @@ mkdir -p "$OUT"
 TPL=(--views 162 --inplane 12 --query-rotations 1)
 CACHE=(--cache "$OUT/cache")
 RF=(--reframe 0)
+CR=(--contour-refine 0)
 
 # Synthetic RGB-D scenes of the LM-O models (rendered by osop, photo backgrounds).
 if [ ! -d "$OUT/synth_lmo" ]; then
@@ -33,7 +36,7 @@ run() {  # name dataset extra-args...   (TARGETS=file: only those targets)
   local T=(); [ -n "${TARGETS:-}" ] && T=(--targets "$TARGETS")
   local S=(); [ -n "${OSOP_STAGE1_SCALE:-}" ] && S=(--stage1-scale "$OSOP_STAGE1_SCALE")
   [ -n "${OSOP_STAGE1_SECOND:-}" ] && S+=(--stage1-second-scale "$OSOP_STAGE1_SECOND")
-  $OSOP run-bop --dataset "$data" --out "$OUT/$name.csv" "${CACHE[@]}" "${TPL[@]}" "${RF[@]}" "${T[@]}" "${S[@]}" "$@"
+  $OSOP run-bop --dataset "$data" --out "$OUT/$name.csv" "${CACHE[@]}" "${TPL[@]}" "${RF[@]}" "${CR[@]}" "${T[@]}" "${S[@]}" "$@"
   $OSOP eval --dataset "$data" --results "$OUT/$name.csv" --detections "$OUT/$name.csv.detections.json" "${T[@]}" > "$OUT/$name.eval.txt"
   $OSOP eval --dataset "$data" --results "$OUT/$name.csv" --json "${T[@]}" > "$OUT/$name.eval.json"
   echo "== $name"; cat "$OUT/$name.eval.txt"
@@ -389,9 +392,9 @@ TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_s34_D "$OU
 CACHE=(--cache "$OUT/cache_2562x6")
 run lmo_rgb_s34_D "$LMO" "${D34[@]}"
 
-# Rows of a stage-1 run fine-tuned in sessions 35-36 (assets/weights/REPORT.md), tried and not
-# shipped. Their weights come only from training (osop-train ... --tune-from-block 6), so the rows
-# are skipped without them.
+# Rows of a stage-1 run retrained in sessions 35-37 (assets/weights/REPORT.md), tried and not
+# shipped. Their weights come only from training (osop-train ...), so the rows are skipped without
+# them.
 tuned_rows() {  # session tag weights held-out-sets...   (crowd80: the crowded set's held-out targets)
   local session=$1 tag=$2 wt=$3; shift 3
   if [ ! -f "$wt" ]; then
@@ -411,3 +414,19 @@ tuned_rows 35 T "${OSOP_S35_WEIGHTS:-train-run-s1t/osop_T.safetensors}" 80 80fx 
 # Session 36: T2 (T on 256² scenes) and T3 (T2 on targets 20-240 px).
 tuned_rows 36 T2 train-run-s1t2/osop_T2.safetensors 80 80fx
 tuned_rows 36 T3 train-run-s1t3/osop_T3.safetensors 80 80fx
+# Session 37: F3, the frozen extractor's head on T3's 20-240 px scenes (it met the held-out rule and
+# lost on LM-O on both AR and recall at best F1: not shipped); its LM-O row beside it.
+tuned_rows 37 F3 train-run-s1f3/osop_F3.safetensors 80 80fx crowd80 160
+if [ -f train-run-s1f3/osop_F3.safetensors ]; then
+  CACHE=(--cache "$OUT/cache_2562x6")
+  run lmo_rgb_s37_F3 "$LMO" --weights train-run-s1f3/osop_F3.safetensors
+fi
+
+# Session 37: each final RGB pose refined on the image's colours along its outline (--contour-refine
+# 3, the RGB default from here on): the four held-out sets and LM-O real RGB with today's defaults.
+CR=()
+CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
+for ho in 80 80fx 160; do run ycb_heldout${ho}_s37 "$OUT/synth_ycb_heldout$ho"; done
+TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_s37 "$OUT/synth_ycb_crowd80"
+CACHE=(--cache "$OUT/cache_2562x6")
+run lmo_rgb_s37 "$LMO"

@@ -8,6 +8,7 @@
 #include "eval/pose_error.hpp"
 #include "nets/stage2.hpp"
 #include "pipeline/colour.hpp"
+#include "pipeline/contour_refinement.hpp"
 #include "pipeline/edge_fit.hpp"
 #include "pipeline/mask_completion.hpp"
 #include "pipeline/estimator.hpp"
@@ -477,6 +478,88 @@ TEST_F(PipelineTest, EdgeFitMeasuresTheOutlineAtThePose) {
   }
 }
 
+// Contour refinement: the demo object's pose put 4 % too far, 0.03 d aside and turned 4 deg
+// is pulled back onto its outline in the image (ADD 0.20 d to within 0.1 d);
+// a flat image moves nothing; levels 0 is the start untouched; bad options are refused;
+// in the estimator only RGB poses move.
+TEST_F(PipelineTest, ContourRefinementPullsAPoseOntoTheObjectsOutline) {
+  if (!fs::exists(kWeights) || !fs::exists(kPretrained)) GTEST_SKIP() << "no weights";
+  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
+  const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, tiny_bank());
+  const ObjectScene scene = tilted_scene(obj, 5.0);
+  const double d = obj.mesh.diameter;
+  Pose gt;
+  gt.R = Eigen::AngleAxisd(0.6, Eigen::Vector3d(1, 1, 0).normalized()).toRotationMatrix();
+  gt.t = Eigen::Vector3d(0, 0, 5.0 * d) - gt.R * ((obj.mesh.bbox_min + obj.mesh.bbox_max) * 0.5f).cast<double>();
+  Pose start = gt;
+  start.R = Eigen::AngleAxisd(4.0 * M_PI / 180, Eigen::Vector3d(0, 1, 0.3).normalized()).toRotationMatrix() * gt.R;
+  start.t = gt.t * 1.04 + Eigen::Vector3d(0.03 * d, 0, 0);
+
+  Rasterizer raster(ctx(), sched());
+  const int mesh = raster.add_mesh(obj.mesh);
+  pipeline::ContourModel m;
+  m.box = [&](const Pose& p) { return pipeline::pose_box(obj.mesh, p, kK, 640, 480); };
+  m.render = [&](const Pose& p, const Intrinsics& k, int w, int h) {
+    RenderBatch b;
+    b.width = w, b.height = h, b.cameras = {k}, b.instances = {{mesh, {p}}};
+    return raster.render(b);
+  };
+  m.diameter = d;
+  pipeline::ContourRefineOptions o;
+  o.levels = 3;
+  eval::Points pts;
+  for (const auto& v : obj.mesh.positions) pts.push_back(v.cast<double>());
+  const pipeline::ContourRefinement r = pipeline::refine_on_contour(scene.rgb, kK, start, m, o);
+  const double before = eval::add(start, gt, pts), after = eval::add(r.pose, gt, pts);
+  EXPECT_TRUE(r.kept);
+  EXPECT_GT(r.steps, 3);
+  EXPECT_GT(r.fit_after, r.fit_before);
+  EXPECT_GT(before, 0.15 * d);
+  EXPECT_LT(after, std::min(before / 2, 0.1 * d)) << "ADD " << before / d << " d -> " << after / d << " d";
+
+  Image8 flat;
+  flat.width = 640, flat.height = 480, flat.channels = 3;
+  flat.pixels.assign(size_t(640) * 480 * 3, uint8_t(90));
+  const pipeline::ContourRefinement none = pipeline::refine_on_contour(flat, kK, start, m, o);
+  EXPECT_FALSE(none.kept);
+  EXPECT_EQ(none.steps, 0);
+  EXPECT_EQ(none.pose.t, start.t);
+
+  o.levels = 0;
+  const pipeline::ContourRefinement off = pipeline::refine_on_contour(scene.rgb, kK, start, m, o);
+  EXPECT_EQ(off.pose.t, start.t);
+  EXPECT_EQ(off.pose.R, start.R);
+  o.levels = 9;
+  EXPECT_THROW(pipeline::check_contour_refine_options(o), std::invalid_argument);
+  pipeline::EstimatorOptions eo;
+  eo.contour.levels = 2, eo.contour.search_fraction = 0;
+  EXPECT_THROW(pipeline::Estimator(nets, eo), std::invalid_argument);
+
+  // In the estimator (on by default for RGB): only RGB poses move; scores, instances and
+  // poses from depth stay as they were; each estimate's pose box is its refined pose's.
+  pipeline::EstimatorOptions on, off_o;
+  off_o.contour.levels = 0;
+  ASSERT_GT(on.contour.levels, 0);
+  const pipeline::EstimateResult a = pipeline::Estimator(nets, on).estimate(scene.rgb, kK, nullptr, obj);
+  const pipeline::EstimateResult b = pipeline::Estimator(nets, off_o).estimate(scene.rgb, kK, nullptr, obj);
+  const pipeline::EstimateResult ad = pipeline::Estimator(nets, on).estimate(scene.rgb, kK, &scene.depth, obj);
+  const pipeline::EstimateResult bd = pipeline::Estimator(nets, off_o).estimate(scene.rgb, kK, &scene.depth, obj);
+  ASSERT_FALSE(a.estimates.empty());
+  ASSERT_EQ(a.estimates.size(), b.estimates.size());
+  int moved = 0;
+  for (size_t i = 0; i < a.estimates.size(); ++i) {
+    EXPECT_DOUBLE_EQ(a.estimates[i].score, b.estimates[i].score);
+    EXPECT_EQ(a.estimates[i].template_index, b.estimates[i].template_index);
+    moved += !a.estimates[i].pose.t.isApprox(b.estimates[i].pose.t, 1e-9);
+    const pipeline::Estimate& e = a.estimates[i];
+    EXPECT_EQ(pipeline::pose_box(obj.mesh, e.pose, kK, 640, 480), (std::array<int, 4>{e.pose_bbox[0], e.pose_bbox[1], e.pose_bbox[2], e.pose_bbox[3]}));
+  }
+  EXPECT_GT(moved, 0) << "no RGB pose was refined";
+  ASSERT_EQ(ad.estimates.size(), bd.estimates.size());
+  for (size_t i = 0; i < ad.estimates.size(); ++i)
+    EXPECT_TRUE(ad.estimates[i].pose.t.isApprox(bd.estimates[i].pose.t, 1e-12)) << "a pose from depth moved";
+}
+
 // The estimator completes each stage-1 component by colour where complete_window says so
 // (auto: with depth, not for RGB): the instance's pixels are its component's and the cells
 // that joined, those cells stand at the seed threshold in the returned map, and on the demo
@@ -528,6 +611,7 @@ TEST_F(PipelineTest, RgbDistanceScaleMovesTemplatePosesAlongTheRay) {
   const ObjectScene scene = tilted_scene(obj, 5.0);
   pipeline::EstimatorOptions eo;
   eo.max_instances = 2;
+  eo.contour.levels = 0;      // the scaled pose as it is (refinement would move it on)
   eo.rgb_distance_scale = 1;  // as placed (the default corrects by 1.018)
   const pipeline::EstimateResult plain = pipeline::Estimator(nets, eo).estimate(scene.rgb, kK, nullptr, obj);
   const pipeline::EstimateResult plain_d = pipeline::Estimator(nets, eo).estimate(scene.rgb, kK, &scene.depth, obj);
@@ -597,6 +681,7 @@ TEST_F(PipelineTest, FinalCentredPlacementMovesOnlyTheRgbPose) {
   const ObjectScene scene = tilted_scene(obj, 5.0);
   pipeline::EstimatorOptions eo;
   eo.max_instances = 2;
+  eo.contour.levels = 0;         // the placements as they are (refinement would move both on)
   eo.rgb_final_centred = false;  // the plain alignment's placement (the default places once more)
   const pipeline::EstimateResult plain = pipeline::Estimator(nets, eo).estimate(scene.rgb, kK, nullptr, obj);
   const pipeline::EstimateResult plain_d = pipeline::Estimator(nets, eo).estimate(scene.rgb, kK, &scene.depth, obj);

@@ -20,6 +20,8 @@ void check_member(const char* name, const std::string& v, std::initializer_list<
 void check_model_args(const ModelArgs& m, bool with_depth) {
   if (m.views < 1 || m.views > 100000) throw std::invalid_argument("views must be in [1, 100000], not " + std::to_string(m.views));
   if (m.inplane < 1 || m.inplane > 360) throw std::invalid_argument("inplane must be in [1, 360], not " + std::to_string(m.inplane));
+  if (m.contour_refine < 0 || m.contour_refine > 8)
+    throw std::invalid_argument("contour_refine must be in [0, 8] (0: off), not " + std::to_string(m.contour_refine));
   if (m.hypotheses < 0 || m.hypotheses > 100)
     throw std::invalid_argument("hypotheses must be 0 (auto) or in [1, 100], not " + std::to_string(m.hypotheses));
   check_member("stage2", m.stage2, {"cells", "trained"});
@@ -158,6 +160,7 @@ pipeline::EstimatorOptions estimator_options(const ModelArgs& m) {
   o.rgb_edge_verify = m.rgb_verify == "edge";
   o.view_refine_rounds = m.refine_view;
   o.reframe_rounds = m.reframe;
+  o.contour.levels = m.contour_refine;
   o.colour_weight = m.colour_weight;
   o.rgb_rank_exponent = m.rgb_rank_exponent;
   o.merge_gap = m.merge_gap;

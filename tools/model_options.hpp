@@ -46,6 +46,7 @@ struct ModelArgs {
   int cells_input = 128;  // cells: crop side fed to the pretrained network (nets::PretrainedCellsOptions::input)
   int query_rotations = 0;  // stage 2's turned crops per in-plane step of the bank, 0: auto (EstimatorOptions::query_rotations)
   int refine_view = 0;  // RGB template poses: rounds of stage 2's view refinement off the grid (EstimatorOptions::view_refine_rounds)
+  int contour_refine = pipeline::EstimatorOptions{}.contour.levels;  // RGB: search radii of the final pose's refinement on the image, 0: off (EstimatorOptions::contour)
   int reframe = -1;     // rounds of cropping each instance again where its pose puts the model; -1 auto (EstimatorOptions::reframe_rounds)
   double colour_weight = 0;  // instance score x colour agreement^this (EstimatorOptions::colour_weight)
   double complete_window = pipeline::EstimatorOptions{}.complete_window;  // stage-1 components completed by colour within this x the box side, -1: auto, 0: off (EstimatorOptions::complete_window)

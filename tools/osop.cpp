@@ -224,6 +224,9 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
   c->add_option("--refine-view", m.refine_view, "RGB template poses: rounds of refining stage 2's template off the bank's grid "
                 "(six views rendered a round, the steps halved; 0: off)")
       ->capture_default_str()->check(CLI::Range(0, 8));
+  c->add_option("--contour-refine", m.contour_refine, "RGB: each final pose refined on the image (its outline moved to where the colours "
+                "change from the object's to the background's, 6-DoF Gauss-Newton), kept where it explains the pixels no worse: search radii, each half the last (0: off)")
+      ->capture_default_str()->check(CLI::Range(0, 8));
   c->add_option("--reframe", m.reframe, "rounds of cropping each instance again where its pose puts the model (as the templates "
                 "are framed) and estimating again, kept while the fit improves (-1: auto, one round but none where depth verifies several hypotheses or ICP; 0: off)")
       ->capture_default_str()->check(CLI::Range(-1, 4));

@@ -343,6 +343,7 @@ Estimator::Estimator(Networks& nets, EstimatorOptions o) : n_(nets), o_(o) {
   check_rgb_rank_exponent(o_.rgb_rank_exponent);
   check_merge_gap(o_.merge_gap);
   check_complete_window(o_.complete_window);
+  check_contour_refine_options(o_.contour);
   check_stage1_third_grows_from(o_);
 }
 
@@ -385,6 +386,9 @@ class Estimator::Verifier {
     k.cx -= x0, k.cy -= y0;
     return edge_fit(g, silhouette(p, k, w, h), x0, y0, w, h);
   }
+
+  // The model at the pose seen through K (a window's, for contour refinement), w x h.
+  RenderOutput render_window(const Pose& p, const Intrinsics& K, int w, int h) { return render(p, K, w, h); }
 
   // The model's silhouette at the pose (1 on it, 0 elsewhere), w x h.
   std::vector<float> silhouette(const Pose& p, const Intrinsics& K, int w, int h) {
@@ -818,6 +822,15 @@ Estimate Estimator::finish_estimate(Solved& s, double fit, bool template_fit, co
   if (template_fit && o_.view_refine_rounds > 0 && !s.query.empty() && best.template_index >= 0)
     refine_view_of(best, s.query, s.instance.patch, K, obj, res);
   if (template_fit) best.pose.t *= o_.rgb_distance_scale;  // last, so that reframing and view refinement see the pose as placed
+  if (!depth && o_.contour.levels > 0) {  // after every choice and placement: it moves the pose only
+    t.restart();
+    ContourModel m;
+    m.box = [&](const Pose& p) { return pose_box(obj.mesh, p, K, rgb.width, rgb.height); };
+    m.render = [&](const Pose& p, const Intrinsics& k, int w, int h) { return verifier.render_window(p, k, w, h); };
+    m.diameter = obj.mesh.diameter;
+    best.pose = refine_on_contour(rgb, K, best.pose, m, o_.contour).pose;
+    res.times.stage4 += t.seconds();
+  }
   t.restart();  // the outline's check of the final pose counts as stage 4
   best.edge_fit = verifier.outline_fit(grads_, best.pose, K);
   res.times.stage4 += t.seconds();

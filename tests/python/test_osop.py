@@ -148,6 +148,8 @@ def test_bad_settings_raise_value_error(networks):
         osop.Estimator(networks, stage1_third_scale=0.75, stage1_third_grows_from=-1)
     with pytest.raises(ValueError, match="needs a third stage-1 pass"):
         osop.Estimator(networks, stage1_third_grows_from=80)
+    with pytest.raises(ValueError, match="contour_refine must be in"):
+        osop.Estimator(networks, contour_refine=9)
 
 
 def test_icp_without_depth_is_refused(networks, small_object):

@@ -334,7 +334,7 @@ PYBIND11_MODULE(osop, m) {
                        std::vector<double> crop_scales, float mask_grow, double stage1_scale, bool cells_unmasked,
                        double stage1_second_scale, const std::string& stage1_fuse, int refine_view, int query_rotations,
                        double stage1_third_scale, int reframe, double colour_weight, double rgb_distance_scale, double rgb_rank_exponent, double merge_gap,
-                       double complete_window, double stage1_third_grows_from) {
+                       double complete_window, double stage1_third_grows_from, int contour_refine) {
              Estimator e;
              e.nets = std::move(nets);
              e.args = e.nets->args;
@@ -352,6 +352,7 @@ PYBIND11_MODULE(osop, m) {
              e.args.merge_gap = merge_gap;
              e.args.complete_window = complete_window;
              e.args.stage1_third_grows_from = stage1_third_grows_from;
+             e.args.contour_refine = contour_refine;
              checked([&] { cli::check_model_args(e.args); return 0; });
              e.est = std::make_unique<pipeline::Estimator>(*e.nets->nets, cli::estimator_options(e.args));
              return e;
@@ -366,7 +367,8 @@ PYBIND11_MODULE(osop, m) {
            py::arg("rgb_distance_scale") = cli::ModelArgs{}.rgb_distance_scale,
            py::arg("rgb_rank_exponent") = cli::ModelArgs{}.rgb_rank_exponent, py::arg("merge_gap") = cli::ModelArgs{}.merge_gap,
            py::arg("complete_window") = cli::ModelArgs{}.complete_window,
-           py::arg("stage1_third_grows_from") = cli::ModelArgs{}.stage1_third_grows_from)
+           py::arg("stage1_third_grows_from") = cli::ModelArgs{}.stage1_third_grows_from,
+           py::arg("contour_refine") = cli::ModelArgs{}.contour_refine)
       .def("estimate", &Estimator::estimate, py::arg("object"), py::arg("rgb"), py::arg("K"), py::arg("depth") = py::none(),
            py::arg("depth_scale") = 1.0,
            "rgb: uint8 H x W x 3; K: 3 x 3; depth: H x W float32 mm or uint16 (x depth_scale mm), 0 = missing");
