@@ -551,13 +551,17 @@ TEST_F(PipelineTest, ContourRefinementPullsAPoseOntoTheObjectsOutline) {
     EXPECT_DOUBLE_EQ(a.estimates[i].score, b.estimates[i].score);
     EXPECT_EQ(a.estimates[i].template_index, b.estimates[i].template_index);
     moved += !a.estimates[i].pose.t.isApprox(b.estimates[i].pose.t, 1e-9);
+    EXPECT_EQ(a.estimates[i].contour_refined, !a.estimates[i].pose.t.isApprox(b.estimates[i].pose.t, 1e-9)) << "refined, so moved";
+    EXPECT_FALSE(b.estimates[i].contour_refined);
     const pipeline::Estimate& e = a.estimates[i];
     EXPECT_EQ(pipeline::pose_box(obj.mesh, e.pose, kK, 640, 480), (std::array<int, 4>{e.pose_bbox[0], e.pose_bbox[1], e.pose_bbox[2], e.pose_bbox[3]}));
   }
   EXPECT_GT(moved, 0) << "no RGB pose was refined";
   ASSERT_EQ(ad.estimates.size(), bd.estimates.size());
-  for (size_t i = 0; i < ad.estimates.size(); ++i)
+  for (size_t i = 0; i < ad.estimates.size(); ++i) {
     EXPECT_TRUE(ad.estimates[i].pose.t.isApprox(bd.estimates[i].pose.t, 1e-12)) << "a pose from depth moved";
+    EXPECT_FALSE(ad.estimates[i].contour_refined);
+  }
 }
 
 // The estimator completes each stage-1 component by colour where complete_window says so

@@ -828,7 +828,8 @@ Estimate Estimator::finish_estimate(Solved& s, double fit, bool template_fit, co
     m.box = [&](const Pose& p) { return pose_box(obj.mesh, p, K, rgb.width, rgb.height); };
     m.render = [&](const Pose& p, const Intrinsics& k, int w, int h) { return verifier.render_window(p, k, w, h); };
     m.diameter = obj.mesh.diameter;
-    best.pose = refine_on_contour(rgb, K, best.pose, m, o_.contour).pose;
+    const ContourRefinement r = refine_on_contour(rgb, K, best.pose, m, o_.contour);
+    best.pose = r.pose, best.contour_refined = r.kept;
     res.times.stage4 += t.seconds();
   }
   t.restart();  // the outline's check of the final pose counts as stage 4

@@ -308,6 +308,7 @@ struct Estimate {
   int stage1_completed = 0;  // the stage-1 cells the colour completion joined to its component (colour_completion)
   double colour = 0;         // its colour agreement with the object (pipeline/colour.hpp), [0, 1]
   double edge_fit = 0;       // how well the model's outline at `pose` lies on the image's edges (pipeline/edge_fit.hpp), [0, 1]
+  bool contour_refined = false;  // `pose` is the RGB pose refined on the image (EstimatorOptions::contour), not as placed
   Image8 template_rgb;       // that template's RGB (the bank keeps none; overlays show it)
   int matches = 0, inliers = 0;
   int bbox[4] = {0, 0, 0, 0};  // x, y, w, h in the image (from the stage-1 mask)
