@@ -24,19 +24,10 @@ void check_contour_refine_options(const ContourRefineOptions& o) {
 
 namespace {
 
-// A window of the image around the pose's box, `margin` pixels a side, clipped to the image.
-struct Window {
-  int x0 = 0, y0 = 0, w = 0, h = 0;
-  Intrinsics K;  // the image's, shifted to the window
-};
+using Window = ImageWindow;
+// image_window, refused where it is narrower than 3 pixels (no outline inside it).
 bool window_of(const std::array<int, 4>& b, const Intrinsics& K, int W, int H, int margin, Window& win) {
-  if (b[2] <= 0 || b[3] <= 0) return false;
-  win.x0 = std::max(0, b[0] - margin), win.y0 = std::max(0, b[1] - margin);
-  win.w = std::min(W, b[0] + b[2] + margin) - win.x0, win.h = std::min(H, b[1] + b[3] + margin) - win.y0;
-  if (win.w < 3 || win.h < 3) return false;
-  win.K = K;
-  win.K.cx -= win.x0, win.K.cy -= win.y0;
-  return true;
+  return image_window(b, K, W, H, margin, win) && win.w >= 3 && win.h >= 3;
 }
 
 // The object's and the background's colours: histograms of the pixels inside and outside a
@@ -109,13 +100,8 @@ bool step(const Image8& rgb, const Intrinsics& K, Pose& p, const ContourModel& m
   std::vector<double> lf(size_t(2 * L + 1)), lb(lf.size()), energy(size_t(2 * R + 1));
   for (size_t k = 0; k < outline.size(); k += stride) {
     const int x = outline[k] % win.w, y = outline[k] / win.w;
-    double nx = 0, ny = 0;  // outward: away from the silhouette's pixels around it
-    for (int dy = -1; dy <= 1; ++dy)
-      for (int dx = -1; dx <= 1; ++dx)
-        if (in(x + dx, y + dy)) nx -= dx, ny -= dy;
-    const double nn = std::hypot(nx, ny);
-    if (nn == 0) continue;
-    nx /= nn, ny /= nn;
+    double nx, ny;
+    if (!outline_normal(in, x, y, nx, ny)) continue;
     const float* q = &out.xyz[4 * (size_t(y) * win.w + x)];
     const Eigen::Vector3d P = p.apply(Eigen::Vector3d(q[0], q[1], q[2]));
     if (P.z() <= 0) continue;

@@ -19,6 +19,7 @@
 
 #include "geometry/camera.hpp"
 #include "io/image.hpp"
+#include "pipeline/edge_fit.hpp"
 #include "render/rasterizer.hpp"
 
 namespace osop::pipeline {
@@ -32,7 +33,7 @@ struct ContourRefineOptions {
   int max_points = 400;           // outline pixels used per step (every n-th)
   int colour_bins = 8;            // histogram bins per RGB channel (8: 512 colours)
   double min_contrast = 1.0;      // a line whose best split beats its worst by less (nats) carries no boundary
-  int min_points = 12;            // fewer outline points with an edge found: the step is not taken
+  int min_points = 12;            // fewer outline points with a boundary found: the step is not taken
   double damping = 0.1;           // Levenberg: the normal matrix's diagonal x (1 + this)
   // The refined pose is kept only where it explains the window's pixels (object inside its
   // silhouette, background outside, by the start's colour histograms) no worse than the

@@ -59,14 +59,8 @@ double edge_fit(const ImageGradients& g, const std::vector<float>& sil, int wx, 
   int n = 0;
   for (size_t k = 0; k < outline.size(); k += stride, ++n) {
     const int x = outline[k] % W, y = outline[k] / W;
-    // The outline's normal: the silhouette's own gradient over a 3x3 neighbourhood.
-    double nx = 0, ny = 0;
-    for (int dy = -1; dy <= 1; ++dy)
-      for (int dx = -1; dx <= 1; ++dx)
-        if (in(x + dx, y + dy)) nx -= dx, ny -= dy;
-    const double nn = std::hypot(nx, ny);
-    if (nn == 0) continue;  // a lone pixel: no direction, counts as no edge
-    nx /= nn, ny /= nn;
+    double nx, ny;
+    if (!outline_normal(in, x, y, nx, ny)) continue;  // a lone pixel: no direction, counts as no edge
     double best = 0;
     for (int s = -steps; s <= steps; ++s) {
       const int u = int(std::lround(x + s * nx)), v = int(std::lround(y + s * ny));
@@ -79,6 +73,15 @@ double edge_fit(const ImageGradients& g, const std::vector<float>& sil, int wx, 
     sum += best;
   }
   return n ? sum / n : 0.0;
+}
+
+bool image_window(const std::array<int, 4>& b, const Intrinsics& K, int W, int H, int margin, ImageWindow& win) {
+  if (b[2] <= 0 || b[3] <= 0) return false;
+  win.x0 = std::max(0, b[0] - margin), win.y0 = std::max(0, b[1] - margin);
+  win.w = std::min(W, b[0] + b[2] + margin) - win.x0, win.h = std::min(H, b[1] + b[3] + margin) - win.y0;
+  win.K = K;
+  win.K.cx -= win.x0, win.K.cy -= win.y0;
+  return true;
 }
 
 }  // namespace osop::pipeline

@@ -8,8 +8,11 @@
 // of the pose itself, which clutter that merely looks alike rarely passes.
 #pragma once
 
+#include <array>
+#include <cmath>
 #include <vector>
 
+#include "geometry/camera.hpp"
 #include "io/image.hpp"
 
 namespace osop::pipeline {
@@ -37,5 +40,29 @@ double edge_fit(const ImageGradients& g, const std::vector<float>& silhouette, c
 // where the window holds the whole silhouette and a pixel more a side).
 double edge_fit(const ImageGradients& g, const std::vector<float>& silhouette, int x0, int y0, int width, int height,
                 const EdgeFitOptions& o = {});
+
+// A window of a W x H image around a box (x, y, w, h), `margin` pixels a side, clipped to the
+// image, and the image's intrinsics shifted to it: where a pose's outline is rendered. false
+// for an empty box.
+struct ImageWindow {
+  int x0 = 0, y0 = 0, w = 0, h = 0;
+  Intrinsics K;
+};
+bool image_window(const std::array<int, 4>& box, const Intrinsics& K, int W, int H, int margin, ImageWindow& win);
+
+// The outward normal of a silhouette's outline at pixel (x, y): away from the silhouette's
+// pixels among its 8 neighbours (inside(x, y): whether a pixel is the silhouette's). false
+// where they cancel (a lone pixel): no direction.
+template <class Inside>
+bool outline_normal(const Inside& inside, int x, int y, double& nx, double& ny) {
+  nx = 0, ny = 0;
+  for (int dy = -1; dy <= 1; ++dy)
+    for (int dx = -1; dx <= 1; ++dx)
+      if (inside(x + dx, y + dy)) nx -= dx, ny -= dy;
+  const double n = std::hypot(nx, ny);
+  if (n == 0) return false;
+  nx /= n, ny /= n;
+  return true;
+}
 
 }  // namespace osop::pipeline

@@ -378,17 +378,10 @@ class Estimator::Verifier {
   // edge_fit of the model's outline at the pose, rendered only in the pose's box and a
   // margin (a full-image render per hypothesis costs more than the rest of the check).
   double outline_fit(const ImageGradients& g, const Pose& p, const Intrinsics& K) {
-    const std::array<int, 4> b = pose_box(mesh_, p, K, g.width, g.height);
-    if (b[2] <= 0 || b[3] <= 0) return 0.0;
-    const int m = 2, x0 = std::max(0, b[0] - m), y0 = std::max(0, b[1] - m);
-    const int w = std::min(g.width, b[0] + b[2] + m) - x0, h = std::min(g.height, b[1] + b[3] + m) - y0;
-    Intrinsics k = K;
-    k.cx -= x0, k.cy -= y0;
-    return edge_fit(g, silhouette(p, k, w, h), x0, y0, w, h);
+    ImageWindow win;
+    if (!image_window(pose_box(mesh_, p, K, g.width, g.height), K, g.width, g.height, 2, win)) return 0.0;
+    return edge_fit(g, silhouette(p, win.K, win.w, win.h), win.x0, win.y0, win.w, win.h);
   }
-
-  // The model at the pose seen through K (a window's, for contour refinement), w x h.
-  RenderOutput render_window(const Pose& p, const Intrinsics& K, int w, int h) { return render(p, K, w, h); }
 
   // The model's silhouette at the pose (1 on it, 0 elsewhere), w x h.
   std::vector<float> silhouette(const Pose& p, const Intrinsics& K, int w, int h) {
@@ -398,7 +391,7 @@ class Estimator::Verifier {
     return m;
   }
 
- private:
+  // The model at the pose seen through K, w x h (a window's where K is shifted to it).
   RenderOutput render(const Pose& p, const Intrinsics& K, int w, int h) {
     if (!raster_) raster_ = std::make_unique<Rasterizer>(n_.ctx, n_.sched), id_ = raster_->add_mesh(mesh_);
     RenderBatch b;
@@ -407,6 +400,8 @@ class Estimator::Verifier {
     b.instances = {{id_, {p}}};
     return raster_->render(b);
   }
+
+ private:
   Networks& n_;
   const Mesh& mesh_;
   std::unique_ptr<Rasterizer> raster_;
@@ -826,7 +821,7 @@ Estimate Estimator::finish_estimate(Solved& s, double fit, bool template_fit, co
     t.restart();
     ContourModel m;
     m.box = [&](const Pose& p) { return pose_box(obj.mesh, p, K, rgb.width, rgb.height); };
-    m.render = [&](const Pose& p, const Intrinsics& k, int w, int h) { return verifier.render_window(p, k, w, h); };
+    m.render = [&](const Pose& p, const Intrinsics& k, int w, int h) { return verifier.render(p, k, w, h); };
     m.diameter = obj.mesh.diameter;
     const ContourRefinement r = refine_on_contour(rgb, K, best.pose, m, o_.contour);
     best.pose = r.pose, best.contour_refined = r.kept;

@@ -13,8 +13,8 @@
 //            trained head, or the pretrained features untrained: nets/pretrained_matches.hpp)
 //   stage 4  PnP + RANSAC (RGB) or Kabsch + RANSAC on the depth map (RGB-D); RGB by
 //            default the template's own pose carried into the crop through the untrained
-//            matcher's alignment of crop to template (RgbPose::Aligned); optionally the
-//            final RGB pose refined on the image's colours along its outline
+//            matcher's alignment of crop to template (RgbPose::Aligned); then, by default,
+//            the final RGB pose refined on the image's colours along its outline
 //            (contour_refinement.hpp)
 //   verify   (hypotheses > 1) RGB: PnP's inliers (rgb_silhouette: times the fit of the
 //            model's silhouette to stage 1's mask); RGB-D: the best depth fit of
@@ -254,17 +254,16 @@ struct EstimatorOptions {
   // the object too far or too near. Needs the pretrained extractor. The default since
   // session 17: pooled held-out AR 0.1029 -> 0.1119, every set up; LM-O real RGB 0.127 ->
   // 0.119 (docs/results.md).
+  enum class RgbPose { Matches, Template, Guided, Aligned } rgb_pose = RgbPose::Aligned;
+  double guided_window_px = 8;  // template pixels (of 64): about a template step of rotation at the crop's rim
   // RGB: each instance's final pose refined on the image (contour_refinement.hpp: its
   // outline moved along its normals to where the colours change from the object's to the
   // background's, Gauss-Newton on the 6-DoF pose), kept where it explains the pixels no
   // worse. Scores and detections are unchanged. 3 search radii (fixed before any run):
   // held-out 80 / fx / crowded / 160 AR 0.2043 / 0.1042 / 0.0756 / 0.1518 -> 0.2223 /
   // 0.1197 / 0.0855 / 0.1682 (pooled 0.1352 -> 0.1506); LM-O real RGB 0.1596 -> 0.1666
-  // (ADD@0.1d 18 -> 20 of 365)
-  // (docs/results.md, session 37). contour.levels 0: off.
+  // (ADD@0.1d 18 -> 20 of 365; docs/results.md, session 37). contour.levels 0: off.
   ContourRefineOptions contour{.levels = 3};
-  enum class RgbPose { Matches, Template, Guided, Aligned } rgb_pose = RgbPose::Aligned;
-  double guided_window_px = 8;  // template pixels (of 64): about a template step of rotation at the crop's rim
   // Stage 3's matcher: the head trained on osop's renders over its own backbone
   // (nets/stage3.hpp; templates framed by the bounding sphere, as it was trained), or
   // Pretrained: the pretrained extractor's features compared in a local window
