@@ -4,7 +4,9 @@
   scripts/rescore.py RESULTS.csv OUT FORMULA [K]
 
 FORMULA is a Python expression of s1 (the stage-1 component's mean probability), score (the estimate's own score), colour (its colour agreement with the object, 0 where the run kept none), edge (how well the model's outline at the pose lies
-on the image's edges, 0 where the run kept none), sim (the
+on the image's edges, 0 where the run kept none), refined (1 where the RGB pose was refined on the image's
+colours, contour_refined; 0 where not or the run kept none), region (its pose's region fit, region_fit, 0 where
+the run kept none), sim (the
 best template's stage-2 similarity, negatives as 0), px (the component's stage-1 pixels),
 rank (its place among the image's components, largest first) and best (the highest score
 among the object's estimates in the same image that K keeps); `math` is at hand.
@@ -36,6 +38,7 @@ for r, d in zip(body, dets):
         continue
     s = float(eval(code, {"math": math, "s1": d["stage1_score"], "sim": max(0.0, d["similarity"]), "score": d["score"],
                           "colour": d.get("colour", 0.0), "edge": d.get("edge_fit", 0.0),
+                          "refined": d.get("contour_refined", 0), "region": d.get("region_fit", 0.0),
                           "px": d["stage1_pixels"], "rank": d["stage1_rank"],
                           "best": best[(d["scene_id"], d["image_id"], d["category_id"])]}))
     out_rows.append(r[:3] + ["%.6f" % s] + r[4:])

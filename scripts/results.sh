@@ -9,7 +9,10 @@
 # --stage1-second-scale 0 to every run below). Since session 23 each instance is cropped again where its pose puts
 # the model (--reframe, auto): the rows before the session-23 block pin --reframe 0 (RF). Since
 # session 37 each final RGB pose is refined on the image (--contour-refine 3): the rows before the
-# session-37 block pin it off (CR).
+# session-37 block pin it off (CR). Since session 38 an RGB instance's hypotheses are each
+# finished and the one whose silhouette best splits the image's colours is chosen (--rgb-verify
+# region): the rows before the session-38 block pin --rgb-verify alignment (VF), where a row
+# asks for no other.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-results-run}
@@ -22,6 +25,7 @@ TPL=(--views 162 --inplane 12 --query-rotations 1)
 CACHE=(--cache "$OUT/cache")
 RF=(--reframe 0)
 CR=(--contour-refine 0)
+VF=(--rgb-verify alignment)
 
 # Synthetic RGB-D scenes of the LM-O models (rendered by osop, photo backgrounds).
 if [ ! -d "$OUT/synth_lmo" ]; then
@@ -36,7 +40,9 @@ run() {  # name dataset extra-args...   (TARGETS=file: only those targets)
   local T=(); [ -n "${TARGETS:-}" ] && T=(--targets "$TARGETS")
   local S=(); [ -n "${OSOP_STAGE1_SCALE:-}" ] && S=(--stage1-scale "$OSOP_STAGE1_SCALE")
   [ -n "${OSOP_STAGE1_SECOND:-}" ] && S+=(--stage1-second-scale "$OSOP_STAGE1_SECOND")
-  $OSOP run-bop --dataset "$data" --out "$OUT/$name.csv" "${CACHE[@]}" "${TPL[@]}" "${RF[@]}" "${CR[@]}" "${T[@]}" "${S[@]}" "$@"
+  local V=("${VF[@]}") x
+  for x in "$@"; do if [ "$x" = --rgb-verify ]; then V=(); fi; done  # a row's own --rgb-verify wins
+  $OSOP run-bop --dataset "$data" --out "$OUT/$name.csv" "${CACHE[@]}" "${TPL[@]}" "${RF[@]}" "${CR[@]}" "${V[@]}" "${T[@]}" "${S[@]}" "$@"
   $OSOP eval --dataset "$data" --results "$OUT/$name.csv" --detections "$OUT/$name.csv.detections.json" "${T[@]}" > "$OUT/$name.eval.txt"
   $OSOP eval --dataset "$data" --results "$OUT/$name.csv" --json "${T[@]}" > "$OUT/$name.eval.json"
   echo "== $name"; cat "$OUT/$name.eval.txt"
@@ -430,3 +436,31 @@ for ho in 80 80fx 160; do run ycb_heldout${ho}_s37 "$OUT/synth_ycb_heldout$ho"; 
 TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_s37 "$OUT/synth_ycb_crowd80"
 CACHE=(--cache "$OUT/cache_2562x6")
 run lmo_rgb_s37 "$LMO"
+
+# Session 38: each RGB instance's five hypotheses finished (placed, refined on the image) and the
+# one whose silhouette best splits the image's colours chosen (--rgb-verify region, the RGB default
+# from here on): the four held-out sets and LM-O real RGB with today's defaults.
+VF=()
+CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
+for ho in 80 80fx 160; do run ycb_heldout${ho}_s38 "$OUT/synth_ycb_heldout$ho"; done
+TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_s38 "$OUT/synth_ycb_crowd80"
+CACHE=(--cache "$OUT/cache_2562x6")
+run lmo_rgb_s38 "$LMO"
+
+# Session 38: held-out sets whose object sizes follow LM-O's (52-240 px, median 93): the seven
+# objects the trainer holds out (osop-train held-out-objects: three YCB meshes, four procedural),
+# each moved to a projected diameter log-uniform in 50-180 px (osop synth --object-px); hs with a
+# camera's look (seed 19), hs2 without (seed 23). Needs the trainer's build (libtorch) to write
+# the procedural objects.
+if [ -x build/tools/osop-train ]; then
+  [ -d "$OUT/held_out_objects" ] || build/tools/osop-train held-out-objects --out "$OUT/held_out_objects"
+  [ -d "$OUT/synth_hs" ] || $OSOP synth --models "$OUT/held_out_objects" --out "$OUT/synth_hs" --scenes 4 --images 20 --objects 5 \
+    --units mm --seed 19 --backgrounds /usr/share/backgrounds --camera-effects --object-px 50,180
+  [ -d "$OUT/synth_hs2" ] || $OSOP synth --models "$OUT/held_out_objects" --out "$OUT/synth_hs2" --scenes 4 --images 20 --objects 5 \
+    --units mm --seed 23 --backgrounds /usr/share/backgrounds --object-px 50,180
+  CACHE=(--from-source --source-units mm --cache "$OUT/cache_hs_2562x6")
+  for hs in hs hs2; do
+    run ${hs}_s38_alignment "$OUT/synth_$hs" --rgb-verify alignment
+    run ${hs}_s38 "$OUT/synth_$hs"
+  done
+fi

@@ -539,6 +539,7 @@ TEST_F(PipelineTest, ContourRefinementPullsAPoseOntoTheObjectsOutline) {
   // poses from depth stay as they were; each estimate's pose box is its refined pose's.
   pipeline::EstimatorOptions on, off_o;
   off_o.contour.levels = 0;
+  on.rgb_region_verify = off_o.rgb_region_verify = false;  // the top hypothesis alone: the refinement is the only difference
   ASSERT_GT(on.contour.levels, 0);
   const pipeline::EstimateResult a = pipeline::Estimator(nets, on).estimate(scene.rgb, kK, nullptr, obj);
   const pipeline::EstimateResult b = pipeline::Estimator(nets, off_o).estimate(scene.rgb, kK, nullptr, obj);
@@ -561,6 +562,61 @@ TEST_F(PipelineTest, ContourRefinementPullsAPoseOntoTheObjectsOutline) {
   for (size_t i = 0; i < ad.estimates.size(); ++i) {
     EXPECT_TRUE(ad.estimates[i].pose.t.isApprox(bd.estimates[i].pose.t, 1e-12)) << "a pose from depth moved";
     EXPECT_FALSE(ad.estimates[i].contour_refined);
+  }
+}
+
+// region_fits: the true pose's silhouette splits the scene's colours better than a turned or
+// a shifted one; a pose out of view fits 0, and a flat image nothing. In the estimator
+// (rgb_region_verify) each RGB instance reports its chosen pose's fit and keeps the score
+// it had without the choice.
+TEST_F(PipelineTest, RegionFitPrefersTheTruePoseAndChoosesAmongHypotheses) {
+  if (!fs::exists(kWeights) || !fs::exists(kPretrained)) GTEST_SKIP() << "no weights";
+  pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
+  const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, tiny_bank());
+  const ObjectScene scene = tilted_scene(obj, 5.0);
+  const double d = obj.mesh.diameter;
+  Pose gt;
+  gt.R = Eigen::AngleAxisd(0.6, Eigen::Vector3d(1, 1, 0).normalized()).toRotationMatrix();
+  gt.t = Eigen::Vector3d(0, 0, 5.0 * d) - gt.R * ((obj.mesh.bbox_min + obj.mesh.bbox_max) * 0.5f).cast<double>();
+  Pose turned = gt, shifted = gt, behind = gt;
+  turned.R = Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d(0, 1, 0)).toRotationMatrix() * gt.R;
+  shifted.t += Eigen::Vector3d(0.5 * d, 0, 0);
+  behind.t.z() = -5.0 * d;
+  Rasterizer raster(ctx(), sched());
+  const int mesh = raster.add_mesh(obj.mesh);
+  pipeline::ContourModel m;
+  m.box = [&](const Pose& p) { return pipeline::pose_box(obj.mesh, p, kK, 640, 480); };
+  m.render = [&](const Pose& p, const Intrinsics& k, int w, int h) {
+    RenderBatch b;
+    b.width = w, b.height = h, b.cameras = {k}, b.instances = {{mesh, {p}}};
+    return raster.render(b);
+  };
+  m.diameter = d;
+  const pipeline::ContourRefineOptions o;
+  const std::vector<double> f = pipeline::region_fits(scene.rgb, kK, {gt, turned, shifted, behind}, m, o);
+  ASSERT_EQ(f.size(), 4u);
+  EXPECT_GT(f[0], 0.1) << "the true silhouette splits the colours";
+  EXPECT_GT(f[0], 2 * f[1]) << "turned";
+  EXPECT_GT(f[0], 2 * f[2]) << "shifted";
+  EXPECT_EQ(f[3], 0.0) << "out of view";
+  EXPECT_LE(f[0], std::log(2.0));
+  Image8 flat;
+  flat.width = 640, flat.height = 480, flat.channels = 3;
+  flat.pixels.assign(size_t(640) * 480 * 3, uint8_t(90));
+  for (double x : pipeline::region_fits(flat, kK, {gt, turned}, m, o)) EXPECT_NEAR(x, 0.0, 1e-12);
+
+  pipeline::EstimatorOptions on, off_o;
+  ASSERT_TRUE(on.rgb_region_verify) << "the RGB default";
+  off_o.rgb_region_verify = false;
+  ASSERT_GT(on.hypotheses_for(false), 1);
+  const pipeline::EstimateResult a = pipeline::Estimator(nets, on).estimate(scene.rgb, kK, nullptr, obj);
+  const pipeline::EstimateResult b = pipeline::Estimator(nets, off_o).estimate(scene.rgb, kK, nullptr, obj);
+  ASSERT_FALSE(a.estimates.empty());
+  ASSERT_EQ(a.estimates.size(), b.estimates.size());
+  for (size_t i = 0; i < a.estimates.size(); ++i) {
+    EXPECT_DOUBLE_EQ(a.estimates[i].score, b.estimates[i].score) << "the instance's score is the top hypothesis's";
+    EXPECT_GT(a.estimates[i].region_fit, 0.0);
+    EXPECT_EQ(b.estimates[i].region_fit, 0.0);
   }
 }
 

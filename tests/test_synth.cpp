@@ -151,6 +151,46 @@ TEST_F(SynthTest, CameraEffectsKeepTheScenes) {
   }
 }
 
+// --object-px: each instance moved along its viewing ray so that its diameter projects to
+// a size in the range (f x diameter / depth of its box's centre), its image position and
+// rotation kept; a degenerate range is refused.
+TEST_F(SynthTest, ObjectSizesFollowTheAskedRange) {
+  fs::create_directories(dir_ / "models");
+  write_box(dir_ / "models/obj_000003.ply", 40, 30, 20);  // diameter 2 x |(40, 30, 20)|
+  write_box(dir_ / "models/obj_000007.ply", 4, 6, 3);     // a tiny one: placed as the table does, a few pixels
+  SynthOptions o;
+  o.models_dir = (dir_ / "models").string();
+  o.images = 4, o.objects = 3, o.width = 320, o.height = 240, o.seed = 9;
+  o.out_dir = (dir_ / "plain").string();
+  synthesize(ctx(), sched(), o);
+  o.out_dir = (dir_ / "sized").string(), o.object_px_min = 40, o.object_px_max = 80;
+  synthesize(ctx(), sched(), o);
+  auto load = [](const fs::path& p) { return nlohmann::json::parse(std::ifstream(p)); };
+  const auto plain = load(dir_ / "plain/test/000000/scene_gt.json"), sized = load(dir_ / "sized/test/000000/scene_gt.json");
+  const auto cam = load(dir_ / "sized/test/000000/scene_camera.json");
+  const auto info = load(dir_ / "sized/models/models_info.json");
+  int n = 0;
+  for (const auto& [im, list] : sized.items()) {
+    const double f = cam[im]["cam_K"][0], cx = cam[im]["cam_K"][2];
+    for (size_t k = 0; k < list.size(); ++k) {
+      const auto& a = list[k];
+      const auto& b = plain[im][k];
+      const double d = info[std::to_string(int(a["obj_id"]))]["diameter"];
+      // The boxes are centred on their origin: cam_t_m2c is the centre.
+      const Eigen::Vector3d t(a["cam_t_m2c"][0], a["cam_t_m2c"][1], a["cam_t_m2c"][2]), t0(b["cam_t_m2c"][0], b["cam_t_m2c"][1], b["cam_t_m2c"][2]);
+      const double px = f * d / t.z();
+      EXPECT_GE(px, 40 - 1e-6) << im << " " << k;
+      EXPECT_LE(px, 80 + 1e-6) << im << " " << k;
+      EXPECT_NEAR(f * t.x() / t.z() + cx, f * t0.x() / t0.z() + cx, 1e-6) << "the same place in the image";
+      EXPECT_EQ(a["cam_R_m2c"], b["cam_R_m2c"]) << "the same rotation";
+      ++n;
+    }
+  }
+  EXPECT_EQ(n, 12);
+  o.object_px_min = 90;  // min > max
+  EXPECT_THROW(synthesize(ctx(), sched(), o), std::invalid_argument);
+}
+
 TEST_F(SynthTest, BadInputsGiveClearErrors) {
   SynthOptions o;
   o.models_dir = (dir_ / "nope").string();

@@ -87,7 +87,7 @@ json pose_json(const pipeline::Estimate& e) {
   for (int i = 0; i < 9; ++i) R.push_back(e.pose.R(i / 3, i % 3));
   for (int i = 0; i < 3; ++i) t.push_back(e.pose.t[i]);
   return {{"R", R}, {"t_mm", t}, {"score", e.score}, {"bbox", {e.bbox[0], e.bbox[1], e.bbox[2], e.bbox[3]}},
-          {"pose_bbox", {e.pose_bbox[0], e.pose_bbox[1], e.pose_bbox[2], e.pose_bbox[3]}}, {"template", e.template_index}, {"similarity", e.similarity}, {"colour", e.colour}, {"edge_fit", e.edge_fit}, {"contour_refined", e.contour_refined}, {"matches", e.matches}, {"inliers", e.inliers},
+          {"pose_bbox", {e.pose_bbox[0], e.pose_bbox[1], e.pose_bbox[2], e.pose_bbox[3]}}, {"template", e.template_index}, {"similarity", e.similarity}, {"colour", e.colour}, {"edge_fit", e.edge_fit}, {"contour_refined", e.contour_refined}, {"region_fit", e.region_fit}, {"matches", e.matches}, {"inliers", e.inliers},
           {"stage1_parts", e.stage1_parts}, {"stage1_completed", e.stage1_completed}};
 }
 
@@ -301,7 +301,7 @@ int cmd_run_bop(const RunBopArgs& a) {
         std::copy(box.begin(), box.end(), d.bbox);
         d.extra = {{"pose_box", by_pose ? 1 : 0}, {"stage1_x", e.bbox[0]}, {"stage1_y", e.bbox[1]}, {"stage1_w", e.bbox[2]}, {"stage1_h", e.bbox[3]},
                    {"stage1_score", e.stage1_score}, {"stage1_rank", e.stage1_rank}, {"stage1_parts", e.stage1_parts}, {"stage1_completed", e.stage1_completed}, {"stage1_pixels", double(e.stage1_pixels.size())},
-                   {"similarity", e.similarity}, {"colour", e.colour}, {"edge_fit", e.edge_fit}, {"contour_refined", e.contour_refined ? 1 : 0}, {"inliers", e.inliers}, {"matches", e.matches}};
+                   {"similarity", e.similarity}, {"colour", e.colour}, {"edge_fit", e.edge_fit}, {"contour_refined", e.contour_refined ? 1 : 0}, {"region_fit", e.region_fit}, {"inliers", e.inliers}, {"matches", e.matches}};
         mine.push_back(d);
       }
     }

@@ -32,7 +32,7 @@ void check_model_args(const ModelArgs& m, bool with_depth) {
   check_member("rgb_pose", m.rgb_pose, {"matches", "template", "guided", "aligned"});
   check_member("stage3", m.stage3, {"trained", "pretrained"});
   check_member("align", m.align, {"plain", "centred", "final"});
-  check_member("rgb_verify", m.rgb_verify, {"inliers", "silhouette", "alignment", "edge"});
+  check_member("rgb_verify", m.rgb_verify, {"inliers", "silhouette", "alignment", "edge", "region"});
   if (m.query_rotations < 0 || m.query_rotations > 12)
     throw std::invalid_argument("query_rotations must be in [0, 12] (0: auto), not " + std::to_string(m.query_rotations));
   if (m.refine_view < 0 || m.refine_view > 8) throw std::invalid_argument("refine_view must be in [0, 8] rounds, not " + std::to_string(m.refine_view));
@@ -156,8 +156,9 @@ pipeline::EstimatorOptions estimator_options(const ModelArgs& m) {
   o.stage1_fuse = stage1_fuse(m.stage1_fuse);
   o.crop_scales = m.crop_scales;
   o.rgb_silhouette = m.rgb_verify == "silhouette";
-  o.rgb_alignment_verify = m.rgb_verify == "alignment" || m.rgb_verify == "edge";
+  o.rgb_alignment_verify = m.rgb_verify == "alignment" || m.rgb_verify == "edge" || m.rgb_verify == "region";
   o.rgb_edge_verify = m.rgb_verify == "edge";
+  o.rgb_region_verify = m.rgb_verify == "region";
   o.view_refine_rounds = m.refine_view;
   o.reframe_rounds = m.reframe;
   o.contour.levels = m.contour_refine;

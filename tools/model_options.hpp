@@ -53,7 +53,7 @@ struct ModelArgs {
   double merge_gap = pipeline::EstimatorOptions{}.merge_gap;  // stage-1 fragments within this x the box side also solved as one instance, -1: auto (EstimatorOptions::merge_gap)
   double rgb_rank_exponent = pipeline::EstimatorOptions{}.rgb_rank_exponent;  // RGB: score / (1 + stage-1 rank)^this
   double rgb_distance_scale = pipeline::EstimatorOptions{}.rgb_distance_scale;  // RGB template poses: translation x this (the engine's default)
-  std::string rgb_verify = "alignment";  // RGB hypotheses ranked by: inliers | silhouette (x the silhouette fit) | alignment (x the alignment's mean cosine) | edge (that x the outline's edge fit)
+  std::string rgb_verify = "region";  // RGB hypotheses ranked by: inliers | silhouette (x the silhouette fit) | alignment (x the alignment's mean cosine) | edge (that x the outline's edge fit) | region (alignment, then the finished poses x their region fit)
 };
 
 // Throws std::invalid_argument naming the setting when one has a value outside its choices

@@ -166,6 +166,14 @@ Command add_synth(CLI::App& app) {
   c->add_option("--split", so.split, "split folder name")->capture_default_str();
   c->add_option("--backgrounds", so.backgrounds_dir, "folder of photos (default: procedural textures)");
   c->add_flag("--camera-effects", so.camera_effects, "a camera's look: colour cast, exposure, defocus blur, sensor noise (same scenes)");
+  c->add_option_function<std::vector<double>>(
+       "--object-px",
+       [&so](const std::vector<double>& v) {
+         if (v.size() != 2 || !(v[0] >= 4 && v[0] <= v[1])) throw CLI::ValidationError("--object-px", "needs MIN,MAX with 4 <= MIN <= MAX");
+         so.object_px_min = v[0], so.object_px_max = v[1];
+       },
+       "each object moved along its viewing ray to a projected diameter drawn log-uniformly in MIN,MAX pixels (default: as placed)")
+      ->delimiter(',')->expected(2);
   c->add_option("--scenes", so.scenes, "scenes")->capture_default_str()->check(CLI::Range(1, 100000));
   c->add_option("--images", so.images, "images per scene")->capture_default_str()->check(CLI::Range(1, 100000));
   c->add_option("--objects", so.objects, "objects per image")->capture_default_str()->check(CLI::Range(1, 255));
@@ -219,8 +227,9 @@ void add_model_options(CLI::App* c, osop::cli::ModelArgs& m) {
       ->check(CLI::Range(0.0, 1.0))->capture_default_str();
   c->add_option("--rgb-verify", m.rgb_verify, "RGB hypotheses ranked by their fit (PnP inliers; a template pose: its similarity) "
                 "alone (inliers), x the silhouette's fit to stage 1's mask (silhouette), or, with the aligned template pose, x the "
-                "alignment's mean cosine (alignment), or that x how well the model's outline at the pose lies on the image's edges (edge)")
-      ->check(CLI::IsMember({"silhouette", "inliers", "alignment", "edge"}))->capture_default_str();
+                "alignment's mean cosine (alignment), or that x how well the model's outline at the pose lies on the image's edges (edge), or, the default, the alignment's ranking "
+                "times how well each hypothesis's finished (contour-refined) pose splits the image's colours at its silhouette (region)")
+      ->check(CLI::IsMember({"silhouette", "inliers", "alignment", "edge", "region"}))->capture_default_str();
   c->add_option("--refine-view", m.refine_view, "RGB template poses: rounds of refining stage 2's template off the bank's grid "
                 "(six views rendered a round, the steps halved; 0: off)")
       ->capture_default_str()->check(CLI::Range(0, 8));

@@ -210,4 +210,53 @@ ContourRefinement refine_on_contour(const Image8& rgb, const Intrinsics& K, cons
   return r;
 }
 
+std::vector<double> region_fits(const Image8& rgb, const Intrinsics& K, const std::vector<Pose>& poses, const ContourModel& model,
+                                const ContourRefineOptions& o) {
+  check_contour_refine_options(o);
+  if (!model.box || !model.render) throw std::invalid_argument("region fits: the model needs a box and a render");
+  if (rgb.channels < 3) throw std::invalid_argument("region fits: needs an RGB image");
+  std::vector<double> fits(poses.size(), 0.0);
+  std::vector<std::array<int, 4>> boxes;
+  int x0 = rgb.width, y0 = rgb.height, x1 = 0, y1 = 0, side = 0;
+  for (const Pose& p : poses) {
+    boxes.push_back(model.box(p));
+    const std::array<int, 4>& b = boxes.back();
+    if (b[2] <= 0 || b[3] <= 0) continue;
+    x0 = std::min(x0, b[0]), y0 = std::min(y0, b[1]), x1 = std::max(x1, b[0] + b[2]), y1 = std::max(y1, b[1] + b[3]);
+    side = std::max({side, b[2], b[3]});
+  }
+  Window win;
+  if (side == 0 || !window_of({x0, y0, x1 - x0, y1 - y0}, K, rgb.width, rgb.height, int(std::ceil(std::max(o.first_min_px, o.search_fraction * side))), win))
+    return fits;
+  const int bins = o.colour_bins, n = bins * bins * bins;
+  std::vector<int> bin(size_t(win.w) * win.h);
+  for (int y = 0; y < win.h; ++y)
+    for (int x = 0; x < win.w; ++x) {
+      const uint8_t* c = rgb.at(x + win.x0, y + win.y0);
+      const auto q = [&](uint8_t v) { return int(v) * bins / 256; };
+      bin[size_t(y) * win.w + x] = (q(c[0]) * bins + q(c[1])) * bins + q(c[2]);
+    }
+  std::vector<double> in(size_t(n), 0.0), all(size_t(n), 0.0);
+  for (int b : bin) all[size_t(b)] += 1;
+  const double N = double(bin.size());
+  for (size_t k = 0; k < poses.size(); ++k) {
+    if (boxes[k][2] <= 0 || boxes[k][3] <= 0) continue;
+    const std::vector<float> depth = model.render(poses[k], win.K, win.w, win.h).depth;
+    std::fill(in.begin(), in.end(), 0.0);
+    double n_in = 0;
+    for (size_t i = 0; i < bin.size(); ++i)
+      if (depth[i] > 0) in[size_t(bin[i])] += 1, n_in += 1;
+    if (n_in == 0 || n_in == N) continue;
+    // I(side; colour) = sum over colours and sides of p(c, s) log(p(c, s) / (p(c) p(s))).
+    double mi = 0;
+    for (int c = 0; c < n; ++c) {
+      const double a = in[size_t(c)], b = all[size_t(c)] - a;
+      if (a > 0) mi += a / N * std::log(a * N / (all[size_t(c)] * n_in));
+      if (b > 0) mi += b / N * std::log(b * N / (all[size_t(c)] * (N - n_in)));
+    }
+    fits[k] = std::max(0.0, mi);
+  }
+  return fits;
+}
+
 }  // namespace osop::pipeline

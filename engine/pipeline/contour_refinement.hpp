@@ -16,6 +16,7 @@
 
 #include <array>
 #include <functional>
+#include <vector>
 
 #include "geometry/camera.hpp"
 #include "io/image.hpp"
@@ -69,5 +70,14 @@ void check_contour_refine_options(const ContourRefineOptions& o);
 // of range.
 ContourRefinement refine_on_contour(const Image8& rgb, const Intrinsics& K, const Pose& start, const ContourModel& model,
                                     const ContourRefineOptions& o);
+
+// How well each pose's silhouette splits the image's colours into the object's and the
+// background's: the mutual information (nats, in [0, ln 2]) between a pixel's side of the
+// silhouette and its colour (o.colour_bins a channel), over one window holding every pose's
+// box with a margin of max(o.first_min_px, o.search_fraction x the largest box side), so that
+// the poses compare alike (EstimatorOptions::rgb_region_verify). A pose out of view fits 0;
+// all are 0 where no pose is in view.
+std::vector<double> region_fits(const Image8& rgb, const Intrinsics& K, const std::vector<Pose>& poses, const ContourModel& model,
+                                const ContourRefineOptions& o);
 
 }  // namespace osop::pipeline

@@ -798,35 +798,62 @@ int Estimator::complete_component(Component& c, const Image8& rgb, bool depth, E
   return k.joined;
 }
 
+// The contour refinement's view of the object (its box and renders at a pose).
+ContourModel Estimator::contour_model(const ObjectModel& obj, const Intrinsics& K, const Image8& rgb, Verifier& verifier) {
+  ContourModel m;
+  m.box = [&obj, K, w = rgb.width, h = rgb.height](const Pose& p) { return pose_box(obj.mesh, p, K, w, h); };
+  m.render = [&verifier](const Pose& p, const Intrinsics& k, int w, int h) { return verifier.render(p, k, w, h); };
+  m.diameter = obj.mesh.diameter;
+  return m;
+}
+
+void Estimator::finish_pose(Estimate& e, const Solved& s, bool template_fit, const Intrinsics& K, const Image8& rgb, bool depth,
+                            const ObjectModel& obj, Verifier& verifier, EstimateResult& res) {
+  Stopwatch t;
+  // The template placed once more, on centred cosines: after every choice, so that
+  // reframing and ranking stay the plain alignment's (EstimatorOptions::rgb_final_centred).
+  if (template_fit && o_.rgb_final_centred && o_.rgb_pose == EstimatorOptions::RgbPose::Aligned && e.template_index >= 0) {
+    const pose::PoseResult r = place_template(obj.bank_template(n_, size_t(e.template_index)), e, s.instance.patch, K, nullptr, true);
+    if (r.ok) e.pose = r.pose;
+    res.times.stage4 += t.seconds();
+  }
+  if (template_fit && o_.view_refine_rounds > 0 && !s.query.empty() && e.template_index >= 0)
+    refine_view_of(e, s.query, s.instance.patch, K, obj, res);
+  if (template_fit) e.pose.t *= o_.rgb_distance_scale;  // last, so that reframing and view refinement see the pose as placed
+  if (!depth && o_.contour.levels > 0) {  // after every placement: it moves the pose only
+    t.restart();
+    const ContourRefinement r = refine_on_contour(rgb, K, e.pose, contour_model(obj, K, rgb, verifier), o_.contour);
+    e.pose = r.pose, e.contour_refined = r.kept;
+    res.times.stage4 += t.seconds();
+  }
+}
+
 Estimate Estimator::finish_estimate(Solved& s, double fit, bool template_fit, const Intrinsics& K, const Image8& rgb, bool depth,
                                     const ObjectModel& obj, Verifier& verifier, EstimateResult& res) {
-  Estimate best = std::move(s.fits.front().estimate);
+  size_t chosen = 0;
+  double region = 0;
+  if (!depth && template_fit && o_.rgb_region_verify && s.verified && s.fits.size() > 1) {
+    std::vector<Pose> poses;
+    for (Fit& f : s.fits) {
+      finish_pose(f.estimate, s, template_fit, K, rgb, depth, obj, verifier, res);
+      poses.push_back(f.estimate.pose);
+    }
+    const Stopwatch t;
+    const std::vector<double> r = region_fits(rgb, K, poses, contour_model(obj, K, rgb, verifier), o_.contour);
+    for (size_t k = 1; k < s.fits.size(); ++k)
+      if (s.fits[k].score * r[k] > s.fits[chosen].score * r[chosen]) chosen = k;
+    region = r[chosen];
+    res.times.stage4 += t.seconds();
+  } else {
+    finish_pose(s.fits.front().estimate, s, template_fit, K, rgb, depth, obj, verifier, res);
+  }
+  Estimate best = std::move(s.fits[chosen].estimate);
+  best.region_fit = region;
   Stopwatch t;  // the colours (the object's rendered on first use) count as stage 2
   best.colour = colour_agreement(obj.colours(n_), region_colours(rgb, best.stage1_pixels, res.mask_width, res.mask_height));
   res.times.stage2 += t.seconds();
   best.score = instance_score(o_, best.stage1_score, fit, best.colour, best.stage1_rank, depth);
   if (best.template_index >= 0) best.template_rgb = obj.bank_template(n_, size_t(best.template_index)).rgb;  // for overlays
-  // The chosen template placed once more, on centred cosines: after every choice, so that
-  // reframing and ranking stay the plain alignment's (EstimatorOptions::rgb_final_centred).
-  if (template_fit && o_.rgb_final_centred && o_.rgb_pose == EstimatorOptions::RgbPose::Aligned && best.template_index >= 0) {
-    t.restart();
-    const pose::PoseResult r = place_template(obj.bank_template(n_, size_t(best.template_index)), best, s.instance.patch, K, nullptr, true);
-    if (r.ok) best.pose = r.pose;
-    res.times.stage4 += t.seconds();
-  }
-  if (template_fit && o_.view_refine_rounds > 0 && !s.query.empty() && best.template_index >= 0)
-    refine_view_of(best, s.query, s.instance.patch, K, obj, res);
-  if (template_fit) best.pose.t *= o_.rgb_distance_scale;  // last, so that reframing and view refinement see the pose as placed
-  if (!depth && o_.contour.levels > 0) {  // after every choice and placement: it moves the pose only
-    t.restart();
-    ContourModel m;
-    m.box = [&](const Pose& p) { return pose_box(obj.mesh, p, K, rgb.width, rgb.height); };
-    m.render = [&](const Pose& p, const Intrinsics& k, int w, int h) { return verifier.render(p, k, w, h); };
-    m.diameter = obj.mesh.diameter;
-    const ContourRefinement r = refine_on_contour(rgb, K, best.pose, m, o_.contour);
-    best.pose = r.pose, best.contour_refined = r.kept;
-    res.times.stage4 += t.seconds();
-  }
   t.restart();  // the outline's check of the final pose counts as stage 4
   best.edge_fit = verifier.outline_fit(grads_, best.pose, K);
   res.times.stage4 += t.seconds();

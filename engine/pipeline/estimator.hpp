@@ -240,6 +240,18 @@ struct EstimatorOptions {
   // F1 240 -> 259 of 841), but real LM-O AR 0.1596 -> 0.1585 and recall at best F1 0.449 ->
   // 0.384 (docs/results.md, session 30).
   bool rgb_edge_verify = false;
+  // RGB template poses with verified hypotheses (the aligned default: 5): once the
+  // instance's hypotheses are ranked (and reframed), each is finished as the chosen one
+  // would be (centred placement, distance scale, contour refinement), and the one chosen
+  // whose rank score times its region fit is highest: how well its silhouette splits the image's colours into the object's and the
+  // background's (region_fits, contour_refinement.hpp; mutual information in one window
+  // for all). A wrong view's silhouette cuts across the object's colours. The instance's
+  // score stays the top hypothesis's, so detections are unchanged. The default since
+  // session 38 (rule written before any run): held-out 80 / fx / crowded / 160 AR 0.2223 /
+  // 0.1197 / 0.0855 / 0.1682 -> 0.2285 / 0.1300 / 0.0911 / 0.1787 (pooled 0.1506 -> 0.1596);
+  // LM-O real RGB 0.1666 -> 0.1762 (docs/results.md). Costs a contour refinement per
+  // hypothesis (LM-O: 13.6 -> 18.7 s per image). false: the top hypothesis, finished alone.
+  bool rgb_region_verify = true;
   // RGB: the pose from stage 3's dense matches and PnP (the paper); or stage 2's template
   // pose carried into the crop (template_pose: the pose under which the object looks in the
   // crop as it does in its template; no stage 3); or Guided: stage 3's matches that land
@@ -308,6 +320,9 @@ struct Estimate {
   double colour = 0;         // its colour agreement with the object (pipeline/colour.hpp), [0, 1]
   double edge_fit = 0;       // how well the model's outline at `pose` lies on the image's edges (pipeline/edge_fit.hpp), [0, 1]
   bool contour_refined = false;  // `pose` is the RGB pose refined on the image (EstimatorOptions::contour), not as placed
+  // rgb_region_verify: how well the silhouette at `pose` splits the image's colours (nats,
+  // region_fits); 0 where the hypotheses were not compared by it.
+  double region_fit = 0;
   Image8 template_rgb;       // that template's RGB (the bank keeps none; overlays show it)
   int matches = 0, inliers = 0;
   int bbox[4] = {0, 0, 0, 0};  // x, y, w, h in the image (from the stage-1 mask)
@@ -424,12 +439,18 @@ class Estimator {
   struct Solved;
   std::optional<Solved> solve_instance(std::vector<Instance> candidates, const Intrinsics& K, int width, int height,
                                        const std::vector<float>* depth, const ObjectModel& obj, Verifier& verifier, EstimateResult& res);
-  // The instance's estimate from its chosen fit: its colour agreement, its score (from `fit`,
-  // the fit its pose was chosen by), its template for overlays, the RGB template pose placed
-  // once more on centred cosines, refined off the grid and scaled in distance, then its
-  // outline fit and pose box.
+  // The instance's estimate from its chosen fit (the top one, or with rgb_region_verify the
+  // one its region fit chooses): its colour agreement, its score (from `fit`, the fit its
+  // pose was chosen by), its template for overlays, its pose finished (finish_pose), then
+  // its outline fit and pose box.
   Estimate finish_estimate(Solved& s, double fit, bool template_fit, const Intrinsics& K, const Image8& rgb, bool depth, const ObjectModel& obj,
                            Verifier& verifier, EstimateResult& res);
+  // The contour refinement's view of the object: its box and renders at a pose.
+  static ContourModel contour_model(const ObjectModel& obj, const Intrinsics& K, const Image8& rgb, Verifier& verifier);
+  // A chosen hypothesis's last placements, after every choice: the centred alignment, view
+  // refinement, the distance scale and the contour refinement (each where it applies).
+  void finish_pose(Estimate& e, const Solved& s, bool template_fit, const Intrinsics& K, const Image8& rgb, bool depth, const ObjectModel& obj,
+                   Verifier& verifier, EstimateResult& res);
   // reframe_rounds: instance `in`'s crops (each query angle) framed where `pose` puts the
   // model, as the bank frames its templates; empty where there is no such frame in the image.
   std::vector<Instance> reframed_instances(const Instance& in, const Pose& pose, const Intrinsics& K, const Image8& rgb,

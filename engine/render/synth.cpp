@@ -75,6 +75,8 @@ SynthStats synthesize(vk::Context& ctx, vk::Scheduler& sched, const SynthOptions
   const Stopwatch t0;
   if (o.width < 16 || o.height < 16 || o.images < 1 || o.scenes < 1 || o.objects < 1 || o.objects > 255)
     throw std::invalid_argument("synth: need width, height >= 16, scenes, images >= 1 and 1..255 objects per image");
+  if (o.object_px_max > 0 && !(o.object_px_min >= 4 && o.object_px_min <= o.object_px_max))
+    throw std::invalid_argument("synth: object sizes need 4 <= min <= max pixels");
   if (!fs::is_directory(o.models_dir)) throw std::runtime_error("synth: model folder '" + o.models_dir + "' does not exist");
   std::vector<fs::path> files;
   for (const auto& f : list_meshes(o.models_dir)) files.push_back(f);
@@ -99,7 +101,7 @@ SynthStats synthesize(vk::Context& ctx, vk::Scheduler& sched, const SynthOptions
     models_info[std::to_string(id)] = {{"diameter", md.data.diameter}, {"min_x", md.data.bbox_min.x()},
                                        {"min_y", md.data.bbox_min.y()}, {"min_z", md.data.bbox_min.z()},
                                        {"size_x", size.x()}, {"size_y", size.y()}, {"size_z", size.z()},
-                                       {"source", files[i].string()}};
+                                       {"source", fs::absolute(files[i]).string()}};
     models.push_back(std::move(md));
   }
   // A self-contained BOP dataset: the models as BOP PLYs (mm) with their models_info.json.
@@ -156,10 +158,16 @@ SynthStats synthesize(vk::Context& ctx, vk::Scheduler& sched, const SynthOptions
       b.light.direction = Eigen::Vector3d(lx, ly, lz).normalized();
       b.light.ambient = 0.2 + 0.3 * u(rng), b.light.diffuse = 0.4 + 0.5 * u(rng), b.light.specular = 0.3 * u(rng);
       std::vector<Pose> cam_poses;
+      std::mt19937_64 sizes(o.seed * 0xD1B54A32D192ED03ull + uint64_t(sc) * 100003 + uint64_t(im));  // its own draws
       for (const auto& [md, w] : placed) {
         Pose p;
         p.R = Rcw * w.R;
         p.t = Rcw * w.t + tcw;
+        if (o.object_px_max > 0) {  // along the ray through its centre, to the depth of the drawn size
+          const double px = o.object_px_min * std::pow(o.object_px_max / o.object_px_min, u(sizes));
+          const Eigen::Vector3d c = p.apply(((md->data.bbox_min + md->data.bbox_max) * 0.5f).cast<double>());
+          p.t += (K.fx * md->data.diameter / px / c.z() - 1) * c;
+        }
         cam_poses.push_back(p);
         b.instances.push_back({md->mesh, {p}});
       }

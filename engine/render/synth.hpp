@@ -42,6 +42,13 @@ struct SynthOptions {
   // blur, sensor noise. Drawn from their own generator, so the scenes (poses, objects,
   // cameras) of a seed stay the same with or without them.
   bool camera_effects = false;
+  // Each object's size in the image: where max > 0, every instance is moved along its
+  // viewing ray (its place in the image and its rotation kept) to the distance at which its
+  // diameter projects to a size drawn log-uniformly in [min, max] pixels (f x diameter /
+  // depth of its bounding box's centre), so that a set's sizes follow a camera's, whatever
+  // the objects' own sizes. Drawn from their own generator: the scenes of a seed are the
+  // same but for the distances. 0, 0: as the table and camera place them.
+  double object_px_min = 0, object_px_max = 0;
   std::function<void(size_t, size_t)> progress;  // (images written, images in all), or empty
 };
 

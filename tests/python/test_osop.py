@@ -55,6 +55,7 @@ def test_estimate_equals_the_command_line(networks, lmo, work):
         assert c["bbox"] == list(p.bbox) and c["pose_bbox"] == list(p.pose_bbox) and c["template"] == p.template
         assert c["edge_fit"] == pytest.approx(p.edge_fit, abs=1e-12) and 0 <= p.edge_fit <= 1
         assert c["contour_refined"] == p.contour_refined and isinstance(p.contour_refined, bool)
+        assert c["region_fit"] == pytest.approx(p.region_fit, abs=1e-12) and 0 <= p.region_fit <= 0.7
 
     inst = res.instances[0]
     assert inst.R.shape == (3, 3) and inst.t.shape == (3,)

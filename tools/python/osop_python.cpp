@@ -147,6 +147,7 @@ struct Instance {
   py::array_t<double> R, t;
   double score, similarity, colour, edge_fit;
   bool contour_refined;
+  double region_fit;
   int template_index, matches, inliers;
   py::array_t<int> bbox, pose_bbox;
   py::array_t<bool> mask;
@@ -173,6 +174,7 @@ Instance instance_of(const pipeline::EstimateResult& r, const pipeline::Estimate
   for (int i = 0; i < 3; ++i) in.t.mutable_data()[i] = e.pose.t[i];
   in.score = e.score, in.similarity = e.similarity, in.colour = e.colour, in.edge_fit = e.edge_fit;
   in.contour_refined = e.contour_refined;
+  in.region_fit = e.region_fit;
   in.template_index = e.template_index, in.matches = e.matches, in.inliers = e.inliers;
   in.bbox = py::array_t<int>(4);
   std::copy(e.bbox, e.bbox + 4, in.bbox.mutable_data());
@@ -316,6 +318,7 @@ PYBIND11_MODULE(osop, m) {
       .def_readonly("colour", &Instance::colour, "its colour agreement with the object, [0, 1] (scored by colour_weight)")
       .def_readonly("edge_fit", &Instance::edge_fit, "how well the model's outline at the pose lies on the image's edges, [0, 1]")
       .def_readonly("contour_refined", &Instance::contour_refined, "the RGB pose was refined on the image (contour_refine)")
+      .def_readonly("region_fit", &Instance::region_fit, "rgb_verify='region': how well the silhouette at the pose splits the image's colours (nats); 0 otherwise")
       .def_readonly("matches", &Instance::matches)
       .def_readonly("inliers", &Instance::inliers)
       .def("__repr__", [](const Instance& i) {

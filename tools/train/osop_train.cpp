@@ -69,6 +69,28 @@ void add_data_options(CLI::App* c, DataOptions& d) {
   c->add_option("--seed", d.seed, "seed of objects and data");
 }
 
+// The objects the trainer holds out (every 8th of the set `o` makes, as prepare() splits
+// them), written as OBJ (millimetres, with their textures) to out/<name>/: meshes never
+// trained on, for held-out scenes (osop synth --units mm).
+void write_held_out_objects(const DataOptions& o, const std::string& out) {
+  vk::Context ctx;
+  vk::Scheduler sched(ctx);
+  const BackgroundSource bg(o.backgrounds.empty() ? std::vector<std::string>{} : list_images(o.backgrounds));
+  ObjectSetOptions oo;
+  oo.mesh_dirs = o.objects, oo.procedural = o.procedural, oo.seed = o.seed;
+  const ObjectSet objects(ctx, sched, oo, bg);
+  for (size_t i = 7; i < objects.size(); i += 8) {
+    const TrainObject& t = objects.objects()[i];
+    // "028_skillet_lid/textured.obj" -> 028_skillet_lid, "procedural/9" -> procedural_9
+    const bool procedural = t.name.rfind("procedural/", 0) == 0;
+    const std::string dir = procedural ? "procedural_" + t.name.substr(11) : t.name.substr(0, t.name.find('/'));
+    const fs::path path = fs::path(out) / dir / (dir + ".obj");
+    fs::create_directories(path.parent_path());
+    write_obj(path.string(), t.mesh);
+    std::printf("held-out object %zu: %s -> %s (diameter %.1f mm)\n", i, t.name.c_str(), path.c_str(), t.mesh.diameter);
+  }
+}
+
 // Renders the data sets (or loads them from the run folder).
 Datasets prepare(const std::string& run, const DataOptions& o) {
   fs::create_directories(run);
@@ -509,6 +531,11 @@ int main(int argc, char** argv) {
   c_mparity->add_option("--weights", mnv2_weights, "MobileNetV2 weights (osop import-tflite)")->capture_default_str();
   c_mparity->add_option("--out", mnv2_out, "where to write the pair")->capture_default_str();
 
+  auto* c_held = app.add_subcommand("held-out-objects", "write the objects the trainer holds out (every 8th), as OBJ in mm, for held-out scenes");
+  std::string held_out = "held-out-objects";
+  c_held->add_option("--out", held_out, "folder to write them to")->capture_default_str();
+  add_data_options(c_held, data);
+
   auto* c_demo = app.add_subcommand("demo-object", "write a procedural object never trained on (assets/demo)");
   std::string demo_out = "assets/demo/demo_object.obj";
   uint64_t demo_seed = 2026;
@@ -527,6 +554,10 @@ int main(int argc, char** argv) {
       nets.stage1m->own_extractor(std::make_shared<MobileNetV2Impl>(w));
     };
     attach_pretrained(n);
+    if (c_held->parsed()) {
+      write_held_out_objects(data, held_out);
+      return 0;
+    }
     if (c_demo->parsed()) {
       std::mt19937_64 rng(demo_seed);
       Mesh m;
