@@ -462,5 +462,9 @@ if [ -x build/tools/osop-train ]; then
   for hs in hs hs2; do
     run ${hs}_s38_alignment "$OUT/synth_$hs" --rgb-verify alignment
     run ${hs}_s38 "$OUT/synth_$hs"
+    # V1: the same estimates, detection boxes from the visible part of the pose's silhouette.
+    run ${hs}_s38_visible "$OUT/synth_$hs" --detection-box visible
   done
 fi
+CACHE=(--cache "$OUT/cache_2562x6")
+run lmo_rgb_s38_visible "$LMO" --detection-box visible  # V1 on LM-O: recall at best F1 fell, so not the default

@@ -566,10 +566,11 @@ TEST_F(PipelineTest, ContourRefinementPullsAPoseOntoTheObjectsOutline) {
 }
 
 // region_fits: the true pose's silhouette splits the scene's colours better than a turned or
-// a shifted one; a pose out of view fits 0, and a flat image nothing. In the estimator
-// (rgb_region_verify) each RGB instance reports its chosen pose's fit and keeps the score
-// it had without the choice.
-TEST_F(PipelineTest, RegionFitPrefersTheTruePoseAndChoosesAmongHypotheses) {
+// a shifted one; a pose out of view fits 0, and a flat image nothing. visible_box: the box of
+// the silhouette's object-coloured part. In the estimator (rgb_region_verify) each RGB
+// instance reports its chosen pose's fit and visible box and keeps the score it had without
+// the choice.
+TEST_F(PipelineTest, RegionFitPrefersTheTruePoseAndChoosesAmongHypothesesAndFindsTheVisiblePart) {
   if (!fs::exists(kWeights) || !fs::exists(kPretrained)) GTEST_SKIP() << "no weights";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
   const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, tiny_bank());
@@ -605,6 +606,32 @@ TEST_F(PipelineTest, RegionFitPrefersTheTruePoseAndChoosesAmongHypotheses) {
   flat.pixels.assign(size_t(640) * 480 * 3, uint8_t(90));
   for (double x : pipeline::region_fits(flat, kK, {gt, turned}, m, o)) EXPECT_NEAR(x, 0.0, 1e-12);
 
+  // visible_box, stage 1 knowing the object's right half: the whole object's box where
+  // nothing hides it; the uncovered half's where an occluder of another colour covers the
+  // left one; nothing out of view or where nothing of the object is known.
+  const std::array<int, 4> pb = pipeline::pose_box(obj.mesh, gt, kK, 640, 480);
+  const int half = pb[0] + pb[2] / 2;
+  std::vector<uint8_t> known(size_t(640) * 480, 0);  // stage 1's part: the object's right half
+  for (int y = 0; y < 480; ++y)
+    for (int x = half; x < 640; ++x) known[size_t(y) * 640 + x] = scene.depth[size_t(y) * 640 + x] > 0;
+  const std::array<int, 4> vb = pipeline::visible_box(scene.rgb, kK, gt, m, known, o);
+  const auto iou = [](const std::array<int, 4>& a, const std::array<int, 4>& b) {
+    return eval::box_iou({double(a[0]), double(a[1]), double(a[2]), double(a[3])}, {double(b[0]), double(b[1]), double(b[2]), double(b[3])});
+  };
+  EXPECT_GT(iou(vb, pb), 0.8) << vb[0] << " " << vb[1] << " " << vb[2] << " " << vb[3] << " pose " << pb[0] << " " << pb[1] << " " << pb[2] << " " << pb[3];
+  Image8 occluded = scene.rgb;
+  for (int y = std::max(0, pb[1] - 10); y < std::min(480, pb[1] + pb[3] + 10); ++y)
+    for (int x = std::max(0, pb[0] - 30); x < half; ++x) {
+      uint8_t* c = &occluded.pixels[(size_t(y) * 640 + x) * 3];
+      c[0] = 20, c[1] = 230, c[2] = 40;  // a green occluder, reaching past the object
+    }
+  const std::array<int, 4> vo = pipeline::visible_box(occluded, kK, gt, m, known, o);
+  EXPECT_GE(vo[0], half - 4) << "the occluded half is left out";
+  EXPECT_NEAR(vo[0] + vo[2], pb[0] + pb[2], 0.05 * pb[2]) << "the uncovered half is kept";
+  EXPECT_EQ(pipeline::visible_box(scene.rgb, kK, behind, m, known, o), (std::array<int, 4>{0, 0, 0, 0}));
+  EXPECT_EQ(pipeline::visible_box(scene.rgb, kK, gt, m, std::vector<uint8_t>(known.size(), 0), o), (std::array<int, 4>{0, 0, 0, 0}))
+      << "nothing known of the object";
+
   pipeline::EstimatorOptions on, off_o;
   ASSERT_TRUE(on.rgb_region_verify) << "the RGB default";
   off_o.rgb_region_verify = false;
@@ -617,6 +644,8 @@ TEST_F(PipelineTest, RegionFitPrefersTheTruePoseAndChoosesAmongHypotheses) {
     EXPECT_DOUBLE_EQ(a.estimates[i].score, b.estimates[i].score) << "the instance's score is the top hypothesis's";
     EXPECT_GT(a.estimates[i].region_fit, 0.0);
     EXPECT_EQ(b.estimates[i].region_fit, 0.0);
+    const pipeline::Estimate& e = a.estimates[i];
+    EXPECT_GT(e.visible_bbox[2], 0) << "the instance's visible box";
   }
 }
 

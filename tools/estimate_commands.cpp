@@ -87,7 +87,7 @@ json pose_json(const pipeline::Estimate& e) {
   for (int i = 0; i < 9; ++i) R.push_back(e.pose.R(i / 3, i % 3));
   for (int i = 0; i < 3; ++i) t.push_back(e.pose.t[i]);
   return {{"R", R}, {"t_mm", t}, {"score", e.score}, {"bbox", {e.bbox[0], e.bbox[1], e.bbox[2], e.bbox[3]}},
-          {"pose_bbox", {e.pose_bbox[0], e.pose_bbox[1], e.pose_bbox[2], e.pose_bbox[3]}}, {"template", e.template_index}, {"similarity", e.similarity}, {"colour", e.colour}, {"edge_fit", e.edge_fit}, {"contour_refined", e.contour_refined}, {"region_fit", e.region_fit}, {"matches", e.matches}, {"inliers", e.inliers},
+          {"pose_bbox", {e.pose_bbox[0], e.pose_bbox[1], e.pose_bbox[2], e.pose_bbox[3]}}, {"visible_bbox", {e.visible_bbox[0], e.visible_bbox[1], e.visible_bbox[2], e.visible_bbox[3]}}, {"template", e.template_index}, {"similarity", e.similarity}, {"colour", e.colour}, {"edge_fit", e.edge_fit}, {"contour_refined", e.contour_refined}, {"region_fit", e.region_fit}, {"matches", e.matches}, {"inliers", e.inliers},
           {"stage1_parts", e.stage1_parts}, {"stage1_completed", e.stage1_completed}};
 }
 
@@ -295,11 +295,14 @@ int cmd_run_bop(const RunBopArgs& a) {
         d.estimate.obj_id = obj_id, d.estimate.score = e.score, d.estimate.pose = e.pose;
         // The pose's box where it has one (none behind the camera or off the image: stage 1's then).
         const bool by_pose = a.detection_box == "pose" && e.pose_bbox[2] > 0 && e.pose_bbox[3] > 0;
+        const bool by_visible = a.detection_box == "visible" && e.visible_bbox[2] > 0 && e.visible_bbox[3] > 0;
         // In bbox_visib's convention (bop::bop_box), against which the detections are scored;
         // the stage1_* fields keep Estimate::bbox, in whole pixels.
-        const std::array<int, 4> box = bop::bop_box(by_pose ? e.pose_bbox : e.bbox);
+        const std::array<int, 4> box = bop::bop_box(by_pose ? e.pose_bbox : by_visible ? e.visible_bbox : e.bbox);
         std::copy(box.begin(), box.end(), d.bbox);
-        d.extra = {{"pose_box", by_pose ? 1 : 0}, {"stage1_x", e.bbox[0]}, {"stage1_y", e.bbox[1]}, {"stage1_w", e.bbox[2]}, {"stage1_h", e.bbox[3]},
+        d.extra = {{"pose_box", by_pose ? 1 : 0}, {"visible_box", by_visible ? 1 : 0}, {"stage1_x", e.bbox[0]}, {"stage1_y", e.bbox[1]}, {"stage1_w", e.bbox[2]}, {"stage1_h", e.bbox[3]},
+                   {"pose_x", e.pose_bbox[0]}, {"pose_y", e.pose_bbox[1]}, {"pose_w", e.pose_bbox[2]}, {"pose_h", e.pose_bbox[3]},
+                   {"visible_x", e.visible_bbox[0]}, {"visible_y", e.visible_bbox[1]}, {"visible_w", e.visible_bbox[2]}, {"visible_h", e.visible_bbox[3]},
                    {"stage1_score", e.stage1_score}, {"stage1_rank", e.stage1_rank}, {"stage1_parts", e.stage1_parts}, {"stage1_completed", e.stage1_completed}, {"stage1_pixels", double(e.stage1_pixels.size())},
                    {"similarity", e.similarity}, {"colour", e.colour}, {"edge_fit", e.edge_fit}, {"contour_refined", e.contour_refined ? 1 : 0}, {"region_fit", e.region_fit}, {"inliers", e.inliers}, {"matches", e.matches}};
         mine.push_back(d);

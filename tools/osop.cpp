@@ -333,8 +333,9 @@ Command add_run_bop(CLI::App& app) {
   add_source_options(c, a->from_source, a->source_units);
   c->add_option("--detection-box", a->detection_box, "the 2D detections' boxes (OUT.detections.json): stage 1's component (stage1) "
                 "or the model projected at the estimated pose, occluded parts included (pose; better on held-out renders, worse on real LM-O: "
-                "docs/results.md session 28; where a pose projects to nothing in the image, its stage-1 box; each entry's pose_box says which)")
-      ->capture_default_str()->check(CLI::IsMember({"pose", "stage1"}));
+                "docs/results.md session 28; where a pose projects to nothing in the image, its stage-1 box; each entry's pose_box says which), "
+                "or the part of the pose's silhouette whose colours are the object's (visible; where too few pixels are, stage 1's box; visible_box says which)")
+      ->capture_default_str()->check(CLI::IsMember({"pose", "stage1", "visible"}));
   return {c, [a] { return osop::cli::cmd_run_bop(*a); }};
 }
 

@@ -31,7 +31,8 @@ bool window_of(const std::array<int, 4>& b, const Intrinsics& K, int W, int H, i
 }
 
 // The object's and the background's colours: histograms of the pixels inside and outside a
-// silhouette, and from them each colour's probability of being the object's.
+// silhouette (values > 0 and 0; pixels below 0 are neither's), and from them each colour's
+// probability of being the object's.
 class ColourModel {
  public:
   ColourModel(const Image8& rgb, const Window& win, const std::vector<float>& depth, int bins)
@@ -39,7 +40,9 @@ class ColourModel {
     double nf = 0, nb = 0;
     for (int y = 0; y < win.h; ++y)
       for (int x = 0; x < win.w; ++x) {
-        const bool on = depth[size_t(y) * win.w + x] > 0;
+        const float v = depth[size_t(y) * win.w + x];
+        if (v < 0) continue;  // neither's (visible_box: the silhouette beyond the known object)
+        const bool on = v > 0;
         (on ? fg_ : bg_)[bin(x + win.x0, y + win.y0)] += 1;
         (on ? nf : nb) += 1;
       }
@@ -208,6 +211,45 @@ ContourRefinement refine_on_contour(const Image8& rgb, const Intrinsics& K, cons
   r.fit_after = explained(rgb, win, model.render(p, win.K, win.w, win.h).depth, cm);
   if (r.fit_after >= r.fit_before) r.pose = p, r.kept = true;
   return r;
+}
+
+std::array<int, 4> visible_box(const Image8& rgb, const Intrinsics& K, const Pose& pose, const ContourModel& model,
+                               const std::vector<uint8_t>& object, const ContourRefineOptions& o, int min_pixels) {
+  check_contour_refine_options(o);
+  if (!model.box || !model.render) throw std::invalid_argument("visible box: the model needs a box and a render");
+  if (rgb.channels < 3) throw std::invalid_argument("visible box: needs an RGB image");
+  if (object.size() != size_t(rgb.width) * rgb.height) throw std::invalid_argument("visible box: the object mask is not the image's size");
+  const std::array<int, 4> b = model.box(pose);
+  Window win;
+  if (b[2] <= 0 || b[3] <= 0 ||
+      !window_of(b, K, rgb.width, rgb.height, int(std::ceil(std::max(o.first_min_px, o.search_fraction * std::max(b[2], b[3])))), win))
+    return {0, 0, 0, 0};
+  const std::vector<float> depth = model.render(pose, win.K, win.w, win.h).depth;
+  // The object's colours from `object`'s pixels in the window, the background's from the
+  // window's pixels outside both the silhouette and `object`.
+  std::vector<float> side(depth.size(), 0.0f);  // > 0: the object's; 0: the background's; < 0: neither
+  size_t known = 0;
+  for (int y = 0; y < win.h; ++y)
+    for (int x = 0; x < win.w; ++x) {
+      const size_t i = size_t(y) * win.w + x;
+      const bool obj = object[size_t(y + win.y0) * rgb.width + x + win.x0] != 0;
+      side[i] = obj ? 1.0f : depth[i] > 0 ? -1.0f : 0.0f;
+      known += obj;
+    }
+  if (known == 0) return {0, 0, 0, 0};
+  const ColourModel cm(rgb, win, side, o.colour_bins);
+  std::vector<int> xs, ys;
+  for (int y = 0; y < win.h; ++y)
+    for (int x = 0; x < win.w; ++x) {
+      if (depth[size_t(y) * win.w + x] <= 0) continue;
+      double lf, lb;
+      cm.log_posteriors(x + win.x0, y + win.y0, lf, lb);
+      if (lf > lb) xs.push_back(x + win.x0), ys.push_back(y + win.y0);
+    }
+  if (int(xs.size()) < std::max(1, min_pixels)) return {0, 0, 0, 0};
+  const auto [x0, x1] = std::minmax_element(xs.begin(), xs.end());
+  const auto [y0, y1] = std::minmax_element(ys.begin(), ys.end());
+  return {*x0, *y0, *x1 - *x0 + 1, *y1 - *y0 + 1};
 }
 
 std::vector<double> region_fits(const Image8& rgb, const Intrinsics& K, const std::vector<Pose>& poses, const ContourModel& model,

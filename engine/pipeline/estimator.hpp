@@ -332,6 +332,10 @@ struct Estimate {
   // frames only a fragment where stage 1 found part of the object; on real LM-O, whose
   // objects are occluded more and whose poses are worse, not: docs/results.md, session 28).
   int pose_bbox[4] = {0, 0, 0, 0};
+  // x, y, w, h of the pose's silhouette where the image's colours are the object's
+  // (visible_box, contour_refinement.hpp): the box of the part the image shows, occluders of
+  // other colours left out (`run-bop --detection-box visible`). 0, 0, 0, 0 where too few pixels.
+  int visible_bbox[4] = {0, 0, 0, 0};
   Crop crop;                 // the stage-2/3 crop
   std::vector<float> crop_mask;  // this instance's stage-1 probabilities in the crop (crop.size^2, row-major)
   std::vector<int> stage1_pixels;  // its stage-1 component: indices into EstimateResult::mask (instance_mask)

@@ -53,6 +53,7 @@ def test_estimate_equals_the_command_line(networks, lmo, work):
         np.testing.assert_allclose(np.array(c["t_mm"]), p.t, rtol=0, atol=1e-6)
         assert c["score"] == pytest.approx(p.score, abs=1e-12)
         assert c["bbox"] == list(p.bbox) and c["pose_bbox"] == list(p.pose_bbox) and c["template"] == p.template
+        assert c["visible_bbox"] == list(p.visible_bbox)
         assert c["edge_fit"] == pytest.approx(p.edge_fit, abs=1e-12) and 0 <= p.edge_fit <= 1
         assert c["contour_refined"] == p.contour_refined and isinstance(p.contour_refined, bool)
         assert c["region_fit"] == pytest.approx(p.region_fit, abs=1e-12) and 0 <= p.region_fit <= 0.7

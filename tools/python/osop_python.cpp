@@ -149,7 +149,7 @@ struct Instance {
   bool contour_refined;
   double region_fit;
   int template_index, matches, inliers;
-  py::array_t<int> bbox, pose_bbox;
+  py::array_t<int> bbox, pose_bbox, visible_bbox;
   py::array_t<bool> mask;
 };
 
@@ -180,6 +180,8 @@ Instance instance_of(const pipeline::EstimateResult& r, const pipeline::Estimate
   std::copy(e.bbox, e.bbox + 4, in.bbox.mutable_data());
   in.pose_bbox = py::array_t<int>(4);
   std::copy(e.pose_bbox, e.pose_bbox + 4, in.pose_bbox.mutable_data());
+  in.visible_bbox = py::array_t<int>(4);
+  std::copy(e.visible_bbox, e.visible_bbox + 4, in.visible_bbox.mutable_data());
   const std::vector<uint8_t> m = pipeline::instance_mask(r, e, w, h);
   in.mask = py::array_t<bool>({py::ssize_t(h), py::ssize_t(w)});
   for (size_t i = 0; i < m.size(); ++i) in.mask.mutable_data()[i] = m[i] != 0;
@@ -312,6 +314,7 @@ PYBIND11_MODULE(osop, m) {
       .def_readonly("score", &Instance::score)
       .def_readonly("bbox", &Instance::bbox, "x, y, w, h in the image (from the stage-1 mask)")
       .def_readonly("pose_bbox", &Instance::pose_bbox, "x, y, w, h of the model projected at the pose, clipped to the image")
+      .def_readonly("visible_bbox", &Instance::visible_bbox, "x, y, w, h of the pose's silhouette where the image's colours are the object's (0s: too few pixels)")
       .def_readonly("mask", &Instance::mask, "H x W bool: the instance's stage-1 segment")
       .def_readonly("template", &Instance::template_index)
       .def_readonly("similarity", &Instance::similarity, "stage 2's similarity of that template")
