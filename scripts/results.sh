@@ -467,8 +467,12 @@ if [ -x build/tools/osop-train ]; then
   done
   # Does hs tell what LM-O told? F3 (session 37) and RGB colour completion (session 31) won on the
   # older held-out sets and lost on LM-O; here beside hs_s38_alignment.
-  [ -f train-run-s1f3/osop_F3.safetensors ] && run hs_s38_F3 "$OUT/synth_hs" --rgb-verify alignment --weights train-run-s1f3/osop_F3.safetensors
+  if [ -f train-run-s1f3/osop_F3.safetensors ]; then
+    run hs_s38_F3 "$OUT/synth_hs" --rgb-verify alignment --weights train-run-s1f3/osop_F3.safetensors
+  fi
   run hs_s38_complete "$OUT/synth_hs" --rgb-verify alignment --complete-by-colour 1
+else
+  echo "results.sh: no build/tools/osop-train (the trainer's build, libtorch): the size-matched held-out rows are skipped" >&2
 fi
 CACHE=(--cache "$OUT/cache_2562x6")
 run lmo_rgb_s38_visible "$LMO" --detection-box visible  # V1 on LM-O: recall at best F1 fell, so not the default

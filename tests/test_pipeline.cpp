@@ -569,8 +569,8 @@ TEST_F(PipelineTest, ContourRefinementPullsAPoseOntoTheObjectsOutline) {
 // a shifted one; a pose out of view fits 0, and a flat image nothing. visible_box: the box of
 // the silhouette's object-coloured part. In the estimator (rgb_region_verify) each RGB
 // instance reports its chosen pose's fit and visible box and keeps the score it had without
-// the choice.
-TEST_F(PipelineTest, RegionFitPrefersTheTruePoseAndChoosesAmongHypothesesAndFindsTheVisiblePart) {
+// the choice (which hypothesis is chosen is judged on held-out renders, docs/results.md).
+TEST_F(PipelineTest, RegionFitPrefersTheTruePoseAndFindsTheVisiblePart) {
   if (!fs::exists(kWeights) || !fs::exists(kPretrained)) GTEST_SKIP() << "no weights";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
   const pipeline::ObjectModel obj = pipeline::load_object(nets, kDemo, tiny_bank());

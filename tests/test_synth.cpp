@@ -171,7 +171,7 @@ TEST_F(SynthTest, ObjectSizesFollowTheAskedRange) {
   const auto info = load(dir_ / "sized/models/models_info.json");
   int n = 0;
   for (const auto& [im, list] : sized.items()) {
-    const double f = cam[im]["cam_K"][0], cx = cam[im]["cam_K"][2];
+    const double f = cam[im]["cam_K"][0];
     for (size_t k = 0; k < list.size(); ++k) {
       const auto& a = list[k];
       const auto& b = plain[im][k];
@@ -181,14 +181,20 @@ TEST_F(SynthTest, ObjectSizesFollowTheAskedRange) {
       const double px = f * d / t.z();
       EXPECT_GE(px, 40 - 1e-6) << im << " " << k;
       EXPECT_LE(px, 80 + 1e-6) << im << " " << k;
-      EXPECT_NEAR(f * t.x() / t.z() + cx, f * t0.x() / t0.z() + cx, 1e-6) << "the same place in the image";
+      EXPECT_NEAR(t.x() / t.z(), t0.x() / t0.z(), 1e-9) << "the same place in the image";
+      EXPECT_NEAR(t.y() / t.z(), t0.y() / t0.z(), 1e-9) << "the same place in the image";
       EXPECT_EQ(a["cam_R_m2c"], b["cam_R_m2c"]) << "the same rotation";
       ++n;
     }
   }
   EXPECT_EQ(n, 12);
+  // The source paths are absolute: run-bop --from-source may run from another folder.
+  for (const auto& [id, m] : info.items()) EXPECT_TRUE(fs::path(std::string(m["source"])).is_absolute()) << id;
   o.object_px_min = 90;  // min > max
   EXPECT_THROW(synthesize(ctx(), sched(), o), std::invalid_argument);
+  o.object_px_min = 4, o.out_dir = (dir_ / "far").string();  // 1.3 x 320 x 108 mm / 4 px: 11 m, beyond the depth maps
+  EXPECT_THROW(synthesize(ctx(), sched(), o), std::invalid_argument);
+  EXPECT_FALSE(fs::exists(dir_ / "far")) << "nothing written";
 }
 
 TEST_F(SynthTest, BadInputsGiveClearErrors) {

@@ -35,12 +35,13 @@ bool window_of(const std::array<int, 4>& b, const Intrinsics& K, int W, int H, i
 // probability of being the object's.
 class ColourModel {
  public:
-  ColourModel(const Image8& rgb, const Window& win, const std::vector<float>& depth, int bins)
+  // side: the window's pixels, > 0 the object's (a silhouette's depth), 0 the background's.
+  ColourModel(const Image8& rgb, const Window& win, const std::vector<float>& side, int bins)
       : rgb_(rgb), bins_(bins), fg_(size_t(bins) * bins * bins, 0.0), bg_(fg_) {
     double nf = 0, nb = 0;
     for (int y = 0; y < win.h; ++y)
       for (int x = 0; x < win.w; ++x) {
-        const float v = depth[size_t(y) * win.w + x];
+        const float v = side[size_t(y) * win.w + x];
         if (v < 0) continue;  // neither's (visible_box: the silhouette beyond the known object)
         const bool on = v > 0;
         (on ? fg_ : bg_)[bin(x + win.x0, y + win.y0)] += 1;

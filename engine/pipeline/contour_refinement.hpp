@@ -75,20 +75,25 @@ ContourRefinement refine_on_contour(const Image8& rgb, const Intrinsics& K, cons
 // background's: the mutual information (nats, in [0, ln 2]) between a pixel's side of the
 // silhouette and its colour (o.colour_bins a channel), over one window holding every pose's
 // box with a margin of max(o.first_min_px, o.search_fraction x the largest box side), so that
-// the poses compare alike (EstimatorOptions::rgb_region_verify). A pose out of view fits 0;
-// all are 0 where no pose is in view.
+// the poses compare alike (EstimatorOptions::rgb_region_verify). Not normalised: its ceiling,
+// the side's entropy, is highest for a silhouette covering half the window, so among
+// hypotheses of one instance (silhouettes of about one size) it compares alike, across sizes
+// less so. A pose out of view fits 0; all are 0 where no pose is in view.
+std::vector<double> region_fits(const Image8& rgb, const Intrinsics& K, const std::vector<Pose>& poses, const ContourModel& model,
+                                const ContourRefineOptions& o);
+
 // The part of the pose's silhouette that the image shows as the object's: the silhouette's
 // pixels whose colour is likelier the object's than the background's, the object's colours
 // those of `object` (an image-sized mask of the pixels known to be the object's: stage 1's
-// component) and the background's those of the window outside the silhouette (the pose's box
-// with region_fits' margin). An occluder of other colours drops out; the object's parts that
-// the mask missed join. Their box (x, y, w, h in the image; within the pose's box, so a
-// stray object-coloured pixel can widen it at most to that); {0, 0, 0, 0} where fewer than
-// `min_pixels` remain, the window holds none of `object`, or the pose is out of view.
+// component) and the background's those of the window outside both the silhouette and
+// `object` (the pose's box with region_fits' margin). An occluder whose colours the
+// background shows drops out; the object's parts that the mask missed join. (A colour seen in
+// neither counts as the object's where the background's pixels outnumber the object's: the
+// pseudo-counts' posterior; an occluder of such colours inside the silhouette is kept.) Their
+// box (x, y, w, h in the image; within the pose's box, so a stray object-coloured pixel can
+// widen it at most to that); {0, 0, 0, 0} where fewer than `min_pixels` remain, the window
+// holds none of `object`, or the pose is out of view.
 std::array<int, 4> visible_box(const Image8& rgb, const Intrinsics& K, const Pose& pose, const ContourModel& model,
                                const std::vector<uint8_t>& object, const ContourRefineOptions& o, int min_pixels = 20);
-
-std::vector<double> region_fits(const Image8& rgb, const Intrinsics& K, const std::vector<Pose>& poses, const ContourModel& model,
-                                const ContourRefineOptions& o);
 
 }  // namespace osop::pipeline

@@ -853,19 +853,16 @@ Estimate Estimator::finish_estimate(Solved& s, double fit, bool template_fit, co
   best.colour = colour_agreement(obj.colours(n_), region_colours(rgb, best.stage1_pixels, res.mask_width, res.mask_height));
   res.times.stage2 += t.seconds();
   best.score = instance_score(o_, best.stage1_score, fit, best.colour, best.stage1_rank, depth);
-  if (best.template_index >= 0) best.template_rgb = obj.bank_template(n_, size_t(best.template_index)).rgb;  // for overlays
+  // For overlays: the bank's template, unless view refinement left the refined view's.
+  if (best.template_index >= 0 && best.template_rgb.pixels.empty()) best.template_rgb = obj.bank_template(n_, size_t(best.template_index)).rgb;
   t.restart();  // the outline's check of the final pose counts as stage 4
   best.edge_fit = verifier.outline_fit(grads_, best.pose, K);
   res.times.stage4 += t.seconds();
   const std::array<int, 4> pb = pose_box(obj.mesh, best.pose, K, rgb.width, rgb.height);
   std::copy(pb.begin(), pb.end(), best.pose_bbox);
   t.restart();  // as the outline's check
-  std::vector<uint8_t> stage1(size_t(rgb.width) * rgb.height, 0);  // the instance's stage-1 pixels in the image
-  for (int i : best.stage1_pixels) {
-    const PixelBlock b = cell_pixels(i, res.mask_width, res.mask_height, rgb.width, rgb.height);
-    for (int y = b.y0; y < b.y1; ++y) std::fill_n(stage1.begin() + long(y) * rgb.width + b.x0, b.x1 - b.x0, uint8_t(1));
-  }
-  const std::array<int, 4> vb = visible_box(rgb, K, best.pose, contour_model(obj, K, rgb, verifier), stage1, o_.contour);
+  const std::array<int, 4> vb =
+      visible_box(rgb, K, best.pose, contour_model(obj, K, rgb, verifier), instance_mask(res, best, rgb.width, rgb.height), o_.contour);
   std::copy(vb.begin(), vb.end(), best.visible_bbox);
   res.times.stage4 += t.seconds();
   return best;

@@ -240,17 +240,19 @@ struct EstimatorOptions {
   // F1 240 -> 259 of 841), but real LM-O AR 0.1596 -> 0.1585 and recall at best F1 0.449 ->
   // 0.384 (docs/results.md, session 30).
   bool rgb_edge_verify = false;
-  // RGB template poses with verified hypotheses (the aligned default: 5): once the
-  // instance's hypotheses are ranked (and reframed), each is finished as the chosen one
-  // would be (centred placement, distance scale, contour refinement), and the one chosen
-  // whose rank score times its region fit is highest: how well its silhouette splits the image's colours into the object's and the
-  // background's (region_fits, contour_refinement.hpp; mutual information in one window
-  // for all). A wrong view's silhouette cuts across the object's colours. The instance's
-  // score stays the top hypothesis's, so detections are unchanged. The default since
-  // session 38 (rule written before any run): held-out 80 / fx / crowded / 160 AR 0.2223 /
-  // 0.1197 / 0.0855 / 0.1682 -> 0.2285 / 0.1300 / 0.0911 / 0.1787 (pooled 0.1506 -> 0.1596);
-  // LM-O real RGB 0.1666 -> 0.1762 (docs/results.md). Costs a contour refinement per
-  // hypothesis (LM-O: 13.6 -> 18.7 s per image). false: the top hypothesis, finished alone.
+  // RGB template poses with several verified hypotheses (the aligned pose's default is 5):
+  // once the instance's hypotheses are ranked (and reframed), each is finished as the chosen
+  // one would be (centred placement, view refinement where asked, distance scale, contour
+  // refinement). The one kept is the one whose rank score times its region fit is highest.
+  // The region fit (region_fits, contour_refinement.hpp) is how well the silhouette splits
+  // the image's colours into the object's and the background's: the mutual information in
+  // one window for all. A wrong view's silhouette cuts across the object's colours. The
+  // instance's score and stage-1 box stay the top hypothesis's, so detections scored on
+  // stage 1's boxes are unchanged. The default since session 38 (rule written before any
+  // run): held-out 80 / fx / crowded / 160 AR 0.2223 / 0.1197 / 0.0855 / 0.1682 -> 0.2285 /
+  // 0.1300 / 0.0911 / 0.1787 (pooled 0.1506 -> 0.1596); LM-O real RGB 0.1666 -> 0.1762
+  // (docs/results.md). Costs a placement and a contour refinement per hypothesis (LM-O: 13.6
+  // -> 18.7 s per image). false: the top hypothesis, finished alone.
   bool rgb_region_verify = true;
   // RGB: the pose from stage 3's dense matches and PnP (the paper); or stage 2's template
   // pose carried into the crop (template_pose: the pose under which the object looks in the
@@ -334,7 +336,8 @@ struct Estimate {
   int pose_bbox[4] = {0, 0, 0, 0};
   // x, y, w, h of the pose's silhouette where the image's colours are the object's
   // (visible_box, contour_refinement.hpp): the box of the part the image shows, occluders of
-  // other colours left out (`run-bop --detection-box visible`). 0, 0, 0, 0 where too few pixels.
+  // other colours left out (`run-bop --detection-box visible`). 0, 0, 0, 0 where too few
+  // pixels. Computed for every estimate: one window render.
   int visible_bbox[4] = {0, 0, 0, 0};
   Crop crop;                 // the stage-2/3 crop
   std::vector<float> crop_mask;  // this instance's stage-1 probabilities in the crop (crop.size^2, row-major)

@@ -104,6 +104,15 @@ SynthStats synthesize(vk::Context& ctx, vk::Scheduler& sched, const SynthOptions
                                        {"source", fs::absolute(files[i]).string()}};
     models.push_back(std::move(md));
   }
+  // The depth maps hold 0.1 mm steps in 16 bits (6.5 m): the largest object at the smallest
+  // size and the longest focal length (1.3 x the width) must lie nearer. Checked before
+  // anything is written.
+  if (o.object_px_max > 0)
+    for (const auto& md : models)
+      if (const double z = 1.3 * o.width * md.data.diameter / o.object_px_min; z > 6000)
+        throw std::invalid_argument("synth: an object of " + std::to_string(int(md.data.diameter)) + " mm spans " +
+                                    std::to_string(int(o.object_px_min)) + " px only " + std::to_string(int(z)) +
+                                    " mm away, beyond the depth maps' 6.5 m: raise --object-px's minimum");
   // A self-contained BOP dataset: the models as BOP PLYs (mm) with their models_info.json.
   const fs::path root(o.out_dir);
   fs::create_directories(root / "models");
@@ -166,7 +175,7 @@ SynthStats synthesize(vk::Context& ctx, vk::Scheduler& sched, const SynthOptions
         if (o.object_px_max > 0) {  // along the ray through its centre, to the depth of the drawn size
           const double px = o.object_px_min * std::pow(o.object_px_max / o.object_px_min, u(sizes));
           const Eigen::Vector3d c = p.apply(((md->data.bbox_min + md->data.bbox_max) * 0.5f).cast<double>());
-          p.t += (K.fx * md->data.diameter / px / c.z() - 1) * c;
+          if (c.z() > 0) p.t += (K.fx * md->data.diameter / px / c.z() - 1) * c;
         }
         cam_poses.push_back(p);
         b.instances.push_back({md->mesh, {p}});
