@@ -430,22 +430,22 @@ fi
 
 # Session 37: each final RGB pose refined on the image's colours along its outline (--contour-refine
 # 3, the RGB default from here on): the four held-out sets and LM-O real RGB with today's defaults.
+default_rows() {  # session: the four held-out sets and LM-O real RGB with the defaults of the day
+  CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
+  local ho
+  for ho in 80 80fx 160; do run ycb_heldout${ho}_s$1 "$OUT/synth_ycb_heldout$ho"; done
+  TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_s$1 "$OUT/synth_ycb_crowd80"
+  CACHE=(--cache "$OUT/cache_2562x6")
+  run lmo_rgb_s$1 "$LMO"
+}
 CR=()
-CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
-for ho in 80 80fx 160; do run ycb_heldout${ho}_s37 "$OUT/synth_ycb_heldout$ho"; done
-TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_s37 "$OUT/synth_ycb_crowd80"
-CACHE=(--cache "$OUT/cache_2562x6")
-run lmo_rgb_s37 "$LMO"
+default_rows 37
 
 # Session 38: each RGB instance's five hypotheses finished (placed, refined on the image) and the
 # one whose silhouette best splits the image's colours chosen (--rgb-verify region, the RGB default
 # from here on): the four held-out sets and LM-O real RGB with today's defaults.
 VF=()
-CACHE=(--from-source --source-units m --cache "$OUT/cache_ycb_heldout_2562x6")
-for ho in 80 80fx 160; do run ycb_heldout${ho}_s38 "$OUT/synth_ycb_heldout$ho"; done
-TARGETS="$OUT/synth_ycb_crowd80/targets_heldout.json" run ycb_crowd80_s38 "$OUT/synth_ycb_crowd80"
-CACHE=(--cache "$OUT/cache_2562x6")
-run lmo_rgb_s38 "$LMO"
+default_rows 38
 
 # Session 38: held-out sets whose object sizes follow LM-O's (52-240 px, median 93): the seven
 # objects the trainer holds out (osop-train held-out-objects: three YCB meshes, four procedural),

@@ -482,6 +482,20 @@ TEST_F(PipelineTest, EdgeFitMeasuresTheOutlineAtThePose) {
 // is pulled back onto its outline in the image (ADD 0.20 d to within 0.1 d);
 // a flat image moves nothing; levels 0 is the start untouched; bad options are refused;
 // in the estimator only RGB poses move.
+// The contour refinement's view of `mesh` (added to `raster` as `id`) in a 640 x 480 image
+// of intrinsics K; `raster` and `mesh` must outlive it.
+pipeline::ContourModel contour_model(Rasterizer& raster, int id, const Mesh& mesh, const Intrinsics& K) {
+  pipeline::ContourModel m;
+  m.box = [&mesh, K](const Pose& p) { return pipeline::pose_box(mesh, p, K, 640, 480); };
+  m.render = [&raster, id](const Pose& p, const Intrinsics& k, int w, int h) {
+    RenderBatch b;
+    b.width = w, b.height = h, b.cameras = {k}, b.instances = {{id, {p}}};
+    return raster.render(b);
+  };
+  m.diameter = mesh.diameter;
+  return m;
+}
+
 TEST_F(PipelineTest, ContourRefinementPullsAPoseOntoTheObjectsOutline) {
   if (!fs::exists(kWeights) || !fs::exists(kPretrained)) GTEST_SKIP() << "no weights";
   pipeline::Networks nets(ctx(), sched(), kWeights, kPretrained);
@@ -497,14 +511,7 @@ TEST_F(PipelineTest, ContourRefinementPullsAPoseOntoTheObjectsOutline) {
 
   Rasterizer raster(ctx(), sched());
   const int mesh = raster.add_mesh(obj.mesh);
-  pipeline::ContourModel m;
-  m.box = [&](const Pose& p) { return pipeline::pose_box(obj.mesh, p, kK, 640, 480); };
-  m.render = [&](const Pose& p, const Intrinsics& k, int w, int h) {
-    RenderBatch b;
-    b.width = w, b.height = h, b.cameras = {k}, b.instances = {{mesh, {p}}};
-    return raster.render(b);
-  };
-  m.diameter = d;
+  const pipeline::ContourModel m = contour_model(raster, mesh, obj.mesh, kK);
   pipeline::ContourRefineOptions o;
   o.levels = 3;
   eval::Points pts;
@@ -585,14 +592,7 @@ TEST_F(PipelineTest, RegionFitPrefersTheTruePoseAndFindsTheVisiblePart) {
   behind.t.z() = -5.0 * d;
   Rasterizer raster(ctx(), sched());
   const int mesh = raster.add_mesh(obj.mesh);
-  pipeline::ContourModel m;
-  m.box = [&](const Pose& p) { return pipeline::pose_box(obj.mesh, p, kK, 640, 480); };
-  m.render = [&](const Pose& p, const Intrinsics& k, int w, int h) {
-    RenderBatch b;
-    b.width = w, b.height = h, b.cameras = {k}, b.instances = {{mesh, {p}}};
-    return raster.render(b);
-  };
-  m.diameter = d;
+  const pipeline::ContourModel m = contour_model(raster, mesh, obj.mesh, kK);
   const pipeline::ContourRefineOptions o;
   const std::vector<double> f = pipeline::region_fits(scene.rgb, kK, {gt, turned, shifted, behind}, m, o);
   ASSERT_EQ(f.size(), 4u);

@@ -30,6 +30,13 @@ bool window_of(const std::array<int, 4>& b, const Intrinsics& K, int W, int H, i
   return image_window(b, K, W, H, margin, win) && win.w >= 3 && win.h >= 3;
 }
 
+// The RGB colour bin of pixel (x, y), bins a channel: in [0, bins^3).
+size_t colour_bin(const Image8& rgb, int x, int y, int bins) {
+  const uint8_t* c = rgb.at(x, y);
+  const auto q = [&](uint8_t v) { return size_t(v) * size_t(bins) / 256; };  // [0, bins)
+  return (q(c[0]) * size_t(bins) + q(c[1])) * size_t(bins) + q(c[2]);
+}
+
 // The object's and the background's colours: histograms of the pixels inside and outside a
 // silhouette (values > 0 and 0; pixels below 0 are neither's), and from them each colour's
 // probability of being the object's.
@@ -59,11 +66,7 @@ class ColourModel {
   }
 
  private:
-  size_t bin(int x, int y) const {
-    const uint8_t* c = rgb_.at(x, y);
-    const auto q = [&](uint8_t v) { return size_t(v) * size_t(bins_) / 256; };  // [0, bins)
-    return (q(c[0]) * bins_ + q(c[1])) * bins_ + q(c[2]);
-  }
+  size_t bin(int x, int y) const { return colour_bin(rgb_, x, y, bins_); }
   const Image8& rgb_;
   int bins_;
   std::vector<double> fg_, bg_;
@@ -274,11 +277,7 @@ std::vector<double> region_fits(const Image8& rgb, const Intrinsics& K, const st
   const int bins = o.colour_bins, n = bins * bins * bins;
   std::vector<int> bin(size_t(win.w) * win.h);
   for (int y = 0; y < win.h; ++y)
-    for (int x = 0; x < win.w; ++x) {
-      const uint8_t* c = rgb.at(x + win.x0, y + win.y0);
-      const auto q = [&](uint8_t v) { return int(v) * bins / 256; };
-      bin[size_t(y) * win.w + x] = (q(c[0]) * bins + q(c[1])) * bins + q(c[2]);
-    }
+    for (int x = 0; x < win.w; ++x) bin[size_t(y) * win.w + x] = int(colour_bin(rgb, x + win.x0, y + win.y0, bins));
   std::vector<double> in(size_t(n), 0.0), all(size_t(n), 0.0);
   for (int b : bin) all[size_t(b)] += 1;
   const double N = double(bin.size());
